@@ -1,0 +1,33 @@
+"""jaxgran: a differentiable simulator of strongly nonlinear granular chains.
+
+Importing jaxgran enables float64 in JAX: contact overlaps (~1e-7 m) need it.
+"""
+
+import jax
+
+jax.config.update("jax_enable_x64", True)
+
+from . import materials, presets  # noqa: E402
+from .chain import Segment, Setup, Striker, Wall, describe, static_state, validate  # noqa: E402
+from .contact import hertz_force, hertz_potential, hertz_prefactor  # noqa: E402
+from .dynamics import ChainDynamics, dynamics  # noqa: E402
+from .materials import Material  # noqa: E402
+from .solve import (  # noqa: E402
+    FIELDS,
+    Result,
+    Solution,
+    SolverError,
+    choose_dt,
+    simulate,
+    solve_setup,
+)
+from .solvers import VelocityVerlet  # noqa: E402
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "ChainDynamics", "FIELDS", "Material", "Result", "Segment", "Setup", "Solution", "SolverError",
+    "Striker", "VelocityVerlet", "Wall", "__version__", "choose_dt", "describe", "dynamics",
+    "hertz_force", "hertz_potential", "hertz_prefactor", "materials", "presets", "simulate",
+    "solve_setup", "static_state", "validate",
+]

@@ -1,0 +1,79 @@
+"""Input validation shared by every public entry point.
+
+Checks run on concrete values only. Values that are JAX tracers (inside `jit`,
+`vmap` or `grad`) are left alone here; the public drivers validate the concrete
+set-up before they trace it.
+"""
+
+from __future__ import annotations
+
+import math
+
+import jax
+import numpy as np
+
+
+def is_concrete(x) -> bool:
+    """True when `x` holds a value we can inspect (not a tracer)."""
+    return not isinstance(x, jax.core.Tracer)
+
+
+def _values(x):
+    return np.asarray(x, dtype=float).ravel()
+
+
+def _fmt(x):
+    arr = np.asarray(x)
+    return repr(arr.item()) if arr.size == 1 else np.array2string(arr, threshold=6)
+
+
+def check_finite(name: str, x) -> None:
+    if not is_concrete(x):
+        return
+    if not np.all(np.isfinite(_values(x))):
+        raise ValueError(f"{name} must be finite, got {_fmt(x)}")
+
+
+def check_positive(name: str, x) -> None:
+    """Raise ValueError unless every element of `x` is finite and > 0."""
+    if not is_concrete(x):
+        return
+    check_finite(name, x)
+    if not np.all(_values(x) > 0):
+        raise ValueError(f"{name} must be > 0, got {_fmt(x)}")
+
+
+def check_nonnegative(name: str, x) -> None:
+    if not is_concrete(x):
+        return
+    check_finite(name, x)
+    if not np.all(_values(x) >= 0):
+        raise ValueError(f"{name} must be >= 0, got {_fmt(x)}")
+
+
+def check_poisson(name: str, x) -> None:
+    """Poisson's ratio of an isotropic solid lies in the open interval (-1, 0.5)."""
+    if not is_concrete(x):
+        return
+    check_finite(name, x)
+    v = _values(x)
+    if not np.all((v > -1.0) & (v < 0.5)):
+        raise ValueError(f"{name} must lie in (-1, 0.5), got {_fmt(x)}")
+
+
+def check_count(name: str, n) -> None:
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+        raise ValueError(f"{name} must be a positive integer, got {n!r}")
+
+
+def check_time(name: str, t, *, positive: bool = True) -> float:
+    """Return `t` as a float after checking it is finite (and > 0)."""
+    try:
+        value = float(t)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number of seconds, got {t!r}") from None
+    if not math.isfinite(value):
+        raise ValueError(f"{name} must be finite, got {value!r}")
+    if positive and value <= 0:
+        raise ValueError(f"{name} must be > 0 s (time cannot run backwards), got {value!r}")
+    return value

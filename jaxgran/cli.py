@@ -1,0 +1,106 @@
+"""The `jaxgran` command line."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from . import __version__
+
+
+def _load_setup(args):
+    from . import presets, scenario
+
+    if bool(args.preset) == bool(args.file):
+        raise SystemExit("error: give exactly one of --preset NAME or FILE.toml")
+    if args.preset:
+        try:
+            return presets.get(args.preset), presets.run_defaults(args.preset)
+        except ValueError as e:
+            raise SystemExit(f"error: {e}") from None
+    try:
+        return scenario.load(args.file)
+    except (OSError, ValueError) as e:
+        raise SystemExit(f"error: {args.file}: {e}") from None
+
+
+def cmd_simulate(args) -> int:
+    from .results import save_solution, summary
+    from .solve import SolverError, simulate
+
+    setup, run = _load_setup(args)
+    for key in ("t_end", "save_every", "dt", "solver"):
+        value = getattr(args, key)
+        if value is not None:
+            run[key] = value
+    run.setdefault("t_end", 1e-3)
+    try:
+        sol = simulate(setup, **run, throw=False)
+    except ValueError as e:
+        raise SystemExit(f"error: {e}") from None
+    save_solution(args.out, sol, run)
+    print(summary(sol))
+    print(f"wrote {args.out}")
+    if not bool(sol.ok):
+        print(f"error: {sol.message()}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def cmd_preset(args) -> int:
+    from . import presets, scenario
+
+    try:
+        setup = presets.get(args.name)
+    except ValueError as e:
+        raise SystemExit(f"error: {e}") from None
+    sys.stdout.write(scenario.dumps(setup, presets.run_defaults(args.name)))
+    return 0
+
+
+def cmd_reproduce(args) -> int:
+    from .reproduce import reproduce
+
+    only = None if args.only is None else [x.strip() for x in args.only.split(",") if x.strip()]
+    try:
+        reproduce(out=args.out, only=only, fast=args.fast, pdf=args.pdf)
+    except ValueError as e:
+        raise SystemExit(f"error: {e}") from None
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="jaxgran", description="Differentiable granular-chain simulator (SI units).")
+    p.add_argument("--version", action="version", version=f"jaxgran {__version__}")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    s = sub.add_parser("simulate", help="run one set-up and write an .npz")
+    s.add_argument("file", nargs="?", help="scenario TOML file")
+    s.add_argument("--preset", help="a preset name (fig1, fig2, fig3, fig1_reversed, fig2_reversed)")
+    s.add_argument("--t-end", dest="t_end", type=float, help="end time, s")
+    s.add_argument("--save-every", dest="save_every", type=float, help="save interval, s")
+    s.add_argument("--dt", type=float, help="Verlet step, s (default: automatic)")
+    s.add_argument("--solver", help="verlet (default), tsit5, dopri5, dopri8")
+    s.add_argument("--out", default="run.npz", help="output .npz (default run.npz)")
+    s.set_defaults(func=cmd_simulate)
+
+    s = sub.add_parser("preset", help="print a preset as a scenario TOML file")
+    s.add_argument("name")
+    s.set_defaults(func=cmd_preset)
+
+    s = sub.add_parser("reproduce", help="reproduce the paper's figures and numbers")
+    s.add_argument("--out", default="jaxgran-out", help="output directory (default ./jaxgran-out)")
+    s.add_argument("--only", help="comma list of fig1,fig2,fig3,reverse,threshold")
+    s.add_argument("--fast", action="store_true", help="reduced sizes (for tests, < 2 min)")
+    s.add_argument("--pdf", action="store_true", help="also write PDF figures")
+    s.set_defaults(func=cmd_reproduce)
+    return p
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    return args.func(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,68 @@
+"""Hertz contact law with zero tensile strength.
+
+For two elastic bodies of moduli E_i, Poisson ratios nu_i and radii R_i,
+
+    F(delta) = A * max(delta, 0)^(3/2),   A = (4/3) E* sqrt(R*),
+    1/E* = (1 - nu_1^2)/E_1 + (1 - nu_2^2)/E_2,   R* = R_1 R_2 / (R_1 + R_2),
+
+with R* = R for a sphere on a flat. The contact potential is
+
+    U(delta) = (2/5) A max(delta, 0)^(5/2),   F = dU/d delta.
+
+No force and no tension when the bodies separate (delta < 0).
+Source: K. L. Johnson, *Contact Mechanics* (CUP 1985), ch. 4; V. F. Nesterenko,
+*Dynamics of Heterogeneous Materials* (Springer 2001), ch. 1.
+Units: delta in m, A in N/m^(3/2), F in N, U in J.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+# `jnp.maximum(d, 0) ** p` keeps gradients finite at and below contact; the
+# tempting `jnp.where(d > 0, d ** p, 0)` gives NaN gradients for d < 0.
+
+
+def effective_modulus(E1, nu1, E2, nu2):
+    """E* = 1 / ((1 - nu1^2)/E1 + (1 - nu2^2)/E2), Pa."""
+    return 1.0 / ((1.0 - nu1**2) / E1 + (1.0 - nu2**2) / E2)
+
+
+def effective_radius(R1, R2):
+    """R* = R1 R2 / (R1 + R2), m, for two spheres. For a sphere on a flat, R* = R."""
+    return R1 * R2 / (R1 + R2)
+
+
+def hertz_prefactor(E_star, R_star):
+    """A = (4/3) E* sqrt(R*), N/m^(3/2)."""
+    return (4.0 / 3.0) * E_star * jnp.sqrt(R_star)
+
+
+def hertz_potential(delta, A):
+    """U = (2/5) A max(delta, 0)^(5/2), J."""
+    return 0.4 * A * jnp.maximum(delta, 0.0) ** 2.5
+
+
+def hertz_force(delta, A):
+    """F = dU/d delta = A max(delta, 0)^(3/2), N (compression positive)."""
+    return A * jnp.maximum(delta, 0.0) ** 1.5
+
+
+def hertz_stiffness(force, A):
+    """Linearised stiffness dF/d delta = (3/2) A^(2/3) F^(1/3) at a force F, N/m."""
+    return 1.5 * A ** (2.0 / 3.0) * jnp.maximum(force, 0.0) ** (1.0 / 3.0)
+
+
+def static_overlap(force, A):
+    """Overlap under a static compressive force, delta0 = (F/A)^(2/3), m.
+
+    Uses a safe branch so the gradient stays finite (zero) at F = 0, where the
+    true derivative dF^(2/3)/dF is infinite.
+    """
+    positive = force > 0
+    safe = jnp.where(positive, force, 1.0)
+    return jnp.where(positive, (safe / A) ** (2.0 / 3.0), 0.0)
+
+
+hertz_force_from_potential = jax.grad(hertz_potential)

@@ -1,0 +1,60 @@
+"""Writing results safely: every file is written to a temporary file in the
+target directory, flushed, and renamed over the destination (atomic on POSIX)."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import tempfile
+
+import numpy as np
+
+
+@contextlib.contextmanager
+def atomic_path(path, suffix: str = ""):
+    """Yield a temporary path beside `path`; rename it onto `path` on success."""
+    path = os.fspath(path)
+    directory = os.path.dirname(os.path.abspath(path))
+    os.makedirs(directory, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=directory, prefix=".tmp-", suffix=suffix or os.path.splitext(path)[1])
+    os.close(fd)
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise
+
+
+def write_text(path, text: str) -> None:
+    """Write `text` to `path` atomically."""
+    with atomic_path(path) as tmp:
+        with open(tmp, "w", encoding="utf-8") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+
+
+def write_json(path, obj) -> None:
+    write_text(path, json.dumps(obj, indent=2, sort_keys=True) + "\n")
+
+
+def write_npz(path, arrays: dict, metadata: dict) -> None:
+    """Write `arrays` and a JSON `metadata` string to an .npz file atomically."""
+    payload = {k: np.asarray(v) for k, v in arrays.items()}
+    payload["metadata"] = np.asarray(json.dumps(metadata, sort_keys=True))
+    with atomic_path(path, suffix=".npz") as tmp:
+        with open(tmp, "wb") as f:
+            np.savez(f, **payload)
+            f.flush()
+            os.fsync(f.fileno())
+
+
+def read_npz(path) -> tuple[dict, dict]:
+    """(arrays, metadata) from a file written by `write_npz`."""
+    with np.load(path, allow_pickle=False) as data:
+        arrays = {k: data[k] for k in data.files if k != "metadata"}
+        metadata = json.loads(str(data["metadata"])) if "metadata" in data.files else {}
+    return arrays, metadata

@@ -1,0 +1,120 @@
+"""Named set-ups from the paper (Nesterenko et al., PRL 95, 158702, 2005),
+with the parameters of `shared/physics.md`.
+
+- fig1: alumina striker (0.47 g, flat face, 0.44 m/s) on 1 chrome-steel
+  magnetic bead, 20 stainless-steel beads, 21 PTFE beads, steel wall; gravity on,
+  no magnetic force.
+- fig2: fig1 with a 2.38 N magnetic force on the top bead.
+- fig3: 1 magnetic + 1899 stainless beads (1900 steel) over 100 PTFE beads, no
+  gravity, 2.38 N magnetic force, a striker of the steel bead's mass (a 316
+  sphere) at 0.44 m/s.
+- fig1_reversed, fig2_reversed: the fig1/fig2 column struck from the PTFE end
+  (PTFE, steel, magnetic bead, wall). The preload is a constant force on the
+  first (impacted, PTFE) bead, so that the interface carries the same static
+  force as in fig2 (our modelling choice: the paper does not say how it
+  preloaded the reversed column).
+"""
+
+from __future__ import annotations
+
+from . import materials
+from .chain import Segment, Setup, Striker, Wall
+
+BEAD_DIAMETER = 4.76e-3  # m
+STEEL_BEAD_MASS = 0.45e-3  # kg
+PTFE_BEAD_MASS = 0.123e-3  # kg
+STRIKER_MASS = 0.47e-3  # kg, alumina cylinder
+IMPACT_VELOCITY = 0.44  # m/s
+MAGNETIC_FORCE = 2.38  # N
+GRAVITY = 9.81  # m/s^2
+
+
+def _magnet():
+    return Segment(materials.chrome_steel(), 1, BEAD_DIAMETER, STEEL_BEAD_MASS, name="magnet")
+
+
+def _steel(n=20):
+    return Segment(materials.ss316(), n, BEAD_DIAMETER, STEEL_BEAD_MASS, name="steel")
+
+
+def _ptfe(n=21):
+    return Segment(materials.ptfe(), n, BEAD_DIAMETER, PTFE_BEAD_MASS, name="ptfe")
+
+
+def _alumina_striker():
+    return Striker(STRIKER_MASS, IMPACT_VELOCITY, materials.alumina(), shape="flat")
+
+
+def fig1() -> Setup:
+    """Paper Fig. 1: no magnetic preload, gravity on."""
+    return Setup(
+        _alumina_striker(), (_magnet(), _steel(), _ptfe()), Wall(materials.ss316()),
+        gravity=GRAVITY, magnetic_force=0.0, interface=2,
+    )
+
+
+def fig2() -> Setup:
+    """Paper Fig. 2: 2.38 N magnetic preload on the top bead, gravity on."""
+    return Setup(
+        _alumina_striker(), (_magnet(), _steel(), _ptfe()), Wall(materials.ss316()),
+        gravity=GRAVITY, magnetic_force=MAGNETIC_FORCE, interface=2,
+    )
+
+
+def fig3() -> Setup:
+    """Paper Fig. 3: 1900 steel + 100 PTFE beads, no gravity, 2.38 N preload,
+    a striker of the steel bead's mass."""
+    striker = Striker(STEEL_BEAD_MASS, IMPACT_VELOCITY, materials.ss316(), shape="sphere", diameter=BEAD_DIAMETER)
+    return Setup(
+        striker, (_magnet(), _steel(1899), _ptfe(100)), Wall(materials.ss316()),
+        gravity=0.0, magnetic_force=MAGNETIC_FORCE, interface=2,
+    )
+
+
+def _reversed(force: float) -> Setup:
+    return Setup(
+        _alumina_striker(), (_ptfe(), _steel(), _magnet()), Wall(materials.ss316()),
+        gravity=GRAVITY, magnetic_force=force, interface=1,
+    )
+
+
+def fig1_reversed() -> Setup:
+    """The fig1 column struck from the PTFE end (no preload)."""
+    return _reversed(0.0)
+
+
+def fig2_reversed() -> Setup:
+    """The fig2 column struck from the PTFE end, 2.38 N on the impacted bead."""
+    return _reversed(MAGNETIC_FORCE)
+
+
+_PRESETS = {f.__name__: f for f in (fig1, fig2, fig3, fig1_reversed, fig2_reversed)}
+
+
+def names() -> tuple[str, ...]:
+    """Valid preset names."""
+    return tuple(_PRESETS)
+
+
+def get(name: str) -> Setup:
+    """The preset called `name`; raises ValueError listing the valid names."""
+    try:
+        return _PRESETS[name]()
+    except KeyError:
+        raise ValueError(f"unknown preset {name!r}; valid names: {', '.join(names())}") from None
+
+
+#: Default run options of each preset (seconds).
+RUN_DEFAULTS = {
+    "fig1": {"t_end": 1e-3, "save_every": 1e-6},
+    "fig2": {"t_end": 1e-3, "save_every": 1e-6},
+    "fig3": {"t_end": 20e-3, "save_every": 2e-5},
+    "fig1_reversed": {"t_end": 1e-3, "save_every": 1e-6},
+    "fig2_reversed": {"t_end": 1e-3, "save_every": 1e-6},
+}
+
+
+def run_defaults(name: str) -> dict:
+    """Default run options (t_end, save_every) of the preset `name`."""
+    get(name)
+    return dict(RUN_DEFAULTS[name])

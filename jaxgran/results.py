@@ -1,0 +1,69 @@
+"""Turning a `Solution` into files and summaries."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import __version__
+from .chain import describe
+from .io import write_npz
+from .solve import FIELD_UNITS, Result, Solution
+
+
+def solution_metadata(sol: Solution, run: dict | None = None) -> dict:
+    """Every parameter, the run options, the units and the version, as JSON."""
+    return {
+        "jaxgran_version": __version__,
+        "setup": describe(sol.setup),
+        "run": dict(run or {}),
+        "dt": sol.dt,
+        "n_steps": int(np.asarray(sol.n_steps)),
+        "result": int(np.asarray(sol.result)),
+        "result_message": Result.message(int(np.asarray(sol.result))),
+        "input_energy": float(np.asarray(sol.input_energy)),
+        "segment_energy_columns": list(sol.groups),
+        "sides": {k: list(v) for k, v in sol.setup.sides().items()},
+        "units": {k: FIELD_UNITS[k] for k in ("t", *sol.fields)} | {"input_energy": "J"},
+        "conventions": (
+            "bodies: 0 = striker, 1..N = beads from the impacted end; contact c joins bodies c and c+1, "
+            "the last is the wall; displacements from the touching zero-field configuration, positive "
+            "toward the wall; compression positive"
+        ),
+    }
+
+
+def save_solution(path, sol: Solution, run: dict | None = None) -> None:
+    """Write `sol` to an .npz file (atomically) with a JSON `metadata` entry."""
+    arrays = {"t": sol.ts, **sol.fields}
+    write_npz(path, arrays, solution_metadata(sol, run))
+
+
+def summary(sol: Solution) -> str:
+    """A one-screen text summary: peak gauge forces, energy fractions, energy error."""
+    lines = []
+    setup = sol.setup
+    t = np.asarray(sol.ts)
+    lines.append(
+        f"jaxgran {__version__}: {setup.n_beads} beads, t_end = {t[-1] * 1e6:.1f} us, dt = {sol.dt:.3g} s, "
+        f"{int(np.asarray(sol.n_steps))} diffrax steps, result: {Result.message(int(np.asarray(sol.result)))}"
+    )
+    lines.append(f"input energy E_in = {float(np.asarray(sol.input_energy)):.4e} J")
+    if "gauge" in sol.fields:
+        g = np.asarray(sol.gauge)
+        dyn = g - g[0]
+        lines.append("peak gauge force (dynamic part = reading - static reading), per segment:")
+        for name, bodies in setup.segment_bodies().items():
+            cols = np.asarray(list(bodies)) - 1
+            j = cols[np.argmax(dyn[:, cols].max(axis=0))]
+            k = np.argmax(dyn[:, j])
+            lines.append(
+                f"  {name:>14}: {dyn[k, j]:9.4f} N at bead {j + 1} ({k and t[k] * 1e6:.1f} us); "
+                f"static {g[0, j]:.4f} N"
+            )
+    if "segment_energy" in sol.fields:
+        lines.append("energy fractions at t_end (exact partition of physics.md, share of E_in):")
+        for side, e in sol.side_energy().items():
+            lines.append(f"  {side:>14}: {float(np.asarray(e)[-1] / np.asarray(sol.input_energy)):9.5f}")
+    if "energy_error" in sol.fields:
+        lines.append(f"max |energy_error| = {np.max(np.abs(np.asarray(sol.energy_error))):.3e}")
+    return "\n".join(lines)

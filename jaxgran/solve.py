@@ -1,0 +1,430 @@
+"""Integrating a set-up in time: `simulate`, the `Solution`, step choice and
+result codes.
+
+Three layers (as in dynamiqs): `simulate` checks and converts its inputs,
+`solve_setup` is the traceable core for one simulation (jit it, vmap it), and
+the sweep module batches the core.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array
+
+from ._checks import check_time, is_concrete
+from .chain import Setup, validate
+from .contact import hertz_stiffness
+from .dynamics import ChainDynamics
+from .solvers import SOLVERS, VelocityVerlet, adaptive_solver
+
+FIELDS = (
+    "u",
+    "v",
+    "contact_force",
+    "gauge",
+    "ke",
+    "contact_energy",
+    "segment_energy",
+    "energy_error",
+)
+FIELD_UNITS = {
+    "t": "s",
+    "u": "m",
+    "v": "m/s",
+    "contact_force": "N",
+    "gauge": "N",
+    "ke": "J",
+    "contact_energy": "J",
+    "segment_energy": "J",
+    "energy_error": "1",
+}
+
+
+class Result:
+    """Integer outcome codes of a simulation (one per lane in a batch)."""
+
+    SUCCESS = 0
+    MAX_STEPS = 1
+    NONFINITE = 2
+    SOLVER_FAILED = 3
+    ENERGY_DRIFT = 4
+    MESSAGES = {
+        0: "success",
+        1: "the solver reached max_steps before t_end",
+        2: "the state became non-finite (NaN or inf): the step is too large or the input is bad",
+        3: "the diffrax solver failed (step size underflow or internal error)",
+        4: "|energy_error| exceeded energy_tol: the step is too large for this impact",
+    }
+
+    @classmethod
+    def message(cls, code: int) -> str:
+        return cls.MESSAGES.get(int(code), f"unknown result code {code}")
+
+
+class SolverError(RuntimeError):
+    """Raised by `simulate(..., throw=True)` when the integration failed."""
+
+
+# ---- step choice ---------------------------------------------------------------
+
+#: Verlet step in units of the shortest linearised contact period / (2 pi):
+#: h = STEP_FACTOR / omega_max. Chosen on fig1/fig2 for |energy_error| < 1e-5
+#: over 1 ms (see tests/test_energy.py); Verlet is stable below 2.
+STEP_FACTOR = 0.01
+
+
+def peak_force_estimate(setup: Setup):
+    """Upper estimate of the largest contact force, N: the two-body Hertz
+    collision of the striker with bead 1 (reduced mass mu),
+    F = A (5 mu v^2 / (4 A))^(3/5), plus the largest static force.
+    Source: Johnson, *Contact Mechanics*, sec. 11.4."""
+    dyn = ChainDynamics.from_setup(setup)
+    m_s, m_1 = dyn.mass[0], dyn.mass[1]
+    mu = m_s * m_1 / (m_s + m_1)
+    A0 = dyn.A[0]
+    delta_max = (1.25 * mu * setup.striker.velocity**2 / A0) ** 0.4
+    return A0 * delta_max**1.5 + jnp.max(dyn.F0)
+
+
+def contact_frequencies(setup: Setup, force=None):
+    """Linearised angular frequency of each contact at `force` (default: the
+    peak estimate plus the contact's static force), rad/s:
+    omega_c = sqrt(k_c (1/m_c + 1/m_{c+1})), k_c = (3/2) A_c^(2/3) F^(1/3)."""
+    dyn = ChainDynamics.from_setup(setup)
+    F = peak_force_estimate(setup) + dyn.F0 if force is None else force
+    k = hertz_stiffness(F, dyn.A)
+    inv_m = 1.0 / dyn.mass
+    pair = inv_m[:-1] + inv_m[1:]
+    if dyn.has_wall:
+        pair = jnp.concatenate([pair, inv_m[-1:]])
+    return jnp.sqrt(k * pair)
+
+
+def choose_dt(setup: Setup, factor: float = STEP_FACTOR) -> float:
+    """The default Verlet step, s: `factor / max(omega_c)` at the expected peak
+    force (the stiffest linearised contact). Needs a concrete set-up."""
+    for leaf in jax.tree_util.tree_leaves(setup):
+        if not is_concrete(leaf):
+            raise ValueError(
+                "choose_dt needs concrete set-up values; inside jit/grad/vmap pass dt= "
+                "explicitly (compute it beforehand with jaxgran.choose_dt(setup))"
+            )
+    omega = float(jnp.max(contact_frequencies(setup)))
+    if not math.isfinite(omega) or omega <= 0:
+        raise ValueError("cannot choose a step: the chain has no loaded or impacted contact; pass dt=")
+    return factor / omega
+
+
+# ---- configuration (static) ------------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True)
+class SolveConfig:
+    """Static description of one integration (hashable: part of the compiled program)."""
+
+    t_end: float
+    save_every: float
+    fields: tuple[str, ...] = FIELDS
+    solver: str = "verlet"
+    substeps: int = 1
+    rtol: float = 1e-10
+    atol: float = 1e-16
+    dt0: float | None = None
+    max_steps: int = 100_000
+    adjoint: str = "reverse"
+    energy_tol: float | None = 1e-3
+    unroll: int = 1
+
+    @property
+    def n_saves(self) -> int:
+        return int(math.ceil(self.t_end / self.save_every - 1e-9)) + 1
+
+    def save_times(self):
+        k = np.arange(self.n_saves, dtype=float)
+        return np.minimum(k * self.save_every, self.t_end)
+
+    @property
+    def dt(self) -> float:
+        """The Verlet step actually taken, s."""
+        return self.save_every / self.substeps
+
+
+def make_config(
+    setup: Setup,
+    t_end,
+    *,
+    save_every=None,
+    fields=None,
+    dt=None,
+    solver: str = "verlet",
+    rtol: float = 1e-10,
+    atol: float = 1e-16,
+    max_steps: int | None = None,
+    adjoint: str = "reverse",
+    energy_tol: float | None = 1e-3,
+) -> SolveConfig:
+    """Check the run options and turn them into a `SolveConfig`."""
+    t_end = check_time("t_end", t_end)
+    save_every = t_end / 1000 if save_every is None else check_time("save_every", save_every)
+    if save_every > t_end * (1 + 1e-12):
+        raise ValueError(f"save_every must be <= t_end ({t_end!r} s), got {save_every!r}")
+    fields = FIELDS if fields is None else tuple(fields)
+    unknown = [f for f in fields if f not in FIELDS]
+    if unknown or not fields:
+        raise ValueError(f"fields: unknown or empty {unknown or fields!r}; valid: {', '.join(FIELDS)}")
+    if solver not in SOLVERS:
+        raise ValueError(f"unknown solver {solver!r}; valid: {', '.join(map(repr, SOLVERS))}")
+    if adjoint not in ("reverse", "forward"):
+        raise ValueError(f"adjoint must be 'reverse' or 'forward', got {adjoint!r}")
+    if energy_tol is not None and not energy_tol > 0:
+        raise ValueError(f"energy_tol must be > 0 or None, got {energy_tol!r}")
+    h = choose_dt(setup) if dt is None else check_time("dt", dt)
+    n_saves = int(math.ceil(t_end / save_every - 1e-9)) + 1
+    if solver == "verlet":
+        substeps = max(1, int(math.ceil(save_every / h - 1e-9)))
+        steps = n_saves + 1
+        if max_steps is not None and max_steps < steps:
+            steps = max_steps
+        return SolveConfig(
+            t_end, save_every, fields, solver, substeps, rtol, atol, None, int(steps), adjoint, energy_tol,
+            unroll=4 if substeps % 4 == 0 else 1,
+        )
+    if not (rtol > 0 and atol > 0):
+        raise ValueError(f"rtol and atol must be > 0, got rtol={rtol!r}, atol={atol!r}")
+    steps = 100_000 if max_steps is None else int(max_steps)
+    return SolveConfig(t_end, save_every, fields, solver, 1, rtol, atol, h, steps, adjoint, energy_tol)
+
+
+# ---- core -------------------------------------------------------------------------
+
+
+def _saved_fields(dyn: ChainDynamics, y, fields, body_group, contact_group, n_groups, H0, E_in):
+    u, v = y
+    out = {}
+    if "u" in fields:
+        out["u"] = u
+    if "v" in fields:
+        out["v"] = v
+    if "contact_force" in fields:
+        out["contact_force"] = dyn.contact_force(u)
+    if "gauge" in fields:
+        out["gauge"] = dyn.gauge(u)
+    if "ke" in fields:
+        out["ke"] = dyn.kinetic_energy(v)
+    if "contact_energy" in fields:
+        out["contact_energy"] = dyn.contact_excess_energy(u)
+    if "segment_energy" in fields:
+        e = jnp.zeros(n_groups)
+        e = e.at[body_group].add(dyn.body_excess_energy(u, v))
+        out["segment_energy"] = e.at[contact_group].add(dyn.contact_excess_energy(u))
+    if "energy_error" in fields:
+        scale = jnp.where(E_in > 0, E_in, 1.0)
+        out["energy_error"] = (dyn.hamiltonian(u, v) - H0) / scale
+    return out
+
+
+def _vector_field(t, y, dyn: ChainDynamics):
+    return dyn.vector_field(t, y)
+
+
+def solve_setup(setup: Setup, cfg: SolveConfig):
+    """Core: integrate one set-up. Traceable (jit, vmap, jvp, grad).
+
+    Returns (fields: dict of arrays with a leading time axis, result code,
+    number of diffrax steps).
+    """
+    dyn = ChainDynamics.from_setup(setup)
+    _, body_group, contact_group = setup.energy_groups()
+    n_groups = len(setup.energy_groups()[0])
+    y0 = (dyn.u0, dyn.v0)
+    H0 = dyn.hamiltonian(*y0)
+    E_in = dyn.input_energy()
+    ts = jnp.asarray(cfg.save_times())
+
+    def save_fn(t, y, args):
+        return _saved_fields(args, y, cfg.fields, body_group, contact_group, n_groups, H0, E_in)
+
+    if cfg.solver == "verlet":
+        solver = VelocityVerlet(substeps=cfg.substeps, unroll=cfg.unroll)
+        controller = diffrax.StepTo(ts=ts)
+        dt0 = None
+    else:
+        solver = adaptive_solver(cfg.solver)
+        controller = diffrax.PIDController(rtol=cfg.rtol, atol=cfg.atol)
+        dt0 = cfg.dt0
+    adjoint = diffrax.ForwardMode() if cfg.adjoint == "forward" else diffrax.RecursiveCheckpointAdjoint()
+    sol = diffrax.diffeqsolve(
+        diffrax.ODETerm(_vector_field),
+        solver,
+        t0=0.0,
+        t1=cfg.t_end,
+        dt0=dt0,
+        y0=y0,
+        args=dyn,
+        saveat=diffrax.SaveAt(ts=ts, fn=save_fn),
+        stepsize_controller=controller,
+        max_steps=cfg.max_steps,
+        adjoint=adjoint,
+        throw=False,
+    )
+    out = sol.ys
+    code = jnp.where(
+        sol.result == diffrax.RESULTS.successful,
+        Result.SUCCESS,
+        jnp.where(sol.result == diffrax.RESULTS.max_steps_reached, Result.MAX_STEPS, Result.SOLVER_FAILED),
+    )
+    finite = jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in jax.tree_util.tree_leaves(out)]))
+    code = jnp.where((code == Result.SUCCESS) & ~finite, Result.NONFINITE, code)
+    if cfg.energy_tol is not None and "energy_error" in cfg.fields:
+        drift = jnp.max(jnp.abs(out["energy_error"])) > cfg.energy_tol
+        code = jnp.where((code == Result.SUCCESS) & drift, Result.ENERGY_DRIFT, code)
+    n_steps = sol.stats["num_steps"]
+    return out, code, n_steps
+
+
+_solve_jit = eqx.filter_jit(solve_setup)
+
+
+# ---- public -----------------------------------------------------------------------
+
+
+class Solution(eqx.Module):
+    """Outputs of `simulate` at the save times.
+
+    Bodies: 0 = striker, 1..N = beads from the impacted end; contact c joins
+    bodies c and c + 1 (the last is the wall contact, when there is a wall).
+    Units: `FIELD_UNITS`. Arrays carry a leading time axis (and, from a sweep,
+    leading batch axes before it).
+
+    Attributes:
+        ts: save times, s.
+        fields: dict of saved arrays, by name (see `FIELDS`).
+        result: `Result` code.
+        n_steps: diffrax steps taken.
+        input_energy: E_in = striker kinetic energy, J.
+        setup: the simulated `Setup`.
+        dt: Verlet step, s (for adaptive solvers, the initial step).
+        groups: names of the `segment_energy` columns (static).
+    """
+
+    ts: Array
+    fields: dict
+    result: Array
+    n_steps: Array
+    input_energy: Array
+    setup: Setup
+    dt: float = eqx.field(static=True)
+    groups: tuple[str, ...] = eqx.field(static=True)
+
+    def _get(self, name):
+        if name not in self.fields:
+            raise KeyError(f"{name!r} was not saved; pass fields=(..., {name!r}) to simulate")
+        return self.fields[name]
+
+    t = property(lambda self: self.ts)
+    u = property(lambda self: self._get("u"))
+    v = property(lambda self: self._get("v"))
+    contact_force = property(lambda self: self._get("contact_force"))
+    gauge = property(lambda self: self._get("gauge"))
+    ke = property(lambda self: self._get("ke"))
+    contact_energy = property(lambda self: self._get("contact_energy"))
+    energy_error = property(lambda self: self._get("energy_error"))
+
+    @property
+    def segment_energy(self) -> dict:
+        """Energy of each group (striker, segments, inter-segment contacts), J."""
+        e = self._get("segment_energy")
+        return {g: e[..., i] for i, g in enumerate(self.groups)}
+
+    def side_energy(self) -> dict:
+        """Energy on each side of the interface, J: 'striker', 'incident'
+        (reflected), 'interface' (the interface contact) and 'transmitted'."""
+        seg = self.segment_energy
+        zero = jnp.zeros_like(self.ts) if not seg else 0.0 * next(iter(seg.values()))
+        return {side: sum((seg[g] for g in groups), zero) for side, groups in self.setup.sides().items()}
+
+    def energy_fraction(self, side: str = "incident"):
+        """Share of E_in on `side` (see `side_energy`) against time. 'incident'
+        is the reflected-energy fraction of `physics.md` (exact partition)."""
+        sides = self.side_energy()
+        if side not in sides:
+            raise ValueError(f"unknown side {side!r}; valid: {', '.join(sides)}")
+        return sides[side] / self.input_energy[..., None]
+
+    @property
+    def ok(self):
+        return self.result == Result.SUCCESS
+
+    def message(self) -> str:
+        codes = np.unique(np.asarray(self.result))
+        return "; ".join(Result.message(c) for c in codes)
+
+
+def _check_result(sol: Solution) -> Solution:
+    if all(is_concrete(x) for x in (sol.result,)):
+        if np.any(np.asarray(sol.result) != Result.SUCCESS):
+            raise SolverError(f"simulation failed: {sol.message()} (result={np.asarray(sol.result)})")
+        return sol
+    ys = eqx.error_if(sol.fields, sol.result != Result.SUCCESS, "jaxgran simulation failed (see Result codes)")
+    return eqx.tree_at(lambda s: s.fields, sol, ys)
+
+
+def simulate(
+    setup: Setup,
+    t_end,
+    *,
+    save_every=None,
+    fields=None,
+    dt=None,
+    solver: str = "verlet",
+    rtol: float = 1e-10,
+    atol: float = 1e-16,
+    max_steps: int | None = None,
+    adjoint: str = "reverse",
+    energy_tol: float | None = 1e-3,
+    throw: bool = True,
+) -> Solution:
+    """Integrate `setup` from t = 0 to `t_end` seconds.
+
+    Args:
+        setup: the column (`Setup`).
+        t_end: end time, s.
+        save_every: save interval, s (default t_end / 1000).
+        fields: names from `FIELDS` to save (default all).
+        dt: Verlet step, s (default `choose_dt(setup)`; rounded down so that it
+            divides `save_every`). For adaptive solvers, the initial step.
+        solver: "verlet" (fixed step, symplectic, default) or a diffrax adaptive
+            solver "tsit5", "dopri5", "dopri8" with a PID controller (rtol, atol).
+        max_steps: diffrax step limit (adaptive solvers; default 100 000).
+        adjoint: "reverse" (for `jax.grad`) or "forward" (for `jax.jvp`/`jacfwd`).
+        energy_tol: flag the run when |energy_error| exceeds it (None: never).
+        throw: raise `SolverError` on failure; with False, inspect `Solution.result`.
+
+    Returns:
+        A `Solution`.
+    """
+    validate(setup)
+    cfg = make_config(
+        setup, t_end, save_every=save_every, fields=fields, dt=dt, solver=solver, rtol=rtol, atol=atol,
+        max_steps=max_steps, adjoint=adjoint, energy_tol=energy_tol,
+    )
+    out, code, n_steps = _solve_jit(setup, cfg)
+    dyn_E_in = 0.5 * setup.striker.mass * setup.striker.velocity**2
+    sol = Solution(
+        ts=jnp.asarray(cfg.save_times()),
+        fields=out,
+        result=code,
+        n_steps=n_steps,
+        input_energy=jnp.asarray(dyn_E_in),
+        setup=setup,
+        dt=cfg.dt if solver == "verlet" else float(cfg.dt0),
+        groups=setup.energy_groups()[0],
+    )
+    return _check_result(sol) if throw else sol
