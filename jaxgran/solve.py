@@ -125,6 +125,11 @@ def choose_dt(setup: Setup, factor: float = STEP_FACTOR) -> float:
 # ---- configuration (static) ------------------------------------------------------
 
 
+def _n_intervals(t_end: float, every: float) -> int:
+    ratio = t_end / every
+    return max(1, round(ratio) if abs(ratio - round(ratio)) < 1e-9 * ratio else math.ceil(ratio))
+
+
 @dataclasses.dataclass(frozen=True)
 class SolveConfig:
     """Static description of one integration (hashable: part of the compiled program)."""
@@ -144,11 +149,13 @@ class SolveConfig:
 
     @property
     def n_saves(self) -> int:
-        return int(math.ceil(self.t_end / self.save_every - 1e-9)) + 1
+        return _n_intervals(self.t_end, self.save_every) + 1
 
     def save_times(self):
-        k = np.arange(self.n_saves, dtype=float)
-        return np.minimum(k * self.save_every, self.t_end)
+        """0, s, 2 s, ..., t_end (the last interval may be shorter)."""
+        ts = np.arange(self.n_saves, dtype=float) * self.save_every
+        ts[-1] = self.t_end
+        return ts
 
     @property
     def dt(self) -> float:
@@ -186,7 +193,7 @@ def make_config(
     if energy_tol is not None and not energy_tol > 0:
         raise ValueError(f"energy_tol must be > 0 or None, got {energy_tol!r}")
     h = choose_dt(setup) if dt is None else check_time("dt", dt)
-    n_saves = int(math.ceil(t_end / save_every - 1e-9)) + 1
+    n_saves = _n_intervals(t_end, save_every) + 1
     if solver == "verlet":
         substeps = max(1, int(math.ceil(save_every / h - 1e-9)))
         steps = n_saves + 1

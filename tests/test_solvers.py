@@ -1,0 +1,53 @@
+"""The adaptive diffrax solvers agree with the default Verlet solver; the
+dashpot only removes energy; force is minus the gradient of the energy."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxgran as jg
+
+
+def test_tsit5_agrees_with_verlet():
+    setup = jg.presets.fig2()
+    kw = dict(save_every=1e-5, fields=("segment_energy", "energy_error"))
+    verlet = jg.simulate(setup, 3e-4, dt=1e-8, **kw)
+    tsit5 = jg.simulate(setup, 3e-4, solver="tsit5", rtol=1e-10, atol=1e-15, **kw)
+    a = np.asarray(verlet.energy_fraction("incident"))
+    b = np.asarray(tsit5.energy_fraction("incident"))
+    assert np.abs(a - b).max() < 1e-5
+    assert int(tsit5.n_steps) > 100
+
+
+def test_damping_dissipates():
+    setup = jg.Setup(*[getattr(jg.presets.fig2(), k) for k in ("striker", "segments", "wall")],
+                     gravity=9.81, magnetic_force=2.38, damping=0.05, interface=2)
+    sol = jg.simulate(setup, 5e-4, save_every=1e-6, fields=("segment_energy", "energy_error"), energy_tol=None)
+    total = sum(np.asarray(e) for e in sol.segment_energy.values())
+    # energy_error is then the (negative) dissipated share; it never increases
+    err = np.asarray(sol.energy_error)
+    assert err[-1] < -0.01
+    assert np.all(np.diff(err) < 1e-9)
+    np.testing.assert_allclose(total / float(sol.input_energy) - 1, err, atol=1e-10)
+
+
+def test_force_is_minus_gradient_and_matches_hertz():
+    dyn = jg.dynamics(jg.presets.fig2())
+    u = dyn.u0 + 1e-7 * jnp.sin(jnp.arange(dyn.u0.size))
+    F = dyn.contact_force(u)
+    net = -jnp.concatenate([F[:1], F[1:] - F[:-1]]) + dyn.f_ext  # bodies 0..N, wall contact last
+    np.testing.assert_allclose(np.asarray(dyn.conservative_force(u)), np.asarray(net), rtol=1e-10, atol=1e-12)
+    delta = dyn.overlaps(u)
+    np.testing.assert_allclose(np.asarray(F), np.asarray(dyn.A * jnp.maximum(delta, 0) ** 1.5), rtol=1e-14)
+    # the trap of physics.md: the gradient of the force law is finite for separated contacts
+    g = jax.grad(lambda d: jg.hertz_force(d, 1.0))(jnp.asarray(-1e-7))
+    assert float(g) == 0.0
+
+
+def test_identical_spheres_prefactor():
+    """A = E sqrt(a) / (3 (1 - nu^2)) for identical spheres of diameter a (physics.md)."""
+    s = jg.presets.fig3()
+    A = np.asarray(jg.chain.contact_prefactors(s))
+    a, E, nu = 4.76e-3, 193e9, 0.3
+    assert A[5] == pytest.approx(E * np.sqrt(a) / (3 * (1 - nu**2)), rel=1e-14)
