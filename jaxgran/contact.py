@@ -20,8 +20,35 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-# `jnp.maximum(d, 0) ** p` keeps gradients finite at and below contact; the
+# `jnp.maximum(d, 0)` first keeps gradients finite at and below contact; the
 # tempting `jnp.where(d > 0, d ** p, 0)` gives NaN gradients for d < 0.
+# d * sqrt(d) is 3-5x faster than d ** 1.5 on CPU (pow is exp(log)); the custom
+# derivatives keep it exact and NaN-free at d = 0, where sqrt's own is infinite.
+
+
+@jax.custom_jvp
+def pow32(d):
+    """d^(3/2) for d >= 0, as d sqrt(d); derivative (3/2) sqrt(d)."""
+    return d * jnp.sqrt(d)
+
+
+@pow32.defjvp
+def _pow32_jvp(primals, tangents):
+    (d,), (t,) = primals, tangents
+    s = jnp.sqrt(d)
+    return d * s, 1.5 * s * t
+
+
+@jax.custom_jvp
+def pow52(d):
+    """d^(5/2) for d >= 0, as d^2 sqrt(d); derivative (5/2) d^(3/2)."""
+    return d * d * jnp.sqrt(d)
+
+
+@pow52.defjvp
+def _pow52_jvp(primals, tangents):
+    (d,), (t,) = primals, tangents
+    return pow52(d), 2.5 * pow32(d) * t
 
 
 def effective_modulus(E1, nu1, E2, nu2):
@@ -41,12 +68,12 @@ def hertz_prefactor(E_star, R_star):
 
 def hertz_potential(delta, A):
     """U = (2/5) A max(delta, 0)^(5/2), J."""
-    return 0.4 * A * jnp.maximum(delta, 0.0) ** 2.5
+    return 0.4 * A * pow52(jnp.maximum(delta, 0.0))
 
 
 def hertz_force(delta, A):
     """F = dU/d delta = A max(delta, 0)^(3/2), N (compression positive)."""
-    return A * jnp.maximum(delta, 0.0) ** 1.5
+    return A * pow32(jnp.maximum(delta, 0.0))
 
 
 def hertz_stiffness(force, A):

@@ -200,8 +200,7 @@ def make_config(
         if max_steps is not None and max_steps < steps:
             steps = max_steps
         return SolveConfig(
-            t_end, save_every, fields, solver, substeps, rtol, atol, None, int(steps), adjoint, energy_tol,
-            unroll=4 if substeps % 4 == 0 else 1,
+            t_end, save_every, fields, solver, substeps, rtol, atol, None, int(steps), adjoint, energy_tol
         )
     if not (rtol > 0 and atol > 0):
         raise ValueError(f"rtol and atol must be > 0, got rtol={rtol!r}, atol={atol!r}")
