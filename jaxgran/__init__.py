@@ -7,7 +7,7 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 
-from . import materials, presets  # noqa: E402
+from . import batch, materials, observables, presets  # noqa: E402
 from .chain import Segment, Setup, Striker, Wall, describe, static_state, validate  # noqa: E402
 from .contact import hertz_force, hertz_potential, hertz_prefactor  # noqa: E402
 from .dynamics import ChainDynamics, dynamics  # noqa: E402
@@ -22,12 +22,13 @@ from .solve import (  # noqa: E402
     solve_setup,
 )
 from .solvers import VelocityVerlet  # noqa: E402
+from .sweeps import SweepResult, load_sweep, sweep  # noqa: E402
 
-__version__ = "0.1.0"
+from ._version import __version__  # noqa: E402
 
 __all__ = [
     "ChainDynamics", "FIELDS", "Material", "Result", "Segment", "Setup", "Solution", "SolverError",
     "Striker", "VelocityVerlet", "Wall", "__version__", "choose_dt", "describe", "dynamics",
     "hertz_force", "hertz_potential", "hertz_prefactor", "materials", "presets", "simulate",
-    "solve_setup", "static_state", "validate",
+    "solve_setup", "static_state", "validate", "batch", "observables", "sweep", "SweepResult", "load_sweep",
 ]

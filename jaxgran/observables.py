@@ -115,3 +115,164 @@ def gap_opened(u, upper: int, lower: int):
 def first_time(t, condition):
     """First time at which `condition` holds (NaN if never)."""
     return jnp.where(jnp.any(condition), t[jnp.argmax(condition)], jnp.nan)
+
+
+# ---- reduced observables for sweeps ----------------------------------------------
+#
+# An `Observable` maps the `Solution` of one lane to a scalar inside the compiled
+# sweep, so that only reduced numbers leave it. Each declares the saved fields it
+# needs. `REGISTRY` holds the named ones the CLI offers.
+
+from collections.abc import Callable  # noqa: E402
+
+import equinox as eqx  # noqa: E402
+
+
+class Observable(eqx.Module):
+    """A named scalar function of one lane's `Solution`.
+
+    Attributes:
+        name: label in results (static).
+        fields: saved fields it needs (static).
+        fn: `Solution -> scalar` (static; must be traceable).
+        unit: SI unit of the value.
+    """
+
+    name: str = eqx.field(static=True)
+    fields: tuple[str, ...] = eqx.field(static=True)
+    fn: Callable = eqx.field(static=True)
+    unit: str = eqx.field(static=True, default="1")
+
+    def __call__(self, sol):
+        return self.fn(sol)
+
+
+def _time_mask(ts, at=None, window=None):
+    if (at is None) == (window is None):
+        raise ValueError("give exactly one of at= (s) or window=(t0, t1) (s)")
+    if at is not None:
+        return jnp.abs(ts - at) == jnp.min(jnp.abs(ts - at))
+    t0, t1 = window
+    if not t1 > t0:
+        raise ValueError(f"window must satisfy t0 < t1, got {window!r}")
+    return (ts >= t0) & (ts <= t1)
+
+
+def _at_or_mean(ts, series, at, window):
+    mask = _time_mask(ts, at, window)
+    return jnp.sum(jnp.where(mask, series, 0.0)) / jnp.maximum(jnp.sum(mask), 1)
+
+
+def energy_fraction(side: str = "incident", *, at=None, window=(4e-4, 6e-4), kinetic: bool = False) -> Observable:
+    """Share of E_in on `side` ('incident' = reflected, 'transmitted', 'interface',
+    'striker'), at time `at` (s) or averaged over `window` (s). With
+    `kinetic=True`, only the kinetic energy of that side's beads counts."""
+    if at is not None:
+        window = None
+    sides = ("striker", "incident", "interface", "transmitted")
+    if side not in sides:
+        raise ValueError(f"unknown side {side!r}; valid: {', '.join(sides)}")
+    when = f"at_{at:g}s" if at is not None else f"mean_{window[0]:g}_{window[1]:g}s"
+    name = f"{'kinetic' if kinetic else 'energy'}_fraction_{side}_{when}"
+    if kinetic:
+        if side == "interface":
+            raise ValueError("kinetic fractions exist for 'incident', 'transmitted' and 'striker'")
+
+        def fn(sol):
+            s = sol.setup
+            bodies = s.segment_bodies()
+            names = [seg.name for seg in s.segments]
+            chosen = {"incident": names[: s.interface], "transmitted": names[s.interface :]}.get(side, [])
+            idx = [0] if side == "striker" else [b for n in chosen for b in bodies[n]]
+            ke = sol.ke[:, jnp.asarray(idx)].sum(axis=1) / sol.input_energy
+            return _at_or_mean(sol.ts, ke, at, window)
+
+        return Observable(name, ("ke",), fn)
+
+    def fn(sol):
+        return _at_or_mean(sol.ts, sol.energy_fraction(side), at, window)
+
+    return Observable(name, ("segment_energy",), fn)
+
+
+def _gauge_column(setup, gauge):
+    """Body index of a gauge given as an int (body) or (segment, k, from_end)."""
+    if isinstance(gauge, int):
+        return gauge
+    seg, k, from_end = gauge
+    return setup.bead(seg, k, from_end=from_end)
+
+
+def peak_gauge(gauge, *, dynamic_part: bool = True) -> Observable:
+    """Largest gauge reading at a bead (body index, or (segment, k, from_end)), N."""
+    label = gauge if isinstance(gauge, int) else f"{gauge[0]}{gauge[1]}{'_from_end' if gauge[2] else ''}"
+
+    def fn(sol):
+        g = sol.gauge[:, _gauge_column(sol.setup, gauge) - 1]
+        return jnp.max(dynamic(g) if dynamic_part else g)
+
+    return Observable(f"peak_gauge_{label}", ("gauge",), fn, "N")
+
+
+def reflected_pulse_ratio(gauge=("steel", 4, True), threshold: float = 0.1) -> Observable:
+    """Leading reflected compression pulse at a gauge over the incident
+    amplitude there (`reflected_pulse`); 0 where there is none."""
+    label = f"{gauge[0]}{gauge[1]}" if not isinstance(gauge, int) else gauge
+
+    def fn(sol):
+        g = sol.gauge[:, _gauge_column(sol.setup, gauge) - 1]
+        ratio, _, _ = reflected_pulse(sol.ts, g, threshold=threshold)
+        return jnp.where(jnp.isnan(ratio), 0.0, ratio)
+
+    return Observable(f"reflected_pulse_ratio_{label}", ("gauge",), fn)
+
+
+def arrival_time(gauge) -> Observable:
+    """Arrival time of the incident pulse at a gauge (its peak), s."""
+    label = gauge if isinstance(gauge, int) else f"{gauge[0]}{gauge[1]}"
+
+    def fn(sol):
+        return incident_pulse(sol.ts, sol.gauge[:, _gauge_column(sol.setup, gauge) - 1])[0]
+
+    return Observable(f"arrival_time_{label}", ("gauge",), fn, "s")
+
+
+def gap_opened_between(upper, lower) -> Observable:
+    """1.0 if bodies `upper` and `lower` (ints, or (segment, k, from_end)) ever
+    separate, else 0.0."""
+
+    def fn(sol):
+        i, j = _gauge_column(sol.setup, upper), _gauge_column(sol.setup, lower)
+        return gap_opened(sol.u, i, j)[0].astype(float)
+
+    return Observable("gap_opened", ("u",), fn)
+
+
+def max_energy_error() -> Observable:
+    """max |energy_error| over the run."""
+    return Observable("energy_error", ("energy_error",), lambda sol: jnp.max(jnp.abs(sol.energy_error)))
+
+
+REGISTRY = {
+    "reflected_fraction": lambda: energy_fraction("incident", window=(4e-4, 6e-4)),
+    "transmitted_fraction": lambda: energy_fraction("transmitted", window=(4e-4, 6e-4)),
+    "reflected_fraction_500us": lambda: energy_fraction("incident", at=5e-4),
+    "reflected_kinetic_fraction": lambda: energy_fraction("incident", window=(4e-4, 6e-4), kinetic=True),
+    "transmitted_kinetic_fraction": lambda: energy_fraction("transmitted", window=(4e-4, 6e-4), kinetic=True),
+    "peak_gauge_steel8": lambda: peak_gauge(("steel", 8, True)),
+    "peak_gauge_ptfe4": lambda: peak_gauge(("ptfe", 4, False)),
+    "reflected_pulse_ratio": lambda: reflected_pulse_ratio(("steel", 4, True)),
+    "arrival_steel4": lambda: arrival_time(("steel", 4, True)),
+    "arrival_ptfe4": lambda: arrival_time(("ptfe", 4, False)),
+    "gap_opened_interface": lambda: gap_opened_between(("steel", 2, True), ("steel", 1, True)),
+    "energy_error": max_energy_error,
+}
+
+
+def named(name: str) -> Observable:
+    """The registry observable `name` (with its registry name as label)."""
+    try:
+        obs = REGISTRY[name]()
+    except KeyError:
+        raise ValueError(f"unknown observable {name!r}; valid: {', '.join(REGISTRY)}") from None
+    return Observable(name, obs.fields, obs.fn, obs.unit)

@@ -15,7 +15,8 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
-from . import __version__, materials, observables as obs, presets
+from . import materials, observables as obs, presets
+from ._version import __version__
 from .batch import simulate_batch
 from .chain import Setup, Striker, describe
 from .io import write_json, write_text

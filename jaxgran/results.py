@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import __version__
+from ._version import __version__
 from .chain import describe
 from .io import write_npz
 from .solve import FIELD_UNITS, Result, Solution

@@ -1,0 +1,331 @@
+"""Parameter sweeps: many lanes of one set-up in one compiled, vmapped program,
+reduced to named observables inside it, chunked to a memory budget, sharded
+over local devices and over processes (`jax.distributed`).
+
+Three layers: `sweep` checks and converts (axes, observables, options); the
+chunk driver runs jit(shard_map(vmap(core))) over lanes; the core (`_lane`)
+solves one lane and reduces it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import sys
+import time
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._version import __version__
+from . import observables as obs_mod
+from .batch import choose_dt_batch, get_param, lane, param_unit, stack
+from .chain import Setup, describe, validate
+from .io import read_npz, write_npz
+from .observables import Observable
+from .solve import FIELDS, Result, Solution, make_config, solve_setup
+
+
+# ---- result ----------------------------------------------------------------------
+
+
+@dataclasses.dataclass
+class SweepResult:
+    """Reduced observables over a grid of parameters.
+
+    Attributes:
+        axes: axis names, in order.
+        coords: {axis: values}; for mode "product" the grid is their outer
+            product (arrays shaped by the axes' lengths), for "zip" one axis of lanes.
+        mode: "product" or "zip".
+        observables: {name: array on the grid}.
+        result: `Result` code of each lane; `failed` = result != SUCCESS.
+        units: {name: SI unit} for axes and observables.
+        timings: seconds spent (compile and run, per chunk).
+        metadata: the base set-up, run options and version.
+    """
+
+    axes: tuple[str, ...]
+    coords: dict
+    mode: str
+    observables: dict
+    result: np.ndarray
+    units: dict
+    timings: dict
+    metadata: dict
+
+    @property
+    def failed(self) -> np.ndarray:
+        return self.result != Result.SUCCESS
+
+    @property
+    def shape(self) -> tuple[int, ...]:
+        return self.result.shape
+
+    def lane_parameters(self) -> dict:
+        """{axis: value of each lane on the grid} (arrays of `shape`)."""
+        if self.mode == "zip":
+            return {a: np.asarray(self.coords[a]) for a in self.axes}
+        grids = np.meshgrid(*[np.asarray(self.coords[a]) for a in self.axes], indexing="ij")
+        return dict(zip(self.axes, grids))
+
+    def failures(self) -> list[dict]:
+        """Parameters and result message of every failed lane."""
+        params = self.lane_parameters()
+        out = []
+        for idx in zip(*np.nonzero(self.failed)):
+            out.append({**{a: float(params[a][idx]) for a in self.axes},
+                        "result": int(self.result[idx]), "message": Result.message(int(self.result[idx]))})
+        return out
+
+    def summary(self) -> str:
+        n = self.result.size
+        bad = int(self.failed.sum())
+        lines = [f"sweep over {' x '.join(f'{a}[{len(self.coords[a])}]' for a in self.axes)} ({self.mode}): "
+                 f"{n} lanes, {bad} failed, {self.timings.get('total_s', 0):.1f} s"]
+        for name, v in self.observables.items():
+            ok = np.asarray(v)[~self.failed]
+            if ok.size:
+                lines.append(f"  {name} [{self.units.get(name, '?')}]: min {ok.min():.4g}, max {ok.max():.4g}")
+        for f in self.failures()[:10]:
+            lines.append(f"  failed lane: {f}")
+        return "\n".join(lines)
+
+    def save(self, path) -> None:
+        """Write a self-describing .npz (arrays + JSON metadata), atomically."""
+        path = str(path)
+        if not path.endswith(".npz"):
+            raise ValueError(f"sweep results are written as .npz (numpy + JSON metadata), got {path!r}")
+        arrays = {f"coord:{a}": np.asarray(self.coords[a]) for a in self.axes}
+        arrays |= {f"obs:{k}": np.asarray(v) for k, v in self.observables.items()}
+        arrays["result"] = np.asarray(self.result)
+        meta = {"format": "jaxgran-sweep-1", "axes": list(self.axes), "mode": self.mode, "units": self.units,
+                "timings": self.timings, "metadata": self.metadata, "observables": list(self.observables)}
+        write_npz(path, arrays, meta)
+
+
+def load_sweep(path) -> SweepResult:
+    """Read a file written by `SweepResult.save`."""
+    arrays, meta = read_npz(path)
+    if meta.get("format") != "jaxgran-sweep-1":
+        raise ValueError(f"{path}: not a jaxgran sweep file")
+    axes = tuple(meta["axes"])
+    return SweepResult(
+        axes=axes,
+        coords={a: arrays[f"coord:{a}"] for a in axes},
+        mode=meta["mode"],
+        observables={k: arrays[f"obs:{k}"] for k in meta["observables"]},
+        result=arrays["result"],
+        units=meta["units"],
+        timings=meta["timings"],
+        metadata=meta["metadata"],
+    )
+
+
+# ---- core: one lane -------------------------------------------------------------------
+
+
+def _lane(setup: Setup, cfg, observables: tuple[Observable, ...], groups):
+    out, code, n_steps = solve_setup(setup, cfg)
+    sol = Solution(
+        ts=jnp.asarray(cfg.save_times()), fields=out, result=code, n_steps=n_steps,
+        input_energy=0.5 * setup.striker.mass * setup.striker.velocity**2, setup=setup,
+        dt=cfg.dt, groups=groups,
+    )
+    values = {o.name: jnp.asarray(o(sol), dtype=float) for o in observables}
+    finite = jnp.all(jnp.stack([jnp.all(jnp.isfinite(v)) for v in values.values()]))
+    code = jnp.where((code == Result.SUCCESS) & ~finite, Result.NONFINITE, code)
+    return values, code
+
+
+# ---- driver: chunks over devices --------------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True)
+class _Plan:
+    cfg: object
+    observables: tuple
+    groups: tuple
+    n_devices: int
+
+
+_COMPILED = {}
+
+
+def _compiled(plan: _Plan, devices):
+    key = (plan, tuple(d.id for d in devices))
+    if key not in _COMPILED:
+        def run(stacked):
+            return jax.vmap(lambda s: _lane(s, plan.cfg, plan.observables, plan.groups))(stacked)
+
+        if len(devices) > 1:
+            from jax.sharding import Mesh, PartitionSpec as P
+
+            mesh = Mesh(np.asarray(devices), ("lanes",))
+            run = jax.shard_map(run, mesh=mesh, in_specs=P("lanes"), out_specs=P("lanes"), check_vma=False)
+        _COMPILED[key] = eqx.filter_jit(run)
+    return _COMPILED[key]
+
+
+def _bytes_per_lane(setup: Setup, cfg) -> int:
+    per_save = {"u": setup.n_bodies, "v": setup.n_bodies, "contact_force": setup.n_contacts,
+                "gauge": setup.n_beads, "ke": setup.n_bodies, "contact_energy": setup.n_contacts,
+                "segment_energy": len(setup.energy_groups()[0]), "energy_error": 1}
+    floats = cfg.n_saves * sum(per_save[f] for f in cfg.fields) + 20 * setup.n_bodies
+    return 8 * floats * 3  # outputs, the observables' temporaries, and slack
+
+
+def _progress(done: int, total: int, lanes: int, elapsed: float, stream=sys.stderr) -> None:
+    width = 30
+    fill = int(width * done / total)
+    stream.write(f"\r[{'#' * fill}{'.' * (width - fill)}] chunk {done}/{total}, {lanes} lanes, {elapsed:.1f} s")
+    if done == total:
+        stream.write("\n")
+    stream.flush()
+
+
+def _lane_values(axes: dict, mode: str) -> tuple[dict, tuple[int, ...]]:
+    if mode == "product":
+        grids = np.meshgrid(*axes.values(), indexing="ij")
+        shape = grids[0].shape
+        return {a: g.ravel() for a, g in zip(axes, grids)}, shape
+    if mode == "zip":
+        sizes = {len(v) for v in axes.values()}
+        if len(sizes) != 1:
+            raise ValueError(f"mode='zip' needs axes of one length, got {[len(v) for v in axes.values()]}")
+        return dict(axes), (sizes.pop(),)
+    raise ValueError(f"mode must be 'product' or 'zip', got {mode!r}")
+
+
+def sweep(
+    setup: Setup,
+    axes: dict,
+    observables=("reflected_fraction",),
+    t_end: float = 1e-3,
+    *,
+    mode: str = "product",
+    save_every: float = 1e-6,
+    dt: float | None = None,
+    chunk_size: int | None = None,
+    memory_budget: float = 2e9,
+    devices=None,
+    progress: bool = True,
+    energy_tol: float | None = 1e-3,
+) -> SweepResult:
+    """Sweep `setup` over parameter axes and reduce each lane to observables.
+
+    Args:
+        setup: the base set-up.
+        axes: {parameter name: 1-D values} (see `jaxgran.batch` for names and units).
+        observables: `Observable`s or registry names (`jaxgran.observables.REGISTRY`).
+        t_end: end time, s.
+        mode: "product" (outer product of the axes) or "zip" (lane i takes value i
+            of every axis).
+        save_every: save interval inside each lane, s (observables see these saves).
+        dt: Verlet step, s (default: the smallest any lane needs).
+        chunk_size: lanes per compiled call (default: from `memory_budget`, bytes).
+        devices: local devices to shard lanes over (default: all local devices).
+        progress: print a progress bar per chunk (stderr).
+        energy_tol: lanes whose |energy_error| exceeds it are flagged.
+
+    Returns:
+        A `SweepResult`; failed lanes are flagged in `result`, never dropped.
+        Under `jax.distributed` every process computes a share of the lanes and
+        returns the whole result.
+    """
+    t_start = time.time()
+    validate(setup)
+    if not axes:
+        raise ValueError("axes must name at least one parameter")
+    axes = {name: np.atleast_1d(np.asarray(v, dtype=float)) for name, v in axes.items()}
+    for name, v in axes.items():
+        get_param(setup, name)
+        if v.ndim != 1 or v.size == 0:
+            raise ValueError(f"axis {name!r} must be a non-empty 1-D array, got shape {v.shape}")
+    obs = tuple(obs_mod.named(o) if isinstance(o, str) else o for o in observables)
+    if not obs:
+        raise ValueError("observables must not be empty")
+    for o in obs:
+        if not isinstance(o, Observable):
+            raise ValueError(f"observables must be Observable objects or registry names, got {o!r}")
+    names = [o.name for o in obs]
+    if len(set(names)) != len(names):
+        raise ValueError(f"observable names must be unique, got {names}")
+    fields = tuple(f for f in FIELDS if any(f in o.fields for o in obs) or f == "energy_error")
+    values, shape = _lane_values(axes, mode)
+    n_lanes = int(np.prod(shape))
+
+    stacked_all = stack(setup, values)
+    if dt is None:
+        dt = choose_dt_batch(stacked_all)
+    cfg = make_config(lane(stacked_all, 0), t_end, save_every=save_every, fields=fields, dt=dt,
+                      energy_tol=energy_tol)
+    devices = list(jax.local_devices() if devices is None else devices)
+    n_dev = len(devices)
+    if chunk_size is None:
+        chunk_size = max(1, int(memory_budget // _bytes_per_lane(setup, cfg)))
+    if chunk_size < 1:
+        raise ValueError(f"chunk_size must be >= 1, got {chunk_size}")
+    n_proc, proc = jax.process_count(), jax.process_index()
+    # this process's contiguous share of the lanes
+    share = math.ceil(n_lanes / n_proc)
+    mine = np.arange(proc * share, min((proc + 1) * share, n_lanes))
+    chunk = min(chunk_size, max(len(mine), 1))
+    chunk = n_dev * math.ceil(chunk / n_dev)
+    plan = _Plan(cfg, obs, setup.energy_groups()[0], n_dev)
+    fn = _compiled(plan, devices)
+
+    local_vals = {o.name: np.empty(len(mine)) for o in obs}
+    local_code = np.empty(len(mine), dtype=np.int64)
+    chunk_times = []
+    n_chunks = max(1, math.ceil(len(mine) / chunk))
+    for c in range(n_chunks):
+        t0 = time.time()
+        idx = mine[c * chunk : (c + 1) * chunk]
+        if idx.size == 0:
+            break
+        padded = np.concatenate([idx, np.full(chunk - idx.size, idx[-1])])
+        part = jax.tree_util.tree_map(lambda x: x[padded], stacked_all)
+        vals, code = fn(part)
+        code = np.asarray(code)
+        sl = slice(c * chunk, c * chunk + idx.size)
+        for k in local_vals:
+            local_vals[k][sl] = np.asarray(vals[k])[: idx.size]
+        local_code[sl] = code[: idx.size]
+        chunk_times.append(time.time() - t0)
+        if progress and proc == 0:
+            _progress(c + 1, n_chunks, chunk, time.time() - t_start)
+
+    if n_proc > 1:
+        from jax.experimental import multihost_utils
+
+        pad = share - len(mine)
+        gathered = multihost_utils.process_allgather(
+            {"code": np.pad(local_code, (0, pad)), **{k: np.pad(v, (0, pad)) for k, v in local_vals.items()}}
+        )
+        code_all = np.asarray(gathered["code"]).reshape(-1)[:n_lanes]
+        vals_all = {k: np.asarray(gathered[k]).reshape(-1)[:n_lanes] for k in local_vals}
+    else:
+        code_all, vals_all = local_code, local_vals
+
+    units = {a: param_unit(a) for a in axes} | {o.name: o.unit for o in obs}
+    metadata = {
+        "jaxgran_version": __version__,
+        "setup": describe(setup),
+        "t_end": t_end, "save_every": save_every, "dt": cfg.dt, "energy_tol": energy_tol,
+        "fields": list(fields), "chunk_size": chunk, "devices": n_dev, "processes": n_proc,
+    }
+    timings = {"total_s": time.time() - t_start, "chunks_s": chunk_times,
+               "first_chunk_s": chunk_times[0] if chunk_times else 0.0}
+    result = SweepResult(
+        axes=tuple(axes), coords={a: v for a, v in axes.items()}, mode=mode,
+        observables={k: v.reshape(shape) for k, v in vals_all.items()},
+        result=code_all.reshape(shape), units=units, timings=timings, metadata=metadata,
+    )
+    if progress and proc == 0 and result.failed.any():
+        print(f"jaxgran.sweep: {int(result.failed.sum())} of {n_lanes} lanes failed; see SweepResult.failures()",
+              file=sys.stderr)
+    return result

@@ -1,0 +1,146 @@
+"""Sweeps (issue 4): same numbers as single simulations, chunking and sharding
+change nothing, failed lanes are flagged, results round-trip."""
+
+import os
+import socket
+import subprocess
+import sys
+from pathlib import Path
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxgran as jg
+from jaxgran import observables as obs
+
+HERE = Path(__file__).parent
+T_END = 6e-4
+DT = 4e-8
+AXES = {"magnetic_force": np.array([0.0, 1.0, 2.38]), "velocity": np.array([0.2, 0.44])}
+NAMES = ["reflected_fraction", "reflected_kinetic_fraction", "peak_gauge_steel8", "reflected_pulse_ratio",
+         "arrival_steel4", "gap_opened_interface", "energy_error", "reflected_fraction_500us"]
+
+
+@pytest.fixture(scope="module")
+def result():
+    return jg.sweep(jg.presets.fig2(), AXES, NAMES, T_END, dt=DT, progress=False)
+
+
+def test_sweep_matches_single_simulations(result):
+    assert result.shape == (3, 2) and not result.failed.any()
+    base = jg.presets.fig2()
+    for i, F in enumerate(AXES["magnetic_force"]):
+        for j, v in enumerate(AXES["velocity"]):
+            setup = jg.batch.set_params(base, {"magnetic_force": F, "velocity": v})
+            sol = jg.simulate(setup, T_END, save_every=1e-6, dt=DT)
+            for name in NAMES:
+                expect = float(obs.named(name)(sol))
+                assert result.observables[name][i, j] == pytest.approx(expect, rel=1e-12, abs=1e-15), name
+
+
+# Lanes are independent, but XLA may vectorise a reduction differently for another
+# batch width, which reorders a sum: agreement is to a few ulp, not bit for bit.
+ULP = dict(rtol=1e-14, atol=1e-18)
+
+
+def test_chunked_equals_unchunked(result):
+    again = jg.sweep(jg.presets.fig2(), AXES, NAMES, T_END, dt=DT, chunk_size=4, progress=False)
+    assert again.metadata["chunk_size"] == 4
+    for k in NAMES:
+        np.testing.assert_allclose(again.observables[k], result.observables[k], **ULP)
+    rerun = jg.sweep(jg.presets.fig2(), AXES, NAMES, T_END, dt=DT, chunk_size=4, progress=False)
+    for k in NAMES:  # the same inputs and chunks give the same bits
+        np.testing.assert_array_equal(rerun.observables[k], again.observables[k])
+
+
+def test_zip_mode_and_errors():
+    r = jg.sweep(jg.presets.fig2(), {"magnetic_force": [0.0, 2.38], "velocity": [0.3, 0.44]},
+                 ["reflected_fraction"], 3e-4, mode="zip", dt=DT, progress=False)
+    assert r.shape == (2,)
+    with pytest.raises(ValueError, match="unknown parameter 'preload'"):
+        jg.sweep(jg.presets.fig2(), {"preload": [1.0]}, ["reflected_fraction"], 3e-4)
+    with pytest.raises(ValueError, match="unknown observable 'colour'"):
+        jg.sweep(jg.presets.fig2(), {"velocity": [1.0]}, ["colour"], 3e-4)
+    with pytest.raises(ValueError, match="ptfe.E must be > 0"):
+        jg.sweep(jg.presets.fig2(), {"ptfe.E": [1e9, -1.0]}, ["reflected_fraction"], 3e-4)
+    with pytest.raises(ValueError, match="mode='zip' needs axes of one length"):
+        jg.sweep(jg.presets.fig2(), {"velocity": [1.0], "gravity": [0.0, 9.81]}, ["energy_error"], 3e-4, mode="zip")
+
+
+def test_bad_lane_is_flagged_and_others_survive():
+    # one step for all lanes, too large for the hardest impact only
+    r = jg.sweep(jg.presets.fig2(), {"velocity": [0.01, 0.44, 5.0]}, ["reflected_fraction", "energy_error"],
+                 T_END, dt=5e-7, progress=False)
+    assert r.failed.tolist() == [False, False, True]
+    assert r.result[2] == jg.Result.ENERGY_DRIFT
+    assert r.failures()[0]["velocity"] == 5.0 and "energy_tol" in r.failures()[0]["message"]
+    sol = jg.simulate(jg.batch.set_params(jg.presets.fig2(), {"velocity": 0.44}), T_END, save_every=1e-6, dt=5e-7)
+    assert r.observables["reflected_fraction"][1] == pytest.approx(float(obs.named("reflected_fraction")(sol)),
+                                                                   rel=1e-12)
+
+
+def test_custom_observable(result):
+    mine = obs.Observable("max_striker_speed", ("v",), lambda sol: jnp.abs(sol.v[:, 0]).max(), "m/s")
+    r = jg.sweep(jg.presets.fig2(), {"velocity": [0.2, 0.44]}, [mine], 2e-4, dt=DT, progress=False)
+    np.testing.assert_allclose(r.observables["max_striker_speed"], [0.2, 0.44], rtol=1e-12)
+
+
+def test_save_load_round_trip(result, tmp_path):
+    path = tmp_path / "s.npz"
+    result.save(path)
+    back = jg.load_sweep(path)
+    assert back.axes == result.axes and back.mode == result.mode and back.units == result.units
+    for a in result.axes:
+        np.testing.assert_array_equal(back.coords[a], result.coords[a])
+    for k in NAMES:
+        assert back.observables[k].tobytes() == result.observables[k].tobytes()
+    np.testing.assert_array_equal(back.result, result.result)
+    assert back.metadata["setup"]["magnetic_force"] == 2.38
+    with pytest.raises(ValueError, match=".npz"):
+        result.save(tmp_path / "s.nc")
+
+
+SHARDED = """
+import os, sys, numpy as np, jax
+import jaxgran as jg
+assert len(jax.devices()) == 2, jax.devices()
+kw = dict(axes={"magnetic_force": np.linspace(0, 4, 6)}, observables=["reflected_fraction", "energy_error"],
+          t_end=3e-4, save_every=1e-5, dt=4e-8, progress=False)
+a = jg.sweep(jg.presets.fig2(), **kw)
+b = jg.sweep(jg.presets.fig2(), devices=jax.devices()[:1], **kw)
+assert a.metadata["devices"] == 2 and b.metadata["devices"] == 1
+for k in a.observables:
+    np.testing.assert_allclose(a.observables[k], b.observables[k], rtol=1e-14, atol=1e-18)
+print("sharded ok")
+"""
+
+
+def test_sharded_over_two_cpu_devices_equals_one():
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2")
+    p = subprocess.run([sys.executable, "-c", SHARDED], capture_output=True, text=True, env=env)
+    assert p.returncode == 0 and "sharded ok" in p.stdout, p.stdout + p.stderr
+
+
+def _free_port():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_two_processes_on_loopback_equal_one(tmp_path):
+    out = tmp_path / "dist.npz"
+    port = str(_free_port())
+    env = dict(os.environ)
+    env.pop("XLA_FLAGS", None)
+    procs = [subprocess.Popen([sys.executable, str(HERE / "distributed_worker.py"), port, "2", str(i), str(out)],
+                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
+             for i in range(2)]
+    logs = [p.communicate(timeout=300)[0] for p in procs]
+    assert all(p.returncode == 0 for p in procs), "\n".join(logs)
+    dist = jg.load_sweep(out)
+    assert dist.metadata["processes"] == 2
+    single = jg.sweep(jg.presets.fig2(), {"magnetic_force": np.linspace(0.0, 4.0, 5)},
+                      ["reflected_fraction", "energy_error"], 3e-4, save_every=1e-5, dt=4e-8, progress=False)
+    for k in single.observables:
+        np.testing.assert_allclose(dist.observables[k], single.observables[k], **ULP)
