@@ -69,6 +69,63 @@ def cmd_reproduce(args) -> int:
     return 0
 
 
+def _parse_axis(text: str):
+    """NAME=START:STOP:NUM (inclusive linspace) or NAME=V1,V2,..."""
+    import numpy as np
+
+    if "=" not in text:
+        raise SystemExit(f"error: --axis {text!r}: expected NAME=START:STOP:NUM or NAME=V1,V2,...")
+    name, spec = text.split("=", 1)
+    try:
+        if ":" in spec:
+            a, b, n = spec.split(":")
+            values = np.linspace(float(a), float(b), int(n))
+        else:
+            values = np.array([float(x) for x in spec.split(",")])
+    except ValueError:
+        raise SystemExit(f"error: --axis {text!r}: expected NAME=START:STOP:NUM or NAME=V1,V2,...") from None
+    return name.strip(), values
+
+
+def cmd_sweep(args) -> int:
+    from .sweeps import sweep
+
+    setup, run = _load_setup(args)
+    if not args.axis:
+        raise SystemExit("error: give at least one --axis NAME=START:STOP:NUM")
+    axes = dict(_parse_axis(a) for a in args.axis)
+    t_end = args.t_end if args.t_end is not None else run.get("t_end", 1e-3)
+    if not str(args.out).endswith(".npz"):
+        raise SystemExit(f"error: --out {args.out!r}: sweep results are written as .npz")
+    try:
+        res = sweep(setup, axes, args.observable or ["reflected_fraction"], t_end, mode=args.mode,
+                    save_every=args.save_every or 1e-6, dt=args.dt, chunk_size=args.chunk_size,
+                    memory_budget=args.memory_budget)
+    except ValueError as e:
+        raise SystemExit(f"error: {e}") from None
+    res.save(args.out)
+    print(res.summary())
+    print(f"wrote {args.out}")
+    return 1 if res.failed.all() else 0
+
+
+def cmd_plot(args) -> int:
+    from .plots import sweep_map
+    from .sweeps import load_sweep
+
+    try:
+        res = load_sweep(args.file)
+    except (OSError, ValueError, KeyError) as e:
+        raise SystemExit(f"error: {args.file}: {e}") from None
+    out = args.out or str(args.file).rsplit(".", 1)[0] + ".png"
+    try:
+        sweep_map(res, out, observable=args.observable)
+    except ValueError as e:
+        raise SystemExit(f"error: {e}") from None
+    print(f"wrote {out}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="jaxgran", description="Differentiable granular-chain simulator (SI units).")
     p.add_argument("--version", action="version", version=f"jaxgran {__version__}")
@@ -87,6 +144,27 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("preset", help="print a preset as a scenario TOML file")
     s.add_argument("name")
     s.set_defaults(func=cmd_preset)
+
+    s = sub.add_parser("sweep", help="sweep parameters and save reduced observables (.npz)")
+    s.add_argument("file", nargs="?", help="scenario TOML file")
+    s.add_argument("--preset", help="a preset name")
+    s.add_argument("--axis", action="append", help="NAME=START:STOP:NUM or NAME=V1,V2 (SI units; repeatable)")
+    s.add_argument("--observable", action="append",
+                   help="registry observable (repeatable; default reflected_fraction)")
+    s.add_argument("--mode", default="product", choices=("product", "zip"))
+    s.add_argument("--t-end", dest="t_end", type=float, help="end time, s")
+    s.add_argument("--save-every", dest="save_every", type=float, help="save interval inside lanes, s")
+    s.add_argument("--dt", type=float, help="Verlet step, s (default: automatic)")
+    s.add_argument("--chunk-size", dest="chunk_size", type=int, help="lanes per compiled call")
+    s.add_argument("--memory-budget", dest="memory_budget", type=float, default=2e9, help="bytes per chunk")
+    s.add_argument("--out", default="sweep.npz", help="output .npz (default sweep.npz)")
+    s.set_defaults(func=cmd_sweep)
+
+    s = sub.add_parser("plot", help="draw a sweep: a map over two axes, a curve over one")
+    s.add_argument("file", help="a sweep .npz")
+    s.add_argument("--observable", help="which observable (default: the first)")
+    s.add_argument("--out", help="output .png (default: beside the input)")
+    s.set_defaults(func=cmd_plot)
 
     s = sub.add_parser("reproduce", help="reproduce the paper's figures and numbers")
     s.add_argument("--out", default="jaxgran-out", help="output directory (default ./jaxgran-out)")

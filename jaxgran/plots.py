@@ -248,3 +248,54 @@ def draw_all(res, out, pdf=False):
     if "threshold" in res:
         threshold_figure(res["threshold"], out, pdf, written)
     return written
+
+
+#: The paper's operating points (magnetic force N, impact velocity m/s).
+PAPER_POINTS = {"Fig. 1": (0.0, 0.44), "Fig. 2": (2.38, 0.44)}
+
+
+def sweep_map(res, out, observable=None):
+    """A map of `observable` (default: the first) over a 2-D sweep, with contour
+    lines and the paper's operating points; a curve for a 1-D sweep."""
+    plt = _plt()
+    name = observable or next(iter(res.observables))
+    if name not in res.observables:
+        raise ValueError(f"unknown observable {name!r}; the file has {', '.join(res.observables)}")
+    z = np.where(res.failed, np.nan, np.asarray(res.observables[name], dtype=float))
+    unit = res.units.get(name, "")
+    fig, ax = plt.subplots(figsize=(6.4, 4.8))
+    if res.mode == "zip" or len(res.axes) == 1:
+        a = res.axes[0]
+        x = np.asarray(res.coords[a])
+        ax.plot(x, z if z.ndim == 1 else z.ravel(), "o-")
+        ax.set_xlabel(f"{a} ({res.units.get(a, '')})")
+        ax.set_ylabel(f"{name} ({unit})")
+        if res.failed.any():
+            ax.plot(x[res.failed.ravel()], np.zeros(int(res.failed.sum())), "rx", label="failed lane")
+            ax.legend()
+    elif len(res.axes) == 2:
+        a, b = res.axes
+        x, y = np.asarray(res.coords[a]), np.asarray(res.coords[b])
+        mesh = ax.pcolormesh(x, y, z.T, shading="nearest", cmap="viridis")
+        fig.colorbar(mesh, ax=ax, label=f"{name} ({unit})")
+        if len(x) > 1 and len(y) > 1 and np.isfinite(z).sum() > 3:
+            cs = ax.contour(x, y, z.T, colors="w", linewidths=0.8)
+            ax.clabel(cs, fontsize=7)
+        ax.set_xlabel(f"{a} ({res.units.get(a, '')})")
+        ax.set_ylabel(f"{b} ({res.units.get(b, '')})")
+        if {a, b} == {"magnetic_force", "velocity"}:
+            for label, (F, v) in PAPER_POINTS.items():
+                px, py = (F, v) if a == "magnetic_force" else (v, F)
+                ax.plot(px, py, "r*", ms=12)
+                ax.annotate(label, (px, py), xytext=(5, 5), textcoords="offset points", color="r")
+        if res.failed.any():
+            X, Y = np.meshgrid(x, y, indexing="ij")
+            ax.plot(X[res.failed], Y[res.failed], "rx", label="failed lane")
+            ax.legend(fontsize=7)
+    else:
+        raise ValueError(f"can draw 1-D or 2-D sweeps, this one has {len(res.axes)} axes")
+    ax.set_title(f"{name} ({res.mode} sweep, {res.result.size} lanes)", fontsize=9)
+    fig.tight_layout()
+    written = []
+    _save(fig, os.path.dirname(os.path.abspath(out)), os.path.splitext(os.path.basename(out))[0], False, written)
+    return out

@@ -110,3 +110,20 @@ def test_atomic_write_keeps_old_file_on_failure(tmp_path):
         io.write_json(target, {"a": object()})
     assert json.loads(target.read_text()) == {"a": 1}
     assert not list(tmp_path.glob(".tmp-*"))
+
+
+def test_cli_sweep_and_plot(tmp_path):
+    out = tmp_path / "s.npz"
+    p = run_cli("sweep", "--preset", "fig2", "--axis", "magnetic_force=0:4:3", "--axis", "velocity=0.3,0.44",
+                "--observable", "reflected_fraction", "--observable", "energy_error", "--t-end", "4e-4",
+                "--out", str(out))
+    assert p.returncode == 0, p.stderr
+    assert "6 lanes, 0 failed" in p.stdout
+    res = jg.load_sweep(out)
+    assert res.observables["reflected_fraction"].shape == (3, 2)
+    png = tmp_path / "map.png"
+    p = run_cli("plot", str(out), "--out", str(png))
+    assert p.returncode == 0, p.stderr
+    assert png.stat().st_size > 1000
+    p = run_cli("sweep", "--preset", "fig2", "--axis", "preload=0:1:2", "--out", str(out))
+    assert p.returncode != 0 and "unknown parameter 'preload'" in p.stderr
