@@ -126,6 +126,7 @@ def first_time(t, condition):
 from collections.abc import Callable  # noqa: E402
 
 import equinox as eqx  # noqa: E402
+import jax  # noqa: E402
 
 
 class Observable(eqx.Module):
@@ -147,32 +148,66 @@ class Observable(eqx.Module):
         return self.fn(sol)
 
 
-def _time_mask(ts, at=None, window=None):
-    if (at is None) == (window is None):
-        raise ValueError("give exactly one of at= (s) or window=(t0, t1) (s)")
+def natural_time(setup):
+    """The impact's natural time unit, s: tau = (m_s / A_0)^(2/5) v^(-1/5), the
+    duration scale of the Hertzian impact of the striker (mass m_s, velocity v,
+    striker-contact prefactor A_0). Under the self-similarity of pure Hertz
+    chains without gravity (velocity x mu, static forces x mu^(6/5)), time
+    scales as tau. Source: Nesterenko (2001), sec. 1.1; `physics.md`, scaling."""
+    from .chain import contact_prefactors
+
+    A0 = contact_prefactors(setup)[0]
+    return (setup.striker.mass / A0) ** 0.4 * jnp.abs(setup.striker.velocity) ** -0.2
+
+
+def _cumulative(ts, y):
+    return jnp.concatenate([jnp.zeros(1), jnp.cumsum(0.5 * (y[1:] + y[:-1]) * jnp.diff(ts))])
+
+
+def window_mean(ts, y, t0, t1):
+    """(1 / (t1 - t0)) * integral of the piecewise-linear interpolant of y over
+    [t0, t1]: continuous (and differentiable almost everywhere) in t0, t1 and in
+    y, unlike a mean over the saves that happen to fall inside."""
+    c = _cumulative(ts, y)
+    return (jnp.interp(t1, ts, c) - jnp.interp(t0, ts, c)) / (t1 - t0)
+
+
+def _reduce_in_time(sol, series, at, window, time_unit):
+    scale = natural_time(sol.setup) if time_unit == "natural" else 1.0
     if at is not None:
-        return jnp.abs(ts - at) == jnp.min(jnp.abs(ts - at))
+        return jnp.interp(at * scale, sol.ts, series)
+    return window_mean(sol.ts, series, window[0] * scale, window[1] * scale)
+
+
+def _check_when(at, window, time_unit):
+    if time_unit not in ("s", "natural"):
+        raise ValueError(f"time_unit must be 's' or 'natural', got {time_unit!r}")
+    if at is not None:
+        return None
     t0, t1 = window
-    if not t1 > t0:
-        raise ValueError(f"window must satisfy t0 < t1, got {window!r}")
-    return (ts >= t0) & (ts <= t1)
+    if not t1 > t0 >= 0:
+        raise ValueError(f"window must satisfy 0 <= t0 < t1, got {window!r}")
+    return (float(t0), float(t1))
 
 
-def _at_or_mean(ts, series, at, window):
-    mask = _time_mask(ts, at, window)
-    return jnp.sum(jnp.where(mask, series, 0.0)) / jnp.maximum(jnp.sum(mask), 1)
-
-
-def energy_fraction(side: str = "incident", *, at=None, window=(4e-4, 6e-4), kinetic: bool = False) -> Observable:
+def energy_fraction(side: str = "incident", *, at=None, window=(4e-4, 6e-4), kinetic: bool = False,
+                    time_unit: str = "s") -> Observable:
     """Share of E_in on `side` ('incident' = reflected, 'transmitted', 'interface',
-    'striker'), at time `at` (s) or averaged over `window` (s). With
-    `kinetic=True`, only the kinetic energy of that side's beads counts."""
-    if at is not None:
-        window = None
+    'striker'), at time `at` or averaged over `window` (`window_mean`; default
+    400-600 us, around the paper's 500 us). Times are in seconds, or with
+    `time_unit="natural"` in units of `natural_time`. With `kinetic=True`, only
+    the kinetic energy of that side's beads counts.
+
+    Averaging over a window smooths the wiggles that gap opening and closing put
+    into an instantaneous reading as the preload varies, at the cost of blurring
+    features shorter than the window: a wider window gives smoother derivatives
+    and a less sharp switch."""
+    window = _check_when(at, window, time_unit)
     sides = ("striker", "incident", "interface", "transmitted")
     if side not in sides:
         raise ValueError(f"unknown side {side!r}; valid: {', '.join(sides)}")
-    when = f"at_{at:g}s" if at is not None else f"mean_{window[0]:g}_{window[1]:g}s"
+    u = "" if time_unit == "s" else "tau"
+    when = f"at_{at:g}{u or 's'}" if at is not None else f"mean_{window[0]:g}_{window[1]:g}{u or 's'}"
     name = f"{'kinetic' if kinetic else 'energy'}_fraction_{side}_{when}"
     if kinetic:
         if side == "interface":
@@ -185,14 +220,52 @@ def energy_fraction(side: str = "incident", *, at=None, window=(4e-4, 6e-4), kin
             chosen = {"incident": names[: s.interface], "transmitted": names[s.interface :]}.get(side, [])
             idx = [0] if side == "striker" else [b for n in chosen for b in bodies[n]]
             ke = sol.ke[:, jnp.asarray(idx)].sum(axis=1) / sol.input_energy
-            return _at_or_mean(sol.ts, ke, at, window)
+            return _reduce_in_time(sol, ke, at, window, time_unit)
 
         return Observable(name, ("ke",), fn)
 
     def fn(sol):
-        return _at_or_mean(sol.ts, sol.energy_fraction(side), at, window)
+        return _reduce_in_time(sol, sol.energy_fraction(side), at, window, time_unit)
 
     return Observable(name, ("segment_energy",), fn)
+
+
+def smooth_max(x, temperature, axis=-1):
+    """Smooth maximum T log sum exp(x / T) - T log n: within T log n of max(x)
+    (below it at most by T log n, never above it), smooth in x. Smaller T is
+    sharper and closer to the max; larger T averages over more of the signal."""
+    n = x.shape[axis]
+    return temperature * (jax.scipy.special.logsumexp(x / temperature, axis=axis) - jnp.log(n))
+
+
+def smooth_peak_gauge(gauge, temperature: float = 0.05, *, window=None) -> Observable:
+    """`smooth_max` of the dynamic gauge reading at a bead (N), over the whole
+    run or a time `window` (s). `temperature` is in N."""
+    label = gauge if isinstance(gauge, int) else f"{gauge[0]}{gauge[1]}"
+
+    def fn(sol):
+        g = dynamic(sol.gauge[:, _gauge_column(sol.setup, gauge) - 1])
+        if window is not None:
+            g = jnp.where((sol.ts >= window[0]) & (sol.ts <= window[1]), g, -1e3 * temperature + jnp.min(g))
+        return smooth_max(g, temperature)
+
+    return Observable(f"smooth_peak_gauge_{label}_T{temperature:g}", ("gauge",), fn, "N")
+
+
+def arrival_centroid(gauge, window, power: float = 2.0) -> Observable:
+    """Arrival time as the centroid sum t w / sum w of the positive dynamic
+    reading within `window` (s), with weights w = max(reading, 0)^power: smooth,
+    unlike the time of a sampled maximum. Higher powers weigh the peak more."""
+
+    label = gauge if isinstance(gauge, int) else f"{gauge[0]}{gauge[1]}"
+
+    def fn(sol):
+        g = dynamic(sol.gauge[:, _gauge_column(sol.setup, gauge) - 1])
+        inside = (sol.ts >= window[0]) & (sol.ts <= window[1])
+        w = jnp.where(inside, jnp.maximum(g, 0.0), 0.0) ** power
+        return jnp.sum(w * sol.ts) / jnp.maximum(jnp.sum(w), 1e-300)
+
+    return Observable(f"arrival_centroid_{label}", ("gauge",), fn, "s")
 
 
 def _gauge_column(setup, gauge):
@@ -266,6 +339,8 @@ REGISTRY = {
     "arrival_ptfe4": lambda: arrival_time(("ptfe", 4, False)),
     "gap_opened_interface": lambda: gap_opened_between(("steel", 2, True), ("steel", 1, True)),
     "energy_error": max_energy_error,
+    "smooth_peak_gauge_steel4": lambda: smooth_peak_gauge(("steel", 4, True)),
+    "arrival_centroid_ptfe4": lambda: arrival_centroid(("ptfe", 4, False), (1e-4, 5e-4)),
 }
 
 

@@ -1,0 +1,135 @@
+"""Derivatives of observables with respect to named set-up parameters.
+
+`sensitivity` differentiates through the whole discrete solve ("discretise then
+optimise"): forward mode (`jax.jacfwd`, diffrax `ForwardMode`) by default, one
+tangent per parameter at about 1.5-2.5x the cost of a solve; reverse mode
+(`jax.grad`, diffrax `RecursiveCheckpointAdjoint`, checkpointed) for many
+parameters. Derivatives need a finer step than values (physics.md, issue 5):
+by default the step is half of `choose_dt`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from . import observables as obs_mod
+from .batch import choose_dt_batch, get_param, lane, set_params, stack
+from .chain import Setup, validate
+from .observables import Observable
+from .solve import FIELDS, Result, Solution, make_config, solve_setup
+
+#: Default step for derivatives, as a fraction of `choose_dt`.
+DERIVATIVE_STEP_FRACTION = 0.5
+
+
+@dataclasses.dataclass
+class Sensitivity:
+    """Value of an observable and its derivatives.
+
+    Attributes:
+        value: the observable (scalar, or one per lane of `at`).
+        gradient: {parameter: d value / d parameter} (same shape as value),
+            in the observable's unit per the parameter's SI unit.
+        result: `Result` code(s) of the solve(s).
+        dt: the Verlet step used, s.
+        mode: "forward" or "reverse".
+    """
+
+    value: np.ndarray
+    gradient: dict
+    result: np.ndarray
+    dt: float
+    mode: str
+
+
+def observable_of(setup: Setup, theta, names, observable: Observable, cfg, groups):
+    """Core: the observable of `setup` with parameters `names` set to `theta`,
+    and the result code. Traceable and differentiable in `theta`."""
+    s = set_params(setup, dict(zip(names, theta)))
+    out, code, n_steps = solve_setup(s, cfg)
+    sol = Solution(jnp.asarray(cfg.save_times()), out, code, n_steps,
+                   0.5 * s.striker.mass * s.striker.velocity**2, s, cfg.dt, groups)
+    return observable(sol), code
+
+
+def _value_and_derivatives(setup, theta, names, observable, cfg, groups, mode):
+    def f(th):
+        return observable_of(setup, th, names, observable, cfg, groups)
+
+    if mode == "forward":
+        value, code = f(theta)
+        jac = jax.jacfwd(lambda th: f(th)[0])(theta)
+        return value, jac, code
+    (value, code), grad = jax.value_and_grad(f, has_aux=True)(theta)
+    return value, grad, code
+
+
+_vd_jit = eqx.filter_jit(_value_and_derivatives)
+
+
+@eqx.filter_jit
+def _vd_lanes(stacked, theta, names, observable, cfg, groups, mode):
+    return jax.vmap(lambda s, th: _value_and_derivatives(s, th, names, observable, cfg, groups, mode))(stacked, theta)
+
+
+def sensitivity(
+    setup: Setup,
+    observable,
+    params,
+    t_end: float,
+    *,
+    mode: str = "forward",
+    at: dict | None = None,
+    dt: float | None = None,
+    save_every: float = 1e-6,
+    energy_tol: float | None = 1e-3,
+) -> Sensitivity:
+    """Value and derivatives of `observable` with respect to `params`.
+
+    Args:
+        setup: the set-up.
+        observable: an `Observable` or a registry name.
+        params: a parameter name or a sequence of them (`jaxgran.batch`).
+        t_end: end time, s.
+        mode: "forward" (default, few parameters) or "reverse" (many).
+        at: optional {parameter: 1-D values}: evaluate at each lane (zipped)
+            in one vmapped program; derivatives are taken with respect to
+            `params` at each lane's values.
+        dt: Verlet step, s (default `DERIVATIVE_STEP_FRACTION * choose_dt`).
+        save_every: save interval, s.
+    """
+    validate(setup)
+    names = (params,) if isinstance(params, str) else tuple(params)
+    if not names:
+        raise ValueError("params must name at least one parameter")
+    for n in names:
+        get_param(setup, n)
+    if mode not in ("forward", "reverse"):
+        raise ValueError(f"mode must be 'forward' or 'reverse', got {mode!r}")
+    observable = obs_mod.named(observable) if isinstance(observable, str) else observable
+    fields = tuple(f for f in FIELDS if f in observable.fields or f == "energy_error")
+    adjoint = "forward" if mode == "forward" else "reverse"
+    values = {} if at is None else {k: np.atleast_1d(np.asarray(v, dtype=float)) for k, v in at.items()}
+    lanes = stack(setup, values) if values else stack(setup, {names[0]: np.atleast_1d(np.asarray(get_param(setup, names[0])))})
+    if dt is None:
+        dt = DERIVATIVE_STEP_FRACTION * choose_dt_batch(lanes)
+    cfg = make_config(lane(lanes, 0), t_end, save_every=save_every, fields=fields, dt=dt, adjoint=adjoint,
+                      energy_tol=energy_tol)
+    groups = setup.energy_groups()[0]
+    if not values:
+        theta = jnp.asarray([get_param(setup, n) for n in names], dtype=float)
+        value, jac, code = _vd_jit(setup, theta, names, observable, cfg, groups, mode)
+        grad = {n: np.asarray(jac[i]) for i, n in enumerate(names)}
+        return Sensitivity(np.asarray(value), grad, np.asarray(code), cfg.dt, mode)
+    theta = jnp.stack([jnp.asarray(get_param(lanes, n)) for n in names], axis=-1)
+    value, jac, code = _vd_lanes(lanes, theta, names, observable, cfg, groups, mode)
+    grad = {n: np.asarray(jac[:, i]) for i, n in enumerate(names)}
+    code = np.asarray(code)
+    bad = ~np.isfinite(np.asarray(value)) | np.any([~np.isfinite(g) for g in grad.values()], axis=0)
+    code = np.where((code == Result.SUCCESS) & bad, Result.NONFINITE, code)
+    return Sensitivity(np.asarray(value), grad, code, cfg.dt, mode)
