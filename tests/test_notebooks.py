@@ -15,3 +15,9 @@ def test_preload_sweep_notebook(tmp_path):
     # the switch: at the paper's velocity range, preload raises the reflected share
     R = res.observables["reflected_fraction"]
     assert (R[-1] > R[0]).all()
+
+
+def test_switch_threshold_notebook(tmp_path):
+    ns = run_notebook(NOTEBOOKS / "switch_threshold.ipynb", tmp_path, {"JAXGRAN_NOTEBOOK_FAST": "1"})
+    assert ns["th"].found
+    assert (tmp_path / "switch_observables.png").exists() and (tmp_path / "switching_curve.png").exists()
