@@ -255,6 +255,18 @@ class Setup(eqx.Module):
             contact_group.append(len(names) - 1)
         return tuple(names), np.asarray(body_group), np.asarray(contact_group)
 
+    def side_bodies(self, side: str) -> list[int]:
+        """Body indices of the beads on `side` ('incident' or 'transmitted'), or
+        [0] for 'striker'."""
+        if side == "striker":
+            return [0]
+        names = [s.name for s in self.segments]
+        chosen = {"incident": names[: self.interface], "transmitted": names[self.interface :]}
+        if side not in chosen:
+            raise ValueError(f"side must be 'striker', 'incident' or 'transmitted', got {side!r}")
+        bodies = self.segment_bodies()
+        return [b for n in chosen[side] for b in bodies[n]]
+
     def sides(self) -> dict[str, tuple[str, ...]]:
         """Energy groups on each side: 'striker', 'incident' (reflected energy),
         'interface' and 'transmitted' (wall contact included)."""

@@ -11,6 +11,8 @@ amplitudes here are measured on reading(t) - reading(0), the "dynamic" part.
 
 from __future__ import annotations
 
+import functools
+
 import jax.numpy as jnp
 
 
@@ -129,6 +131,21 @@ import equinox as eqx  # noqa: E402
 import jax  # noqa: E402
 
 
+def _reused(make):
+    """Return the same `Observable` for the same (hashable) arguments, so that
+    compiled sweeps and sensitivities keyed on it are reused, not recompiled."""
+    cached = functools.lru_cache(maxsize=256)(make)
+
+    @functools.wraps(make)
+    def wrapper(*args, **kwargs):
+        try:
+            return cached(*args, **kwargs)
+        except TypeError:  # unhashable arguments (e.g. a list window): build anew
+            return make(*args, **kwargs)
+
+    return wrapper
+
+
 class Observable(eqx.Module):
     """A named scalar function of one lane's `Solution`.
 
@@ -190,6 +207,7 @@ def _check_when(at, window, time_unit):
     return (float(t0), float(t1))
 
 
+@_reused
 def energy_fraction(side: str = "incident", *, at=None, window=(4e-4, 6e-4), kinetic: bool = False,
                     time_unit: str = "s") -> Observable:
     """Share of E_in on `side` ('incident' = reflected, 'transmitted', 'interface',
@@ -214,12 +232,8 @@ def energy_fraction(side: str = "incident", *, at=None, window=(4e-4, 6e-4), kin
             raise ValueError("kinetic fractions exist for 'incident', 'transmitted' and 'striker'")
 
         def fn(sol):
-            s = sol.setup
-            bodies = s.segment_bodies()
-            names = [seg.name for seg in s.segments]
-            chosen = {"incident": names[: s.interface], "transmitted": names[s.interface :]}.get(side, [])
-            idx = [0] if side == "striker" else [b for n in chosen for b in bodies[n]]
-            ke = sol.ke[:, jnp.asarray(idx)].sum(axis=1) / sol.input_energy
+            idx = jnp.asarray(sol.setup.side_bodies(side))
+            ke = sol.ke[:, idx].sum(axis=1) / sol.input_energy
             return _reduce_in_time(sol, ke, at, window, time_unit)
 
         return Observable(name, ("ke",), fn)
@@ -238,6 +252,7 @@ def smooth_max(x, temperature, axis=-1):
     return temperature * (jax.scipy.special.logsumexp(x / temperature, axis=axis) - jnp.log(n))
 
 
+@_reused
 def smooth_peak_gauge(gauge, temperature: float = 0.05, *, window=None) -> Observable:
     """`smooth_max` of the dynamic gauge reading at a bead (N), over the whole
     run or a time `window` (s). `temperature` is in N."""
@@ -252,6 +267,7 @@ def smooth_peak_gauge(gauge, temperature: float = 0.05, *, window=None) -> Obser
     return Observable(f"smooth_peak_gauge_{label}_T{temperature:g}", ("gauge",), fn, "N")
 
 
+@_reused
 def arrival_centroid(gauge, window, power: float = 2.0) -> Observable:
     """Arrival time as the centroid sum t w / sum w of the positive dynamic
     reading within `window` (s), with weights w = max(reading, 0)^power: smooth,
@@ -276,6 +292,7 @@ def _gauge_column(setup, gauge):
     return setup.bead(seg, k, from_end=from_end)
 
 
+@_reused
 def peak_gauge(gauge, *, dynamic_part: bool = True) -> Observable:
     """Largest gauge reading at a bead (body index, or (segment, k, from_end)), N."""
     label = gauge if isinstance(gauge, int) else f"{gauge[0]}{gauge[1]}{'_from_end' if gauge[2] else ''}"
@@ -287,6 +304,7 @@ def peak_gauge(gauge, *, dynamic_part: bool = True) -> Observable:
     return Observable(f"peak_gauge_{label}", ("gauge",), fn, "N")
 
 
+@_reused
 def reflected_pulse_ratio(gauge=("steel", 4, True), threshold: float = 0.1) -> Observable:
     """Leading reflected compression pulse at a gauge over the incident
     amplitude there (`reflected_pulse`); 0 where there is none."""
@@ -300,6 +318,7 @@ def reflected_pulse_ratio(gauge=("steel", 4, True), threshold: float = 0.1) -> O
     return Observable(f"reflected_pulse_ratio_{label}", ("gauge",), fn)
 
 
+@_reused
 def arrival_time(gauge) -> Observable:
     """Arrival time of the incident pulse at a gauge (its peak), s."""
     label = gauge if isinstance(gauge, int) else f"{gauge[0]}{gauge[1]}"
@@ -310,6 +329,7 @@ def arrival_time(gauge) -> Observable:
     return Observable(f"arrival_time_{label}", ("gauge",), fn, "s")
 
 
+@_reused
 def gap_opened_between(upper, lower) -> Observable:
     """1.0 if bodies `upper` and `lower` (ints, or (segment, k, from_end)) ever
     separate, else 0.0."""
@@ -321,6 +341,7 @@ def gap_opened_between(upper, lower) -> Observable:
     return Observable("gap_opened", ("u",), fn)
 
 
+@_reused
 def max_energy_error() -> Observable:
     """max |energy_error| over the run."""
     return Observable("energy_error", ("energy_error",), lambda sol: jnp.max(jnp.abs(sol.energy_error)))
@@ -344,8 +365,10 @@ REGISTRY = {
 }
 
 
+@functools.lru_cache(maxsize=None)
 def named(name: str) -> Observable:
-    """The registry observable `name` (with its registry name as label)."""
+    """The registry observable `name` (with its registry name as label). The
+    same object is returned each time, so compiled sweeps are reused."""
     try:
         obs = REGISTRY[name]()
     except KeyError:

@@ -87,10 +87,8 @@ def analyse_column(sol: Solution, incident: str, transmitted: str) -> dict:
     # energy shares
     sides = {k: _np(e) / E_in for k, e in sol.side_energy().items()}
     ke = _np(sol.ke)
-    bodies = s.segment_bodies()
-    names = [seg.name for seg in s.segments]
-    inc_bodies = [b for n in names[: s.interface] for b in bodies[n]]
-    tr_bodies = [b for n in names[s.interface :] for b in bodies[n]]
+    inc_bodies = s.side_bodies("incident")
+    tr_bodies = s.side_bodies("transmitted")
     ke_inc = ke[:, inc_bodies].sum(axis=1) / E_in
     ke_tr = ke[:, tr_bodies].sum(axis=1) / E_in
     k500 = int(np.argmin(np.abs(t - 5e-4)))

@@ -1,0 +1,1 @@
+"""jaxgran benchmarks: `python -m benchmarks [--quick]`."""

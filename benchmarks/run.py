@@ -1,0 +1,390 @@
+"""One process, every comparison: jaxgran against the tools a user would
+otherwise pick, at the same accuracy, interleaved (A B A B) with medians, and
+printed as ratios. Writes benchmarks/results/<date>-<host>.json and
+benchmarks/results/latest.md, and refreshes the table in README.md.
+
+    python -m benchmarks [--quick] [--no-readme]
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import os
+import platform
+import resource
+import socket
+import statistics
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+import jaxgran as jg
+from jaxgran import observables as obs
+from jaxgran.io import write_json, write_text
+
+from . import baselines
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+TARGET_ERROR = 5e-4  # relative error of the steel-side energy fraction, all rows
+
+
+def peak_rss_mib() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def interleaved(fns: dict, repeats: int) -> dict:
+    """Run each callable once untimed-for-steady-state (its first call, timed
+    as 'first'), then `repeats` rounds A B A B...; medians per name."""
+    first, times, values = {}, {k: [] for k in fns}, {}
+    for k, f in fns.items():
+        t = time.perf_counter()
+        values[k] = f()
+        first[k] = time.perf_counter() - t
+    for _ in range(repeats):
+        for k, f in fns.items():
+            t = time.perf_counter()
+            f()
+            times[k].append(time.perf_counter() - t)
+    return {k: {"median_s": statistics.median(times[k]), "first_s": first[k], "value": values[k]} for k in fns}
+
+
+def fraction_from_state(setup, u, v) -> float:
+    """Steel-side (incident) share of E_in from a state, by jaxgran's partition."""
+    d = jg.dynamics(setup)
+    names, bg, cg = setup.energy_groups()
+    e = np.zeros(len(names))
+    np.add.at(e, bg, np.asarray(d.body_excess_energy(u, v)))
+    np.add.at(e, cg, np.asarray(d.contact_excess_energy(u)))
+    inc = setup.sides()["incident"]
+    return float(sum(e[names.index(g)] for g in inc) / float(d.input_energy()))
+
+
+def jg_fraction(setup, t_end, dt, solver="verlet", rtol=1e-8):
+    sol = jg.simulate(setup, t_end, save_every=t_end / 10, dt=dt, solver=solver, rtol=rtol, atol=1e-14,
+                      fields=("segment_energy",), energy_tol=None, max_steps=2_000_000)
+    return float(sol.energy_fraction("incident")[-1])
+
+
+class Bench:
+    def __init__(self, quick: bool):
+        self.quick = quick
+        self.repeats = 3 if quick else 5
+        self.rows = []
+
+    def row(self, case, method, seconds, *, first=None, error=None, bead_steps=None, target=None, note=""):
+        r = {"case": case, "method": method, "time_s": seconds, "first_call_s": first,
+             "compile_s": None if first is None else max(first - seconds, 0.0), "rel_error": error,
+             "bead_steps_per_s": None if bead_steps is None else bead_steps / seconds,
+             "peak_rss_mib": peak_rss_mib(), "target": target, "note": note}
+        self.rows.append(r)
+        err = "" if error is None else f" err {error:.1e}"
+        bs = "" if bead_steps is None else f" {bead_steps / seconds:.2e} bead-steps/s"
+        print(f"  {case:<34} {method:<34} {seconds * 1e3:10.2f} ms{bs}{err} {note}", flush=True)
+        return r
+
+    # -- one simulation --------------------------------------------------------------
+    def single(self, name, setup, t_end, ref):
+        print(f"{name}: one simulation over {t_end * 1e3:g} ms ({setup.n_beads} beads)")
+        base = jg.choose_dt(setup)
+        dt = base
+        for f in (8, 4, 2, 1):  # the largest step meeting the error target
+            if abs(jg_fraction(setup, t_end, f * base) / ref - 1) < TARGET_ERROR:
+                dt = f * base
+                break
+        m, A, fe, u0, v0, wall = baselines.chain_arrays(setup)
+        n = int(round(t_end / dt))
+        dt = t_end / n
+        serial, _ = baselines.numba_kernels(False)
+        serial_fm, _ = baselines.numba_kernels(True)
+        fns = {  # timed: the integration; the energy read-out of numba's state is not timed
+            "jaxgran verlet": lambda: jg_fraction(setup, t_end, dt),
+            "numba serial": lambda: serial(u0, v0, m, A, fe, wall, dt, n),
+            "numba serial fastmath": lambda: serial_fm(u0, v0, m, A, fe, wall, dt, n),
+        }
+        res = interleaved(fns, self.repeats)
+        for k in ("numba serial", "numba serial fastmath"):
+            res[k]["value"] = fraction_from_state(setup, *res[k]["value"])
+        steps = setup.n_beads * n
+        out = {}
+        for k, r in res.items():
+            out[k] = self.row(name, k, r["median_s"], first=r["first_s"], error=abs(r["value"] / ref - 1),
+                              bead_steps=steps, note=f"dt={dt:.3g}s")
+        return out, dt
+
+    def adaptive_rows(self, name, setup, t_end, ref):
+        for rtol in (1e-6, 1e-7, 1e-8, 1e-9):
+            v = jg_fraction(setup, t_end, None, solver="tsit5", rtol=rtol)
+            if abs(v / ref - 1) < TARGET_ERROR:
+                break
+        r = interleaved({"jaxgran tsit5": lambda: jg_fraction(setup, t_end, None, solver="tsit5", rtol=rtol)}, 1)
+        self.row(name, f"jaxgran tsit5+PID rtol={rtol:g}", r["jaxgran tsit5"]["median_s"],
+                 first=r["jaxgran tsit5"]["first_s"], error=abs(r["jaxgran tsit5"]["value"] / ref - 1))
+
+    def scipy_row(self, name, setup, t_end, ref):
+        from scipy.integrate import solve_ivp
+
+        m, A, fe, u0, v0, wall = baselines.chain_arrays(setup)
+        rhs = baselines.scipy_rhs(m, A, fe, wall)
+        t = time.perf_counter()
+        sol = solve_ivp(rhs, (0.0, t_end), np.concatenate([u0, v0]), method="DOP853", rtol=1e-8, atol=1e-14)
+        el = time.perf_counter() - t
+        n = m.size
+        val = fraction_from_state(setup, sol.y[:n, -1], sol.y[n:, -1])
+        return self.row(name, "scipy solve_ivp DOP853 rtol 1e-8", el, error=abs(val / ref - 1),
+                        note=f"{sol.nfev} rhs calls, 1 run")
+
+    # -- sweeps -------------------------------------------------------------------------
+    def sweep_rows(self, lanes_F, lanes_v, t_end, ref_dt):
+        setup = jg.presets.fig2()
+        F = np.linspace(0.0, 5.0, lanes_F)
+        v = np.linspace(0.2, 0.6, lanes_v) if lanes_v > 1 else np.array([0.44])
+        label = f"fig2 sweep {lanes_F * lanes_v} lanes" + (" (F x v)" if lanes_v > 1 else " (F)")
+        print(label)
+        o = obs.energy_fraction("incident", at=t_end)
+        FF, VV = np.meshgrid(F, v, indexing="ij")
+        stacked = jg.batch.stack(setup, {"magnetic_force": FF.ravel(), "velocity": VV.ravel()})
+        dt = ref_dt
+        n = int(round(t_end / dt))
+        dt = t_end / n
+        # per-lane arrays for numba
+        import jax
+
+        dyn = jax.vmap(jg.dynamics)(stacked)
+        arr = [np.ascontiguousarray(np.asarray(getattr(dyn, k))) for k in ("u0", "v0", "mass", "A", "f_ext")]
+        _, batch = baselines.numba_kernels(False)
+        _, batch_fm = baselines.numba_kernels(True)
+        fns = {
+            "jaxgran sweep": lambda: jg.sweep(setup, {"magnetic_force": F, "velocity": v}, [o], t_end, dt=dt,
+                                              save_every=t_end / 10, progress=False, energy_tol=None),
+            "numba prange": lambda: batch(*arr, True, dt, n),
+            "numba prange fastmath": lambda: batch_fm(*arr, True, dt, n),
+        }
+        res = interleaved(fns, max(1, self.repeats - 2))
+        steps = setup.n_beads * n * FF.size
+        out = {}
+        for k, r in res.items():
+            out[k] = self.row(label, k, r["median_s"], first=r["first_s"], bead_steps=steps, note=f"dt={dt:.3g}s")
+        # accuracy: one numba lane against the sweep's value (same algorithm, same step)
+        U, V = res["numba prange"]["value"]
+        lane = jg.batch.lane(stacked, 0)
+        sw = res["jaxgran sweep"]["value"].observables[o.name].ravel()[0]
+        out["agreement"] = abs(fraction_from_state(lane, U[0], V[0]) - sw)
+        return out
+
+    def sharded(self, lanes, t_end, dt):
+        print(f"sweep over 2 simulated CPU devices vs 1 ({lanes} lanes)")
+        code = (
+            "import json, time, numpy as np, jax, jaxgran as jg\n"
+            f"F = np.linspace(0, 5, {lanes}); kw = dict(t_end={t_end}, dt={dt}, save_every={t_end / 10}, "
+            "progress=False, energy_tol=None)\n"
+            "o = ['reflected_fraction_500us'] if kw['t_end'] >= 5e-4 else ['energy_error']\n"
+            "out = {}\n"
+            "for name, devs in (('1 device', jax.devices()[:1]), ('2 devices', jax.devices())):\n"
+            "    jg.sweep(jg.presets.fig2(), {'magnetic_force': F}, o, devices=devs, **kw)\n"
+            "    ts = []\n"
+            "    for _ in range(3):\n"
+            "        t = time.perf_counter(); jg.sweep(jg.presets.fig2(), {'magnetic_force': F}, o, devices=devs, **kw)\n"
+            "        ts.append(time.perf_counter() - t)\n"
+            "    out[name] = sorted(ts)[1]\n"
+            "print(json.dumps(out))\n"
+        )
+        env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2")
+        p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
+        if p.returncode != 0:
+            print(p.stderr[-2000:])
+            return None
+        t = json.loads(p.stdout.strip().splitlines()[-1])
+        for k, v in t.items():
+            self.row(f"fig2 sweep {lanes} lanes, devices", f"jaxgran, {k}", v)
+        return t
+
+    # -- scaling -------------------------------------------------------------------------
+    def scaling(self, beads, lanes, steps):
+        print("scaling (jaxgran verlet, fixed step count)")
+        times = []
+        for n in beads:
+            setup = _steel_chain(n)
+            dt = jg.choose_dt(setup)
+            T = steps * dt
+            f = lambda: jg.simulate(setup, T, save_every=T / 2, dt=dt, fields=("energy_error",), energy_tol=None)
+            r = interleaved({"x": lambda: f().result.block_until_ready()}, self.repeats)["x"]
+            times.append(r["median_s"])
+            self.row(f"scaling: {n} beads", "jaxgran verlet", r["median_s"], first=r["first_s"],
+                     bead_steps=n * steps)
+        kb = float(np.polyfit(np.log(beads), np.log(times), 1)[0])
+        ltimes = []
+        setup = jg.presets.fig2()
+        dt = jg.choose_dt(setup)
+        T = steps * dt
+        for L in lanes:
+            F = np.linspace(0, 5, L)
+            f = lambda: jg.sweep(setup, {"magnetic_force": F}, ["energy_error"], T, dt=dt, save_every=T / 2,
+                                 progress=False, energy_tol=None)
+            r = interleaved({"x": f}, max(1, self.repeats - 2))["x"]
+            ltimes.append(r["median_s"])
+            self.row(f"scaling: {L} lanes", "jaxgran sweep", r["median_s"], first=r["first_s"],
+                     bead_steps=setup.n_beads * steps * L)
+        big = [i for i, L in enumerate(lanes) if L >= 16]
+        kl = float(np.polyfit(np.log(np.asarray(lanes)[big]), np.log(np.asarray(ltimes)[big]), 1)[0])
+        print(f"  fitted exponents: time ~ beads^{kb:.2f}, time ~ lanes^{kl:.2f} (lanes >= 16)")
+        return {"beads_exponent": kb, "lanes_exponent": kl}
+
+    # -- derivatives -------------------------------------------------------------------
+    def sensitivities(self, t_end):
+        print("sensitivities (fig2, windowed reflected fraction)")
+        setup = jg.presets.fig2()
+        o = obs.energy_fraction("incident", window=(4e-4, 6e-4))
+        dt = 0.5 * jg.choose_dt(setup)
+
+        def solve():
+            return float(o(jg.simulate(setup, t_end, save_every=1e-6, dt=dt, fields=("segment_energy",))))
+
+        fns = {
+            "forward solve": solve,
+            "forward mode, 1 param": lambda: jg.sensitivity(setup, o, "magnetic_force", t_end, dt=dt),
+            "forward mode, 2 params": lambda: jg.sensitivity(setup, o, ["magnetic_force", "velocity"], t_end, dt=dt),
+            "reverse mode, 2 params": lambda: jg.sensitivity(setup, o, ["magnetic_force", "velocity"], t_end, dt=dt,
+                                                             mode="reverse"),
+        }
+        res = interleaved(fns, max(1, self.repeats - 2))
+        base = res["forward solve"]["median_s"]
+        for k, r in res.items():
+            self.row("sensitivity", k, r["median_s"], first=r["first_s"], note=f"x{r['median_s'] / base:.2f} solve")
+        ref = jg.sensitivity(setup, o, "magnetic_force", t_end, dt=jg.choose_dt(setup) / 16).gradient["magnetic_force"]
+        acc = {}
+        for f in (2.0, 1.0, 0.5, 0.25):
+            g = jg.sensitivity(setup, o, "magnetic_force", t_end, dt=f * jg.choose_dt(setup)).gradient["magnetic_force"]
+            acc[f] = abs(float(g) / float(ref) - 1)
+            print(f"  derivative at dt = {f:g} x choose_dt: relative error {acc[f]:.1e} (reference dt/16)")
+        return {"ratio_forward_1": res["forward mode, 1 param"]["median_s"] / base,
+                "ratio_forward_2": res["forward mode, 2 params"]["median_s"] / base,
+                "ratio_reverse_2": res["reverse mode, 2 params"]["median_s"] / base, "derivative_error": acc}
+
+    def threshold(self, t_end):
+        print("threshold search vs a dense sweep of equal accuracy")
+        setup = jg.presets.fig2()
+        jg.find_threshold(setup, t_end=t_end, tol=1e-4)  # compile
+        t = time.perf_counter()
+        th = jg.find_threshold(setup, t_end=t_end, tol=1e-4)
+        t_search = time.perf_counter() - t
+        self.row("threshold (fig2)", "find_threshold", t_search, note=f"{th.n_solves} solves, F*={th.value:.5f} N")
+        o = obs.energy_fraction("incident", window=(4e-4, 6e-4))
+        dt = 0.5 * jg.choose_dt(setup)
+        for n in (64, 256) if self.quick else (64, 256, 1024):
+            F = np.linspace(0, 5, n)
+            jg.sweep(setup, {"magnetic_force": F}, [o], t_end, dt=dt, progress=False)  # compile
+            t = time.perf_counter()
+            r = jg.sweep(setup, {"magnetic_force": F}, [o], t_end, dt=dt, progress=False).observables[o.name]
+            el = time.perf_counter() - t
+            d = r - th.level
+            k = int(np.flatnonzero(np.sign(d[:-1]) != np.sign(d[1:]))[0])
+            Fx = F[k] - d[k] * (F[k + 1] - F[k]) / (d[k + 1] - d[k])
+            err = abs(Fx - th.value)
+            self.row("threshold (fig2)", f"dense sweep {n} lanes", el, note=f"|F - F*| = {err:.1e} N")
+            if err < 1e-4:
+                return {"search_s": t_search, "dense_s": el, "dense_lanes": n, "dense_error": err}
+        return {"search_s": t_search, "dense_s": el, "dense_lanes": n, "dense_error": err}
+
+
+def _steel_chain(n):
+    mat = jg.materials.ss316()
+    d = 4.76e-3
+    st = jg.Striker(jg.chain.sphere_mass(d, mat.density), 0.44, mat, shape="sphere", diameter=d)
+    return jg.Setup(st, [jg.Segment(mat, n, d)], jg.Wall(mat), magnetic_force=1.0)
+
+
+def _markdown(res) -> str:
+    lines = [f"Benchmarks on {res['host']} ({res['cpu_count']} CPUs), {res['date']}, "
+             f"{'quick' if res['quick'] else 'full'} run; error = relative error of the steel-side energy "
+             f"fraction at t_end against a converged reference (target {TARGET_ERROR:g}).", "",
+             "| case | method | time per run | compile | bead-steps/s | rel. error | note |",
+             "|---|---|---|---|---|---|---|"]
+    for r in res["rows"]:
+        comp = "" if r["compile_s"] is None else f"{r['compile_s']:.2f} s"
+        bsps = "" if r["bead_steps_per_s"] is None else f"{r['bead_steps_per_s']:.2e}"
+        err = "" if r["rel_error"] is None else f"{r['rel_error']:.1e}"
+        lines.append(f"| {r['case']} | {r['method']} | {r['time_s'] * 1e3:.1f} ms | {comp} | {bsps} | {err} | "
+                     f"{r['note']} |")
+    lines += ["", "| target | measured | met |", "|---|---|---|"]
+    for t in res["targets"]:
+        lines.append(f"| {t['target']} | {t['measured']} | {'yes' if t['met'] else 'no'} |")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m benchmarks")
+    ap.add_argument("--quick", action="store_true", help="reduced sizes, under 2 minutes")
+    ap.add_argument("--no-readme", action="store_true", help="do not refresh the README table")
+    ap.add_argument("--out", default=os.path.join(HERE, "results"))
+    args = ap.parse_args(argv)
+    t0 = time.time()
+    b = Bench(args.quick)
+    fig2 = jg.presets.fig2()
+    T2 = 1e-3
+    ref2 = jg_fraction(fig2, T2, jg.choose_dt(fig2) / 8)
+    single2, dt2 = b.single("fig2, 1 ms", fig2, T2, ref2)
+    b.adaptive_rows("fig2, 1 ms", fig2, T2, ref2)
+    b.scipy_row("fig2, 1 ms", fig2, T2, ref2)
+    fig3 = jg.presets.fig3()
+    T3 = 2e-3 if args.quick else 20e-3
+    ref3 = jg_fraction(fig3, T3, jg.choose_dt(fig3) / 4)
+    single3, _ = b.single(f"fig3, {T3 * 1e3:g} ms", fig3, T3, ref3)
+    sw = {n: b.sweep_rows(n, 1, T2, dt2) for n in ((256,) if args.quick else (256, 1024))}
+    if not args.quick:
+        sw["4096"] = b.sweep_rows(64, 64, T2, dt2)
+    shard = b.sharded(64 if args.quick else 256, T2 if not args.quick else 3e-4, dt2)
+    scal = b.scaling((43, 200, 1000) if args.quick else (43, 200, 1000, 2000, 10000),
+                     (1, 16, 64) if args.quick else (1, 4, 16, 64, 256, 1024, 4096), 2000 if args.quick else 10000)
+    sens = b.sensitivities(6.2e-4)
+    thr = b.threshold(6.2e-4)
+
+    key = 1024 if 1024 in sw else 256
+    s = sw[key]
+    targets = []
+
+    def target(text, measured, met):
+        targets.append({"target": text, "measured": measured, "met": bool(met)})
+
+    jx, nfm, nno = (s[k].get("time_s") for k in ("jaxgran sweep", "numba prange fastmath", "numba prange"))
+    target(f"{key}-lane fig2 sweep <= numba prange fastmath", f"{jx / nfm:.2f}x its time", jx <= nfm)
+    target(f"{key}-lane fig2 sweep <= 0.5 x numba prange (no fastmath)", f"{jx / nno:.2f}x its time", jx <= 0.5 * nno)
+    r1 = single2["jaxgran verlet"]["time_s"] / single2["numba serial"]["time_s"]
+    target("one fig2 simulation within 1.2x of numba serial", f"{r1:.2f}x", r1 <= 1.2)
+    bs3 = single3["jaxgran verlet"]["bead_steps_per_s"]
+    target("Fig. 3 chain >= 5e8 bead-steps/s", f"{bs3:.2e}", bs3 >= 5e8)
+    target("forward sensitivity (1 param) <= 2x a solve", f"{sens['ratio_forward_1']:.2f}x", sens["ratio_forward_1"] <= 2)
+    ratio_t = thr["search_s"] / thr["dense_s"]
+    target(f"threshold search <= 1/5 of the dense sweep ({thr['dense_lanes']} lanes, |dF| {thr['dense_error']:.1e} N)",
+           f"{ratio_t:.2f}x", ratio_t <= 0.2)
+    target("time ~ beads^1 and lanes^1", f"beads^{scal['beads_exponent']:.2f}, lanes^{scal['lanes_exponent']:.2f}",
+           abs(scal["beads_exponent"] - 1) < 0.2 and abs(scal["lanes_exponent"] - 1) < 0.2)
+    print("\ntargets (goals, not assertions):")
+    for t in targets:
+        print(f"  [{'met' if t['met'] else 'NOT met'}] {t['target']}: {t['measured']}")
+    if shard:
+        print(f"  2 simulated devices vs 1: {shard['1 device'] / shard['2 devices']:.2f}x faster")
+
+    host = socket.gethostname()
+    res = {"host": host, "date": datetime.date.today().isoformat(), "quick": args.quick,
+           "cpu_count": os.cpu_count(), "python": platform.python_version(), "jaxgran": jg.__version__,
+           "elapsed_s": time.time() - t0, "rows": b.rows, "targets": targets, "scaling": scal,
+           "sensitivity": {k: v for k, v in sens.items()}, "threshold": thr, "sharded": shard,
+           "sweep_agreement": {str(k): v["agreement"] for k, v in sw.items()}}
+    os.makedirs(args.out, exist_ok=True)
+    path = os.path.join(args.out, f"{res['date']}-{host}.json")
+    write_json(path, json.loads(json.dumps(res, default=float)))
+    md = _markdown(res)
+    write_text(os.path.join(args.out, "latest.md"), md)
+    if not args.no_readme:
+        readme = os.path.join(HERE, "..", "README.md")
+        text = open(readme, encoding="utf-8").read()
+        a, z = "<!-- benchmarks:start -->", "<!-- benchmarks:end -->"
+        if a in text and z in text:
+            text = text[: text.index(a) + len(a)] + "\n" + md + text[text.index(z):]
+            write_text(readme, text)
+    print(f"\nwrote {path} and results/latest.md in {time.time() - t0:.0f} s")
+    return 0
