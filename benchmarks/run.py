@@ -284,7 +284,7 @@ class Bench:
             k = int(np.flatnonzero(np.sign(d[:-1]) != np.sign(d[1:]))[0])
             Fx = F[k] - d[k] * (F[k + 1] - F[k]) / (d[k + 1] - d[k])
             err = abs(Fx - th.value)
-            self.row("threshold (fig2)", f"dense sweep {n} lanes", el, note=f"|F - F*| = {err:.1e} N")
+            self.row("threshold (fig2)", f"dense sweep {n} lanes", el, note=f"abs(F - F*) = {err:.1e} N")
             if err < 1e-4:
                 return {"search_s": t_search, "dense_s": el, "dense_lanes": n, "dense_error": err}
         return {"search_s": t_search, "dense_s": el, "dense_lanes": n, "dense_error": err}
@@ -358,7 +358,7 @@ def main(argv=None) -> int:
     target("Fig. 3 chain >= 5e8 bead-steps/s", f"{bs3:.2e}", bs3 >= 5e8)
     target("forward sensitivity (1 param) <= 2x a solve", f"{sens['ratio_forward_1']:.2f}x", sens["ratio_forward_1"] <= 2)
     ratio_t = thr["search_s"] / thr["dense_s"]
-    target(f"threshold search <= 1/5 of the dense sweep ({thr['dense_lanes']} lanes, |dF| {thr['dense_error']:.1e} N)",
+    target(f"threshold search <= 1/5 of the dense sweep ({thr['dense_lanes']} lanes, dF {thr['dense_error']:.1e} N)",
            f"{ratio_t:.2f}x", ratio_t <= 0.2)
     target("time ~ beads^1 and lanes^1", f"beads^{scal['beads_exponent']:.2f}, lanes^{scal['lanes_exponent']:.2f}",
            abs(scal["beads_exponent"] - 1) < 0.2 and abs(scal["lanes_exponent"] - 1) < 0.2)
