@@ -2,7 +2,7 @@
 which runs many variants of one set-up as lanes of one compiled, vmapped program.
 
 Parameter names (SI units):
-    magnetic_force (N), gravity (m/s^2), damping (N s/m),
+    magnetic_force (N), gravity (m/s^2), damping (N s/m), forces (N, one per bead: an array),
     velocity or striker.velocity (m/s), striker.mass (kg), striker.E (Pa), striker.nu,
     SEGMENT.E (Pa), SEGMENT.nu, SEGMENT.density (kg/m^3), SEGMENT.mass (kg),
     SEGMENT.diameter (m), wall.E (Pa), wall.nu  -- SEGMENT is a segment's name.
@@ -20,13 +20,13 @@ from .chain import Setup, validate
 from .solve import Result, Solution, contact_frequencies, make_config, solve_setup, STEP_FACTOR
 
 UNITS = {
-    "magnetic_force": "N", "gravity": "m/s^2", "damping": "N s/m", "velocity": "m/s", "mass": "kg",
+    "magnetic_force": "N", "forces": "N", "gravity": "m/s^2", "damping": "N s/m", "velocity": "m/s", "mass": "kg",
     "E": "Pa", "nu": "1", "density": "kg/m^3", "diameter": "m",
 }
 _CHECKS = {
     "E": check_positive, "nu": check_poisson, "density": check_positive, "mass": check_positive,
     "diameter": check_positive, "velocity": check_finite, "magnetic_force": check_finite,
-    "gravity": check_finite, "damping": check_nonnegative,
+    "gravity": check_finite, "damping": check_nonnegative, "forces": check_finite,
 }
 
 
@@ -35,7 +35,7 @@ def _accessor(setup: Setup, name: str):
     parts = name.split(".")
     if name == "velocity":
         parts = ["striker", "velocity"]
-    if len(parts) == 1 and parts[0] in ("magnetic_force", "gravity", "damping"):
+    if len(parts) == 1 and parts[0] in ("magnetic_force", "gravity", "damping", "forces"):
         return lambda s: getattr(s, parts[0])
     if len(parts) == 2:
         owner, attr = parts
@@ -83,7 +83,12 @@ def set_params(setup: Setup, values: dict) -> Setup:
     for name, value in values.items():
         value = jnp.asarray(value, dtype=float)
         _CHECKS[name.split(".")[-1] if name != "velocity" else "velocity"](name, value)
-        setup = eqx.tree_at(_accessor(setup, name), setup, value)
+        get = _accessor(setup, name)
+        old = jnp.shape(get(setup))
+        # array leaves (forces) keep their trailing shape; a leading batch axis is allowed
+        if old and jnp.shape(value)[-len(old):] != old:
+            raise ValueError(f"parameter {name!r} must have shape {old}, got {jnp.shape(value)}")
+        setup = eqx.tree_at(get, setup, value)
     return setup
 
 

@@ -47,19 +47,19 @@ class Sensitivity:
     mode: str
 
 
-def observable_of(setup: Setup, theta, names, observable: Observable, cfg, groups):
-    """Core: the observable of `setup` with parameters `names` set to `theta`,
-    and the result code. Traceable and differentiable in `theta`."""
-    s = set_params(setup, dict(zip(names, theta)))
+def observable_of(setup: Setup, theta: dict, observable: Observable, cfg, groups):
+    """Core: the observable of `setup` with the parameters in `theta` ({name:
+    value}) set, and the result code. Traceable and differentiable in `theta`."""
+    s = set_params(setup, theta)
     out, code, n_steps = solve_setup(s, cfg)
     sol = Solution(jnp.asarray(cfg.save_times()), out, code, n_steps,
                    0.5 * s.striker.mass * s.striker.velocity**2, s, cfg.dt, groups)
     return observable(sol), code
 
 
-def _value_and_derivatives(setup, theta, names, observable, cfg, groups, mode):
+def _value_and_derivatives(setup, theta, observable, cfg, groups, mode):
     def f(th):
-        return observable_of(setup, th, names, observable, cfg, groups)
+        return observable_of(setup, th, observable, cfg, groups)
 
     if mode == "forward":
         value, code = f(theta)
@@ -73,8 +73,8 @@ _vd_jit = eqx.filter_jit(_value_and_derivatives)
 
 
 @eqx.filter_jit
-def _vd_lanes(stacked, theta, names, observable, cfg, groups, mode):
-    return jax.vmap(lambda s, th: _value_and_derivatives(s, th, names, observable, cfg, groups, mode))(stacked, theta)
+def _vd_lanes(stacked, theta, observable, cfg, groups, mode):
+    return jax.vmap(lambda s, th: _value_and_derivatives(s, th, observable, cfg, groups, mode))(stacked, theta)
 
 
 def sensitivity(
@@ -95,6 +95,8 @@ def sensitivity(
         setup: the set-up.
         observable: an `Observable` or a registry name.
         params: a parameter name or a sequence of them (`jaxgran.batch`).
+            Array-valued parameters (`forces`, one per bead) give one
+            derivative per element; reverse mode suits them best.
         t_end: end time, s.
         mode: "forward" (default, few parameters) or "reverse" (many).
         at: optional {parameter: 1-D values}: evaluate at each lane (zipped)
@@ -115,20 +117,20 @@ def sensitivity(
     fields = tuple(f for f in FIELDS if f in observable.fields or f == "energy_error")
     adjoint = "forward" if mode == "forward" else "reverse"
     values = {} if at is None else {k: np.atleast_1d(np.asarray(v, dtype=float)) for k, v in at.items()}
-    lanes = stack(setup, values) if values else stack(setup, {names[0]: np.atleast_1d(np.asarray(get_param(setup, names[0])))})
+    lanes = stack(setup, values) if values else jax.tree_util.tree_map(lambda x: jnp.asarray(x)[None], setup)
     if dt is None:
         dt = DERIVATIVE_STEP_FRACTION * choose_dt_batch(lanes)
     cfg = make_config(lane(lanes, 0), t_end, save_every=save_every, fields=fields, dt=dt, adjoint=adjoint,
                       energy_tol=energy_tol)
     groups = setup.energy_groups()[0]
     if not values:
-        theta = jnp.asarray([get_param(setup, n) for n in names], dtype=float)
-        value, jac, code = _vd_jit(setup, theta, names, observable, cfg, groups, mode)
-        grad = {n: np.asarray(jac[i]) for i, n in enumerate(names)}
+        theta = {n: jnp.asarray(get_param(setup, n), dtype=float) for n in names}
+        value, jac, code = _vd_jit(setup, theta, observable, cfg, groups, mode)
+        grad = {n: np.asarray(jac[n]) for n in names}
         return Sensitivity(np.asarray(value), grad, np.asarray(code), cfg.dt, mode)
-    theta = jnp.stack([jnp.asarray(get_param(lanes, n)) for n in names], axis=-1)
-    value, jac, code = _vd_lanes(lanes, theta, names, observable, cfg, groups, mode)
-    grad = {n: np.asarray(jac[:, i]) for i, n in enumerate(names)}
+    theta = {n: jnp.asarray(get_param(lanes, n)) for n in names}
+    value, jac, code = _vd_lanes(lanes, theta, observable, cfg, groups, mode)
+    grad = {n: np.asarray(jac[n]) for n in names}
     code = np.asarray(code)
     bad = ~np.isfinite(np.asarray(value)) | np.any([~np.isfinite(g) for g in grad.values()], axis=0)
     code = np.where((code == Result.SUCCESS) & bad, Result.NONFINITE, code)

@@ -99,3 +99,20 @@ def test_switching_curve_self_similar_law():
     assert curve.power_law[1] == pytest.approx(1.2, abs=2e-3)
     ratio = curve.thresholds / v**1.2
     assert np.ptp(ratio) / ratio.mean() < 1e-3
+
+
+def test_reverse_mode_over_per_bead_forces(converged_dt):
+    """Reverse mode over many parameters (one constant force per bead, N): the
+    force on bead 1 adds to the magnetic force, so their derivatives agree, and
+    a component deep in the chain matches a central difference."""
+    setup = jg.presets.fig2()
+    s = jg.sensitivity(setup, WINDOWED, ["forces", "magnetic_force"], T_END, mode="reverse", dt=converged_dt)
+    g = s.gradient["forces"]
+    assert g.shape == (setup.n_beads,) and np.all(np.isfinite(g))
+    assert g[0] == pytest.approx(float(s.gradient["magnetic_force"]), rel=1e-10)
+    k, h = 30, 1e-4  # a PTFE bead below the interface
+    f0 = np.zeros(setup.n_beads)
+    up, down = f0.copy(), f0.copy()
+    up[k], down[k] = h, -h
+    fd = (value(setup, WINDOWED, converged_dt, forces=up) - value(setup, WINDOWED, converged_dt, forces=down)) / (2 * h)
+    assert g[k] == pytest.approx(fd, rel=1e-4)
