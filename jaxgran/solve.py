@@ -349,20 +349,25 @@ class Solution(eqx.Module):
         e = self._get("segment_energy")
         return {g: e[..., i] for i, g in enumerate(self.groups)}
 
+    def _side_columns(self, side: str) -> np.ndarray:
+        sides = self.setup.sides()
+        if side not in sides:
+            raise ValueError(f"unknown side {side!r}; valid: {', '.join(sides)}")
+        return np.asarray([self.groups.index(g) for g in sides[side]], dtype=int)
+
     def side_energy(self) -> dict:
         """Energy on each side of the interface, J: 'striker', 'incident'
         (reflected), 'interface' (the interface contact) and 'transmitted'."""
-        seg = self.segment_energy
-        zero = jnp.zeros_like(self.ts) if not seg else 0.0 * next(iter(seg.values()))
-        return {side: sum((seg[g] for g in groups), zero) for side, groups in self.setup.sides().items()}
+        e = self._get("segment_energy")
+        return {side: jnp.sum(jnp.take(e, jnp.asarray(self._side_columns(side)), axis=-1), axis=-1)
+                for side in self.setup.sides()}
 
     def energy_fraction(self, side: str = "incident"):
         """Share of E_in on `side` (see `side_energy`) against time. 'incident'
         is the reflected-energy fraction of `physics.md` (exact partition)."""
-        sides = self.side_energy()
-        if side not in sides:
-            raise ValueError(f"unknown side {side!r}; valid: {', '.join(sides)}")
-        return sides[side] / self.input_energy[..., None]
+        cols = jnp.asarray(self._side_columns(side))  # a device array: take() stays cached
+        e = self._get("segment_energy")
+        return jnp.sum(jnp.take(e, cols, axis=-1), axis=-1) / jnp.expand_dims(self.input_energy, -1)
 
     @property
     def ok(self):
