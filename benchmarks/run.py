@@ -301,18 +301,31 @@ def _markdown(res) -> str:
     lines = [f"Benchmarks on {res['host']} ({res['cpu_count']} CPUs), {res['date']}, "
              f"{'quick' if res['quick'] else 'full'} run; error = relative error of the steel-side energy "
              f"fraction at t_end against a converged reference (target {TARGET_ERROR:g}).", "",
-             "| case | method | time per run | compile | bead-steps/s | rel. error | note |",
-             "|---|---|---|---|---|---|---|"]
+             "| case | method | time per run | vs jaxgran | compile | bead-steps/s | rel. error | note |",
+             "|---|---|---|---|---|---|---|---|"]
+    base = {}
+    for r in res["rows"]:
+        if r["method"].startswith("jaxgran") and r["case"] not in base:
+            base[r["case"]] = r["time_s"]
     for r in res["rows"]:
         comp = "" if r["compile_s"] is None else f"{r['compile_s']:.2f} s"
         bsps = "" if r["bead_steps_per_s"] is None else f"{r['bead_steps_per_s']:.2e}"
         err = "" if r["rel_error"] is None else f"{r['rel_error']:.1e}"
-        lines.append(f"| {r['case']} | {r['method']} | {r['time_s'] * 1e3:.1f} ms | {comp} | {bsps} | {err} | "
-                     f"{r['note']} |")
+        ratio = f"{r['time_s'] / base[r['case']]:.2f}x" if r["case"] in base else ""
+        lines.append(f"| {r['case']} | {r['method']} | {r['time_s'] * 1e3:.1f} ms | {ratio} | {comp} | {bsps} | "
+                     f"{err} | {r['note']} |")
     lines += ["", "| target | measured | met |", "|---|---|---|"]
     for t in res["targets"]:
         lines.append(f"| {t['target']} | {t['measured']} | {'yes' if t['met'] else 'no'} |")
     return "\n".join(lines) + "\n"
+
+
+def refresh_readme(md: str) -> None:
+    readme = os.path.join(HERE, "..", "README.md")
+    text = open(readme, encoding="utf-8").read()
+    a, z = "<!-- benchmarks:start -->", "<!-- benchmarks:end -->"
+    if a in text and z in text:
+        write_text(readme, text[: text.index(a) + len(a)] + "\n" + md + text[text.index(z):])
 
 
 def main(argv=None) -> int:
@@ -362,6 +375,14 @@ def main(argv=None) -> int:
            f"{ratio_t:.2f}x", ratio_t <= 0.2)
     target("time ~ beads^1 and lanes^1", f"beads^{scal['beads_exponent']:.2f}, lanes^{scal['lanes_exponent']:.2f}",
            abs(scal["beads_exponent"] - 1) < 0.2 and abs(scal["lanes_exponent"] - 1) < 0.2)
+    print("\nratios (time / jaxgran's time in the same case):")
+    base = {}
+    for r in b.rows:
+        if r["method"].startswith("jaxgran") and r["case"] not in base:
+            base[r["case"]] = r["time_s"]
+    for r in b.rows:
+        if r["case"] in base and not r["method"].startswith("jaxgran"):
+            print(f"  {r['case']:<34} {r['method']:<34} {r['time_s'] / base[r['case']]:6.2f}x")
     print("\ntargets (goals, not assertions):")
     for t in targets:
         print(f"  [{'met' if t['met'] else 'NOT met'}] {t['target']}: {t['measured']}")
@@ -380,11 +401,6 @@ def main(argv=None) -> int:
     md = _markdown(res)
     write_text(os.path.join(args.out, "latest.md"), md)
     if not args.no_readme:
-        readme = os.path.join(HERE, "..", "README.md")
-        text = open(readme, encoding="utf-8").read()
-        a, z = "<!-- benchmarks:start -->", "<!-- benchmarks:end -->"
-        if a in text and z in text:
-            text = text[: text.index(a) + len(a)] + "\n" + md + text[text.index(z):]
-            write_text(readme, text)
+        refresh_readme(md)
     print(f"\nwrote {path} and results/latest.md in {time.time() - t0:.0f} s")
     return 0
