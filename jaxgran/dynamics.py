@@ -95,9 +95,21 @@ class ChainDynamics(eqx.Module):
         touching = self.overlaps(u) > 0
         return self._contacts_to_bodies(jnp.where(touching, self.damping * rate, 0.0))
 
+    def force(self, u, v):
+        """Total force on each body, N: f_ext plus, per contact, the Hertz force
+        dU/d delta and the dashpot, assembled onto the bodies once. This is the
+        analytic -dV/du + dashpot (tests check it against `conservative_force`);
+        the hot loop uses it because it costs one pass over the contacts."""
+        d = self.overlaps(u)
+        rate = v[:-1] - v[1:]
+        if self.has_wall:
+            rate = jnp.concatenate([rate, v[-1:]])
+        q = hertz_force(d, self.A) + jnp.where(d > 0, self.damping * rate, 0.0)
+        return self.f_ext + self._contacts_to_bodies(q)
+
     def acceleration(self, u, v):
         """dv/dt, m/s^2."""
-        return (self.conservative_force(u) + self.dashpot_force(u, v)) / self.mass
+        return self.force(u, v) / self.mass
 
     def vector_field(self, t, y, args=None):
         """d(u, v)/dt = (v, a(u, v)); the diffrax vector field."""

@@ -51,3 +51,19 @@ def test_identical_spheres_prefactor():
     A = np.asarray(jg.chain.contact_prefactors(s))
     a, E, nu = 4.76e-3, 193e9, 0.3
     assert A[5] == pytest.approx(E * np.sqrt(a) / (3 * (1 - nu**2)), rel=1e-14)
+
+
+def test_hot_path_force_equals_autodiff_of_the_energy():
+    """The integrator's assembled force equals -dV/du (jax.grad of the potential)
+    plus the dashpot, for touching and separated contacts alike."""
+    base = jg.presets.fig2()
+    for damping in (0.0, 0.07):
+        setup = jg.Setup(base.striker, base.segments, base.wall, gravity=9.81, magnetic_force=2.38,
+                         damping=damping, interface=2)
+        dyn = jg.dynamics(setup)
+        k = jnp.arange(dyn.u0.size)
+        u = dyn.u0 + 2e-6 * jnp.sin(1.7 * k)  # some contacts open, some pressed
+        v = 0.1 * jnp.cos(0.9 * k)
+        assert bool(jnp.any(dyn.overlaps(u) < 0)) and bool(jnp.any(dyn.overlaps(u) > 0))
+        expect = dyn.conservative_force(u) + dyn.dashpot_force(u, v)
+        np.testing.assert_allclose(np.asarray(dyn.force(u, v)), np.asarray(expect), rtol=1e-12, atol=1e-12)
