@@ -349,7 +349,7 @@ def main(argv=None) -> int:
     sw = {n: b.sweep_rows(n, 1, T2, dt2) for n in ((256,) if args.quick else (256, 1024))}
     if not args.quick:
         sw["4096"] = b.sweep_rows(64, 64, T2, dt2)
-    shard = b.sharded(64 if args.quick else 256, T2 if not args.quick else 3e-4, dt2)
+    shard = b.sharded(256 if args.quick else 1024, T2, dt2)
     scal = b.scaling((43, 200, 1000) if args.quick else (43, 200, 1000, 2000, 10000),
                      (1, 16, 64) if args.quick else (1, 4, 16, 64, 256, 1024, 4096), 2000 if args.quick else 10000)
     sens = b.sensitivities(6.2e-4)
@@ -365,6 +365,12 @@ def main(argv=None) -> int:
     jx, nfm, nno = (s[k].get("time_s") for k in ("jaxgran sweep", "numba prange fastmath", "numba prange"))
     target(f"{key}-lane fig2 sweep <= numba prange fastmath", f"{jx / nfm:.2f}x its time", jx <= nfm)
     target(f"{key}-lane fig2 sweep <= 0.5 x numba prange (no fastmath)", f"{jx / nno:.2f}x its time", jx <= 0.5 * nno)
+    if shard and not args.quick:
+        allc = shard["2 devices"]
+        target("1024-lane fig2 sweep on both cores (2 XLA host devices) <= numba prange fastmath",
+               f"{allc / nfm:.2f}x its time", allc <= nfm)
+        target("1024-lane fig2 sweep on both cores <= 0.5 x numba prange (no fastmath)",
+               f"{allc / nno:.2f}x its time", allc <= 0.5 * nno)
     r1 = single2["jaxgran verlet"]["time_s"] / single2["numba serial"]["time_s"]
     target("one fig2 simulation within 1.2x of numba serial", f"{r1:.2f}x", r1 <= 1.2)
     bs3 = single3["jaxgran verlet"]["bead_steps_per_s"]

@@ -22,6 +22,7 @@ from .solve import (  # noqa: E402
     solve_setup,
 )
 from .solvers import VelocityVerlet  # noqa: E402
+from .devices import use_cpu_devices  # noqa: E402
 from .sweeps import SweepResult, load_sweep, sweep  # noqa: E402
 from .sensitivity import Sensitivity, sensitivity  # noqa: E402
 from .threshold import SwitchingCurve, Threshold, find_threshold, switching_curve  # noqa: E402
@@ -33,5 +34,5 @@ __all__ = [
     "Striker", "VelocityVerlet", "Wall", "__version__", "choose_dt", "describe", "dynamics",
     "hertz_force", "hertz_potential", "hertz_prefactor", "materials", "presets", "simulate",
     "solve_setup", "static_state", "validate", "batch", "observables", "sweep", "SweepResult", "load_sweep",
-    "Sensitivity", "sensitivity", "SwitchingCurve", "Threshold", "find_threshold", "switching_curve",
+    "use_cpu_devices", "Sensitivity", "sensitivity", "SwitchingCurve", "Threshold", "find_threshold", "switching_curve",
 ]

@@ -144,3 +144,27 @@ def test_two_processes_on_loopback_equal_one(tmp_path):
                       ["reflected_fraction", "energy_error"], 3e-4, save_every=1e-5, dt=4e-8, progress=False)
     for k in single.observables:
         np.testing.assert_allclose(dist.observables[k], single.observables[k], **ULP)
+
+
+DEVICES = """
+import jaxgran as jg
+assert jg.use_cpu_devices(2) == 2
+import jax
+assert len(jax.devices()) == 2
+r = jg.sweep(jg.presets.fig2(), {"velocity": [0.3, 0.44, 0.5]}, ["energy_error"], 2e-4, progress=False)
+assert r.metadata["devices"] == 2
+try:
+    jg.use_cpu_devices(3)
+except RuntimeError as e:
+    assert "already started with 2" in str(e)
+else:
+    raise AssertionError("no error once JAX has started")
+print("devices ok")
+"""
+
+
+def test_use_cpu_devices():
+    env = dict(os.environ)
+    env.pop("XLA_FLAGS", None)
+    p = subprocess.run([sys.executable, "-c", DEVICES], capture_output=True, text=True, env=env)
+    assert p.returncode == 0 and "devices ok" in p.stdout, p.stdout + p.stderr
