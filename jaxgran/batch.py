@@ -17,7 +17,7 @@ import numpy as np
 
 from ._checks import check_finite, check_nonnegative, check_poisson, check_positive
 from .chain import Setup, validate
-from .solve import Result, Solution, contact_frequencies, make_config, solve_setup, STEP_FACTOR
+from .solve import STEP_FACTOR, Result, Solution, SolverError, contact_frequencies, make_config, solve_setup
 
 UNITS = {
     "magnetic_force": "N", "forces": "N", "gravity": "m/s^2", "damping": "N s/m", "velocity": "m/s", "mass": "kg",
@@ -147,20 +147,9 @@ def simulate_batch(setup: Setup, values: dict, t_end, *, dt=None, throw: bool = 
     if dt is None:
         dt = choose_dt_batch(stacked)
     cfg = make_config(lane(stacked, 0), t_end, dt=dt, **options)
-    out, code, n_steps = _solve_lanes(stacked, cfg)
-    sol = Solution(
-        ts=jnp.asarray(cfg.save_times()),
-        fields=out,
-        result=code,
-        n_steps=n_steps,
-        input_energy=0.5 * stacked.striker.mass * stacked.striker.velocity**2,
-        setup=stacked,
-        dt=cfg.dt if cfg.solver == "verlet" else float(cfg.dt0),
-        groups=setup.energy_groups()[0],
-    )
-    if throw and np.any(np.asarray(code) != Result.SUCCESS):
-        from .solve import SolverError
-
+    sol = Solution.from_core(stacked, cfg, *_solve_lanes(stacked, cfg))
+    code = np.asarray(sol.result)
+    if throw and np.any(code != Result.SUCCESS):
         bad = np.flatnonzero(np.asarray(code) != Result.SUCCESS)
         raise SolverError(f"{bad.size} lane(s) failed: {sol.message()}; lanes {bad[:10].tolist()}")
     return sol

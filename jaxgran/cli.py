@@ -26,7 +26,7 @@ def _load_setup(args):
 
 def cmd_simulate(args) -> int:
     from .results import save_solution, summary
-    from .solve import SolverError, simulate
+    from .solve import simulate
 
     setup, run = _load_setup(args)
     for key in ("t_end", "save_every", "dt", "solver"):

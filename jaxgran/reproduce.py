@@ -12,7 +12,6 @@ import os
 import time
 
 import equinox as eqx
-import jax.numpy as jnp
 import numpy as np
 
 from . import materials, observables as obs, presets
@@ -23,7 +22,6 @@ from .io import write_json, write_text
 from .solve import Solution, simulate
 
 PARTS = ("fig1", "fig2", "fig3", "reverse", "threshold")
-ALL_FIELDS = None  # every field
 
 
 def _log(msg: str) -> None:
@@ -296,7 +294,6 @@ def reproduce(out: str = "jaxgran-out", only=None, fast: bool = False, pdf: bool
     os.makedirs(out, exist_ok=True)
     t0 = time.time()
     report = {"jaxgran_version": __version__, "fast": fast, "parts": list(parts), "runs": {}, "rows": []}
-    figures = []
     res = {}
     T = 1e-3
 

@@ -47,19 +47,17 @@ class Sensitivity:
     mode: str
 
 
-def observable_of(setup: Setup, theta: dict, observable: Observable, cfg, groups):
+def observable_of(setup: Setup, theta: dict, observable: Observable, cfg):
     """Core: the observable of `setup` with the parameters in `theta` ({name:
     value}) set, and the result code. Traceable and differentiable in `theta`."""
     s = set_params(setup, theta)
-    out, code, n_steps = solve_setup(s, cfg)
-    sol = Solution(jnp.asarray(cfg.save_times()), out, code, n_steps,
-                   0.5 * s.striker.mass * s.striker.velocity**2, s, cfg.dt, groups)
-    return observable(sol), code
+    sol = Solution.from_core(s, cfg, *solve_setup(s, cfg))
+    return observable(sol), sol.result
 
 
-def _value_and_derivatives(setup, theta, observable, cfg, groups, mode):
+def _value_and_derivatives(setup, theta, observable, cfg, mode):
     def f(th):
-        return observable_of(setup, th, observable, cfg, groups)
+        return observable_of(setup, th, observable, cfg)
 
     if mode == "forward":
         value, code = f(theta)
@@ -73,8 +71,8 @@ _vd_jit = eqx.filter_jit(_value_and_derivatives)
 
 
 @eqx.filter_jit
-def _vd_lanes(stacked, theta, observable, cfg, groups, mode):
-    return jax.vmap(lambda s, th: _value_and_derivatives(s, th, observable, cfg, groups, mode))(stacked, theta)
+def _vd_lanes(stacked, theta, observable, cfg, mode):
+    return jax.vmap(lambda s, th: _value_and_derivatives(s, th, observable, cfg, mode))(stacked, theta)
 
 
 def sensitivity(
@@ -122,14 +120,13 @@ def sensitivity(
         dt = DERIVATIVE_STEP_FRACTION * choose_dt_batch(lanes)
     cfg = make_config(lane(lanes, 0), t_end, save_every=save_every, fields=fields, dt=dt, adjoint=adjoint,
                       energy_tol=energy_tol)
-    groups = setup.energy_groups()[0]
     if not values:
         theta = {n: jnp.asarray(get_param(setup, n), dtype=float) for n in names}
-        value, jac, code = _vd_jit(setup, theta, observable, cfg, groups, mode)
+        value, jac, code = _vd_jit(setup, theta, observable, cfg, mode)
         grad = {n: np.asarray(jac[n]) for n in names}
         return Sensitivity(np.asarray(value), grad, np.asarray(code), cfg.dt, mode)
     theta = {n: jnp.asarray(get_param(lanes, n)) for n in names}
-    value, jac, code = _vd_lanes(lanes, theta, observable, cfg, groups, mode)
+    value, jac, code = _vd_lanes(lanes, theta, observable, cfg, mode)
     grad = {n: np.asarray(jac[n]) for n in names}
     code = np.asarray(code)
     bad = ~np.isfinite(np.asarray(value)) | np.any([~np.isfinite(g) for g in grad.values()], axis=0)

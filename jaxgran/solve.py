@@ -329,6 +329,21 @@ class Solution(eqx.Module):
     dt: float = eqx.field(static=True)
     groups: tuple[str, ...] = eqx.field(static=True)
 
+    @classmethod
+    def from_core(cls, setup: Setup, cfg: SolveConfig, fields, result, n_steps) -> "Solution":
+        """Wrap what `solve_setup` returned for `setup` (one lane or a stacked
+        batch) under `cfg`. E_in = m_s v^2 / 2 of the striker."""
+        return cls(
+            ts=jnp.asarray(cfg.save_times()),
+            fields=fields,
+            result=result,
+            n_steps=n_steps,
+            input_energy=jnp.asarray(0.5 * setup.striker.mass * setup.striker.velocity**2),
+            setup=setup,
+            dt=cfg.dt if cfg.solver == "verlet" else float(cfg.dt0),
+            groups=setup.energy_groups()[0],
+        )
+
     def _get(self, name):
         if name not in self.fields:
             raise KeyError(f"{name!r} was not saved; pass fields=(..., {name!r}) to simulate")
@@ -426,16 +441,5 @@ def simulate(
         setup, t_end, save_every=save_every, fields=fields, dt=dt, solver=solver, rtol=rtol, atol=atol,
         max_steps=max_steps, adjoint=adjoint, energy_tol=energy_tol,
     )
-    out, code, n_steps = _solve_jit(setup, cfg)
-    dyn_E_in = 0.5 * setup.striker.mass * setup.striker.velocity**2
-    sol = Solution(
-        ts=jnp.asarray(cfg.save_times()),
-        fields=out,
-        result=code,
-        n_steps=n_steps,
-        input_energy=jnp.asarray(dyn_E_in),
-        setup=setup,
-        dt=cfg.dt if solver == "verlet" else float(cfg.dt0),
-        groups=setup.energy_groups()[0],
-    )
+    sol = Solution.from_core(setup, cfg, *_solve_jit(setup, cfg))
     return _check_result(sol) if throw else sol

@@ -23,7 +23,6 @@ from typing import ClassVar
 import diffrax
 import equinox as eqx
 import jax
-import jax.numpy as jnp
 
 
 class VelocityVerlet(diffrax.AbstractSolver):

@@ -10,7 +10,6 @@ solves one lane and reduces it.
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 import sys
 import time
@@ -128,13 +127,9 @@ def load_sweep(path) -> SweepResult:
 # ---- core: one lane -------------------------------------------------------------------
 
 
-def _lane(setup: Setup, cfg, observables: tuple[Observable, ...], groups):
-    out, code, n_steps = solve_setup(setup, cfg)
-    sol = Solution(
-        ts=jnp.asarray(cfg.save_times()), fields=out, result=code, n_steps=n_steps,
-        input_energy=0.5 * setup.striker.mass * setup.striker.velocity**2, setup=setup,
-        dt=cfg.dt, groups=groups,
-    )
+def _lane(setup: Setup, cfg, observables: tuple[Observable, ...]):
+    sol = Solution.from_core(setup, cfg, *solve_setup(setup, cfg))
+    code = sol.result
     values = {o.name: jnp.asarray(o(sol), dtype=float) for o in observables}
     finite = jnp.all(jnp.stack([jnp.all(jnp.isfinite(v)) for v in values.values()]))
     code = jnp.where((code == Result.SUCCESS) & ~finite, Result.NONFINITE, code)
@@ -148,7 +143,6 @@ def _lane(setup: Setup, cfg, observables: tuple[Observable, ...], groups):
 class _Plan:
     cfg: object
     observables: tuple
-    groups: tuple
     n_devices: int
 
 
@@ -159,7 +153,7 @@ def _compiled(plan: _Plan, devices):
     key = (plan, tuple(d.id for d in devices))
     if key not in _COMPILED:
         def run(stacked):
-            return jax.vmap(lambda s: _lane(s, plan.cfg, plan.observables, plan.groups))(stacked)
+            return jax.vmap(lambda s: _lane(s, plan.cfg, plan.observables))(stacked)
 
         if len(devices) > 1:
             from jax.sharding import Mesh, PartitionSpec as P
@@ -275,7 +269,7 @@ def sweep(
     mine = np.arange(proc * share, min((proc + 1) * share, n_lanes))
     chunk = min(chunk_size, max(len(mine), 1))
     chunk = n_dev * math.ceil(chunk / n_dev)
-    plan = _Plan(cfg, obs, setup.energy_groups()[0], n_dev)
+    plan = _Plan(cfg, obs, n_dev)
     fn = _compiled(plan, devices)
 
     local_vals = {o.name: np.empty(len(mine)) for o in obs}

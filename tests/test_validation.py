@@ -3,7 +3,6 @@
 import math
 
 import equinox as eqx
-import numpy as np
 import pytest
 
 import jaxgran as jg
