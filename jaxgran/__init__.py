@@ -21,7 +21,7 @@ from .solve import (  # noqa: E402
     simulate,
     solve_setup,
 )
-from .solvers import VelocityVerlet  # noqa: E402
+from .solvers import PEFRL, SymplecticSplitting, VelocityVerlet  # noqa: E402
 from .devices import use_cpu_devices  # noqa: E402
 from .sweeps import SweepResult, load_sweep, sweep  # noqa: E402
 from .sensitivity import Sensitivity, sensitivity  # noqa: E402
@@ -30,7 +30,7 @@ from .threshold import SwitchingCurve, Threshold, find_threshold, switching_curv
 from ._version import __version__  # noqa: E402
 
 __all__ = [
-    "ChainDynamics", "FIELDS", "Material", "Result", "Segment", "Setup", "Solution", "SolverError",
+    "ChainDynamics", "FIELDS", "Material", "PEFRL", "SymplecticSplitting", "Result", "Segment", "Setup", "Solution", "SolverError",
     "Striker", "VelocityVerlet", "Wall", "__version__", "choose_dt", "describe", "dynamics",
     "hertz_force", "hertz_potential", "hertz_prefactor", "materials", "presets", "simulate",
     "solve_setup", "static_state", "validate", "batch", "observables", "sweep", "SweepResult", "load_sweep",

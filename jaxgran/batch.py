@@ -17,7 +17,16 @@ import numpy as np
 
 from ._checks import check_finite, check_nonnegative, check_poisson, check_positive
 from .chain import Setup, validate
-from .solve import STEP_FACTOR, Result, Solution, SolverError, contact_frequencies, make_config, solve_setup
+from .solve import (
+    DEFAULT_SOLVER,
+    Result,
+    Solution,
+    SolverError,
+    contact_frequencies,
+    make_config,
+    solve_setup,
+    step_factor,
+)
 
 UNITS = {
     "magnetic_force": "N", "forces": "N", "gravity": "m/s^2", "damping": "N s/m", "velocity": "m/s", "mass": "kg",
@@ -117,8 +126,10 @@ def _max_frequency(stacked):
     return jnp.max(jax.vmap(lambda s: jnp.max(contact_frequencies(s)))(stacked))
 
 
-def choose_dt_batch(stacked: Setup, factor: float = STEP_FACTOR) -> float:
-    """One Verlet step for all lanes: `factor / omega_max` over the batch, s."""
+def choose_dt_batch(stacked: Setup, factor: float | None = None, *, solver: str = DEFAULT_SOLVER) -> float:
+    """One step for all lanes: `factor / omega_max` over the batch, s
+    (`factor` defaults to `STEP_FACTORS[solver]`, as in `choose_dt`)."""
+    factor = step_factor(solver) if factor is None else factor
     return factor / float(_max_frequency(stacked))
 
 
@@ -145,7 +156,7 @@ def simulate_batch(setup: Setup, values: dict, t_end, *, dt=None, throw: bool = 
     """
     stacked = stack(setup, values)
     if dt is None:
-        dt = choose_dt_batch(stacked)
+        dt = choose_dt_batch(stacked, solver=options.get("solver", DEFAULT_SOLVER))
     cfg = make_config(lane(stacked, 0), t_end, dt=dt, **options)
     sol = Solution.from_core(stacked, cfg, *_solve_lanes(stacked, cfg))
     code = np.asarray(sol.result)

@@ -37,7 +37,7 @@ Layout (all values SI):
     t_end = 1e-3              # s
     save_every = 1e-6         # s
     dt = 3e-8                 # s, optional (default: chosen automatically)
-    solver = "verlet"         # or "tsit5", "dopri5", "dopri8"
+    solver = "pefrl"          # or "verlet", "tsit5", "dopri5", "dopri8"
 """
 
 from __future__ import annotations

@@ -5,7 +5,7 @@ optimise"): forward mode (`jax.jacfwd`, diffrax `ForwardMode`) by default, one
 tangent per parameter at about 1.5-2.5x the cost of a solve; reverse mode
 (`jax.grad`, diffrax `RecursiveCheckpointAdjoint`, checkpointed) for many
 parameters. Derivatives need a finer step than values (physics.md, issue 5):
-by default the step is half of `choose_dt`.
+by default the step is `DERIVATIVE_STEP_FRACTIONS[solver]` of `choose_dt`.
 """
 
 from __future__ import annotations
@@ -21,10 +21,15 @@ from . import observables as obs_mod
 from .batch import choose_dt_batch, get_param, lane, set_params, stack
 from .chain import Setup, validate
 from .observables import Observable
-from .solve import FIELDS, Result, Solution, make_config, solve_setup
+from .solve import DEFAULT_SOLVER, FIELDS, Result, Solution, make_config, solve_setup
 
-#: Default step for derivatives, as a fraction of `choose_dt`.
-DERIVATIVE_STEP_FRACTION = 0.5
+#: Default step for derivatives, as a fraction of `choose_dt(setup, solver=)`.
+#: Chosen on fig2 (windowed fraction, d/dmagnetic_force, against dt/16) for a
+#: relative derivative error below 1e-3: Verlet 3.6e-4 at 0.5; PEFRL 4.7e-3 at
+#: 0.5 and 4.7e-4 at 0.25. At these steps both solvers cost about the same
+#: number of force evaluations: the derivative is only as smooth as the C^1
+#: contact law, and PEFRL's fourth order does not carry over to it.
+DERIVATIVE_STEP_FRACTIONS = {"verlet": 0.5, "pefrl": 0.25}
 
 
 @dataclasses.dataclass
@@ -36,7 +41,7 @@ class Sensitivity:
         gradient: {parameter: d value / d parameter} (same shape as value),
             in the observable's unit per the parameter's SI unit.
         result: `Result` code(s) of the solve(s).
-        dt: the Verlet step used, s.
+        dt: the fixed step used, s.
         mode: "forward" or "reverse".
     """
 
@@ -84,6 +89,7 @@ def sensitivity(
     mode: str = "forward",
     at: dict | None = None,
     dt: float | None = None,
+    solver: str = DEFAULT_SOLVER,
     save_every: float = 1e-6,
     energy_tol: float | None = 1e-3,
 ) -> Sensitivity:
@@ -100,7 +106,8 @@ def sensitivity(
         at: optional {parameter: 1-D values}: evaluate at each lane (zipped)
             in one vmapped program; derivatives are taken with respect to
             `params` at each lane's values.
-        dt: Verlet step, s (default `DERIVATIVE_STEP_FRACTION * choose_dt`).
+        dt: fixed step, s (default `DERIVATIVE_STEP_FRACTIONS[solver] * choose_dt`).
+        solver: "pefrl" (default) or "verlet".
         save_every: save interval, s.
     """
     validate(setup)
@@ -117,8 +124,11 @@ def sensitivity(
     values = {} if at is None else {k: np.atleast_1d(np.asarray(v, dtype=float)) for k, v in at.items()}
     lanes = stack(setup, values) if values else jax.tree_util.tree_map(lambda x: jnp.asarray(x)[None], setup)
     if dt is None:
-        dt = DERIVATIVE_STEP_FRACTION * choose_dt_batch(lanes)
-    cfg = make_config(lane(lanes, 0), t_end, save_every=save_every, fields=fields, dt=dt, adjoint=adjoint,
+        if solver not in DERIVATIVE_STEP_FRACTIONS:
+            raise ValueError(f"sensitivity needs a fixed-step solver ({', '.join(DERIVATIVE_STEP_FRACTIONS)}) "
+                             f"or an explicit dt=, got solver={solver!r}")
+        dt = DERIVATIVE_STEP_FRACTIONS[solver] * choose_dt_batch(lanes, solver=solver)
+    cfg = make_config(lane(lanes, 0), t_end, save_every=save_every, fields=fields, dt=dt, solver=solver, adjoint=adjoint,
                       energy_tol=energy_tol)
     if not values:
         theta = {n: jnp.asarray(get_param(setup, n), dtype=float) for n in names}

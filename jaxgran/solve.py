@@ -22,7 +22,7 @@ from ._checks import check_time, is_concrete
 from .chain import Setup, validate
 from .contact import hertz_stiffness
 from .dynamics import ChainDynamics
-from .solvers import SOLVERS, VelocityVerlet, adaptive_solver
+from .solvers import FIXED_STEP, SOLVERS, adaptive_solver
 
 FIELDS = (
     "u",
@@ -74,10 +74,24 @@ class SolverError(RuntimeError):
 
 # ---- step choice ---------------------------------------------------------------
 
-#: Verlet step in units of the shortest linearised contact period / (2 pi):
-#: h = STEP_FACTOR / omega_max. Chosen on fig1/fig2 for |energy_error| < 1e-5
-#: over 1 ms (see tests/test_energy.py); Verlet is stable below 2.
-STEP_FACTOR = 0.01
+#: The solver `simulate`, `sweep` and `sensitivity` use unless told otherwise.
+DEFAULT_SOLVER = "pefrl"
+
+#: Default step of each fixed-step solver in units of the shortest linearised
+#: contact period / (2 pi): h = factor / omega_max. Each is chosen on fig1/fig2
+#: for |energy_error| < 1e-5 over 1 ms, saving every 1 us (tests/test_energy.py):
+#: Verlet 4.9e-6 and 4.0e-6 at 0.01; PEFRL 1.6e-6 and 1.4e-6 at 0.08 (at 0.1
+#: it reaches 1.5e-5: its energy error jumps at contact events and is not
+#: monotone in the step). Verlet is stable below 2.
+STEP_FACTORS = {"verlet": 0.01, "pefrl": 0.08}
+STEP_FACTOR = STEP_FACTORS["verlet"]
+
+
+def step_factor(solver: str = DEFAULT_SOLVER) -> float:
+    """The default step factor of `solver` (adaptive solvers start from Verlet's)."""
+    if solver not in SOLVERS:
+        raise ValueError(f"unknown solver {solver!r}; valid: {', '.join(map(repr, SOLVERS))}")
+    return STEP_FACTORS.get(solver, STEP_FACTOR)
 
 
 def peak_force_estimate(setup: Setup):
@@ -107,9 +121,11 @@ def contact_frequencies(setup: Setup, force=None):
     return jnp.sqrt(k * pair)
 
 
-def choose_dt(setup: Setup, factor: float = STEP_FACTOR) -> float:
-    """The default Verlet step, s: `factor / max(omega_c)` at the expected peak
-    force (the stiffest linearised contact). Needs a concrete set-up."""
+def choose_dt(setup: Setup, factor: float | None = None, *, solver: str = DEFAULT_SOLVER) -> float:
+    """The default step of `solver`, s: `factor / max(omega_c)` at the expected
+    peak force (the stiffest linearised contact); `factor` defaults to
+    `STEP_FACTORS[solver]`. Needs a concrete set-up."""
+    factor = step_factor(solver) if factor is None else factor
     for leaf in jax.tree_util.tree_leaves(setup):
         if not is_concrete(leaf):
             raise ValueError(
@@ -137,7 +153,7 @@ class SolveConfig:
     t_end: float
     save_every: float
     fields: tuple[str, ...] = FIELDS
-    solver: str = "verlet"
+    solver: str = DEFAULT_SOLVER
     substeps: int = 1
     rtol: float = 1e-10
     atol: float = 1e-16
@@ -159,7 +175,7 @@ class SolveConfig:
 
     @property
     def dt(self) -> float:
-        """The Verlet step actually taken, s."""
+        """The fixed step actually taken, s."""
         return self.save_every / self.substeps
 
 
@@ -170,7 +186,7 @@ def make_config(
     save_every=None,
     fields=None,
     dt=None,
-    solver: str = "verlet",
+    solver: str = DEFAULT_SOLVER,
     rtol: float = 1e-10,
     atol: float = 1e-16,
     max_steps: int | None = None,
@@ -192,9 +208,9 @@ def make_config(
         raise ValueError(f"adjoint must be 'reverse' or 'forward', got {adjoint!r}")
     if energy_tol is not None and not energy_tol > 0:
         raise ValueError(f"energy_tol must be > 0 or None, got {energy_tol!r}")
-    h = choose_dt(setup) if dt is None else check_time("dt", dt)
+    h = choose_dt(setup, solver=solver) if dt is None else check_time("dt", dt)
     n_saves = _n_intervals(t_end, save_every) + 1
-    if solver == "verlet":
+    if solver in FIXED_STEP:
         substeps = max(1, int(math.ceil(save_every / h - 1e-9)))
         steps = n_saves + 1
         if max_steps is not None and max_steps < steps:
@@ -257,8 +273,8 @@ def solve_setup(setup: Setup, cfg: SolveConfig):
     def save_fn(t, y, args):
         return _saved_fields(args, y, cfg.fields, body_group, contact_group, n_groups, H0, E_in)
 
-    if cfg.solver == "verlet":
-        solver = VelocityVerlet(substeps=cfg.substeps, unroll=cfg.unroll)
+    if cfg.solver in FIXED_STEP:
+        solver = FIXED_STEP[cfg.solver](substeps=cfg.substeps, unroll=cfg.unroll)
         controller = diffrax.StepTo(ts=ts)
         dt0 = None
     else:
@@ -316,7 +332,7 @@ class Solution(eqx.Module):
         n_steps: diffrax steps taken.
         input_energy: E_in = striker kinetic energy, J.
         setup: the simulated `Setup`.
-        dt: Verlet step, s (for adaptive solvers, the initial step).
+        dt: fixed step, s (for adaptive solvers, the initial step).
         groups: names of the `segment_energy` columns (static).
     """
 
@@ -340,7 +356,7 @@ class Solution(eqx.Module):
             n_steps=n_steps,
             input_energy=jnp.asarray(0.5 * setup.striker.mass * setup.striker.velocity**2),
             setup=setup,
-            dt=cfg.dt if cfg.solver == "verlet" else float(cfg.dt0),
+            dt=cfg.dt if cfg.solver in FIXED_STEP else float(cfg.dt0),
             groups=setup.energy_groups()[0],
         )
 
@@ -409,7 +425,7 @@ def simulate(
     save_every=None,
     fields=None,
     dt=None,
-    solver: str = "verlet",
+    solver: str = DEFAULT_SOLVER,
     rtol: float = 1e-10,
     atol: float = 1e-16,
     max_steps: int | None = None,
@@ -424,10 +440,12 @@ def simulate(
         t_end: end time, s.
         save_every: save interval, s (default t_end / 1000).
         fields: names from `FIELDS` to save (default all).
-        dt: Verlet step, s (default `choose_dt(setup)`; rounded down so that it
-            divides `save_every`). For adaptive solvers, the initial step.
-        solver: "verlet" (fixed step, symplectic, default) or a diffrax adaptive
-            solver "tsit5", "dopri5", "dopri8" with a PID controller (rtol, atol).
+        dt: fixed step, s (default `choose_dt(setup, solver=solver)`; rounded
+            down so that it divides `save_every`). For adaptive solvers, the
+            initial step.
+        solver: a fixed-step symplectic splitting, "pefrl" (fourth order, the
+            default) or "verlet" (second order), or a diffrax adaptive solver
+            "tsit5", "dopri5", "dopri8" with a PID controller (rtol, atol).
         max_steps: diffrax step limit (adaptive solvers; default 100 000).
         adjoint: "reverse" (for `jax.grad`) or "forward" (for `jax.jvp`/`jacfwd`).
         energy_tol: flag the run when |energy_error| exceeds it (None: never).

@@ -1,18 +1,28 @@
-"""A fixed-step velocity-Verlet integrator written as a diffrax solver.
+"""Fixed-step symplectic splittings written as diffrax solvers.
 
-One diffrax step of length H advances `substeps` Verlet steps of h = H / substeps:
+For H = T(v) + V(u) a splitting alternates drifts u += a_i h v and kicks
+v += b_i h F(u, v) / m. One diffrax step of length H advances `substeps`
+splitting steps of h = H / substeps, so diffrax's per-step bookkeeping stays
+off the hot loop.
 
-    v_{1/2} = v_n + (h/2) a(u_n, v_n),
-    u_{n+1} = u_n + h v_{1/2},
-    v_{n+1} = v_{1/2} + (h/2) a(u_{n+1}, v_{1/2}).
+- `VelocityVerlet` (kick 1/2, drift 1, kick 1/2): second order, one force
+  evaluation per step (the last kick's acceleration is carried to the next
+  step, first same as last). Source: W. C. Swope et al., J. Chem. Phys. 76,
+  637 (1982).
+- `PEFRL` (drift xi, kick (1 - 2 lambda)/2, drift chi, kick lambda,
+  drift 1 - 2 (chi + xi), kick lambda, drift chi, kick (1 - 2 lambda)/2,
+  drift xi): fourth order, four force evaluations per step, with an error
+  constant about 1/100 of Forest-Ruth's. Source: I. P. Omelyan, I. M. Mryglod,
+  R. Folk, Comput. Phys. Commun. 146, 188 (2002), eq. (20) and Table
+  ("PEFRL"). Hertz forces go as delta^(3/2), so they are only C^1 where a
+  contact opens or closes; there the local error is larger than h^5, and on a
+  chain whose contacts open the observed order lies between 2 and 4
+  (tests/test_convergence.py measures both regimes).
 
-It is symplectic and second order for forces that depend on u only; the
-acceleration is carried between steps (first same as last), so each Verlet step
-costs one force evaluation. Packing many Verlet steps into one diffrax step
-keeps diffrax's per-step bookkeeping off the hot loop. A dashpot force is
-evaluated at the half-step velocity (first-order in the damping only).
-Source: W. C. Swope et al., J. Chem. Phys. 76, 637 (1982); E. Hairer, C. Lubich,
-G. Wanner, *Geometric Numerical Integration* (Springer 2006), sec. I.1.4.
+Both are symmetric and symplectic for forces that depend on u only. A dashpot
+force is evaluated with the velocity at the start of each kick (first order in
+the damping only). Source for splittings in general: E. Hairer, C. Lubich,
+G. Wanner, *Geometric Numerical Integration* (Springer 2006), sec. II.5 and V.3.
 """
 
 from __future__ import annotations
@@ -25,16 +35,26 @@ import equinox as eqx
 import jax
 
 
-class VelocityVerlet(diffrax.AbstractSolver):
-    """Velocity Verlet for an `ODETerm` whose vector field maps (u, v) to (v, a).
+class SymplecticSplitting(diffrax.AbstractSolver):
+    """A symmetric drift-kick splitting for an `ODETerm` mapping (u, v) to (v, a).
+
+    Subclasses set `kicks` and `drifts` (fractions of h) and `kick_first`:
+    kick-first sequences b_0 a_0 b_1 ... a_{s-1} b_s carry the acceleration
+    between steps (s force evaluations per step); drift-first sequences
+    a_0 b_0 a_1 ... b_{s-1} a_s evaluate s forces per step.
 
     Attributes:
-        substeps: Verlet steps per diffrax step (static).
+        substeps: splitting steps per diffrax step (static).
         unroll: loop unrolling of the sub-steps (static, speed only).
     """
 
     substeps: int = eqx.field(static=True, default=1)
     unroll: int = eqx.field(static=True, default=1)
+
+    kicks: ClassVar[tuple[float, ...]]
+    drifts: ClassVar[tuple[float, ...]]
+    kick_first: ClassVar[bool]
+    splitting_order: ClassVar[int]
 
     term_structure: ClassVar = diffrax.AbstractTerm
     interpolation_cls: ClassVar[Callable[..., diffrax.LocalLinearInterpolation]] = (
@@ -43,37 +63,89 @@ class VelocityVerlet(diffrax.AbstractSolver):
 
     def __check_init__(self):
         if self.substeps < 1:
-            raise ValueError(f"VelocityVerlet.substeps must be >= 1, got {self.substeps}")
+            raise ValueError(f"{type(self).__name__}.substeps must be >= 1, got {self.substeps}")
+
+    @classmethod
+    def forces_per_step(cls) -> int:
+        """Force evaluations per splitting step."""
+        return len(cls.kicks) - 1 if cls.kick_first else len(cls.kicks)
 
     def order(self, terms):
-        return 2
+        return self.splitting_order
 
     def _acc(self, terms, t, u, v, args):
         return terms.vf(t, (u, v), args)[1]
 
     def init(self, terms, t0, t1, y0, args):
         u, v = y0
-        return self._acc(terms, t0, u, v, args)
+        return self._acc(terms, t0, u, v, args) if self.kick_first else None
+
+    def _kick_first(self, terms, t, h, u, v, a, args):
+        last = len(self.kicks) - 1
+        for i, b in enumerate(self.kicks):
+            if i > 0:
+                a = self._acc(terms, t, u, v, args)
+            v = v + (b * h) * a
+            if i < last:
+                u = u + (self.drifts[i] * h) * v
+        return u, v, a
+
+    def _drift_first(self, terms, t, h, u, v, args):
+        for i, c in enumerate(self.drifts):
+            u = u + (c * h) * v
+            if i < len(self.kicks):
+                v = v + (self.kicks[i] * h) * self._acc(terms, t, u, v, args)
+        return u, v
 
     def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
         del made_jump
         h = (t1 - t0) / self.substeps
-        half = 0.5 * h
-
-        def body(i, carry):
-            u, v, a = carry
-            v_half = v + half * a
-            u = u + h * v_half
-            a = self._acc(terms, t0 + (i + 1) * h, u, v_half, args)
-            return u, v_half + half * a, a
-
         u, v = y0
-        u, v, a = jax.lax.fori_loop(0, self.substeps, body, (u, v, solver_state), unroll=self.unroll)
+        if self.kick_first:
+
+            def body(i, carry):
+                return self._kick_first(terms, t0 + i * h, h, *carry, args)
+
+            u, v, a = jax.lax.fori_loop(0, self.substeps, body, (u, v, solver_state), unroll=self.unroll)
+        else:
+
+            def body(i, carry):
+                return self._drift_first(terms, t0 + i * h, h, *carry, args)
+
+            u, v = jax.lax.fori_loop(0, self.substeps, body, (u, v), unroll=self.unroll)
+            a = None
         y1 = (u, v)
         return y1, None, dict(y0=y0, y1=y1), a, diffrax.RESULTS.successful
 
     def func(self, terms, t0, y0, args):
         return terms.vf(t0, y0, args)
+
+
+class VelocityVerlet(SymplecticSplitting):
+    """Velocity Verlet: v += (h/2) a; u += h v; v += (h/2) a(u). Order 2."""
+
+    kicks: ClassVar = (0.5, 0.5)
+    drifts: ClassVar = (1.0,)
+    kick_first: ClassVar = True
+    splitting_order: ClassVar = 2
+
+
+_XI = 0.1786178958448091
+_LAMBDA = -0.2123418310626054
+_CHI = -0.06626458266981849
+
+
+class PEFRL(SymplecticSplitting):
+    """Omelyan-Mryglod-Folk position-extended Forest-Ruth-like splitting. Order 4."""
+
+    kicks: ClassVar = (0.5 * (1 - 2 * _LAMBDA), _LAMBDA, _LAMBDA, 0.5 * (1 - 2 * _LAMBDA))
+    drifts: ClassVar = (_XI, _CHI, 1 - 2 * (_CHI + _XI), _CHI, _XI)
+    kick_first: ClassVar = False
+    splitting_order: ClassVar = 4
+
+
+FIXED_STEP = {"verlet": VelocityVerlet, "pefrl": PEFRL}
+"""The fixed-step solvers, by name."""
 
 
 def adaptive_solver(name: str) -> diffrax.AbstractSolver:
@@ -83,8 +155,8 @@ def adaptive_solver(name: str) -> diffrax.AbstractSolver:
         return solvers[name]()
     except KeyError:
         raise ValueError(
-            f"unknown solver {name!r}; valid: 'verlet', {', '.join(map(repr, solvers))}"
+            f"unknown solver {name!r}; valid: {', '.join(map(repr, SOLVERS))}"
         ) from None
 
 
-SOLVERS = ("verlet", "tsit5", "dopri5", "dopri8")
+SOLVERS = ("verlet", "pefrl", "tsit5", "dopri5", "dopri8")

@@ -25,7 +25,7 @@ from .batch import choose_dt_batch, get_param, lane, param_unit, stack
 from .chain import Setup, describe, validate
 from .io import read_npz, write_npz
 from .observables import Observable
-from .solve import FIELDS, Result, Solution, make_config, solve_setup
+from .solve import DEFAULT_SOLVER, FIELDS, Result, Solution, make_config, solve_setup
 
 
 # ---- result ----------------------------------------------------------------------
@@ -203,6 +203,7 @@ def sweep(
     mode: str = "product",
     save_every: float = 1e-6,
     dt: float | None = None,
+    solver: str = DEFAULT_SOLVER,
     chunk_size: int | None = None,
     memory_budget: float = 2e9,
     devices=None,
@@ -219,7 +220,8 @@ def sweep(
         mode: "product" (outer product of the axes) or "zip" (lane i takes value i
             of every axis).
         save_every: save interval inside each lane, s (observables see these saves).
-        dt: Verlet step, s (default: the smallest any lane needs).
+        dt: fixed step, s (default: the smallest any lane needs).
+        solver: "pefrl" (default) or "verlet" (see `jaxgran.simulate`).
         chunk_size: lanes per compiled call (default: from `memory_budget`, bytes).
         devices: local devices to shard lanes over (default: all local devices).
         progress: print a progress bar per chunk (stderr).
@@ -254,8 +256,8 @@ def sweep(
 
     stacked_all = stack(setup, values)
     if dt is None:
-        dt = choose_dt_batch(stacked_all)
-    cfg = make_config(lane(stacked_all, 0), t_end, save_every=save_every, fields=fields, dt=dt,
+        dt = choose_dt_batch(stacked_all, solver=solver)
+    cfg = make_config(lane(stacked_all, 0), t_end, save_every=save_every, fields=fields, dt=dt, solver=solver,
                       energy_tol=energy_tol)
     devices = list(jax.local_devices() if devices is None else devices)
     n_dev = len(devices)
@@ -309,7 +311,7 @@ def sweep(
     metadata = {
         "jaxgran_version": __version__,
         "setup": describe(setup),
-        "t_end": t_end, "save_every": save_every, "dt": cfg.dt, "energy_tol": energy_tol,
+        "t_end": t_end, "save_every": save_every, "dt": cfg.dt, "solver": cfg.solver, "energy_tol": energy_tol,
         "fields": list(fields), "chunk_size": chunk, "devices": n_dev, "processes": n_proc,
     }
     timings = {"total_s": time.time() - t_start, "chunks_s": chunk_times,

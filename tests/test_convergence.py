@@ -1,8 +1,40 @@
-"""Velocity Verlet converges at second order (issue 2, test 2)."""
+"""Convergence orders of the fixed-step splittings (issue 2, test 2; issue 6).
 
+On a smooth problem the splittings show their textbook orders (Verlet 2,
+PEFRL 4). On a granular chain, where Hertz forces are only C^1 at opening
+contacts, PEFRL's order drops, but its error constant stays far below
+Verlet's; that is what buys its larger default step.
+"""
+
+import diffrax
+import jax.numpy as jnp
 import numpy as np
+import pytest
 
 import jaxgran as jg
+
+
+def _pendulum(solver_cls, n_steps, t_end=6.0):
+    term = diffrax.ODETerm(lambda t, y, args: (y[1], -jnp.sin(y[0])))
+    sol = diffrax.diffeqsolve(
+        term, solver_cls(), 0.0, t_end, t_end / n_steps, (jnp.asarray(1.5), jnp.asarray(0.0)),
+        saveat=diffrax.SaveAt(t1=True), max_steps=n_steps + 1,
+    )
+    return np.array([sol.ys[0][-1], sol.ys[1][-1]])
+
+
+@pytest.mark.parametrize("solver_cls, order", [(jg.VelocityVerlet, 2), (jg.PEFRL, 4)])
+def test_order_on_a_smooth_pendulum(solver_cls, order):
+    """Pendulum u'' = -sin u from u = 1.5 rad, 6 s, against Dopri8 at rtol 1e-13."""
+    ref = diffrax.diffeqsolve(
+        diffrax.ODETerm(lambda t, y, args: (y[1], -jnp.sin(y[0]))), diffrax.Dopri8(), 0.0, 6.0, 1e-3,
+        (jnp.asarray(1.5), jnp.asarray(0.0)), saveat=diffrax.SaveAt(t1=True),
+        stepsize_controller=diffrax.PIDController(rtol=1e-13, atol=1e-13), max_steps=100_000,
+    )
+    ref = np.array([ref.ys[0][-1], ref.ys[1][-1]])
+    errs = [np.linalg.norm(_pendulum(solver_cls, n) - ref) for n in (60, 120, 240)]
+    orders = np.log2(np.asarray(errs[:-1]) / np.asarray(errs[1:]))
+    assert np.all(np.abs(orders - order) < 0.15), (errs, orders)
 
 
 def test_verlet_order_two():
@@ -11,7 +43,7 @@ def test_verlet_order_two():
     setup = jg.presets.fig2()
     states = []
     for dt in (1e-7, 5e-8, 2.5e-8):
-        sol = jg.simulate(setup, 3e-4, save_every=1e-5, dt=dt, fields=("u", "v"))
+        sol = jg.simulate(setup, 3e-4, save_every=1e-5, dt=dt, solver="verlet", fields=("u", "v"))
         u, v = np.asarray(sol.u[-1]), np.asarray(sol.v[-1])
         states.append((u, v))
     for k, scale in ((0, 1e-6), (1, 1e-2)):
@@ -19,3 +51,24 @@ def test_verlet_order_two():
         d2 = np.linalg.norm(states[1][k] - states[2][k])
         order = np.log2(d1 / d2)
         assert abs(order - 2.0) < 0.15, ("uv"[k], order)
+
+
+def test_pefrl_error_against_verlet_at_larger_steps():
+    """State error on fig2 after 300 us against PEFRL at 2.5e-8 s. Measured:
+    PEFRL at 2e-7 s (4x Verlet's 5e-8 s) has 0.04x Verlet's error in u and
+    0.09x in v; at 4e-7 s (8x, the ratio of the default steps, STEP_FACTORS)
+    1.2x in u and 0.8x in v, for half the force evaluations."""
+    setup = jg.presets.fig2()
+
+    def state(solver, dt):
+        sol = jg.simulate(setup, 3e-4, save_every=1e-5, dt=dt, solver=solver, fields=("u", "v"))
+        return np.asarray(sol.u[-1]), np.asarray(sol.v[-1])
+
+    ref = state("pefrl", 2.5e-8)
+    verlet = state("verlet", 5e-8)
+    for dt, bound in ((2e-7, 0.2), (4e-7, 2.0)):
+        pefrl = state("pefrl", dt)
+        for k in (0, 1):
+            ratio = np.linalg.norm(pefrl[k] - ref[k]) / np.linalg.norm(verlet[k] - ref[k])
+            assert ratio < bound, (dt, "uv"[k], ratio)
+    assert jg.solve.STEP_FACTORS["pefrl"] / jg.solve.STEP_FACTORS["verlet"] <= 8

@@ -37,11 +37,12 @@ def test_contact_energies_nonnegative(run, request):
 
 
 def test_energy_error_falls_as_dt_squared():
+    """Verlet: max |energy_error| ~ dt^2."""
     setup = jg.presets.fig2()
     dts = [8e-8, 4e-8, 2e-8]
     errs = []
     for dt in dts:
-        sol = jg.simulate(setup, 3e-4, save_every=1e-6, dt=dt, fields=("energy_error",))
+        sol = jg.simulate(setup, 3e-4, save_every=1e-6, dt=dt, solver="verlet", fields=("energy_error",))
         errs.append(np.abs(np.asarray(sol.energy_error)).max())
     orders = np.log2(np.asarray(errs[:-1]) / np.asarray(errs[1:]))
     assert np.all(np.abs(orders - 2.0) < 0.15), (errs, orders)
@@ -49,5 +50,5 @@ def test_energy_error_falls_as_dt_squared():
 
 def test_energy_error_below_1e8_at_small_step():
     setup = jg.presets.fig1()
-    sol = jg.simulate(setup, 1e-3, save_every=1e-5, dt=1.25e-9, fields=("energy_error",))
+    sol = jg.simulate(setup, 1e-3, save_every=1e-5, dt=1.25e-9, solver="verlet", fields=("energy_error",))
     assert np.abs(np.asarray(sol.energy_error)).max() < 1e-8

@@ -70,12 +70,13 @@ def test_zip_mode_and_errors():
 
 def test_bad_lane_is_flagged_and_others_survive():
     # one step for all lanes, too large for the hardest impact only
+    # (max |energy_error| 3.9e-5, 4.7e-4 and 3.2e-3 with PEFRL at 2 us)
     r = jg.sweep(jg.presets.fig2(), {"velocity": [0.01, 0.44, 5.0]}, ["reflected_fraction", "energy_error"],
-                 T_END, dt=5e-7, progress=False)
+                 T_END, dt=2e-6, save_every=2e-6, progress=False)
     assert r.failed.tolist() == [False, False, True]
     assert r.result[2] == jg.Result.ENERGY_DRIFT
     assert r.failures()[0]["velocity"] == 5.0 and "energy_tol" in r.failures()[0]["message"]
-    sol = jg.simulate(jg.batch.set_params(jg.presets.fig2(), {"velocity": 0.44}), T_END, save_every=1e-6, dt=5e-7)
+    sol = jg.simulate(jg.batch.set_params(jg.presets.fig2(), {"velocity": 0.44}), T_END, save_every=2e-6, dt=2e-6)
     assert r.observables["reflected_fraction"][1] == pytest.approx(float(obs.named("reflected_fraction")(sol)),
                                                                    rel=1e-12)
 

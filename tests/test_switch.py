@@ -1,5 +1,7 @@
 """Sensitivities, threshold search and switching curve (issue 5)."""
 
+import importlib
+
 import equinox as eqx
 import numpy as np
 import pytest
@@ -34,13 +36,16 @@ def test_sensitivity_matches_central_difference(mode, converged_dt):
 
 
 def test_default_step_derivative_accuracy(converged_dt):
-    """The default call (half of choose_dt) against the converged step: the
-    derivative to better than 1e-3 relative (measured: ~4e-4)."""
+    """The default call (DERIVATIVE_STEP_FRACTIONS of choose_dt) against the
+    converged step: the derivative to better than 1e-3 relative (measured:
+    4.7e-4)."""
     setup = jg.presets.fig2()
     ref = jg.sensitivity(setup, WINDOWED, "magnetic_force", T_END, dt=converged_dt)
     default = jg.sensitivity(setup, WINDOWED, "magnetic_force", T_END)
-    # half of choose_dt, rounded down so that it divides the save interval
-    assert 0.45 * jg.choose_dt(setup) < default.dt <= 0.5 * jg.choose_dt(setup)
+    # the fraction of choose_dt, rounded down so that it divides the save interval
+    fractions = importlib.import_module("jaxgran.sensitivity").DERIVATIVE_STEP_FRACTIONS
+    h = fractions[jg.solve.DEFAULT_SOLVER] * jg.choose_dt(setup)
+    assert 0.9 * h < default.dt <= h
     rel = abs(float(default.gradient["magnetic_force"]) / float(ref.gradient["magnetic_force"]) - 1)
     assert rel < 1e-3, rel
 

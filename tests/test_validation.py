@@ -111,10 +111,11 @@ def test_unknown_names():
 def test_failures_are_reported_not_returned_quietly():
     setup = jg.presets.fig2()
     # a step far too large: the state blows up or the energy drifts, never silently
-    sol = jg.simulate(setup, 2e-4, save_every=1e-5, dt=2e-6, throw=False)
-    assert int(sol.result) in (jg.Result.NONFINITE, jg.Result.ENERGY_DRIFT)
-    with pytest.raises(jg.SolverError, match="simulation failed"):
-        jg.simulate(setup, 2e-4, save_every=1e-5, dt=2e-6)
+    for solver in ("pefrl", "verlet"):
+        sol = jg.simulate(setup, 2e-4, save_every=1e-5, dt=5e-6, solver=solver, throw=False)
+        assert int(sol.result) in (jg.Result.NONFINITE, jg.Result.ENERGY_DRIFT), solver
+        with pytest.raises(jg.SolverError, match="simulation failed"):
+            jg.simulate(setup, 2e-4, save_every=1e-5, dt=5e-6, solver=solver)
     # adaptive solver out of steps
     sol = jg.simulate(setup, 2e-4, solver="tsit5", max_steps=20, throw=False)
     assert int(sol.result) == jg.Result.MAX_STEPS
