@@ -15,9 +15,11 @@ names, shapes and the interface position are static structure.
 from __future__ import annotations
 
 import math
+import weakref
 from typing import Literal
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
@@ -233,27 +235,9 @@ class Setup(eqx.Module):
         return sum(s.count for s in self.segments[: self.interface])
 
     def energy_groups(self) -> tuple[tuple[str, ...], np.ndarray, np.ndarray]:
-        """Energy bookkeeping: (group names, group of each body, group of each contact).
-
-        Groups: "striker" (its kinetic and gravitational energy plus the striker
-        contact), one per segment (its beads and its internal contacts; the last
-        segment also owns the wall contact), and one per inter-segment contact,
-        named "upper|lower".
-        """
-        names = ["striker"]
-        body_group = [0]
-        contact_group = [0]
-        for j, s in enumerate(self.segments):
-            names.append(s.name)
-            g = len(names) - 1
-            body_group += [g] * s.count
-            contact_group += [g] * (s.count - 1)
-            if j + 1 < len(self.segments):
-                names.append(f"{s.name}|{self.segments[j + 1].name}")
-                contact_group.append(len(names) - 1)
-        if self.wall is not None:
-            contact_group.append(len(names) - 1)
-        return tuple(names), np.asarray(body_group), np.asarray(contact_group)
+        """Energy bookkeeping: (group names, group of each body, group of each
+        contact); see `jaxgran.chain.energy_groups`."""
+        return energy_groups(self)
 
     def side_bodies(self, side: str) -> list[int]:
         """Body indices of the beads on `side` ('incident' or 'transmitted'), or
@@ -268,19 +252,55 @@ class Setup(eqx.Module):
         return [b for n in chosen[side] for b in bodies[n]]
 
     def sides(self) -> dict[str, tuple[str, ...]]:
-        """Energy groups on each side: 'striker', 'incident' (reflected energy),
-        'interface' and 'transmitted' (wall contact included)."""
-        names = [s.name for s in self.segments]
-        k = self.interface
-        inc = names[:k] + [f"{a}|{b}" for a, b in zip(names[: k - 1], names[1:k])] if k > 0 else []
-        tr = names[k:] + [f"{a}|{b}" for a, b in zip(names[k:-1], names[k + 1 :])]
-        iface = [f"{names[k - 1]}|{names[k]}"] if 0 < k < len(names) else []
-        return {
-            "striker": ("striker",),
-            "incident": tuple(inc),
-            "interface": tuple(iface),
-            "transmitted": tuple(tr),
-        }
+        """Energy groups on each side; see `jaxgran.chain.sides`."""
+        return sides(self)
+
+
+# ---- structure (static, plain Python) -----------------------------------------
+# Module-level functions rather than methods: binding a method of an equinox
+# Module costs ~40 us per access, which the read-outs of a solution would pay
+# on every call.
+
+
+def energy_groups(setup: Setup) -> tuple[tuple[str, ...], np.ndarray, np.ndarray]:
+    """Energy bookkeeping: (group names, group of each body, group of each contact).
+
+    Groups: "striker" (its kinetic and gravitational energy plus the striker
+    contact), one per segment (its beads and its internal contacts; the last
+    segment also owns the wall contact), and one per inter-segment contact,
+    named "upper|lower".
+    """
+    segments = setup.segments
+    names = ["striker"]
+    body_group = [0]
+    contact_group = [0]
+    for j, s in enumerate(segments):
+        names.append(s.name)
+        g = len(names) - 1
+        body_group += [g] * s.count
+        contact_group += [g] * (s.count - 1)
+        if j + 1 < len(segments):
+            names.append(f"{s.name}|{segments[j + 1].name}")
+            contact_group.append(len(names) - 1)
+    if setup.wall is not None:
+        contact_group.append(len(names) - 1)
+    return tuple(names), np.asarray(body_group), np.asarray(contact_group)
+
+
+def sides(setup: Setup) -> dict[str, tuple[str, ...]]:
+    """Energy groups on each side: 'striker', 'incident' (reflected energy),
+    'interface' and 'transmitted' (wall contact included)."""
+    names = [s.name for s in setup.segments]
+    k = setup.interface
+    inc = names[:k] + [f"{a}|{b}" for a, b in zip(names[: k - 1], names[1:k])] if k > 0 else []
+    tr = names[k:] + [f"{a}|{b}" for a, b in zip(names[k:-1], names[k + 1 :])]
+    iface = [f"{names[k - 1]}|{names[k]}"] if 0 < k < len(names) else []
+    return {
+        "striker": ("striker",),
+        "incident": tuple(inc),
+        "interface": tuple(iface),
+        "transmitted": tuple(tr),
+    }
 
 
 # ---- derived arrays (pure jnp, traceable) -------------------------------------
@@ -391,12 +411,21 @@ def describe(setup: Setup) -> dict:
     }
 
 
+# Set-ups that passed `validate`, by id. Only set-ups whose leaves are all
+# concrete jax Arrays are remembered: Modules are frozen and jax Arrays
+# immutable, so such a set-up stays valid for its whole life.
+_VALIDATED: weakref.WeakValueDictionary = weakref.WeakValueDictionary()
+
+
 def validate(setup: Setup) -> None:
     """Re-run every value check on a (possibly modified) set-up.
 
     `eqx.tree_at` and sweeps build set-ups without `__init__`, so the public
-    entry points call this on the concrete set-up before tracing it.
+    entry points call this on the concrete set-up before tracing it. A set-up
+    already checked is not checked again (repeated calls cost ~1 us).
     """
+    if _VALIDATED.get(id(setup)) is setup:
+        return
     if not isinstance(setup, Setup):
         raise ValueError(f"setup must be a jaxgran Setup, got {type(setup).__name__}")
     mats = [setup.striker.material] + [s.material for s in setup.segments]
@@ -408,3 +437,6 @@ def validate(setup: Setup) -> None:
         s.__check_init__()
     setup.striker.__check_init__()
     setup.__check_init__()
+    leaves = jax.tree_util.tree_leaves(setup)
+    if all(isinstance(x, jax.Array) and is_concrete(x) for x in leaves):
+        _VALIDATED[id(setup)] = setup

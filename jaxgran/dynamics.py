@@ -31,6 +31,7 @@ class ChainDynamics(eqx.Module):
     """
 
     mass: Float[Array, " B"]
+    inv_mass: Float[Array, " B"]
     A: Float[Array, " C"]
     f_ext: Float[Array, " B"]
     damping: Float[Array, ""]
@@ -44,8 +45,10 @@ class ChainDynamics(eqx.Module):
     def from_setup(cls, setup: Setup) -> "ChainDynamics":
         F0, delta0, u0 = static_state(setup)
         v0 = jnp.zeros(setup.n_bodies).at[0].set(setup.striker.velocity)
+        mass = body_masses(setup)
         return cls(
-            mass=body_masses(setup),
+            mass=mass,
+            inv_mass=1.0 / mass,
             A=contact_prefactors(setup),
             f_ext=external_forces(setup),
             damping=setup.damping,
@@ -108,8 +111,9 @@ class ChainDynamics(eqx.Module):
         return self.f_ext + self._contacts_to_bodies(q)
 
     def acceleration(self, u, v):
-        """dv/dt, m/s^2."""
-        return self.force(u, v) / self.mass
+        """dv/dt, m/s^2 (times 1/m, computed once: a division per bead per
+        force evaluation is measurably slower)."""
+        return self.force(u, v) * self.inv_mass
 
     def vector_field(self, t, y, args=None):
         """d(u, v)/dt = (v, a(u, v)); the diffrax vector field."""

@@ -19,7 +19,7 @@ import numpy as np
 from jaxtyping import Array
 
 from ._checks import check_time, is_concrete
-from .chain import Setup, validate
+from .chain import Setup, energy_groups, sides, validate
 from .contact import hertz_stiffness
 from .dynamics import ChainDynamics
 from .solvers import FIXED_STEP, SOLVERS, adaptive_solver
@@ -161,7 +161,7 @@ class SolveConfig:
     max_steps: int = 100_000
     adjoint: str = "reverse"
     energy_tol: float | None = 1e-3
-    unroll: int = 1
+    unroll: int = 2
 
     @property
     def n_saves(self) -> int:
@@ -243,13 +243,24 @@ def _saved_fields(dyn: ChainDynamics, y, fields, body_group, contact_group, n_gr
     if "contact_energy" in fields:
         out["contact_energy"] = dyn.contact_excess_energy(u)
     if "segment_energy" in fields:
-        e = jnp.zeros(n_groups)
-        e = e.at[body_group].add(dyn.body_excess_energy(u, v))
-        out["segment_energy"] = e.at[contact_group].add(dyn.contact_excess_energy(u))
+        # groups are runs of consecutive bodies and contacts: sums over static
+        # slices fuse into one loop, where a scatter-add or a matmul would not
+        eb, ec = dyn.body_excess_energy(u, v), dyn.contact_excess_energy(u)
+        out["segment_energy"] = jnp.stack([_run_sum(eb, body_group, g) + _run_sum(ec, contact_group, g)
+                                           for g in range(n_groups)])
     if "energy_error" in fields:
         scale = jnp.where(E_in > 0, E_in, 1.0)
         out["energy_error"] = (dyn.hamiltonian(u, v) - H0) / scale
     return out
+
+
+def _run_sum(x, group, g):
+    """Sum of x over the (consecutive) entries whose group is g."""
+    idx = np.flatnonzero(group == g)
+    if idx.size == 0:
+        return jnp.zeros((), x.dtype)
+    assert idx[-1] - idx[0] + 1 == idx.size, "energy groups must be runs"
+    return jnp.sum(x[idx[0] : idx[-1] + 1])
 
 
 def _vector_field(t, y, dyn: ChainDynamics):
@@ -263,8 +274,8 @@ def solve_setup(setup: Setup, cfg: SolveConfig):
     number of diffrax steps).
     """
     dyn = ChainDynamics.from_setup(setup)
-    _, body_group, contact_group = setup.energy_groups()
-    n_groups = len(setup.energy_groups()[0])
+    names, body_group, contact_group = energy_groups(setup)
+    n_groups = len(names)
     y0 = (dyn.u0, dyn.v0)
     H0 = dyn.hamiltonian(*y0)
     E_in = dyn.input_energy()
@@ -311,7 +322,9 @@ def solve_setup(setup: Setup, cfg: SolveConfig):
     return out, code, n_steps
 
 
-_solve_jit = eqx.filter_jit(solve_setup)
+# jax.jit rather than eqx.filter_jit: every leaf of a Setup is an array and the
+# config is hashable, and jax.jit's C++ dispatch saves ~0.1 ms per call.
+_solve_jit = jax.jit(solve_setup, static_argnums=1)
 
 
 # ---- public -----------------------------------------------------------------------
@@ -349,56 +362,53 @@ class Solution(eqx.Module):
     def from_core(cls, setup: Setup, cfg: SolveConfig, fields, result, n_steps) -> "Solution":
         """Wrap what `solve_setup` returned for `setup` (one lane or a stacked
         batch) under `cfg`. E_in = m_s v^2 / 2 of the striker."""
+        m, v = setup.striker.mass, setup.striker.velocity
+        # numpy for concrete values: eager jax ops on scalars cost ~20 us each
+        xp = np if is_concrete(m) and is_concrete(v) else jnp
         return cls(
-            ts=jnp.asarray(cfg.save_times()),
+            ts=xp.asarray(cfg.save_times()),
             fields=fields,
             result=result,
             n_steps=n_steps,
-            input_energy=jnp.asarray(0.5 * setup.striker.mass * setup.striker.velocity**2),
+            input_energy=0.5 * xp.asarray(m) * xp.asarray(v) ** 2,
             setup=setup,
             dt=cfg.dt if cfg.solver in FIXED_STEP else float(cfg.dt0),
-            groups=setup.energy_groups()[0],
+            groups=energy_groups(setup)[0],
         )
 
-    def _get(self, name):
-        if name not in self.fields:
-            raise KeyError(f"{name!r} was not saved; pass fields=(..., {name!r}) to simulate")
-        return self.fields[name]
-
+    # Read-outs go through module functions (_field, _side_columns), not
+    # methods: binding an equinox Module's method costs ~40 us.
     t = property(lambda self: self.ts)
-    u = property(lambda self: self._get("u"))
-    v = property(lambda self: self._get("v"))
-    contact_force = property(lambda self: self._get("contact_force"))
-    gauge = property(lambda self: self._get("gauge"))
-    ke = property(lambda self: self._get("ke"))
-    contact_energy = property(lambda self: self._get("contact_energy"))
-    energy_error = property(lambda self: self._get("energy_error"))
+    u = property(lambda self: _field(self, "u"))
+    v = property(lambda self: _field(self, "v"))
+    contact_force = property(lambda self: _field(self, "contact_force"))
+    gauge = property(lambda self: _field(self, "gauge"))
+    ke = property(lambda self: _field(self, "ke"))
+    contact_energy = property(lambda self: _field(self, "contact_energy"))
+    energy_error = property(lambda self: _field(self, "energy_error"))
 
     @property
     def segment_energy(self) -> dict:
         """Energy of each group (striker, segments, inter-segment contacts), J."""
-        e = self._get("segment_energy")
+        e = _field(self, "segment_energy")
         return {g: e[..., i] for i, g in enumerate(self.groups)}
-
-    def _side_columns(self, side: str) -> np.ndarray:
-        sides = self.setup.sides()
-        if side not in sides:
-            raise ValueError(f"unknown side {side!r}; valid: {', '.join(sides)}")
-        return np.asarray([self.groups.index(g) for g in sides[side]], dtype=int)
 
     def side_energy(self) -> dict:
         """Energy on each side of the interface, J: 'striker', 'incident'
         (reflected), 'interface' (the interface contact) and 'transmitted'."""
-        e = self._get("segment_energy")
-        return {side: jnp.sum(jnp.take(e, jnp.asarray(self._side_columns(side)), axis=-1), axis=-1)
-                for side in self.setup.sides()}
+        e = _field(self, "segment_energy")
+        return {side: jnp.sum(jnp.take(e, jnp.asarray(_side_columns(self, side)), axis=-1), axis=-1)
+                for side in sides(self.setup)}
 
     def energy_fraction(self, side: str = "incident"):
         """Share of E_in on `side` (see `side_energy`) against time. 'incident'
         is the reflected-energy fraction of `physics.md` (exact partition)."""
-        cols = jnp.asarray(self._side_columns(side))  # a device array: take() stays cached
-        e = self._get("segment_energy")
-        return jnp.sum(jnp.take(e, cols, axis=-1), axis=-1) / jnp.expand_dims(self.input_energy, -1)
+        cols = _side_columns(self, side)
+        e = _field(self, "segment_energy")
+        if is_concrete(e) and is_concrete(self.input_energy):  # numpy: eager jax ops cost ~50 us each
+            e = np.asarray(e)
+            return np.sum(e[..., cols], axis=-1) / np.expand_dims(np.asarray(self.input_energy), -1)
+        return jnp.sum(jnp.take(e, jnp.asarray(cols), axis=-1), axis=-1) / jnp.expand_dims(self.input_energy, -1)
 
     @property
     def ok(self):
@@ -407,6 +417,19 @@ class Solution(eqx.Module):
     def message(self) -> str:
         codes = np.unique(np.asarray(self.result))
         return "; ".join(Result.message(c) for c in codes)
+
+
+def _field(sol: Solution, name: str):
+    if name not in sol.fields:
+        raise KeyError(f"{name!r} was not saved; pass fields=(..., {name!r}) to simulate")
+    return sol.fields[name]
+
+
+def _side_columns(sol: Solution, side: str) -> np.ndarray:
+    groups_of_side = sides(sol.setup)
+    if side not in groups_of_side:
+        raise ValueError(f"unknown side {side!r}; valid: {', '.join(groups_of_side)}")
+    return np.asarray([sol.groups.index(g) for g in groups_of_side[side]], dtype=int)
 
 
 def _check_result(sol: Solution) -> Solution:

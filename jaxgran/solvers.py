@@ -80,37 +80,40 @@ class SymplecticSplitting(diffrax.AbstractSolver):
         u, v = y0
         return self._acc(terms, t0, u, v, args) if self.kick_first else None
 
-    def _kick_first(self, terms, t, h, u, v, a, args):
-        last = len(self.kicks) - 1
-        for i, b in enumerate(self.kicks):
+    def _kick_first(self, terms, t, kh, dh, u, v, a, args):
+        for i, b in enumerate(kh):
             if i > 0:
                 a = self._acc(terms, t, u, v, args)
-            v = v + (b * h) * a
-            if i < last:
-                u = u + (self.drifts[i] * h) * v
+            v = v + b * a
+            if i < len(dh):
+                u = u + dh[i] * v
         return u, v, a
 
-    def _drift_first(self, terms, t, h, u, v, args):
-        for i, c in enumerate(self.drifts):
-            u = u + (c * h) * v
-            if i < len(self.kicks):
-                v = v + (self.kicks[i] * h) * self._acc(terms, t, u, v, args)
+    def _drift_first(self, terms, t, kh, dh, u, v, args):
+        for i, c in enumerate(dh):
+            u = u + c * v
+            if i < len(kh):
+                v = v + kh[i] * self._acc(terms, t, u, v, args)
         return u, v
 
     def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
         del made_jump
         h = (t1 - t0) / self.substeps
+        # the scaled coefficients once per diffrax step, not inside the loop:
+        # scalar ops in the loop body cost as much as a small chain's force
+        kh = [b * h for b in self.kicks]
+        dh = [c * h for c in self.drifts]
         u, v = y0
         if self.kick_first:
 
             def body(i, carry):
-                return self._kick_first(terms, t0 + i * h, h, *carry, args)
+                return self._kick_first(terms, t0, kh, dh, *carry, args)
 
             u, v, a = jax.lax.fori_loop(0, self.substeps, body, (u, v, solver_state), unroll=self.unroll)
         else:
 
             def body(i, carry):
-                return self._drift_first(terms, t0 + i * h, h, *carry, args)
+                return self._drift_first(terms, t0, kh, dh, *carry, args)
 
             u, v = jax.lax.fori_loop(0, self.substeps, body, (u, v), unroll=self.unroll)
             a = None
