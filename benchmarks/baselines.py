@@ -1,6 +1,7 @@
 """What a user would otherwise write: a numba velocity-Verlet loop (serial and
 prange over a batch, with and without fastmath) and a scipy solve_ivp
-right-hand side. Same physics as jaxgran: Hertz contacts without tension,
+right-hand side. A numba loop of jaxgran's default PEFRL splitting is here too,
+so that the kernels can also be compared at equal algorithm. Same physics as jaxgran: Hertz contacts without tension,
 constant external forces, displacements from the touching configuration.
 These live in benchmarks/, not in the package."""
 
@@ -18,7 +19,7 @@ def chain_arrays(setup):
             bool(d.has_wall))
 
 
-def _make_numba(fastmath: bool):
+def _make_accel(fastmath: bool):
     import numba
 
     @numba.njit(fastmath=fastmath, cache=False)
@@ -38,6 +39,14 @@ def _make_numba(fastmath: bool):
                 out[n - 1] -= A[n - 1] * d * np.sqrt(d)
         for i in range(n):
             out[i] /= m[i]
+
+    return accel
+
+
+def _make_numba(fastmath: bool):
+    import numba
+
+    accel = _make_accel(fastmath)
 
     @numba.njit(fastmath=fastmath, cache=False)
     def verlet(u0, v0, m, A, f, has_wall, dt, n_steps):
@@ -69,7 +78,73 @@ def _make_numba(fastmath: bool):
     return verlet, verlet_batch
 
 
+# PEFRL (Omelyan, Mryglod, Folk 2002): drift D0 kick K0 drift D1 ... kick K3 drift D4
+_XI, _LAM, _CHI = 0.1786178958448091, -0.2123418310626054, -0.06626458266981849
+PEFRL_D = (_XI, _CHI, 1 - 2 * (_CHI + _XI), _CHI, _XI)
+PEFRL_K = (0.5 * (1 - 2 * _LAM), _LAM, _LAM, 0.5 * (1 - 2 * _LAM))
+
+
+def _make_numba_pefrl(fastmath: bool):
+    import numba
+
+    accel = _make_accel(fastmath)
+    D0, D1, D2, D3, D4 = PEFRL_D
+    K0, K1, K2, K3 = PEFRL_K
+
+    @numba.njit(fastmath=fastmath, cache=False)
+    def drift(u, v, c):
+        for i in range(u.shape[0]):
+            u[i] += c * v[i]
+
+    @numba.njit(fastmath=fastmath, cache=False)
+    def kick(v, a, c):
+        for i in range(v.shape[0]):
+            v[i] += c * a[i]
+
+    @numba.njit(fastmath=fastmath, cache=False)
+    def pefrl(u0, v0, m, A, f, has_wall, dt, n_steps):
+        u = u0.copy()
+        v = v0.copy()
+        a = np.empty_like(u)
+        for _ in range(n_steps):
+            drift(u, v, D0 * dt)
+            accel(u, m, A, f, has_wall, a)
+            kick(v, a, K0 * dt)
+            drift(u, v, D1 * dt)
+            accel(u, m, A, f, has_wall, a)
+            kick(v, a, K1 * dt)
+            drift(u, v, D2 * dt)
+            accel(u, m, A, f, has_wall, a)
+            kick(v, a, K2 * dt)
+            drift(u, v, D3 * dt)
+            accel(u, m, A, f, has_wall, a)
+            kick(v, a, K3 * dt)
+            drift(u, v, D4 * dt)
+        return u, v
+
+    @numba.njit(fastmath=fastmath, parallel=True, cache=False)
+    def pefrl_batch(U0, V0, M, A, F, has_wall, dt, n_steps):
+        B = U0.shape[0]
+        U = np.empty_like(U0)
+        V = np.empty_like(V0)
+        for b in numba.prange(B):
+            u, v = pefrl(U0[b], V0[b], M[b], A[b], F[b], has_wall, dt, n_steps)
+            U[b] = u
+            V[b] = v
+        return U, V
+
+    return pefrl, pefrl_batch
+
+
 _KERNELS = {}
+_PEFRL_KERNELS = {}
+
+
+def numba_pefrl_kernels(fastmath: bool = False):
+    """(serial, prange-batch) numba PEFRL kernels, compiled on first use."""
+    if fastmath not in _PEFRL_KERNELS:
+        _PEFRL_KERNELS[fastmath] = _make_numba_pefrl(fastmath)
+    return _PEFRL_KERNELS[fastmath]
 
 
 def numba_kernels(fastmath: bool):

@@ -2,7 +2,7 @@
 
 `sensitivity` differentiates through the whole discrete solve ("discretise then
 optimise"): forward mode (`jax.jacfwd`, diffrax `ForwardMode`) by default, one
-tangent per parameter at about 1.5-2.5x the cost of a solve; reverse mode
+tangent per parameter, primal and tangents in one solve; reverse mode
 (`jax.grad`, diffrax `RecursiveCheckpointAdjoint`, checkpointed) for many
 parameters. Derivatives need a finer step than values (physics.md, issue 5):
 by default the step is `DERIVATIVE_STEP_FRACTIONS[solver]` of `choose_dt`.
@@ -65,8 +65,13 @@ def _value_and_derivatives(setup, theta, observable, cfg, mode):
         return observable_of(setup, th, observable, cfg)
 
     if mode == "forward":
-        value, code = f(theta)
-        jac = jax.jacfwd(lambda th: f(th)[0])(theta)
+        # the value rides along as aux: one solve carries primal and tangents
+        # (a separate primal solve would cost a whole extra simulation)
+        def with_value(th):
+            value, code = f(th)
+            return value, (value, code)
+
+        jac, (value, code) = jax.jacfwd(with_value, has_aux=True)(theta)
         return value, jac, code
     (value, code), grad = jax.value_and_grad(f, has_aux=True)(theta)
     return value, grad, code
