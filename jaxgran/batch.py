@@ -23,6 +23,7 @@ from .solve import (
     Solution,
     SolverError,
     contact_frequencies,
+    has_damping,
     make_config,
     solve_setup,
     step_factor,
@@ -157,7 +158,7 @@ def simulate_batch(setup: Setup, values: dict, t_end, *, dt=None, throw: bool = 
     stacked = stack(setup, values)
     if dt is None:
         dt = choose_dt_batch(stacked, solver=options.get("solver", DEFAULT_SOLVER))
-    cfg = make_config(lane(stacked, 0), t_end, dt=dt, **options)
+    cfg = make_config(lane(stacked, 0), t_end, dt=dt, damped=has_damping(stacked), **options)
     sol = Solution.from_core(stacked, cfg, *_solve_lanes(stacked, cfg))
     code = np.asarray(sol.result)
     if throw and np.any(code != Result.SUCCESS):

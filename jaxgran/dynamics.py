@@ -40,9 +40,12 @@ class ChainDynamics(eqx.Module):
     u0: Float[Array, " B"]
     v0: Float[Array, " B"]
     has_wall: bool = eqx.field(static=True)
+    damped: bool = eqx.field(static=True, default=True)
 
     @classmethod
-    def from_setup(cls, setup: Setup) -> "ChainDynamics":
+    def from_setup(cls, setup: Setup, damped: bool = True) -> "ChainDynamics":
+        """`damped=False` drops the dashpot from `force` (static): only for
+        set-ups whose damping is known to be zero and is not differentiated."""
         F0, delta0, u0 = static_state(setup)
         v0 = jnp.zeros(setup.n_bodies).at[0].set(setup.striker.velocity)
         mass = body_masses(setup)
@@ -57,6 +60,7 @@ class ChainDynamics(eqx.Module):
             u0=u0,
             v0=v0,
             has_wall=setup.wall is not None,
+            damped=damped,
         )
 
     # ---- geometry ---------------------------------------------------------
@@ -104,10 +108,12 @@ class ChainDynamics(eqx.Module):
         analytic -dV/du + dashpot (tests check it against `conservative_force`);
         the hot loop uses it because it costs one pass over the contacts."""
         d = self.overlaps(u)
-        rate = v[:-1] - v[1:]
-        if self.has_wall:
-            rate = jnp.concatenate([rate, v[-1:]])
-        q = hertz_force(d, self.A) + jnp.where(d > 0, self.damping * rate, 0.0)
+        q = hertz_force(d, self.A)
+        if self.damped:
+            rate = v[:-1] - v[1:]
+            if self.has_wall:
+                rate = jnp.concatenate([rate, v[-1:]])
+            q = q + jnp.where(d > 0, self.damping * rate, 0.0)
         return self.f_ext + self._contacts_to_bodies(q)
 
     def acceleration(self, u, v):

@@ -21,7 +21,7 @@ from . import observables as obs_mod
 from .batch import choose_dt_batch, get_param, lane, set_params, stack
 from .chain import Setup, validate
 from .observables import Observable
-from .solve import DEFAULT_SOLVER, FIELDS, Result, Solution, make_config, solve_setup
+from .solve import DEFAULT_SOLVER, FIELDS, Result, Solution, has_damping, make_config, solve_setup
 
 #: Default step for derivatives, as a fraction of `choose_dt(setup, solver=)`.
 #: Chosen on fig2 (windowed fraction, d/dmagnetic_force, against dt/16) for a
@@ -133,8 +133,9 @@ def sensitivity(
             raise ValueError(f"sensitivity needs a fixed-step solver ({', '.join(DERIVATIVE_STEP_FRACTIONS)}) "
                              f"or an explicit dt=, got solver={solver!r}")
         dt = DERIVATIVE_STEP_FRACTIONS[solver] * choose_dt_batch(lanes, solver=solver)
-    cfg = make_config(lane(lanes, 0), t_end, save_every=save_every, fields=fields, dt=dt, solver=solver, adjoint=adjoint,
-                      energy_tol=energy_tol)
+    damped = has_damping(lanes) or "damping" in names  # d/d damping at zero needs the dashpot
+    cfg = make_config(lane(lanes, 0), t_end, save_every=save_every, fields=fields, dt=dt, solver=solver,
+                      adjoint=adjoint, energy_tol=energy_tol, damped=damped)
     if not values:
         theta = {n: jnp.asarray(get_param(setup, n), dtype=float) for n in names}
         value, jac, code = _vd_jit(setup, theta, observable, cfg, mode)

@@ -162,6 +162,7 @@ class SolveConfig:
     adjoint: str = "reverse"
     energy_tol: float | None = 1e-3
     unroll: int = 2
+    damped: bool = True
 
     @property
     def n_saves(self) -> int:
@@ -192,8 +193,14 @@ def make_config(
     max_steps: int | None = None,
     adjoint: str = "reverse",
     energy_tol: float | None = 1e-3,
+    damped: bool | None = None,
 ) -> SolveConfig:
-    """Check the run options and turn them into a `SolveConfig`."""
+    """Check the run options and turn them into a `SolveConfig`.
+
+    `damped` (static) keeps the dashpot in the force; by default it is dropped
+    only when `setup.damping` is concrete and zero. Batched callers pass it
+    for the whole batch, and derivatives with respect to damping need True.
+    """
     t_end = check_time("t_end", t_end)
     save_every = t_end / 1000 if save_every is None else check_time("save_every", save_every)
     if save_every > t_end * (1 + 1e-12):
@@ -209,6 +216,7 @@ def make_config(
     if energy_tol is not None and not energy_tol > 0:
         raise ValueError(f"energy_tol must be > 0 or None, got {energy_tol!r}")
     h = choose_dt(setup, solver=solver) if dt is None else check_time("dt", dt)
+    damped = has_damping(setup) if damped is None else bool(damped)
     n_saves = _n_intervals(t_end, save_every) + 1
     if solver in FIXED_STEP:
         substeps = max(1, int(math.ceil(save_every / h - 1e-9)))
@@ -216,12 +224,19 @@ def make_config(
         if max_steps is not None and max_steps < steps:
             steps = max_steps
         return SolveConfig(
-            t_end, save_every, fields, solver, substeps, rtol, atol, None, int(steps), adjoint, energy_tol
+            t_end, save_every, fields, solver, substeps, rtol, atol, None, int(steps), adjoint, energy_tol,
+            damped=damped,
         )
     if not (rtol > 0 and atol > 0):
         raise ValueError(f"rtol and atol must be > 0, got rtol={rtol!r}, atol={atol!r}")
     steps = 100_000 if max_steps is None else int(max_steps)
-    return SolveConfig(t_end, save_every, fields, solver, 1, rtol, atol, h, steps, adjoint, energy_tol)
+    return SolveConfig(t_end, save_every, fields, solver, 1, rtol, atol, h, steps, adjoint, energy_tol, damped=damped)
+
+
+def has_damping(setup: Setup) -> bool:
+    """False only when every lane's damping is concrete and zero."""
+    d = setup.damping
+    return not (is_concrete(d) and not np.any(np.asarray(d) != 0))
 
 
 # ---- core -------------------------------------------------------------------------
@@ -273,7 +288,7 @@ def solve_setup(setup: Setup, cfg: SolveConfig):
     Returns (fields: dict of arrays with a leading time axis, result code,
     number of diffrax steps).
     """
-    dyn = ChainDynamics.from_setup(setup)
+    dyn = ChainDynamics.from_setup(setup, damped=cfg.damped)
     names, body_group, contact_group = energy_groups(setup)
     n_groups = len(names)
     y0 = (dyn.u0, dyn.v0)

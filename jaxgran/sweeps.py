@@ -25,7 +25,7 @@ from .batch import choose_dt_batch, get_param, lane, param_unit, stack
 from .chain import Setup, describe, validate
 from .io import read_npz, write_npz
 from .observables import Observable
-from .solve import DEFAULT_SOLVER, FIELDS, Result, Solution, make_config, solve_setup
+from .solve import DEFAULT_SOLVER, FIELDS, Result, Solution, has_damping, make_config, solve_setup
 
 
 # ---- result ----------------------------------------------------------------------
@@ -258,7 +258,7 @@ def sweep(
     if dt is None:
         dt = choose_dt_batch(stacked_all, solver=solver)
     cfg = make_config(lane(stacked_all, 0), t_end, save_every=save_every, fields=fields, dt=dt, solver=solver,
-                      energy_tol=energy_tol)
+                      energy_tol=energy_tol, damped=has_damping(stacked_all))
     devices = list(jax.local_devices() if devices is None else devices)
     n_dev = len(devices)
     if chunk_size is None:

@@ -67,3 +67,41 @@ def test_hot_path_force_equals_autodiff_of_the_energy():
         assert bool(jnp.any(dyn.overlaps(u) < 0)) and bool(jnp.any(dyn.overlaps(u) > 0))
         expect = dyn.conservative_force(u) + dyn.dashpot_force(u, v)
         np.testing.assert_allclose(np.asarray(dyn.force(u, v)), np.asarray(expect), rtol=1e-12, atol=1e-12)
+
+
+def test_undamped_fast_path_is_exact_and_damping_stays_differentiable():
+    """With zero damping the dashpot is dropped from the compiled force (a
+    static choice); the state is the same as with it kept, a sweep over damping
+    keeps it, and d/d damping at zero matches a one-sided finite difference
+    (Richardson: 2 D(h) - D(2h), error O(h^2))."""
+    from jaxgran.solve import make_config, solve_setup
+
+    setup = jg.presets.fig2()
+    kw = dict(save_every=1e-5, fields=("u", "v"), energy_tol=None)
+    fast = make_config(setup, 2e-4, **kw)
+    assert not fast.damped
+    a = solve_setup(setup, fast)[0]
+    b = solve_setup(setup, make_config(setup, 2e-4, damped=True, **kw))[0]
+    # (to rounding: adding the zero dashpot changes how XLA fuses the sums)
+    np.testing.assert_allclose(np.asarray(a["u"]), np.asarray(b["u"]), rtol=1e-13, atol=0)
+    # a sweep with a damped lane keeps the dashpot for every lane
+    # (energy_tol=None: the dashpot's loss shows up as energy_error)
+    r = jg.sweep(setup, {"damping": [0.0, 0.05]}, ["energy_error", "reflected_fraction"], 3e-4, progress=False,
+                 energy_tol=None)
+    assert r.metadata["solver"] == "pefrl"
+    damped = jg.simulate(jg.batch.set_params(setup, {"damping": 0.05}), 3e-4, save_every=1e-6, energy_tol=None)
+    assert r.observables["reflected_fraction"][1] == pytest.approx(
+        float(jg.observables.named("reflected_fraction")(damped)), rel=1e-10)
+    # derivative with respect to damping at damping = 0
+    o = jg.observables.energy_fraction("incident", window=(2e-4, 3e-4))
+    dt = jg.choose_dt(setup) / 4
+    s = jg.sensitivity(setup, o, "damping", 3e-4, dt=dt)
+
+    def R(g):
+        sol = jg.simulate(jg.batch.set_params(setup, {"damping": g}), 3e-4, save_every=1e-6, dt=dt, energy_tol=None)
+        return float(o(sol))
+
+    h = 1e-3
+    D1, D2 = (R(h) - R(0.0)) / h, (R(2 * h) - R(0.0)) / (2 * h)
+    assert float(s.gradient["damping"]) != 0.0
+    assert float(s.gradient["damping"]) == pytest.approx(2 * D1 - D2, rel=1e-3)
