@@ -125,7 +125,8 @@ class Bench:
             "numba serial fastmath": lambda: serial_fm(u0, v0, m, A, fe, wall, dt_v, n_v),
             "numba serial pefrl": lambda: serial_p(u0, v0, m, A, fe, wall, dt_p, n_p),
         }
-        res = interleaved(fns, self.repeats)
+        # runs of ~1 ms are at the mercy of scheduler noise: take many rounds
+        res = interleaved(fns, self.repeats if setup.n_beads > 500 else 20 * self.repeats)
         for k in ("numba serial", "numba serial fastmath", "numba serial pefrl"):
             res[k]["value"] = fraction_from_state(setup, *res[k]["value"])
         out = {}
