@@ -14,6 +14,7 @@ names, shapes and the interface position are static structure.
 
 from __future__ import annotations
 
+import functools
 import math
 import weakref
 from typing import Literal
@@ -268,23 +269,30 @@ def energy_groups(setup: Setup) -> tuple[tuple[str, ...], np.ndarray, np.ndarray
     Groups: "striker" (its kinetic and gravitational energy plus the striker
     contact), one per segment (its beads and its internal contacts; the last
     segment also owns the wall contact), and one per inter-segment contact,
-    named "upper|lower".
+    named "upper|lower". The arrays are read-only (cached per structure).
     """
-    segments = setup.segments
+    return _energy_groups(tuple((s.name, s.count) for s in setup.segments), setup.wall is not None)
+
+
+@functools.lru_cache(maxsize=256)
+def _energy_groups(segments: tuple[tuple[str, int], ...], has_wall: bool):
     names = ["striker"]
     body_group = [0]
     contact_group = [0]
-    for j, s in enumerate(segments):
-        names.append(s.name)
+    for j, (name, count) in enumerate(segments):
+        names.append(name)
         g = len(names) - 1
-        body_group += [g] * s.count
-        contact_group += [g] * (s.count - 1)
+        body_group += [g] * count
+        contact_group += [g] * (count - 1)
         if j + 1 < len(segments):
-            names.append(f"{s.name}|{segments[j + 1].name}")
+            names.append(f"{name}|{segments[j + 1][0]}")
             contact_group.append(len(names) - 1)
-    if setup.wall is not None:
+    if has_wall:
         contact_group.append(len(names) - 1)
-    return tuple(names), np.asarray(body_group), np.asarray(contact_group)
+    body, contact = np.asarray(body_group), np.asarray(contact_group)
+    body.flags.writeable = False
+    contact.flags.writeable = False
+    return tuple(names), body, contact
 
 
 def sides(setup: Setup) -> dict[str, tuple[str, ...]]:

@@ -9,6 +9,7 @@ the sweep module batches the core.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 
 import diffrax
@@ -345,8 +346,19 @@ _solve_jit = jax.jit(solve_setup, static_argnums=1)
 # ---- public -----------------------------------------------------------------------
 
 
-class Solution(eqx.Module):
-    """Outputs of `simulate` at the save times.
+@functools.partial(
+    jax.tree_util.register_dataclass,
+    data_fields=["ts", "fields", "result", "n_steps", "input_energy", "setup"],
+    meta_fields=["dt", "groups"],
+)
+@dataclasses.dataclass(frozen=True)
+class Solution:
+    """Outputs of `simulate` at the save times (an immutable pytree).
+
+    A registered frozen dataclass rather than an `eqx.Module`: building a
+    Module, or binding one of its methods, flattens the whole tree (the set-up
+    and every saved field), ~70 us each, which a 1 ms simulation would pay
+    several times over in its read-outs.
 
     Bodies: 0 = striker, 1..N = beads from the impacted end; contact c joins
     bodies c and c + 1 (the last is the wall contact, when there is a wall).
@@ -370,8 +382,8 @@ class Solution(eqx.Module):
     n_steps: Array
     input_energy: Array
     setup: Setup
-    dt: float = eqx.field(static=True)
-    groups: tuple[str, ...] = eqx.field(static=True)
+    dt: float
+    groups: tuple[str, ...]
 
     @classmethod
     def from_core(cls, setup: Setup, cfg: SolveConfig, fields, result, n_steps) -> "Solution":
@@ -391,8 +403,6 @@ class Solution(eqx.Module):
             groups=energy_groups(setup)[0],
         )
 
-    # Read-outs go through module functions (_field, _side_columns), not
-    # methods: binding an equinox Module's method costs ~40 us.
     t = property(lambda self: self.ts)
     u = property(lambda self: _field(self, "u"))
     v = property(lambda self: _field(self, "v"))
