@@ -71,6 +71,12 @@ def _value_and_derivatives(setup, theta, observable, cfg, mode):
             value, code = f(th)
             return value, (value, code)
 
+        leaves = jax.tree_util.tree_leaves(theta)
+        if len(leaves) == 1 and jnp.shape(leaves[0]) == ():
+            # one scalar parameter: a plain jvp, without jacfwd's size-1 vmap
+            ones = jax.tree_util.tree_map(jnp.ones_like, theta)
+            value, dvalue, code = jax.jvp(f, (theta,), (ones,), has_aux=True)
+            return value, jax.tree_util.tree_map(lambda _: dvalue, theta), code
         jac, (value, code) = jax.jacfwd(with_value, has_aux=True)(theta)
         return value, jac, code
     (value, code), grad = jax.value_and_grad(f, has_aux=True)(theta)
