@@ -37,6 +37,7 @@ class ChainDynamics(eqx.Module):
     damping: Float[Array, ""]
     F0: Float[Array, " C"]
     delta0: Float[Array, " C"]
+    U0: Float[Array, " C"]
     u0: Float[Array, " B"]
     v0: Float[Array, " B"]
     has_wall: bool = eqx.field(static=True)
@@ -49,14 +50,16 @@ class ChainDynamics(eqx.Module):
         F0, delta0, u0 = static_state(setup)
         v0 = jnp.zeros(setup.n_bodies).at[0].set(setup.striker.velocity)
         mass = body_masses(setup)
+        A = contact_prefactors(setup)
         return cls(
             mass=mass,
             inv_mass=1.0 / mass,
-            A=contact_prefactors(setup),
+            A=A,
             f_ext=external_forces(setup),
             damping=setup.damping,
             F0=F0,
             delta0=delta0,
+            U0=hertz_potential(delta0, A),
             u0=u0,
             v0=v0,
             has_wall=setup.wall is not None,
@@ -146,15 +149,13 @@ class ChainDynamics(eqx.Module):
         of U makes it non-negative. Source: `physics.md`, "Energy".
         """
         d = self.overlaps(u)
-        return (
-            hertz_potential(d, self.A) - hertz_potential(self.delta0, self.A) - self.F0 * (d - self.delta0)
-        )
+        return hertz_potential(d, self.A) - self.U0 - self.F0 * (d - self.delta0)
 
     def body_excess_energy(self, u, v):
         """Kinetic energy of each body, plus the striker's gravitational energy
         -f_0 (u_0 - u_0(0)): what the virtual work of the loads leaves over."""
-        e = self.kinetic_energy(v)
-        return e.at[0].add(-self.f_ext[0] * (u[0] - self.u0[0]))
+        striker = jnp.arange(v.shape[0]) == 0  # elementwise, so it fuses (a scatter would not)
+        return self.kinetic_energy(v) - jnp.where(striker, self.f_ext[0] * (u[0] - self.u0[0]), 0.0)
 
     def gauge(self, u):
         """Reading of a gauge inside each bead: the mean of its two contact

@@ -259,24 +259,16 @@ def _saved_fields(dyn: ChainDynamics, y, fields, body_group, contact_group, n_gr
     if "contact_energy" in fields:
         out["contact_energy"] = dyn.contact_excess_energy(u)
     if "segment_energy" in fields:
-        # groups are runs of consecutive bodies and contacts: sums over static
-        # slices fuse into one loop, where a scatter-add or a matmul would not
-        eb, ec = dyn.body_excess_energy(u, v), dyn.contact_excess_energy(u)
-        out["segment_energy"] = jnp.stack([_run_sum(eb, body_group, g) + _run_sum(ec, contact_group, g)
-                                           for g in range(n_groups)])
+        # sums by group as one product with a constant 0/1 matrix: one kernel
+        # per save, where a scatter-add or per-group reductions take several
+        groups = np.concatenate([body_group, contact_group])
+        to_group = np.equal.outer(np.arange(n_groups), groups).astype(float)
+        parts = jnp.concatenate([dyn.body_excess_energy(u, v), dyn.contact_excess_energy(u)])
+        out["segment_energy"] = to_group @ parts
     if "energy_error" in fields:
         scale = jnp.where(E_in > 0, E_in, 1.0)
         out["energy_error"] = (dyn.hamiltonian(u, v) - H0) / scale
     return out
-
-
-def _run_sum(x, group, g):
-    """Sum of x over the (consecutive) entries whose group is g."""
-    idx = np.flatnonzero(group == g)
-    if idx.size == 0:
-        return jnp.zeros((), x.dtype)
-    assert idx[-1] - idx[0] + 1 == idx.size, "energy groups must be runs"
-    return jnp.sum(x[idx[0] : idx[-1] + 1])
 
 
 def _vector_field(t, y, dyn: ChainDynamics):
