@@ -279,8 +279,9 @@ class Bench:
         o = obs.energy_fraction("incident", window=(4e-4, 6e-4))
         dt = jg.sensitivity(setup, o, "magnetic_force", t_end).dt  # the default derivative step
 
-        def solve():
-            return float(o(jg.simulate(setup, t_end, save_every=1e-6, dt=dt, fields=("segment_energy",))))
+        def solve():  # the primal of the sensitivity: same step, same saved fields
+            sol = jg.simulate(setup, t_end, save_every=1e-6, dt=dt, fields=("segment_energy", "energy_error"))
+            return float(o(sol))
 
         fns = {
             "forward solve": solve,
@@ -289,7 +290,7 @@ class Bench:
             "reverse mode, 2 params": lambda: jg.sensitivity(setup, o, ["magnetic_force", "velocity"], t_end, dt=dt,
                                                              mode="reverse"),
         }
-        res = interleaved(fns, max(1, self.repeats - 2))
+        res = interleaved(fns, 2 * self.repeats)
         base = res["forward solve"]["median_s"]
         for k, r in res.items():
             self.row("sensitivity", k, r["median_s"], first=r["first_s"],
