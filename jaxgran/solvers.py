@@ -11,13 +11,15 @@ off the hot loop.
   637 (1982).
 - `PEFRL` (drift xi, kick (1 - 2 lambda)/2, drift chi, kick lambda,
   drift 1 - 2 (chi + xi), kick lambda, drift chi, kick (1 - 2 lambda)/2,
-  drift xi): fourth order, four force evaluations per step, with an error
-  constant about 1/100 of Forest-Ruth's. Source: I. P. Omelyan, I. M. Mryglod,
-  R. Folk, Comput. Phys. Commun. 146, 188 (2002), eq. (20) and Table
-  ("PEFRL"). Hertz forces go as delta^(3/2), so they are only C^1 where a
-  contact opens or closes; there the local error is larger than h^5, and on a
-  chain whose contacts open the observed order lies between 2 and 4
-  (tests/test_convergence.py measures both regimes).
+  drift xi): fourth order, four force evaluations per step, its coefficients
+  chosen to make the leading error terms small. Source: I. P. Omelyan,
+  I. M. Mryglod, R. Folk, Comput. Phys. Commun. 146, 188 (2002), the
+  position-extended Forest-Ruth-like algorithm ("PEFRL"). Hertz forces go as
+  delta^(3/2), so they are only C^1 where a contact opens or closes, and
+  there the local error is larger than h^5. On fig2 the observed order in u
+  falls from 5.2 to 2.2 as h goes from 4e-7 to 5e-8 s, but the error stays far
+  below Verlet's at equal step. tests/test_convergence.py checks order 4 on a
+  smooth pendulum, and the error against Verlet on fig2.
 
 Both are symmetric and symplectic for forces that depend on u only. A dashpot
 force is evaluated with the velocity at the start of each kick (first order in
