@@ -23,7 +23,7 @@ from ._checks import check_time, is_concrete
 from .chain import Setup, energy_groups, sides, validate
 from .contact import hertz_stiffness
 from .dynamics import ChainDynamics
-from .solvers import FIXED_STEP, SOLVERS, adaptive_solver
+from .solvers import FIXED_STEP, adaptive_solver, check_solver
 
 FIELDS = (
     "u",
@@ -90,8 +90,7 @@ STEP_FACTOR = STEP_FACTORS["verlet"]
 
 def step_factor(solver: str = DEFAULT_SOLVER) -> float:
     """The default step factor of `solver` (adaptive solvers start from Verlet's)."""
-    if solver not in SOLVERS:
-        raise ValueError(f"unknown solver {solver!r}; valid: {', '.join(map(repr, SOLVERS))}")
+    check_solver(solver)
     return STEP_FACTORS.get(solver, STEP_FACTOR)
 
 
@@ -210,8 +209,7 @@ def make_config(
     unknown = [f for f in fields if f not in FIELDS]
     if unknown or not fields:
         raise ValueError(f"fields: unknown or empty {unknown or fields!r}; valid: {', '.join(FIELDS)}")
-    if solver not in SOLVERS:
-        raise ValueError(f"unknown solver {solver!r}; valid: {', '.join(map(repr, SOLVERS))}")
+    check_solver(solver)
     if adjoint not in ("reverse", "forward"):
         raise ValueError(f"adjoint must be 'reverse' or 'forward', got {adjoint!r}")
     if energy_tol is not None and not energy_tol > 0:
@@ -413,19 +411,13 @@ class Solution:
     def side_energy(self) -> dict:
         """Energy on each side of the interface, J: 'striker', 'incident'
         (reflected), 'interface' (the interface contact) and 'transmitted'."""
-        e = _field(self, "segment_energy")
-        return {side: jnp.sum(jnp.take(e, jnp.asarray(_side_columns(self, side)), axis=-1), axis=-1)
-                for side in sides(self.setup)}
+        return {side: _side_sum(self, side) for side in sides(self.setup)}
 
     def energy_fraction(self, side: str = "incident"):
         """Share of E_in on `side` (see `side_energy`) against time. 'incident'
         is the reflected-energy fraction of `physics.md` (exact partition)."""
-        cols = _side_columns(self, side)
-        e = _field(self, "segment_energy")
-        if is_concrete(e) and is_concrete(self.input_energy):  # numpy: eager jax ops cost ~50 us each
-            e = np.asarray(e)
-            return np.sum(e[..., cols], axis=-1) / np.expand_dims(np.asarray(self.input_energy), -1)
-        return jnp.sum(jnp.take(e, jnp.asarray(cols), axis=-1), axis=-1) / jnp.expand_dims(self.input_energy, -1)
+        xp = np if is_concrete(self.input_energy) else jnp
+        return _side_sum(self, side) / xp.expand_dims(xp.asarray(self.input_energy), -1)
 
     @property
     def ok(self):
@@ -447,6 +439,16 @@ def _side_columns(sol: Solution, side: str) -> np.ndarray:
     if side not in groups_of_side:
         raise ValueError(f"unknown side {side!r}; valid: {', '.join(groups_of_side)}")
     return np.asarray([sol.groups.index(g) for g in groups_of_side[side]], dtype=int)
+
+
+def _side_sum(sol: Solution, side: str):
+    """Sum of the `segment_energy` columns on `side`, J; numpy for concrete
+    values (eager jax ops cost ~50 us each), jnp inside a trace."""
+    cols = _side_columns(sol, side)
+    e = _field(sol, "segment_energy")
+    if is_concrete(e):
+        return np.sum(np.asarray(e)[..., cols], axis=-1)
+    return jnp.sum(jnp.take(e, jnp.asarray(cols), axis=-1), axis=-1)
 
 
 def _check_result(sol: Solution) -> Solution:

@@ -153,15 +153,21 @@ FIXED_STEP = {"verlet": VelocityVerlet, "pefrl": PEFRL}
 """The fixed-step solvers, by name."""
 
 
+ADAPTIVE = {"tsit5": diffrax.Tsit5, "dopri5": diffrax.Dopri5, "dopri8": diffrax.Dopri8}
+"""The diffrax adaptive solvers offered for verification, by name."""
+
+SOLVERS = (*FIXED_STEP, *ADAPTIVE)
+
+
+def check_solver(name: str) -> None:
+    """Raise ValueError unless `name` is one of `SOLVERS`."""
+    if name not in SOLVERS:
+        raise ValueError(f"unknown solver {name!r}; valid: {', '.join(map(repr, SOLVERS))}")
+
+
 def adaptive_solver(name: str) -> diffrax.AbstractSolver:
-    """The diffrax adaptive solvers offered for verification."""
-    solvers = {"tsit5": diffrax.Tsit5, "dopri5": diffrax.Dopri5, "dopri8": diffrax.Dopri8}
-    try:
-        return solvers[name]()
-    except KeyError:
-        raise ValueError(
-            f"unknown solver {name!r}; valid: {', '.join(map(repr, SOLVERS))}"
-        ) from None
-
-
-SOLVERS = ("verlet", "pefrl", "tsit5", "dopri5", "dopri8")
+    """A fresh diffrax adaptive solver by name."""
+    check_solver(name)
+    if name not in ADAPTIVE:
+        raise ValueError(f"{name!r} is a fixed-step solver; adaptive ones: {', '.join(map(repr, ADAPTIVE))}")
+    return ADAPTIVE[name]()
