@@ -64,32 +64,36 @@ def _make_numba(fastmath: bool):
                 v[i] += h * a[i]
         return u, v
 
+    return verlet
+
+
+def _make_batch(serial, fastmath: bool):
+    """A prange loop running `serial` once per lane on all cores."""
+    import numba
+
     @numba.njit(fastmath=fastmath, parallel=True, cache=False)
-    def verlet_batch(U0, V0, M, A, F, has_wall, dt, n_steps):
-        B = U0.shape[0]
+    def batch(U0, V0, M, A, F, has_wall, dt, n_steps):
         U = np.empty_like(U0)
         V = np.empty_like(V0)
-        for b in numba.prange(B):
-            u, v = verlet(U0[b], V0[b], M[b], A[b], F[b], has_wall, dt, n_steps)
+        for b in numba.prange(U0.shape[0]):
+            u, v = serial(U0[b], V0[b], M[b], A[b], F[b], has_wall, dt, n_steps)
             U[b] = u
             V[b] = v
         return U, V
 
-    return verlet, verlet_batch
-
-
-# PEFRL (Omelyan, Mryglod, Folk 2002): drift D0 kick K0 drift D1 ... kick K3 drift D4
-_XI, _LAM, _CHI = 0.1786178958448091, -0.2123418310626054, -0.06626458266981849
-PEFRL_D = (_XI, _CHI, 1 - 2 * (_CHI + _XI), _CHI, _XI)
-PEFRL_K = (0.5 * (1 - 2 * _LAM), _LAM, _LAM, 0.5 * (1 - 2 * _LAM))
+    return batch
 
 
 def _make_numba_pefrl(fastmath: bool):
+    """PEFRL (Omelyan, Mryglod, Folk 2002): drift D0 kick K0 drift D1 ... kick K3
+    drift D4, with jaxgran's coefficients."""
     import numba
 
+    from jaxgran.solvers import PEFRL
+
     accel = _make_accel(fastmath)
-    D0, D1, D2, D3, D4 = PEFRL_D
-    K0, K1, K2, K3 = PEFRL_K
+    D0, D1, D2, D3, D4 = PEFRL.drifts
+    K0, K1, K2, K3 = PEFRL.kicks
 
     @numba.njit(fastmath=fastmath, cache=False)
     def drift(u, v, c):
@@ -122,36 +126,21 @@ def _make_numba_pefrl(fastmath: bool):
             drift(u, v, D4 * dt)
         return u, v
 
-    @numba.njit(fastmath=fastmath, parallel=True, cache=False)
-    def pefrl_batch(U0, V0, M, A, F, has_wall, dt, n_steps):
-        B = U0.shape[0]
-        U = np.empty_like(U0)
-        V = np.empty_like(V0)
-        for b in numba.prange(B):
-            u, v = pefrl(U0[b], V0[b], M[b], A[b], F[b], has_wall, dt, n_steps)
-            U[b] = u
-            V[b] = v
-        return U, V
-
-    return pefrl, pefrl_batch
+    return pefrl
 
 
 _KERNELS = {}
-_PEFRL_KERNELS = {}
+_SERIAL = {"verlet": _make_numba, "pefrl": _make_numba_pefrl}
 
 
-def numba_pefrl_kernels(fastmath: bool = False):
-    """(serial, prange-batch) numba PEFRL kernels, compiled on first use."""
-    if fastmath not in _PEFRL_KERNELS:
-        _PEFRL_KERNELS[fastmath] = _make_numba_pefrl(fastmath)
-    return _PEFRL_KERNELS[fastmath]
-
-
-def numba_kernels(fastmath: bool):
-    """(serial, prange-batch) numba Verlet kernels, compiled on first use."""
-    if fastmath not in _KERNELS:
-        _KERNELS[fastmath] = _make_numba(fastmath)
-    return _KERNELS[fastmath]
+def numba_kernels(fastmath: bool, method: str = "verlet"):
+    """(serial, prange-batch) numba kernels of `method` ("verlet" or "pefrl"),
+    compiled on first use."""
+    key = (method, fastmath)
+    if key not in _KERNELS:
+        serial = _SERIAL[method](fastmath)
+        _KERNELS[key] = serial, _make_batch(serial, fastmath)
+    return _KERNELS[key]
 
 
 def scipy_rhs(m, A, f, has_wall):

@@ -117,7 +117,7 @@ class Bench:
         m, A, fe, u0, v0, wall = baselines.chain_arrays(setup)
         serial, _ = baselines.numba_kernels(False)
         serial_fm, _ = baselines.numba_kernels(True)
-        serial_p, _ = baselines.numba_pefrl_kernels(False)
+        serial_p, _ = baselines.numba_kernels(False, "pefrl")
         fns = {  # timed: the integration; the energy read-out of numba's state is not timed
             "jaxgran pefrl (default)": lambda: jg_fraction(setup, t_end, dt_p, "pefrl"),
             "jaxgran verlet": lambda: jg_fraction(setup, t_end, dt_v, "verlet"),
@@ -183,7 +183,7 @@ class Bench:
         arr = [np.ascontiguousarray(np.asarray(getattr(dyn, k))) for k in ("u0", "v0", "mass", "A", "f_ext")]
         _, batch = baselines.numba_kernels(False)
         _, batch_fm = baselines.numba_kernels(True)
-        _, batch_p = baselines.numba_pefrl_kernels(False)
+        _, batch_p = baselines.numba_kernels(False, "pefrl")
         fns = {
             "jaxgran sweep (pefrl)": lambda: jg.sweep(setup, {"magnetic_force": F, "velocity": v}, [o], t_end,
                                                       dt=dt_p, save_every=t_end / 10, progress=False,
