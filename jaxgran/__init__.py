@@ -1,27 +1,23 @@
 """jaxgran: a differentiable simulator of strongly nonlinear granular chains.
 
-Importing jaxgran enables float64 in JAX: contact overlaps (~1e-7 m) need it.
+Contact overlaps (~1e-7 m) against positions (~0.1 m) need float64, so jaxgran
+needs `jax_enable_x64`. Importing jaxgran does not switch it on behind your
+back (that would change every other JAX user in the process): it checks, and
+the public entry points refuse to run in float32 with a message saying what to
+do. The command line and the notebooks switch it on. See the README.
 """
 
-import jax
-
-jax.config.update("jax_enable_x64", True)
-
-from . import batch, materials, observables, presets  # noqa: E402
-from .chain import Segment, Setup, Striker, Wall, describe, static_state, validate  # noqa: E402
-from .contact import hertz_force, hertz_potential, hertz_prefactor  # noqa: E402
+from . import batch, energy, materials, observables, params, presets, scenario  # noqa: E402
+from .chain import Segment, Setup, Striker, Wall, static_state  # noqa: E402
+from .contact import AbstractContact, Hertz, LinearDashpot, hertz_force, hertz_potential, hertz_prefactor  # noqa: E402
 from .dynamics import ChainDynamics, dynamics  # noqa: E402
 from .materials import Material  # noqa: E402
-from .solve import (  # noqa: E402
-    FIELDS,
-    Result,
-    Solution,
-    SolverError,
-    choose_dt,
-    simulate,
-    solve_setup,
-)
+from .params import validate  # noqa: E402
+from .scenario import describe  # noqa: E402
+from .solution import FIELDS, Result, Solution, SolverError  # noqa: E402
+from .solve import simulate, solve_setup  # noqa: E402
 from .solvers import PEFRL, SymplecticSplitting, VelocityVerlet  # noqa: E402
+from .stepping import choose_dt  # noqa: E402
 from .devices import use_cpu_devices  # noqa: E402
 from .sweeps import SweepResult, load_sweep, sweep  # noqa: E402
 from .sensitivity import Sensitivity, sensitivity  # noqa: E402
@@ -30,9 +26,10 @@ from .threshold import SwitchingCurve, Threshold, find_threshold, switching_curv
 from ._version import __version__  # noqa: E402
 
 __all__ = [
-    "ChainDynamics", "FIELDS", "Material", "PEFRL", "SymplecticSplitting", "Result", "Segment", "Setup", "Solution", "SolverError",
-    "Striker", "VelocityVerlet", "Wall", "__version__", "choose_dt", "describe", "dynamics",
-    "hertz_force", "hertz_potential", "hertz_prefactor", "materials", "presets", "simulate",
-    "solve_setup", "static_state", "validate", "batch", "observables", "sweep", "SweepResult", "load_sweep",
-    "use_cpu_devices", "Sensitivity", "sensitivity", "SwitchingCurve", "Threshold", "find_threshold", "switching_curve",
+    "AbstractContact", "ChainDynamics", "FIELDS", "Hertz", "LinearDashpot", "Material", "PEFRL", "Result",
+    "Segment", "Setup", "Solution", "SolverError", "Striker", "SweepResult", "Sensitivity", "SwitchingCurve",
+    "SymplecticSplitting", "Threshold", "VelocityVerlet", "Wall", "__version__", "batch", "choose_dt",
+    "describe", "dynamics", "energy", "find_threshold", "hertz_force", "hertz_potential", "hertz_prefactor",
+    "load_sweep", "materials", "observables", "params", "presets", "scenario", "sensitivity", "simulate",
+    "solve_setup", "static_state", "sweep", "switching_curve", "use_cpu_devices", "validate",
 ]

@@ -27,11 +27,21 @@ def _fmt(x):
     return repr(arr.item()) if arr.size == 1 else np.array2string(arr, threshold=6)
 
 
+def _where_bad(x, bad) -> str:
+    """' (at index i, value v)' for the first offending element of an array."""
+    arr = np.asarray(x, dtype=float)
+    if arr.size <= 1:
+        return ""
+    idx = np.unravel_index(int(np.argmax(np.asarray(bad).reshape(arr.shape))), arr.shape)
+    return f" (first at index {list(map(int, idx))}: {arr[idx]!r})"
+
+
 def check_finite(name: str, x) -> None:
     if not is_concrete(x):
         return
-    if not np.all(np.isfinite(_values(x))):
-        raise ValueError(f"{name} must be finite, got {_fmt(x)}")
+    bad = ~np.isfinite(_values(x))
+    if np.any(bad):
+        raise ValueError(f"{name} must be finite, got {_fmt(x)}{_where_bad(x, bad)}")
 
 
 def check_positive(name: str, x) -> None:
@@ -39,16 +49,18 @@ def check_positive(name: str, x) -> None:
     if not is_concrete(x):
         return
     check_finite(name, x)
-    if not np.all(_values(x) > 0):
-        raise ValueError(f"{name} must be > 0, got {_fmt(x)}")
+    bad = ~(_values(x) > 0)
+    if np.any(bad):
+        raise ValueError(f"{name} must be > 0, got {_fmt(x)}{_where_bad(x, bad)}")
 
 
 def check_nonnegative(name: str, x) -> None:
     if not is_concrete(x):
         return
     check_finite(name, x)
-    if not np.all(_values(x) >= 0):
-        raise ValueError(f"{name} must be >= 0, got {_fmt(x)}")
+    bad = ~(_values(x) >= 0)
+    if np.any(bad):
+        raise ValueError(f"{name} must be >= 0, got {_fmt(x)}{_where_bad(x, bad)}")
 
 
 def check_poisson(name: str, x) -> None:
@@ -57,8 +69,9 @@ def check_poisson(name: str, x) -> None:
         return
     check_finite(name, x)
     v = _values(x)
-    if not np.all((v > -1.0) & (v < 0.5)):
-        raise ValueError(f"{name} must lie in (-1, 0.5), got {_fmt(x)}")
+    bad = ~((v > -1.0) & (v < 0.5))
+    if np.any(bad):
+        raise ValueError(f"{name} must lie in (-1, 0.5), got {_fmt(x)}{_where_bad(x, bad)}")
 
 
 def check_count(name: str, n) -> None:
@@ -77,3 +90,16 @@ def check_time(name: str, t, *, positive: bool = True) -> float:
     if positive and value <= 0:
         raise ValueError(f"{name} must be > 0 s (time cannot run backwards), got {value!r}")
     return value
+
+
+X64_MESSAGE = (
+    "jaxgran needs 64-bit floats: contact overlaps (~1e-7 m) are differences of positions (~0.1 m). "
+    "Run `import jax; jax.config.update(\"jax_enable_x64\", True)` before building any set-up "
+    "(jaxgran does not switch it on at import, since that would change every other JAX user in the process)"
+)
+
+
+def require_x64() -> None:
+    """Raise RuntimeError unless JAX's float64 mode is on."""
+    if not jax.config.jax_enable_x64:
+        raise RuntimeError(X64_MESSAGE)

@@ -1,32 +1,32 @@
 """Describing a granular column: striker, bead segments, wall and loads.
 
-Conventions (SI units throughout):
+Conventions (SI units throughout; docs/physics.md, "Conventions"):
 - Bodies are numbered 0 = striker, then 1..N = beads from the impacted end to
   the wall. Displacement is positive along the impact direction (toward the wall).
 - Contact c joins body c and body c + 1; with a wall, the last contact, N, is
   bead N against the wall.
-- The state is the displacement from the touching, zero-field configuration
-  (`physics.md`, "precision trap"); overlaps are differences of displacements.
+- The state is the displacement from the touching, zero-field configuration;
+  overlaps are differences of displacements.
 
-Physical parameters are array leaves (sweepable, differentiable); bead counts,
-names, shapes and the interface position are static structure.
+Physical parameters are array leaves (sweepable, differentiable), each declared
+with its unit and check (`jaxgran._fields.parameter`); bead counts, names,
+shapes, the contact law and the interface position are static structure. A
+segment's mass, diameter and Young's modulus may hold one value per bead.
 """
 
 from __future__ import annotations
 
-import functools
 import math
-import weakref
 from typing import Literal
 
 import equinox as eqx
-import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from ._checks import check_count, check_finite, check_nonnegative, check_positive, is_concrete
-from .contact import effective_modulus, effective_radius, hertz_prefactor, static_overlap
+from ._checks import check_count, check_finite, check_positive, is_concrete
+from ._fields import check_params, parameter
+from .contact import AbstractContact, ContactPairs, Hertz, LinearDashpot, effective_modulus, effective_radius
 from .materials import Material
 
 
@@ -35,20 +35,32 @@ def sphere_mass(diameter, density):
     return density * math.pi * diameter**3 / 6.0
 
 
+def _check_bead_shape(where: str, value, count: int, batch_ndim: int = 0) -> None:
+    """A per-bead field holds one value or one per bead (after `batch_ndim` lane axes)."""
+    if value is None:
+        return
+    shape = tuple(np.shape(value))[batch_ndim:]
+    if shape not in ((), (count,)):
+        raise ValueError(f"{where} must be a scalar or have shape ({count},), one per bead, got shape {shape}")
+
+
 class Segment(eqx.Module):
-    """`count` identical spherical beads.
+    """`count` spherical beads of one material.
 
     Attributes:
-        material: the beads' `Material`.
+        material: the beads' `Material` (its `E` may hold one value per bead).
+        diameter: bead diameter, m: one value, or one per bead (shape (count,)).
+        mass: bead mass, kg, one value or one per bead; `None` means
+            rho pi d^3 / 6 from the material's density.
         count: number of beads (static).
-        diameter: bead diameter, m.
-        mass: bead mass, kg; `None` means rho pi d^3 / 6 from the material.
-        name: label used in outputs (static); defaults to the material's name.
+        name: label used in outputs and parameter names (static); defaults to
+            the material's name.
     """
 
     material: Material
-    diameter: Float[Array, ""]
-    mass: Float[Array, ""] | None
+    diameter: Float[Array, "*beads"] = parameter("m", check_positive, "bead diameter", shape="per_bead")
+    mass: Float[Array, "*beads"] | None = parameter(
+        "kg", check_positive, "bead mass (default rho pi d^3 / 6)", shape="per_bead")
     count: int = eqx.field(static=True)
     name: str = eqx.field(static=True)
 
@@ -63,13 +75,13 @@ class Segment(eqx.Module):
         self.name = material.name if name is None else str(name)
 
     def __check_init__(self):
-        check_positive(f"Segment {self.name!r}: diameter", self.diameter)
-        if self.mass is not None:
-            check_positive(f"Segment {self.name!r}: mass", self.mass)
+        check_params(self, f"Segment {self.name!r}")
+        for field, value in (("diameter", self.diameter), ("mass", self.mass), ("E", self.material.E)):
+            _check_bead_shape(f"Segment {self.name!r}: {field}", value, self.count)
 
     @property
     def bead_mass(self):
-        """Mass of one bead, kg."""
+        """Mass of each bead, kg (one value, or one per bead)."""
         if self.mass is not None:
             return self.mass
         return sphere_mass(self.diameter, self.material.density)
@@ -81,16 +93,17 @@ class Striker(eqx.Module):
     Attributes:
         mass: kg.
         velocity: impact velocity toward the wall, m/s.
-        material: its `Material` (for the contact modulus).
+        material: its `Material` (for the contact modulus; its density has no
+            effect, since the mass is given).
         shape: "flat" (R* = the bead's radius, e.g. a cylinder's flat end) or
             "sphere" (static).
-        diameter: sphere diameter, m (required for "sphere", ignored for "flat").
+        diameter: sphere diameter, m (required for "sphere"; a flat striker has none).
     """
 
-    mass: Float[Array, ""]
-    velocity: Float[Array, ""]
+    mass: Float[Array, ""] = parameter("kg", check_positive, "striker mass")
+    velocity: Float[Array, ""] = parameter("m/s", check_finite, "impact velocity toward the wall")
     material: Material
-    diameter: Float[Array, ""] | None
+    diameter: Float[Array, ""] | None = parameter("m", check_positive, "striker diameter (sphere only)")
     shape: Literal["flat", "sphere"] = eqx.field(static=True)
 
     def __init__(self, mass, velocity, material: Material, shape: str = "flat", diameter=None):
@@ -107,14 +120,12 @@ class Striker(eqx.Module):
         self.diameter = None if shape == "flat" else jnp.asarray(diameter, dtype=float)
 
     def __check_init__(self):
-        check_positive("Striker.mass", self.mass)
-        check_finite("Striker.velocity", self.velocity)
-        if self.diameter is not None:
-            check_positive("Striker.diameter", self.diameter)
+        check_params(self, "Striker")
 
 
 class Wall(eqx.Module):
-    """A fixed, rigid support under the last bead: a Hertzian flat of `material`."""
+    """A fixed, rigid support under the last bead: a Hertzian flat of `material`
+    (its density has no effect)."""
 
     material: Material
 
@@ -128,10 +139,13 @@ class Setup(eqx.Module):
         wall: a `Wall`, or None for a free last bead.
         gravity: g, m/s^2, acting toward the wall on every body (0 allowed).
         magnetic_force: constant force on bead 1 toward the wall, N (the
-            magnet's reaction acts on the frame, `physics.md`).
+            magnet's reaction acts on the frame; docs/physics.md, "Loads").
         forces: extra constant forces per bead (shape (N,)), N, toward the wall.
-        damping: linear dashpot between touching neighbours, N s/m (default 0).
-        interface: number of segments on the incident side (static); the
+        dissipation: the dissipative contact force (`LinearDashpot`; its
+            coefficient is the parameter `damping`, N s/m, default 0).
+        contact: the elastic contact law, an `AbstractContact` subclass
+            (static; default `Hertz`).
+        interface: number of segments on the near (impacted) side (static); the
             contact between segment `interface - 1` and `interface` is "the
             interface". Defaults to the last segment boundary.
     """
@@ -139,10 +153,12 @@ class Setup(eqx.Module):
     striker: Striker
     segments: tuple[Segment, ...]
     wall: Wall | None
-    gravity: Float[Array, ""]
-    magnetic_force: Float[Array, ""]
-    forces: Float[Array, " N"]
-    damping: Float[Array, ""]
+    gravity: Float[Array, ""] = parameter("m/s^2", check_finite, "gravitational acceleration toward the wall")
+    magnetic_force: Float[Array, ""] = parameter("N", check_finite, "constant force on bead 1 toward the wall")
+    forces: Float[Array, " N"] = parameter("N", check_finite, "constant force on each bead toward the wall",
+                                           shape="chain")
+    dissipation: LinearDashpot
+    contact: type = eqx.field(static=True)
     interface: int = eqx.field(static=True)
 
     def __init__(
@@ -155,6 +171,9 @@ class Setup(eqx.Module):
         forces=None,
         damping=0.0,
         interface: int | None = None,
+        *,
+        contact: type = Hertz,
+        dissipation: LinearDashpot | None = None,
     ):
         segments = tuple(segments)
         if len(segments) == 0:
@@ -165,6 +184,13 @@ class Setup(eqx.Module):
         seg_names = [s.name for s in segments]
         if len(set(seg_names)) != len(seg_names):
             raise ValueError(f"Setup.segments need unique names, got {seg_names}; pass Segment(name=...)")
+        reserved = {"striker", "wall"} & set(seg_names)
+        if reserved:
+            raise ValueError(f"segment names {sorted(reserved)} are reserved for the striker and the wall")
+        if not (isinstance(contact, type) and issubclass(contact, AbstractContact)):
+            raise ValueError(f"Setup.contact must be an AbstractContact subclass (e.g. Hertz), got {contact!r}")
+        if dissipation is not None and np.any(np.asarray(damping) != 0):
+            raise ValueError("give either damping= or dissipation=, not both")
         n = sum(s.count for s in segments)
         if interface is None:
             interface = max(len(segments) - 1, 0)
@@ -176,26 +202,20 @@ class Setup(eqx.Module):
         self.gravity = jnp.asarray(gravity, dtype=float)
         self.magnetic_force = jnp.asarray(magnetic_force, dtype=float)
         self.forces = jnp.zeros(n) if forces is None else jnp.asarray(forces, dtype=float)
-        self.damping = jnp.asarray(damping, dtype=float)
+        self.dissipation = LinearDashpot(damping) if dissipation is None else dissipation
+        self.contact = contact
         self.interface = int(interface)
 
     def __check_init__(self):
-        if self.forces.shape != (self.n_beads,):
-            raise ValueError(
-                f"Setup.forces must have shape ({self.n_beads},), one per bead, got {self.forces.shape}"
-            )
-        check_finite("Setup.gravity", self.gravity)
-        check_finite("Setup.magnetic_force", self.magnetic_force)
-        check_finite("Setup.forces", self.forces)
-        check_nonnegative("Setup.damping", self.damping)
-        if self.wall is None and all(
-            is_concrete(x) for x in (self.gravity, self.magnetic_force, self.forces)
-        ):
-            if self.gravity != 0 or self.magnetic_force != 0 or np.any(np.asarray(self.forces) != 0):
-                raise ValueError(
-                    "Setup.wall is None but gravity/magnetic_force/forces are non-zero: a free "
-                    "chain under a load has no static equilibrium; add a Wall or remove the load"
-                )
+        check_params(self, "Setup")
+        check_params(self.dissipation, "Setup")
+        check_chain_shapes(self)
+        check_loads(self)
+
+    @property
+    def damping(self):
+        """The linear dashpot coefficient, N s/m (`dissipation.damping`)."""
+        return self.dissipation.damping
 
     # ---- static structure -------------------------------------------------
     @property
@@ -235,111 +255,94 @@ class Setup(eqx.Module):
             return None
         return sum(s.count for s in self.segments[: self.interface])
 
-    def energy_groups(self) -> tuple[tuple[str, ...], np.ndarray, np.ndarray]:
-        """Energy bookkeeping: (group names, group of each body, group of each
-        contact); see `jaxgran.chain.energy_groups`."""
-        return energy_groups(self)
 
-    def side_bodies(self, side: str) -> list[int]:
-        """Body indices of the beads on `side` ('incident' or 'transmitted'), or
-        [0] for 'striker'."""
-        if side == "striker":
-            return [0]
-        names = [s.name for s in self.segments]
-        chosen = {"incident": names[: self.interface], "transmitted": names[self.interface :]}
-        if side not in chosen:
-            raise ValueError(f"side must be 'striker', 'incident' or 'transmitted', got {side!r}")
-        bodies = self.segment_bodies()
-        return [b for n in chosen[side] for b in bodies[n]]
-
-    def sides(self) -> dict[str, tuple[str, ...]]:
-        """Energy groups on each side; see `jaxgran.chain.sides`."""
-        return sides(self)
+# ---- checks shared by construction and by batch validation ---------------------
 
 
-# ---- structure (static, plain Python) -----------------------------------------
-# Module-level functions rather than methods: binding a method of an equinox
-# Module costs ~40 us per access, which the read-outs of a solution would pay
-# on every call.
+def check_chain_shapes(setup: Setup, batch_ndim: int = 0) -> None:
+    """Shapes of the array leaves, after `batch_ndim` leading lane axes."""
+    shape = tuple(np.shape(setup.forces))[batch_ndim:]
+    if shape != (setup.n_beads,):
+        raise ValueError(f"Setup.forces must have shape ({setup.n_beads},), one per bead, got {shape}")
+    for s in setup.segments:
+        for field, value in (("diameter", s.diameter), ("mass", s.mass), ("E", s.material.E)):
+            _check_bead_shape(f"{s.name}.{field}", value, s.count, batch_ndim)
 
 
-def energy_groups(setup: Setup) -> tuple[tuple[str, ...], np.ndarray, np.ndarray]:
-    """Energy bookkeeping: (group names, group of each body, group of each contact).
-
-    Groups: "striker" (its kinetic and gravitational energy plus the striker
-    contact), one per segment (its beads and its internal contacts; the last
-    segment also owns the wall contact), and one per inter-segment contact,
-    named "upper|lower". The arrays are read-only (cached per structure).
-    """
-    return _energy_groups(tuple((s.name, s.count) for s in setup.segments), setup.wall is not None)
-
-
-@functools.lru_cache(maxsize=256)
-def _energy_groups(segments: tuple[tuple[str, int], ...], has_wall: bool):
-    names = ["striker"]
-    body_group = [0]
-    contact_group = [0]
-    for j, (name, count) in enumerate(segments):
-        names.append(name)
-        g = len(names) - 1
-        body_group += [g] * count
-        contact_group += [g] * (count - 1)
-        if j + 1 < len(segments):
-            names.append(f"{name}|{segments[j + 1][0]}")
-            contact_group.append(len(names) - 1)
-    if has_wall:
-        contact_group.append(len(names) - 1)
-    body, contact = np.asarray(body_group), np.asarray(contact_group)
-    body.flags.writeable = False
-    contact.flags.writeable = False
-    return tuple(names), body, contact
-
-
-def sides(setup: Setup) -> dict[str, tuple[str, ...]]:
-    """Energy groups on each side: 'striker', 'incident' (reflected energy),
-    'interface' and 'transmitted' (wall contact included)."""
-    names = [s.name for s in setup.segments]
-    k = setup.interface
-    inc = names[:k] + [f"{a}|{b}" for a, b in zip(names[: k - 1], names[1:k])] if k > 0 else []
-    tr = names[k:] + [f"{a}|{b}" for a, b in zip(names[k:-1], names[k + 1 :])]
-    iface = [f"{names[k - 1]}|{names[k]}"] if 0 < k < len(names) else []
-    return {
-        "striker": ("striker",),
-        "incident": tuple(inc),
-        "interface": tuple(iface),
-        "transmitted": tuple(tr),
-    }
+def check_loads(setup: Setup, batch_ndim: int = 0) -> None:
+    """A free chain (no wall) has no static equilibrium under a load: refuse
+    gravity, a magnetic force or constant forces without a wall, naming the
+    first offending lane of a batch."""
+    if setup.wall is not None:
+        return
+    loads = {"gravity": setup.gravity, "magnetic_force": setup.magnetic_force, "forces": setup.forces}
+    if not all(is_concrete(x) for x in loads.values()):
+        return
+    for name, x in loads.items():
+        a = np.asarray(x)
+        nonzero = np.any(a.reshape(a.shape[:batch_ndim] + (-1,)) != 0, axis=-1)
+        if np.any(nonzero):
+            where = ""
+            if batch_ndim:
+                lane = np.unravel_index(int(np.argmax(nonzero)), nonzero.shape)
+                where = f" in lane {list(map(int, lane))} of the batch"
+            raise ValueError(
+                f"Setup.wall is None but {name} is non-zero{where}: a free chain under a load has no "
+                "static equilibrium; add a Wall or remove the load"
+            )
 
 
 # ---- derived arrays (pure jnp, traceable) -------------------------------------
 
 
+def _per_bead(seg: Segment, x):
+    return jnp.broadcast_to(x, (seg.count,))
+
+
 def body_masses(setup: Setup):
     """Masses of bodies 0..N, kg."""
     parts = [jnp.reshape(setup.striker.mass, (1,))]
-    parts += [jnp.full((s.count,), s.bead_mass) for s in setup.segments]
+    parts += [_per_bead(s, s.bead_mass) for s in setup.segments]
     return jnp.concatenate(parts)
 
 
-def _bead_arrays(setup: Setup):
-    E = jnp.concatenate([jnp.full((s.count,), s.material.E) for s in setup.segments])
-    nu = jnp.concatenate([jnp.full((s.count,), s.material.nu) for s in setup.segments])
-    R = jnp.concatenate([jnp.full((s.count,), s.diameter / 2) for s in setup.segments])
+def bead_arrays(setup: Setup):
+    """(E, nu, R) of beads 1..N: Young's modulus (Pa), Poisson's ratio, radius (m)."""
+    E = jnp.concatenate([_per_bead(s, s.material.E) for s in setup.segments])
+    nu = jnp.concatenate([_per_bead(s, s.material.nu) for s in setup.segments])
+    R = jnp.concatenate([_per_bead(s, s.diameter / 2) for s in setup.segments])
     return E, nu, R
 
 
-def contact_prefactors(setup: Setup):
-    """Hertz prefactors A_c of contacts 0..n_contacts-1, N/m^(3/2)."""
-    E, nu, R = _bead_arrays(setup)
+def contact_pairs(setup: Setup) -> ContactPairs:
+    """Effective modulus, radius and mass of contacts 0..n_contacts-1."""
+    E, nu, R = bead_arrays(setup)
     st = setup.striker
-    E_s = effective_modulus(st.material.E, st.material.nu, E[0], nu[0])
+    m = body_masses(setup)
+    E_star = [jnp.reshape(effective_modulus(st.material.E, st.material.nu, E[0], nu[0]), (1,))]
     R_s = R[0] if st.shape == "flat" else effective_radius(st.diameter / 2, R[0])
-    A = [jnp.reshape(hertz_prefactor(E_s, R_s), (1,))]
-    A.append(hertz_prefactor(effective_modulus(E[:-1], nu[:-1], E[1:], nu[1:]), effective_radius(R[:-1], R[1:])))
+    R_star = [jnp.reshape(R_s, (1,)), effective_radius(R[:-1], R[1:])]
+    E_star.append(effective_modulus(E[:-1], nu[:-1], E[1:], nu[1:]))
+    m_eff = [m[:-1] * m[1:] / (m[:-1] + m[1:])]
     if setup.wall is not None:
         w = setup.wall.material
-        A.append(jnp.reshape(hertz_prefactor(effective_modulus(E[-1], nu[-1], w.E, w.nu), R[-1]), (1,)))
-    return jnp.concatenate(A)
+        E_star.append(jnp.reshape(effective_modulus(E[-1], nu[-1], w.E, w.nu), (1,)))
+        R_star.append(R[-1:])
+        m_eff.append(m[-1:])
+    return ContactPairs(jnp.concatenate(E_star), jnp.concatenate(R_star), jnp.concatenate(m_eff))
+
+
+def contact_law(setup: Setup) -> AbstractContact:
+    """The set-up's contact law bound to its contacts."""
+    return setup.contact.from_pairs(contact_pairs(setup))
+
+
+def contact_prefactors(setup: Setup):
+    """Hertz prefactors A_c of contacts 0..n_contacts-1, N/m^(3/2) (Hertz chains only)."""
+    law = contact_law(setup)
+    if not isinstance(law, Hertz):
+        raise ValueError(f"contact_prefactors is defined for Hertz contacts, not {type(law).__name__}")
+    return law.A
 
 
 def external_forces(setup: Setup):
@@ -353,98 +356,24 @@ def external_forces(setup: Setup):
 def static_contact_forces(setup: Setup):
     """Loaded static equilibrium (closed form in 1D): contact c >= 1 carries
     F0_c = sum of the loads on beads 1..c; the striker contact carries none.
-    Source: `physics.md`, "static initial state"."""
+    Source: docs/physics.md, "Loads and the static state"."""
     f = external_forces(setup)
     F0 = jnp.concatenate([jnp.zeros(1), jnp.cumsum(f[1:])])
     return F0[: setup.n_contacts]
 
 
-def static_state(setup: Setup):
+def static_state(setup: Setup, law: AbstractContact | None = None):
     """(F0, delta0, u0): static contact forces, overlaps and displacements.
 
     u of bead i is the sum of the static overlaps between it and the wall; the
     striker sits on bead 1 with zero overlap. Without a wall nothing is loaded.
     """
-    A = contact_prefactors(setup)
+    law = contact_law(setup) if law is None else law
     F0 = static_contact_forces(setup)
-    delta0 = static_overlap(F0, A)
+    delta0 = law.static_overlap(F0)
     if setup.wall is None:
         u_beads = jnp.zeros(setup.n_beads)
     else:
         u_beads = jnp.cumsum(delta0[1:][::-1])[::-1]
     u0 = jnp.concatenate([u_beads[:1], u_beads])
     return F0, delta0, u0
-
-
-def describe(setup: Setup) -> dict:
-    """Every parameter of `setup` as plain JSON-ready Python values (SI units)."""
-
-    def val(x):
-        a = np.asarray(x)
-        return a.item() if a.ndim == 0 else a.tolist()
-
-    def mat(m: Material):
-        return {"name": m.name, "E": val(m.E), "nu": val(m.nu), "density": val(m.density)}
-
-    st = setup.striker
-    return {
-        "striker": {
-            "mass": val(st.mass),
-            "velocity": val(st.velocity),
-            "material": mat(st.material),
-            "shape": st.shape,
-            "diameter": None if st.diameter is None else val(st.diameter),
-        },
-        "segments": [
-            {
-                "name": s.name,
-                "material": mat(s.material),
-                "count": s.count,
-                "diameter": val(s.diameter),
-                "mass": None if s.mass is None else val(s.mass),
-            }
-            for s in setup.segments
-        ],
-        "wall": None if setup.wall is None else {"material": mat(setup.wall.material)},
-        "gravity": val(setup.gravity),
-        "magnetic_force": val(setup.magnetic_force),
-        "forces": val(setup.forces),
-        "damping": val(setup.damping),
-        "interface": setup.interface,
-        "units": {
-            "mass": "kg", "velocity": "m/s", "E": "Pa", "nu": "1", "density": "kg/m^3",
-            "diameter": "m", "gravity": "m/s^2", "magnetic_force": "N", "forces": "N",
-            "damping": "N s/m",
-        },
-    }
-
-
-# Set-ups that passed `validate`, by id. Only set-ups whose leaves are all
-# concrete jax Arrays are remembered: Modules are frozen and jax Arrays
-# immutable, so such a set-up stays valid for its whole life.
-_VALIDATED: weakref.WeakValueDictionary = weakref.WeakValueDictionary()
-
-
-def validate(setup: Setup) -> None:
-    """Re-run every value check on a (possibly modified) set-up.
-
-    `eqx.tree_at` and sweeps build set-ups without `__init__`, so the public
-    entry points call this on the concrete set-up before tracing it. A set-up
-    already checked is not checked again (repeated calls cost ~1 us).
-    """
-    if _VALIDATED.get(id(setup)) is setup:
-        return
-    if not isinstance(setup, Setup):
-        raise ValueError(f"setup must be a jaxgran Setup, got {type(setup).__name__}")
-    mats = [setup.striker.material] + [s.material for s in setup.segments]
-    if setup.wall is not None:
-        mats.append(setup.wall.material)
-    for m in mats:
-        m.__check_init__()
-    for s in setup.segments:
-        s.__check_init__()
-    setup.striker.__check_init__()
-    setup.__check_init__()
-    leaves = jax.tree_util.tree_leaves(setup)
-    if all(isinstance(x, jax.Array) and is_concrete(x) for x in leaves):
-        _VALIDATED[id(setup)] = setup

@@ -10,40 +10,42 @@ import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from ._checks import check_poisson, check_positive
+from ._checks import check_poisson, check_positive, require_x64
+from ._fields import check_params, parameter
 
 
 class Material(eqx.Module):
     """An isotropic linear-elastic solid.
 
     Attributes:
-        E: Young's modulus, Pa (array leaf: can be swept or differentiated).
+        E: Young's modulus, Pa (array leaf: can be swept or differentiated). On
+            a segment's material it may hold one value per bead, shape (count,).
         nu: Poisson's ratio, in (-1, 0.5).
         density: mass density, kg/m^3.
         name: label (static).
     """
 
-    E: Float[Array, ""]
-    nu: Float[Array, ""]
-    density: Float[Array, ""]
+    E: Float[Array, "*beads"] = parameter("Pa", check_positive, "Young's modulus", shape="per_bead")
+    nu: Float[Array, ""] = parameter("1", check_poisson, "Poisson's ratio")
+    density: Float[Array, ""] = parameter("kg/m^3", check_positive, "mass density")
     name: str = eqx.field(static=True, default="custom")
 
     def __init__(self, E, nu, density, name: str = "custom"):
+        require_x64()
         self.E = jnp.asarray(E, dtype=float)
         self.nu = jnp.asarray(nu, dtype=float)
         self.density = jnp.asarray(density, dtype=float)
         self.name = name
 
     def __check_init__(self):
-        check_positive(f"Material {self.name!r}: E", self.E)
-        check_poisson(f"Material {self.name!r}: nu", self.nu)
-        check_positive(f"Material {self.name!r}: density", self.density)
+        check_params(self, f"Material {self.name!r}")
 
 
 def ss316() -> Material:
     """Stainless steel 316: E = 193 GPa, nu = 0.30, rho = 8000 kg/m^3.
 
-    Source: `shared/physics.md` (E, nu); rho from the AISI 316 datasheet
+    Source: the parameters in common use by Nesterenko's group (docs/physics.md,
+    "The experiment and the presets") for E and nu; rho from the AISI 316 datasheet
     (ASM Handbook Vol. 1). A 4.76 mm bead weighs 0.45 g (the paper), i.e. rho_eff
     = 7970 kg/m^3, which is why the presets give the mass explicitly.
     """
@@ -53,14 +55,14 @@ def ss316() -> Material:
 def ptfe() -> Material:
     """PTFE: dynamic E = 1.46 GPa, nu = 0.46, rho = 2200 kg/m^3.
 
-    Source: `shared/physics.md` (dynamic modulus; the static modulus is
-    0.4-0.6 GPa); rho from the DuPont Teflon PTFE datasheet (2.13-2.22 g/cm^3).
+    Source: docs/physics.md, "The experiment and the presets" (dynamic modulus;
+    the static modulus is 0.4-0.6 GPa); rho from the DuPont Teflon PTFE datasheet (2.13-2.22 g/cm^3).
     """
     return Material(1.46e9, 0.46, 2200.0, "ptfe")
 
 
 def ptfe_static() -> Material:
-    """PTFE with a static modulus, E = 0.5 GPa (mid of 0.4-0.6 GPa, `physics.md`).
+    """PTFE with a static modulus, E = 0.5 GPa (mid of 0.4-0.6 GPa, docs/physics.md).
 
     Used only to show how sensitive results are to the PTFE modulus.
     """
@@ -70,7 +72,7 @@ def ptfe_static() -> Material:
 def chrome_steel() -> Material:
     """Chrome (AISI 52100) steel: E = 205 GPa, nu = 0.29, rho = 7830 kg/m^3.
 
-    Source: `shared/physics.md` gives E ~ 200-210 GPa (we take the middle) and
+    Source: docs/physics.md gives E ~ 200-210 GPa (we take the middle) and
     nu ~ 0.29; rho from the AISI 52100 datasheet (ASM Handbook Vol. 1).
     """
     return Material(205e9, 0.29, 7830.0, "chrome_steel")
@@ -79,7 +81,7 @@ def chrome_steel() -> Material:
 def alumina() -> Material:
     """Alumina (99.5 % Al2O3): E = 393 GPa, nu = 0.23, rho = 3900 kg/m^3.
 
-    Source: `shared/physics.md` gives E ~ 370-416 GPa (we take the middle) and
+    Source: docs/physics.md gives E ~ 370-416 GPa (we take the middle) and
     nu ~ 0.23; rho from the CoorsTek AD-995 datasheet (3.90 g/cm^3).
     """
     return Material(393e9, 0.23, 3900.0, "alumina")

@@ -171,10 +171,9 @@ def natural_time(setup):
     striker-contact prefactor A_0). Under the self-similarity of pure Hertz
     chains without gravity (velocity x mu, static forces x mu^(6/5)), time
     scales as tau. Source: Nesterenko (2001), sec. 1.1; `physics.md`, scaling."""
-    from .chain import contact_prefactors
+    from .chain import contact_law
 
-    A0 = contact_prefactors(setup)[0]
-    return (setup.striker.mass / A0) ** 0.4 * jnp.abs(setup.striker.velocity) ** -0.2
+    return contact_law(setup)[0].impact_time(setup.striker.mass, setup.striker.velocity)
 
 
 def _cumulative(ts, y):
@@ -232,7 +231,8 @@ def energy_fraction(side: str = "incident", *, at=None, window=(4e-4, 6e-4), kin
             raise ValueError("kinetic fractions exist for 'incident', 'transmitted' and 'striker'")
 
         def fn(sol):
-            idx = jnp.asarray(sol.setup.side_bodies(side))
+            from .energy import side_bodies
+            idx = jnp.asarray(side_bodies(sol.setup, side))
             ke = sol.ke[:, idx].sum(axis=1) / sol.input_energy
             return _reduce_in_time(sol, ke, at, window, time_unit)
 
@@ -374,3 +374,18 @@ def named(name: str) -> Observable:
     except KeyError:
         raise ValueError(f"unknown observable {name!r}; valid: {', '.join(REGISTRY)}") from None
     return Observable(name, obs.fields, obs.fn, obs.unit)
+
+
+def resolve_many(observables):
+    """[(label, Observable)] for registry names or Observables (one or many)."""
+    if isinstance(observables, (str, Observable)):
+        observables = [observables]
+    out = []
+    for o in observables:
+        o = named(o) if isinstance(o, str) else o
+        if not isinstance(o, Observable):
+            raise ValueError(f"observables must be Observable objects or registry names, got {o!r}")
+        out.append((o.name, o))
+    if not out:
+        raise ValueError("observables must not be empty")
+    return out

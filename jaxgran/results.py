@@ -5,9 +5,10 @@ from __future__ import annotations
 import numpy as np
 
 from ._version import __version__
-from .chain import describe
+from .energy import sides
 from .io import write_npz
-from .solve import FIELD_UNITS, Result, Solution
+from .scenario import describe
+from .solution import FIELD_UNITS, Solution, result_message
 
 
 def solution_metadata(sol: Solution, run: dict | None = None) -> dict:
@@ -18,11 +19,11 @@ def solution_metadata(sol: Solution, run: dict | None = None) -> dict:
         "run": dict(run or {}),
         "dt": sol.dt,
         "n_steps": int(np.asarray(sol.n_steps)),
-        "result": int(np.asarray(sol.result)),
-        "result_message": Result.message(int(np.asarray(sol.result))),
+        "result": int(np.asarray(sol.result_code)),
+        "result_message": result_message(sol.result_code),
         "input_energy": float(np.asarray(sol.input_energy)),
         "segment_energy_columns": list(sol.groups),
-        "sides": {k: list(v) for k, v in sol.setup.sides().items()},
+        "sides": {k: list(v) for k, v in sides(sol.setup).items()},
         "units": {k: FIELD_UNITS[k] for k in ("t", *sol.fields)} | {"input_energy": "J"},
         "conventions": (
             "bodies: 0 = striker, 1..N = beads from the impacted end; contact c joins bodies c and c+1, "
@@ -45,7 +46,7 @@ def summary(sol: Solution) -> str:
     t = np.asarray(sol.ts)
     lines.append(
         f"jaxgran {__version__}: {setup.n_beads} beads, t_end = {t[-1] * 1e6:.1f} us, dt = {sol.dt:.3g} s, "
-        f"{int(np.asarray(sol.n_steps))} diffrax steps, result: {Result.message(int(np.asarray(sol.result)))}"
+        f"{int(np.asarray(sol.n_steps))} diffrax steps, result: {result_message(sol.result_code)}"
     )
     lines.append(f"input energy E_in = {float(np.asarray(sol.input_energy)):.4e} J")
     if "gauge" in sol.fields:
@@ -61,7 +62,7 @@ def summary(sol: Solution) -> str:
                 f"static {g[0, j]:.4f} N"
             )
     if "segment_energy" in sol.fields:
-        lines.append("energy fractions at t_end (exact partition of physics.md, share of E_in):")
+        lines.append("energy fractions at t_end (exact partition, docs/physics.md; share of E_in):")
         for side, e in sol.side_energy().items():
             lines.append(f"  {side:>14}: {float(np.asarray(e)[-1] / np.asarray(sol.input_energy)):9.5f}")
     if "energy_error" in sol.fields:

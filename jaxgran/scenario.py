@@ -18,8 +18,11 @@ Layout (all values SI):
     name = "steel"            # optional, defaults to the material name
     material = "ss316"
     count = 20
-    diameter = 4.76e-3        # m
-    mass = 4.5e-4             # kg, optional (default rho pi d^3 / 6)
+    diameter = 4.76e-3        # m, or a list of `count` values (one per bead)
+    mass = 4.5e-4             # kg, optional (default rho pi d^3 / 6); or a list
+
+    (a material's E may also be a list of `count` values, for the one segment
+    that uses it)
 
     [wall]                    # omit for a free last bead
     material = "ss316"
@@ -31,34 +34,62 @@ Layout (all values SI):
 
     [chain]
     damping = 0.0             # N s/m, dashpot between touching neighbours
-    interface = 2             # segments on the incident side
+    interface = 2             # segments on the near (impacted) side
+    contact = "hertz"         # the contact law
 
     [run]
     t_end = 1e-3              # s
     save_every = 1e-6         # s
     dt = 3e-8                 # s, optional (default: chosen automatically)
     solver = "pefrl"          # or "verlet", "tsit5", "dopri5", "dopri8"
+
+    [units]                   # optional; written by jaxgran, checked on reading
+    "striker.mass" = "kg"
+
+The keys of the parameter tables are the parameter fields of the Modules
+(`jaxgran.params`); `describe(setup)` writes this document, so saved metadata
+loads back with `from_dict`.
 """
 
 from __future__ import annotations
 
-import tomllib
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10
+    import tomli as tomllib
 
 import numpy as np
 import tomli_w
 
 from . import materials as _materials
+from ._fields import param_specs
 from .chain import Segment, Setup, Striker, Wall
+from .contact import Hertz, LinearDashpot
 from .materials import Material
+from .params import entries
 
-_SCHEMA = {
-    "striker": {"mass": float, "velocity": float, "material": str, "shape": str, "diameter": float},
-    "segment": {"name": str, "material": str, "count": int, "diameter": float, "mass": float},
+CONTACT_LAWS = {"hertz": Hertz}
+"""Contact laws a scenario may name in `[chain] contact`."""
+
+RUN_KEYS = ("t_end", "save_every", "dt", "solver")
+_STRUCTURE = {
+    "striker": {"material": str, "shape": str},
+    "segment": {"name": str, "material": str, "count": int},
     "wall": {"material": str},
-    "load": {"gravity": float, "magnetic_force": float, "forces": list},
-    "chain": {"damping": float, "interface": int},
+    "load": {},
+    "chain": {"interface": int, "contact": str},
     "run": {"t_end": float, "save_every": float, "dt": float, "solver": str},
-    "materials": {"E": float, "nu": float, "density": float},
+    "materials": {},
+}
+# the parameter keys of each table come from the Modules' parameter fields
+_PARAMS = {
+    "striker": param_specs(Striker),
+    "segment": param_specs(Segment),
+    "wall": {},
+    "load": param_specs(Setup),
+    "chain": param_specs(LinearDashpot),
+    "run": {},
+    "materials": param_specs(Material),
 }
 _REQUIRED = {
     "striker": ("mass", "velocity", "material"),
@@ -66,30 +97,40 @@ _REQUIRED = {
     "wall": ("material",),
     "materials": ("E", "nu", "density"),
 }
-RUN_KEYS = tuple(_SCHEMA["run"])
+_TABLES = ("striker", "segment", "wall", "load", "chain", "run", "materials", "units")
 
 
 class ScenarioError(ValueError):
     """A scenario file has an unknown key, a wrong type or a missing value."""
 
 
+def _is_number(x) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool)
+
+
 def _check_table(where: str, kind: str, table) -> dict:
     if not isinstance(table, dict):
         raise ScenarioError(f"{where} must be a table, got {type(table).__name__}")
-    schema = _SCHEMA[kind]
+    structure, params = _STRUCTURE[kind], _PARAMS[kind]
     for key, value in table.items():
-        if key not in schema:
-            raise ScenarioError(f"unknown key {where}.{key}; valid keys: {', '.join(schema)}")
-        want = schema[key]
-        ok = isinstance(value, want) and not isinstance(value, bool)
-        if want is float and isinstance(value, int) and not isinstance(value, bool):
-            ok = True
-        if not ok:
-            raise ScenarioError(
-                f"{where}.{key} must be {want.__name__}, got {type(value).__name__} {value!r}"
-            )
-        if key == "forces" and not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in value):
-            raise ScenarioError(f"{where}.forces must be a list of numbers (N), got {value!r}")
+        if key in params:
+            spec = params[key]
+            arrays = spec.shape != "scalar"
+            if _is_number(value):
+                continue
+            if arrays and isinstance(value, list) and value and all(_is_number(x) for x in value):
+                continue
+            want = "a number or a list of numbers" if arrays else "a number"
+            raise ScenarioError(f"{where}.{key} must be {want} ({spec.unit}), got {value!r}")
+        elif key in structure:
+            want = structure[key]
+            ok = isinstance(value, want) and not isinstance(value, bool)
+            if want is float and _is_number(value):
+                ok = True
+            if not ok:
+                raise ScenarioError(f"{where}.{key} must be {want.__name__}, got {type(value).__name__} {value!r}")
+        else:
+            raise ScenarioError(f"unknown key {where}.{key}; valid keys: {', '.join([*structure, *params])}")
     for key in _REQUIRED.get(kind, ()):
         if key not in table:
             raise ScenarioError(f"missing key {where}.{key}")
@@ -97,11 +138,13 @@ def _check_table(where: str, kind: str, table) -> dict:
 
 
 def from_dict(doc: dict) -> tuple[Setup, dict]:
-    """Build (setup, run options) from a parsed scenario document."""
-    allowed = {"striker", "segment", "wall", "load", "chain", "run", "materials"}
+    """Build (setup, run options) from a parsed scenario document (or from
+    the `metadata["setup"]` that jaxgran saves with every result)."""
+    if not isinstance(doc, dict):
+        raise ScenarioError(f"a scenario is a table, got {type(doc).__name__}")
     for key in doc:
-        if key not in allowed:
-            raise ScenarioError(f"unknown table [{key}]; valid: {', '.join(sorted(allowed))}")
+        if key not in _TABLES:
+            raise ScenarioError(f"unknown table [{key}]; valid: {', '.join(sorted(_TABLES))}")
     custom = {}
     for name, t in doc.get("materials", {}).items():
         t = _check_table(f"materials.{name}", "materials", t)
@@ -118,40 +161,61 @@ def from_dict(doc: dict) -> tuple[Setup, dict]:
     if "striker" not in doc:
         raise ScenarioError("missing table [striker]")
     st = _check_table("striker", "striker", doc["striker"])
-    striker = Striker(
-        st["mass"], st["velocity"], material("striker.material", st["material"]),
-        shape=st.get("shape", "flat"), diameter=st.get("diameter"),
-    )
+    try:
+        striker = Striker(
+            st["mass"], st["velocity"], material("striker.material", st["material"]),
+            shape=st.get("shape", "flat"), diameter=st.get("diameter"),
+        )
+    except ValueError as e:
+        raise ScenarioError(f"[striker]: {e}") from None
     segs_doc = doc.get("segment", [])
     if not isinstance(segs_doc, list) or not segs_doc:
         raise ScenarioError("need at least one [[segment]] table")
     segments = []
     for i, t in enumerate(segs_doc):
         t = _check_table(f"segment[{i}]", "segment", t)
-        segments.append(
-            Segment(material(f"segment[{i}].material", t["material"]), t["count"], t["diameter"],
-                    t.get("mass"), name=t.get("name"))
-        )
+        try:
+            segments.append(Segment(material(f"segment[{i}].material", t["material"]), t["count"], t["diameter"],
+                                    t.get("mass"), name=t.get("name")))
+        except ValueError as e:
+            raise ScenarioError(f"segment[{i}]: {e}") from None
     wall = None
-    if "wall" in doc:
+    if "wall" in doc and doc["wall"] is not None:
         w = _check_table("wall", "wall", doc["wall"])
         wall = Wall(material("wall.material", w["material"]))
     load = _check_table("load", "load", doc.get("load", {}))
     chain = _check_table("chain", "chain", doc.get("chain", {}))
     run = _check_table("run", "run", doc.get("run", {}))
-    setup = Setup(
-        striker, segments, wall,
-        gravity=load.get("gravity", 0.0),
-        magnetic_force=load.get("magnetic_force", 0.0),
-        forces=load.get("forces"),
-        damping=chain.get("damping", 0.0),
-        interface=chain.get("interface"),
-    )
+    law = chain.get("contact", "hertz")
+    if law not in CONTACT_LAWS:
+        raise ScenarioError(f"chain.contact: unknown contact law {law!r}; valid: {', '.join(CONTACT_LAWS)}")
+    try:
+        setup = Setup(
+            striker, segments, wall,
+            gravity=load.get("gravity", 0.0),
+            magnetic_force=load.get("magnetic_force", 0.0),
+            forces=load.get("forces"),
+            damping=chain.get("damping", 0.0),
+            interface=chain.get("interface"),
+            contact=CONTACT_LAWS[law],
+        )
+    except ValueError as e:
+        raise ScenarioError(str(e)) from None
+    units = doc.get("units", {})
+    if not isinstance(units, dict):
+        raise ScenarioError(f"[units] must be a table, got {type(units).__name__}")
+    table = entries(setup)
+    for name, u in units.items():
+        if name in table and table[name].spec.unit != u:
+            raise ScenarioError(f"units.{name} = {u!r}, but jaxgran reads {name} in {table[name].spec.unit!r} "
+                                "(scenario values are SI)")
     return setup, dict(run)
 
 
-def loads(text: str) -> tuple[Setup, dict]:
-    """Parse scenario TOML text into (setup, run options)."""
+def loads(text) -> tuple[Setup, dict]:
+    """Parse scenario TOML text (str or UTF-8 bytes) into (setup, run options)."""
+    if isinstance(text, (bytes, bytearray)):
+        text = bytes(text).decode("utf-8")
     try:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
@@ -165,40 +229,55 @@ def load(path) -> tuple[Setup, dict]:
         return loads(f.read())
 
 
+def _value(x):
+    a = np.asarray(x, dtype=float)
+    return a.item() if a.ndim == 0 else a.tolist()
+
+
 def to_dict(setup: Setup, run: dict | None = None) -> dict:
-    """The scenario document of `setup` (every material written out in full)."""
-
-    def f(x):
-        return float(np.asarray(x))
-
-    mats = {}
+    """The scenario document of `setup` (every material written out in full;
+    materials that share a name but not their values get distinct names)."""
+    mats: dict[str, dict] = {}
 
     def mat(m: Material):
-        mats[m.name] = {"E": f(m.E), "nu": f(m.nu), "density": f(m.density)}
-        return m.name
+        entry = {k: _value(getattr(m, k)) for k in param_specs(Material)}
+        name, n = m.name, 1
+        while name in mats and mats[name] != entry:
+            n += 1
+            name = f"{m.name}_{n}"
+        mats[name] = entry
+        return name
+
+    def params(module, kind):
+        return {k: _value(getattr(module, k)) for k in _PARAMS[kind] if getattr(module, k) is not None}
 
     st = setup.striker
-    striker = {"mass": f(st.mass), "velocity": f(st.velocity), "material": mat(st.material), "shape": st.shape}
-    if st.diameter is not None:
-        striker["diameter"] = f(st.diameter)
-    segments = []
-    for s in setup.segments:
-        t = {"name": s.name, "material": mat(s.material), "count": s.count, "diameter": f(s.diameter)}
-        if s.mass is not None:
-            t["mass"] = f(s.mass)
-        segments.append(t)
+    striker = {**params(st, "striker"), "material": mat(st.material), "shape": st.shape}
+    segments = [{"name": s.name, "material": mat(s.material), "count": s.count, **params(s, "segment")}
+                for s in setup.segments]
     doc = {"striker": striker, "segment": segments}
     if setup.wall is not None:
         doc["wall"] = {"material": mat(setup.wall.material)}
-    load = {"gravity": f(setup.gravity), "magnetic_force": f(setup.magnetic_force)}
-    forces = np.asarray(setup.forces, dtype=float)
-    if np.any(forces != 0):
-        load["forces"] = forces.tolist()
+    load = params(setup, "load")
+    if not np.any(np.asarray(setup.forces) != 0):
+        load.pop("forces")
     doc["load"] = load
-    doc["chain"] = {"damping": f(setup.damping), "interface": setup.interface}
+    law = {v: k for k, v in CONTACT_LAWS.items()}.get(setup.contact)
+    if law is None:
+        raise ValueError(f"contact law {setup.contact.__name__} has no scenario name; add it to CONTACT_LAWS")
+    doc["chain"] = {**params(setup.dissipation, "chain"), "interface": setup.interface, "contact": law}
     if run:
         doc["run"] = {k: v for k, v in run.items() if v is not None}
     doc["materials"] = mats
+    return doc
+
+
+def describe(setup: Setup) -> dict:
+    """Every parameter of `setup` as a JSON-ready scenario document (SI units),
+    with a `units` table of the parameters that act on it. `from_dict` reads it
+    back into the same set-up."""
+    doc = to_dict(setup)
+    doc["units"] = {n: e.spec.unit for n, e in entries(setup).items() if e.inactive is None}
     return doc
 
 

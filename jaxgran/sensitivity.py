@@ -4,8 +4,9 @@
 optimise"): forward mode (`jax.jacfwd`, diffrax `ForwardMode`) by default, one
 tangent per parameter, primal and tangents in one solve; reverse mode
 (`jax.grad`, diffrax `RecursiveCheckpointAdjoint`, checkpointed) for many
-parameters. Derivatives need a finer step than values (physics.md, issue 5):
-by default the step is `DERIVATIVE_STEP_FRACTIONS[solver]` of `choose_dt`.
+parameters. Derivatives need a finer step than values (docs/physics.md,
+"Steps for derivatives"): by default the step is the solver's
+`derivative_step_fraction` of `choose_dt`.
 """
 
 from __future__ import annotations
@@ -18,18 +19,17 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import observables as obs_mod
-from .batch import choose_dt_batch, get_param, lane, set_params, stack
-from .chain import Setup, validate
-from .observables import Observable
-from .solve import DEFAULT_SOLVER, FIELDS, Result, Solution, has_damping, make_config, solve_setup
+from .batch import choose_dt_batch
+from .chain import Setup
+from .params import check_distinct, get as get_param, lane, set_params, stack, validate
+from .solution import FIELDS, SUCCESS, Result, result_code
+from .solve import has_damping, make_config, solve_setup, wrap
+from .solvers import DEFAULT_SOLVER, FIXED_STEP
+from .stepping import derivative_step_fraction
 
-#: Default step for derivatives, as a fraction of `choose_dt(setup, solver=)`.
-#: Chosen on fig2 (windowed fraction, d/dmagnetic_force, against dt/16) for a
-#: relative derivative error below 1e-3: Verlet 3.6e-4 at 0.5; PEFRL 4.7e-3 at
-#: 0.5 and 4.7e-4 at 0.25. At these steps both solvers cost about the same
-#: number of force evaluations: the derivative is only as smooth as the C^1
-#: contact law, and PEFRL's fourth order does not carry over to it.
-DERIVATIVE_STEP_FRACTIONS = {"verlet": 0.5, "pefrl": 0.25}
+#: Default step for derivatives, as a fraction of `choose_dt(setup, solver=)`;
+#: each solver class states its own and how it was chosen (`jaxgran.solvers`).
+DERIVATIVE_STEP_FRACTIONS = {name: cls.derivative_step_fraction for name, cls in FIXED_STEP.items()}
 
 
 @dataclasses.dataclass
@@ -40,7 +40,7 @@ class Sensitivity:
         value: the observable (scalar, or one per lane of `at`).
         gradient: {parameter: d value / d parameter} (same shape as value),
             in the observable's unit per the parameter's SI unit.
-        result: `Result` code(s) of the solve(s).
+        result: integer `Result` code(s) of the solve(s) (0 = success).
         dt: the fixed step used, s.
         mode: "forward" or "reverse".
     """
@@ -52,12 +52,12 @@ class Sensitivity:
     mode: str
 
 
-def observable_of(setup: Setup, theta: dict, observable: Observable, cfg):
+def observable_of(setup: Setup, theta: dict, observable, cfg):
     """Core: the observable of `setup` with the parameters in `theta` ({name:
-    value}) set, and the result code. Traceable and differentiable in `theta`."""
+    value}) set, and the integer result code. Traceable and differentiable in `theta`."""
     s = set_params(setup, theta)
-    sol = Solution.from_core(s, cfg, *solve_setup(s, cfg))
-    return observable(sol), sol.result
+    sol = wrap(s, cfg, *solve_setup(s, cfg))
+    return observable(sol), result_code(sol.result)
 
 
 def _value_and_derivatives(setup, theta, observable, cfg, mode):
@@ -100,7 +100,7 @@ def sensitivity(
     mode: str = "forward",
     at: dict | None = None,
     dt: float | None = None,
-    solver: str = DEFAULT_SOLVER,
+    solver=DEFAULT_SOLVER,
     save_every: float = 1e-6,
     energy_tol: float | None = 1e-3,
 ) -> Sensitivity:
@@ -109,15 +109,15 @@ def sensitivity(
     Args:
         setup: the set-up.
         observable: an `Observable` or a registry name.
-        params: a parameter name or a sequence of them (`jaxgran.batch`).
-            Array-valued parameters (`forces`, one per bead) give one
-            derivative per element; reverse mode suits them best.
+        params: a parameter name or a sequence of them (`jaxgran.params`).
+            Array-valued parameters (`forces`, per-bead `SEGMENT.mass`) give
+            one derivative per element; reverse mode suits them best.
         t_end: end time, s.
         mode: "forward" (default, few parameters) or "reverse" (many).
         at: optional {parameter: 1-D values}: evaluate at each lane (zipped)
             in one vmapped program; derivatives are taken with respect to
             `params` at each lane's values.
-        dt: fixed step, s (default `DERIVATIVE_STEP_FRACTIONS[solver] * choose_dt`).
+        dt: fixed step, s (default: the solver's `derivative_step_fraction` x `choose_dt`).
         solver: "pefrl" (default) or "verlet".
         save_every: save interval, s.
     """
@@ -125,21 +125,17 @@ def sensitivity(
     names = (params,) if isinstance(params, str) else tuple(params)
     if not names:
         raise ValueError("params must name at least one parameter")
-    for n in names:
-        get_param(setup, n)
+    check_distinct(setup, names)
     if mode not in ("forward", "reverse"):
         raise ValueError(f"mode must be 'forward' or 'reverse', got {mode!r}")
-    observable = obs_mod.named(observable) if isinstance(observable, str) else observable
+    (_, observable), = obs_mod.resolve_many(observable)
     fields = tuple(f for f in FIELDS if f in observable.fields or f == "energy_error")
     adjoint = "forward" if mode == "forward" else "reverse"
     values = {} if at is None else {k: np.atleast_1d(np.asarray(v, dtype=float)) for k, v in at.items()}
     lanes = stack(setup, values) if values else jax.tree_util.tree_map(lambda x: jnp.asarray(x)[None], setup)
     if dt is None:
-        if solver not in DERIVATIVE_STEP_FRACTIONS:
-            raise ValueError(f"sensitivity needs a fixed-step solver ({', '.join(DERIVATIVE_STEP_FRACTIONS)}) "
-                             f"or an explicit dt=, got solver={solver!r}")
-        dt = DERIVATIVE_STEP_FRACTIONS[solver] * choose_dt_batch(lanes, solver=solver)
-    damped = has_damping(lanes) or "damping" in names  # d/d damping at zero needs the dashpot
+        dt = derivative_step_fraction(solver) * choose_dt_batch(lanes, solver=solver)
+    damped = has_damping(lanes) or "damping" in names  # d/d damping at zero needs the dissipative force
     cfg = make_config(lane(lanes, 0), t_end, save_every=save_every, fields=fields, dt=dt, solver=solver,
                       adjoint=adjoint, energy_tol=energy_tol, damped=damped)
     if not values:
@@ -147,10 +143,10 @@ def sensitivity(
         value, jac, code = _vd_jit(setup, theta, observable, cfg, mode)
         grad = {n: np.asarray(jac[n]) for n in names}
         return Sensitivity(np.asarray(value), grad, np.asarray(code), cfg.dt, mode)
-    theta = {n: jnp.asarray(get_param(lanes, n)) for n in names}
+    theta = {n: jnp.asarray(get_param(lanes, n, batch_ndim=1)) for n in names}
     value, jac, code = _vd_lanes(lanes, theta, observable, cfg, mode)
     grad = {n: np.asarray(jac[n]) for n in names}
     code = np.asarray(code)
     bad = ~np.isfinite(np.asarray(value)) | np.any([~np.isfinite(g) for g in grad.values()], axis=0)
-    code = np.where((code == Result.SUCCESS) & bad, Result.NONFINITE, code)
+    code = np.where((code == SUCCESS) & bad, int(result_code(Result.nonfinite)), code)
     return Sensitivity(np.asarray(value), grad, code, cfg.dt, mode)

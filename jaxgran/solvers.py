@@ -23,7 +23,10 @@ off the hot loop.
 
 Both are symmetric and symplectic for forces that depend on u only. A dashpot
 force is evaluated with the velocity at the start of each kick (first order in
-the damping only). Source for splittings in general: E. Hairer, C. Lubich,
+the damping only). Each kick evaluates the vector field at its own time: the
+time the drifts before it have reached (t0 + h sum of the drift fractions so
+far), so time-dependent loads are integrated to the splitting's order. The
+step length comes from the term's control, as diffrax's term interface asks. Source for splittings in general: E. Hairer, C. Lubich,
 G. Wanner, *Geometric Numerical Integration* (Springer 2006), sec. II.5 and V.3.
 """
 
@@ -45,6 +48,12 @@ class SymplecticSplitting(diffrax.AbstractSolver):
     between steps (s force evaluations per step); drift-first sequences
     a_0 b_0 a_1 ... b_{s-1} a_s evaluate s forces per step.
 
+    Class attributes a splitting declares:
+        name: its name for `solver=` and in metadata.
+        step_factor: default step in units of 1/omega_max (`jaxgran.stepping`).
+        derivative_step_fraction: the step for derivatives, as a fraction of
+            the default step.
+
     Attributes:
         substeps: splitting steps per diffrax step (static).
         unroll: loop unrolling of the sub-steps (static, speed only).
@@ -57,6 +66,9 @@ class SymplecticSplitting(diffrax.AbstractSolver):
     drifts: ClassVar[tuple[float, ...]]
     kick_first: ClassVar[bool]
     splitting_order: ClassVar[int]
+    name: ClassVar[str]
+    step_factor: ClassVar[float]
+    derivative_step_fraction: ClassVar[float]
 
     term_structure: ClassVar = diffrax.AbstractTerm
     interpolation_cls: ClassVar[Callable[..., diffrax.LocalLinearInterpolation]] = (
@@ -82,40 +94,57 @@ class SymplecticSplitting(diffrax.AbstractSolver):
         u, v = y0
         return self._acc(terms, t0, u, v, args) if self.kick_first else None
 
-    def _kick_first(self, terms, t, kh, dh, u, v, a, args):
+    def _kick_times(self):
+        """Fraction of h at which each kick evaluates the force: the time the
+        drifts before it have reached."""
+        times, t = [], 0.0
+        for i in range(len(self.kicks)):
+            if not self.kick_first:
+                t += self.drifts[i]
+            times.append(t)
+            if self.kick_first and i < len(self.drifts):
+                t += self.drifts[i]
+        return times
+
+    def _kick_first(self, terms, ts, kh, dh, u, v, a, args):
         for i, b in enumerate(kh):
             if i > 0:
-                a = self._acc(terms, t, u, v, args)
+                a = self._acc(terms, ts[i], u, v, args)
             v = v + b * a
             if i < len(dh):
                 u = u + dh[i] * v
         return u, v, a
 
-    def _drift_first(self, terms, t, kh, dh, u, v, args):
+    def _drift_first(self, terms, ts, kh, dh, u, v, args):
         for i, c in enumerate(dh):
             u = u + c * v
             if i < len(kh):
-                v = v + kh[i] * self._acc(terms, t, u, v, args)
+                v = v + kh[i] * self._acc(terms, ts[i], u, v, args)
         return u, v
 
     def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
         del made_jump
-        h = (t1 - t0) / self.substeps
+        # the term's control over the diffrax step (t1 - t0 for an ODETerm)
+        h = terms.contr(t0, t1) / self.substeps
+        tau = (t1 - t0) / self.substeps
         # the scaled coefficients once per diffrax step, not inside the loop:
         # scalar ops in the loop body cost as much as a small chain's force
         kh = [b * h for b in self.kicks]
         dh = [c * h for c in self.drifts]
+        offsets = [f * tau for f in self._kick_times()]
         u, v = y0
         if self.kick_first:
 
             def body(i, carry):
-                return self._kick_first(terms, t0, kh, dh, *carry, args)
+                start = t0 + i * tau
+                return self._kick_first(terms, [start + o for o in offsets], kh, dh, *carry, args)
 
             u, v, a = jax.lax.fori_loop(0, self.substeps, body, (u, v, solver_state), unroll=self.unroll)
         else:
 
             def body(i, carry):
-                return self._drift_first(terms, t0, kh, dh, *carry, args)
+                start = t0 + i * tau
+                return self._drift_first(terms, [start + o for o in offsets], kh, dh, *carry, args)
 
             u, v = jax.lax.fori_loop(0, self.substeps, body, (u, v), unroll=self.unroll)
             a = None
@@ -133,6 +162,12 @@ class VelocityVerlet(SymplecticSplitting):
     drifts: ClassVar = (1.0,)
     kick_first: ClassVar = True
     splitting_order: ClassVar = 2
+    name: ClassVar = "verlet"
+    # |energy_error| < 1e-5 on fig1/fig2 over 1 ms: 4.9e-6 and 4.0e-6 (tests/test_energy.py);
+    # stable below 2
+    step_factor: ClassVar = 0.01
+    # derivative error on fig2 against dt/16: 3.6e-4 at 0.5 (tests/test_gradients.py)
+    derivative_step_fraction: ClassVar = 0.5
 
 
 _XI = 0.1786178958448091
@@ -147,27 +182,50 @@ class PEFRL(SymplecticSplitting):
     drifts: ClassVar = (_XI, _CHI, 1 - 2 * (_CHI + _XI), _CHI, _XI)
     kick_first: ClassVar = False
     splitting_order: ClassVar = 4
+    name: ClassVar = "pefrl"
+    # |energy_error| < 1e-5 on fig1/fig2 over 1 ms: 1.6e-6 and 1.4e-6; at 0.1 it
+    # reaches 1.5e-5 (its energy error jumps at contact events, not monotone in h)
+    step_factor: ClassVar = 0.08
+    # derivative error on fig2 against dt/16: 4.7e-3 at 0.5, 4.7e-4 at 0.25 (the
+    # derivative is only as smooth as the C^1 contact law)
+    derivative_step_fraction: ClassVar = 0.25
 
 
-FIXED_STEP = {"verlet": VelocityVerlet, "pefrl": PEFRL}
+FIXED_STEP = {cls.name: cls for cls in (VelocityVerlet, PEFRL)}
 """The fixed-step solvers, by name."""
-
 
 ADAPTIVE = {"tsit5": diffrax.Tsit5, "dopri5": diffrax.Dopri5, "dopri8": diffrax.Dopri8}
 """The diffrax adaptive solvers offered for verification, by name."""
 
 SOLVERS = (*FIXED_STEP, *ADAPTIVE)
 
+#: The solver `simulate`, `sweep` and `sensitivity` use unless told otherwise.
+DEFAULT_SOLVER = PEFRL.name
 
-def check_solver(name: str) -> None:
-    """Raise ValueError unless `name` is one of `SOLVERS`."""
-    if name not in SOLVERS:
-        raise ValueError(f"unknown solver {name!r}; valid: {', '.join(map(repr, SOLVERS))}")
+
+def solver_name(solver) -> str:
+    """The registered name of `solver`: a name from `SOLVERS`, or an instance
+    or class of one of them (`jaxgran.PEFRL()`, `diffrax.Tsit5()`)."""
+    if isinstance(solver, str):
+        if solver not in SOLVERS:
+            raise ValueError(f"unknown solver {solver!r}; valid: {', '.join(map(repr, SOLVERS))}")
+        return solver
+    cls = solver if isinstance(solver, type) else type(solver)
+    for name, known in {**FIXED_STEP, **ADAPTIVE}.items():
+        if cls is known:
+            return name
+    raise ValueError(f"unknown solver {solver!r}; give one of {', '.join(map(repr, SOLVERS))} or an instance of "
+                     "VelocityVerlet, PEFRL, diffrax.Tsit5, diffrax.Dopri5 or diffrax.Dopri8")
+
+
+def check_solver(solver) -> None:
+    """Raise ValueError unless `solver` names a known solver (see `solver_name`)."""
+    solver_name(solver)
 
 
 def adaptive_solver(name: str) -> diffrax.AbstractSolver:
     """A fresh diffrax adaptive solver by name."""
-    check_solver(name)
+    name = solver_name(name)
     if name not in ADAPTIVE:
         raise ValueError(f"{name!r} is a fixed-step solver; adaptive ones: {', '.join(map(repr, ADAPTIVE))}")
     return ADAPTIVE[name]()

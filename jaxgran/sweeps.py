@@ -10,6 +10,7 @@ solves one lane and reduces it.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import sys
 import time
@@ -21,11 +22,14 @@ import numpy as np
 
 from ._version import __version__
 from . import observables as obs_mod
-from .batch import choose_dt_batch, get_param, lane, param_unit, stack
-from .chain import Setup, describe, validate
+from .batch import choose_dt_batch
+from .chain import Setup
 from .io import read_npz, write_npz
-from .observables import Observable
-from .solve import DEFAULT_SOLVER, FIELDS, Result, Solution, has_damping, make_config, solve_setup
+from .params import check_distinct, lane, stack, validate
+from .scenario import describe
+from .solution import FIELDS, SUCCESS, Result, floats_per_save, result_code, result_message
+from .solve import has_damping, make_config, solve_setup, wrap
+from .solvers import DEFAULT_SOLVER, solver_name
 
 
 # ---- result ----------------------------------------------------------------------
@@ -41,7 +45,7 @@ class SweepResult:
             product (arrays shaped by the axes' lengths), for "zip" one axis of lanes.
         mode: "product" or "zip".
         observables: {name: array on the grid}.
-        result: `Result` code of each lane; `failed` = result != SUCCESS.
+        result: integer `Result` code of each lane (0 = success); `failed` = result != 0.
         units: {name: SI unit} for axes and observables.
         timings: seconds spent (compile and run, per chunk).
         metadata: the base set-up, run options and version.
@@ -58,7 +62,7 @@ class SweepResult:
 
     @property
     def failed(self) -> np.ndarray:
-        return self.result != Result.SUCCESS
+        return self.result != SUCCESS
 
     @property
     def shape(self) -> tuple[int, ...]:
@@ -66,18 +70,16 @@ class SweepResult:
 
     def lane_parameters(self) -> dict:
         """{axis: value of each lane on the grid} (arrays of `shape`)."""
-        if self.mode == "zip":
-            return {a: np.asarray(self.coords[a]) for a in self.axes}
-        grids = np.meshgrid(*[np.asarray(self.coords[a]) for a in self.axes], indexing="ij")
-        return dict(zip(self.axes, grids))
+        values, _ = _lane_values({a: np.asarray(self.coords[a]) for a in self.axes}, self.mode)
+        return {a: v.reshape(self.shape + v.shape[1:]) for a, v in values.items()}
 
     def failures(self) -> list[dict]:
         """Parameters and result message of every failed lane."""
         params = self.lane_parameters()
         out = []
         for idx in zip(*np.nonzero(self.failed)):
-            out.append({**{a: float(params[a][idx]) for a in self.axes},
-                        "result": int(self.result[idx]), "message": Result.message(int(self.result[idx]))})
+            out.append({**{a: np.asarray(params[a][idx]).tolist() for a in self.axes},
+                        "result": int(self.result[idx]), "message": result_message(self.result[idx])})
         return out
 
     def summary(self) -> str:
@@ -127,13 +129,30 @@ def load_sweep(path) -> SweepResult:
 # ---- core: one lane -------------------------------------------------------------------
 
 
-def _lane(setup: Setup, cfg, observables: tuple[Observable, ...]):
-    sol = Solution.from_core(setup, cfg, *solve_setup(setup, cfg))
-    code = sol.result
-    values = {o.name: jnp.asarray(o(sol), dtype=float) for o in observables}
+def _lane(setup: Setup, cfg, observables: tuple):
+    """One lane: solve, reduce to the observables ({label: Observable}), and
+    mark non-finite values as a failure of the lane."""
+    sol = wrap(setup, cfg, *solve_setup(setup, cfg))
+    code = result_code(sol.result)
+    values = {label: jnp.asarray(o(sol), dtype=float) for label, o in observables}
     finite = jnp.all(jnp.stack([jnp.all(jnp.isfinite(v)) for v in values.values()]))
-    code = jnp.where((code == Result.SUCCESS) & ~finite, Result.NONFINITE, code)
+    code = jnp.where((code == SUCCESS) & ~finite, result_code(Result.nonfinite), code)
     return values, code
+
+
+def _axis_values(param, values) -> np.ndarray:
+    """An axis as a float array of shape (n,) or (n, count) for a whole per-bead array."""
+    try:
+        v = np.asarray(values, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"axis {param.name!r}: values must be numbers, got {values!r}") from None
+    v = np.atleast_1d(v)
+    size = param.entry.size if param.index is None and param.entry.spec.shape != "scalar" else None
+    ok = v.ndim == 1 or (v.ndim == 2 and size is not None and v.shape[1] == size)
+    if not ok or v.shape[0] == 0:
+        want = "a non-empty 1-D array" + (f", or 2-D of shape (n, {size})" if size else "")
+        raise ValueError(f"axis {param.name!r} must be {want}, got shape {v.shape}")
+    return v
 
 
 # ---- driver: chunks over devices --------------------------------------------------------
@@ -146,29 +165,24 @@ class _Plan:
     n_devices: int
 
 
-_COMPILED = {}
+@functools.lru_cache(maxsize=32)
+def _compiled(plan: _Plan, devices: tuple):
+    """The compiled chunk program of a plan (bounded cache: a notebook that
+    sweeps many observables does not keep every program alive)."""
 
+    def run(stacked):
+        return jax.vmap(lambda s: _lane(s, plan.cfg, plan.observables))(stacked)
 
-def _compiled(plan: _Plan, devices):
-    key = (plan, tuple(d.id for d in devices))
-    if key not in _COMPILED:
-        def run(stacked):
-            return jax.vmap(lambda s: _lane(s, plan.cfg, plan.observables))(stacked)
+    if len(devices) > 1:
+        from jax.sharding import Mesh, PartitionSpec as P
 
-        if len(devices) > 1:
-            from jax.sharding import Mesh, PartitionSpec as P
-
-            mesh = Mesh(np.asarray(devices), ("lanes",))
-            run = jax.shard_map(run, mesh=mesh, in_specs=P("lanes"), out_specs=P("lanes"), check_vma=False)
-        _COMPILED[key] = eqx.filter_jit(run)
-    return _COMPILED[key]
+        mesh = Mesh(np.asarray(devices), ("lanes",))
+        run = jax.shard_map(run, mesh=mesh, in_specs=P("lanes"), out_specs=P("lanes"), check_vma=False)
+    return eqx.filter_jit(run)
 
 
 def _bytes_per_lane(setup: Setup, cfg) -> int:
-    per_save = {"u": setup.n_bodies, "v": setup.n_bodies, "contact_force": setup.n_contacts,
-                "gauge": setup.n_beads, "ke": setup.n_bodies, "contact_energy": setup.n_contacts,
-                "segment_energy": len(setup.energy_groups()[0]), "energy_error": 1}
-    floats = cfg.n_saves * sum(per_save[f] for f in cfg.fields) + 20 * setup.n_bodies
+    floats = cfg.n_saves * floats_per_save(setup, cfg.fields) + 20 * setup.n_bodies
     return 8 * floats * 3  # outputs, the observables' temporaries, and slack
 
 
@@ -182,10 +196,12 @@ def _progress(done: int, total: int, lanes: int, elapsed: float, stream=sys.stde
 
 
 def _lane_values(axes: dict, mode: str) -> tuple[dict, tuple[int, ...]]:
+    """{axis: value of each lane (lanes first)} and the grid shape. An axis is
+    (n,) or, for a whole per-bead array, (n, count)."""
     if mode == "product":
-        grids = np.meshgrid(*axes.values(), indexing="ij")
+        grids = np.meshgrid(*[np.arange(len(v)) for v in axes.values()], indexing="ij")
         shape = grids[0].shape
-        return {a: g.ravel() for a, g in zip(axes, grids)}, shape
+        return {a: np.asarray(v)[g.ravel()] for (a, v), g in zip(axes.items(), grids)}, shape
     if mode == "zip":
         sizes = {len(v) for v in axes.values()}
         if len(sizes) != 1:
@@ -203,7 +219,7 @@ def sweep(
     mode: str = "product",
     save_every: float = 1e-6,
     dt: float | None = None,
-    solver: str = DEFAULT_SOLVER,
+    solver=DEFAULT_SOLVER,
     chunk_size: int | None = None,
     memory_budget: float = 2e9,
     devices=None,
@@ -214,7 +230,8 @@ def sweep(
 
     Args:
         setup: the base set-up.
-        axes: {parameter name: 1-D values} (see `jaxgran.batch` for names and units).
+        axes: {parameter name: values} (names and units: `jaxgran.params`): 1-D,
+            or 2-D (values, count) for a whole per-bead array such as `steel.mass`.
         observables: `Observable`s or registry names (`jaxgran.observables.REGISTRY`).
         t_end: end time, s.
         mode: "product" (outer product of the axes) or "zip" (lane i takes value i
@@ -236,21 +253,13 @@ def sweep(
     validate(setup)
     if not axes:
         raise ValueError("axes must name at least one parameter")
-    axes = {name: np.atleast_1d(np.asarray(v, dtype=float)) for name, v in axes.items()}
-    for name, v in axes.items():
-        get_param(setup, name)
-        if v.ndim != 1 or v.size == 0:
-            raise ValueError(f"axis {name!r} must be a non-empty 1-D array, got shape {v.shape}")
-    obs = tuple(obs_mod.named(o) if isinstance(o, str) else o for o in observables)
-    if not obs:
-        raise ValueError("observables must not be empty")
-    for o in obs:
-        if not isinstance(o, Observable):
-            raise ValueError(f"observables must be Observable objects or registry names, got {o!r}")
-    names = [o.name for o in obs]
-    if len(set(names)) != len(names):
-        raise ValueError(f"observable names must be unique, got {names}")
-    fields = tuple(f for f in FIELDS if any(f in o.fields for o in obs) or f == "energy_error")
+    params = check_distinct(setup, list(axes))
+    axes = {name: _axis_values(p, v) for p, (name, v) in zip(params, axes.items())}
+    obs = obs_mod.resolve_many(observables)
+    labels = [label for label, _ in obs]
+    if len(set(labels)) != len(labels):
+        raise ValueError(f"observable names must be unique, got {labels}")
+    fields = tuple(f for f in FIELDS if any(f in o.fields for _, o in obs) or f == "energy_error")
     values, shape = _lane_values(axes, mode)
     n_lanes = int(np.prod(shape))
 
@@ -271,10 +280,10 @@ def sweep(
     mine = np.arange(proc * share, min((proc + 1) * share, n_lanes))
     chunk = min(chunk_size, max(len(mine), 1))
     chunk = n_dev * math.ceil(chunk / n_dev)
-    plan = _Plan(cfg, obs, n_dev)
-    fn = _compiled(plan, devices)
+    plan = _Plan(cfg, tuple(obs), n_dev)
+    fn = _compiled(plan, tuple(devices))
 
-    local_vals = {o.name: np.empty(len(mine)) for o in obs}
+    local_vals = {label: np.empty(len(mine)) for label in labels}
     local_code = np.empty(len(mine), dtype=np.int64)
     chunk_times = []
     n_chunks = max(1, math.ceil(len(mine) / chunk))
@@ -307,11 +316,11 @@ def sweep(
     else:
         code_all, vals_all = local_code, local_vals
 
-    units = {a: param_unit(a) for a in axes} | {o.name: o.unit for o in obs}
+    units = {name: p.unit for p, name in zip(params, axes)} | {label: o.unit for label, o in obs}
     metadata = {
         "jaxgran_version": __version__,
         "setup": describe(setup),
-        "t_end": t_end, "save_every": save_every, "dt": cfg.dt, "solver": cfg.solver, "energy_tol": energy_tol,
+        "t_end": t_end, "save_every": save_every, "dt": cfg.dt, "solver": solver_name(cfg.solver), "energy_tol": energy_tol,
         "fields": list(fields), "chunk_size": chunk, "devices": n_dev, "processes": n_proc,
     }
     timings = {"total_s": time.time() - t_start, "chunks_s": chunk_times,

@@ -16,11 +16,12 @@ import numpy as np
 import optax
 
 from . import observables as obs_mod
-from .batch import get_param
-from .chain import Setup, validate
+from .params import get as get_param
+from .chain import Setup
+from .params import validate
 from .observables import Observable, energy_fraction, natural_time
 from .sensitivity import sensitivity
-from .solve import Result
+from .solution import SUCCESS as _SUCCESS, result_message
 from .sweeps import sweep
 
 
@@ -144,8 +145,8 @@ def find_threshold(
         step_dt = sens.dt
         n_solves += 1
         rx, dr = float(sens.value[0]), float(sens.gradient[param][0])
-        if sens.result[0] != Result.SUCCESS:
-            return fail(f"solve failed at {param} = {x:.6g}: {Result.message(int(sens.result[0]))}", (a, b))
+        if sens.result[0] != _SUCCESS:
+            return fail(f"solve failed at {param} = {x:.6g}: {result_message(sens.result[0])}", (a, b))
         if (rx - lvl) * (ra - lvl) > 0:
             a, ra = x, rx
         else:
@@ -213,7 +214,7 @@ def switching_curve(
     lo, hi = map(float, bracket)
     obs = energy_fraction("incident", window=window, time_unit=time_unit)
     if t_end is None:
-        from .batch import set_params
+        from .params import set_params
 
         longest = max(float(natural_time(set_params(setup, {"velocity": x}))) for x in (v.min(),))
         t_end = window[1] * (longest if time_unit == "natural" else 1.0) * 1.05 + 2 * save_every
@@ -247,7 +248,7 @@ def switching_curve(
         n_solves += idx.size
         for k, j in enumerate(idx):
             rx, dr = float(sens.value[k]), float(sens.gradient[param][k])
-            if sens.result[k] != Result.SUCCESS:
+            if sens.result[k] != _SUCCESS:
                 found[j] = active[j] = False
                 continue
             if (rx - level) * (ra[j] - level) > 0:

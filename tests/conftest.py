@@ -1,6 +1,10 @@
-import pytest
+import jax
 
-import jaxgran as jg
+jax.config.update("jax_enable_x64", True)  # jaxgran needs float64 and leaves the switch to its users
+
+import pytest  # noqa: E402
+
+import jaxgran as jg  # noqa: E402
 
 
 @pytest.fixture(scope="session")

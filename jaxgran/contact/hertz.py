@@ -11,7 +11,8 @@ with R* = R for a sphere on a flat. The contact potential is
 
 No force and no tension when the bodies separate (delta < 0).
 Source: K. L. Johnson, *Contact Mechanics* (CUP 1985), ch. 4; V. F. Nesterenko,
-*Dynamics of Heterogeneous Materials* (Springer 2001), ch. 1.
+*Dynamics of Heterogeneous Materials* (Springer 2001), ch. 1; docs/physics.md,
+"The contact law".
 Units: delta in m, A in N/m^(3/2), F in N, U in J.
 """
 
@@ -19,6 +20,9 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+from jaxtyping import Array, Float
+
+from .base import AbstractContact, ContactPairs
 
 # `jnp.maximum(d, 0)` first keeps gradients finite at and below contact; the
 # tempting `jnp.where(d > 0, d ** p, 0)` gives NaN gradients for d < 0.
@@ -92,4 +96,44 @@ def static_overlap(force, A):
     return jnp.where(positive, (safe / A) ** (2.0 / 3.0), 0.0)
 
 
-hertz_force_from_potential = jax.grad(hertz_potential)
+class Hertz(AbstractContact):
+    """Hertz's law bound to a chain's contacts: F = A max(delta, 0)^(3/2),
+    U = (2/5) A max(delta, 0)^(5/2), A = (4/3) E* sqrt(R*).
+
+    Attributes:
+        A: prefactor of each contact, N/m^(3/2).
+    """
+
+    A: Float[Array, " C"]
+
+    @classmethod
+    def from_pairs(cls, pairs: ContactPairs) -> "Hertz":
+        return cls(hertz_prefactor(pairs.E_star, pairs.R_star))
+
+    def potential(self, delta):
+        return hertz_potential(delta, self.A)
+
+    def force(self, delta):
+        return hertz_force(delta, self.A)
+
+    def stiffness(self, delta):
+        """dF/d delta = (3/2) A max(delta, 0)^(1/2), N/m."""
+        return 1.5 * self.A * jnp.sqrt(jnp.maximum(delta, 0.0))
+
+    def stiffness_at_force(self, force):
+        """(3/2) A^(2/3) F^(1/3), N/m: the closed form of stiffness(static_overlap(F))."""
+        return hertz_stiffness(force, self.A)
+
+    def static_overlap(self, force):
+        return static_overlap(force, self.A)
+
+    def peak_force(self, reduced_mass, velocity):
+        """F = A (5 mu v^2 / (4 A))^(3/5), N (Johnson, *Contact Mechanics*, sec. 11.4)."""
+        delta_max = (1.25 * reduced_mass * velocity**2 / self.A) ** 0.4
+        return self.A * delta_max**1.5
+
+    def impact_time(self, mass, velocity):
+        """tau = (m / A)^(2/5) |v|^(-1/5), s: the time scale of a Hertzian impact
+        (Nesterenko 2001, sec. 1.1). Under the self-similarity of pure Hertz
+        chains (velocity x mu, static forces x mu^(6/5)) time scales as tau."""
+        return (mass / self.A) ** 0.4 * jnp.abs(velocity) ** -0.2

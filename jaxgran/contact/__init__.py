@@ -1,0 +1,24 @@
+"""Contact laws: the interface (`AbstractContact`), Hertz, and dissipation.
+
+See `jaxgran.contact.base` for how to add a law.
+"""
+
+from .base import AbstractContact, ContactPairs
+from .dissipation import LinearDashpot
+from .hertz import (
+    Hertz,
+    effective_modulus,
+    effective_radius,
+    hertz_force,
+    hertz_potential,
+    hertz_prefactor,
+    hertz_stiffness,
+    pow32,
+    pow52,
+    static_overlap,
+)
+
+__all__ = [
+    "AbstractContact", "ContactPairs", "Hertz", "LinearDashpot", "effective_modulus", "effective_radius",
+    "hertz_force", "hertz_potential", "hertz_prefactor", "hertz_stiffness", "pow32", "pow52", "static_overlap",
+]

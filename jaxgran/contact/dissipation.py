@@ -1,0 +1,35 @@
+"""Dissipative contact forces, added to the elastic law of `jaxgran.contact`.
+
+A dissipation piece maps the overlap delta and its rate d(delta)/dt of each
+contact to a force along the contact (compression positive). It acts only on
+touching contacts. See docs/physics.md, "Dissipation".
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax.numpy as jnp
+from jaxtyping import Array, Float
+
+from .._fields import parameter
+from .._checks import check_nonnegative
+
+
+class LinearDashpot(eqx.Module):
+    """Linear dashpot between touching neighbours: F_d = c d(delta)/dt for delta > 0.
+
+    Attributes:
+        damping: c, N s/m, >= 0.
+
+    Source: the viscous damping of granular-chain models, e.g. E. B. Herbold and
+    V. F. Nesterenko, Phys. Rev. E 75, 021304 (2007).
+    """
+
+    damping: Float[Array, ""] = parameter("N s/m", check_nonnegative, "linear dashpot coefficient")
+
+    def __init__(self, damping=0.0):
+        self.damping = jnp.asarray(damping, dtype=float)
+
+    def force(self, delta, rate):
+        """c rate on touching contacts (delta > 0), else 0, N."""
+        return jnp.where(delta > 0, self.damping * rate, 0.0)
