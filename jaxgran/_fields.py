@@ -55,8 +55,9 @@ def param_specs(module) -> dict[str, ParamSpec]:
 
 def check_params(module, where: str) -> None:
     """Run every parameter check of `module` on its concrete values; names in
-    messages are `where.field`. Fields that are None are skipped."""
+    messages are `where.field` (`where field` when `where` ends with ':').
+    Fields that are None are skipped."""
     for name, spec in param_specs(module).items():
         value = getattr(module, name)
         if value is not None:
-            spec.check(f"{where}.{name}" if where else name, value)
+            spec.check(f"{where} {name}" if where.endswith(":") else f"{where}.{name}", value)

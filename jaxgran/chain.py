@@ -75,7 +75,7 @@ class Segment(eqx.Module):
         self.name = material.name if name is None else str(name)
 
     def __check_init__(self):
-        check_params(self, f"Segment {self.name!r}")
+        check_params(self, f"Segment {self.name!r}:")
         for field, value in (("diameter", self.diameter), ("mass", self.mass), ("E", self.material.E)):
             _check_bead_shape(f"Segment {self.name!r}: {field}", value, self.count)
 

@@ -93,7 +93,12 @@ def cmd_sweep(args) -> int:
     setup, run = _load_setup(args)
     if not args.axis:
         raise SystemExit("error: give at least one --axis NAME=START:STOP:NUM")
-    axes = dict(_parse_axis(a) for a in args.axis)
+    parsed = [_parse_axis(a) for a in args.axis]
+    names = [n for n, _ in parsed]
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        raise SystemExit(f"error: --axis {', '.join(twice)} given more than once; give each axis once")
+    axes = dict(parsed)
     t_end = args.t_end if args.t_end is not None else run.get("t_end", 1e-3)
     if not str(args.out).endswith(".npz"):
         raise SystemExit(f"error: --out {args.out!r}: sweep results are written as .npz")

@@ -32,12 +32,13 @@ SIDES = ("striker", "near", "interface", "transmitted")
 _DEPRECATED_SIDES = {"incident": "near"}
 
 
-def side_name(side: str) -> str:
-    """The canonical side name; 'incident' still means 'near' for one release."""
+def side_name(side: str, *, stacklevel: int = 3) -> str:
+    """The canonical side name; 'incident' still means 'near' for one release
+    (with a DeprecationWarning attributed `stacklevel` frames up)."""
     if side in _DEPRECATED_SIDES:
         new = _DEPRECATED_SIDES[side]
-        warnings.warn(f"side {side!r} is deprecated, use {new!r} (the impacted side of the interface)",
-                      DeprecationWarning, stacklevel=3)
+        warnings.warn(f"side {side!r} is deprecated; use {new!r} (the same side: the impacted side of the "
+                      "interface)", DeprecationWarning, stacklevel=stacklevel)
         return new
     if side not in SIDES:
         raise ValueError(f"unknown side {side!r}; valid: {', '.join(SIDES)}")

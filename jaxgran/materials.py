@@ -38,7 +38,7 @@ class Material(eqx.Module):
         self.name = name
 
     def __check_init__(self):
-        check_params(self, f"Material {self.name!r}")
+        check_params(self, f"Material {self.name!r}:")
 
 
 def ss316() -> Material:

@@ -1,391 +1,618 @@
-"""Observables of a solution: gauge pulses, arrival times, gaps, energy shares.
+"""Reduced observables of a solution: energy shares, gauge peaks, arrival times, gaps.
 
-Every function here is written in `jax.numpy`, so it works on saved numpy
-arrays, inside a compiled sweep, and under differentiation. Time is the first
-axis of every signal; times in s, forces in N.
+An `Observable` maps the `Solution` of one lane to a scalar, inside a compiled
+sweep or sensitivity, so that only reduced numbers leave it. Observables are
+values: each is an equinox Module whose fields are all static, so two
+observables built from the same arguments compare and hash equal, and a
+compiled program keyed on one (`jax.jit` with it static, `eqx.filter_jit`) is
+reused for the other instead of being traced again. No cache of observables is
+needed, and none is kept.
 
-Gauge convention: a piezo gauge inside bead i reads the mean of its two contact
-forces (physics.md); real piezo gauges read the dynamic part only, so pulse
-amplitudes here are measured on reading(t) - reading(0), the "dynamic" part.
+Types (all take gauges and bodies as a body index int, or as a
+(segment, k, from_end) tuple resolved by `Setup.bead`):
+
+    EnergyFraction(side, window=None, at=None, kinetic=False, time_unit="s")
+    PeakGauge(gauge, dynamic=True)
+    SmoothPeakGauge(gauge, temperature, window=None)
+    ArrivalTime(gauge)
+    ArrivalCentroid(gauge, window, power=2.0)
+    ReflectedPulseRatio(gauge, threshold=0.1)
+    GapOpened(upper, lower)
+    MaxEnergyError()
+    Custom(name, fields, fn, unit="1", reads_until=None)  # a user function
+
+Every observable has `name` (derived from its type and fields, so two
+different observables never share one; a `Custom` carries the name it is
+given), `fields` (the saved fields it reads), `unit` (SI) and
+`t_required(setup)` (the latest time it reads, s, or None when it reads the
+whole run). `Observable(name, fields, fn, unit)` still works: calling the
+abstract base builds a `Custom`.
+
+`REGISTRY` holds the named observables the CLI offers; `resolve` and
+`resolve_many` turn registry names or observables into (label, observable)
+pairs, the label being the key of the value in results.
+
+The pure array functions these are built on are in `jaxgran.signals`.
+Times in s, forces in N.
 """
 
 from __future__ import annotations
 
-import functools
+import abc
+import math
+import sys
+from collections.abc import Callable, Iterable
+from typing import TYPE_CHECKING, ClassVar
 
+import equinox as eqx
 import jax.numpy as jnp
+import numpy as np
+
+from . import signals as sig
+from .chain import contact_law
+from .energy import side_bodies, side_name
+from .signals import smooth_max, window_mean
+
+__all__ = [
+    "ArrivalCentroid", "ArrivalTime", "Custom", "EnergyFraction", "GapOpened", "MaxEnergyError", "Observable",
+    "PeakGauge", "REGISTRY", "ReflectedPulseRatio", "SmoothPeakGauge", "arrival_centroid", "arrival_time",
+    "energy_fraction", "gap_opened_between", "max_energy_error", "natural_time", "peak_gauge",
+    "reflected_pulse_ratio", "resolve", "resolve_many", "smooth_max", "smooth_peak_gauge", "window_mean",
+]
+
+TIME_UNITS = ("s", "natural")
 
 
-def dynamic(signal):
-    """signal(t) - signal(0): the dynamic part a piezo gauge reads."""
-    return signal - signal[0]
+# ---- natural time ------------------------------------------------------------------------
 
 
-def _refine_peak(t, y, k):
-    """Parabolic refinement of a sampled maximum at index k -> (time, height)."""
-    k = jnp.clip(k, 1, y.shape[0] - 2)
-    y0, y1, y2 = y[k - 1], y[k], y[k + 1]
-    curv = y0 - 2 * y1 + y2
-    d = jnp.where(curv < 0, 0.5 * (y0 - y2) / jnp.where(curv < 0, curv, -1.0), 0.0)
-    d = jnp.clip(d, -0.5, 0.5)
-    dt = t[1] - t[0]
-    return t[k] + d * dt, y1 - 0.25 * (y0 - y2) * d
+def natural_time(setup):
+    """The impact's natural time unit, s: the duration scale of the striker's
+    impact on bead 1, as the striker contact's law states it
+    (`AbstractContact.impact_time`). For Hertz, tau = (m_s / A_0)^(2/5) v^(-1/5)
+    (striker mass m_s, velocity v, striker-contact prefactor A_0); under the
+    self-similarity of pure Hertz chains without gravity (velocity x mu, static
+    forces x mu^(6/5)), time scales as tau. Source: Nesterenko (2001), sec. 1.1;
+    docs/physics.md, "Self-similar scaling"."""
+    law = contact_law(setup)[0]
+    return law.impact_time(setup.striker.mass, setup.striker.velocity)
 
 
-def peak(t, signal):
-    """(time, height) of the largest value of `signal`, refined between samples."""
-    return _refine_peak(t, signal, jnp.argmax(signal))
+def _latest_natural_time(setup) -> float:
+    """natural_time of a set-up, or the largest over the lanes of a stacked one
+    (`jaxgran.batch.stack`: every array leaf has a leading lane axis), s."""
+    if jnp.ndim(setup.striker.velocity) == 0:
+        return float(natural_time(setup))
+    return float(jnp.max(eqx.filter_vmap(natural_time)(setup)))
 
 
-def _local_maxima(y):
-    idx = jnp.arange(y.shape[0])
-    inner = (idx > 0) & (idx < y.shape[0] - 1)
-    return inner & (y >= jnp.roll(y, 1)) & (y > jnp.roll(y, -1))
+# ---- argument normalisation (everything static, hashable, compared by value) -------------
 
 
-def incident_index(reading, fraction: float = 0.5):
-    """Sample of the incident pulse's peak: the first local maximum of the
-    dynamic reading above `fraction` of its largest value."""
-    y = dynamic(reading)
-    big = _local_maxima(y) & (y > fraction * jnp.max(y))
-    return jnp.where(jnp.any(big), jnp.argmax(big), jnp.argmax(y))
+def _float(x, what: str) -> float:
+    try:
+        v = float(x)
+    except (TypeError, ValueError):
+        raise TypeError(f"{what} must be a concrete number, got {x!r}") from None
+    if not math.isfinite(v):
+        raise ValueError(f"{what} must be finite, got {x!r}")
+    return v + 0.0  # -0.0 -> 0.0: equal values, one name
 
 
-def incident_pulse(t, reading, fraction: float = 0.5):
-    """(time, amplitude) of the incident pulse at a gauge (`incident_index`)."""
-    return _refine_peak(t, dynamic(reading), incident_index(reading, fraction))
+def _window(window, what: str = "window") -> tuple[float, float]:
+    try:
+        t0, t1 = window
+    except (TypeError, ValueError):
+        raise TypeError(f"{what} must be a pair (t0, t1), got {window!r}") from None
+    t0, t1 = _float(t0, what), _float(t1, what)
+    if not t1 > t0 >= 0:
+        raise ValueError(f"{what} must satisfy 0 <= t0 < t1, got {window!r}")
+    return t0, t1
 
 
-def pulse_end_index(t, reading, fraction: float = 0.05):
-    """First sample after the incident peak where the dynamic reading has fallen
-    below `fraction` of the peak: the incident pulse has passed."""
-    y = dynamic(reading)
-    k = incident_index(reading)
-    idx = jnp.arange(y.shape[0])
-    below = (idx > k) & (y < fraction * y[k])
-    return jnp.where(jnp.any(below), jnp.argmax(below), y.shape[0] - 1)
+def _body(b, what: str, lowest: int):
+    """A body as an int (>= lowest) or (segment, k, from_end); (segment, k)
+    means from_end=False."""
+    if isinstance(b, (bool, np.bool_)):
+        raise TypeError(f"{what} must be a body index or (segment, k, from_end), got {b!r}")
+    if isinstance(b, (int, np.integer)):
+        if b < lowest:
+            raise ValueError(f"{what} must be a body index >= {lowest}, got {b}")
+        return int(b)
+    if isinstance(b, (tuple, list)) and len(b) in (2, 3) and isinstance(b[0], str):
+        k = b[1]
+        if isinstance(k, (bool, np.bool_)) or not isinstance(k, (int, np.integer)) or k < 1:
+            raise ValueError(f"{what}: k must be an int >= 1, got {k!r}")
+        return (b[0], int(k), bool(b[2]) if len(b) == 3 else False)
+    raise TypeError(f"{what} must be a body index or (segment, k, from_end), got {b!r}")
 
 
-def reflected_pulse(t, reading, *, threshold: float = 0.1, t_max=None):
-    """The leading reflected compression pulse at a gauge after the incident one.
+def _gauge(g):
+    return _body(g, "gauge", 1)  # gauges sit in beads 1..N
 
-    Definition: after the incident pulse has passed (`pulse_end_index`), the
-    first local maximum of the dynamic reading that exceeds `threshold` times
-    the incident amplitude (up to `t_max`). Returns (ratio, time, largest_ratio):
-    its height over the incident amplitude and its time (NaN if there is none),
-    and the largest dynamic reading after the incident over the incident
-    amplitude (the check "no reflected pulse" uses this one).
+
+def _body_index(setup, b) -> int:
+    if isinstance(b, int):
+        return b
+    seg, k, from_end = b
+    return setup.bead(seg, k, from_end=from_end)
+
+
+def _label(b) -> str:
+    """'body12' for a body index; 'steel[4]' for the 4th steel bead from the
+    impacted end, 'steel[-4]' for the 4th from the far end."""
+    if isinstance(b, int):
+        return f"body{b}"
+    seg, k, from_end = b
+    return f"{seg}[-{k}]" if from_end else f"{seg}[{k}]"
+
+
+def _num(x: float) -> str:
+    """Shortest exact form of a float: distinct values give distinct names."""
+    return repr(float(x))
+
+
+def _warn_stacklevel() -> int:
+    """Stack level of the first frame outside this module and equinox (the
+    user's call), so that a DeprecationWarning is attributed to it."""
+    frame, level = sys._getframe(1), 1
+    here = __file__
+    while frame is not None and (frame.f_code.co_filename == here or "equinox" in frame.f_code.co_filename):
+        frame, level = frame.f_back, level + 1
+    return level
+
+
+# ---- the base type -----------------------------------------------------------------------
+
+
+class _ObservableMeta(type(eqx.Module)):
+    def __call__(cls, *args, **kwargs):
+        # `Observable(name, fields, fn, unit)`, the constructor of earlier
+        # releases, builds a `Custom` (as `pathlib.Path(...)` builds a PosixPath)
+        if cls is Observable:
+            return Custom(*args, **kwargs)
+        return super().__call__(*args, **kwargs)
+
+
+class Observable(eqx.Module, metaclass=_ObservableMeta):
+    """Abstract base: a scalar function of one lane's `Solution`.
+
+    Subclasses are equinox Modules with static fields only (value equality and
+    hashing). Each provides:
+
+        name: label in results, derived from the type and its fields.
+        fields: the saved fields it needs (`jaxgran.FIELDS`).
+        unit: SI unit of the value.
+        t_required(setup): the latest time it reads, s, or None when it reads
+            the whole run (a sweep should refuse t_end < t_required).
+        __call__(sol): the value (traceable).
+
+    Calling `Observable(name, fields, fn, unit)` itself builds a `Custom`.
     """
-    y = dynamic(reading)
-    amp = y[incident_index(reading)]
-    start = pulse_end_index(t, reading)
-    idx = jnp.arange(y.shape[0])
-    window = idx >= start
-    if t_max is not None:
-        window = window & (t <= t_max)
-    largest = jnp.max(jnp.where(window, y, -jnp.inf)) / amp
-    is_peak = window & _local_maxima(y) & (y > threshold * amp)
-    found = jnp.any(is_peak)
-    k = jnp.argmax(is_peak)
-    tk, yk = _refine_peak(t, y, k)
-    ratio = jnp.where(found, yk / amp, jnp.nan)
-    return ratio, jnp.where(found, tk, jnp.nan), largest
+
+    if TYPE_CHECKING:  # provided by each subclass (a field, a property or a ClassVar)
+        name: str
+        fields: tuple[str, ...]
+        unit: str
+
+    @abc.abstractmethod
+    def __call__(self, sol):
+        """The value for `sol` (one lane)."""
+
+    @abc.abstractmethod
+    def t_required(self, setup) -> float | None:
+        """The latest time read, s, for `setup` (the largest over the lanes of
+        a stacked set-up), or None when the whole run is read."""
 
 
-def reflection_delay(t, reading_near, reading_far, beads_near: int = 4, beads_far: int = 8, **kw):
-    """Delay of the reflected pulse over an immediate reflection, s.
-
-    The incident pulse takes tau = (t_near - t_far) / (beads_far - beads_near)
-    per bead. A pulse reflected the moment the incident one reaches the
-    interfacial bead (bead 1) would be back at the near gauge 2 (beads_near - 1)
-    tau after passing it. Delay = t_reflected(near) - t_incident(near) - 2 (beads_near - 1) tau.
-    """
-    t_near, _ = incident_pulse(t, reading_near)
-    t_far, _ = incident_pulse(t, reading_far)
-    tau = (t_near - t_far) / (beads_far - beads_near)
-    _, t_ref, _ = reflected_pulse(t, reading_near, **kw)
-    return t_ref - t_near - 2 * (beads_near - 1) * tau
-
-
-def gap_opened(u, upper: int, lower: int):
-    """Whether adjacent bodies `upper` and `lower` ever separated (overlap < 0),
-    and the widest gap, m, from displacements u[time, body]."""
-    overlap = u[:, upper] - u[:, lower]
-    return jnp.min(overlap) < 0, jnp.maximum(-jnp.min(overlap), 0.0)
-
-
-def first_time(t, condition):
-    """First time at which `condition` holds (NaN if never)."""
-    return jnp.where(jnp.any(condition), t[jnp.argmax(condition)], jnp.nan)
-
-
-# ---- reduced observables for sweeps ----------------------------------------------
-#
-# An `Observable` maps the `Solution` of one lane to a scalar inside the compiled
-# sweep, so that only reduced numbers leave it. Each declares the saved fields it
-# needs. `REGISTRY` holds the named ones the CLI offers.
-
-from collections.abc import Callable  # noqa: E402
-
-import equinox as eqx  # noqa: E402
-import jax  # noqa: E402
-
-
-def _reused(make):
-    """Return the same `Observable` for the same (hashable) arguments, so that
-    compiled sweeps and sensitivities keyed on it are reused, not recompiled."""
-    cached = functools.lru_cache(maxsize=256)(make)
-
-    @functools.wraps(make)
-    def wrapper(*args, **kwargs):
-        try:
-            return cached(*args, **kwargs)
-        except TypeError:  # unhashable arguments (e.g. a list window): build anew
-            return make(*args, **kwargs)
-
-    return wrapper
-
-
-class Observable(eqx.Module):
-    """A named scalar function of one lane's `Solution`.
+class Custom(Observable):
+    """A user function `fn(sol) -> scalar` (traceable) as an observable.
 
     Attributes:
-        name: label in results (static).
-        fields: saved fields it needs (static).
-        fn: `Solution -> scalar` (static; must be traceable).
+        name: label in results (the caller's to keep unique).
+        fields: saved fields `fn` reads.
+        fn: the function (compared by identity: define it once, reuse it).
         unit: SI unit of the value.
+        reads_until: the latest time `fn` reads, s (None: the whole run).
     """
 
     name: str = eqx.field(static=True)
     fields: tuple[str, ...] = eqx.field(static=True)
     fn: Callable = eqx.field(static=True)
-    unit: str = eqx.field(static=True, default="1")
+    unit: str = eqx.field(static=True)
+    reads_until: float | None = eqx.field(static=True)
+
+    def __init__(self, name: str, fields, fn: Callable, unit: str = "1", reads_until: float | None = None):
+        if not isinstance(name, str) or not name:
+            raise TypeError(f"name must be a non-empty string, got {name!r}")
+        if not callable(fn):
+            raise TypeError(f"fn must be callable, got {fn!r}")
+        self.name = name
+        self.fields = (fields,) if isinstance(fields, str) else tuple(fields)
+        self.fn = fn
+        self.unit = str(unit)
+        self.reads_until = None if reads_until is None else _float(reads_until, "reads_until")
 
     def __call__(self, sol):
         return self.fn(sol)
 
-
-def natural_time(setup):
-    """The impact's natural time unit, s: tau = (m_s / A_0)^(2/5) v^(-1/5), the
-    duration scale of the Hertzian impact of the striker (mass m_s, velocity v,
-    striker-contact prefactor A_0). Under the self-similarity of pure Hertz
-    chains without gravity (velocity x mu, static forces x mu^(6/5)), time
-    scales as tau. Source: Nesterenko (2001), sec. 1.1; `physics.md`, scaling."""
-    from .chain import contact_law
-
-    return contact_law(setup)[0].impact_time(setup.striker.mass, setup.striker.velocity)
+    def t_required(self, setup) -> float | None:
+        return self.reads_until
 
 
-def _cumulative(ts, y):
-    return jnp.concatenate([jnp.zeros(1), jnp.cumsum(0.5 * (y[1:] + y[:-1]) * jnp.diff(ts))])
+# ---- energy ------------------------------------------------------------------------------
 
 
-def window_mean(ts, y, t0, t1):
-    """(1 / (t1 - t0)) * integral of the piecewise-linear interpolant of y over
-    [t0, t1]: continuous (and differentiable almost everywhere) in t0, t1 and in
-    y, unlike a mean over the saves that happen to fall inside."""
-    c = _cumulative(ts, y)
-    return (jnp.interp(t1, ts, c) - jnp.interp(t0, ts, c)) / (t1 - t0)
-
-
-def _reduce_in_time(sol, series, at, window, time_unit):
-    scale = natural_time(sol.setup) if time_unit == "natural" else 1.0
-    if at is not None:
-        return jnp.interp(at * scale, sol.ts, series)
-    return window_mean(sol.ts, series, window[0] * scale, window[1] * scale)
-
-
-def _check_when(at, window, time_unit):
-    if time_unit not in ("s", "natural"):
-        raise ValueError(f"time_unit must be 's' or 'natural', got {time_unit!r}")
-    if at is not None:
-        return None
-    t0, t1 = window
-    if not t1 > t0 >= 0:
-        raise ValueError(f"window must satisfy 0 <= t0 < t1, got {window!r}")
-    return (float(t0), float(t1))
-
-
-@_reused
-def energy_fraction(side: str = "incident", *, at=None, window=(4e-4, 6e-4), kinetic: bool = False,
-                    time_unit: str = "s") -> Observable:
-    """Share of E_in on `side` ('incident' = reflected, 'transmitted', 'interface',
-    'striker'), at time `at` or averaged over `window` (`window_mean`; default
-    400-600 us, around the paper's 500 us). Times are in seconds, or with
+class EnergyFraction(Observable):
+    """Share of E_in on `side` ('near' = reflected, 'transmitted', 'interface',
+    'striker'), at time `at`, averaged over `window` (`window_mean`), or, with
+    neither, at the last save. Times are in seconds, or with
     `time_unit="natural"` in units of `natural_time`. With `kinetic=True`, only
     the kinetic energy of that side's beads counts.
 
-    Averaging over a window smooths the wiggles that gap opening and closing put
-    into an instantaneous reading as the preload varies, at the cost of blurring
-    features shorter than the window: a wider window gives smoother derivatives
-    and a less sharp switch."""
-    window = _check_when(at, window, time_unit)
-    sides = ("striker", "incident", "interface", "transmitted")
-    if side not in sides:
-        raise ValueError(f"unknown side {side!r}; valid: {', '.join(sides)}")
-    u = "" if time_unit == "s" else "tau"
-    when = f"at_{at:g}{u or 's'}" if at is not None else f"mean_{window[0]:g}_{window[1]:g}{u or 's'}"
-    name = f"{'kinetic' if kinetic else 'energy'}_fraction_{side}_{when}"
-    if kinetic:
-        if side == "interface":
-            raise ValueError("kinetic fractions exist for 'incident', 'transmitted' and 'striker'")
+    Averaging over a window smooths the wiggles that gap opening and closing
+    put into an instantaneous reading as the preload varies, at the cost of
+    blurring features shorter than the window: a wider window gives smoother
+    derivatives and a less sharp switch.
 
-        def fn(sol):
-            from .energy import side_bodies
-            idx = jnp.asarray(side_bodies(sol.setup, side))
-            ke = sol.ke[:, idx].sum(axis=1) / sol.input_energy
-            return _reduce_in_time(sol, ke, at, window, time_unit)
+    side="incident" is the former name of "near": accepted, with a
+    DeprecationWarning, and gives an observable equal to the "near" one.
+    """
 
-        return Observable(name, ("ke",), fn)
+    side: str = eqx.field(static=True)
+    window: tuple[float, float] | None = eqx.field(static=True)
+    at: float | None = eqx.field(static=True)
+    kinetic: bool = eqx.field(static=True)
+    time_unit: str = eqx.field(static=True)
 
-    def fn(sol):
-        return _reduce_in_time(sol, sol.energy_fraction(side), at, window, time_unit)
+    unit: ClassVar[str] = "1"
 
-    return Observable(name, ("segment_energy",), fn)
+    def __init__(self, side: str = "near", window=None, at=None, kinetic: bool = False, time_unit: str = "s"):
+        side = side_name(side, stacklevel=_warn_stacklevel())
+        if time_unit not in TIME_UNITS:
+            raise ValueError(f"time_unit must be 's' or 'natural', got {time_unit!r}")
+        if window is not None and at is not None:
+            raise ValueError("give at most one of window= and at=")
+        if kinetic and side == "interface":
+            raise ValueError("kinetic fractions exist for 'near', 'transmitted' and 'striker'")
+        self.side = side
+        self.window = None if window is None else _window(window)
+        if at is not None:
+            at = _float(at, "at")
+            if at < 0:
+                raise ValueError(f"at must be >= 0, got {at!r}")
+        self.at = at
+        self.kinetic = bool(kinetic)
+        self.time_unit = time_unit
+
+    @property
+    def name(self) -> str:
+        u = "s" if self.time_unit == "s" else "tau"
+        if self.at is not None:
+            when = f"at_{_num(self.at)}{u}"
+        elif self.window is not None:
+            when = f"mean_{_num(self.window[0])}_{_num(self.window[1])}{u}"
+        else:
+            when = "final"
+        return f"{'kinetic' if self.kinetic else 'energy'}_fraction_{self.side}_{when}"
+
+    @property
+    def fields(self) -> tuple[str, ...]:
+        return ("ke",) if self.kinetic else ("segment_energy",)
+
+    def t_required(self, setup) -> float | None:
+        t = self.at if self.at is not None else (self.window[1] if self.window is not None else None)
+        if t is None or self.time_unit == "s":
+            return t
+        return t * _latest_natural_time(setup)
+
+    def __call__(self, sol):
+        if self.kinetic:
+            idx = jnp.asarray(side_bodies(sol.setup, self.side))
+            series = sol.ke[:, idx].sum(axis=1) / sol.input_energy
+        else:
+            series = sol.energy_fraction(self.side)
+        if self.at is None and self.window is None:
+            return series[-1]
+        scale = natural_time(sol.setup) if self.time_unit == "natural" else 1.0
+        if self.at is not None:
+            return jnp.interp(self.at * scale, sol.ts, series)
+        return window_mean(sol.ts, series, self.window[0] * scale, self.window[1] * scale)
 
 
-def smooth_max(x, temperature, axis=-1):
-    """Smooth maximum T log sum exp(x / T) - T log n: within T log n of max(x)
-    (below it at most by T log n, never above it), smooth in x. Smaller T is
-    sharper and closer to the max; larger T averages over more of the signal."""
-    n = x.shape[axis]
-    return temperature * (jax.scipy.special.logsumexp(x / temperature, axis=axis) - jnp.log(n))
+class MaxEnergyError(Observable):
+    """max |energy_error| over the run (relative energy error, `physics.md`)."""
+
+    name: ClassVar[str] = "max_energy_error"
+    fields: ClassVar[tuple[str, ...]] = ("energy_error",)
+    unit: ClassVar[str] = "1"
+
+    def t_required(self, setup) -> float | None:
+        return None
+
+    def __call__(self, sol):
+        return jnp.max(jnp.abs(sol.energy_error))
 
 
-@_reused
-def smooth_peak_gauge(gauge, temperature: float = 0.05, *, window=None) -> Observable:
-    """`smooth_max` of the dynamic gauge reading at a bead (N), over the whole
+# ---- gauges ------------------------------------------------------------------------------
+
+
+class PeakGauge(Observable):
+    """Largest gauge reading in a bead, N: of its dynamic part (reading(t) -
+    reading(0), what a piezo gauge reads) by default, of the whole reading with
+    `dynamic=False`."""
+
+    gauge: int | tuple = eqx.field(static=True)
+    dynamic: bool = eqx.field(static=True)
+
+    fields: ClassVar[tuple[str, ...]] = ("gauge",)
+    unit: ClassVar[str] = "N"
+
+    def __init__(self, gauge, dynamic: bool = True):
+        self.gauge = _gauge(gauge)
+        self.dynamic = bool(dynamic)
+
+    @property
+    def name(self) -> str:
+        return f"peak_gauge_{_label(self.gauge)}{'' if self.dynamic else '_raw'}"
+
+    def t_required(self, setup) -> float | None:
+        return None
+
+    def __call__(self, sol):
+        g = sol.gauge_at(_body_index(sol.setup, self.gauge))
+        return jnp.max(sig.dynamic(g) if self.dynamic else g)
+
+
+class SmoothPeakGauge(Observable):
+    """`smooth_max` of the dynamic gauge reading in a bead, N, over the whole
     run or a time `window` (s). `temperature` is in N."""
-    label = gauge if isinstance(gauge, int) else f"{gauge[0]}{gauge[1]}"
 
-    def fn(sol):
-        g = dynamic(sol.gauge[:, _gauge_column(sol.setup, gauge) - 1])
-        if window is not None:
-            g = jnp.where((sol.ts >= window[0]) & (sol.ts <= window[1]), g, -1e3 * temperature + jnp.min(g))
-        return smooth_max(g, temperature)
+    gauge: int | tuple = eqx.field(static=True)
+    temperature: float = eqx.field(static=True)
+    window: tuple[float, float] | None = eqx.field(static=True)
 
-    return Observable(f"smooth_peak_gauge_{label}_T{temperature:g}", ("gauge",), fn, "N")
+    fields: ClassVar[tuple[str, ...]] = ("gauge",)
+    unit: ClassVar[str] = "N"
+
+    def __init__(self, gauge, temperature: float = 0.05, window=None):
+        self.gauge = _gauge(gauge)
+        self.temperature = _float(temperature, "temperature")
+        if not self.temperature > 0:
+            raise ValueError(f"temperature must be > 0, got {temperature!r}")
+        self.window = None if window is None else _window(window)
+
+    @property
+    def name(self) -> str:
+        w = "" if self.window is None else f"_in_{_num(self.window[0])}_{_num(self.window[1])}s"
+        return f"smooth_peak_gauge_{_label(self.gauge)}_T{_num(self.temperature)}{w}"
+
+    def t_required(self, setup) -> float | None:
+        return None if self.window is None else self.window[1]
+
+    def __call__(self, sol):
+        g = sig.dynamic(sol.gauge_at(_body_index(sol.setup, self.gauge)))
+        if self.window is not None:
+            inside = (sol.ts >= self.window[0]) & (sol.ts <= self.window[1])
+            g = jnp.where(inside, g, -1e3 * self.temperature + jnp.min(g))
+        return smooth_max(g, self.temperature)
 
 
-@_reused
-def arrival_centroid(gauge, window, power: float = 2.0) -> Observable:
+class ArrivalTime(Observable):
+    """Arrival time of the incident pulse at a gauge (its refined peak,
+    `signals.incident_pulse`), s."""
+
+    gauge: int | tuple = eqx.field(static=True)
+
+    fields: ClassVar[tuple[str, ...]] = ("gauge",)
+    unit: ClassVar[str] = "s"
+
+    def __init__(self, gauge):
+        self.gauge = _gauge(gauge)
+
+    @property
+    def name(self) -> str:
+        return f"arrival_time_{_label(self.gauge)}"
+
+    def t_required(self, setup) -> float | None:
+        return None
+
+    def __call__(self, sol):
+        return sig.incident_pulse(sol.ts, sol.gauge_at(_body_index(sol.setup, self.gauge)))[0]
+
+
+class ArrivalCentroid(Observable):
     """Arrival time as the centroid sum t w / sum w of the positive dynamic
-    reading within `window` (s), with weights w = max(reading, 0)^power: smooth,
-    unlike the time of a sampled maximum. Higher powers weigh the peak more."""
+    reading within `window` (s), with weights w = max(reading, 0)^power:
+    smooth, unlike the time of a sampled maximum. Higher powers weigh the peak
+    more."""
 
-    label = gauge if isinstance(gauge, int) else f"{gauge[0]}{gauge[1]}"
+    gauge: int | tuple = eqx.field(static=True)
+    window: tuple[float, float] = eqx.field(static=True)
+    power: float = eqx.field(static=True)
 
-    def fn(sol):
-        g = dynamic(sol.gauge[:, _gauge_column(sol.setup, gauge) - 1])
-        inside = (sol.ts >= window[0]) & (sol.ts <= window[1])
-        w = jnp.where(inside, jnp.maximum(g, 0.0), 0.0) ** power
+    fields: ClassVar[tuple[str, ...]] = ("gauge",)
+    unit: ClassVar[str] = "s"
+
+    def __init__(self, gauge, window, power: float = 2.0):
+        self.gauge = _gauge(gauge)
+        self.window = _window(window)
+        self.power = _float(power, "power")
+        if not self.power > 0:
+            raise ValueError(f"power must be > 0, got {power!r}")
+
+    @property
+    def name(self) -> str:
+        w0, w1 = self.window
+        return f"arrival_centroid_{_label(self.gauge)}_{_num(w0)}_{_num(w1)}s_p{_num(self.power)}"
+
+    def t_required(self, setup) -> float | None:
+        return self.window[1]
+
+    def __call__(self, sol):
+        g = sig.dynamic(sol.gauge_at(_body_index(sol.setup, self.gauge)))
+        inside = (sol.ts >= self.window[0]) & (sol.ts <= self.window[1])
+        w = jnp.where(inside, jnp.maximum(g, 0.0), 0.0) ** self.power
         return jnp.sum(w * sol.ts) / jnp.maximum(jnp.sum(w), 1e-300)
 
-    return Observable(f"arrival_centroid_{label}", ("gauge",), fn, "s")
 
-
-def _gauge_column(setup, gauge):
-    """Body index of a gauge given as an int (body) or (segment, k, from_end)."""
-    if isinstance(gauge, int):
-        return gauge
-    seg, k, from_end = gauge
-    return setup.bead(seg, k, from_end=from_end)
-
-
-@_reused
-def peak_gauge(gauge, *, dynamic_part: bool = True) -> Observable:
-    """Largest gauge reading at a bead (body index, or (segment, k, from_end)), N."""
-    label = gauge if isinstance(gauge, int) else f"{gauge[0]}{gauge[1]}{'_from_end' if gauge[2] else ''}"
-
-    def fn(sol):
-        g = sol.gauge[:, _gauge_column(sol.setup, gauge) - 1]
-        return jnp.max(dynamic(g) if dynamic_part else g)
-
-    return Observable(f"peak_gauge_{label}", ("gauge",), fn, "N")
-
-
-@_reused
-def reflected_pulse_ratio(gauge=("steel", 4, True), threshold: float = 0.1) -> Observable:
+class ReflectedPulseRatio(Observable):
     """Leading reflected compression pulse at a gauge over the incident
-    amplitude there (`reflected_pulse`); 0 where there is none."""
-    label = f"{gauge[0]}{gauge[1]}" if not isinstance(gauge, int) else gauge
+    amplitude there (`signals.reflected_pulse` with `threshold`); 0 where there
+    is none."""
 
-    def fn(sol):
-        g = sol.gauge[:, _gauge_column(sol.setup, gauge) - 1]
-        ratio, _, _ = reflected_pulse(sol.ts, g, threshold=threshold)
+    gauge: int | tuple = eqx.field(static=True)
+    threshold: float = eqx.field(static=True)
+
+    fields: ClassVar[tuple[str, ...]] = ("gauge",)
+    unit: ClassVar[str] = "1"
+
+    def __init__(self, gauge, threshold: float = 0.1):
+        self.gauge = _gauge(gauge)
+        self.threshold = _float(threshold, "threshold")
+
+    @property
+    def name(self) -> str:
+        return f"reflected_pulse_ratio_{_label(self.gauge)}_above{_num(self.threshold)}"
+
+    def t_required(self, setup) -> float | None:
+        return None
+
+    def __call__(self, sol):
+        g = sol.gauge_at(_body_index(sol.setup, self.gauge))
+        ratio, _, _ = sig.reflected_pulse(sol.ts, g, threshold=self.threshold)
         return jnp.where(jnp.isnan(ratio), 0.0, ratio)
 
-    return Observable(f"reflected_pulse_ratio_{label}", ("gauge",), fn)
+
+# ---- gaps --------------------------------------------------------------------------------
 
 
-@_reused
-def arrival_time(gauge) -> Observable:
-    """Arrival time of the incident pulse at a gauge (its peak), s."""
-    label = gauge if isinstance(gauge, int) else f"{gauge[0]}{gauge[1]}"
+class GapOpened(Observable):
+    """1.0 if bodies `upper` and `lower` (body indices, 0 = striker, or
+    (segment, k, from_end)) ever separate (overlap < 0), else 0.0."""
 
-    def fn(sol):
-        return incident_pulse(sol.ts, sol.gauge[:, _gauge_column(sol.setup, gauge) - 1])[0]
+    upper: int | tuple = eqx.field(static=True)
+    lower: int | tuple = eqx.field(static=True)
 
-    return Observable(f"arrival_time_{label}", ("gauge",), fn, "s")
+    fields: ClassVar[tuple[str, ...]] = ("u",)
+    unit: ClassVar[str] = "1"
 
+    def __init__(self, upper, lower):
+        self.upper = _body(upper, "upper", 0)
+        self.lower = _body(lower, "lower", 0)
 
-@_reused
-def gap_opened_between(upper, lower) -> Observable:
-    """1.0 if bodies `upper` and `lower` (ints, or (segment, k, from_end)) ever
-    separate, else 0.0."""
+    @property
+    def name(self) -> str:
+        return f"gap_opened_{_label(self.upper)}_{_label(self.lower)}"
 
-    def fn(sol):
-        i, j = _gauge_column(sol.setup, upper), _gauge_column(sol.setup, lower)
-        return gap_opened(sol.u, i, j)[0].astype(float)
+    def t_required(self, setup) -> float | None:
+        return None
 
-    return Observable("gap_opened", ("u",), fn)
-
-
-@_reused
-def max_energy_error() -> Observable:
-    """max |energy_error| over the run."""
-    return Observable("energy_error", ("energy_error",), lambda sol: jnp.max(jnp.abs(sol.energy_error)))
+    def __call__(self, sol):
+        i, j = _body_index(sol.setup, self.upper), _body_index(sol.setup, self.lower)
+        return sig.gap_opened(sol.u, i, j)[0].astype(float)
 
 
-REGISTRY = {
-    "reflected_fraction": lambda: energy_fraction("incident", window=(4e-4, 6e-4)),
-    "transmitted_fraction": lambda: energy_fraction("transmitted", window=(4e-4, 6e-4)),
-    "reflected_fraction_500us": lambda: energy_fraction("incident", at=5e-4),
-    "reflected_kinetic_fraction": lambda: energy_fraction("incident", window=(4e-4, 6e-4), kinetic=True),
-    "transmitted_kinetic_fraction": lambda: energy_fraction("transmitted", window=(4e-4, 6e-4), kinetic=True),
-    "peak_gauge_steel8": lambda: peak_gauge(("steel", 8, True)),
-    "peak_gauge_ptfe4": lambda: peak_gauge(("ptfe", 4, False)),
-    "reflected_pulse_ratio": lambda: reflected_pulse_ratio(("steel", 4, True)),
-    "arrival_steel4": lambda: arrival_time(("steel", 4, True)),
-    "arrival_ptfe4": lambda: arrival_time(("ptfe", 4, False)),
-    "gap_opened_interface": lambda: gap_opened_between(("steel", 2, True), ("steel", 1, True)),
-    "energy_error": max_energy_error,
-    "smooth_peak_gauge_steel4": lambda: smooth_peak_gauge(("steel", 4, True)),
-    "arrival_centroid_ptfe4": lambda: arrival_centroid(("ptfe", 4, False), (1e-4, 5e-4)),
+# ---- constructor functions (the API of earlier releases) ---------------------------------
+
+
+def energy_fraction(side: str = "near", *, at=None, window=(4e-4, 6e-4), kinetic: bool = False,
+                    time_unit: str = "s") -> EnergyFraction:
+    """`EnergyFraction` at time `at`, or else averaged over `window` (default
+    400-600 us, around the paper's 500 us)."""
+    return EnergyFraction(side, window=None if at is not None else window, at=at, kinetic=kinetic,
+                          time_unit=time_unit)
+
+
+def peak_gauge(gauge, *, dynamic_part: bool = True) -> PeakGauge:
+    """`PeakGauge(gauge, dynamic=dynamic_part)`."""
+    return PeakGauge(gauge, dynamic=dynamic_part)
+
+
+def smooth_peak_gauge(gauge, temperature: float = 0.05, *, window=None) -> SmoothPeakGauge:
+    """`SmoothPeakGauge(gauge, temperature, window)`."""
+    return SmoothPeakGauge(gauge, temperature, window)
+
+
+def arrival_centroid(gauge, window, power: float = 2.0) -> ArrivalCentroid:
+    """`ArrivalCentroid(gauge, window, power)`."""
+    return ArrivalCentroid(gauge, window, power)
+
+
+def arrival_time(gauge) -> ArrivalTime:
+    """`ArrivalTime(gauge)`."""
+    return ArrivalTime(gauge)
+
+
+def reflected_pulse_ratio(gauge=("steel", 4, True), threshold: float = 0.1) -> ReflectedPulseRatio:
+    """`ReflectedPulseRatio(gauge, threshold)`."""
+    return ReflectedPulseRatio(gauge, threshold)
+
+
+def gap_opened_between(upper, lower) -> GapOpened:
+    """`GapOpened(upper, lower)`."""
+    return GapOpened(upper, lower)
+
+
+def max_energy_error() -> MaxEnergyError:
+    """`MaxEnergyError()`."""
+    return MaxEnergyError()
+
+
+# ---- registry ----------------------------------------------------------------------------
+
+_W = (4e-4, 6e-4)
+
+#: {registry name: observable}. The CLI offers these by name; a result keeps
+#: the registry name as the label of the value (see `resolve`).
+REGISTRY: dict[str, Observable] = {
+    "reflected_fraction": EnergyFraction("near", window=_W),
+    "transmitted_fraction": EnergyFraction("transmitted", window=_W),
+    "reflected_fraction_500us": EnergyFraction("near", at=5e-4),
+    "reflected_kinetic_fraction": EnergyFraction("near", window=_W, kinetic=True),
+    "transmitted_kinetic_fraction": EnergyFraction("transmitted", window=_W, kinetic=True),
+    "peak_gauge_steel8": PeakGauge(("steel", 8, True)),
+    "peak_gauge_ptfe4": PeakGauge(("ptfe", 4, False)),
+    "reflected_pulse_ratio": ReflectedPulseRatio(("steel", 4, True), 0.1),
+    "arrival_steel4": ArrivalTime(("steel", 4, True)),
+    "arrival_ptfe4": ArrivalTime(("ptfe", 4, False)),
+    "gap_opened_interface": GapOpened(("steel", 2, True), ("steel", 1, True)),
+    "energy_error": MaxEnergyError(),
+    "smooth_peak_gauge_steel4": SmoothPeakGauge(("steel", 4, True), 0.05),
+    "arrival_centroid_ptfe4": ArrivalCentroid(("ptfe", 4, False), (1e-4, 5e-4), 2.0),
 }
 
 
-@functools.lru_cache(maxsize=None)
-def named(name: str) -> Observable:
-    """The registry observable `name` (with its registry name as label). The
-    same object is returned each time, so compiled sweeps are reused."""
-    try:
-        obs = REGISTRY[name]()
-    except KeyError:
-        raise ValueError(f"unknown observable {name!r}; valid: {', '.join(REGISTRY)}") from None
-    return Observable(name, obs.fields, obs.fn, obs.unit)
+def resolve(observable) -> tuple[str, Observable]:
+    """(label, observable) for a registry name or an `Observable`.
+
+    A registry name keeps its name as the label (`sweep(..., ["reflected_fraction"])`
+    gives `res.observables["reflected_fraction"]`); an `Observable` is
+    labelled by its `name`. Unknown names raise ValueError listing the valid
+    ones; anything else raises TypeError.
+    """
+    if isinstance(observable, str):
+        try:
+            return observable, REGISTRY[observable]
+        except KeyError:
+            raise ValueError(f"unknown observable {observable!r}; valid: {', '.join(REGISTRY)}") from None
+    if isinstance(observable, Observable):
+        return observable.name, observable
+    raise TypeError(f"observables must be Observable objects or registry names, got {observable!r}")
 
 
-def resolve_many(observables):
-    """[(label, Observable)] for registry names or Observables (one or many)."""
+def resolve_many(observables) -> tuple[tuple[str, Observable], ...]:
+    """`resolve` each of `observables` (a sequence, or a single name or
+    observable) -> ((label, observable), ...). Raises ValueError when there
+    are none or two share a label."""
     if isinstance(observables, (str, Observable)):
-        observables = [observables]
-    out = []
-    for o in observables:
-        o = named(o) if isinstance(o, str) else o
-        if not isinstance(o, Observable):
-            raise ValueError(f"observables must be Observable objects or registry names, got {o!r}")
-        out.append((o.name, o))
-    if not out:
+        observables = (observables,)
+    elif not isinstance(observables, Iterable):
+        raise TypeError(f"observables must be registry names or Observable objects, got {observables!r}")
+    pairs = tuple(resolve(o) for o in observables)
+    if not pairs:
         raise ValueError("observables must not be empty")
-    return out
+    labels = [label for label, _ in pairs]
+    if len(set(labels)) != len(labels):
+        raise ValueError(f"observable names must be unique, got {labels}")
+    return pairs

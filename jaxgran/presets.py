@@ -1,5 +1,6 @@
 """Named set-ups from the paper (Nesterenko et al., PRL 95, 158702, 2005),
-with the parameters of `shared/physics.md`.
+with the parameters of docs/physics.md ("The experiment and the presets"),
+and helpers for graded chains (`tapered`, `decorated`).
 
 - fig1: alumina striker (0.47 g, flat face, 0.44 m/s) on 1 chrome-steel
   magnetic bead, 20 stainless-steel beads, 21 PTFE beads, steel wall; gravity on,
@@ -17,8 +18,12 @@ with the parameters of `shared/physics.md`.
 
 from __future__ import annotations
 
+import numpy as np
+
 from . import materials
+from ._checks import check_count, check_positive
 from .chain import Segment, Setup, Striker, Wall
+from .materials import Material
 
 BEAD_DIAMETER = 4.76e-3  # m
 STEEL_BEAD_MASS = 0.45e-3  # kg
@@ -118,3 +123,37 @@ def run_defaults(name: str) -> dict:
     """Default run options (t_end, save_every) of the preset `name`."""
     get(name)
     return dict(RUN_DEFAULTS[name])
+
+
+# ---- graded chains -------------------------------------------------------------------
+
+
+def tapered(material: Material, count: int, d0: float, ratio: float, *, name: str | None = None) -> Segment:
+    """A tapered segment: bead diameters d_k = d0 (1 - ratio)^k, k = 0..count-1
+    from the impacted end, masses rho pi d_k^3 / 6 from the material's density.
+
+    `ratio` in [0, 1): 0 is a uniform chain; a positive ratio shrinks the beads
+    toward the far end (the shock-absorbing taper). Source: R. L. Doney and
+    S. Sen, Phys. Rev. Lett. 97, 155502 (2006); docs/physics.md, "Per-bead
+    parameters".
+    """
+    check_count("tapered: count", count)
+    check_positive("tapered: d0", d0)
+    ratio = float(ratio)
+    if not 0.0 <= ratio < 1.0:
+        raise ValueError(f"tapered: ratio must lie in [0, 1), got {ratio!r}")
+    d = float(d0) * (1.0 - ratio) ** np.arange(count)
+    return Segment(material, count, d, name=name)
+
+
+def decorated(material: Material, count: int, d_large: float, d_small: float, *,
+              name: str | None = None) -> Segment:
+    """A decorated segment: `count` beads alternating large (diameter d_large,
+    first at the impacted end) and small (d_small), of one material, masses
+    from its density. Source: Doney and Sen (2006); docs/physics.md,
+    "Per-bead parameters"."""
+    check_count("decorated: count", count)
+    check_positive("decorated: d_large", d_large)
+    check_positive("decorated: d_small", d_small)
+    d = np.where(np.arange(count) % 2 == 0, float(d_large), float(d_small))
+    return Segment(material, count, d, name=name)

@@ -12,14 +12,18 @@ import os
 import time
 
 import equinox as eqx
+import jax
 import numpy as np
 
 from . import materials, observables as obs, presets
 from ._version import __version__
 from .batch import simulate_batch
-from .chain import Setup, Striker, describe
+from .chain import Setup, Striker
+from .energy import side_bodies
 from .io import write_json, write_text
-from .solve import Solution, simulate
+from .scenario import describe
+from .solution import Solution
+from .solve import simulate
 
 PARTS = ("fig1", "fig2", "fig3", "reverse", "threshold")
 
@@ -85,8 +89,8 @@ def analyse_column(sol: Solution, incident: str, transmitted: str) -> dict:
     # energy shares
     sides = {k: _np(e) / E_in for k, e in sol.side_energy().items()}
     ke = _np(sol.ke)
-    inc_bodies = s.side_bodies("incident")
-    tr_bodies = s.side_bodies("transmitted")
+    inc_bodies = side_bodies(s, "near")
+    tr_bodies = side_bodies(s, "transmitted")
     ke_inc = ke[:, inc_bodies].sum(axis=1) / E_in
     ke_tr = ke[:, tr_bodies].sum(axis=1) / E_in
     k500 = int(np.argmin(np.abs(t - 5e-4)))
@@ -106,7 +110,7 @@ def analyse_column(sol: Solution, incident: str, transmitted: str) -> dict:
     out["energy"] = {
         "t_500us": _f(t[k500]),
         "transmitted_exact_500us": _f(tr[k500]),
-        "reflected_exact_500us": _f(sides["incident"][k500]),
+        "reflected_exact_500us": _f(sides["near"][k500]),
         "interface_exact_500us": _f(sides["interface"][k500]),
         "striker_exact_500us": _f(sides["striker"][k500]),
         "transmitted_kinetic_500us": _f(ke_tr[k500]),
@@ -119,7 +123,7 @@ def analyse_column(sol: Solution, incident: str, transmitted: str) -> dict:
         "t_first_transmission": _f(t[k1]),
         "t_transmitted_peak": _f(t[k_pk]),
         "transmitted_peak_first_interaction": _f(tr[k_pk]),
-        "reflected_at_transmitted_peak": _f(sides["incident"][k_pk]),
+        "reflected_at_transmitted_peak": _f(sides["near"][k_pk]),
         "max_abs_energy_error": _f(np.abs(_np(sol.energy_error)).max()),
     }
     out["second_bead"] = {
@@ -170,7 +174,7 @@ def gap_threshold(base: Setup, velocities, t_end: float, refine: int, lanes: int
         else:
             lo = grid[-1]
     opened, amp, sol = run(np.array([lo, hi]))
-    one = Solution(sol.ts, {k: x[1] for k, x in sol.fields.items()}, sol.result[1], sol.n_steps[1],
+    one = Solution(sol.ts, {k: x[1] for k, x in sol.fields.items()}, jax.tree_util.tree_map(lambda x: x[1], sol.result), sol.n_steps[1],
                    sol.input_energy[1], base, sol.dt, sol.groups)
     t, g = _np(one.ts), _np(one.gauge)
     r4 = g[:, gi["incident_4"] - 1]
@@ -542,7 +546,7 @@ def render_markdown(report: dict) -> str:
         "",
         f"jaxgran {report['jaxgran_version']}{' (--fast)' if report['fast'] else ''}; "
         f"parts: {', '.join(report['parts'])}; {report['elapsed_s']:.0f} s.",
-        "Parameters: `shared/physics.md` (dynamic PTFE modulus 1.46 GPa, flat alumina striker 0.47 g at "
+        "Parameters: docs/physics.md, \"The experiment and the presets\" (dynamic PTFE modulus 1.46 GPa, flat alumina striker 0.47 g at "
         "0.44 m/s); every run's parameters are in report.json.",
         "",
         "| # | case | quantity | paper | ours | definition |",

@@ -3,7 +3,7 @@
 Layout (all values SI):
 
     [materials.NAME]          # optional custom materials
-    E = 1.46e9                # Pa
+    E = 1.46e9                # Pa (or a list: one value per bead)
     nu = 0.46                 # 1
     density = 2200.0          # kg/m^3
 
@@ -79,7 +79,7 @@ _STRUCTURE = {
     "load": {},
     "chain": {"interface": int, "contact": str},
     "run": {"t_end": float, "save_every": float, "dt": float, "solver": str},
-    "materials": {},
+    "materials": {"name": str},
 }
 # the parameter keys of each table come from the Modules' parameter fields
 _PARAMS = {
@@ -148,7 +148,7 @@ def from_dict(doc: dict) -> tuple[Setup, dict]:
     custom = {}
     for name, t in doc.get("materials", {}).items():
         t = _check_table(f"materials.{name}", "materials", t)
-        custom[name] = Material(t["E"], t["nu"], t["density"], name=name)
+        custom[name] = Material(t["E"], t["nu"], t["density"], name=t.get("name", name))
 
     def material(where, name):
         if name in custom:
@@ -241,12 +241,13 @@ def to_dict(setup: Setup, run: dict | None = None) -> dict:
 
     def mat(m: Material):
         entry = {k: _value(getattr(m, k)) for k in param_specs(Material)}
-        name, n = m.name, 1
-        while name in mats and mats[name] != entry:
+        key, n = m.name, 1
+        while key in mats and mats[key] != entry:
             n += 1
-            name = f"{m.name}_{n}"
-        mats[name] = entry
-        return name
+            key = f"{m.name}_{n}"
+            entry = {**entry, "name": m.name}  # the table key differs; keep the material's own name
+        mats[key] = entry
+        return key
 
     def params(module, kind):
         return {k: _value(getattr(module, k)) for k in _PARAMS[kind] if getattr(module, k) is not None}

@@ -56,7 +56,7 @@ class Threshold:
 
 def default_observable() -> Observable:
     """The windowed steel-side (reflected) energy fraction, 400-600 us."""
-    return energy_fraction("incident", window=(4e-4, 6e-4))
+    return energy_fraction("near", window=(4e-4, 6e-4))
 
 
 def _first_crossing(x, r, level):
@@ -116,7 +116,7 @@ def find_threshold(
     if n_coarse < 2:
         raise ValueError(f"n_coarse must be >= 2, got {n_coarse}")
     obs = default_observable() if observable is None else (
-        obs_mod.named(observable) if isinstance(observable, str) else observable)
+        obs_mod.resolve(observable)[1])
     xs = np.linspace(lo, hi, n_coarse)
     coarse = sweep(setup, {param: xs}, [obs], t_end, dt=dt, save_every=save_every, progress=False)
     r = coarse.observables[obs.name]
@@ -212,7 +212,7 @@ def switching_curve(
     if v.ndim != 1 or v.size < 1 or not np.all(v > 0):
         raise ValueError(f"velocities must be a 1-D array of positive m/s values, got {velocities!r}")
     lo, hi = map(float, bracket)
-    obs = energy_fraction("incident", window=window, time_unit=time_unit)
+    obs = energy_fraction("near", window=window, time_unit=time_unit)
     if t_end is None:
         from .params import set_params
 

@@ -71,4 +71,4 @@ def test_pefrl_error_against_verlet_at_larger_steps():
         for k in (0, 1):
             ratio = np.linalg.norm(pefrl[k] - ref[k]) / np.linalg.norm(verlet[k] - ref[k])
             assert ratio < bound, (dt, "uv"[k], ratio)
-    assert jg.solve.STEP_FACTORS["pefrl"] / jg.solve.STEP_FACTORS["verlet"] <= 8
+    assert jg.PEFRL.step_factor / jg.VelocityVerlet.step_factor <= 8

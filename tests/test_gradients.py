@@ -16,7 +16,7 @@ T_END = 4e-4  # past the interface: gaps have opened and closed
 def reflected_fraction(force, adjoint="reverse"):
     setup = eqx.tree_at(lambda s: s.magnetic_force, jg.presets.fig2(), force)
     sol = jg.simulate(setup, T_END, save_every=2e-5, dt=DT, fields=("segment_energy",), adjoint=adjoint)
-    return sol.energy_fraction("incident")[-1]
+    return sol.energy_fraction("near")[-1]
 
 
 @pytest.fixture(scope="module")

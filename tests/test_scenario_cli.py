@@ -28,7 +28,7 @@ def test_preset_round_trips_through_toml(name):
     "text,match",
     [
         ("[striker]\nmass=1e-3\nvelocity=1.0\nmaterial='ss316'\ncolour='red'\n", "unknown key striker.colour"),
-        ("[striker]\nmass='heavy'\nvelocity=1.0\nmaterial='ss316'\n", "striker.mass must be float, got str"),
+        ("[striker]\nmass='heavy'\nvelocity=1.0\nmaterial='ss316'\n", r"striker.mass must be a number \(kg\), got 'heavy'"),
         ("[striker]\nmass=1e-3\nvelocity=1.0\nmaterial='ss316'\n", "need at least one"),
         ("[striker]\nmass=1e-3\nvelocity=1.0\nmaterial='ss316'\n[[segment]]\nmaterial='x'\ncount=2\ndiameter=0.004\n",
          "unknown material 'x'"),
@@ -80,7 +80,7 @@ def test_cli_preset_and_simulate(tmp_path):
         assert key in arrays
     assert arrays["u"].shape == (31, 43) and arrays["contact_force"].shape == (31, 43)
     assert meta["jaxgran_version"] == jg.__version__
-    assert meta["setup"]["magnetic_force"] == 2.38 and meta["units"]["u"] == "m"
+    assert meta["setup"]["load"]["magnetic_force"] == 2.38 and meta["units"]["u"] == "m"
     assert meta["run"]["t_end"] == 3e-4
     # the same inputs give the same numbers
     out2 = tmp_path / "run2.npz"

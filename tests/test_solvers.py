@@ -14,8 +14,8 @@ def test_tsit5_agrees_with_verlet():
     kw = dict(save_every=1e-5, fields=("segment_energy", "energy_error"))
     verlet = jg.simulate(setup, 3e-4, dt=1e-8, **kw)
     tsit5 = jg.simulate(setup, 3e-4, solver="tsit5", rtol=1e-10, atol=1e-15, **kw)
-    a = np.asarray(verlet.energy_fraction("incident"))
-    b = np.asarray(tsit5.energy_fraction("incident"))
+    a = np.asarray(verlet.energy_fraction("near"))
+    b = np.asarray(tsit5.energy_fraction("near"))
     assert np.abs(a - b).max() < 1e-5
     assert int(tsit5.n_steps) > 100
 
@@ -39,7 +39,7 @@ def test_force_is_minus_gradient_and_matches_hertz():
     net = -jnp.concatenate([F[:1], F[1:] - F[:-1]]) + dyn.f_ext  # bodies 0..N, wall contact last
     np.testing.assert_allclose(np.asarray(dyn.conservative_force(u)), np.asarray(net), rtol=1e-10, atol=1e-12)
     delta = dyn.overlaps(u)
-    np.testing.assert_allclose(np.asarray(F), np.asarray(dyn.A * jnp.maximum(delta, 0) ** 1.5), rtol=1e-14)
+    np.testing.assert_allclose(np.asarray(F), np.asarray(dyn.law.A * jnp.maximum(delta, 0) ** 1.5), rtol=1e-14)
     # the trap of physics.md: the gradient of the force law is finite for separated contacts
     g = jax.grad(lambda d: jg.hertz_force(d, 1.0))(jnp.asarray(-1e-7))
     assert float(g) == 0.0
@@ -91,9 +91,9 @@ def test_undamped_fast_path_is_exact_and_damping_stays_differentiable():
     assert r.metadata["solver"] == "pefrl"
     damped = jg.simulate(jg.batch.set_params(setup, {"damping": 0.05}), 3e-4, save_every=1e-6, energy_tol=None)
     assert r.observables["reflected_fraction"][1] == pytest.approx(
-        float(jg.observables.named("reflected_fraction")(damped)), rel=1e-10)
+        float(jg.observables.REGISTRY["reflected_fraction"](damped)), rel=1e-10)
     # derivative with respect to damping at damping = 0
-    o = jg.observables.energy_fraction("incident", window=(2e-4, 3e-4))
+    o = jg.observables.energy_fraction("near", window=(2e-4, 3e-4))
     dt = jg.choose_dt(setup) / 4
     s = jg.sensitivity(setup, o, "damping", 3e-4, dt=dt)
 

@@ -35,7 +35,7 @@ def test_sweep_matches_single_simulations(result):
             setup = jg.batch.set_params(base, {"magnetic_force": F, "velocity": v})
             sol = jg.simulate(setup, T_END, save_every=1e-6, dt=DT)
             for name in NAMES:
-                expect = float(obs.named(name)(sol))
+                expect = float(obs.resolve(name)[1](sol))
                 assert result.observables[name][i, j] == pytest.approx(expect, rel=1e-12, abs=1e-15), name
 
 
@@ -74,10 +74,10 @@ def test_bad_lane_is_flagged_and_others_survive():
     r = jg.sweep(jg.presets.fig2(), {"velocity": [0.01, 0.44, 5.0]}, ["reflected_fraction", "energy_error"],
                  T_END, dt=2e-6, save_every=2e-6, progress=False)
     assert r.failed.tolist() == [False, False, True]
-    assert r.result[2] == jg.Result.ENERGY_DRIFT
+    assert r.result[2] == int(jg.Result.energy_drift._value)
     assert r.failures()[0]["velocity"] == 5.0 and "energy_tol" in r.failures()[0]["message"]
     sol = jg.simulate(jg.batch.set_params(jg.presets.fig2(), {"velocity": 0.44}), T_END, save_every=2e-6, dt=2e-6)
-    assert r.observables["reflected_fraction"][1] == pytest.approx(float(obs.named("reflected_fraction")(sol)),
+    assert r.observables["reflected_fraction"][1] == pytest.approx(float(obs.resolve("reflected_fraction")[1](sol)),
                                                                    rel=1e-12)
 
 
@@ -97,13 +97,14 @@ def test_save_load_round_trip(result, tmp_path):
     for k in NAMES:
         assert back.observables[k].tobytes() == result.observables[k].tobytes()
     np.testing.assert_array_equal(back.result, result.result)
-    assert back.metadata["setup"]["magnetic_force"] == 2.38
+    assert back.metadata["setup"]["load"]["magnetic_force"] == 2.38  # a scenario document (jaxgran.scenario)
     with pytest.raises(ValueError, match=".npz"):
         result.save(tmp_path / "s.nc")
 
 
 SHARDED = """
 import os, sys, numpy as np, jax
+jax.config.update("jax_enable_x64", True)
 import jaxgran as jg
 assert len(jax.devices()) == 2, jax.devices()
 kw = dict(axes={"magnetic_force": np.linspace(0, 4, 6)}, observables=["reflected_fraction", "energy_error"],
@@ -148,6 +149,8 @@ def test_two_processes_on_loopback_equal_one(tmp_path):
 
 
 DEVICES = """
+import jax
+jax.config.update("jax_enable_x64", True)
 import jaxgran as jg
 assert jg.use_cpu_devices(2) == 2
 import jax

@@ -113,10 +113,10 @@ def test_failures_are_reported_not_returned_quietly():
     # a step far too large: the state blows up or the energy drifts, never silently
     for solver in ("pefrl", "verlet"):
         sol = jg.simulate(setup, 2e-4, save_every=1e-5, dt=5e-6, solver=solver, throw=False)
-        assert int(sol.result) in (jg.Result.NONFINITE, jg.Result.ENERGY_DRIFT), solver
+        assert bool(sol.result == jg.Result.nonfinite) or bool(sol.result == jg.Result.energy_drift), solver
         with pytest.raises(jg.SolverError, match="simulation failed"):
             jg.simulate(setup, 2e-4, save_every=1e-5, dt=5e-6, solver=solver)
     # adaptive solver out of steps
     sol = jg.simulate(setup, 2e-4, solver="tsit5", max_steps=20, throw=False)
-    assert int(sol.result) == jg.Result.MAX_STEPS
+    assert bool(sol.result == jg.Result.max_steps)
     assert "max_steps" in sol.message()

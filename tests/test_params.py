@@ -1,0 +1,120 @@
+"""The parameter table: one source for names, units and checks; refusals of
+parameters that cannot act; metadata that loads back as a scenario."""
+
+import numpy as np
+import pytest
+
+import jaxgran as jg
+from jaxgran import params, scenario
+from helpers import steel_chain
+
+T = 2e-4  # s: enough for the impact to reach the first beads
+
+
+def _leaves_equal(a, b):
+    import jax
+
+    la, ta = jax.tree_util.tree_flatten(a)
+    lb, tb = jax.tree_util.tree_flatten(b)
+    return ta == tb and all(np.array_equal(np.asarray(x), np.asarray(y)) for x, y in zip(la, lb))
+
+
+def test_every_active_parameter_has_a_unit_and_is_in_the_saved_units():
+    setup = jg.presets.fig2()
+    names = params.names(setup)
+    for expected in ("magnetic_force", "gravity", "damping", "forces", "striker.mass", "striker.velocity",
+                     "striker.E", "steel.E", "steel.mass", "steel.diameter", "ptfe.nu", "wall.E"):
+        assert expected in names
+    # explicit masses: densities cannot act; a flat striker has no diameter
+    for inactive in ("steel.density", "ptfe.density", "striker.density", "striker.diameter", "wall.density"):
+        assert inactive not in names
+    units = jg.describe(setup)["units"]
+    assert set(units) == set(names)
+    assert units["steel.E"] == "Pa" and units["striker.velocity"] == "m/s" and units["damping"] == "N s/m"
+
+
+@pytest.mark.parametrize("name", jg.presets.names())
+def test_describe_loads_back_as_the_same_setup(name):
+    setup = jg.presets.get(name)
+    again, run = scenario.from_dict(jg.describe(setup))
+    assert run == {} and _leaves_equal(setup, again)
+
+
+def test_per_bead_setup_round_trips_through_metadata_and_toml():
+    seg = jg.presets.tapered(jg.materials.ss316(), 6, 4.76e-3, 0.1, name="taper")
+    setup = jg.Setup(jg.presets.fig2().striker, [seg], jg.Wall(jg.materials.ss316()), gravity=9.81)
+    setup = params.set_params(setup, {"taper.E": np.linspace(190e9, 200e9, 6)})
+    assert _leaves_equal(setup, scenario.from_dict(jg.describe(setup))[0])
+    assert _leaves_equal(setup, scenario.loads(scenario.dumps(setup))[0])
+
+
+def test_sweep_metadata_loads_back_as_the_setup():
+    setup = jg.presets.fig2()
+    res = jg.sweep(setup, {"magnetic_force": [1.0, 2.0]}, ["energy_error"], T, progress=False)
+    assert _leaves_equal(setup, scenario.from_dict(res.metadata["setup"])[0])
+
+
+def test_free_chain_under_load_refused_alone_and_in_a_sweep():
+    free = steel_chain(4, 0.1)
+    with pytest.raises(ValueError, match="free chain under a load"):
+        jg.Setup(free.striker, free.segments, None, gravity=9.81)
+    with pytest.raises(ValueError, match=r"gravity is non-zero in lane \[1\].*free chain under a load"):
+        jg.sweep(free, {"gravity": [0.0, 9.81]}, ["energy_error"], T, progress=False)
+
+
+@pytest.mark.parametrize("name, why", [
+    ("ptfe.density", "explicit masses"),
+    ("striker.density", "striker's mass is given"),
+    ("striker.diameter", "flat"),
+    ("wall.density", "rigid"),
+])
+def test_parameters_without_effect_are_refused(name, why):
+    with pytest.raises(ValueError, match=why):
+        jg.sweep(jg.presets.fig2(), {name: [1.0, 2.0]}, ["energy_error"], T, progress=False)
+    with pytest.raises(ValueError, match=why):
+        jg.sensitivity(jg.presets.fig2(), "energy_error", name, T)
+
+
+def test_wall_parameter_without_wall_is_refused():
+    with pytest.raises(ValueError, match="no wall"):
+        params.resolve(steel_chain(4, 0.1), "wall.E")
+
+
+@pytest.mark.parametrize("axes", [
+    {"velocity": [0.1, 0.2], "striker.velocity": [0.3, 0.4]},
+    {"steel.mass": np.full((2, 20), 4.5e-4), "steel.mass[3]": [4e-4, 5e-4]},
+])
+def test_two_axes_on_one_leaf_are_refused(axes):
+    with pytest.raises(ValueError, match="address"):
+        jg.sweep(jg.presets.fig2(), axes, ["energy_error"], T, progress=False)
+
+
+def test_unknown_and_out_of_range_names():
+    setup = jg.presets.fig2()
+    with pytest.raises(ValueError, match="unknown parameter 'steel.colour'"):
+        params.resolve(setup, "steel.colour")
+    with pytest.raises(ValueError, match=r"index must be in \[0, 19\]"):
+        params.resolve(setup, "steel.mass[20]")
+    with pytest.raises(ValueError, match="holds one value"):
+        params.resolve(setup, "steel.nu[2]")
+
+
+def test_invalid_lane_value_is_named_with_its_lane():
+    with pytest.raises(ValueError, match=r"steel\.E must be > 0"):
+        jg.sweep(jg.presets.fig2(), {"steel.E": [193e9, -1.0]}, ["energy_error"], T, progress=False)
+
+
+def test_one_bead_axis_equals_a_set_up_with_that_bead_changed():
+    """A sweep over `steel.mass[3]` runs the same chain as a Setup whose mass
+    array has that entry changed (the table addresses one element)."""
+    setup = jg.presets.fig2()
+    m = np.full(20, 0.45e-3)
+    m[3] = 0.6e-3
+    by_hand = jg.Setup(setup.striker, (setup.segments[0], jg.Segment(jg.materials.ss316(), 20, 4.76e-3, m,
+                       name="steel"), setup.segments[2]), setup.wall, gravity=9.81, magnetic_force=2.38,
+                       interface=2)
+    res = jg.sweep(setup, {"steel.mass[3]": [0.6e-3]}, ["peak_gauge_ptfe4", "reflected_fraction"], 6e-4,
+                   progress=False)
+    sol = jg.simulate(by_hand, 6e-4, save_every=1e-6, dt=res.metadata["dt"])
+    g = np.asarray(sol.gauge_at(by_hand.bead("ptfe", 4)))
+    assert abs(res.observables["peak_gauge_ptfe4"][0] - (g - g[0]).max()) < 1e-12
