@@ -15,7 +15,7 @@ def chain_arrays(setup):
     import jaxgran as jg
 
     d = jg.dynamics(setup)
-    return (np.asarray(d.mass), np.asarray(d.A), np.asarray(d.f_ext), np.asarray(d.u0), np.asarray(d.v0),
+    return (np.asarray(d.mass), np.asarray(d.law.A), np.asarray(d.f_ext), np.asarray(d.u0), np.asarray(d.v0),
             bool(d.has_wall))
 
 

@@ -20,17 +20,20 @@ import subprocess
 import sys
 import time
 
+import jax
 import numpy as np
 
-import jaxgran as jg
-from jaxgran import observables as obs
-from jaxgran.io import write_json, write_text
+jax.config.update("jax_enable_x64", True)  # jaxgran needs float64
 
-from . import baselines
+import jaxgran as jg  # noqa: E402
+from jaxgran import observables as obs  # noqa: E402
+from jaxgran.io import write_json, write_text  # noqa: E402
+
+from . import baselines  # noqa: E402
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 TARGET_ERROR = 5e-4  # relative error of the steel-side energy fraction, all rows
-DEFAULT_SOLVER = jg.solve.DEFAULT_SOLVER
+DEFAULT_SOLVER = jg.solvers.DEFAULT_SOLVER
 # candidate steps, in units of Verlet's choose_dt, scanned upward for each solver
 STEP_MULTIPLES = {"verlet": (1, 2, 4, 6, 8, 10, 12, 16), "pefrl": (8, 16, 24, 32, 40, 48, 56, 64, 80)}
 
@@ -69,20 +72,18 @@ def interleaved(fns: dict, repeats: int) -> dict:
 
 
 def fraction_from_state(setup, u, v) -> float:
-    """Steel-side (incident) share of E_in from a state, by jaxgran's partition."""
+    """Near-side (reflected) share of E_in from a state, by jaxgran's partition."""
     d = jg.dynamics(setup)
-    names, bg, cg = setup.energy_groups()
-    e = np.zeros(len(names))
-    np.add.at(e, bg, np.asarray(d.body_excess_energy(u, v)))
-    np.add.at(e, cg, np.asarray(d.contact_excess_energy(u)))
-    inc = setup.sides()["incident"]
-    return float(sum(e[names.index(g)] for g in inc) / float(d.input_energy()))
+    names, bg, cg = jg.energy.energy_groups(setup)
+    parts = np.concatenate([np.asarray(d.body_excess_energy(u, v)), np.asarray(d.contact_excess_energy(u))])
+    e = jg.energy.group_matrix(setup) @ parts
+    return float(jg.energy.side_sum(e, names, setup, "near") / float(d.input_energy()))
 
 
 def jg_fraction(setup, t_end, dt, solver=DEFAULT_SOLVER, rtol=1e-8):
     sol = jg.simulate(setup, t_end, save_every=t_end / 10, dt=dt, solver=solver, rtol=rtol, atol=1e-14,
                       fields=("segment_energy",), energy_tol=None, max_steps=2_000_000)
-    return float(sol.energy_fraction("incident")[-1])
+    return float(sol.energy_fraction("near")[-1])
 
 
 class Bench:
@@ -172,15 +173,13 @@ class Bench:
         v = np.linspace(0.2, 0.6, lanes_v) if lanes_v > 1 else np.array([0.44])
         label = f"fig2 sweep {lanes_F * lanes_v} lanes" + (" (F x v)" if lanes_v > 1 else " (F)")
         print(label)
-        o = obs.energy_fraction("incident", at=t_end)
+        o = obs.energy_fraction("near", at=t_end)
         FF, VV = np.meshgrid(F, v, indexing="ij")
-        stacked = jg.batch.stack(setup, {"magnetic_force": FF.ravel(), "velocity": VV.ravel()})
+        stacked = jg.params.stack(setup, {"magnetic_force": FF.ravel(), "velocity": VV.ravel()})
         n_p, n_v = int(round(t_end / dt_p)), int(round(t_end / dt_v))
         dt_p, dt_v = t_end / n_p, t_end / n_v
-        import jax
-
         dyn = jax.vmap(jg.dynamics)(stacked)
-        arr = [np.ascontiguousarray(np.asarray(getattr(dyn, k))) for k in ("u0", "v0", "mass", "A", "f_ext")]
+        arr = [np.ascontiguousarray(np.asarray(x)) for x in (dyn.u0, dyn.v0, dyn.mass, dyn.law.A, dyn.f_ext)]
         _, batch = baselines.numba_kernels(False)
         _, batch_fm = baselines.numba_kernels(True)
         _, batch_p = baselines.numba_kernels(False, "pefrl")
@@ -202,7 +201,7 @@ class Bench:
         errors = {"jaxgran sweep (pefrl)": np.max(np.abs(sw / ref - 1))}
         for k in ("numba prange", "numba prange fastmath", "numba prange pefrl"):
             U, V = res[k]["value"]
-            vals = np.array([fraction_from_state(jg.batch.lane(stacked, int(i)), U[i], V[i]) for i in idx])
+            vals = np.array([fraction_from_state(jg.params.lane(stacked, int(i)), U[i], V[i]) for i in idx])
             errors[k] = np.max(np.abs(vals / ref - 1))
         out = {}
         for k, r in res.items():
@@ -210,14 +209,16 @@ class Bench:
             out[k] = self.row(label, k, r["median_s"], first=r["first_s"], error=errors[k],
                               bead_steps=setup.n_beads * n * FF.size, note=f"dt={dt:.3g}s, max error of 8 lanes")
         U, V = res["numba prange pefrl"]["value"]
-        out["agreement"] = abs(fraction_from_state(jg.batch.lane(stacked, 0), U[0], V[0])
+        out["agreement"] = abs(fraction_from_state(jg.params.lane(stacked, 0), U[0], V[0])
                                - res["jaxgran sweep (pefrl)"]["value"].observables[o.name].ravel()[0])
         return out
 
     def sharded(self, lanes, t_end, dt):
         print(f"sweep over 2 simulated CPU devices vs 1 ({lanes} lanes)")
         code = (
-            "import json, time, numpy as np, jax, jaxgran as jg\n"
+            "import json, time, numpy as np, jax\n"
+            "jax.config.update('jax_enable_x64', True)\n"
+            "import jaxgran as jg\n"
             f"F = np.linspace(0, 5, {lanes}); kw = dict(t_end={t_end}, dt={dt}, save_every={t_end / 10}, "
             "progress=False, energy_tol=None)\n"
             "o = ['reflected_fraction_500us'] if kw['t_end'] >= 5e-4 else ['energy_error']\n"
@@ -276,7 +277,7 @@ class Bench:
     def sensitivities(self, t_end):
         print("sensitivities (fig2, windowed reflected fraction)")
         setup = jg.presets.fig2()
-        o = obs.energy_fraction("incident", window=(4e-4, 6e-4))
+        o = obs.energy_fraction("near", window=(4e-4, 6e-4))
         dt = jg.sensitivity(setup, o, "magnetic_force", t_end).dt  # the default derivative step
 
         def solve():  # the primal of the sensitivity: same step, same saved fields
@@ -320,7 +321,7 @@ class Bench:
         th = jg.find_threshold(setup, t_end=t_end, tol=1e-4)
         t_search = time.perf_counter() - t
         self.row("threshold (fig2)", "find_threshold", t_search, note=f"{th.n_solves} solves, F*={th.value:.5f} N")
-        o = obs.energy_fraction("incident", window=(4e-4, 6e-4))
+        o = obs.energy_fraction("near", window=(4e-4, 6e-4))
         dt = jg.sensitivity(setup, o, "magnetic_force", t_end).dt  # the step of the search's Newton solves
         for n in (64, 256) if self.quick else (64, 256, 1024):
             F = np.linspace(0, 5, n)

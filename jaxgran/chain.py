@@ -139,7 +139,7 @@ class Setup(eqx.Module):
         wall: a `Wall`, or None for a free last bead.
         gravity: g, m/s^2, acting toward the wall on every body (0 allowed).
         magnetic_force: constant force on bead 1 toward the wall, N (the
-            magnet's reaction acts on the frame; docs/physics.md, "Loads").
+            magnet's reaction acts on the frame; docs/physics.md, "Loads and the static state").
         forces: extra constant forces per bead (shape (N,)), N, toward the wall.
         dissipation: the dissipative contact force (`LinearDashpot`; its
             coefficient is the parameter `damping`, N s/m, default 0).

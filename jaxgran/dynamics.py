@@ -10,7 +10,7 @@ with U the contact law's potential (`jaxgran.contact`), and
 m_i du_i/dt = v_i, m_i dv_i/dt = -dV/du_i + (dissipative forces). The
 Hamiltonian H = sum m v^2 / 2 + V is conserved without dissipation.
 Source: Nesterenko, *Dynamics of Heterogeneous Materials* (2001), eq. (1.1);
-docs/physics.md, "Conventions" and "The contact law".
+docs/physics.md, "Conventions" and "Contact law".
 """
 
 from __future__ import annotations

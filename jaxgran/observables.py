@@ -321,7 +321,7 @@ class EnergyFraction(Observable):
 
 
 class MaxEnergyError(Observable):
-    """max |energy_error| over the run (relative energy error, `physics.md`)."""
+    """max |energy_error| over the run (relative energy error; docs/physics.md, "Energy error")."""
 
     name: ClassVar[str] = "max_energy_error"
     fields: ClassVar[tuple[str, ...]] = ("energy_error",)

@@ -15,7 +15,7 @@ import equinox as eqx
 import jax
 import numpy as np
 
-from . import materials, observables as obs, presets
+from . import materials, presets, signals as obs
 from ._version import __version__
 from .batch import simulate_batch
 from .chain import Setup, Striker
@@ -59,12 +59,11 @@ def analyse_column(sol: Solution, incident: str, transmitted: str) -> dict:
     """Everything the report needs from one run of a two-chain column."""
     s = sol.setup
     t = _np(sol.ts)
-    g = _np(sol.gauge)
     u = _np(sol.u)
     v = _np(sol.v)
     E_in = float(sol.input_energy)
     gi = gauges(s, incident, transmitted)
-    read = {k: g[:, i - 1] for k, i in gi.items()}  # gauge column j is bead j + 1
+    read = {k: _np(sol.gauge_at(i)) for k, i in gi.items()}
     out = {"gauges": gi}
     inc = {k: obs.incident_pulse(t, read[k]) for k in read}
     out["incident"] = {k: {"time": _f(a), "amplitude": _f(b)} for k, (a, b) in inc.items()}
@@ -151,9 +150,10 @@ def gap_threshold(base: Setup, velocities, t_end: float, refine: int, lanes: int
 
     def run(vs):
         sol = simulate_batch(base, {"velocity": np.asarray(vs, dtype=float)}, t_end, save_every=1e-6, fields=fields)
-        u, g, t = _np(sol.u), _np(sol.gauge), _np(sol.ts)
+        u, t = _np(sol.u), _np(sol.ts)
+        g8 = _np(sol.gauge_at(gi["incident_8"]))
         opened = np.array([bool(obs.gap_opened(u[i], first - 1, first)[0]) for i in range(len(vs))])
-        amp = np.array([float(obs.incident_pulse(t, g[i, :, gi["incident_8"] - 1])[1]) for i in range(len(vs))])
+        amp = np.array([float(obs.incident_pulse(t, g8[i])[1]) for i in range(len(vs))])
         return opened, amp, sol
 
     vs = np.asarray(velocities, dtype=float)
@@ -176,9 +176,9 @@ def gap_threshold(base: Setup, velocities, t_end: float, refine: int, lanes: int
     opened, amp, sol = run(np.array([lo, hi]))
     one = Solution(sol.ts, {k: x[1] for k, x in sol.fields.items()}, jax.tree_util.tree_map(lambda x: x[1], sol.result), sol.n_steps[1],
                    sol.input_energy[1], base, sol.dt, sol.groups)
-    t, g = _np(one.ts), _np(one.gauge)
-    r4 = g[:, gi["incident_4"] - 1]
-    delay = obs.reflection_delay(t, r4, g[:, gi["incident_8"] - 1])
+    t = _np(one.ts)
+    r4 = _np(one.gauge_at(gi["incident_4"]))
+    delay = obs.reflection_delay(t, r4, _np(one.gauge_at(gi["incident_8"])))
     ratio, t_ref, _ = obs.reflected_pulse(t, r4)
     return {
         "found": True,

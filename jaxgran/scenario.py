@@ -53,10 +53,7 @@ loads back with `from_dict`.
 
 from __future__ import annotations
 
-try:
-    import tomllib
-except ModuleNotFoundError:  # Python 3.10
-    import tomli as tomllib
+import tomllib
 
 import numpy as np
 import tomli_w

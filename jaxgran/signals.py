@@ -7,7 +7,7 @@ times in s, forces in N. `jaxgran.observables` builds the reduced observables
 of a solution on top of these.
 
 Gauge convention: a piezo gauge inside bead i reads the mean of its two contact
-forces (physics.md); real piezo gauges read the dynamic part only, so pulse
+forces (docs/physics.md, "Gauges"); real piezo gauges read the dynamic part only, so pulse
 amplitudes here are measured on reading(t) - reading(0), the "dynamic" part.
 """
 

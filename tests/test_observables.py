@@ -42,7 +42,7 @@ def body(setup, seg, k, from_end):
 
 def near_groups(setup):
     """Energy groups on the impacted side of the interface: its segments and the
-    contacts between them (physics.md, energy partition)."""
+    contacts between them (docs/physics.md, "Energy partition")."""
     names = [s.name for s in setup.segments][: setup.interface]
     return names + [f"{a}|{b}" for a, b in zip(names[:-1], names[1:])]
 
@@ -76,7 +76,7 @@ def mean_over(t, y, t0, t1):
 
 def reading(sol, b):
     """Gauge in body b from the saved contact forces: the mean of its two contact
-    forces; contact c joins bodies c and c + 1 (physics.md, "Gauges")."""
+    forces; contact c joins bodies c and c + 1 (docs/physics.md, "Gauges")."""
     F = np.asarray(sol.fields["contact_force"])
     below = F[:, b] if b < F.shape[1] else np.zeros(F.shape[0])
     return 0.5 * (F[:, b - 1] + below)

@@ -1,6 +1,6 @@
 """Solitary-wave speed and width against the long-wave theory (issue 2, test 5).
 
-Theory (physics.md; Nesterenko 2001, ch. 1):
+Theory (docs/physics.md, "Long-wave theory"; Nesterenko 2001, ch. 1):
   no preload:  V_s = 0.6802 (2E / (a rho^(3/2) (1 - nu^2)))^(1/3) F_m^(1/6),
   preload F_0, f_r = F_m / F_0:
   V_s = 0.9314 (4 E^2 F_0 / (a^2 rho^3 (1 - nu^2)^2))^(1/6) (f_r^(2/3) - 1)^(-1)

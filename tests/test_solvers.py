@@ -40,13 +40,13 @@ def test_force_is_minus_gradient_and_matches_hertz():
     np.testing.assert_allclose(np.asarray(dyn.conservative_force(u)), np.asarray(net), rtol=1e-10, atol=1e-12)
     delta = dyn.overlaps(u)
     np.testing.assert_allclose(np.asarray(F), np.asarray(dyn.law.A * jnp.maximum(delta, 0) ** 1.5), rtol=1e-14)
-    # the trap of physics.md: the gradient of the force law is finite for separated contacts
+    # the trap of docs/physics.md ("Finite gradients at zero overlap"): the gradient of the force law is finite for separated contacts
     g = jax.grad(lambda d: jg.hertz_force(d, 1.0))(jnp.asarray(-1e-7))
     assert float(g) == 0.0
 
 
 def test_identical_spheres_prefactor():
-    """A = E sqrt(a) / (3 (1 - nu^2)) for identical spheres of diameter a (physics.md)."""
+    """A = E sqrt(a) / (3 (1 - nu^2)) for identical spheres of diameter a (docs/physics.md, "Hertz law")."""
     s = jg.presets.fig3()
     A = np.asarray(jg.chain.contact_prefactors(s))
     a, E, nu = 4.76e-3, 193e9, 0.3

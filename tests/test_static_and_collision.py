@@ -18,7 +18,7 @@ def test_static_residual(name):
     # displacements that add up over the chain (2 mm for fig3's 2000 contacts
     # against 1 um overlaps), which costs about three of float64's 16 digits.
     np.testing.assert_allclose(np.asarray(dyn.contact_force(dyn.u0))[1:], np.asarray(dyn.F0)[1:], rtol=1e-11)
-    # the interface of fig2 carries F_m + weight of the 21 beads above it (physics.md: 2.473 N)
+    # the interface of fig2 carries F_m + weight of the 21 beads above it (docs/physics.md, "Loads and the static state": 2.473 N)
     if name == "fig2":
         iface = setup.interface_contact()
         assert float(dyn.F0[iface]) == pytest.approx(2.38 + 21 * 0.45e-3 * 9.81, rel=1e-12)

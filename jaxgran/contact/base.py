@@ -11,7 +11,7 @@ To add a law, subclass `AbstractContact`, implement `from_pairs`, `potential`,
 below do not fit, `peak_force` and `impact_time`. The step choice
 (`jaxgran.stepping`), the static state, the energy partition and the natural
 time unit (`jaxgran.observables.natural_time`) ask the law; nothing else knows
-its formula. See docs/physics.md, "The contact law".
+its formula. See docs/physics.md, "Contact law".
 """
 
 from __future__ import annotations

@@ -12,7 +12,7 @@ with R* = R for a sphere on a flat. The contact potential is
 No force and no tension when the bodies separate (delta < 0).
 Source: K. L. Johnson, *Contact Mechanics* (CUP 1985), ch. 4; V. F. Nesterenko,
 *Dynamics of Heterogeneous Materials* (Springer 2001), ch. 1; docs/physics.md,
-"The contact law".
+"Contact law".
 Units: delta in m, A in N/m^(3/2), F in N, U in J.
 """
 
