@@ -81,10 +81,45 @@ def test_bad_lane_is_flagged_and_others_survive():
                                                                    rel=1e-12)
 
 
-def test_custom_observable(result):
-    mine = obs.Observable("max_striker_speed", ("v",), lambda sol: jnp.abs(sol.v[:, 0]).max(), "m/s")
-    r = jg.sweep(jg.presets.fig2(), {"velocity": [0.2, 0.44]}, [mine], 2e-4, dt=DT, progress=False)
-    np.testing.assert_allclose(r.observables["max_striker_speed"], [0.2, 0.44], rtol=1e-12)
+def test_custom_observable():
+    """A custom observable of the dynamics: the striker's velocity at t_end, after
+    it has left the column (contact with the magnetic bead ends at ~15 us; checked:
+    its velocity is the same at t_end / 2).
+
+    Independent expectations:
+    - self-similarity of power-law contacts (physics.md, scaling): with g = 0,
+      velocity x mu and every static force x mu^(6/5) map one solution onto
+      another with time x mu^(-1/5); a freely flying striker keeps its velocity,
+      so v_final / v_0 is the same in both lanes. Exact for the ODE; the lanes
+      share one fixed step (not scaled by mu^(-1/5)), which breaks it at the
+      integration-error level (observed 7e-8 relative, with max |energy_error|
+      1e-8 and 2e-8 in the lanes), hence rtol 1e-6 and energy errors < 1e-7;
+    - two-body limits: energy from the loaded static state is non-negative in
+      every part, so the striker cannot leave faster than it came (v_final > -v_0);
+      and the chain behind the bead makes the target heavier than a free bead,
+      so the striker keeps less forward velocity than the free elastic two-body
+      result (m_s - m_b) / (m_s + m_b) v_0 (observed -0.0416 v_0, i.e. it bounces back, vs +0.0217 v_0);
+    - the sweep's value for a lane equals one `jg.simulate` run of it (1e-12).
+    """
+    mine = obs.Observable("striker_final_velocity", ("v",), lambda sol: sol.v[-1, 0], "m/s")
+    half = obs.Observable("striker_velocity_half_time", ("v",), lambda sol: sol.v[sol.v.shape[0] // 2, 0], "m/s")
+    v0 = np.array([0.2, 0.44])
+    mu = v0 / v0[1]
+    axes = {"velocity": v0, "magnetic_force": jg.presets.MAGNETIC_FORCE * mu ** 1.2, "gravity": np.zeros(2)}
+    t_end = 2e-4
+    r = jg.sweep(jg.presets.fig2(), axes, [mine, half, "energy_error"], t_end, mode="zip", dt=DT,
+                 progress=False)
+    assert not r.failed.any()
+    vf = r.observables["striker_final_velocity"]
+    # free flight (g = 0, no contact) from t_end / 2 on: the velocity does not change
+    np.testing.assert_allclose(r.observables["striker_velocity_half_time"], vf, rtol=1e-12)
+    assert np.abs(r.observables["energy_error"]).max() < 1e-7
+    np.testing.assert_allclose(vf / v0, vf[1] / v0[1], rtol=1e-6)
+    m_s, m_b = jg.presets.STRIKER_MASS, jg.presets.STEEL_BEAD_MASS
+    assert np.all(-1 < vf / v0) and np.all(vf / v0 < (m_s - m_b) / (m_s + m_b))
+    lane = jg.batch.set_params(jg.presets.fig2(), {k: a[0] for k, a in axes.items()})
+    sol = jg.simulate(lane, t_end, save_every=1e-6, dt=DT)
+    assert vf[0] == pytest.approx(float(mine(sol)), rel=1e-12)
 
 
 def test_save_load_round_trip(result, tmp_path):
