@@ -118,3 +118,26 @@ def test_one_bead_axis_equals_a_set_up_with_that_bead_changed():
     sol = jg.simulate(by_hand, 6e-4, save_every=1e-6, dt=res.metadata["dt"])
     g = np.asarray(sol.gauge_at(by_hand.bead("ptfe", 4)))
     assert abs(res.observables["peak_gauge_ptfe4"][0] - (g - g[0]).max()) < 1e-12
+
+
+def test_whole_array_axis_is_two_dimensional():
+    """An axis over `steel.mass` has shape (lanes, count); each lane runs the
+    chain with that mass array (the same as a set-up built with it)."""
+    setup = jg.presets.fig2()
+    masses = np.stack([np.full(20, 0.45e-3), np.linspace(0.5e-3, 0.4e-3, 20)])
+    res = jg.sweep(setup, {"steel.mass": masses}, ["peak_gauge_ptfe4"], 4e-4, progress=False)
+    assert res.shape == (2,) and res.coords["steel.mass"].shape == (2, 20)
+    graded = params.set_params(setup, {"steel.mass": masses[1]})
+    sol = jg.simulate(graded, 4e-4, save_every=1e-6, dt=res.metadata["dt"])
+    g = np.asarray(sol.gauge_at(graded.bead("ptfe", 4)))
+    assert abs(res.observables["peak_gauge_ptfe4"][1] - (g - g[0]).max()) < 1e-12
+    assert res.observables["peak_gauge_ptfe4"][0] != res.observables["peak_gauge_ptfe4"][1]
+    with pytest.raises(ValueError, match=r"shape \(n, 20\)"):
+        jg.sweep(setup, {"steel.mass": np.full((2, 19), 4.5e-4)}, ["energy_error"], T, progress=False)
+
+
+def test_cli_refuses_an_axis_given_twice():
+    from jaxgran.cli import main
+
+    with pytest.raises(SystemExit, match="--axis magnetic_force given more than once"):
+        main(["sweep", "--preset", "fig2", "--axis", "magnetic_force=0:1:2", "--axis", "magnetic_force=1,2"])
