@@ -26,7 +26,15 @@ from jaxtyping import Array, Float
 
 from ._checks import check_count, check_finite, check_positive, is_concrete
 from ._fields import check_params, parameter
-from .contact import AbstractContact, ContactPairs, Hertz, LinearDashpot, effective_modulus, effective_radius
+from .contact import (
+    AbstractContact,
+    AbstractDissipation,
+    ContactPairs,
+    Hertz,
+    LinearDashpot,
+    effective_modulus,
+    effective_radius,
+)
 from .materials import Material
 
 
@@ -157,7 +165,7 @@ class Setup(eqx.Module):
     magnetic_force: Float[Array, ""] = parameter("N", check_finite, "constant force on bead 1 toward the wall")
     forces: Float[Array, " N"] = parameter("N", check_finite, "constant force on each bead toward the wall",
                                            shape="chain")
-    dissipation: LinearDashpot
+    dissipation: AbstractDissipation
     contact: type = eqx.field(static=True)
     interface: int = eqx.field(static=True)
 
@@ -173,7 +181,7 @@ class Setup(eqx.Module):
         interface: int | None = None,
         *,
         contact: type = Hertz,
-        dissipation: LinearDashpot | None = None,
+        dissipation: AbstractDissipation | None = None,
     ):
         segments = tuple(segments)
         if len(segments) == 0:

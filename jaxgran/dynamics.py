@@ -22,7 +22,7 @@ from jaxtyping import Array, Float
 
 from . import energy
 from .chain import Setup, body_masses, contact_law, external_forces, static_state
-from .contact import AbstractContact, LinearDashpot
+from .contact import AbstractContact, AbstractDissipation
 
 
 class ChainDynamics(eqx.Module):
@@ -35,7 +35,7 @@ class ChainDynamics(eqx.Module):
     mass: Float[Array, " B"]
     inv_mass: Float[Array, " B"]
     law: AbstractContact
-    dissipation: LinearDashpot
+    dissipation: AbstractDissipation
     f_ext: Float[Array, " B"]
     F0: Float[Array, " C"]
     delta0: Float[Array, " C"]

@@ -61,12 +61,9 @@ import tomli_w
 from . import materials as _materials
 from ._fields import param_specs
 from .chain import Segment, Setup, Striker, Wall
-from .contact import Hertz, LinearDashpot
+from .contact import LAWS, LinearDashpot
 from .materials import Material
 from .params import entries
-
-CONTACT_LAWS = {"hertz": Hertz}
-"""Contact laws a scenario may name in `[chain] contact`."""
 
 RUN_KEYS = ("t_end", "save_every", "dt", "solver")
 _STRUCTURE = {
@@ -184,8 +181,8 @@ def from_dict(doc: dict) -> tuple[Setup, dict]:
     chain = _check_table("chain", "chain", doc.get("chain", {}))
     run = _check_table("run", "run", doc.get("run", {}))
     law = chain.get("contact", "hertz")
-    if law not in CONTACT_LAWS:
-        raise ScenarioError(f"chain.contact: unknown contact law {law!r}; valid: {', '.join(CONTACT_LAWS)}")
+    if law not in LAWS:
+        raise ScenarioError(f"chain.contact: unknown contact law {law!r}; valid: {', '.join(LAWS)}")
     try:
         setup = Setup(
             striker, segments, wall,
@@ -194,7 +191,7 @@ def from_dict(doc: dict) -> tuple[Setup, dict]:
             forces=load.get("forces"),
             damping=chain.get("damping", 0.0),
             interface=chain.get("interface"),
-            contact=CONTACT_LAWS[law],
+            contact=LAWS[law],
         )
     except ValueError as e:
         raise ScenarioError(str(e)) from None
@@ -260,9 +257,9 @@ def to_dict(setup: Setup, run: dict | None = None) -> dict:
     if not np.any(np.asarray(setup.forces) != 0):
         load.pop("forces")
     doc["load"] = load
-    law = {v: k for k, v in CONTACT_LAWS.items()}.get(setup.contact)
-    if law is None:
-        raise ValueError(f"contact law {setup.contact.__name__} has no scenario name; add it to CONTACT_LAWS")
+    law = setup.contact.name
+    if LAWS.get(law) is not setup.contact:
+        raise ValueError(f"contact law {setup.contact.__name__} has no registered name; give the class a `name`")
     doc["chain"] = {**params(setup.dissipation, "chain"), "interface": setup.interface, "contact": law}
     if run:
         doc["run"] = {k: v for k, v in run.items() if v is not None}

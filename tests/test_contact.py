@@ -31,6 +31,7 @@ class LinearSpring(AbstractContact):
     """A toy law, F = k max(delta, 0) with k = E* R* (N/m): one class, nothing else."""
 
     k: jax.Array
+    name = "test_linear_spring"
 
     @classmethod
     def from_pairs(cls, pairs: ContactPairs):
@@ -71,3 +72,6 @@ def test_a_new_contact_law_is_one_class():
     v = np.asarray(sol.v[-1])
     assert np.allclose(v, [0.0, 0.1], atol=1e-6)
     assert np.max(np.abs(np.asarray(sol.energy_error))) < 1e-5
+    # the law registered itself: scenario files and saved metadata name it
+    again, _ = jg.scenario.from_dict(jg.describe(setup))
+    assert again.contact is LinearSpring

@@ -16,7 +16,7 @@ import pytest
 
 import jaxgran as jg
 from jaxgran import materials, presets
-from jaxgran import observables as obs
+from jaxgran import signals as obs
 from jaxgran.reproduce import analyse_column
 
 FIGURES = ("fig1.png", "fig2.png", "fig3.png", "reverse.png", "threshold.png", "energy.png")

@@ -3,8 +3,8 @@
 See `jaxgran.contact.base` for how to add a law.
 """
 
-from .base import AbstractContact, ContactPairs
-from .dissipation import LinearDashpot
+from .base import LAWS, AbstractContact, ContactPairs
+from .dissipation import AbstractDissipation, LinearDashpot
 from .hertz import (
     Hertz,
     effective_modulus,
@@ -19,6 +19,6 @@ from .hertz import (
 )
 
 __all__ = [
-    "AbstractContact", "ContactPairs", "Hertz", "LinearDashpot", "effective_modulus", "effective_radius",
+    "LAWS", "AbstractContact", "AbstractDissipation", "ContactPairs", "Hertz", "LinearDashpot", "effective_modulus", "effective_radius",
     "hertz_force", "hertz_potential", "hertz_prefactor", "hertz_stiffness", "pow32", "pow52", "static_overlap",
 ]

@@ -6,9 +6,11 @@ its array leaves hold one coefficient per contact, computed from the pair's
 geometry and materials (`ContactPairs`), so every method is elementwise over
 contacts and differentiable in those coefficients.
 
-To add a law, subclass `AbstractContact`, implement `from_pairs`, `potential`,
+To add a law, subclass `AbstractContact` with a `name` (its name in scenario
+files, `[chain] contact = "NAME"`), implement `from_pairs`, `potential`,
 `force`, `stiffness` and `static_overlap`, and, where the generic defaults
-below do not fit, `peak_force` and `impact_time`. The step choice
+below do not fit, `peak_force` and `impact_time`. Subclasses register
+themselves in `LAWS`. The step choice
 (`jaxgran.stepping`), the static state, the energy partition and the natural
 time unit (`jaxgran.observables.natural_time`) ask the law; nothing else knows
 its formula. See docs/physics.md, "Contact law".
@@ -17,7 +19,7 @@ its formula. See docs/physics.md, "Contact law".
 from __future__ import annotations
 
 import abc
-from typing import NamedTuple
+from typing import ClassVar, NamedTuple
 
 import equinox as eqx
 import jax.numpy as jnp
@@ -38,8 +40,25 @@ class ContactPairs(NamedTuple):
     m_eff: Float[Array, " C"]
 
 
+LAWS: dict[str, type] = {}
+"""Contact laws by name (every named subclass of `AbstractContact`)."""
+
+
 class AbstractContact(eqx.Module):
-    """An elastic contact law with zero tensile strength, bound to a chain's contacts."""
+    """An elastic contact law with zero tensile strength, bound to a chain's contacts.
+
+    Class attribute `name`: the law's name in scenario files and metadata.
+    """
+
+    name: ClassVar[str | None] = None
+
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        name = cls.__dict__.get("name")
+        if name is not None:
+            if name in LAWS and LAWS[name] is not cls:
+                raise ValueError(f"a contact law named {name!r} exists already ({LAWS[name].__qualname__})")
+            LAWS[name] = cls
 
     @classmethod
     @abc.abstractmethod

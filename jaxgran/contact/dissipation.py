@@ -7,6 +7,8 @@ touching contacts. See docs/physics.md, "Dissipation".
 
 from __future__ import annotations
 
+import abc
+
 import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, Float
@@ -15,7 +17,17 @@ from .._fields import parameter
 from .._checks import check_nonnegative
 
 
-class LinearDashpot(eqx.Module):
+class AbstractDissipation(eqx.Module):
+    """A dissipative contact force. Its parameters are `jaxgran._fields.parameter`
+    fields, so the parameter table names them (`damping` for the dashpot)."""
+
+    @abc.abstractmethod
+    def force(self, delta, rate):
+        """Dissipative force of each contact, N (compression positive), from
+        the overlap delta (m) and its rate (m/s); zero where delta <= 0."""
+
+
+class LinearDashpot(AbstractDissipation):
     """Linear dashpot between touching neighbours: F_d = c d(delta)/dt for delta > 0.
 
     Attributes:

@@ -20,6 +20,8 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+from typing import ClassVar
+
 from jaxtyping import Array, Float
 
 from .base import AbstractContact, ContactPairs
@@ -105,6 +107,7 @@ class Hertz(AbstractContact):
     """
 
     A: Float[Array, " C"]
+    name: ClassVar[str] = "hertz"
 
     @classmethod
     def from_pairs(cls, pairs: ContactPairs) -> "Hertz":
