@@ -616,3 +616,17 @@ def resolve_many(observables) -> tuple[tuple[str, Observable], ...]:
     if len(set(labels)) != len(labels):
         raise ValueError(f"observable names must be unique, got {labels}")
     return pairs
+
+
+def check_covered(observables, setup, t_end: float) -> None:
+    """Refuse, before any work, observables ((label, Observable) pairs) that
+    read past `t_end` s: a window or time beyond the end of the run would be
+    read from the last save and give a wrong value without a word. `setup`
+    may be stacked (the latest time over its lanes counts)."""
+    for label, o in observables:
+        t = o.t_required(setup)
+        if t is not None and t > t_end * (1 + 1e-9):
+            raise ValueError(
+                f"observable {label!r} reads the run up to t = {t:.6g} s, but t_end = {t_end:.6g} s: raise "
+                f"t_end to at least {t:.6g} s or choose an earlier window"
+            )

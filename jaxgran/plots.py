@@ -149,7 +149,7 @@ def energy_figure(res, out, pdf, written):
         sol, an = res[n]
         t = np.asarray(sol.ts) * 1e6
         ser = an["series"]
-        for key, label in (("exact_incident", "steel side (reflected)"), ("exact_transmitted", "PTFE side + wall"),
+        for key, label in (("exact_near", "steel side (reflected)"), ("exact_transmitted", "PTFE side + wall"),
                            ("exact_striker", "striker"), ("exact_interface", "interface contact")):
             ax.plot(t, ser[key], label=label)
         ax.plot(t, ser["kinetic_incident"], ls=":", color="C0", label="steel side, kinetic only")

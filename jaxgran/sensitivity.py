@@ -19,6 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import observables as obs_mod
+from ._checks import check_time
 from .batch import choose_dt_batch
 from .chain import Setup
 from .params import check_distinct, get as get_param, lane, set_params, stack, validate
@@ -122,17 +123,22 @@ def sensitivity(
         save_every: save interval, s.
     """
     validate(setup)
+    t_end = check_time("t_end", t_end)
     names = (params,) if isinstance(params, str) else tuple(params)
     if not names:
         raise ValueError("params must name at least one parameter")
     check_distinct(setup, names)
     if mode not in ("forward", "reverse"):
         raise ValueError(f"mode must be 'forward' or 'reverse', got {mode!r}")
-    (_, observable), = obs_mod.resolve_many(observable)
+    pairs = obs_mod.resolve_many(observable)
+    if len(pairs) != 1:
+        raise ValueError(f"sensitivity takes one observable, got {len(pairs)}")
+    (_, observable), = pairs
     fields = tuple(f for f in FIELDS if f in observable.fields or f == "energy_error")
     adjoint = "forward" if mode == "forward" else "reverse"
     values = {} if at is None else {k: np.atleast_1d(np.asarray(v, dtype=float)) for k, v in at.items()}
     lanes = stack(setup, values) if values else jax.tree_util.tree_map(lambda x: jnp.asarray(x)[None], setup)
+    obs_mod.check_covered(pairs, lanes, t_end)
     if dt is None:
         dt = derivative_step_fraction(solver) * choose_dt_batch(lanes, solver=solver)
     damped = has_damping(lanes) or "damping" in names  # d/d damping at zero needs the dissipative force

@@ -22,6 +22,7 @@ import numpy as np
 
 from ._version import __version__
 from . import observables as obs_mod
+from ._checks import check_time
 from .batch import choose_dt_batch
 from .chain import Setup
 from .io import read_npz, write_npz
@@ -251,6 +252,7 @@ def sweep(
     """
     t_start = time.time()
     validate(setup)
+    t_end = check_time("t_end", t_end)
     if not axes:
         raise ValueError("axes must name at least one parameter")
     params = check_distinct(setup, list(axes))
@@ -264,6 +266,7 @@ def sweep(
     n_lanes = int(np.prod(shape))
 
     stacked_all = stack(setup, values)
+    obs_mod.check_covered(obs, stacked_all, t_end)
     if dt is None:
         dt = choose_dt_batch(stacked_all, solver=solver)
     cfg = make_config(lane(stacked_all, 0), t_end, save_every=save_every, fields=fields, dt=dt, solver=solver,

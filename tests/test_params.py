@@ -141,3 +141,22 @@ def test_cli_refuses_an_axis_given_twice():
 
     with pytest.raises(SystemExit, match="--axis magnetic_force given more than once"):
         main(["sweep", "--preset", "fig2", "--axis", "magnetic_force=0:1:2", "--axis", "magnetic_force=1,2"])
+
+
+def test_observable_window_past_t_end_is_refused_before_work():
+    """A window past t_end would be read from the last save: refused, naming
+    the observable, its time and t_end (sweep, sensitivity, threshold, CLI)."""
+    fig2 = jg.presets.fig2()
+    msg = r"'reflected_fraction' reads the run up to t = 0.0006 s, but t_end = 0.0002 s"
+    with pytest.raises(ValueError, match=msg):
+        jg.sweep(fig2, {"magnetic_force": [0.0, 1.0]}, ["reflected_fraction"], 2e-4, progress=False)
+    with pytest.raises(ValueError, match=msg):
+        jg.sensitivity(fig2, "reflected_fraction", "magnetic_force", 2e-4)
+    with pytest.raises(ValueError, match="reads the run up to t = 0.0006 s"):
+        jg.find_threshold(fig2, t_end=2e-4)
+    with pytest.raises(ValueError, match="reads the run up to t = 0.0005 s"):
+        jg.sweep(fig2, {"magnetic_force": [1.0]}, ["reflected_fraction_500us"], 2e-4, progress=False)
+    from jaxgran.cli import main
+
+    with pytest.raises(SystemExit, match="reads the run up to"):
+        main(["sweep", "--preset", "fig2", "--t-end", "2e-4", "--axis", "magnetic_force=0:1:2"])

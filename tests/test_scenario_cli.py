@@ -115,12 +115,12 @@ def test_atomic_write_keeps_old_file_on_failure(tmp_path):
 def test_cli_sweep_and_plot(tmp_path):
     out = tmp_path / "s.npz"
     p = run_cli("sweep", "--preset", "fig2", "--axis", "magnetic_force=0:4:3", "--axis", "velocity=0.3,0.44",
-                "--observable", "reflected_fraction", "--observable", "energy_error", "--t-end", "4e-4",
+                "--observable", "peak_gauge_ptfe4", "--observable", "energy_error", "--t-end", "4e-4",
                 "--out", str(out))
     assert p.returncode == 0, p.stderr
     assert "6 lanes, 0 failed" in p.stdout
     res = jg.load_sweep(out)
-    assert res.observables["reflected_fraction"].shape == (3, 2)
+    assert res.observables["peak_gauge_ptfe4"].shape == (3, 2)
     png = tmp_path / "map.png"
     p = run_cli("plot", str(out), "--out", str(png))
     assert p.returncode == 0, p.stderr

@@ -55,8 +55,9 @@ def test_chunked_equals_unchunked(result):
 
 
 def test_zip_mode_and_errors():
+    early = obs.EnergyFraction("near", window=(2e-4, 3e-4))
     r = jg.sweep(jg.presets.fig2(), {"magnetic_force": [0.0, 2.38], "velocity": [0.3, 0.44]},
-                 ["reflected_fraction"], 3e-4, mode="zip", dt=DT, progress=False)
+                 [early], 3e-4, mode="zip", dt=DT, progress=False)
     assert r.shape == (2,)
     with pytest.raises(ValueError, match="unknown parameter 'preload'"):
         jg.sweep(jg.presets.fig2(), {"preload": [1.0]}, ["reflected_fraction"], 3e-4)
@@ -142,7 +143,7 @@ import os, sys, numpy as np, jax
 jax.config.update("jax_enable_x64", True)
 import jaxgran as jg
 assert len(jax.devices()) == 2, jax.devices()
-kw = dict(axes={"magnetic_force": np.linspace(0, 4, 6)}, observables=["reflected_fraction", "energy_error"],
+kw = dict(axes={"magnetic_force": np.linspace(0, 4, 6)}, observables=["peak_gauge_ptfe4", "energy_error"],
           t_end=3e-4, save_every=1e-5, dt=4e-8, progress=False)
 a = jg.sweep(jg.presets.fig2(), **kw)
 b = jg.sweep(jg.presets.fig2(), devices=jax.devices()[:1], **kw)
@@ -178,7 +179,7 @@ def test_two_processes_on_loopback_equal_one(tmp_path):
     dist = jg.load_sweep(out)
     assert dist.metadata["processes"] == 2
     single = jg.sweep(jg.presets.fig2(), {"magnetic_force": np.linspace(0.0, 4.0, 5)},
-                      ["reflected_fraction", "energy_error"], 3e-4, save_every=1e-5, dt=4e-8, progress=False)
+                      ["peak_gauge_ptfe4", "energy_error"], 3e-4, save_every=1e-5, dt=4e-8, progress=False)
     for k in single.observables:
         np.testing.assert_allclose(dist.observables[k], single.observables[k], **ULP)
 
