@@ -11,16 +11,11 @@ import jax.numpy as jnp
 import numpy as np
 
 from .chain import Setup
-from .params import get as get_param, lane, resolve, set_params, stack  # noqa: F401 (re-exported)
+from .params import lane, stack
 from .solution import SolverError, result_message
 from .solve import has_damping, make_config, solve_setup, wrap
 from .solvers import DEFAULT_SOLVER
 from .stepping import contact_frequencies, step_factor
-
-
-def param_unit(setup: Setup, name: str) -> str:
-    """The SI unit of parameter `name` (from the parameter table)."""
-    return resolve(setup, name).unit
 
 
 @eqx.filter_jit

@@ -1,5 +1,7 @@
 """Writing results safely: every file is written to a temporary file in the
-target directory, flushed, and renamed over the destination (atomic on POSIX)."""
+target directory, flushed, and renamed over the destination (atomic on POSIX).
+The file gets the mode a plain `open` would give it (0666 less the umask), or
+keeps the mode of the file it replaces."""
 
 from __future__ import annotations
 
@@ -21,6 +23,14 @@ def atomic_path(path, suffix: str = ""):
     os.close(fd)
     try:
         yield tmp
+        # mkstemp makes 0600 whatever the umask: give the file the mode open() would
+        try:
+            mode = os.stat(path).st_mode & 0o7777
+        except FileNotFoundError:
+            umask = os.umask(0)
+            os.umask(umask)
+            mode = 0o666 & ~umask
+        os.chmod(tmp, mode)
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):

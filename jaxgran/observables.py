@@ -80,7 +80,7 @@ def natural_time(setup):
 
 def _latest_natural_time(setup) -> float:
     """natural_time of a set-up, or the largest over the lanes of a stacked one
-    (`jaxgran.batch.stack`: every array leaf has a leading lane axis), s."""
+    (`jaxgran.params.stack`: every array leaf has a leading lane axis), s."""
     if jnp.ndim(setup.striker.velocity) == 0:
         return float(natural_time(setup))
     return float(jnp.max(eqx.filter_vmap(natural_time)(setup)))

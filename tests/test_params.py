@@ -160,3 +160,4 @@ def test_observable_window_past_t_end_is_refused_before_work():
 
     with pytest.raises(SystemExit, match="reads the run up to"):
         main(["sweep", "--preset", "fig2", "--t-end", "2e-4", "--axis", "magnetic_force=0:1:2"])
+

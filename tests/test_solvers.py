@@ -89,7 +89,7 @@ def test_undamped_fast_path_is_exact_and_damping_stays_differentiable():
     r = jg.sweep(setup, {"damping": [0.0, 0.05]}, ["energy_error", "reflected_fraction"], 3e-4, progress=False,
                  energy_tol=None)
     assert r.metadata["solver"] == "pefrl"
-    damped = jg.simulate(jg.batch.set_params(setup, {"damping": 0.05}), 3e-4, save_every=1e-6, energy_tol=None)
+    damped = jg.simulate(jg.params.set_params(setup, {"damping": 0.05}), 3e-4, save_every=1e-6, energy_tol=None)
     assert r.observables["reflected_fraction"][1] == pytest.approx(
         float(jg.observables.REGISTRY["reflected_fraction"](damped)), rel=1e-10)
     # derivative with respect to damping at damping = 0
@@ -98,7 +98,7 @@ def test_undamped_fast_path_is_exact_and_damping_stays_differentiable():
     s = jg.sensitivity(setup, o, "damping", 3e-4, dt=dt)
 
     def R(g):
-        sol = jg.simulate(jg.batch.set_params(setup, {"damping": g}), 3e-4, save_every=1e-6, dt=dt, energy_tol=None)
+        sol = jg.simulate(jg.params.set_params(setup, {"damping": g}), 3e-4, save_every=1e-6, dt=dt, energy_tol=None)
         return float(o(sol))
 
     h = 1e-3

@@ -32,7 +32,7 @@ def test_sweep_matches_single_simulations(result):
     base = jg.presets.fig2()
     for i, F in enumerate(AXES["magnetic_force"]):
         for j, v in enumerate(AXES["velocity"]):
-            setup = jg.batch.set_params(base, {"magnetic_force": F, "velocity": v})
+            setup = jg.params.set_params(base, {"magnetic_force": F, "velocity": v})
             sol = jg.simulate(setup, T_END, save_every=1e-6, dt=DT)
             for name in NAMES:
                 expect = float(obs.resolve(name)[1](sol))
@@ -77,7 +77,7 @@ def test_bad_lane_is_flagged_and_others_survive():
     assert r.failed.tolist() == [False, False, True]
     assert r.result[2] == int(jg.Result.energy_drift._value)
     assert r.failures()[0]["velocity"] == 5.0 and "energy_tol" in r.failures()[0]["message"]
-    sol = jg.simulate(jg.batch.set_params(jg.presets.fig2(), {"velocity": 0.44}), T_END, save_every=2e-6, dt=2e-6)
+    sol = jg.simulate(jg.params.set_params(jg.presets.fig2(), {"velocity": 0.44}), T_END, save_every=2e-6, dt=2e-6)
     assert r.observables["reflected_fraction"][1] == pytest.approx(float(obs.resolve("reflected_fraction")[1](sol)),
                                                                    rel=1e-12)
 
@@ -118,7 +118,7 @@ def test_custom_observable():
     np.testing.assert_allclose(vf / v0, vf[1] / v0[1], rtol=1e-6)
     m_s, m_b = jg.presets.STRIKER_MASS, jg.presets.STEEL_BEAD_MASS
     assert np.all(-1 < vf / v0) and np.all(vf / v0 < (m_s - m_b) / (m_s + m_b))
-    lane = jg.batch.set_params(jg.presets.fig2(), {k: a[0] for k, a in axes.items()})
+    lane = jg.params.set_params(jg.presets.fig2(), {k: a[0] for k, a in axes.items()})
     sol = jg.simulate(lane, t_end, save_every=1e-6, dt=DT)
     assert vf[0] == pytest.approx(float(mine(sol)), rel=1e-12)
 
