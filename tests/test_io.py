@@ -1,10 +1,11 @@
 """Files jaxgran writes: atomic, with the mode a plain open() would give."""
 
+import os
+
+from jaxgran.io import write_text
+
 
 def test_written_files_respect_the_umask_and_keep_their_mode(tmp_path):
-    import os
-
-    from jaxgran.io import write_text
 
     old = os.umask(0o022)
     try:
