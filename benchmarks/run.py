@@ -251,7 +251,7 @@ class Bench:
             dt = jg.choose_dt(setup)
             T = steps * dt
             f = lambda: jg.simulate(setup, T, save_every=T / 2, dt=dt, fields=("energy_error",), energy_tol=None)
-            r = interleaved({"x": lambda: f().result.block_until_ready()}, self.repeats)["x"]
+            r = interleaved({"x": lambda: f().result_code.block_until_ready()}, self.repeats)["x"]
             times.append(r["median_s"])
             self.row(f"scaling: {n} beads", f"jaxgran {DEFAULT_SOLVER}", r["median_s"], first=r["first_s"],
                      bead_steps=n * steps)

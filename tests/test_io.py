@@ -6,7 +6,6 @@ from jaxgran.io import write_text
 
 
 def test_written_files_respect_the_umask_and_keep_their_mode(tmp_path):
-
     old = os.umask(0o022)
     try:
         write_text(tmp_path / "a.txt", "x")
