@@ -1,23 +1,145 @@
-"""Notebooks run top to bottom at a reduced size."""
+"""The notebooks run top to bottom at a reduced size (JAXGRAN_NOTEBOOK_FAST=1),
+show their figures, and compute the physics they claim."""
 
 from pathlib import Path
 
+import numpy as np
+from matplotlib.figure import Figure
 from notebook_runner import run_notebook
 
+import jaxgran as jg
+from jaxgran import Result
+
 NOTEBOOKS = Path(__file__).parent.parent / "notebooks"
+FAST = {"JAXGRAN_NOTEBOOK_FAST": "1"}
+PNG = b"\x89PNG\r\n\x1a\n"
+
+#: The paper's impact velocity, m/s.
+PAPER_VELOCITY = 0.44
+#: Agreement of one quantity from two integrations with different fixed steps. Both
+#: integrate to |energy_error| ~ 1e-6 (README); a mixed-up lane or parameter moves
+#: the quantities compared here by 1e-2 or more.
+SAME_PHYSICS = 1e-5
+
+
+def _shown_figures(ns):
+    """The figures the notebook's cells end with (what Jupyter shows inline)."""
+    figs = [v for v in ns["Out"].values() if isinstance(v, Figure)]
+    for fig in figs:
+        assert fig._repr_png_().startswith(PNG), "a figure does not render inline as PNG"
+    return figs
+
+
+def _largest_share(gravity, velocity, t_end):
+    """Bound on a side's share of E_in = m v^2 / 2 up to t_end. The parts of the exact partition
+    are non-negative except the striker's, which dips below zero as it falls under gravity; the
+    contacts can only slow its fall, so by t_end it has fallen at most d = v t + g t^2 / 2 and a
+    side's share is at most 1 + m g d / (m v^2 / 2) = 1 + 2 g d / v^2 (plus the energy error)."""
+    fall = velocity * t_end + 0.5 * gravity * t_end**2
+    return 1 + 2 * gravity * fall / velocity**2 + 1e-3
+
+
+def _first_crossing(values, level):
+    """Index i of the first sign change of values - level between samples i and i + 1."""
+    d = np.sign(np.asarray(values) - level)
+    change = np.flatnonzero((d[:-1] != d[1:]) | (d[1:] == 0))
+    assert change.size, f"the values never cross {level}"
+    return int(change[0])
 
 
 def test_preload_sweep_notebook(tmp_path):
-    ns = run_notebook(NOTEBOOKS / "preload_sweep.ipynb", tmp_path, {"JAXGRAN_NOTEBOOK_FAST": "1"})
+    ns = run_notebook(NOTEBOOKS / "preload_sweep.ipynb", tmp_path, FAST)
     res = ns["res"]
-    assert res.shape == (6, 3) and not res.failed.any()
-    assert (tmp_path / "preload_sweep_map.png").stat().st_size > 1000
-    # the switch: at the paper's velocity range, preload raises the reflected share
-    R = res.observables["reflected_fraction"]
-    assert (R[-1] > R[0]).all()
+    assert res.shape == (6, 3)
+    assert not res.failed.any(), res.failures()
+    assert len(_shown_figures(ns)) == 2  # the map and the curves
+    assert (tmp_path / "preload_sweep_map.png").read_bytes().startswith(PNG)
+
+    F = np.asarray(res.coords["magnetic_force"])
+    v = np.asarray(res.coords["velocity"])
+    R = np.asarray(res.observables["reflected_fraction"])
+    gap = np.asarray(res.observables["gap_opened_interface"]).astype(bool)
+    pulse = np.asarray(res.observables["reflected_pulse_ratio"])
+    assert np.all(np.asarray(res.observables["energy_error"]) < 1e-3)
+
+    t_end = ns["t_end"]
+    assert np.all(R >= 0)
+    assert np.all(R <= _largest_share(float(ns["setup"].gravity), v, t_end))
+
+    # the paper's velocity is sampled, and its no-preload lane is the paper's Fig. 1 run
+    j = int(np.flatnonzero(np.isclose(v, PAPER_VELOCITY))[0])
+    assert F[0] == 0.0
+    sol = jg.simulate(jg.presets.fig1(), t_end, save_every=1e-6, fields=("segment_energy", "energy_error"))
+    ts, r = np.asarray(sol.ts), np.asarray(sol.energy_fraction("incident"))
+    w = (ts >= 4e-4 - 1e-12) & (ts <= 6e-4 + 1e-12)  # saves every 1 µs, both ends included
+    fig1 = np.trapezoid(r[w], ts[w]) / (ts[w][-1] - ts[w][0])
+    assert abs(R[0, j] - fig1) < SAME_PHYSICS, (R[0, j], fig1)
+
+    # the switch: at the paper's velocity the reflected share rises with every step in preload
+    assert np.all(np.diff(R[:, j]) > 0), R[:, j]
+    # without preload there is no reflected compression pulse (paper: none), and the beads next
+    # to the interface separate at every velocity (gravity alone barely holds them together)
+    assert np.all(pulse[0] == 0), pulse[0]
+    assert gap[0].all()
+    # gaps open less readily with more preload and more readily at higher impact velocity; at
+    # the largest preload and the slowest impact the interface stays closed
+    assert np.all(np.diff(gap.astype(int), axis=0) <= 0) and np.all(np.diff(gap.astype(int), axis=1) >= 0), gap
+    assert not gap[-1, 0]
+
+    # scaling: a faster impact needs at least as much preload for the same reflected share
+    first = [ns["first_force"][float(x)] for x in v]
+    assert np.all(np.isfinite(first)) and np.all(np.diff(first) >= 0), first
+    for k, x in enumerate(v):  # and `first_force` is what the samples say
+        above = np.flatnonzero(R[:, k] >= ns["level"])
+        assert first[k] == F[above[0]]
 
 
 def test_switch_threshold_notebook(tmp_path):
-    ns = run_notebook(NOTEBOOKS / "switch_threshold.ipynb", tmp_path, {"JAXGRAN_NOTEBOOK_FAST": "1"})
-    assert ns["th"].found
-    assert (tmp_path / "switch_observables.png").exists() and (tmp_path / "switching_curve.png").exists()
+    ns = run_notebook(NOTEBOOKS / "switch_threshold.ipynb", tmp_path, FAST)
+    assert len(_shown_figures(ns)) == 3
+    for name in ("switch_observables.png", "switching_curve.png"):
+        assert (tmp_path / name).read_bytes().startswith(PNG)
+
+    F, s_win, s_inst, th = ns["F"], ns["s_win"], ns["s_inst"], ns["th"]
+    assert np.all(s_win.result == Result.SUCCESS) and np.all(s_inst.result == Result.SUCCESS)
+    R = np.asarray(s_win.value)
+    dR = np.asarray(s_win.gradient["magnetic_force"])
+    setup = ns["setup"]
+    assert np.all(R >= 0)
+    assert np.all(R <= _largest_share(float(setup.gravity), float(setup.striker.velocity), ns["t_end"]))
+
+    assert th.found, th.message
+    # default level: midway between the fraction at the two ends of the bracket [0, 5] N, which
+    # the dense pass also samples (there with forward-mode solves, in find_threshold by a sweep)
+    assert F[0] == 0.0 and F[-1] == 5.0
+    assert abs(th.level - 0.5 * (R[0] + R[-1])) < SAME_PHYSICS
+    # the threshold lies between the dense samples where the windowed fraction first crosses it
+    i = _first_crossing(R, th.level)
+    assert F[i] <= th.value <= F[i + 1], (th.value, F[i], F[i + 1])
+    # Newton converged: the fraction at F* is the level to within the step tolerance
+    a, b = th.bracket
+    assert a <= th.value <= b
+    assert abs(th.observable - th.level) <= th.tolerance * abs(th.derivative) * (1 + 1e-9) or b - a < th.tolerance
+    # the forward-mode derivative of the windowed fraction agrees in sign with the finite
+    # difference of the dense values around the threshold, at F* and at the nearest sample
+    slope = (R[i + 1] - R[i]) / (F[i + 1] - F[i])
+    nearest = i if th.value - F[i] < F[i + 1] - th.value else i + 1
+    assert slope > 0  # the reflection switches on with preload
+    assert np.sign(th.derivative) == np.sign(slope), (th.derivative, slope)
+    assert np.sign(dR[nearest]) == np.sign(slope), (dR[nearest], slope)
+
+    # self-similarity: gravity off and the window in natural time units give F* = C v^(6/5),
+    # both in the fit and between every pair of velocities
+    natural, seconds, v = ns["natural"], ns["seconds"], ns["v"]
+    assert natural.found.all() and seconds.found.all()
+    assert abs(natural.power_law[1] - 1.2) < 2e-3
+    pairwise = np.diff(np.log(natural.thresholds)) / np.diff(np.log(v))
+    assert np.all(np.abs(pairwise - 1.2) < 2e-3), pairwise
+
+    # at 0.44 m/s the natural window is the 400-600 µs window, so there the two curves differ by
+    # gravity alone: the weight W of the beads above the interface preloads it on top of the
+    # magnet, and the threshold magnetic force drops by about W
+    k = int(np.flatnonzero(np.isclose(v, PAPER_VELOCITY))[0])
+    W = float(setup.gravity) * sum(seg.count * float(seg.bead_mass) for seg in setup.segments[: setup.interface])
+    drop = natural.thresholds[k] - seconds.thresholds[k]
+    assert 0.5 * W < drop < 1.5 * W, (drop, W)
