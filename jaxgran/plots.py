@@ -67,14 +67,6 @@ def plain_log_ticks(ax, axes="xy"):
         axis.set_minor_formatter(NullFormatter())
 
 
-def _plt():
-    """Kept for old callers (tests/test_reproduce.py): returns the matplotlib
-    module. It imports no pyplot and leaves the backend as it is."""
-    import matplotlib
-
-    return matplotlib
-
-
 def segment_name(name: str) -> str:
     """A segment's name as text shows it ("ptfe" -> "PTFE")."""
     return SEGMENT_NAMES.get(name, name)

@@ -224,10 +224,15 @@ def test_incident_pulse_picks_the_first_pulse():
     assert float(tr) == pytest.approx(0.6, abs=1e-3) and float(ratio) == pytest.approx(1.5, rel=1e-3)
 
 
-def test_plotting_is_lazy_and_headless():
-    code = ("import sys, jaxgran, jaxgran.reproduce, jaxgran.cli; "
+def test_plotting_is_lazy_and_leaves_the_backend_alone():
+    """matplotlib is imported only to draw, and never through pyplot: the
+    user's backend (a notebook's inline one) is left as it is."""
+    code = ("import sys, os, jaxgran, jaxgran.reproduce, jaxgran.cli; "
             "assert 'matplotlib' not in sys.modules, 'imported eagerly'; "
-            "import jaxgran.plots as p; p._plt(); import matplotlib; "
-            "assert matplotlib.get_backend().lower() == 'agg', matplotlib.get_backend()")
+            "import matplotlib; raw = lambda: dict.__getitem__(matplotlib.rcParams, 'backend'); before = raw(); "
+            "import jaxgran.plots as p; fig = p.new_figure(); ax = fig.subplots(); ax.plot([0, 1], [0, 1]); "
+            "fig.savefig(os.devnull, format='png'); "
+            "assert 'matplotlib.pyplot' not in sys.modules, 'pyplot imported'; "
+            "assert raw() == before")
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert p.returncode == 0, p.stderr
