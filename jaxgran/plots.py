@@ -23,6 +23,7 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Circle, Patch
 
 from .io import atomic_path
+from .signals import dynamic
 
 #: Formats `sweep_map` writes, by the extension of its output path.
 FORMATS = {".png": "png", ".pdf": "pdf", ".svg": "svg"}
@@ -116,9 +117,8 @@ def gauge_panel(ax, sol, an, inc="steel", tr="PTFE", mark_reflected=False):
     """Stacked, offset dynamic gauge traces with a force scale bar, the I/T/R
     marks and a key to them."""
     t = np.asarray(sol.ts) * 1e6
-    g = np.asarray(sol.gauge)
     order = ["incident_8", "incident_4", "transmitted_4", "transmitted_8"]
-    traces = {k: g[:, an["gauges"][k] - 1] - g[0, an["gauges"][k] - 1] for k in order}
+    traces = {k: np.asarray(dynamic(sol.gauge_at(an["gauges"][k]))) for k in order}
     span = max(np.ptp(x) for x in traces.values())
     step = 0.8 * span
     lines = []

@@ -86,12 +86,12 @@ def test_undamped_fast_path_is_exact_and_damping_stays_differentiable():
     np.testing.assert_allclose(np.asarray(a["u"]), np.asarray(b["u"]), rtol=1e-13, atol=0)
     # a sweep with a damped lane keeps the dashpot for every lane
     # (energy_tol=None: the dashpot's loss shows up as energy_error)
-    r = jg.sweep(setup, {"damping": [0.0, 0.05]}, ["energy_error", "reflected_fraction"], 3e-4, progress=False,
+    early = jg.observables.EnergyFraction("near", window=(2e-4, 3e-4))  # within the 3e-4 s run
+    r = jg.sweep(setup, {"damping": [0.0, 0.05]}, ["energy_error", early], 3e-4, progress=False,
                  energy_tol=None)
     assert r.metadata["solver"] == "pefrl"
     damped = jg.simulate(jg.params.set_params(setup, {"damping": 0.05}), 3e-4, save_every=1e-6, energy_tol=None)
-    assert r.observables["reflected_fraction"][1] == pytest.approx(
-        float(jg.observables.REGISTRY["reflected_fraction"](damped)), rel=1e-10)
+    assert r.observables[early.name][1] == pytest.approx(float(early(damped)), rel=1e-10)
     # derivative with respect to damping at damping = 0
     o = jg.observables.energy_fraction("near", window=(2e-4, 3e-4))
     dt = jg.choose_dt(setup) / 4
