@@ -8,7 +8,7 @@ from matplotlib.figure import Figure
 from notebook_runner import run_notebook
 
 import jaxgran as jg
-from jaxgran import Result
+from jaxgran.solution import SUCCESS
 
 NOTEBOOKS = Path(__file__).parent.parent / "notebooks"
 FAST = {"JAXGRAN_NOTEBOOK_FAST": "1"}
@@ -70,7 +70,7 @@ def test_preload_sweep_notebook(tmp_path):
     j = int(np.flatnonzero(np.isclose(v, PAPER_VELOCITY))[0])
     assert F[0] == 0.0
     sol = jg.simulate(jg.presets.fig1(), t_end, save_every=1e-6, fields=("segment_energy", "energy_error"))
-    ts, r = np.asarray(sol.ts), np.asarray(sol.energy_fraction("incident"))
+    ts, r = np.asarray(sol.ts), np.asarray(sol.energy_fraction("near"))
     w = (ts >= 4e-4 - 1e-12) & (ts <= 6e-4 + 1e-12)  # saves every 1 µs, both ends included
     fig1 = np.trapezoid(r[w], ts[w]) / (ts[w][-1] - ts[w][0])
     assert abs(R[0, j] - fig1) < SAME_PHYSICS, (R[0, j], fig1)
@@ -101,7 +101,7 @@ def test_switch_threshold_notebook(tmp_path):
         assert (tmp_path / name).read_bytes().startswith(PNG)
 
     F, s_win, s_inst, th = ns["F"], ns["s_win"], ns["s_inst"], ns["th"]
-    assert np.all(s_win.result == Result.SUCCESS) and np.all(s_inst.result == Result.SUCCESS)
+    assert np.all(s_win.result == SUCCESS) and np.all(s_inst.result == SUCCESS)
     R = np.asarray(s_win.value)
     dR = np.asarray(s_win.gradient["magnetic_force"])
     setup = ns["setup"]
