@@ -166,6 +166,7 @@ def _free_port():
         return s.getsockname()[1]
 
 
+@pytest.mark.slow  # ~10 s: run by .ci/run after the default suite
 def test_two_processes_on_loopback_equal_one(tmp_path):
     out = tmp_path / "dist.npz"
     port = str(_free_port())

@@ -103,6 +103,7 @@ def test_no_crossing_is_reported_not_invented():
     assert not th.found and np.isnan(th.value) and "no crossing" in th.message
 
 
+@pytest.mark.slow  # ~10 s: run by .ci/run after the default suite
 def test_switching_curve_self_similar_law():
     """Gravity off and a window in natural time units: F*(v) = C v^(6/5)."""
     setup = eqx.tree_at(lambda s: s.gravity, jg.presets.fig2(), 0.0)
@@ -144,6 +145,7 @@ def assert_valid_bracket(value, bracket, bracket_values, level):
     assert (ra - level) * (rb - level) <= 0, (bracket_values, level)
 
 
+@pytest.mark.slow  # ~10 s: run by .ci/run after the default suite
 def test_switching_curve_and_find_threshold_share_one_driver(fig2_threshold):
     """At fig2's own velocity, switching_curve (here with another velocity
     batched beside it, which sets a smaller refinement step) finds the
