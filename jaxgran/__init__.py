@@ -10,6 +10,7 @@ do. The command line and the notebooks switch it on. See the README.
 from . import batch, energy, materials, observables, params, presets, scenario  # noqa: E402
 from .chain import Segment, Setup, Striker, Wall, static_state  # noqa: E402
 from .contact import AbstractContact, Hertz, LinearDashpot, hertz_force, hertz_potential, hertz_prefactor  # noqa: E402
+from ._fields import parameter  # noqa: E402
 from .dynamics import ChainDynamics, dynamics  # noqa: E402
 from .materials import Material  # noqa: E402
 from .params import validate  # noqa: E402
@@ -30,6 +31,6 @@ __all__ = [
     "Segment", "Setup", "Solution", "SolverError", "Striker", "SweepResult", "Sensitivity", "SwitchingCurve",
     "SymplecticSplitting", "Threshold", "VelocityVerlet", "Wall", "__version__", "batch", "choose_dt",
     "describe", "dynamics", "energy", "find_threshold", "hertz_force", "hertz_potential", "hertz_prefactor",
-    "load_sweep", "materials", "observables", "params", "presets", "scenario", "sensitivity", "simulate",
+    "load_sweep", "materials", "observables", "parameter", "params", "presets", "scenario", "sensitivity", "simulate",
     "solve_setup", "static_state", "sweep", "switching_curve", "use_cpu_devices", "validate",
 ]

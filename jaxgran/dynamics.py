@@ -21,7 +21,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from . import energy
-from .chain import Setup, body_masses, contact_law, external_forces, static_state
+from .chain import Setup, body_masses, contact_pairs, external_forces, static_state
 from .contact import AbstractContact, AbstractDissipation
 
 
@@ -50,7 +50,8 @@ class ChainDynamics(eqx.Module):
         """`damped=False` drops the dissipative force from `force` (static):
         only for set-ups whose damping is known to be zero and is not
         differentiated."""
-        law = contact_law(setup)
+        pairs = contact_pairs(setup)
+        law = setup.contact.from_pairs(pairs)
         F0, delta0, u0 = static_state(setup, law)
         v0 = jnp.zeros(setup.n_bodies).at[0].set(setup.striker.velocity)
         mass = body_masses(setup)
@@ -58,7 +59,7 @@ class ChainDynamics(eqx.Module):
             mass=mass,
             inv_mass=1.0 / mass,
             law=law,
-            dissipation=setup.dissipation,
+            dissipation=setup.dissipation.bind(pairs),
             f_ext=external_forces(setup),
             F0=F0,
             delta0=delta0,
@@ -68,10 +69,6 @@ class ChainDynamics(eqx.Module):
             has_wall=setup.wall is not None,
             damped=damped,
         )
-
-    @property
-    def damping(self):
-        return self.dissipation.damping
 
     # ---- geometry ---------------------------------------------------------
     def overlaps(self, u):

@@ -36,6 +36,7 @@ Layout (all values SI):
     damping = 0.0             # N s/m, dashpot between touching neighbours
     interface = 2             # segments on the near (impacted) side
     contact = "hertz"         # the contact law
+    dissipation = "dashpot"   # the dissipative force (its parameters: damping)
 
     [run]
     t_end = 1e-3              # s
@@ -61,7 +62,7 @@ import tomli_w
 from . import materials as _materials
 from ._fields import param_specs
 from .chain import Segment, Setup, Striker, Wall
-from .contact import LAWS, LinearDashpot
+from .contact import DISSIPATIONS, LAWS, LinearDashpot
 from .materials import Material
 from .params import entries
 
@@ -71,7 +72,7 @@ _STRUCTURE = {
     "segment": {"name": str, "material": str, "count": int},
     "wall": {"material": str},
     "load": {},
-    "chain": {"interface": int, "contact": str},
+    "chain": {"interface": int, "contact": str, "dissipation": str},
     "run": {"t_end": float, "save_every": float, "dt": float, "solver": str},
     "materials": {"name": str},
 }
@@ -81,7 +82,7 @@ _PARAMS = {
     "segment": param_specs(Segment),
     "wall": {},
     "load": param_specs(Setup),
-    "chain": param_specs(LinearDashpot),
+    "chain": None,  # the parameters of the dissipative pieces: `_params("chain")`
     "run": {},
     "materials": param_specs(Material),
 }
@@ -92,6 +93,14 @@ _REQUIRED = {
     "materials": ("E", "nu", "density"),
 }
 _TABLES = ("striker", "segment", "wall", "load", "chain", "run", "materials", "units")
+
+
+def _params(kind: str) -> dict:
+    """The parameter keys of a table; for [chain], those of every registered
+    dissipative piece (`[chain] dissipation = NAME` picks one)."""
+    if kind == "chain":
+        return {k: v for cls in DISSIPATIONS.values() for k, v in param_specs(cls).items()}
+    return _PARAMS[kind]
 
 
 class ScenarioError(ValueError):
@@ -105,7 +114,7 @@ def _is_number(x) -> bool:
 def _check_table(where: str, kind: str, table) -> dict:
     if not isinstance(table, dict):
         raise ScenarioError(f"{where} must be a table, got {type(table).__name__}")
-    structure, params = _STRUCTURE[kind], _PARAMS[kind]
+    structure, params = _STRUCTURE[kind], _params(kind)
     for key, value in table.items():
         if key in params:
             spec = params[key]
@@ -183,15 +192,23 @@ def from_dict(doc: dict) -> tuple[Setup, dict]:
     law = chain.get("contact", "hertz")
     if law not in LAWS:
         raise ScenarioError(f"chain.contact: unknown contact law {law!r}; valid: {', '.join(LAWS)}")
+    kind = chain.get("dissipation", LinearDashpot.name)
+    if kind not in DISSIPATIONS:
+        raise ScenarioError(f"chain.dissipation: unknown dissipation {kind!r}; valid: {', '.join(DISSIPATIONS)}")
+    own = param_specs(DISSIPATIONS[kind])
+    stray = [k for k in chain if k in _params("chain") and k not in own]
+    if stray:
+        raise ScenarioError(f"chain.{stray[0]} has no effect with dissipation = {kind!r} (its parameters: "
+                            f"{', '.join(own) or 'none'})")
     try:
         setup = Setup(
             striker, segments, wall,
             gravity=load.get("gravity", 0.0),
             magnetic_force=load.get("magnetic_force", 0.0),
             forces=load.get("forces"),
-            damping=chain.get("damping", 0.0),
             interface=chain.get("interface"),
             contact=LAWS[law],
+            dissipation=DISSIPATIONS[kind](**{k: chain[k] for k in own if k in chain}),
         )
     except ValueError as e:
         raise ScenarioError(str(e)) from None
@@ -260,7 +277,11 @@ def to_dict(setup: Setup, run: dict | None = None) -> dict:
     law = setup.contact.name
     if LAWS.get(law) is not setup.contact:
         raise ValueError(f"contact law {setup.contact.__name__} has no registered name; give the class a `name`")
-    doc["chain"] = {**params(setup.dissipation, "chain"), "interface": setup.interface, "contact": law}
+    diss = setup.dissipation
+    if DISSIPATIONS.get(diss.name) is not type(diss):
+        raise ValueError(f"dissipation {type(diss).__name__} has no registered name; give the class a `name`")
+    own = {k: _value(getattr(diss, k)) for k in param_specs(diss)}
+    doc["chain"] = {"dissipation": diss.name, **own, "interface": setup.interface, "contact": law}
     if run:
         doc["run"] = {k: v for k, v in run.items() if v is not None}
     doc["materials"] = mats

@@ -17,6 +17,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._checks import check_time, is_concrete
+from ._fields import param_specs
 from .chain import Setup
 from .dynamics import ChainDynamics
 from .energy import energy_groups, group_matrix
@@ -77,9 +78,11 @@ class SolveConfig:
 
 
 def has_damping(setup: Setup) -> bool:
-    """False only when every lane's damping is concrete and zero."""
-    d = setup.damping
-    return not (is_concrete(d) and not np.any(np.asarray(d) != 0))
+    """False only when every parameter of the dissipative force is concrete
+    and zero in every lane (then the compiled force can leave it out)."""
+    diss = setup.dissipation
+    values = [getattr(diss, name) for name in param_specs(diss)]
+    return not all(is_concrete(x) and not np.any(np.asarray(x) != 0) for x in values)
 
 
 def make_config(

@@ -4,9 +4,11 @@ added as one class (a linear spring), checked against its own closed form."""
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 import jaxgran as jg
 from jaxgran.contact import AbstractContact, ContactPairs, Hertz
+from jaxgran._checks import check_nonnegative
 from jaxgran.materials import ss316
 
 
@@ -75,3 +77,32 @@ def test_a_new_contact_law_is_one_class():
     # the law registered itself: scenario files and saved metadata name it
     again, _ = jg.scenario.from_dict(jg.describe(setup))
     assert again.contact is LinearSpring
+
+
+class QuadraticDrag(jg.contact.AbstractDissipation):
+    """A toy dissipative piece, F_d = b rate |rate| on touching contacts."""
+
+    b: jax.Array = jg.parameter("N s^2/m^2", check_nonnegative, "drag coefficient")
+    name = "test_quadratic_drag"
+
+    def __init__(self, b=0.0):
+        self.b = jnp.asarray(b, dtype=float)
+
+    def force(self, delta, rate):
+        return jnp.where(delta > 0, self.b * rate * jnp.abs(rate), 0.0)
+
+
+def test_a_new_dissipative_piece_is_one_class():
+    """Its parameter joins the table, scenario files name it, and it dissipates:
+    H(t) - H(0) falls and never rises (energy_error <= 0 to rounding)."""
+    base = jg.presets.fig2()
+    setup = jg.Setup(base.striker, base.segments, base.wall, gravity=9.81, magnetic_force=2.38, interface=2,
+                     dissipation=QuadraticDrag(5.0))
+    assert "b" in jg.params.names(setup) and "damping" not in jg.params.names(setup)
+    again, _ = jg.scenario.loads(jg.scenario.dumps(setup))
+    assert isinstance(again.dissipation, QuadraticDrag) and float(again.dissipation.b) == 5.0
+    sol = jg.simulate(setup, 3e-4, save_every=1e-6, energy_tol=None)
+    err = np.asarray(sol.energy_error)
+    assert err[-1] < -1e-4 and np.all(np.diff(err) < 1e-9)
+    with pytest.raises(ValueError, match="chain.damping has no effect"):
+        jg.scenario.loads(jg.scenario.dumps(setup).replace("b = 5.0", "damping = 1.0"))

@@ -63,7 +63,38 @@ diameter = 5e-3
 
 
 def run_cli(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "jaxgran", *args], capture_output=True, text=True, cwd=cwd)
+    """`jaxgran ARGS` run in this process (the suite's compiled programs are
+    reused; a subprocess would import JAX afresh each time): its exit status
+    and output, as from a subprocess. `test_entry_point_runs` checks the real
+    entry point once."""
+    import contextlib
+    import io
+    import os
+    import types
+
+    from jaxgran.cli import main
+
+    out, err = io.StringIO(), io.StringIO()
+    old = os.getcwd()
+    try:
+        if cwd is not None:
+            os.chdir(cwd)
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            try:
+                code = main(list(args))
+            except SystemExit as e:
+                code = e.code
+                if isinstance(code, str):  # raise SystemExit("error: ...") prints it and exits 1
+                    print(code, file=err)
+                    code = 1
+    finally:
+        os.chdir(old)
+    return types.SimpleNamespace(returncode=code or 0, stdout=out.getvalue(), stderr=err.getvalue())
+
+
+def test_entry_point_runs():
+    p = subprocess.run([sys.executable, "-m", "jaxgran", "--version"], capture_output=True, text=True)
+    assert p.returncode == 0 and p.stdout.strip() == f"jaxgran {jg.__version__}"
 
 
 def test_cli_preset_and_simulate(tmp_path):

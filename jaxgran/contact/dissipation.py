@@ -8,6 +8,7 @@ touching contacts. See docs/physics.md, "Dissipation".
 from __future__ import annotations
 
 import abc
+from typing import ClassVar
 
 import equinox as eqx
 import jax.numpy as jnp
@@ -17,9 +18,35 @@ from .._fields import parameter
 from .._checks import check_nonnegative
 
 
+DISSIPATIONS: dict[str, type] = {}
+"""Dissipative pieces by name (every named subclass of `AbstractDissipation`)."""
+
+
 class AbstractDissipation(eqx.Module):
     """A dissipative contact force. Its parameters are `jaxgran._fields.parameter`
-    fields, so the parameter table names them (`damping` for the dashpot)."""
+    fields, so the parameter table names them (`damping` for the dashpot), and
+    scenario files take them in `[chain]` beside `dissipation = "NAME"`.
+
+    Class attribute `name`: its name in scenario files. Its constructor takes
+    its parameters as keyword arguments. A piece that needs the pairs'
+    geometry or masses (a viscoelastic law) overrides `bind`.
+    """
+
+    name: ClassVar[str | None] = None
+
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        name = cls.__dict__.get("name")
+        if name is not None:
+            if name in DISSIPATIONS and DISSIPATIONS[name] is not cls:
+                raise ValueError(f"a dissipation named {name!r} exists already ({DISSIPATIONS[name].__qualname__})")
+            DISSIPATIONS[name] = cls
+
+    def bind(self, pairs) -> "AbstractDissipation":
+        """The piece bound to a chain's contacts (`jaxgran.contact.ContactPairs`);
+        by default it needs nothing from them."""
+        del pairs
+        return self
 
     @abc.abstractmethod
     def force(self, delta, rate):
@@ -38,6 +65,7 @@ class LinearDashpot(AbstractDissipation):
     """
 
     damping: Float[Array, ""] = parameter("N s/m", check_nonnegative, "linear dashpot coefficient")
+    name: ClassVar[str] = "dashpot"
 
     def __init__(self, damping=0.0):
         self.damping = jnp.asarray(damping, dtype=float)
