@@ -24,16 +24,25 @@ def _load_setup(args):
         raise SystemExit(f"error: {args.file}: {e}") from None
 
 
+def _run_options(args, run: dict) -> dict:
+    """The scenario's (or preset's) [run] table, overridden by the flags given."""
+    run = dict(run)
+    for key in ("t_end", "save_every", "dt", "solver"):
+        value = getattr(args, key, None)
+        if value is not None:
+            run[key] = value
+    run.setdefault("t_end", 1e-3)
+    return run
+
+
 def cmd_simulate(args) -> int:
     from .results import save_solution, summary
     from .solve import simulate
 
     setup, run = _load_setup(args)
-    for key in ("t_end", "save_every", "dt", "solver"):
-        value = getattr(args, key)
-        if value is not None:
-            run[key] = value
-    run.setdefault("t_end", 1e-3)
+    run = _run_options(args, run)
+    if not str(args.out).endswith(".npz"):
+        raise SystemExit(f"error: --out {args.out!r}: a run is written as .npz")
     try:
         sol = simulate(setup, **run, throw=False)
     except ValueError as e:
@@ -99,13 +108,13 @@ def cmd_sweep(args) -> int:
     if twice:
         raise SystemExit(f"error: --axis {', '.join(twice)} given more than once; give each axis once")
     axes = dict(parsed)
-    t_end = args.t_end if args.t_end is not None else run.get("t_end", 1e-3)
+    run = _run_options(args, run)
+    run.setdefault("save_every", 1e-6)
     if not str(args.out).endswith(".npz"):
         raise SystemExit(f"error: --out {args.out!r}: sweep results are written as .npz")
     try:
-        res = sweep(setup, axes, args.observable or ["reflected_fraction"], t_end, mode=args.mode,
-                    save_every=args.save_every or 1e-6, dt=args.dt, chunk_size=args.chunk_size,
-                    memory_budget=args.memory_budget)
+        res = sweep(setup, axes, args.observable or ["reflected_fraction"], run.pop("t_end"), mode=args.mode,
+                    chunk_size=args.chunk_size, memory_budget=args.memory_budget, **run)
     except ValueError as e:
         raise SystemExit(f"error: {e}") from None
     res.save(args.out)
@@ -160,6 +169,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--t-end", dest="t_end", type=float, help="end time, s")
     s.add_argument("--save-every", dest="save_every", type=float, help="save interval inside lanes, s")
     s.add_argument("--dt", type=float, help="fixed step, s (default: automatic)")
+    s.add_argument("--solver", help="pefrl (default, 4th order) or verlet")
     s.add_argument("--chunk-size", dest="chunk_size", type=int, help="lanes per compiled call")
     s.add_argument("--memory-budget", dest="memory_budget", type=float, default=2e9, help="bytes per chunk")
     s.add_argument("--out", default="sweep.npz", help="output .npz (default sweep.npz)")

@@ -9,6 +9,7 @@ import contextlib
 import json
 import os
 import tempfile
+import zipfile
 
 import numpy as np
 
@@ -64,7 +65,15 @@ def write_npz(path, arrays: dict, metadata: dict) -> None:
 
 def read_npz(path) -> tuple[dict, dict]:
     """(arrays, metadata) from a file written by `write_npz`."""
-    with np.load(path, allow_pickle=False) as data:
-        arrays = {k: data[k] for k in data.files if k != "metadata"}
-        metadata = json.loads(str(data["metadata"])) if "metadata" in data.files else {}
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            arrays = {k: data[k] for k in data.files if k != "metadata"}
+            text = str(data["metadata"]) if "metadata" in data.files else "{}"
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as e:
+        raise ValueError(f"{path}: not a readable .npz file written by jaxgran ({e})") from None
+    try:
+        metadata = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise ValueError(f"{path}: its metadata entry is not valid JSON ({e}); the file is damaged or not "
+                         "written by jaxgran") from None
     return arrays, metadata

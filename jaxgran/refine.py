@@ -45,6 +45,7 @@ bracket test then accepted.)
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 
@@ -229,9 +230,14 @@ def refine_crossings(
         tol: stop when the step or the bracket is below `tol` (param units).
         max_iter: refinement solves per lane at most.
     """
-    lo, hi = map(float, bracket)
-    if not hi > lo:
-        raise ValueError(f"bracket must satisfy lo < hi, got {bracket!r}")
+    try:
+        lo, hi = map(float, bracket)
+    except (TypeError, ValueError):
+        raise ValueError(f"bracket must be two numbers (lo, hi) in {param} units, got {bracket!r}") from None
+    if not (math.isfinite(lo) and math.isfinite(hi) and hi > lo):
+        raise ValueError(f"bracket must be finite with lo < hi, got {bracket!r}")
+    if level is not None and not np.all(np.isfinite(np.asarray(level, dtype=float))):
+        raise ValueError(f"level must be finite, got {level!r}")
     if n_coarse < 2:
         raise ValueError(f"n_coarse must be >= 2, got {n_coarse}")
     if not tol > 0:

@@ -116,6 +116,9 @@ def make_config(
         raise ValueError(f"adjoint must be 'reverse' or 'forward', got {adjoint!r}")
     if energy_tol is not None and not energy_tol > 0:
         raise ValueError(f"energy_tol must be > 0 or None, got {energy_tol!r}")
+    if max_steps is not None and (isinstance(max_steps, bool) or not isinstance(max_steps, (int, np.integer))
+                                  or max_steps < 1):
+        raise ValueError(f"max_steps must be a positive integer, got {max_steps!r}")
     h = choose_dt(setup, solver=solver) if dt is None else check_time("dt", dt)
     damped = has_damping(setup) if damped is None else bool(damped)
     n_saves = _n_intervals(t_end, save_every) + 1

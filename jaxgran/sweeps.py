@@ -272,11 +272,16 @@ def sweep(
     cfg = make_config(lane(stacked_all, 0), t_end, save_every=save_every, fields=fields, dt=dt, solver=solver,
                       energy_tol=energy_tol, damped=has_damping(stacked_all))
     devices = list(jax.local_devices() if devices is None else devices)
+    if not devices:
+        raise ValueError("devices must name at least one device (default: all local devices)")
+    if chunk_size is None and not (isinstance(memory_budget, (int, float)) and math.isfinite(memory_budget)
+                                   and memory_budget > 0):
+        raise ValueError(f"memory_budget must be a positive number of bytes, got {memory_budget!r}")
     n_dev = len(devices)
     if chunk_size is None:
         chunk_size = max(1, int(memory_budget // _bytes_per_lane(setup, cfg)))
-    if chunk_size < 1:
-        raise ValueError(f"chunk_size must be >= 1, got {chunk_size}")
+    if isinstance(chunk_size, bool) or not isinstance(chunk_size, (int, np.integer)) or chunk_size < 1:
+        raise ValueError(f"chunk_size must be a positive integer, got {chunk_size!r}")
     n_proc, proc = jax.process_count(), jax.process_index()
     # this process's contiguous share of the lanes
     share = math.ceil(n_lanes / n_proc)

@@ -4,6 +4,7 @@ show their figures, and compute the physics they claim."""
 from pathlib import Path
 
 import numpy as np
+import pytest
 from matplotlib.figure import Figure
 from notebook_runner import run_notebook
 
@@ -94,6 +95,7 @@ def test_preload_sweep_notebook(tmp_path):
         assert first[k] == F[above[0]]
 
 
+@pytest.mark.slow  # 8-30 s: run by .ci/run after the default suite
 def test_switch_threshold_notebook(tmp_path):
     ns = run_notebook(NOTEBOOKS / "switch_threshold.ipynb", tmp_path, FAST)
     assert len(_shown_figures(ns)) == 3

@@ -69,6 +69,7 @@ def test_hot_path_force_equals_autodiff_of_the_energy():
         np.testing.assert_allclose(np.asarray(dyn.force(u, v)), np.asarray(expect), rtol=1e-12, atol=1e-12)
 
 
+@pytest.mark.slow  # 8-30 s: run by .ci/run after the default suite
 def test_undamped_fast_path_is_exact_and_damping_stays_differentiable():
     """With zero damping the dashpot is dropped from the compiled force (a
     static choice); the state is the same as with it kept, a sweep over damping

@@ -154,6 +154,7 @@ print("sharded ok")
 """
 
 
+@pytest.mark.slow  # 8-30 s: run by .ci/run after the default suite
 def test_sharded_over_two_cpu_devices_equals_one():
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2")
     p = subprocess.run([sys.executable, "-c", SHARDED], capture_output=True, text=True, env=env)
