@@ -19,7 +19,7 @@ import numpy as np
 from .observables import Observable, energy_fraction, natural_time
 from .params import set_params
 from .refine import refine_crossings, resolve_observable
-from .solution import SUCCESS, result_message
+from .solution import SUCCESS
 
 
 @dataclasses.dataclass
