@@ -1,4 +1,4 @@
-"""Convergence orders of the fixed-step splittings (issue 2, test 2; issue 6).
+"""Convergence orders of the fixed-step splittings.
 
 On a smooth problem the splittings show their textbook orders (Verlet 2,
 PEFRL 4). On a granular chain, where Hertz forces are only C^1 at opening

@@ -1,4 +1,4 @@
-"""Energy conservation and the exact energy partition (issue 2, test 1)."""
+"""Energy conservation and the exact energy partition."""
 
 import numpy as np
 import pytest

@@ -1,5 +1,5 @@
 """Derivatives of the steel-side energy fraction with respect to the magnetic
-force (issue 2, test 6): reverse mode (jax.grad) and forward mode (jax.jvp)
+force: reverse mode (jax.grad) and forward mode (jax.jvp)
 against central finite differences of the same discrete solve."""
 
 import equinox as eqx

@@ -1,4 +1,4 @@
-"""The paper's phenomena, from `jaxgran reproduce --fast` (issue 3), checked
+"""The paper's phenomena, from `jaxgran reproduce --fast`, checked
 against expectations computed here from the presets' parameters: closed forms
 (static forces, linear sound speed, long-wave impedance mismatch), energy
 identities, and the report's own definitions. Qualitative claims of the paper
@@ -25,7 +25,7 @@ E_IN = 0.5 * presets.STRIKER_MASS * presets.IMPACT_VELOCITY**2  # the report's E
 
 
 def hertz_identical(mat, diameter=presets.BEAD_DIAMETER):
-    """A = E sqrt(a) / (3 (1 - nu^2)) for two identical spheres of diameter a (physics.md)."""
+    """A = E sqrt(a) / (3 (1 - nu^2)) for two identical spheres of diameter a (docs/physics.md, "Hertz law")."""
     return float(mat.E) * np.sqrt(diameter) / (3 * (1 - float(mat.nu) ** 2))
 
 

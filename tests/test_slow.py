@@ -32,7 +32,7 @@ def fig3():
 def sound_speed_beads_per_s():
     """Linear sound speed of the Fig. 3 steel chain, beads per second: every steel
     contact carries F_m (no gravity), k0 = (3/2) A^(2/3) F_m^(1/3), c0 = sqrt(k0 / m),
-    A = E sqrt(a) / (3 (1 - nu^2)) (physics.md). 0.1131 beads/us (539 m/s)."""
+    A = E sqrt(a) / (3 (1 - nu^2)) (docs/physics.md, "Hertz law"). 0.1131 beads/us (539 m/s)."""
     steel = materials.ss316()
     A = float(steel.E) * np.sqrt(presets.BEAD_DIAMETER) / (3 * (1 - float(steel.nu) ** 2))
     return np.sqrt(1.5 * A ** (2 / 3) * presets.MAGNETIC_FORCE ** (1 / 3) / presets.STEEL_BEAD_MASS)

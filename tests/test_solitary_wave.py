@@ -1,4 +1,4 @@
-"""Solitary-wave speed and width against the long-wave theory (issue 2, test 5).
+"""Solitary-wave speed and width against the long-wave theory.
 
 Theory (docs/physics.md, "Long-wave theory"; Nesterenko 2001, ch. 1):
   no preload:  V_s = 0.6802 (2E / (a rho^(3/2) (1 - nu^2)))^(1/3) F_m^(1/6),

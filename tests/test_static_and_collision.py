@@ -1,4 +1,4 @@
-"""Static equilibrium (issue 2, test 3) and a two-bead collision (test 4)."""
+"""Static equilibrium and a two-bead collision."""
 
 import numpy as np
 import pytest

@@ -1,4 +1,4 @@
-"""Sweeps (issue 4): same numbers as single simulations, chunking and sharding
+"""Sweeps: same numbers as single simulations, chunking and sharding
 change nothing, failed lanes are flagged, results round-trip."""
 
 import os
@@ -87,7 +87,7 @@ def test_custom_observable():
     its velocity is the same at t_end / 2).
 
     Independent expectations:
-    - self-similarity of power-law contacts (physics.md, scaling): with g = 0,
+    - self-similarity of power-law contacts (docs/physics.md, "Self-similar scaling"): with g = 0,
       velocity x mu and every static force x mu^(6/5) map one solution onto
       another with time x mu^(-1/5); a freely flying striker keeps its velocity,
       so v_final / v_0 is the same in both lanes. Exact for the ODE; the lanes
