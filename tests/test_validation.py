@@ -1,4 +1,4 @@
-"""Bad input gets a clear error that names the argument and the value ."""
+"""Bad input gets a clear error that names the argument and the value."""
 
 import math
 
