@@ -12,6 +12,7 @@ saved metadata use. Its `shape` says what array it holds: "scalar"; "per_bead"
 from __future__ import annotations
 
 import dataclasses
+import functools
 from collections.abc import Callable
 
 import equinox as eqx
@@ -48,9 +49,13 @@ def parameter(unit: str, check: Callable, doc: str, *, shape: str = "scalar", **
 
 def param_specs(module) -> dict[str, ParamSpec]:
     """{field name: ParamSpec} of the parameter fields of a Module (class or instance)."""
-    return {
-        f.name: f.metadata["param"] for f in dataclasses.fields(module) if "param" in f.metadata
-    }
+    return dict(_specs(module if isinstance(module, type) else type(module)))
+
+
+@functools.lru_cache(maxsize=None)
+def _specs(cls) -> tuple:
+    # per class, once: the eager path asks on every simulate call
+    return tuple((f.name, f.metadata["param"]) for f in dataclasses.fields(cls) if "param" in f.metadata)
 
 
 def check_params(module, where: str) -> None:

@@ -28,7 +28,7 @@ def converged_dt():
     return jg.choose_dt(jg.presets.fig2()) / 8
 
 
-@pytest.mark.parametrize("mode", ["forward", "reverse"])
+@pytest.mark.parametrize("mode", ["forward", pytest.param("reverse", marks=pytest.mark.slow)])
 def test_sensitivity_matches_central_difference(mode, converged_dt):
     setup = jg.presets.fig2()
     s = jg.sensitivity(setup, WINDOWED, ["magnetic_force", "velocity"], T_END, mode=mode, dt=converged_dt)
@@ -116,6 +116,7 @@ def test_switching_curve_self_similar_law():
     assert np.ptp(ratio) / ratio.mean() < 1e-3
 
 
+@pytest.mark.slow  # ~7 s of reverse mode: run by .ci/run after the default suite
 def test_reverse_mode_over_per_bead_forces(converged_dt):
     """Reverse mode over many parameters (one constant force per bead, N): the
     force on bead 1 adds to the magnetic force, so their derivatives agree, and
