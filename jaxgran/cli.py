@@ -41,8 +41,8 @@ def cmd_simulate(args) -> int:
 
     setup, run = _load_setup(args)
     run = _run_options(args, run)
-    if not str(args.out).endswith(".npz"):
-        raise SystemExit(f"error: --out {args.out!r}: a run is written as .npz")
+    if not str(args.out).endswith((".npz", ".nc")):
+        raise SystemExit(f"error: --out {args.out!r}: a run is written as .nc (netCDF4) or .npz")
     try:
         sol = simulate(setup, **run, throw=False)
     except ValueError as e:
@@ -110,8 +110,8 @@ def cmd_sweep(args) -> int:
     axes = dict(parsed)
     run = _run_options(args, run)
     run.setdefault("save_every", 1e-6)
-    if not str(args.out).endswith(".npz"):
-        raise SystemExit(f"error: --out {args.out!r}: sweep results are written as .npz")
+    if not str(args.out).endswith((".npz", ".nc")):
+        raise SystemExit(f"error: --out {args.out!r}: sweep results are written as .nc (netCDF4) or .npz")
     try:
         res = sweep(setup, axes, args.observable or ["reflected_fraction"], run.pop("t_end"), mode=args.mode,
                     chunk_size=args.chunk_size, memory_budget=args.memory_budget, **run)
@@ -152,7 +152,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--save-every", dest="save_every", type=float, help="save interval, s")
     s.add_argument("--dt", type=float, help="fixed step, s (default: automatic)")
     s.add_argument("--solver", help="pefrl (default, 4th order), verlet, tsit5, dopri5, dopri8")
-    s.add_argument("--out", default="run.npz", help="output .npz (default run.npz)")
+    s.add_argument("--out", default="run.npz", help="output .nc (netCDF4) or .npz (default run.npz)")
     s.set_defaults(func=cmd_simulate)
 
     s = sub.add_parser("preset", help="print a preset as a scenario TOML file")
@@ -172,7 +172,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--solver", help="pefrl (default, 4th order) or verlet")
     s.add_argument("--chunk-size", dest="chunk_size", type=int, help="lanes per compiled call")
     s.add_argument("--memory-budget", dest="memory_budget", type=float, default=2e9, help="bytes per chunk")
-    s.add_argument("--out", default="sweep.npz", help="output .npz (default sweep.npz)")
+    s.add_argument("--out", default="sweep.npz", help="output .nc (netCDF4) or .npz (default sweep.npz)")
     s.set_defaults(func=cmd_sweep)
 
     s = sub.add_parser("plot", help="draw a sweep: a map over two axes, a curve over one")

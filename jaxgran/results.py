@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 
 from ._version import __version__
+from .datasets import solution_dataset, write_netcdf
 from .energy import sides
 from .io import write_npz
 from .scenario import describe
@@ -34,9 +37,18 @@ def solution_metadata(sol: Solution, run: dict | None = None) -> dict:
 
 
 def save_solution(path, sol: Solution, run: dict | None = None) -> None:
-    """Write `sol` to an .npz file (atomically) with a JSON `metadata` entry."""
-    arrays = {"t": sol.ts, **sol.fields}
-    write_npz(path, arrays, solution_metadata(sol, run))
+    """Write `sol` atomically: `.nc` as netCDF4 (an xarray Dataset with
+    dimensions time, body, bead, contact and group, compressed), `.npz` as
+    numpy arrays with a JSON `metadata` entry."""
+    path = str(path)
+    ext = os.path.splitext(path)[1].lower()
+    if ext == ".nc":
+        write_netcdf(path, solution_dataset(sol, solution_metadata(sol, run)))
+    elif ext == ".npz":
+        write_npz(path, {"t": sol.ts, **sol.fields}, solution_metadata(sol, run))
+    else:
+        raise ValueError(f"{path!r}: a run is written as .nc (netCDF4, labelled) or .npz (numpy + JSON); "
+                         f"got extension {ext or '(none)'!r}")
 
 
 def summary(sol: Solution) -> str:

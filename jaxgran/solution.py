@@ -215,6 +215,15 @@ class Solution:
         xp = np if is_concrete(self.input_energy) else jnp
         return e / xp.expand_dims(xp.asarray(self.input_energy), -1)
 
+    def to_xarray(self, run: dict | None = None):
+        """This run as an `xarray.Dataset` (dimensions time, body, bead,
+        contact and group; units in attrs; `jaxgran.datasets.solution_dataset`)."""
+        # imported here: datasets and results build on this module
+        from .datasets import solution_dataset
+        from .results import solution_metadata
+
+        return solution_dataset(self, solution_metadata(self, run))
+
     @property
     def result_code(self):
         """Integer result code(s) (`Result`; 0 = success)."""

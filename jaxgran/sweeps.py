@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+import os
 import sys
 import time
 
@@ -25,6 +26,7 @@ from . import observables as obs_mod
 from ._checks import check_time
 from .batch import choose_dt_batch
 from .chain import Setup
+from .datasets import read_netcdf, sweep_dataset, sweep_fields, write_netcdf
 from .io import read_npz, write_npz
 from .params import check_distinct, lane, stack, validate
 from .scenario import describe
@@ -96,11 +98,19 @@ class SweepResult:
             lines.append(f"  failed lane: {f}")
         return "\n".join(lines)
 
+    def to_xarray(self):
+        """The result as an `xarray.Dataset` (`jaxgran.datasets.sweep_dataset`)."""
+        return sweep_dataset(self)
+
     def save(self, path) -> None:
-        """Write a self-describing .npz (arrays + JSON metadata), atomically."""
+        """Write the result atomically: `.nc` as netCDF4 (an xarray Dataset,
+        compressed; opens with plain `xarray.open_dataset`), `.npz` as numpy
+        arrays with a JSON `metadata` entry."""
         path = str(path)
-        if not path.endswith(".npz"):
-            raise ValueError(f"sweep results are written as .npz (numpy + JSON metadata), got {path!r}")
+        kind = _file_kind(path)
+        if kind == "nc":
+            write_netcdf(path, self.to_xarray())
+            return
         arrays = {f"coord:{a}": np.asarray(self.coords[a]) for a in self.axes}
         arrays |= {f"obs:{k}": np.asarray(v) for k, v in self.observables.items()}
         arrays["result"] = np.asarray(self.result)
@@ -109,8 +119,19 @@ class SweepResult:
         write_npz(path, arrays, meta)
 
 
+def _file_kind(path: str) -> str:
+    ext = os.path.splitext(path)[1].lower()
+    if ext not in (".nc", ".npz"):
+        raise ValueError(f"{path!r}: sweep results are written as .nc (netCDF4, labelled) or .npz (numpy + JSON); "
+                         f"got extension {ext or '(none)'!r}")
+    return ext[1:]
+
+
 def load_sweep(path) -> SweepResult:
-    """Read a file written by `SweepResult.save`."""
+    """Read a file written by `SweepResult.save` (.nc or .npz), exactly."""
+    path = str(path)
+    if _file_kind(path) == "nc":
+        return SweepResult(**sweep_fields(read_netcdf(path), path))
     arrays, meta = read_npz(path)
     if meta.get("format") != "jaxgran-sweep-1":
         raise ValueError(f"{path}: not a jaxgran sweep file")

@@ -72,5 +72,5 @@ def test_cli_uses_the_run_table_and_refuses_save_every_zero(tmp_path):
     with pytest.raises(SystemExit, match="save_every must be > 0"):
         main(["sweep", str(toml), "--axis", "magnetic_force=1,2", "--observable", "energy_error", "--save-every", "0",
               "--out", str(out)])
-    with pytest.raises(SystemExit, match="a run is written as .npz"):
+    with pytest.raises(SystemExit, match="a run is written as .nc"):
         main(["simulate", str(toml), "--out", str(tmp_path / "run.csv")])

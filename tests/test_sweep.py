@@ -133,8 +133,8 @@ def test_save_load_round_trip(result, tmp_path):
         assert back.observables[k].tobytes() == result.observables[k].tobytes()
     np.testing.assert_array_equal(back.result, result.result)
     assert back.metadata["setup"]["load"]["magnetic_force"] == 2.38  # a scenario document (jaxgran.scenario)
-    with pytest.raises(ValueError, match=".npz"):
-        result.save(tmp_path / "s.nc")
+    with pytest.raises(ValueError, match=r"written as .nc .* or .npz"):
+        result.save(tmp_path / "s.csv")
 
 
 SHARDED = """
