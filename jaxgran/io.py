@@ -14,13 +14,44 @@ import zipfile
 import numpy as np
 
 
+def _tmp_prefix(path: str) -> str:
+    """Temporary files of `path` are named `.NAME.jaxgran-tmp-PID-XXXX`: recognisable,
+    and tied to the process that writes them."""
+    return f".{os.path.basename(path)}.jaxgran-tmp-"
+
+
+def _remove_stale(path: str) -> None:
+    """Remove temporary files of `path` left by processes that no longer run
+    (a kill -9 during a save)."""
+    directory = os.path.dirname(os.path.abspath(path))
+    prefix = _tmp_prefix(path)
+    for name in os.listdir(directory):
+        if not name.startswith(prefix):
+            continue
+        try:
+            pid = int(name[len(prefix):].split("-", 1)[0])
+        except ValueError:
+            continue
+        if pid == os.getpid():
+            continue
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(os.path.join(directory, name))
+        except PermissionError:  # another user's live process
+            pass
+
+
 @contextlib.contextmanager
 def atomic_path(path, suffix: str = ""):
     """Yield a temporary path beside `path`; rename it onto `path` on success."""
     path = os.fspath(path)
     directory = os.path.dirname(os.path.abspath(path))
     os.makedirs(directory, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=directory, prefix=".tmp-", suffix=suffix or os.path.splitext(path)[1])
+    _remove_stale(path)
+    fd, tmp = tempfile.mkstemp(dir=directory, prefix=f"{_tmp_prefix(path)}{os.getpid()}-",
+                               suffix=suffix or os.path.splitext(path)[1])
     os.close(fd)
     try:
         yield tmp

@@ -119,7 +119,7 @@ def test_cli_preset_and_simulate(tmp_path):
     again, _ = io.read_npz(out2)
     for k in arrays:
         np.testing.assert_array_equal(arrays[k], again[k])
-    assert not list(tmp_path.glob(".tmp-*"))  # atomic writes leave no temporaries
+    assert not list(tmp_path.glob(".*.jaxgran-tmp-*"))  # atomic writes leave no temporaries
 
 
 def test_cli_errors(tmp_path):
@@ -140,7 +140,7 @@ def test_atomic_write_keeps_old_file_on_failure(tmp_path):
     with pytest.raises(TypeError):
         io.write_json(target, {"a": object()})
     assert json.loads(target.read_text()) == {"a": 1}
-    assert not list(tmp_path.glob(".tmp-*"))
+    assert not list(tmp_path.glob(".*.jaxgran-tmp-*"))
 
 
 def test_cli_sweep_and_plot(tmp_path):
