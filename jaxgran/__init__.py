@@ -5,32 +5,52 @@ needs `jax_enable_x64`. Importing jaxgran does not switch it on behind your
 back (that would change every other JAX user in the process): it checks, and
 the public entry points refuse to run in float32 with a message saying what to
 do. The command line and the notebooks switch it on. See the README.
+
+The names below are imported on first use (PEP 562), so that `import jaxgran`
+and `jaxgran --help` do not pay for importing JAX until something needs it.
 """
 
-from . import batch, energy, materials, observables, params, presets, scenario  # noqa: E402
-from .chain import Segment, Setup, Striker, Wall, static_state  # noqa: E402
-from .contact import AbstractContact, Hertz, LinearDashpot, hertz_force, hertz_potential, hertz_prefactor  # noqa: E402
-from ._fields import parameter  # noqa: E402
-from .dynamics import ChainDynamics, dynamics  # noqa: E402
-from .materials import Material  # noqa: E402
-from .params import validate  # noqa: E402
-from .scenario import describe  # noqa: E402
-from .solution import FIELDS, Result, Solution, SolverError  # noqa: E402
-from .solve import simulate, solve_setup  # noqa: E402
-from .solvers import PEFRL, SymplecticSplitting, VelocityVerlet  # noqa: E402
-from .stepping import choose_dt  # noqa: E402
-from .devices import use_cpu_devices  # noqa: E402
-from .sweeps import SweepResult, load_sweep, sweep  # noqa: E402
-from .sensitivity import Sensitivity, sensitivity  # noqa: E402
-from .threshold import SwitchingCurve, Threshold, find_threshold, switching_curve  # noqa: E402
+import importlib
 
-from ._version import __version__  # noqa: E402
+from ._version import __version__
 
-__all__ = [
-    "AbstractContact", "ChainDynamics", "FIELDS", "Hertz", "LinearDashpot", "Material", "PEFRL", "Result",
-    "Segment", "Setup", "Solution", "SolverError", "Striker", "SweepResult", "Sensitivity", "SwitchingCurve",
-    "SymplecticSplitting", "Threshold", "VelocityVerlet", "Wall", "__version__", "batch", "choose_dt",
-    "describe", "dynamics", "energy", "find_threshold", "hertz_force", "hertz_potential", "hertz_prefactor",
-    "load_sweep", "materials", "observables", "parameter", "params", "presets", "scenario", "sensitivity", "simulate",
-    "solve_setup", "static_state", "sweep", "switching_curve", "use_cpu_devices", "validate",
-]
+_SUBMODULES = (
+    "batch", "chain", "contact", "datasets", "devices", "dynamics", "energy", "io", "materials", "observables",
+    "params", "plots", "presets", "refine", "reproduce", "results", "scenario", "sensitivity", "signals",
+    "solution", "solve", "solvers", "stepping", "sweeps", "threshold",
+)
+_NAMES = {
+    "Segment": "chain", "Setup": "chain", "Striker": "chain", "Wall": "chain", "static_state": "chain",
+    "AbstractContact": "contact", "Hertz": "contact", "LinearDashpot": "contact", "hertz_force": "contact",
+    "hertz_potential": "contact", "hertz_prefactor": "contact",
+    "parameter": "_fields",
+    "ChainDynamics": "dynamics", "dynamics": "dynamics",
+    "Material": "materials",
+    "validate": "params",
+    "describe": "scenario",
+    "FIELDS": "solution", "Result": "solution", "Solution": "solution", "SolverError": "solution",
+    "simulate": "solve", "solve_setup": "solve",
+    "PEFRL": "solvers", "SymplecticSplitting": "solvers", "VelocityVerlet": "solvers",
+    "choose_dt": "stepping",
+    "use_cpu_devices": "devices",
+    "SweepResult": "sweeps", "load_sweep": "sweeps", "sweep": "sweeps",
+    "Sensitivity": "sensitivity", "sensitivity": "sensitivity",
+    "SwitchingCurve": "threshold", "Threshold": "threshold", "find_threshold": "threshold",
+    "switching_curve": "threshold",
+}
+
+__all__ = sorted([*_NAMES, *_SUBMODULES, "__version__"])
+
+
+def __getattr__(name):
+    if name in _SUBMODULES:
+        return importlib.import_module(f".{name}", __name__)
+    if name in _NAMES:
+        value = getattr(importlib.import_module(f".{_NAMES[name]}", __name__), name)
+        globals()[name] = value  # once
+        return value
+    raise AttributeError(f"module 'jaxgran' has no attribute {name!r}")
+
+
+def __dir__():
+    return __all__
