@@ -11,6 +11,8 @@ and `jaxgran --help` do not pay for importing JAX until something needs it.
 """
 
 import importlib
+import sys
+import types
 
 from ._version import __version__
 
@@ -42,15 +44,34 @@ _NAMES = {
 __all__ = sorted([*_NAMES, *_SUBMODULES, "__version__"])
 
 
+# functions named like their module: `jg.sensitivity(...)`, `jg.dynamics(...)`
+_SHADOWED = {"dynamics", "sensitivity"}
+
+
 def __getattr__(name):
-    if name in _SUBMODULES:
-        return importlib.import_module(f".{name}", __name__)
     if name in _NAMES:
         value = getattr(importlib.import_module(f".{_NAMES[name]}", __name__), name)
-        globals()[name] = value  # once
+        if name not in _SHADOWED:
+            globals()[name] = value  # once
         return value
+    if name in _SUBMODULES:
+        return importlib.import_module(f".{name}", __name__)
     raise AttributeError(f"module 'jaxgran' has no attribute {name!r}")
 
 
 def __dir__():
     return __all__
+
+
+class _Package(types.ModuleType):
+    """Importing a submodule sets it as an attribute of the package; for the
+    names shadowed by a function of that module, the function wins (as an
+    eager `from .sensitivity import sensitivity` would have arranged)."""
+
+    def __getattribute__(self, name):
+        if name in _SHADOWED:
+            return getattr(importlib.import_module(f"{__name__}.{name}"), name)
+        return super().__getattribute__(name)
+
+
+sys.modules[__name__].__class__ = _Package
