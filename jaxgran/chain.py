@@ -119,6 +119,9 @@ class Striker(eqx.Module):
             raise ValueError(f"Striker.shape must be 'flat' or 'sphere', got {shape!r}")
         if shape == "sphere" and diameter is None:
             raise ValueError("Striker.diameter is required for shape='sphere'")
+        if shape == "flat" and diameter is not None:
+            raise ValueError("Striker.diameter has no effect for shape='flat' (R* is the bead's radius); "
+                             "give shape='sphere' or leave the diameter out")
         if not isinstance(material, Material):
             raise ValueError(f"Striker.material must be a Material, got {material!r}")
         self.mass = jnp.asarray(mass, dtype=float)
@@ -275,6 +278,18 @@ def check_chain_shapes(setup: Setup, batch_ndim: int = 0) -> None:
     for s in setup.segments:
         for field, value in (("diameter", s.diameter), ("mass", s.mass), ("E", s.material.E)):
             _check_bead_shape(f"{s.name}.{field}", value, s.count, batch_ndim)
+    # one value each: the striker and the wall, and a segment's nu and density
+    owners = [("striker", setup.striker.material)] + [(s.name, s.material) for s in setup.segments]
+    if setup.wall is not None:
+        owners.append(("wall", setup.wall.material))
+    for owner, m in owners:
+        for field in ("E", "nu", "density"):
+            if owner not in ("striker", "wall") and field == "E":
+                continue
+            shape = tuple(np.shape(getattr(m, field)))[batch_ndim:]
+            if shape != ():
+                raise ValueError(f"{owner}.{field} must be one value (material {m.name!r}), got shape {shape}"
+                                 + ("; only a segment's E may hold one value per bead" if field == "E" else ""))
 
 
 def check_loads(setup: Setup, batch_ndim: int = 0) -> None:

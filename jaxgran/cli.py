@@ -24,6 +24,15 @@ def _load_setup(args):
         raise SystemExit(f"error: {args.file}: {e}") from None
 
 
+def _check_out(path) -> None:
+    from .io import check_writable
+
+    try:
+        check_writable(path)
+    except ValueError as e:
+        raise SystemExit(f"error: --out: {e}") from None
+
+
 def _run_options(args, run: dict) -> dict:
     """The scenario's (or preset's) [run] table, overridden by the flags given."""
     run = dict(run)
@@ -43,6 +52,7 @@ def cmd_simulate(args) -> int:
     run = _run_options(args, run)
     if not str(args.out).endswith((".npz", ".nc")):
         raise SystemExit(f"error: --out {args.out!r}: a run is written as .nc (netCDF4) or .npz")
+    _check_out(args.out)
     try:
         sol = simulate(setup, **run, throw=False)
     except ValueError as e:
@@ -112,6 +122,7 @@ def cmd_sweep(args) -> int:
     run.setdefault("save_every", 1e-6)
     if not str(args.out).endswith((".npz", ".nc")):
         raise SystemExit(f"error: --out {args.out!r}: sweep results are written as .nc (netCDF4) or .npz")
+    _check_out(args.out)
     try:
         res = sweep(setup, axes, args.observable or ["reflected_fraction"], run.pop("t_end"), mode=args.mode,
                     chunk_size=args.chunk_size, memory_budget=args.memory_budget, **run)

@@ -14,6 +14,21 @@ import zipfile
 import numpy as np
 
 
+def check_writable(path) -> None:
+    """Refuse, before any work, an output path that cannot be written: an
+    existing directory, or a directory that does not exist or is not writable."""
+    path = os.fspath(path)
+    if os.path.isdir(path):
+        raise ValueError(f"{path!r} is a directory; give a file name")
+    directory = os.path.dirname(os.path.abspath(path))
+    try:
+        os.makedirs(directory, exist_ok=True)  # the write would create it anyway: do it now
+    except OSError as e:
+        raise ValueError(f"cannot write {path!r}: cannot create its directory ({e.strerror})") from None
+    if not os.access(directory, os.W_OK | os.X_OK):
+        raise ValueError(f"cannot write {path!r}: {directory!r} is not a writable directory")
+
+
 def _tmp_prefix(path: str) -> str:
     """Temporary files of `path` are named `.NAME.jaxgran-tmp-PID-XXXX`: recognisable,
     and tied to the process that writes them."""

@@ -77,7 +77,10 @@ def entries(setup: Setup) -> dict[str, Entry]:
         out[name] = Entry(name, spec, _getter(*path) if present else None, size, inactive)
 
     for f, spec in param_specs(Setup).items():
-        add(f, spec, (f,), setup.n_beads if spec.shape == "chain" else None)
+        # every Setup parameter is a load: a free chain under a load has no static equilibrium
+        free = None if setup.wall is not None else (
+            "Setup.wall is None: a free chain under a load has no static equilibrium; add a Wall")
+        add(f, spec, (f,), setup.n_beads if spec.shape == "chain" else None, inactive=free)
     for f, spec in param_specs(type(setup.dissipation)).items():
         add(f, spec, ("dissipation", f))
     st = setup.striker
@@ -200,10 +203,11 @@ def get(setup: Setup, name: str, *, batch_ndim: int = 0):
     leaf = p.entry.get(setup)
     if p.index is None:
         return leaf
-    return _as_beads(leaf, p.entry.size, batch_ndim)[..., p.index]
+    return as_beads(leaf, p.entry.size, batch_ndim)[..., p.index]
 
 
-def _as_beads(leaf, size: int, batch_ndim: int):
+def as_beads(leaf, size: int, batch_ndim: int):
+    """A per-bead leaf as one value per bead (shape lanes + (size,))."""
     leaf = jnp.asarray(leaf)
     if leaf.ndim == batch_ndim:  # one value for the segment: spread it over the beads
         leaf = leaf[..., None]
@@ -224,7 +228,7 @@ def set_params(setup: Setup, values: dict, *, batch_shape: tuple[int, ...] = ())
             want = " or ".join(str(tuple(batch_shape) + a) for a in allowed)
             raise ValueError(f"parameter {p.name!r} must have shape {want}, got {shape}")
         if p.index is not None:
-            whole = _as_beads(p.entry.get(setup), p.entry.size, nb)
+            whole = as_beads(p.entry.get(setup), p.entry.size, nb)
             value = whole.at[..., p.index].set(value)
         setup = eqx.tree_at(p.entry.get, setup, value)
     return setup
@@ -283,6 +287,9 @@ def validate(setup: Setup, *, batch_ndim: int = 0) -> None:
         value = e.get(setup)
         if value is None:
             continue
+        if e.spec.shape == "scalar" and tuple(np.shape(value))[batch_ndim:] != ():
+            raise ValueError(f"{name} must be one value, got shape {tuple(np.shape(value))[batch_ndim:]}"
+                             + (f" after {batch_ndim} lane axis(es)" if batch_ndim else ""))
         try:
             e.spec.check(name, value)
         except ValueError as err:

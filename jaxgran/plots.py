@@ -449,6 +449,10 @@ def sweep_map(res, out, observable=None):
     name = observable or next(iter(res.observables))
     if name not in res.observables:
         raise ValueError(f"unknown observable {name!r}; the file has {', '.join(res.observables)}")
+    arrays = [a for a in res.axes if np.ndim(res.coords[a]) > 1]
+    if arrays:
+        raise ValueError(f"axis {arrays[0]!r} holds a whole per-bead array per value; sweep_map draws axes of "
+                         "single values (sweep one bead, e.g. steel.mass[3], or plot the Dataset yourself)")
     z_unit, z_scale = _display_unit(res.units.get(name, ""))
     z = np.where(res.failed, np.nan, np.asarray(res.observables[name], dtype=float) * z_scale)
     z_label = quantity_label(name, res.units.get(name, ""))

@@ -64,7 +64,7 @@ from ._fields import param_specs
 from .chain import Segment, Setup, Striker, Wall
 from .contact import DISSIPATIONS, LAWS, LinearDashpot
 from .materials import Material
-from .params import entries
+from .params import entries, resolve, validate
 
 RUN_KEYS = ("t_end", "save_every", "dt", "solver")
 _STRUCTURE = {
@@ -212,13 +212,20 @@ def from_dict(doc: dict) -> tuple[Setup, dict]:
         )
     except ValueError as e:
         raise ScenarioError(str(e)) from None
+    try:
+        validate(setup)  # what the Modules cannot check alone (shapes across the chain)
+    except ValueError as e:
+        raise ScenarioError(str(e)) from None
     units = doc.get("units", {})
     if not isinstance(units, dict):
         raise ScenarioError(f"[units] must be a table, got {type(units).__name__}")
-    table = entries(setup)
     for name, u in units.items():
-        if name in table and table[name].spec.unit != u:
-            raise ScenarioError(f"units.{name} = {u!r}, but jaxgran reads {name} in {table[name].spec.unit!r} "
+        try:
+            p = resolve(setup, name)
+        except ValueError as e:
+            raise ScenarioError(f"units.{name}: {e}") from None
+        if p.unit != u:
+            raise ScenarioError(f"units.{name} = {u!r}, but jaxgran reads {name} in {p.unit!r} "
                                 "(scenario values are SI)")
     return setup, dict(run)
 

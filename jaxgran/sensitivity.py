@@ -22,7 +22,7 @@ from . import observables as obs_mod
 from ._checks import check_time
 from .batch import choose_dt_batch
 from .chain import Setup
-from .params import check_distinct, get as get_param, lane, set_params, stack, validate
+from .params import as_beads, check_distinct, get as get_param, lane, set_params, stack, validate
 from .solution import FIELDS, SUCCESS, Result, result_code
 from .solve import has_damping, make_config, solve_setup, wrap
 from .solvers import DEFAULT_SOLVER, FIXED_STEP
@@ -124,10 +124,17 @@ def sensitivity(
     """
     validate(setup)
     t_end = check_time("t_end", t_end)
-    names = (params,) if isinstance(params, str) else tuple(params)
+    if isinstance(params, str):
+        names = (params,)
+    elif isinstance(params, (list, tuple)) and all(isinstance(n, str) for n in params):
+        names = tuple(params)
+    else:
+        raise ValueError(f"params must be a parameter name or a sequence of names, got {params!r}")
     if not names:
         raise ValueError("params must name at least one parameter")
-    check_distinct(setup, names)
+    resolved = check_distinct(setup, names)
+    if at is not None and not isinstance(at, dict):
+        raise ValueError(f"at must be a dict {{parameter: lane values}}, got {type(at).__name__}")
     if mode not in ("forward", "reverse"):
         raise ValueError(f"mode must be 'forward' or 'reverse', got {mode!r}")
     pairs = obs_mod.resolve_many(observable)
@@ -137,6 +144,9 @@ def sensitivity(
     fields = tuple(f for f in FIELDS if f in observable.fields or f == "energy_error")
     adjoint = "forward" if mode == "forward" else "reverse"
     values = {} if at is None else {k: np.atleast_1d(np.asarray(v, dtype=float)) for k, v in at.items()}
+    for k, v in values.items():
+        if v.shape[0] == 0:
+            raise ValueError(f"at[{k!r}] is empty: give one value per lane")
     lanes = stack(setup, values) if values else jax.tree_util.tree_map(lambda x: jnp.asarray(x)[None], setup)
     obs_mod.check_covered(pairs, lanes, t_end)
     if dt is None:
@@ -144,12 +154,19 @@ def sensitivity(
     damped = has_damping(lanes) or "damping" in names  # d/d damping at zero needs the dissipative force
     cfg = make_config(lane(lanes, 0), t_end, save_every=save_every, fields=fields, dt=dt, solver=solver,
                       adjoint=adjoint, energy_tol=energy_tol, damped=damped)
+    def start(s, n, p, nb):
+        # a whole per-bead array held as one value: differentiate bead by bead
+        x = jnp.asarray(get_param(s, n, batch_ndim=nb), dtype=float)
+        if p.index is None and p.entry.spec.per_bead:
+            x = as_beads(x, p.entry.size, nb)
+        return x
+
     if not values:
-        theta = {n: jnp.asarray(get_param(setup, n), dtype=float) for n in names}
+        theta = {n: start(setup, n, p, 0) for n, p in zip(names, resolved)}
         value, jac, code = _vd_jit(setup, theta, observable, cfg, mode)
         grad = {n: np.asarray(jac[n]) for n in names}
         return Sensitivity(np.asarray(value), grad, np.asarray(code), cfg.dt, mode)
-    theta = {n: jnp.asarray(get_param(lanes, n, batch_ndim=1)) for n in names}
+    theta = {n: start(lanes, n, p, 1) for n, p in zip(names, resolved)}
     value, jac, code = _vd_lanes(lanes, theta, observable, cfg, mode)
     grad = {n: np.asarray(jac[n]) for n in names}
     code = np.asarray(code)

@@ -74,3 +74,50 @@ def test_cli_uses_the_run_table_and_refuses_save_every_zero(tmp_path):
               "--out", str(out)])
     with pytest.raises(SystemExit, match="a run is written as .nc"):
         main(["simulate", str(toml), "--out", str(tmp_path / "run.csv")])
+
+
+def test_shapes_that_cannot_be_right_are_refused():
+    """Per-bead values only where a segment allows them; one value elsewhere."""
+    from jaxgran.materials import Material, ss316
+
+    seg = FIG2.segments
+    with pytest.raises(ValueError, match="has no effect for shape='flat'"):
+        jg.Striker(4.7e-4, 0.44, ss316(), shape="flat", diameter=5e-3)
+    with pytest.raises(ValueError, match="striker.E must be one value"):
+        jg.Setup(jg.Striker(4.7e-4, 0.44, Material([3e11, 3e11, 3e11], 0.2, 3900.0)), seg, FIG2.wall)
+    with pytest.raises(ValueError, match="wall.E must be one value"):
+        jg.Setup(FIG2.striker, seg, jg.Wall(Material([2e11, 2e11], 0.3, 8000.0)))
+    three = jg.Segment(Material(2e11, [0.3, 0.3, 0.3], 8000.0), 3, 4.76e-3)
+    with pytest.raises(ValueError, match="custom.nu must be one value"):
+        jg.Setup(FIG2.striker, [three], FIG2.wall)
+    bad = jg.Setup(FIG2.striker, seg, FIG2.wall, interface=2)
+    bad = __import__("equinox").tree_at(lambda s: s.gravity, bad, np.array([9.81, 9.81]))
+    with pytest.raises(ValueError, match="gravity must be one value, got shape"):
+        jg.simulate(bad, T)
+
+
+def test_sensitivity_inputs():
+    with pytest.raises(ValueError, match="params must be a parameter name or a sequence"):
+        jg.sensitivity(FIG2, "energy_error", 123, T)
+    with pytest.raises(ValueError, match="at must be a dict"):
+        jg.sensitivity(FIG2, "energy_error", "velocity", T, at=[0.3])
+    with pytest.raises(ValueError, match=r"at\['velocity'\] is empty"):
+        jg.sensitivity(FIG2, "energy_error", "velocity", T, at={"velocity": []})
+
+
+def test_whole_per_bead_derivative_has_one_entry_per_bead():
+    """d/d(steel.mass) of a segment whose mass is one value is still one
+    derivative per bead (whose sum is the derivative of the common value)."""
+    obs = jg.observables.PeakGauge(("ptfe", 4, False))
+    s = jg.sensitivity(FIG2, obs, "steel.mass", T, mode="reverse")
+    one = jg.sensitivity(FIG2, obs, "steel.mass[0]", T, dt=s.dt)
+    g = np.asarray(s.gradient["steel.mass"])
+    assert g.shape == (20,) and g[0] == pytest.approx(float(one.gradient["steel.mass[0]"]), rel=1e-8)
+
+
+def test_output_path_checked_before_the_work(tmp_path):
+    (tmp_path / "d.npz").mkdir()
+    with pytest.raises(SystemExit, match="is a directory"):
+        main(["simulate", "--preset", "fig2", "--t-end", str(T), "--out", str(tmp_path / "d.npz")])
+    with pytest.raises(SystemExit, match="cannot create its directory"):
+        main(["simulate", "--preset", "fig2", "--t-end", str(T), "--out", "/proc/nope/x.npz"])

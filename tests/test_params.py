@@ -58,8 +58,10 @@ def test_free_chain_under_load_refused_alone_and_in_a_sweep():
     free = steel_chain(4, 0.1)
     with pytest.raises(ValueError, match="free chain under a load"):
         jg.Setup(free.striker, free.segments, None, gravity=9.81)
-    with pytest.raises(ValueError, match=r"gravity is non-zero in lane \[1\].*free chain under a load"):
+    with pytest.raises(ValueError, match="'gravity' has no effect: Setup.wall is None: a free chain under a load"):
         jg.sweep(free, {"gravity": [0.0, 9.81]}, ["energy_error"], T, progress=False)
+    with pytest.raises(ValueError, match="free chain under a load"):  # and no derivative at such a point
+        jg.sensitivity(free, "energy_error", "gravity", T)
 
 
 @pytest.mark.parametrize("name, why", [
