@@ -44,6 +44,17 @@ LAWS: dict[str, type] = {}
 """Contact laws by name (every named subclass of `AbstractContact`)."""
 
 
+def register(registry: dict, cls: type, what: str) -> None:
+    """Add `cls` to `registry` under its own `name` (set in its class body),
+    refusing a name another class holds. Called from `__init_subclass__`."""
+    name = cls.__dict__.get("name")
+    if name is None:
+        return
+    if name in registry and registry[name] is not cls:
+        raise ValueError(f"a {what} named {name!r} exists already ({registry[name].__qualname__})")
+    registry[name] = cls
+
+
 class AbstractContact(eqx.Module):
     """An elastic contact law with zero tensile strength, bound to a chain's contacts.
 
@@ -54,11 +65,7 @@ class AbstractContact(eqx.Module):
 
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)
-        name = cls.__dict__.get("name")
-        if name is not None:
-            if name in LAWS and LAWS[name] is not cls:
-                raise ValueError(f"a contact law named {name!r} exists already ({LAWS[name].__qualname__})")
-            LAWS[name] = cls
+        register(LAWS, cls, "contact law")
 
     @classmethod
     @abc.abstractmethod

@@ -16,6 +16,7 @@ from jaxtyping import Array, Float
 
 from .._fields import parameter
 from .._checks import check_nonnegative
+from .base import register
 
 
 DISSIPATIONS: dict[str, type] = {}
@@ -36,11 +37,7 @@ class AbstractDissipation(eqx.Module):
 
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)
-        name = cls.__dict__.get("name")
-        if name is not None:
-            if name in DISSIPATIONS and DISSIPATIONS[name] is not cls:
-                raise ValueError(f"a dissipation named {name!r} exists already ({DISSIPATIONS[name].__qualname__})")
-            DISSIPATIONS[name] = cls
+        register(DISSIPATIONS, cls, "dissipation")
 
     def bind(self, pairs) -> "AbstractDissipation":
         """The piece bound to a chain's contacts (`jaxgran.contact.ContactPairs`);
