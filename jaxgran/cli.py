@@ -134,17 +134,56 @@ def cmd_sweep(args) -> int:
     return 1 if res.failed.all() else 0
 
 
-def cmd_plot(args) -> int:
-    from .plots import sweep_map
+def _read_result(path):
+    """('sweep', SweepResult) or ('run', (t, gauge, setup, title)) from a file
+    jaxgran wrote; SystemExit saying what the file is otherwise."""
+    import os
+
+    from . import scenario
+    from .datasets import FORMAT_RUN, FORMAT_SWEEP, read_netcdf
+    from .io import read_npz
     from .sweeps import load_sweep
 
+    what = "a jaxgran sweep or run (.nc or .npz, written by jaxgran sweep or jaxgran simulate)"
+    ext = os.path.splitext(str(path))[1].lower()
     try:
-        res = load_sweep(args.file)
+        if ext == ".nc":
+            ds = read_netcdf(path)
+            fmt = ds.attrs.get("format")
+            if fmt == FORMAT_RUN:
+                import json
+
+                meta = json.loads(ds.attrs["metadata"])
+                return "run", (ds["time"].values, ds["gauge"].values, scenario.from_dict(meta["setup"])[0])
+            if fmt != FORMAT_SWEEP:
+                raise ValueError(f"a netCDF file, but not one written by jaxgran (format {fmt!r})")
+            return "sweep", load_sweep(path)
+        if ext == ".npz":
+            arrays, meta = read_npz(path)
+            if meta.get("format") == "jaxgran-sweep-1":
+                return "sweep", load_sweep(path)
+            if "setup" in meta and "gauge" in arrays and "t" in arrays:
+                return "run", (arrays["t"], arrays["gauge"], scenario.from_dict(meta["setup"])[0])
+            raise ValueError("an .npz file, but neither a jaxgran sweep nor a run with gauges saved")
+        raise ValueError(f"unknown extension {ext or '(none)'!r}")
     except (OSError, ValueError, KeyError) as e:
-        raise SystemExit(f"error: {args.file}: {e}") from None
+        msg = str(e).replace(f"{path}: ", "")
+        raise SystemExit(f"error: {path}: {msg}; expected {what}") from None
+
+
+def cmd_plot(args) -> int:
+    from .plots import run_traces, sweep_map
+
+    kind, data = _read_result(args.file)
     out = args.out or str(args.file).rsplit(".", 1)[0] + ".png"
+    _check_out(out)
     try:
-        sweep_map(res, out, observable=args.observable)
+        if kind == "sweep":
+            sweep_map(data, out, observable=args.observable)
+        else:
+            if args.observable:
+                raise ValueError("--observable is for sweeps; a run's plot shows its gauge traces")
+            run_traces(*data, out)
     except ValueError as e:
         raise SystemExit(f"error: {e}") from None
     print(f"wrote {out}")
@@ -186,10 +225,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", default="sweep.npz", help="output .nc (netCDF4) or .npz (default sweep.npz)")
     s.set_defaults(func=cmd_sweep)
 
-    s = sub.add_parser("plot", help="draw a sweep: a map over two axes, a curve over one")
-    s.add_argument("file", help="a sweep .npz")
+    s = sub.add_parser("plot", help="draw a sweep (a map over two axes, a curve over one) or a run's gauge traces")
+    s.add_argument("file", help="a sweep or run file (.nc or .npz) written by jaxgran")
     s.add_argument("--observable", help="which observable (default: the first)")
-    s.add_argument("--out", help="output .png (default: beside the input)")
+    s.add_argument("--out", help="output .png, .pdf or .svg (default: a .png beside the input)")
     s.set_defaults(func=cmd_plot)
 
     s = sub.add_parser("reproduce", help="reproduce the paper's figures and numbers")
@@ -206,7 +245,11 @@ def main(argv=None) -> int:
     import jax
 
     jax.config.update("jax_enable_x64", True)  # the CLI owns its process: float64, as jaxgran needs
-    return args.func(args)
+    try:
+        return args.func(args)
+    except KeyboardInterrupt:
+        print("jaxgran: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

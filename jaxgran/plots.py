@@ -435,7 +435,7 @@ def _format_of(out) -> str:
     ext = os.path.splitext(os.fspath(out))[1].lower()
     if ext not in FORMATS:
         what = f"extension {ext!r}" if ext else "no extension"
-        raise ValueError(f"{os.fspath(out)!r}: cannot write a sweep map with {what}; use one of {', '.join(FORMATS)}")
+        raise ValueError(f"{os.fspath(out)!r}: cannot write a figure with {what}; use one of {', '.join(FORMATS)}")
     return FORMATS[ext]
 
 
@@ -503,6 +503,61 @@ def sweep_map(res, out, observable=None):
         raise ValueError(f"can draw 1-D or 2-D sweeps, this one has {len(res.axes)} axes")
     kind = {"product": "grid", "zip": "paired"}.get(res.mode, res.mode)
     ax.set_title(f"{_wrap(quantity_name(name), 60)}\n{kind} sweep of {res.result.size} simulations", fontsize=9)
+    if fmt is not None:
+        with atomic_path(out) as tmp:
+            fig.savefig(tmp, format=fmt, **({"dpi": PNG_DPI} if fmt == "png" else {}))
+    return fig
+
+
+def run_gauges(setup) -> dict:
+    """{label: body} of the gauges a single-run plot shows: the paper's (8th
+    and 4th beads above the interface, 4th and 8th below), as far as the
+    segments are long enough; four evenly spaced beads without an interface."""
+    k = setup.interface
+    if setup.interface_contact() is not None:
+        near, far = setup.segments[k - 1], setup.segments[k]
+        out = {}
+        for j in (8, 4):
+            if j <= near.count:
+                out[f"{_ORDINALS.get(j, f'{j}th')} {segment_name(near.name)} bead above interface"] = setup.bead(
+                    near.name, j, from_end=True)
+        for j in (4, 8):
+            if j <= far.count:
+                out[f"{_ORDINALS.get(j, f'{j}th')} {segment_name(far.name)} bead below interface"] = setup.bead(far.name, j)
+        if out:
+            return out
+    beads = sorted({int(round(x)) for x in np.linspace(1, setup.n_beads, min(4, setup.n_beads))})
+    return {f"bead {b} from the impacted end": b for b in beads}
+
+
+_ORDINALS = {4: "4th", 8: "8th"}
+
+
+def run_traces(ts, gauge, setup, out, title: str = ""):
+    """Gauge traces of a single run (`jaxgran plot RUN`): the dynamic reading
+    (reading minus static reading) of each gauge of `run_gauges`, offset for
+    legibility, against time in µs. `gauge[time, bead]` in N, bead 1..N as
+    columns 0..N-1. Writes `out` by its extension (None: nothing). Returns the Figure."""
+    fmt = None if out is None else _format_of(out)
+    fig = new_figure(figsize=(7.5, 4.8))
+    ax = fig.subplots()
+    t = np.asarray(ts) * 1e6
+    g = np.asarray(gauge)
+    traces = {label: g[:, body - 1] - g[0, body - 1] for label, body in run_gauges(setup).items()}
+    span = max(float(np.ptp(x)) for x in traces.values()) or 1.0
+    for j, (label, y) in enumerate(traces.items()):
+        ax.plot(t, y - 0.8 * span * j, lw=1.0, label=label)
+    # offset traces: a force scale bar instead of tick values that would mislead
+    bar = _nice(span / 4)
+    y0 = -0.8 * span * (len(traces) - 1)
+    ax.plot([t[0] - 0.03 * t[-1]] * 2, [y0, y0 + bar], color="k", lw=2.5)
+    ax.text(t[0] - 0.04 * t[-1], y0 + bar / 2, f"{bar:g} N ", va="center", ha="right", fontsize=8)
+    ax.set_xlim(t[0] - 0.12 * t[-1], t[-1])
+    ax.set_yticks([])
+    ax.set_xlabel("time (µs)")
+    ax.set_ylabel("gauge force minus static force (N), traces offset")
+    ax.legend(fontsize=7, loc="upper right")
+    ax.set_title(title or f"gauge forces, {setup.n_beads} beads", fontsize=9)
     if fmt is not None:
         with atomic_path(out) as tmp:
             fig.savefig(tmp, format=fmt, **({"dpi": PNG_DPI} if fmt == "png" else {}))

@@ -237,8 +237,22 @@ def loads(text) -> tuple[Setup, dict]:
     try:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
-        raise ScenarioError(f"invalid TOML: {e}") from None
+        raise ScenarioError(f"invalid TOML: {e}{_offending_line(text, str(e))}") from None
     return from_dict(doc)
+
+
+def _offending_line(text: str, message: str) -> str:
+    """': `LINE`' quoted from the text at the line a TOML error names (its
+    messages give a position, not the key: 'Cannot overwrite a value')."""
+    import re
+
+    m = re.search(r"at line (\d+)", message)
+    lines = text.splitlines()
+    if not m or not 1 <= int(m.group(1)) <= len(lines):
+        return ""
+    line = lines[int(m.group(1)) - 1].strip()
+    hint = " (a key given twice?)" if "overwrite" in message else ""
+    return f": `{line}`{hint}"
 
 
 def load(path) -> tuple[Setup, dict]:

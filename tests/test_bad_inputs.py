@@ -121,3 +121,29 @@ def test_output_path_checked_before_the_work(tmp_path):
         main(["simulate", "--preset", "fig2", "--t-end", str(T), "--out", str(tmp_path / "d.npz")])
     with pytest.raises(SystemExit, match="cannot create its directory"):
         main(["simulate", "--preset", "fig2", "--t-end", str(T), "--out", "/proc/nope/x.npz"])
+
+
+def test_duplicated_toml_key_is_quoted():
+    text = jg.scenario.dumps(FIG2).replace("[striker]\n", "[striker]\nmass = 1e-3\n", 1)
+    with pytest.raises(jg.scenario.ScenarioError, match=r"Cannot overwrite a value .*: `mass = .*` \(a key given twice\?\)"):
+        jg.scenario.loads(text)
+
+
+def test_plot_a_run_and_refuse_foreign_files(tmp_path, capsys):
+    """`jaxgran plot` draws a run's gauge traces (.npz or .nc), and says what
+    a foreign, empty or truncated file is and what it expected."""
+    for ext in (".npz", ".nc"):
+        run = tmp_path / f"run{ext}"
+        assert main(["simulate", "--preset", "fig2", "--t-end", str(T), "--out", str(run)]) == 0
+        png = tmp_path / f"run{ext}.png"
+        assert main(["plot", str(run), "--out", str(png)]) == 0
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    for name, content in (("empty.npz", b""), ("cut.nc", b"\x89HDF\r\n"), ("notes.npz", b"hello")):
+        f = tmp_path / name
+        f.write_bytes(content)
+        with pytest.raises(SystemExit, match=f"{name}: .*expected a jaxgran sweep or run"):
+            main(["plot", str(f)])
+    foreign = tmp_path / "foreign.npz"
+    np.savez(foreign, x=np.arange(3))
+    with pytest.raises(SystemExit, match="neither a jaxgran sweep nor a run"):
+        main(["plot", str(foreign)])
