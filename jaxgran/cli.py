@@ -248,7 +248,7 @@ def main(argv=None) -> int:
     try:
         return args.func(args)
     except KeyboardInterrupt:
-        print("jaxgran: interrupted", file=sys.stderr)
+        print("\njaxgran: interrupted", file=sys.stderr)  # on its own line after a progress bar
         return 130
 
 

@@ -147,3 +147,22 @@ def test_plot_a_run_and_refuse_foreign_files(tmp_path, capsys):
     np.savez(foreign, x=np.arange(3))
     with pytest.raises(SystemExit, match="neither a jaxgran sweep nor a run"):
         main(["plot", str(foreign)])
+
+
+def test_ctrl_c_exits_130_with_one_line(tmp_path):
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "s.npz"
+    p = subprocess.Popen([sys.executable, "-m", "jaxgran", "sweep", "--preset", "fig2", "--axis",
+                          "magnetic_force=0:5:4000", "--chunk-size", "2", "--observable", "energy_error",
+                          "--t-end", "2e-4", "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         text=True)
+    time.sleep(6)
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=60)
+    assert p.returncode == 130, err[-2000:]
+    assert "Traceback" not in err and err.strip().splitlines()[-1] == "jaxgran: interrupted"
+    assert not out.exists()
