@@ -149,6 +149,7 @@ def test_plot_a_run_and_refuse_foreign_files(tmp_path, capsys):
         main(["plot", str(foreign)])
 
 
+@pytest.mark.slow  # a real SIGINT to a running sweep: ~10 s, run by .ci/run after the default suite
 def test_ctrl_c_exits_130_with_one_line(tmp_path):
     import signal
     import subprocess
