@@ -142,7 +142,7 @@ def _read_result(path):
     from . import scenario
     from .datasets import FORMAT_RUN, FORMAT_SWEEP, read_netcdf
     from .io import read_npz
-    from .sweeps import load_sweep
+    from .sweeps import sweep_from_dataset, sweep_from_npz
 
     what = "a jaxgran sweep or run (.nc or .npz, written by jaxgran sweep or jaxgran simulate)"
     ext = os.path.splitext(str(path))[1].lower()
@@ -157,11 +157,11 @@ def _read_result(path):
                 return "run", (ds["time"].values, ds["gauge"].values, scenario.from_dict(meta["setup"])[0])
             if fmt != FORMAT_SWEEP:
                 raise ValueError(f"a netCDF file, but not one written by jaxgran (format {fmt!r})")
-            return "sweep", load_sweep(path)
+            return "sweep", sweep_from_dataset(ds, path)
         if ext == ".npz":
             arrays, meta = read_npz(path)
             if meta.get("format") == "jaxgran-sweep-1":
-                return "sweep", load_sweep(path)
+                return "sweep", sweep_from_npz(arrays, meta, path)
             if "setup" in meta and "gauge" in arrays and "t" in arrays:
                 return "run", (arrays["t"], arrays["gauge"], scenario.from_dict(meta["setup"])[0])
             raise ValueError("an .npz file, but neither a jaxgran sweep nor a run with gauges saved")

@@ -182,12 +182,7 @@ def check_distinct(setup: Setup, names_) -> list[Param]:
     return params
 
 
-def unit(setup: Setup, name: str) -> str:
-    """The SI unit of parameter `name`."""
-    return resolve(setup, name).unit
-
-
-def _trailing(param: Param, setup: Setup) -> tuple[tuple[int, ...], ...]:
+def _trailing(param: Param) -> tuple[tuple[int, ...], ...]:
     """The shapes a whole value of `param` may have (after any lane axes)."""
     e = param.entry
     if param.index is not None or e.spec.shape == "scalar":
@@ -223,7 +218,7 @@ def set_params(setup: Setup, values: dict, *, batch_shape: tuple[int, ...] = ())
         value = jnp.asarray(value, dtype=float)
         p.entry.spec.check(p.name, value)
         shape = tuple(jnp.shape(value))
-        allowed = _trailing(p, setup)
+        allowed = _trailing(p)
         if shape[:nb] != tuple(batch_shape) or shape[nb:] not in allowed:
             want = " or ".join(str(tuple(batch_shape) + a) for a in allowed)
             raise ValueError(f"parameter {p.name!r} must have shape {want}, got {shape}")
@@ -313,9 +308,3 @@ def _first_bad_lane(check, name, value, batch_ndim):
         except ValueError:
             return list(idx)
     return None
-
-
-def table_rows(setup: Setup) -> list[dict]:
-    """The parameter table of `setup` as rows (name, unit, doc, shape, active)."""
-    return [{"name": n, "unit": e.spec.unit, "doc": e.spec.doc, "shape": e.spec.shape,
-             "active": e.inactive is None, "why_inactive": e.inactive} for n, e in entries(setup).items()]

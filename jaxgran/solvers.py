@@ -218,11 +218,6 @@ def solver_name(solver) -> str:
                      "VelocityVerlet, PEFRL, diffrax.Tsit5, diffrax.Dopri5 or diffrax.Dopri8")
 
 
-def check_solver(solver) -> None:
-    """Raise ValueError unless `solver` names a known solver (see `solver_name`)."""
-    solver_name(solver)
-
-
 def adaptive_solver(name: str) -> diffrax.AbstractSolver:
     """A fresh diffrax adaptive solver by name."""
     name = solver_name(name)

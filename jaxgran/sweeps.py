@@ -131,8 +131,17 @@ def load_sweep(path) -> SweepResult:
     """Read a file written by `SweepResult.save` (.nc or .npz), exactly."""
     path = str(path)
     if _file_kind(path) == "nc":
-        return SweepResult(**sweep_fields(read_netcdf(path), path))
-    arrays, meta = read_npz(path)
+        return sweep_from_dataset(read_netcdf(path), path)
+    return sweep_from_npz(*read_npz(path), path)
+
+
+def sweep_from_dataset(ds, path="dataset") -> SweepResult:
+    """The `SweepResult` of a Dataset read from a jaxgran .nc file."""
+    return SweepResult(**sweep_fields(ds, path))
+
+
+def sweep_from_npz(arrays: dict, meta: dict, path="arrays") -> SweepResult:
+    """The `SweepResult` of the arrays and metadata read from a jaxgran .npz file."""
     if meta.get("format") != "jaxgran-sweep-1":
         raise ValueError(f"{path}: not a jaxgran sweep file")
     axes = tuple(meta["axes"])
