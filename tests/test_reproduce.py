@@ -81,6 +81,7 @@ def png_size(path):
     return w, h
 
 
+@pytest.mark.slow  # the reproduce --fast run (~30 s): run by .ci/run after the default suite
 def test_every_promised_file_and_the_report_parses(report):
     """Every figure is a valid, complete PNG of a plausible size for a matplotlib
     figure (a few inches at ~100 dpi: hundreds to a few thousand pixels a side)."""
@@ -97,6 +98,7 @@ def test_every_promised_file_and_the_report_parses(report):
     assert md.count("\n| ") >= 10 and "Where we differ" in md
 
 
+@pytest.mark.slow  # the reproduce --fast run (~30 s): run by .ci/run after the default suite
 def test_no_reflected_compression_without_preload(report):
     """Fig. 1 (no preload): no reflected compression pulse in the steel. By the
     report's definition (a later local maximum above 10 % of the incident peak at
@@ -107,6 +109,7 @@ def test_no_reflected_compression_without_preload(report):
     assert ours["largest_after_incident_4th"] < 0.1
 
 
+@pytest.mark.slow  # the reproduce --fast run (~30 s): run by .ci/run after the default suite
 def test_reflected_compression_with_preload(report):
     """Fig. 2 (2.38 N): a reflected compression pulse exists, smaller than the
     incident one (it carries part of its energy), and arrives late. An immediate
@@ -123,6 +126,7 @@ def test_reflected_compression_with_preload(report):
     assert ours["delay_s"] > round_trip, (ours["delay_s"], round_trip)
 
 
+@pytest.mark.slow  # the reproduce --fast run (~30 s): run by .ci/run after the default suite
 def test_energy_shares_are_fractions_and_obey_the_partition(report):
     """Row 1: transmitted shares of E_in. The exact partition's parts are all
     non-negative (convexity of U), so every share lies in [0, 1] and the kinetic
@@ -142,6 +146,7 @@ def test_energy_shares_are_fractions_and_obey_the_partition(report):
     assert r1["kinetic_only"] > r2["kinetic_only"]
 
 
+@pytest.mark.slow  # the reproduce --fast run (~30 s): run by .ci/run after the default suite
 def test_backward_motion_of_the_second_steel_bead(report):
     """Rows 2 and 3 (fig1): the beads moving back are a subset of the steel side,
     so their kinetic share is at most the steel side's; the 2nd steel bead, moving
@@ -157,6 +162,7 @@ def test_backward_motion_of_the_second_steel_bead(report):
     assert r2["exact_steel_side_500us"] + row(rep, "1", "fig1")["ours"]["exact_partition"] <= 1 + 1e-5
 
 
+@pytest.mark.slow  # the reproduce --fast run (~30 s): run by .ci/run after the default suite
 def test_gap_threshold_against_the_static_interface_force(report):
     """Row 5 (fig2 preload). The interface's static force is F_m + g x (mass of the
     21 beads above it), 2.4727 N, computed here from the preset's constants. A gap
@@ -175,6 +181,7 @@ def test_gap_threshold_against_the_static_interface_force(report):
     assert th["reflected_ratio_4th"] > 0.1 and th["reflection_delay_s"] > 0
 
 
+@pytest.mark.slow  # the reproduce --fast run (~30 s): run by .ci/run after the default suite
 def test_fig3_fast_conserves_energy(report):
     """Row 6 (fast, 400 beads, 4 ms): the default step's design criterion,
     max |energy_error| < 1e-5 (solve.STEP_FACTORS), holds on the long chain too."""
@@ -188,6 +195,7 @@ def test_gaps_open_near_interface_in_both_cases(fig1_run, fig2_run):
         assert any(g["opened"] for g in an["gaps"])
 
 
+@pytest.mark.slow  # the reproduce --fast run (~30 s): run by .ci/run after the default suite
 def test_reverse_runs_complete_and_partition_sums(report):
     """Row 7, the diode. Energy is conserved in both reversed runs (the parts sum to
     E_in). Linear long-wave theory reflects the same share, ((Z_s - Z_p)/(Z_s + Z_p))^2
