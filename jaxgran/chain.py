@@ -400,3 +400,34 @@ def static_state(setup: Setup, law: AbstractContact | None = None):
         u_beads = jnp.cumsum(delta0[1:][::-1])[::-1]
     u0 = jnp.concatenate([u_beads[:1], u_beads])
     return F0, delta0, u0
+
+
+# ---- structural maps --------------------------------------------------------------
+
+
+def _flip(x):
+    # one bead's worth of values per entry: reverse the bead order, leave a single value
+    return None if x is None else (jnp.flip(x, -1) if jnp.ndim(x) >= 1 else x)
+
+
+def reversed_chain(setup: Setup) -> Setup:
+    """The same column struck from its other end: the segments and every
+    per-bead array in reverse order, the interface at the same contact, the
+    same striker, wall and loads. The magnetic force stays on bead 1, now the
+    first bead of the former last segment, so the interface carries the same
+    static force when the segments' weights are small (the convention of the
+    `fig2_reversed` preset: docs/physics.md, "The experiment and the presets").
+
+    Traceable: the reversed set-up is built from the same leaves, so a
+    derivative taken through both directions covers both (the diode objective).
+    Unbatched set-ups only.
+    """
+    segments = []
+    for s in reversed(setup.segments):
+        material = eqx.tree_at(lambda m: m.E, s.material, _flip(s.material.E))
+        segments.append(Segment(material, s.count, _flip(s.diameter), _flip(s.mass), name=s.name))
+    return Setup(
+        setup.striker, tuple(segments), setup.wall, gravity=setup.gravity, magnetic_force=setup.magnetic_force,
+        forces=_flip(setup.forces), interface=len(segments) - setup.interface, contact=setup.contact,
+        dissipation=setup.dissipation,
+    )
