@@ -166,7 +166,14 @@ def solve_setup(setup: Setup, cfg: SolveConfig):
         solver = adaptive_solver(cfg.solver)
         controller = diffrax.PIDController(rtol=cfg.rtol, atol=cfg.atol)
         dt0 = cfg.dt0
-    adjoint = diffrax.ForwardMode() if cfg.adjoint == "forward" else diffrax.RecursiveCheckpointAdjoint()
+    if cfg.adjoint == "forward":
+        adjoint = diffrax.ForwardMode()
+    else:
+        # fixed steps: one checkpoint per step (max_steps = saves + 1, a few MB),
+        # so the reverse pass recomputes nothing (5x a solve instead of 10x);
+        # adaptive runs keep diffrax's logarithmic default
+        ckpt = cfg.max_steps if cfg.solver in FIXED_STEP else None
+        adjoint = diffrax.RecursiveCheckpointAdjoint(checkpoints=ckpt)
     sol = diffrax.diffeqsolve(
         diffrax.ODETerm(_vector_field),
         solver,
