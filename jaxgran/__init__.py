@@ -17,17 +17,20 @@ import types
 from ._version import __version__
 
 _SUBMODULES = (
-    "batch", "chain", "contact", "datasets", "devices", "dynamics", "energy", "io", "materials", "observables",
-    "params", "plots", "presets", "refine", "reproduce", "results", "scenario", "sensitivity", "signals",
+    "batch", "chain", "contact", "datasets", "devices", "dynamics", "energy", "io", "materials", "objectives",
+    "observables", "optimise", "params", "plots", "presets", "refine", "reproduce", "results", "scenario", "sensitivity", "signals",
     "solution", "solve", "solvers", "stepping", "sweeps", "threshold",
 )
 _NAMES = {
-    "Segment": "chain", "Setup": "chain", "Striker": "chain", "Wall": "chain", "static_state": "chain",
+    "Segment": "chain", "Setup": "chain", "Striker": "chain", "Wall": "chain", "reversed_chain": "chain",
+    "static_state": "chain",
     "AbstractContact": "contact", "Hertz": "contact", "LinearDashpot": "contact", "hertz_force": "contact",
     "hertz_potential": "contact", "hertz_prefactor": "contact",
     "parameter": "_fields",
     "ChainDynamics": "dynamics", "dynamics": "dynamics",
     "Material": "materials",
+    "OBJECTIVES": "objectives", "Objective": "objectives",
+    "OptimiseResult": "optimise", "TotalMass": "optimise", "optimise": "optimise",
     "validate": "params",
     "describe": "scenario",
     "FIELDS": "solution", "Result": "solution", "Solution": "solution", "SolverError": "solution",
@@ -45,7 +48,7 @@ __all__ = sorted([*_NAMES, *_SUBMODULES, "__version__"])
 
 
 # functions named like their module: `jg.sensitivity(...)`, `jg.dynamics(...)`
-_SHADOWED = {"dynamics", "sensitivity"}
+_SHADOWED = {"dynamics", "optimise", "sensitivity"}
 
 
 def __getattr__(name):

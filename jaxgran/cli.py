@@ -134,6 +134,85 @@ def cmd_sweep(args) -> int:
     return 1 if res.failed.all() else 0
 
 
+def _parse_range(flag: str, text: str):
+    """NAME=LO:HI -> (name, lo, hi), finite with lo < hi."""
+    import math
+
+    name, sep, spec = text.partition("=")
+    lo, sep2, hi = spec.partition(":")
+    try:
+        lo, hi = float(lo), float(hi)
+    except ValueError:
+        lo = hi = float("nan")
+    if not (sep and sep2 and name.strip() and math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+        raise SystemExit(f"error: {flag} {text!r}: expected NAME=LO:HI with finite LO < HI (SI units)")
+    return name.strip(), lo, hi
+
+
+def cmd_optimise(args) -> int:
+    import json
+
+    from . import scenario
+    from .io import write_json, write_text
+    from .objectives import Target, resolve
+    from .optimise import TotalMass, optimise
+
+    setup, run = _load_setup(args)
+    if not args.param:
+        raise SystemExit("error: give at least one --param NAME=LO:HI")
+    bounds = {}
+    for text in args.param:
+        name, lo, hi = _parse_range("--param", text)
+        if name in bounds:
+            raise SystemExit(f"error: --param {name} given more than once; give each parameter once")
+        bounds[name] = (lo, hi)
+    if not str(args.out).endswith(".json"):
+        raise SystemExit(f"error: --out {args.out!r}: the result is written as .json")
+    if args.scenario_out is not None and not str(args.scenario_out).endswith(".toml"):
+        raise SystemExit(f"error: --scenario-out {args.scenario_out!r}: the set-up is written as .toml")
+    _check_out(args.out)
+    if args.scenario_out is not None:
+        from .io import check_writable
+
+        try:
+            check_writable(args.scenario_out)
+        except ValueError as e:
+            raise SystemExit(f"error: --scenario-out: {e}") from None
+    constraints = []
+    for text in args.fix_total or ():
+        seg, _, value = text.partition("=")
+        if not seg.endswith(".mass"):
+            raise SystemExit(f"error: --fix-total {text!r}: expected SEGMENT.mass or SEGMENT.mass=KG")
+        try:
+            constraints.append(TotalMass(seg[: -len(".mass")], float(value) if value else None))
+        except ValueError:
+            raise SystemExit(f"error: --fix-total {text!r}: {value!r} is not a mass in kg") from None
+    run = _run_options(args, run) if args.t_end is not None else dict(run)
+    options = {k: run[k] for k in ("dt", "solver", "save_every") if k in run}
+    try:
+        objective = resolve(args.objective)
+        if args.target is not None:
+            objective = Target(objective, args.target)
+        res = optimise(setup, objective, list(bounds), bounds, steps=args.steps, starts=args.starts,
+                       constraints=constraints, t_end=args.t_end, max_solves=args.max_solves, seed=args.seed,
+                       progress=not args.quiet, maximise=args.maximise, **options)
+    except (ValueError, TypeError) as e:
+        raise SystemExit(f"error: {e}") from None
+    except RuntimeError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 1
+    write_json(args.out, res.to_dict())
+    if args.scenario_out is not None:
+        write_text(args.scenario_out, scenario.dumps(res.setup, res.run_options()))
+    sense = "max" if res.maximise else "min"
+    print(f"optimise {res.objective_name} ({sense}): {res.initial:.6g} -> {res.objective:.6g} {res.unit}  "
+          f"solves {res.n_solves}  {res.mode} mode  {res.wall_time:.1f} s  stopped: {res.stopped}")
+    for name, value in res.params.items():
+        print(f"  {name} = {json.dumps(res.to_dict()['params'][name])}")
+    print(f"wrote {args.out}" + (f" and {args.scenario_out}" if args.scenario_out else ""))
+    return 0
+
+
 def _read_result(path):
     """('sweep', SweepResult) or ('run', (t, gauge, setup, title)) from a file
     jaxgran wrote; SystemExit saying what the file is otherwise."""
@@ -197,7 +276,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("simulate", help="run one set-up and write an .npz")
     s.add_argument("file", nargs="?", help="scenario TOML file")
-    s.add_argument("--preset", help="a preset name (fig1, fig2, fig3, fig1_reversed, fig2_reversed)")
+    s.add_argument("--preset", help="a preset name (fig1, fig2, fig3, fig1_reversed, fig2_reversed, protector)")
     s.add_argument("--t-end", dest="t_end", type=float, help="end time, s")
     s.add_argument("--save-every", dest="save_every", type=float, help="save interval, s")
     s.add_argument("--dt", type=float, help="fixed step, s (default: automatic)")
@@ -230,6 +309,28 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--observable", help="which observable (default: the first)")
     s.add_argument("--out", help="output .png, .pdf or .svg (default: a .png beside the input)")
     s.set_defaults(func=cmd_plot)
+
+    s = sub.add_parser("optimise", help="design by gradient: optimise parameters for an objective (writes .json)")
+    s.add_argument("file", nargs="?", help="scenario TOML file")
+    s.add_argument("--preset", help="a preset name (fig2, protector, ...)")
+    s.add_argument("--objective", required=True,
+                   help="peak_wall_force, transmitted_impulse, transmitted_energy, reflected_fraction, "
+                        "diode_asymmetry, or any observable of the registry")
+    s.add_argument("--target", type=float, help="minimise (objective - TARGET)^2 instead")
+    s.add_argument("--maximise", action="store_true", help="maximise instead of minimise")
+    s.add_argument("--param", action="append", help="NAME=LO:HI, SI units (repeatable; per-bead arrays: "
+                   "LO and HI apply to every bead)")
+    s.add_argument("--fix-total", dest="fix_total", action="append",
+                   help="SEGMENT.mass[=KG]: keep the segment's total mass (default: as in the set-up)")
+    s.add_argument("--starts", type=int, default=1, help="starting points, run as one vmapped batch")
+    s.add_argument("--steps", type=int, default=100, help="gradient steps per start (default 100)")
+    s.add_argument("--max-solves", dest="max_solves", type=int, help="stop before exceeding this many solves")
+    s.add_argument("--t-end", dest="t_end", type=float, help="end time of each simulation, s")
+    s.add_argument("--seed", type=int, default=0, help="seed of the starting points after the first")
+    s.add_argument("--quiet", action="store_true", help="no progress bar")
+    s.add_argument("--out", required=True, help="result .json (objective, initial, params, n_solves, history)")
+    s.add_argument("--scenario-out", dest="scenario_out", help="the optimised set-up as a scenario .toml")
+    s.set_defaults(func=cmd_optimise)
 
     s = sub.add_parser("reproduce", help="reproduce the paper's figures and numbers")
     s.add_argument("--out", default="jaxgran-out", help="output directory (default ./jaxgran-out)")

@@ -157,3 +157,33 @@ def decorated(material: Material, count: int, d_large: float, d_small: float, *,
     check_positive("decorated: d_small", d_small)
     d = np.where(np.arange(count) % 2 == 0, float(d_large), float(d_small))
     return Segment(material, count, d, name=name)
+
+
+# ---- design problems -----------------------------------------------------------------
+
+
+def protector(n_chain: int = 10, n_protector: int = 10) -> Setup:
+    """A granular protector (the design problem of `jaxgran.optimise`): a
+    stainless-steel sphere (the steel bead's mass, 0.44 m/s) strikes
+    `n_chain` stainless-steel beads, which carry the pulse into `n_protector`
+    beads in front of a steel wall. The protector starts as stainless-steel
+    beads (one mass and modulus per bead, so that each can be designed); no
+    gravity, no preload. After Fraternali, Porter and Daraio, Mech. Adv.
+    Mat. Struct. 17, 1 (2010), where the protector's layers are designed to
+    lower the force on the wall."""
+    check_count("protector: n_chain", n_chain)
+    check_count("protector: n_protector", n_protector)
+    steel = materials.ss316()
+    striker = Striker(STEEL_BEAD_MASS, IMPACT_VELOCITY, steel, shape="sphere", diameter=BEAD_DIAMETER)
+    shield = Material(np.full(n_protector, float(steel.E)), steel.nu, steel.density, name="protector")
+    return Setup(
+        striker,
+        (Segment(steel, n_chain, BEAD_DIAMETER, STEEL_BEAD_MASS, name="steel"),
+         Segment(shield, n_protector, np.full(n_protector, BEAD_DIAMETER), np.full(n_protector, STEEL_BEAD_MASS),
+                 name="protector")),
+        Wall(materials.ss316()), interface=1,
+    )
+
+
+_PRESETS["protector"] = protector
+RUN_DEFAULTS["protector"] = {"t_end": 1e-3, "save_every": 1e-6}
