@@ -562,3 +562,49 @@ def run_traces(ts, gauge, setup, out, title: str = ""):
         with atomic_path(out) as tmp:
             fig.savefig(tmp, format=fmt, **({"dpi": PNG_DPI} if fmt == "png" else {}))
     return fig
+
+
+# ---- switching curves (`jaxgran threshold` with several velocities) -------------
+
+
+def switching_curve_figure(curve, out, *, param: str, unit: str, observable: str = "reflected_fraction"):
+    """F*(v): the threshold of `param` (SI `unit`) against the striker's impact
+    velocity (m/s), from a `jaxgran.threshold.SwitchingCurve`, with the fitted
+    power law C v^p over the found points, and the velocities without a
+    threshold in the bracket marked along the bottom edge (never drawn as a
+    value).
+
+    `observable` names the observable whose crossing of `curve.level` defines
+    the threshold (a registry name or an observable's `name`). `out` is the
+    file to write, PNG, PDF or SVG by its extension (None: write nothing).
+    Returns the Figure."""
+    fmt = None if out is None else _format_of(out)
+    shown, scale = _display_unit(unit)
+    v = np.asarray(curve.velocities, dtype=float)
+    y = np.asarray(curve.thresholds, dtype=float)
+    found = np.asarray(curve.found, dtype=bool) & np.isfinite(y)
+    fig = new_figure(figsize=(6.4, 4.8))
+    ax = fig.subplots()
+    # linear axes: with a few velocities over a narrow range, log axes would
+    # carry one tick label or none; the fit line shows the power law
+    ax.plot(v[found], y[found] * scale, "o", color="C0", label="threshold found (safeguarded Newton)")
+    C, p = curve.power_law
+    if found.sum() >= 2 and np.isfinite(C) and np.isfinite(p):
+        vv = np.linspace(v[found].min(), v[found].max(), 200)
+        unit_text = f" {unit}" if shown else ""
+        ax.plot(vv, C * vv**p * scale, "--", color="C1", lw=1.0,
+                label=f"fit: {C:.4g}{unit_text} × (v / 1 m/s)$^{{{p:.4g}}}$")
+    if (~found).any():
+        # blended transform: x in data (m/s), y at the bottom edge of the axes
+        ax.plot(v[~found], np.zeros(int((~found).sum())), "x", color="C3", ms=9, clip_on=False,
+                transform=ax.get_xaxis_transform(), label="no threshold found in the bracket")
+    ax.set_xlabel("striker impact velocity (m/s)")
+    ax.set_ylabel(_wrap(f"threshold {quantity_label(param, unit)}", 44))
+    ax.set_title(_wrap(f"Switching curve: {quantity_name(param)} at which the {quantity_name(observable)} "
+                       f"crosses {curve.level:.4g}", 64) + f"\n{int(found.sum())} of {v.size} velocities, "
+                 f"{curve.n_solves} simulations", fontsize=9)
+    ax.legend(fontsize=7)
+    if fmt is not None:
+        with atomic_path(out) as tmp:
+            fig.savefig(tmp, format=fmt, **({"dpi": PNG_DPI} if fmt == "png" else {}))
+    return fig
