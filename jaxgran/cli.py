@@ -404,16 +404,19 @@ def _threshold_inputs(args):
     except ValueError as e:
         refuse("--observable", e)
 
-    try:
-        t_end = default["t_end"] if args.t_end is None else check_time("--t-end", args.t_end)
-        dt = args.dt if args.dt is not None else run.get("dt")
-        if dt is not None:
-            dt = check_time("--dt" if args.dt is not None else "the [run] table's dt", dt)
-        save_every = args.save_every if args.save_every is not None else run.get("save_every")
-        save_every = default["save_every"] if save_every is None else check_time(
-            "--save-every" if args.save_every is not None else "the [run] table's save_every", save_every)
-    except ValueError as e:
-        raise SystemExit(f"error: {e}") from None
+    def seconds(flag, flag_value, key, fallback):
+        """The time from the flag, else the [run] table's `key`, else `fallback`, checked."""
+        where, value = (flag, flag_value) if flag_value is not None else (f"[run] {key}", run.get(key))
+        if value is None:
+            return fallback
+        try:
+            return check_time(where, value)
+        except ValueError as e:
+            refuse(where, str(e).removeprefix(f"{where} "))
+
+    t_end = seconds("--t-end", args.t_end, None, default["t_end"])  # [run] t_end: a simulation's, not the search's
+    dt = seconds("--dt", args.dt, "dt", None)
+    save_every = seconds("--save-every", args.save_every, "save_every", default["save_every"])
     if save_every > t_end:
         refuse("--save-every", f"the save interval {save_every:g} s exceeds the run's --t-end {t_end:g} s")
     try:  # a window past t_end would be read from the last save: a wrong number without a word
