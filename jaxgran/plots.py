@@ -599,7 +599,7 @@ def switching_curve_figure(curve, out, *, param: str, unit: str, observable: str
         ax.plot(v[~found], np.zeros(int((~found).sum())), "x", color="C3", ms=9, clip_on=False,
                 transform=ax.get_xaxis_transform(), label="no threshold found in the bracket")
     ax.set_xlabel("striker impact velocity (m/s)")
-    ax.set_ylabel(_wrap(f"threshold {quantity_label(param, unit)}", 44))
+    ax.set_ylabel(_wrap(f"threshold {quantity_label(param, unit)}", 56))
     ax.set_title(_wrap(f"Switching curve: {quantity_name(param)} at which the {quantity_name(observable)} "
                        f"crosses {curve.level:.4g}", 64) + f"\n{int(found.sum())} of {v.size} velocities, "
                  f"{curve.n_solves} simulations", fontsize=9)
