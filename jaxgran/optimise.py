@@ -34,7 +34,7 @@ from ._checks import check_time
 from .batch import choose_dt_batch
 from .chain import Setup, reversed_chain
 from .objectives import DiodeAsymmetry, Objective
-from .params import as_beads, check_distinct, set_params, stack, validate
+from .params import check_distinct, set_params, stack, validate
 from .params import get as get_param
 from .solution import SUCCESS, Result, result_code
 from .solve import has_damping, make_config, solve_setup, wrap
@@ -369,9 +369,9 @@ def _reparam(setup, names, resolved, bounds, constraints, scales=None):
         totals[match[0].name] = c.value
     los, his, shapes, tots, scale_of, start = [], [], [], [], [], {}
     for name, p in zip(names, resolved):
+        # the leaf's own shape: a segment holding one value is designed as one value,
+        # one holding a value per bead is designed bead by bead
         x = np.asarray(get_param(setup, name), dtype=float)
-        if p.index is None and p.entry.spec.per_bead:
-            x = np.asarray(as_beads(x, p.entry.size, 0))
         shape = x.shape
         pair = bounds[canonical[p.name]]
         try:
@@ -523,7 +523,9 @@ def optimise(
             (`objectives.OBJECTIVES`, `observables.REGISTRY`).
         params: names from the parameter table (`jaxgran.params`), including
             whole per-bead arrays (`protector.mass`) and bead entries
-            (`protector.mass[3]`).
+            (`protector.mass[3]`). A parameter keeps the shape the set-up
+            gives it: a segment with one modulus is designed as one value,
+            one with a modulus per bead (as `presets.protector`) bead by bead.
         bounds: {name: (lo, hi)} in the parameter's SI unit; lo and hi are
             one value or one per element of a per-bead array. The iterate
             never leaves them (a sigmoid reparametrisation; see the module).
@@ -548,6 +550,8 @@ def optimise(
         scales: {name: "linear" or "log"}: how z maps onto [lo, hi] (default:
             "log" for positive bounds spanning a decade or more, else "linear").
 
+    The optimiser is given the gradient of f / |f(start)| (each start's own
+    value at step 0), so that its steps do not depend on the objective's unit.
     A failed solve (non-finite, energy drift, ...) is recorded in the history
     and its step rejected: that start backs off halfway to its last good point
     and keeps its optimiser state. Returns an `OptimiseResult`.
@@ -602,6 +606,9 @@ def _run(problem: DesignProblem, opt, steps, max_solves, progress):
         code = np.where((code == SUCCESS) & ~ok & alive, int(result_code(Result.nonfinite)), code)
         if step == 0:
             initial = np.where(ok, sign * f, np.nan)
+            # the optimiser sees f / |f(start)|: Adam's eps (1e-8) is absolute, and an
+            # objective in s^2 (~1e-10) would otherwise take steps 100x too small
+            scale = np.where(ok & (np.abs(f) > 0), np.abs(f), 1.0)
         better = ok & (f < best_f)
         best_f = np.where(better, f, best_f)
         best_z[better] = np.asarray(Z)[better]
@@ -615,7 +622,7 @@ def _run(problem: DesignProblem, opt, steps, max_solves, progress):
         # a failed lane backs off halfway to its last good point; a start that fails there is dropped
         dead = ~ok & alive & np.all(np.asarray(Z) == np.asarray(good_Z), axis=1)
         alive &= ~dead
-        gz = jnp.where(jnp.asarray(ok)[:, None], jnp.asarray(np.where(np.isfinite(g), g, 0.0)), 0.0)
+        gz = jnp.where(jnp.asarray(ok)[:, None], jnp.asarray(np.where(np.isfinite(g), g, 0.0) / scale[:, None]), 0.0)
         upd, new_state = update(gz, state, Z)
         stepped = optax.apply_updates(Z, upd)
         okj = jnp.asarray(ok)
