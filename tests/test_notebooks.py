@@ -145,3 +145,22 @@ def test_switch_threshold_notebook(tmp_path):
     W = float(setup.gravity) * sum(seg.count * float(seg.bead_mass) for seg in setup.segments[: setup.interface])
     drop = natural.thresholds[k] - seconds.thresholds[k]
     assert 0.5 * W < drop < 1.5 * W, (drop, W)
+
+
+@pytest.mark.slow
+def test_design_optimisation_notebook(tmp_path):
+    ns = run_notebook(NOTEBOOKS / "design_optimisation.ipynb", tmp_path, FAST)
+    # 1: the optimiser and the threshold search find the same preload
+    assert abs(ns["r1"].params["magnetic_force"] - ns["th"].value) < 1e-3
+    # 2: the gradient design improves on the uniform start and keeps the total mass
+    r2 = ns["r2"]
+    assert r2.objective < r2.initial
+    total = ns["n_prot"] * ns["m_steel"]
+    assert abs(r2.params["protector.mass"].sum() - total) <= 1e-12 * total
+    assert ns["cma_1"]["n_solves"] == r2.n_solves and ns["cma_10"]["n_solves"] == 10 * r2.n_solves
+    # the smooth maximum lies below the sampled one, by at most T log(n_saves)
+    assert ns["peak_long"] >= r2.objective - 1e-9
+    # 3: the diode asymmetry rose; 4: the simulated delay is the one asked
+    assert ns["r3"].objective > ns["r3"].initial
+    assert abs(ns["t_new"] - ns["t_ref"] - 20e-6) < 1e-6
+    assert len(_shown_figures(ns)) == 2
