@@ -1,0 +1,172 @@
+"""Design by gradient against the alternatives, on the documented problems
+(`jaxgran.design`): the cost of one gradient step against a forward solve (time
+and compiled peak memory), and the protector designed by jaxgran's optimiser,
+by a taper sweep and by CMA-ES with the same and with 10x the solves.
+
+    python -m benchmarks.design_bench [--quick]
+
+`design_rows(bench)` adds the rows to the main benchmark (`python -m benchmarks`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import jax
+
+jax.config.update("jax_enable_x64", True)  # jaxgran needs float64
+
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+
+import jaxgran as jg  # noqa: E402
+from jaxgran import design  # noqa: E402
+from jaxgran import optimise as opt_mod  # noqa: E402
+
+
+def _peak_bytes(fn, *args) -> float:
+    """Compiled peak memory of fn(*args), bytes: XLA's temporaries plus the
+    arguments and outputs (`memory_analysis` of the compiled program)."""
+    m = fn.lower(*args).compile().memory_analysis()
+    return float(m.temp_size_in_bytes + m.argument_size_in_bytes + m.output_size_in_bytes)
+
+
+def gradient_step_cost(repeats: int) -> dict:
+    """One gradient of the 20-parameter protector (reverse mode) against one
+    forward solve of the same program, interleaved; times per repeat and the
+    compiled peak memory of each."""
+    spec = design.protector_problem()
+    pb = spec.prepare()
+    Z = jnp.asarray(pb.z0[:1])
+    pb.values(Z)
+    pb.values_and_grads(Z)  # compile both
+    times = {"forward solve": [], "gradient (reverse mode)": []}
+    for _ in range(repeats):
+        for key, f in (("forward solve", lambda: pb.values(Z)), ("gradient (reverse mode)",
+                                                                 lambda: pb.values_and_grads(Z))):
+            t = time.perf_counter()
+            f()
+            times[key].append(time.perf_counter() - t)
+    ratios = [g / f for g, f in zip(times["gradient (reverse mode)"], times["forward solve"])]
+    args = (pb.setup, Z, pb.reparam, pb.objective, pb.cfg, pb.sign)
+    mem_f = _peak_bytes(jax.jit(opt_mod._values_only.__wrapped__, static_argnums=(3, 4, 5)), *args)
+    mem_g = _peak_bytes(jax.jit(opt_mod._step_values.__wrapped__, static_argnums=(3, 4, 5, 6)), *args, pb.mode)
+    return {"times": times, "ratios": ratios, "mem_forward": mem_f, "mem_gradient": mem_g, "mode": pb.mode,
+            "n_params": pb.reparam.n, "dt": pb.cfg.dt}
+
+
+def protector_comparison(quick: bool) -> dict:
+    """The protector designed four ways on the same problem."""
+    spec = design.protector_problem(t_end=1e-3, starts=2, steps=20) if quick else design.protector_problem()
+    spec.optimise(steps=1, starts=spec.options["starts"], progress=False)  # compile the step
+    r = spec.optimise(progress=False)
+    budget = r.n_solves
+    pb = spec.prepare()
+    design.cma_es(pb, pb.z0.shape[0] * 2)  # compile the vmapped values
+    taper = design.tapered_scan(spec, np.linspace(-0.1, 0.5, 61))
+    t = time.perf_counter()
+    pb.values(pb.z0[:1])
+    out = {"uniform": {"objective": r.initial, "n_solves": 1, "wall_time": time.perf_counter() - t},
+           "taper": {"objective": taper["best"], "n_solves": taper["n_solves"], "wall_time": taper["wall_time"],
+                     "ratio": taper["best_ratio"]},
+           "jaxgran": {"objective": r.objective, "n_solves": r.n_solves, "wall_time": r.wall_time, "mode": r.mode,
+                       "masses": (r.params["protector.mass"] / jg.presets.STEEL_BEAD_MASS).tolist(),
+                       "E_GPa": (r.params["protector.E"] / 1e9).tolist()}}
+    for k in (1, 10):
+        c = design.cma_es(pb, k * budget)
+        out[f"cma x{k}"] = {"objective": c["best"], "n_solves": c["n_solves"], "wall_time": c["wall_time"]}
+    return out
+
+
+def problem_rows(quick: bool) -> dict:
+    """Problems 1, 3 and 4: value, solves, wall time, and the independent check."""
+    out = {}
+    spec = design.reflection_target(0.30)
+    r = spec.optimise(steps=100, progress=False)
+    t = time.perf_counter()
+    th = jg.find_threshold(spec.setup, level=0.30)
+    out["target reflection"] = {"optimise_s": r.wall_time, "n_solves": r.n_solves, "F": r.params["magnetic_force"],
+                                "threshold_F": th.value, "threshold_s": time.perf_counter() - t,
+                                "threshold_solves": th.n_solves}
+    spec = design.diode_problem()
+    r = spec.optimise(steps=20 if quick else 40, progress=False)
+    n = (6, 5) if quick else (21, 16)
+    grid = design.diode_map(spec, np.linspace(0, 5, n[0]), np.geomspace(0.5e9, 5e9, n[1]))
+    out["diode"] = {"optimise_s": r.wall_time, "n_solves": r.n_solves, "value": r.objective,
+                    "params": r.params, "grid_best": grid["best"], "grid_params": grid["best_params"],
+                    "grid_s": grid["wall_time"], "grid_solves": grid["n_solves"]}
+    spec = design.delay_problem(20e-6)
+    r = spec.optimise(steps=40, progress=False)
+    t_new = design.reflected_arrival(r.setup, dt=r.dt)
+    out["delay"] = {"optimise_s": r.wall_time, "n_solves": r.n_solves, "F": r.params["magnetic_force"],
+                    "delay_us": (t_new - spec.reference["t_ref"]) * 1e6}
+    return out
+
+
+def design_rows(b) -> dict:
+    """Add the design rows to a `benchmarks.run.Bench` and return the numbers."""
+    print("design by gradient (jaxgran.optimise, jaxgran.design)")
+    cost = gradient_step_cost(2 * b.repeats)
+    med_f = statistics.median(cost["times"]["forward solve"])
+    med_g = statistics.median(cost["times"]["gradient (reverse mode)"])
+    b.row("protector gradient step", "forward solve", med_f, note=f"peak {cost['mem_forward'] / 2**20:.1f} MiB")
+    b.row("protector gradient step", f"gradient, {cost['n_params']} params ({cost['mode']})", med_g,
+          note=f"x{med_g / med_f:.2f} solve (repeats {min(cost['ratios']):.2f}-{max(cost['ratios']):.2f}), peak "
+               f"{cost['mem_gradient'] / 2**20:.1f} MiB = x{cost['mem_gradient'] / cost['mem_forward']:.2f}")
+    prot = protector_comparison(b.quick)
+    for key, r in prot.items():
+        b.row("protector peak wall force", key, r["wall_time"],
+              note=f"{r['objective']:.3f} N, {r['n_solves']} solves")
+    probs = problem_rows(b.quick)
+    p = probs["target reflection"]
+    b.row("target reflection 0.30 (fig2)", "optimise", p["optimise_s"],
+          note=f"F = {p['F']:.5f} N, {p['n_solves']} solves; find_threshold {p['threshold_F']:.5f} N")
+    b.row("target reflection 0.30 (fig2)", "find_threshold", p["threshold_s"], note=f"{p['threshold_solves']} solves")
+    p = probs["diode"]
+    b.row("diode asymmetry (fig2, 0.44 m/s)", "optimise", p["optimise_s"],
+          note=f"{p['value']:.4f} at F = {p['params']['magnetic_force']:.2f} N, "
+               f"E = {p['params']['ptfe.E'] / 1e9:.2f} GPa, {p['n_solves']} solves")
+    b.row("diode asymmetry (fig2, 0.44 m/s)", "dense grid", p["grid_s"],
+          note=f"{p['grid_best']:.4f} at F = {p['grid_params']['magnetic_force']:.2f} N, "
+               f"E = {p['grid_params']['ptfe.E'] / 1e9:.2f} GPa, {p['grid_solves']} solves")
+    p = probs["delay"]
+    b.row("delay line +20 us (fig2)", "optimise", p["optimise_s"],
+          note=f"F = {p['F']:.4f} N, delay {p['delay_us']:.3f} us, {p['n_solves']} solves")
+    return {"gradient_step": cost, "protector": prot, "problems": probs}
+
+
+def design_targets(res: dict, target) -> None:
+    """The issue's design targets, through the main benchmark's `target(text, measured, met)`."""
+    cost = res["gradient_step"]
+    worst = max(cost["ratios"])
+    mem = cost["mem_gradient"] / cost["mem_forward"]
+    target("protector gradient step (20 params, reverse) <= 4x a forward solve in time, every repeat",
+           f"{statistics.median(cost['ratios']):.2f}x median, {worst:.2f}x slowest repeat", worst <= 4)
+    target("protector gradient step <= 4x a forward solve in peak memory", f"{mem:.2f}x", mem <= 4)
+    prot = res["protector"]
+    ours, cma10 = prot["jaxgran"]["objective"], prot["cma x10"]["objective"]
+    target("protector: jaxgran's optimiser reaches a lower peak wall force than CMA-ES with 10x the solves",
+           f"{ours:.3f} N ({prot['jaxgran']['n_solves']} solves) vs {cma10:.3f} N "
+           f"({prot['cma x10']['n_solves']} solves)", ours < cma10)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m benchmarks.design_bench")
+    ap.add_argument("--quick", action="store_true")
+    args = ap.parse_args(argv)
+    from .run import Bench
+
+    b = Bench(args.quick)
+    res = design_rows(b)
+    targets = []
+    design_targets(res, lambda text, measured, met: targets.append((text, measured, met)))
+    print("\ntargets (goals, not assertions):")
+    for text, measured, met in targets:
+        print(f"  [{'met' if met else 'NOT met'}] {text}: {measured}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
