@@ -123,3 +123,29 @@ def read_npz(path) -> tuple[dict, dict]:
         raise ValueError(f"{path}: its metadata entry is not valid JSON ({e}); the file is damaged or not "
                          "written by jaxgran") from None
     return arrays, metadata
+
+
+class LockedError(RuntimeError):
+    """Another live process holds the lock."""
+
+
+@contextlib.contextmanager
+def lock_file(path):
+    """Hold an exclusive `flock` on `path` (created if needed) for the block;
+    raise `LockedError` at once if another process holds it. The kernel drops
+    the lock when its holder dies, even by kill -9, so a lock is never stale.
+    Where the file system has no `flock` the block runs unlocked."""
+    import fcntl
+
+    path = os.fspath(path)
+    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)  # 0666 less the umask, as open() gives
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise LockedError(f"{path} is locked by another running process") from None
+        except OSError:
+            pass  # no flock here (some network file systems): go on without it
+        yield
+    finally:
+        os.close(fd)  # releases the lock
