@@ -5,12 +5,19 @@ over local devices and over processes (`jax.distributed`).
 Three layers: `sweep` checks and converts (axes, observables, options); the
 chunk driver runs jit(shard_map(vmap(core))) over lanes; the core (`_lane`)
 solves one lane and reduces it.
+
+A sweep can keep its finished chunks in a checkpoint directory (the "sidecar",
+`OUT.jaxgran-chunks` for the command line) and resume from them after a crash,
+a kill or a Ctrl-C: see `sweep(checkpoint=..., resume=...)`.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import functools
+import hashlib
+import json
 import math
 import os
 import sys
@@ -20,6 +27,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+from tqdm import tqdm
 
 from ._version import __version__
 from . import observables as obs_mod
@@ -27,9 +35,9 @@ from ._checks import check_time
 from .batch import choose_dt_batch
 from .chain import Setup
 from .datasets import read_netcdf, sweep_dataset, sweep_fields, write_netcdf
-from .io import read_npz, write_npz
+from .io import LockedError, lock_file, read_npz, write_json, write_npz
 from .params import check_distinct, lane, stack, validate
-from .scenario import describe
+from .scenario import describe, to_dict
 from .solution import FIELDS, SUCCESS, Result, floats_per_save, result_code, result_message
 from .solve import has_damping, make_config, solve_setup, wrap
 from .solvers import DEFAULT_SOLVER, solver_name
@@ -50,8 +58,11 @@ class SweepResult:
         observables: {name: array on the grid}.
         result: integer `Result` code of each lane (0 = success); `failed` = result != 0.
         units: {name: SI unit} for axes and observables.
-        timings: seconds spent (compile and run, per chunk).
+        timings: seconds spent (compile and run, per chunk; `chunks_resumed`:
+            how many chunks were read back from a checkpoint instead of run).
         metadata: the base set-up, run options and version.
+        checkpoint: the checkpoint directory that holds this result's chunks,
+            or None; `save` removes it once the file is written.
     """
 
     axes: tuple[str, ...]
@@ -62,6 +73,7 @@ class SweepResult:
     units: dict
     timings: dict
     metadata: dict
+    checkpoint: str | None = dataclasses.field(default=None, repr=False, compare=False)
 
     @property
     def failed(self) -> np.ndarray:
@@ -105,8 +117,14 @@ class SweepResult:
     def save(self, path) -> None:
         """Write the result atomically: `.nc` as netCDF4 (an xarray Dataset,
         compressed; opens with plain `xarray.open_dataset`), `.npz` as numpy
-        arrays with a JSON `metadata` entry."""
-        path = str(path)
+        arrays with a JSON `metadata` entry. Then remove the checkpoint
+        directory of the sweep, if any: the file now holds all it held."""
+        self._write(str(path))
+        if self.checkpoint is not None:
+            remove_checkpoint(self.checkpoint)
+            self.checkpoint = None
+
+    def _write(self, path: str) -> None:
         kind = _file_kind(path)
         if kind == "nc":
             write_netcdf(path, self.to_xarray())
@@ -217,13 +235,267 @@ def _bytes_per_lane(setup: Setup, cfg) -> int:
     return 8 * floats * 3  # outputs, the observables' temporaries, and slack
 
 
-def _progress(done: int, total: int, lanes: int, elapsed: float, stream=sys.stderr) -> None:
-    width = 30
-    fill = int(width * done / total)
-    stream.write(f"\r[{'#' * fill}{'.' * (width - fill)}] chunk {done}/{total}, {lanes} lanes, {elapsed:.1f} s")
-    if done == total:
-        stream.write("\n")
-    stream.flush()
+# Work of one default chunk on one device, in body-force evaluations (lanes x
+# steps x force evaluations per step x bodies). On a CPU core one costs ~5 ns
+# (fig2, PEFRL, measured), so a chunk takes ~2 s and the progress bar moves that
+# often; GPUs and TPUs need wide batches to be busy, so they get far more.
+_CHUNK_WORK = {"cpu": 4e8}
+_CHUNK_WORK_ACCELERATOR = 2e10
+_FORCE_EVALS = {"verlet": 1, "pefrl": 4, "tsit5": 6, "dopri5": 6, "dopri8": 12}
+
+
+def _default_chunk(setup: Setup, cfg, n_lanes: int, n_dev: int, memory_budget: float, platform: str) -> int:
+    """Lanes per chunk when `chunk_size` is not given: at most `memory_budget`
+    bytes and about two seconds of work per device (see `_CHUNK_WORK`), then
+    evened out over the chunks so that the last one is not mostly padding.
+    A function of the inputs alone (never of timings or free memory), so a
+    resumed sweep cuts its lanes into the same chunks."""
+    by_memory = max(1, int(memory_budget // _bytes_per_lane(setup, cfg)))
+    steps = max(1, math.ceil(cfg.t_end / cfg.dt * (1 - 1e-9)))
+    per_lane = steps * _FORCE_EVALS.get(cfg.solver, 6) * setup.n_bodies
+    by_work = n_dev * max(1, int(_CHUNK_WORK.get(platform, _CHUNK_WORK_ACCELERATOR) // per_lane))
+    cap = min(by_memory, by_work)
+    n = max(n_lanes, 1)
+    return math.ceil(n / math.ceil(n / cap))
+
+
+def _has_size(stream) -> bool:
+    """Whether the terminal says its size. A pseudo-terminal without one says
+    0 x 0, where tqdm would draw nothing at all."""
+    try:
+        size = os.get_terminal_size(stream.fileno())
+    except (AttributeError, ValueError, OSError):
+        return False
+    return size.columns > 0 and size.lines > 0
+
+
+def _show_progress(progress, stream) -> bool:
+    """progress=None: a bar only where `stream` is a terminal (not in logs,
+    pipes or notebooks, whose stderr is no terminal)."""
+    if progress is not None:
+        return bool(progress)
+    try:
+        return bool(stream.isatty())
+    except (AttributeError, ValueError):  # no isatty, or a closed stream
+        return False
+
+
+# ---- checkpoints: finished chunks on disk ------------------------------------------------
+#
+# A checkpoint directory holds
+#   manifest.json                the inputs' fingerprint and digest, written before the first chunk
+#   lanes-START-STOP.npz         one per finished chunk (global lanes START..STOP-1): its observables,
+#                                result codes and run time, exactly as the in-memory run holds them
+#   lock                         flock'ed while a sweep uses the directory
+# Every file is written atomically (jaxgran.io), so a kill -9 loses at most the chunk in flight.
+
+CHECKPOINT_SUFFIX = ".jaxgran-chunks"
+_MANIFEST = "manifest.json"
+_LOCK = "lock"
+_MANIFEST_FORMAT = "jaxgran-sweep-checkpoint-1"
+_CHUNK_FORMAT = "jaxgran-sweep-chunk-1"
+
+
+def default_checkpoint(out) -> str:
+    """The checkpoint directory of a sweep written to `out`: `OUT.jaxgran-chunks`, beside it."""
+    return os.fspath(out) + CHECKPOINT_SUFFIX
+
+
+def _chunk_name(start: int, stop: int) -> str:
+    return f"lanes-{start:09d}-{stop:09d}.npz"
+
+
+def _is_chunk(name: str) -> bool:
+    return name.startswith("lanes-") and name.endswith(".npz")
+
+
+def _is_ours(name: str) -> bool:
+    """A file a checkpoint directory may hold: ours, or a temporary of ours."""
+    return (name in (_MANIFEST, _LOCK) or name.startswith(_LOCK + "-") or _is_chunk(name)
+            or (name.startswith(".") and ".jaxgran-tmp-" in name))
+
+
+def checkpoint_chunks(directory) -> int:
+    """The number of finished chunks in a checkpoint directory (0 if there is none)."""
+    try:
+        return sum(_is_chunk(n) for n in os.listdir(directory))
+    except OSError:
+        return 0
+
+
+def remove_checkpoint(directory) -> None:
+    """Remove a checkpoint directory: its chunks first and its manifest last (a
+    kill half-way leaves a directory that still explains itself), then the
+    directory if jaxgran created it and nothing else is in it. Files that are
+    not a checkpoint's are never touched."""
+    directory = os.fspath(directory)
+    try:
+        names = os.listdir(directory)
+    except FileNotFoundError:
+        return
+    try:
+        with open(os.path.join(directory, _MANIFEST), encoding="utf-8") as f:
+            created = bool(json.load(f).get("created_directory", False))
+    except (OSError, ValueError, AttributeError):
+        created = False
+    last = [_MANIFEST, _LOCK]
+    for name in sorted(n for n in names if _is_ours(n) and n not in last) + last:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(os.path.join(directory, name))
+    if created:
+        with contextlib.suppress(OSError):  # not empty: someone put files there; leave them
+            os.rmdir(directory)
+
+
+def _fingerprint(setup, axes: dict, mode: str, labels, cfg, chunk: int, n_dev: int, n_proc: int,
+                 platform: str) -> dict:
+    """Everything that decides the bits of a sweep's result. Custom observables
+    enter by name only: changing one's function without renaming it is not seen."""
+    axes_fp = {}
+    for name, v in axes.items():
+        v = np.ascontiguousarray(v, dtype=float)
+        axes_fp[name] = {"shape": list(v.shape), "sha256": hashlib.sha256(v.tobytes()).hexdigest()}
+    return {
+        "jaxgran_version": __version__, "jax_version": jax.__version__, "platform": platform,
+        "devices": n_dev, "processes": n_proc, "setup": to_dict(setup), "axes": axes_fp, "mode": mode,
+        "observables": list(labels), "config": json.loads(json.dumps(dataclasses.asdict(cfg))),
+        "dt": cfg.dt, "chunk_size": chunk,
+    }
+
+
+def _digest(fingerprint: dict) -> str:
+    return hashlib.sha256(json.dumps(fingerprint, sort_keys=True).encode()).hexdigest()
+
+
+def _flat(d, prefix=""):
+    if isinstance(d, dict):
+        out = {}
+        for k, v in d.items():
+            out |= _flat(v, f"{prefix}{k}.")
+        return out
+    if isinstance(d, list) and d and all(isinstance(x, dict) for x in d):  # e.g. the segments
+        out = {}
+        for i, v in enumerate(d):
+            out |= _flat(v, f"{prefix}{i}.")
+        return out
+    return {prefix[:-1]: d}
+
+
+def _differences(old: dict, new: dict, most: int = 6) -> str:
+    a, b = _flat(old), _flat(new)
+    keys = [k for k in sorted(a.keys() | b.keys()) if a.get(k, "(absent)") != b.get(k, "(absent)")]
+    text = ", ".join(f"{k}: {a.get(k, '(absent)')!r} -> {b.get(k, '(absent)')!r}"
+                     if len(repr(a.get(k))) + len(repr(b.get(k))) < 80 else k for k in keys[:most])
+    return text + (f" and {len(keys) - most} more" if len(keys) > most else "") if keys else "(unknown)"
+
+
+class _Checkpoint:
+    """The checkpoint directory of one sweep in this process (see the section comment)."""
+
+    def __init__(self, directory, fingerprint: dict, resume: bool, proc: int, n_proc: int):
+        self.dir = os.path.abspath(os.fspath(directory))
+        self.shown = os.fspath(directory)
+        self.fingerprint = fingerprint
+        self.digest = _digest(fingerprint)
+        self.resume = resume
+        self.proc, self.n_proc = proc, n_proc
+        self._lock = None
+
+    def _refuse(self, why: str):
+        raise ValueError(f"checkpoint {self.shown!r}: {why}")
+
+    def open(self) -> None:
+        """Check the directory against this sweep and take it: refuse another
+        sweep's chunks, and this sweep's chunks without `resume` (both are
+        someone's finished work); then lock it and write the manifest."""
+        d = self.dir
+        if os.path.exists(d) and not os.path.isdir(d):
+            self._refuse("exists and is not a directory")
+        created = not os.path.exists(d)
+        names = [] if created else os.listdir(d)
+        foreign = sorted(n for n in names if not _is_ours(n))
+        if foreign:
+            self._refuse(f"the directory holds files that are not a jaxgran checkpoint's ({', '.join(foreign[:3])}); "
+                         "give an empty or new directory")
+        chunks = [n for n in names if _is_chunk(n)]
+        manifest = None
+        if _MANIFEST in names:
+            try:
+                with open(os.path.join(d, _MANIFEST), encoding="utf-8") as f:
+                    manifest = json.load(f)
+                if manifest.get("format") != _MANIFEST_FORMAT:
+                    raise ValueError(f"format {manifest.get('format')!r}")
+            except (OSError, ValueError, AttributeError) as e:
+                self._refuse(f"its {_MANIFEST} is unreadable ({e}); remove the directory to start over")
+            created = bool(manifest.get("created_directory", False))
+        if chunks and manifest is None:
+            self._refuse(f"holds {len(chunks)} chunk files but no {_MANIFEST}: cannot tell what they are; "
+                         "remove the directory to start over")
+        if chunks:  # finished work: never discard it silently
+            n_total = manifest.get("n_chunks", "?")
+            if manifest.get("digest") != self.digest:
+                self._refuse(f"holds {len(chunks)} finished chunks of a different sweep (it differs in "
+                             f"{_differences(manifest.get('fingerprint', {}), self.fingerprint)}). To finish that "
+                             "sweep, rerun its own command with --resume (resume=True); to run this one, remove "
+                             "the directory or give another --checkpoint")
+            if not self.resume:
+                self._refuse(f"holds {len(chunks)} of {n_total} finished chunks of this same sweep: rerun with "
+                             "--resume (resume=True) to skip them, or remove the directory to start over")
+        # No chunks: nothing to lose. A manifest without chunks (a run stopped before its
+        # first chunk finished) is simply replaced.
+        try:
+            os.makedirs(d, exist_ok=True)
+            self._lock = lock_file(os.path.join(d, _LOCK) if self.n_proc == 1 else os.path.join(d, f"{_LOCK}-{self.proc}"))
+            self._lock.__enter__()
+        except LockedError:
+            self._lock = None
+            self._refuse("another running sweep is using it; wait for it to end or give another --checkpoint")
+        except OSError as e:
+            self._refuse(f"cannot create or write it ({e.strerror or e})")
+        self.created = created
+        self._had_chunks = bool(chunks)
+
+    def write_manifest(self, n_chunks: int, n_lanes: int) -> None:
+        if self._had_chunks:
+            return  # the manifest there is this sweep's already
+        write_json(os.path.join(self.dir, _MANIFEST), {
+            "format": _MANIFEST_FORMAT,
+            "about": "finished chunks of a jaxgran sweep: rerun the same command with --resume to skip them, "
+                     "or remove this directory to start over",
+            "digest": self.digest, "fingerprint": self.fingerprint, "n_chunks": n_chunks, "n_lanes": n_lanes,
+            "created_directory": self.created, "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        })
+
+    def load(self, start: int, stop: int, labels) -> tuple[dict, np.ndarray, float] | None:
+        """A finished chunk's (observables, result codes, seconds), or None if it
+        is not there; a damaged or foreign chunk file is run again (and said so)."""
+        path = os.path.join(self.dir, _chunk_name(start, stop))
+        if not os.path.exists(path):
+            return None
+        try:
+            arrays, meta = read_npz(path)
+            if meta.get("format") != _CHUNK_FORMAT or meta.get("digest") != self.digest:
+                raise ValueError("written by another sweep")
+            vals = {k: arrays[f"obs:{k}"] for k in labels}
+            code = arrays["result"]
+            n = stop - start
+            if code.shape != (n,) or code.dtype != np.int64 or any(v.shape != (n,) or v.dtype != np.float64
+                                                                   for v in vals.values()):
+                raise ValueError("arrays of the wrong shape or type")
+            return vals, code, float(meta.get("seconds", 0.0))
+        except (ValueError, KeyError) as e:
+            print(f"jaxgran.sweep: {path}: {e}; running that chunk again", file=sys.stderr)
+            return None
+
+    def save(self, start: int, stop: int, vals: dict, code: np.ndarray, seconds: float) -> None:
+        arrays = {f"obs:{k}": v for k, v in vals.items()} | {"result": code}
+        write_npz(os.path.join(self.dir, _chunk_name(start, stop)), arrays,
+                  {"format": _CHUNK_FORMAT, "digest": self.digest, "start": start, "stop": stop, "seconds": seconds})
+
+    def close(self) -> None:
+        if self._lock is not None:
+            self._lock.__exit__(None, None, None)
+            self._lock = None
 
 
 def _lane_values(axes: dict, mode: str) -> tuple[dict, tuple[int, ...]]:
@@ -254,8 +526,10 @@ def sweep(
     chunk_size: int | None = None,
     memory_budget: float = 2e9,
     devices=None,
-    progress: bool = True,
+    progress: bool | None = None,
     energy_tol: float | None = 1e-3,
+    checkpoint=None,
+    resume: bool = False,
 ) -> SweepResult:
     """Sweep `setup` over parameter axes and reduce each lane to observables.
 
@@ -270,15 +544,38 @@ def sweep(
         save_every: save interval inside each lane, s (observables see these saves).
         dt: fixed step, s (default: the smallest any lane needs).
         solver: "pefrl" (default) or "verlet" (see `jaxgran.simulate`).
-        chunk_size: lanes per compiled call (default: from `memory_budget`, bytes).
+        chunk_size: lanes per compiled call. Default: at most `memory_budget`
+            bytes and about 2 s of work per device on a CPU (much more on GPUs),
+            evened out over the chunks; a function of the inputs only, never of
+            timings, so the same inputs always give the same chunks (and bits).
         devices: local devices to shard lanes over (default: all local devices).
-        progress: print a progress bar per chunk (stderr).
+        progress: a tqdm bar on stderr, in lanes, that moves once per chunk
+            (hence the ~2 s default chunks: a bar that moved within a chunk
+            would need a host callback inside the compiled time loop, which
+            costs every step). None (default): only where stderr is a terminal
+            (so not in pipes, logs or notebooks); False also silences the
+            failed-lanes warning.
         energy_tol: lanes whose |energy_error| exceeds it are flagged.
+        checkpoint: a directory that keeps every finished chunk (written
+            atomically: a crash, a kill -9 or a Ctrl-C loses at most the chunk
+            in flight), with a manifest holding a fingerprint of the inputs (the
+            set-up, the axes' values, the observables' names, the run options,
+            the chunking, the devices and the versions). It is kept when `sweep`
+            returns and removed by `SweepResult.save` once the file is written
+            (or by `remove_checkpoint`). None (default): no checkpoint.
+        resume: with `checkpoint`, skip the chunks it holds; the result is then
+            bit-identical to an uninterrupted run (only `timings` differ). A
+            checkpoint of different inputs is refused, naming what differs, and
+            so is one of the same inputs without `resume=True`: either holds
+            finished work, which is never silently discarded or reused.
+            `resume=True` with no checkpoint yet runs the whole sweep.
 
     Returns:
         A `SweepResult`; failed lanes are flagged in `result`, never dropped.
         Under `jax.distributed` every process computes a share of the lanes and
-        returns the whole result.
+        returns the whole result (with a checkpoint, each process writes the
+        chunks of its share, named by their global lanes, and process 0 the
+        manifest; save the result from process 0).
     """
     t_start = time.time()
     validate(setup)
@@ -307,40 +604,95 @@ def sweep(
     if chunk_size is None and not (isinstance(memory_budget, (int, float)) and math.isfinite(memory_budget)
                                    and memory_budget > 0):
         raise ValueError(f"memory_budget must be a positive number of bytes, got {memory_budget!r}")
-    n_dev = len(devices)
-    if chunk_size is None:
-        chunk_size = max(1, int(memory_budget // _bytes_per_lane(setup, cfg)))
-    if isinstance(chunk_size, bool) or not isinstance(chunk_size, (int, np.integer)) or chunk_size < 1:
+    if chunk_size is not None and (isinstance(chunk_size, bool) or not isinstance(chunk_size, (int, np.integer))
+                                   or chunk_size < 1):
         raise ValueError(f"chunk_size must be a positive integer, got {chunk_size!r}")
+    if resume and checkpoint is None:
+        raise ValueError("resume=True needs checkpoint= (the directory of the finished chunks)")
+    n_dev = len(devices)
+    platform = devices[0].platform
     n_proc, proc = jax.process_count(), jax.process_index()
     # this process's contiguous share of the lanes
     share = math.ceil(n_lanes / n_proc)
     mine = np.arange(proc * share, min((proc + 1) * share, n_lanes))
-    chunk = min(chunk_size, max(len(mine), 1))
+    # the chunking follows from the share, not from this process's lanes, so that
+    # every process (and every resume) cuts the same chunks and has the same fingerprint
+    if chunk_size is None:
+        chunk_size = _default_chunk(setup, cfg, share, n_dev, memory_budget, platform)
+    chunk = min(chunk_size, max(share, 1))
     chunk = n_dev * math.ceil(chunk / n_dev)
-    plan = _Plan(cfg, tuple(obs), n_dev)
-    fn = _compiled(plan, tuple(devices))
+    n_chunks = math.ceil(len(mine) / chunk)
+    bounds = [(int(mine[c * chunk]), int(mine[min((c + 1) * chunk, len(mine)) - 1]) + 1) for c in range(n_chunks)]
 
-    local_vals = {label: np.empty(len(mine)) for label in labels}
-    local_code = np.empty(len(mine), dtype=np.int64)
-    chunk_times = []
-    n_chunks = max(1, math.ceil(len(mine) / chunk))
-    for c in range(n_chunks):
-        t0 = time.time()
-        idx = mine[c * chunk : (c + 1) * chunk]
-        if idx.size == 0:
-            break
-        padded = np.concatenate([idx, np.full(chunk - idx.size, idx[-1])])
-        part = jax.tree_util.tree_map(lambda x: x[padded], stacked_all)
-        vals, code = fn(part)
-        code = np.asarray(code)
-        sl = slice(c * chunk, c * chunk + idx.size)
-        for k in local_vals:
-            local_vals[k][sl] = np.asarray(vals[k])[: idx.size]
-        local_code[sl] = code[: idx.size]
-        chunk_times.append(time.time() - t0)
-        if progress and proc == 0:
-            _progress(c + 1, n_chunks, chunk, time.time() - t_start)
+    ckpt = None
+    if checkpoint is not None:
+        fp = _fingerprint(setup, axes, mode, labels, cfg, chunk, n_dev, n_proc, platform)
+        ckpt = _Checkpoint(checkpoint, fp, bool(resume), proc, n_proc)
+        ckpt.open()  # refusals come here, before any compiling
+    try:
+        if ckpt is not None and n_proc > 1:
+            from jax.experimental import multihost_utils
+
+            # every process has checked the directory before process 0 writes to it
+            multihost_utils.sync_global_devices("jaxgran.sweep checkpoint")
+        if ckpt is not None and proc == 0:
+            ckpt.write_manifest(sum(math.ceil(min(share, n_lanes - p * share) / chunk)
+                                    for p in range(n_proc) if p * share < n_lanes), n_lanes)
+
+        local_vals = {label: np.empty(len(mine)) for label in labels}
+        local_code = np.empty(len(mine), dtype=np.int64)
+        chunk_times = [0.0] * n_chunks
+        todo = []
+        for c, (start, stop) in enumerate(bounds):
+            got = None if ckpt is None or not resume else ckpt.load(start, stop, labels)
+            if got is None:
+                todo.append(c)
+                continue
+            sl = slice(c * chunk, c * chunk + stop - start)
+            for k in labels:
+                local_vals[k][sl] = got[0][k]
+            local_code[sl] = got[1]
+            chunk_times[c] = got[2]
+        n_resumed = n_chunks - len(todo)
+
+        show = proc == 0 and _show_progress(progress, sys.stderr)
+        sized = show and _has_size(sys.stderr)
+        with tqdm(total=len(mine), initial=len(mine) - sum(bounds[c][1] - bounds[c][0] for c in todo),
+                  unit="lane", desc="sweep", file=sys.stderr, disable=not show, dynamic_ncols=sized,
+                  ncols=None if sized else 80, nrows=None if sized else 24) as bar:
+            if todo:
+                fn = _compiled(_Plan(cfg, tuple(obs), n_dev), tuple(devices))
+                bar.set_postfix_str("compiling", refresh=True)  # the first chunk waits for XLA
+            for i, c in enumerate(todo):
+                t0 = time.time()
+                start, stop = bounds[c]
+                idx = mine[c * chunk : c * chunk + stop - start]
+                padded = np.concatenate([idx, np.full(chunk - idx.size, idx[-1])])
+                part = jax.tree_util.tree_map(lambda x: x[padded], stacked_all)
+                vals, code = fn(part)
+                # the types of the result's arrays, so that a chunk read back is the same bits
+                code = np.asarray(code, dtype=np.int64)[: idx.size]
+                vals = {k: np.asarray(vals[k], dtype=np.float64)[: idx.size] for k in labels}
+                sl = slice(c * chunk, c * chunk + idx.size)
+                for k in labels:
+                    local_vals[k][sl] = vals[k]
+                local_code[sl] = code
+                chunk_times[c] = time.time() - t0
+                if ckpt is not None:
+                    ckpt.save(start, stop, vals, code, chunk_times[c])
+                bar.set_postfix_str(f"chunk {n_resumed + i + 1}/{n_chunks}", refresh=False)
+                bar.update(idx.size)
+    except BaseException:
+        if ckpt is not None and n_proc == 1 and checkpoint_chunks(ckpt.dir) == 0:
+            ckpt.close()  # stopped before any chunk finished: nothing to keep
+            remove_checkpoint(ckpt.dir)
+            if ckpt.created:
+                with contextlib.suppress(OSError):
+                    os.rmdir(ckpt.dir)
+        raise
+    finally:
+        if ckpt is not None:
+            ckpt.close()
 
     if n_proc > 1:
         from jax.experimental import multihost_utils
@@ -362,13 +714,14 @@ def sweep(
         "fields": list(fields), "chunk_size": chunk, "devices": n_dev, "processes": n_proc,
     }
     timings = {"total_s": time.time() - t_start, "chunks_s": chunk_times,
-               "first_chunk_s": chunk_times[0] if chunk_times else 0.0}
+               "first_chunk_s": chunk_times[0] if chunk_times else 0.0, "chunks_resumed": n_resumed}
     result = SweepResult(
         axes=tuple(axes), coords={a: v for a, v in axes.items()}, mode=mode,
         observables={k: v.reshape(shape) for k, v in vals_all.items()},
         result=code_all.reshape(shape), units=units, timings=timings, metadata=metadata,
+        checkpoint=None if ckpt is None else ckpt.dir,
     )
-    if progress and proc == 0 and result.failed.any():
+    if progress is not False and proc == 0 and result.failed.any():
         print(f"jaxgran.sweep: {int(result.failed.sum())} of {n_lanes} lanes failed; see SweepResult.failures()",
               file=sys.stderr)
     return result
