@@ -107,7 +107,7 @@ def _parse_axis(text: str):
 
 
 def cmd_sweep(args) -> int:
-    from .sweeps import sweep
+    from .sweeps import checkpoint_chunks, default_checkpoint, sweep
 
     setup, run = _load_setup(args)
     if not args.axis:
@@ -123,12 +123,29 @@ def cmd_sweep(args) -> int:
     if not str(args.out).endswith((".npz", ".nc")):
         raise SystemExit(f"error: --out {args.out!r}: sweep results are written as .nc (netCDF4) or .npz")
     _check_out(args.out)
+    ckpt = args.checkpoint or default_checkpoint(args.out)
     try:
         res = sweep(setup, axes, args.observable or ["reflected_fraction"], run.pop("t_end"), mode=args.mode,
-                    chunk_size=args.chunk_size, memory_budget=args.memory_budget, **run)
+                    chunk_size=args.chunk_size, memory_budget=args.memory_budget, checkpoint=ckpt,
+                    resume=args.resume, progress=False if args.quiet else None, **run)
     except ValueError as e:
         raise SystemExit(f"error: {e}") from None
-    res.save(args.out)
+    except KeyboardInterrupt:
+        # the finished chunks are on disk: say how to use them, then end as main() does for
+        # other commands (status 130), without its leading newline (the bar ends its own line)
+        n = checkpoint_chunks(ckpt)
+        if n:
+            print(f"jaxgran sweep: {n} finished chunk{'s' * (n != 1)} kept in {ckpt}; "
+                  "rerun the same command with --resume to skip them", file=sys.stderr)
+        print("jaxgran: interrupted", file=sys.stderr)
+        return 130
+    n_chunks = len(res.timings["chunks_s"])
+    if res.timings["chunks_resumed"]:
+        print(f"resumed {res.timings['chunks_resumed']} of {n_chunks} chunks from {ckpt}, "
+              f"ran {n_chunks - res.timings['chunks_resumed']}")
+    elif args.resume:
+        print(f"--resume: no finished chunks in {ckpt}; ran all {n_chunks} chunks")
+    res.save(args.out)  # then removes the checkpoint directory
     print(res.summary())
     print(f"wrote {args.out}")
     return 1 if res.failed.all() else 0
@@ -576,7 +593,25 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("name")
     s.set_defaults(func=cmd_preset)
 
-    s = sub.add_parser("sweep", help="sweep parameters and save reduced observables (.npz)")
+    s = sub.add_parser(
+        "sweep", help="sweep parameters and save reduced observables (.nc or .npz)",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="Sweep parameters of a scenario or preset and save reduced observables.",
+        epilog="""resuming:
+  Every finished chunk of lanes is written, atomically, to a checkpoint directory
+  (default: OUT.jaxgran-chunks beside --out). If the sweep is stopped (Ctrl-C, kill,
+  a crash, a lost job), rerun the same command with --resume: the finished chunks
+  are read back instead of run, and the result is bit-identical to an uninterrupted
+  run (only its timings differ). A checkpoint of different inputs (set-up, axes,
+  observables, run options, chunking, devices, versions) is refused, naming what
+  differs; one of the same inputs without --resume is refused too (either holds
+  finished work: pass --resume, or remove the directory). --resume with no
+  checkpoint runs the whole sweep. The directory is removed once --out is written.
+  The default chunk holds about 2 s of work on a CPU (the progress bar moves once
+  per chunk); it depends on the inputs only, so a resume cuts the same chunks.
+
+progress:
+  A bar on stderr when stderr is a terminal; --quiet turns it off.""")
     s.add_argument("file", nargs="?", help="scenario TOML file")
     s.add_argument("--preset", help="a preset name")
     s.add_argument("--axis", action="append", help="NAME=START:STOP:NUM or NAME=V1,V2 (SI units; repeatable)")
@@ -590,6 +625,11 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--chunk-size", dest="chunk_size", type=int, help="lanes per compiled call")
     s.add_argument("--memory-budget", dest="memory_budget", type=float, default=2e9, help="bytes per chunk")
     s.add_argument("--out", default="sweep.npz", help="output .nc (netCDF4) or .npz (default sweep.npz)")
+    s.add_argument("--checkpoint", metavar="DIR",
+                   help="directory for the finished chunks (default: OUT.jaxgran-chunks beside --out)")
+    s.add_argument("--resume", action="store_true",
+                   help="skip the chunks the checkpoint holds (refused if its inputs differ)")
+    s.add_argument("--quiet", action="store_true", help="no progress bar")
     s.set_defaults(func=cmd_sweep)
 
     s = sub.add_parser("plot", help="draw a sweep (a map over two axes, a curve over one) or a run's gauge traces")
