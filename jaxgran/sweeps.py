@@ -400,6 +400,7 @@ class _Checkpoint:
         self.resume = resume
         self.proc, self.n_proc = proc, n_proc
         self._lock = None
+        self.opened = False  # True once this sweep has checked, locked and taken the directory
 
     def _refuse(self, why: str):
         raise ValueError(f"checkpoint {self.shown!r}: {why}")
@@ -443,17 +444,17 @@ class _Checkpoint:
                              "--resume (resume=True) to skip them, or remove the directory to start over")
         # No chunks: nothing to lose. A manifest without chunks (a run stopped before its
         # first chunk finished) is simply replaced.
+        self.created = created
+        self._had_chunks = bool(chunks)
         try:
             os.makedirs(d, exist_ok=True)
-            self._lock = lock_file(os.path.join(d, _LOCK) if self.n_proc == 1 else os.path.join(d, f"{_LOCK}-{self.proc}"))
-            self._lock.__enter__()
+            lock = lock_file(os.path.join(d, _LOCK if self.n_proc == 1 else f"{_LOCK}-{self.proc}"))
+            lock.__enter__()
         except LockedError:
-            self._lock = None
             self._refuse("another running sweep is using it; wait for it to end or give another --checkpoint")
         except OSError as e:
             self._refuse(f"cannot create or write it ({e.strerror or e})")
-        self.created = created
-        self._had_chunks = bool(chunks)
+        self._lock, self.opened = lock, True  # last: an interrupt before here leaves nothing held
 
     def write_manifest(self, n_chunks: int, n_lanes: int) -> None:
         if self._had_chunks:
@@ -625,11 +626,11 @@ def sweep(
     bounds = [(int(mine[c * chunk]), int(mine[min((c + 1) * chunk, len(mine)) - 1]) + 1) for c in range(n_chunks)]
 
     ckpt = None
-    if checkpoint is not None:
-        fp = _fingerprint(setup, axes, mode, labels, cfg, chunk, n_dev, n_proc, platform)
-        ckpt = _Checkpoint(checkpoint, fp, bool(resume), proc, n_proc)
-        ckpt.open()  # refusals come here, before any compiling
     try:
+        if checkpoint is not None:
+            fp = _fingerprint(setup, axes, mode, labels, cfg, chunk, n_dev, n_proc, platform)
+            ckpt = _Checkpoint(checkpoint, fp, bool(resume), proc, n_proc)
+            ckpt.open()  # refusals come here, before any compiling
         if ckpt is not None and n_proc > 1:
             from jax.experimental import multihost_utils
 
@@ -683,7 +684,7 @@ def sweep(
                 bar.set_postfix_str(f"chunk {n_resumed + i + 1}/{n_chunks}", refresh=False)
                 bar.update(idx.size)
     except BaseException:
-        if ckpt is not None and n_proc == 1 and checkpoint_chunks(ckpt.dir) == 0:
+        if ckpt is not None and ckpt.opened and n_proc == 1 and checkpoint_chunks(ckpt.dir) == 0:
             ckpt.close()  # stopped before any chunk finished: nothing to keep
             remove_checkpoint(ckpt.dir)
             if ckpt.created:
