@@ -18,12 +18,12 @@ import jax
 
 jax.config.update("jax_enable_x64", True)  # jaxgran needs float64
 
-import jax.numpy as jnp  # noqa: E402
-import numpy as np  # noqa: E402
+import jax.numpy as jnp
+import numpy as np
 
-import jaxgran as jg  # noqa: E402
-from jaxgran import design  # noqa: E402
-from jaxgran import optimise as opt_mod  # noqa: E402
+import jaxgran as jg
+from jaxgran import design
+from jaxgran import optimise as opt_mod
 
 
 def _peak_bytes(fn, *args) -> float:

@@ -134,10 +134,9 @@ def cmd_sweep(args) -> int:
         # the finished chunks are on disk: say how to use them, then end as main() does for
         # other commands (status 130), without its leading newline (the bar ends its own line)
         n = checkpoint_chunks(ckpt)
-        if n:
-            print(f"jaxgran sweep: {n} finished chunk{'s' * (n != 1)} kept in {ckpt}; "
-                  "rerun the same command with --resume to skip them", file=sys.stderr)
-        print("jaxgran: interrupted", file=sys.stderr)
+        kept = (f"; {n} finished chunk{'s' * (n != 1)} kept in {ckpt}: rerun the same command with --resume "
+                "to skip them") if n else ""
+        print(f"jaxgran: interrupted{kept}", file=sys.stderr)  # one line
         return 130
     n_chunks = len(res.timings["chunks_s"])
     if res.timings["chunks_resumed"]:

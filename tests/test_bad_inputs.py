@@ -165,5 +165,5 @@ def test_ctrl_c_exits_130_with_one_line(tmp_path):
     p.send_signal(signal.SIGINT)
     _, err = p.communicate(timeout=60)
     assert p.returncode == 130, err[-2000:]
-    assert "Traceback" not in err and err.strip().splitlines()[-1] == "jaxgran: interrupted"
+    assert "Traceback" not in err and err.strip().splitlines()[-1].startswith("jaxgran: interrupted")
     assert not out.exists()

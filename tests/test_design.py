@@ -7,7 +7,6 @@ import pytest
 
 import jaxgran as jg
 from jaxgran import design, presets
-from jaxgran.observables import ArrivalCentroid
 
 pytestmark = pytest.mark.slow  # each problem runs tens of solves
 

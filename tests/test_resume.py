@@ -154,8 +154,7 @@ def test_cli_resumes_says_so_and_removes_the_checkpoint(uninterrupted, tmp_path,
         assert main(CLI + ["--out", str(part)]) == 130
     err = capsys.readouterr().err
     assert "Traceback" not in err and err.strip().splitlines() == [
-        f"jaxgran sweep: 3 finished chunks kept in {ck}; rerun the same command with --resume to skip them",
-        "jaxgran: interrupted"]
+        f"jaxgran: interrupted; 3 finished chunks kept in {ck}: rerun the same command with --resume to skip them"]
     assert len(chunks_in(ck)) == 3 and not part.exists()
     assert main(CLI + ["--out", str(part), "--resume"]) == 0
     assert f"resumed 3 of 5 chunks from {ck}, ran 2" in capsys.readouterr().out
