@@ -11,6 +11,7 @@ by a taper sweep and by CMA-ES with the same and with 10x the solves.
 from __future__ import annotations
 
 import argparse
+import importlib
 import statistics
 import time
 
@@ -50,6 +51,7 @@ def gradient_step_cost(repeats: int) -> dict:
             f()
             times[key].append(time.perf_counter() - t)
     ratios = [g / f for g, f in zip(times["gradient (reverse mode)"], times["forward solve"])]
+    opt_mod = importlib.import_module("jaxgran.optimise")  # the module (jaxgran.optimise is the function)
     args = (pb.setup, Z, pb.reparam, pb.objective, pb.cfg, pb.sign)
     mem_f = _peak_bytes(jax.jit(opt_mod._values_only.__wrapped__, static_argnums=(3, 4, 5)), *args)
     mem_g = _peak_bytes(jax.jit(opt_mod._step_values.__wrapped__, static_argnums=(3, 4, 5, 6)), *args, pb.mode)
@@ -65,7 +67,7 @@ def protector_comparison(quick: bool) -> dict:
     budget = r.n_solves
     pb = spec.prepare()
     design.cma_es(pb, pb.z0.shape[0] * 2)  # compile the vmapped values
-    taper = design.tapered_scan(spec, np.linspace(-0.1, 0.5, 61))
+    taper = design.tapered_scan(spec)
     t = time.perf_counter()
     pb.values(pb.z0[:1])
     out = {"uniform": {"objective": r.initial, "n_solves": 1, "wall_time": time.perf_counter() - t},

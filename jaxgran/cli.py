@@ -203,14 +203,15 @@ def cmd_optimise(args) -> int:
             constraints.append(TotalMass(seg[: -len(".mass")], float(value) if value else None))
         except ValueError:
             raise SystemExit(f"error: --fix-total {text!r}: {value!r} is not a mass in kg") from None
-    run = _run_options(args, run) if args.t_end is not None else dict(run)
+    # the scenario's [run] table (t_end, dt, solver, save_every), the flags overriding it
+    t_end = args.t_end if args.t_end is not None else run.get("t_end")
     options = {k: run[k] for k in ("dt", "solver", "save_every") if k in run}
     try:
         objective = resolve(args.objective)
         if args.target is not None:
             objective = Target(objective, args.target)
         res = optimise(setup, objective, list(bounds), bounds, steps=args.steps, starts=args.starts,
-                       constraints=constraints, t_end=args.t_end, max_solves=args.max_solves, seed=args.seed,
+                       constraints=constraints, t_end=t_end, max_solves=args.max_solves, seed=args.seed,
                        progress=not args.quiet, maximise=args.maximise, **options)
     except (ValueError, TypeError) as e:
         raise SystemExit(f"error: {e}") from None
@@ -652,7 +653,8 @@ progress:
     s.add_argument("--starts", type=int, default=1, help="starting points, run as one vmapped batch")
     s.add_argument("--steps", type=int, default=100, help="gradient steps per start (default 100)")
     s.add_argument("--max-solves", dest="max_solves", type=int, help="stop before exceeding this many solves")
-    s.add_argument("--t-end", dest="t_end", type=float, help="end time of each simulation, s")
+    s.add_argument("--t-end", dest="t_end", type=float,
+                   help="end time of each simulation, s (default: the scenario's [run] t_end)")
     s.add_argument("--seed", type=int, default=0, help="seed of the starting points after the first")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     s.add_argument("--out", required=True, help="result .json (objective, initial, params, n_solves, history)")

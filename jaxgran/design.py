@@ -104,31 +104,44 @@ def protector_problem(n_chain: int = 10, n_protector: int = 10, *, t_end: float 
                        "optimiser": default_optimiser(steps, PROTECTOR_LEARNING_RATE)})
 
 
-def tapered_scan(spec: DesignSpec, ratios) -> dict:
+def _taper_masses(q, n, total):
+    shape = (1.0 - np.asarray(q, float)[:, None]) ** np.arange(n)
+    return shape, total * shape**3 / np.sum(shape**3, axis=1, keepdims=True)
+
+
+def tapered_scan(spec: DesignSpec, ratios=None, *, n_ratios: int = 41) -> dict:
     """The protector as a tapered chain at the same total mass, one lane per
     taper ratio q (vmapped): diameters d_k = d0 (1 - q)^k and masses in
-    proportion to d_k^3 (one material, steel moduli), the total held at the
-    uniform start's. Returns {"ratio", "objective", "result", "best_ratio",
-    "best", "masses", "wall_time"}."""
+    proportion to d_k^3 (one material, the start's moduli), the total held at
+    the uniform start's. The ratios default to `n_ratios` spanning the range
+    whose masses all lie within the design problem's mass bounds (a taper
+    the optimiser could also reach); ratios outside it are refused.
+    Returns {"ratio", "objective", "result", "best_ratio", "best", "masses",
+    "diameters", "wall_time", "n_solves", "admissible"}."""
     setup = spec.setup
     seg = setup.segments[-1]
     n = seg.count
     total = float(np.sum(np.broadcast_to(np.asarray(seg.mass), (n,))))
     d0 = float(np.asarray(seg.diameter).ravel()[0])
-    q = np.atleast_1d(np.asarray(ratios, dtype=float))
-    if np.any((q <= -1) | (q >= 1)):
-        raise ValueError(f"taper ratios must lie in (-1, 1), got {ratios!r}")
-    shape = (1.0 - q[:, None]) ** np.arange(n)
+    lo, hi = spec.bounds[f"{seg.name}.mass"]
+    grid = np.linspace(-0.5, 0.5, 100001)
+    ok = np.all((_taper_masses(grid, n, total)[1] >= lo) & (_taper_masses(grid, n, total)[1] <= hi), axis=1)
+    admissible = (float(grid[ok].min()), float(grid[ok].max()))
+    q = np.linspace(*admissible, n_ratios) if ratios is None else np.atleast_1d(np.asarray(ratios, dtype=float))
+    if np.any((q < admissible[0] - 1e-12) | (q > admissible[1] + 1e-12)):
+        raise ValueError(f"taper ratios must lie in {admissible}, where every bead's mass is within the "
+                         f"problem's bounds [{lo:.3g}, {hi:.3g}] kg; got {ratios!r}")
+    shape, Mk = _taper_masses(q, n, total)
     D = d0 * shape
-    Mk = total * shape**3 / np.sum(shape**3, axis=1, keepdims=True)
-    bounds = {"protector.diameter": (0.5 * D.min(), 2.0 * D.max()), "protector.mass": (0.5 * Mk.min(), 2.0 * Mk.max())}
-    pb = prepare(setup, spec.objective, ["protector.diameter", "protector.mass"], bounds,
-                 t_end=spec.options["t_end"])
+    bounds = {f"{seg.name}.diameter": (0.5 * D.min(), 2.0 * D.max()), f"{seg.name}.mass": (0.5 * lo, 2.0 * hi)}
+    pb = prepare(setup, spec.objective, list(bounds), bounds, t_end=spec.options["t_end"])
+    Z = _rows(pb, {f"{seg.name}.diameter": D, f"{seg.name}.mass": Mk})
     t0 = time.perf_counter()
-    f, code = pb.values(_rows(pb, {"protector.diameter": D, "protector.mass": Mk}))
+    f, code = pb.values(Z)
     k = int(np.nanargmin(np.where(code == 0, f, np.nan)))
     return {"ratio": q, "objective": f, "result": code, "best_ratio": float(q[k]), "best": float(f[k]),
-            "masses": Mk[k], "diameters": D[k], "wall_time": time.perf_counter() - t0, "n_solves": int(q.size)}
+            "masses": Mk[k], "diameters": D[k], "wall_time": time.perf_counter() - t0, "n_solves": int(q.size),
+            "admissible": admissible}
 
 
 def _rows(pb: DesignProblem, values: dict) -> np.ndarray:
@@ -176,11 +189,15 @@ DIODE_BOUNDS = {"magnetic_force": (0.0, 5.0), "ptfe.E": (0.5e9, 5e9)}
 
 
 def diode_problem(velocity: float = 0.44) -> DesignSpec:
-    """Problem 3: maximise `diode_asymmetry` (reflected share struck from the
-    steel end minus from the PTFE end, 400-600 us) over magnetic_force in
-    [0, 5] N and the PTFE modulus in [0.5, 5] GPa, at `velocity` m/s."""
+    """Problem 3: maximise the diode asymmetry over magnetic_force in [0, 5] N
+    and the PTFE modulus in [0.5, 5] GPa, at `velocity` m/s: the reflected
+    share (400-600 us) when struck from the PTFE end minus the share when
+    struck from the steel end. That is the sense in which the interface is a
+    diode (it passes a pulse from the steel side and turns one from the PTFE
+    side back); the other order is smallest-magnitude at the largest preload
+    and modulus, where the two directions become alike."""
     setup = set_params(presets.fig2(), {"velocity": velocity})
-    return DesignSpec(setup, obj_mod.diode_asymmetry(), tuple(DIODE_BOUNDS), dict(DIODE_BOUNDS),
+    return DesignSpec(setup, obj_mod.diode_asymmetry(far_first=True), tuple(DIODE_BOUNDS), dict(DIODE_BOUNDS),
                       {"t_end": 6.02e-4, "maximise": True})
 
 

@@ -258,23 +258,27 @@ class Delay(Objective):
 
 
 class DiodeAsymmetry(Objective):
-    """Reflected share struck from the near end minus the share struck from
-    the far end: R(setup) - R(reversed_chain(setup)), each the near-side
-    energy fraction averaged over `window` (s). Both simulations are built from
-    the same parameters, so one gradient covers both directions
+    """Reflected share struck from one end minus the share struck from the
+    other: R(setup) - R(reversed_chain(setup)), or with `far_first=True`
+    R(reversed_chain(setup)) - R(setup); each R is the near-side energy
+    fraction averaged over `window` (s). Both simulations are built from the
+    same parameters, so one gradient covers both directions
     (`chain.reversed_chain`: the magnetic force stays on the impacted bead)."""
 
     window: tuple[float, float] = eqx.field(static=True)
+    far_first: bool = eqx.field(static=True)
 
     unit: ClassVar[str] = "1"
     fields: ClassVar[tuple[str, ...]] = ("segment_energy",)
 
-    def __init__(self, window=(4e-4, 6e-4)):
+    def __init__(self, window=(4e-4, 6e-4), far_first: bool = False):
         self.window = obs_mod._window(window)
+        self.far_first = bool(far_first)
 
     @property
     def name(self) -> str:
-        return f"diode_asymmetry_{obs_mod._num(self.window[0])}_{obs_mod._num(self.window[1])}s"
+        order = "_far_first" if self.far_first else ""
+        return f"diode_asymmetry{order}_{obs_mod._num(self.window[0])}_{obs_mod._num(self.window[1])}s"
 
     def setups(self, setup):
         return (setup, reversed_chain(setup))
@@ -284,7 +288,8 @@ class DiodeAsymmetry(Objective):
 
     def __call__(self, sols):
         r = EnergyFraction("near", window=self.window)
-        return r(sols[0]) - r(sols[1])
+        a = r(sols[0]) - r(sols[1])
+        return -a if self.far_first else a
 
 
 def _positive(x, what: str) -> float:
@@ -328,9 +333,9 @@ def delay(gauge, window, power: float = 2.0) -> Delay:
     return Delay(gauge, window, power)
 
 
-def diode_asymmetry(window=(4e-4, 6e-4)) -> DiodeAsymmetry:
-    """`DiodeAsymmetry(window)`."""
-    return DiodeAsymmetry(window)
+def diode_asymmetry(window=(4e-4, 6e-4), far_first: bool = False) -> DiodeAsymmetry:
+    """`DiodeAsymmetry(window, far_first)`."""
+    return DiodeAsymmetry(window, far_first)
 
 
 #: {name: objective} offered by name (the CLI's --objective); any name of the

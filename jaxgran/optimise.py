@@ -127,7 +127,8 @@ class Reparam(eqx.Module):
         for name, lo, hi, scale in zip(self.names, self.lo, self.hi, self.scales):
             x, lo, hi = np.asarray(values[name], dtype=float), np.asarray(lo), np.asarray(hi)
             u = (x - lo) / (hi - lo) if scale == "linear" else np.log(x / lo) / np.log(hi / lo)
-            parts.append(np.ravel(np.log(u) - np.log1p(-u)))
+            with np.errstate(divide="ignore"):  # a point on a bound is z = -inf or +inf, which maps back onto it
+                parts.append(np.ravel(np.log(u) - np.log1p(-u)))
         return np.concatenate(parts)
 
 

@@ -28,8 +28,13 @@ def test_protector_improves_on_the_uniform_start_and_on_cma_at_equal_solves():
     masses = r.history["params"]["protector.mass"]
     assert np.all(masses >= 0.2 * m) and np.all(masses <= 3 * m)
     assert np.max(np.abs(masses.sum(axis=-1) - 6 * m)) <= 1e-12 * 6 * m
-    taper = design.tapered_scan(spec, np.linspace(0.0, 0.3, 7))
-    assert taper["ratio"][0] == 0.0 and abs(taper["objective"][0] - r.initial) < 1e-3 * r.initial  # q = 0 is the start
+    taper = design.tapered_scan(spec, n_ratios=5)
+    lo, hi = taper["admissible"]
+    assert np.all(taper["masses"] >= 0.2 * m * (1 - 1e-9)) and np.all(taper["masses"] <= 3 * m * (1 + 1e-9))
+    start = design.tapered_scan(spec, [0.0])  # q = 0 is the uniform start
+    assert lo < 0 < hi and abs(start["best"] - r.initial) < 1e-3 * r.initial
+    with pytest.raises(ValueError, match="taper ratios must lie"):
+        design.tapered_scan(spec, [hi + 0.01])
     c = design.cma_es(spec.prepare(), r.n_solves)
     assert c["n_solves"] == r.n_solves
     assert np.isfinite(c["best"])

@@ -129,6 +129,7 @@ def test_diode_and_reflection_gradients_match_a_central_difference():
     _check_gradient(s, "diode_asymmetry", list(b), b, 6.2e-4)
     _check_gradient(s, objectives.target("reflected_fraction", 0.3), ["magnetic_force"],
                     {"magnetic_force": (0.0, 5.0)}, 6.2e-4)
+    _check_gradient(s, "reflected_fraction", ["magnetic_force", "ptfe.E"], b, 6.2e-4)
 
 
 @pytest.mark.slow
