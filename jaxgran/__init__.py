@@ -24,7 +24,8 @@ _SUBMODULES = (
 _NAMES = {
     "Segment": "chain", "Setup": "chain", "Striker": "chain", "Wall": "chain", "reversed_chain": "chain",
     "static_state": "chain",
-    "AbstractContact": "contact", "Hertz": "contact", "LinearDashpot": "contact", "hertz_force": "contact",
+    "AbstractContact": "contact", "Hertz": "contact", "LinearDashpot": "contact", "Viscoelastic": "contact",
+    "HuntCrossley": "contact", "hertz_force": "contact",
     "hertz_potential": "contact", "hertz_prefactor": "contact",
     "parameter": "_fields",
     "ChainDynamics": "dynamics", "dynamics": "dynamics",

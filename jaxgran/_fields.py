@@ -6,7 +6,9 @@ beside the field itself. `jaxgran.params` enumerates them to build the one
 parameter table that sweeps, sensitivities, scenario files, `describe` and
 saved metadata use. Its `shape` says what array it holds: "scalar"; "per_bead"
 (a segment field holding one value for the segment or one per bead, shape
-(count,)); or "chain" (one value per bead of the whole chain, shape (N,)).
+(count,)); "chain" (one value per bead of the whole chain, shape (N,)); or
+"contact" (a dissipation coefficient: one value for every contact, or one per
+contact, shape (n_contacts,)).
 """
 
 from __future__ import annotations
@@ -18,6 +20,9 @@ from collections.abc import Callable
 import equinox as eqx
 
 
+SHAPES = ("scalar", "per_bead", "chain", "contact")
+
+
 @dataclasses.dataclass(frozen=True)
 class ParamSpec:
     """What the parameter table knows about one field.
@@ -27,7 +32,7 @@ class ParamSpec:
         check: `check(name, value)` raising ValueError for invalid values
             (elementwise, so it also checks stacked lanes).
         doc: one-line description.
-        shape: "scalar", "per_bead" or "chain" (see module doc).
+        shape: "scalar", "per_bead", "chain" or "contact" (see module doc).
     """
 
     unit: str
@@ -42,8 +47,8 @@ class ParamSpec:
 
 def parameter(unit: str, check: Callable, doc: str, *, shape: str = "scalar", **kwargs):
     """An `eqx.field` declaring a physical parameter (see module doc)."""
-    if shape not in ("scalar", "per_bead", "chain"):
-        raise ValueError(f"shape must be 'scalar', 'per_bead' or 'chain', got {shape!r}")
+    if shape not in SHAPES:
+        raise ValueError(f"shape must be one of {', '.join(map(repr, SHAPES))}, got {shape!r}")
     return eqx.field(metadata={"param": ParamSpec(unit, check, doc, shape)}, **kwargs)
 
 

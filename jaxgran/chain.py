@@ -25,7 +25,7 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from ._checks import check_count, check_finite, check_positive, is_concrete
-from ._fields import check_params, parameter
+from ._fields import check_params, param_specs, parameter
 from .contact import (
     AbstractContact,
     AbstractDissipation,
@@ -152,8 +152,12 @@ class Setup(eqx.Module):
         magnetic_force: constant force on bead 1 toward the wall, N (the
             magnet's reaction acts on the frame; docs/physics.md, "Loads and the static state").
         forces: extra constant forces per bead (shape (N,)), N, toward the wall.
-        dissipation: the dissipative contact force (`LinearDashpot`; its
-            coefficient is the parameter `damping`, N s/m, default 0).
+        dissipation: the dissipative contact force (`LinearDashpot`, whose
+            coefficient is the parameter `damping`, N s/m, default 0;
+            `Viscoelastic`, `HuntCrossley`, ...). A coefficient may be one
+            value, one per contact, or a dict by contact group (`contact_labels`:
+            "striker", a segment's name, "upper|lower", "wall"), spread over
+            the contacts here.
         contact: the elastic contact law, an `AbstractContact` subclass
             (static; default `Hertz`).
         interface: number of segments on the near (impacted) side (static); the
@@ -213,7 +217,17 @@ class Setup(eqx.Module):
         self.gravity = jnp.asarray(gravity, dtype=float)
         self.magnetic_force = jnp.asarray(magnetic_force, dtype=float)
         self.forces = jnp.zeros(n) if forces is None else jnp.asarray(forces, dtype=float)
-        self.dissipation = LinearDashpot(damping) if dissipation is None else dissipation
+        dissipation = LinearDashpot(damping) if dissipation is None else dissipation
+        if not isinstance(dissipation, AbstractDissipation):
+            raise ValueError(f"Setup.dissipation must be an AbstractDissipation (e.g. LinearDashpot), got "
+                             f"{dissipation!r}")
+        labels = _contact_labels(tuple((s.name, s.count) for s in segments), wall is not None)
+        for f in param_specs(dissipation):
+            value = getattr(dissipation, f)
+            if isinstance(value, dict):
+                dissipation = eqx.tree_at(lambda d: getattr(d, f), dissipation,
+                                          _spread(f"Setup.dissipation {f}", labels, value))
+        self.dissipation = dissipation
         self.contact = contact
         self.interface = int(interface)
 
@@ -260,11 +274,45 @@ class Setup(eqx.Module):
             raise ValueError(f"k must be in [1, {len(r)}] for segment {segment!r}, got {k}")
         return r[-k] if from_end else r[k - 1]
 
+    def contact_labels(self) -> tuple[str, ...]:
+        """The group of each contact, by which dissipation coefficients may be
+        given: "striker" (contact 0), a segment's name (its internal contacts),
+        "upper|lower" (between two segments) and "wall" (the wall contact)."""
+        return _contact_labels(tuple((s.name, s.count) for s in self.segments), self.wall is not None)
+
     def interface_contact(self) -> int | None:
         """Index of the interface contact, or None for a single-segment chain."""
         if not 0 < self.interface < len(self.segments):
             return None
         return sum(s.count for s in self.segments[: self.interface])
+
+
+def _contact_labels(segments: tuple[tuple[str, int], ...], has_wall: bool) -> tuple[str, ...]:
+    labels = ["striker"]
+    for j, (name, count) in enumerate(segments):
+        labels += [name] * (count - 1)
+        if j + 1 < len(segments):
+            labels.append(f"{name}|{segments[j + 1][0]}")
+    return tuple(labels + (["wall"] if has_wall else []))
+
+
+def _spread(where: str, labels: tuple[str, ...], values: dict):
+    """One value per contact from values by contact group; every group that
+    owns a contact must be named, and nothing else."""
+    groups = list(dict.fromkeys(labels))
+    unknown = [k for k in values if k not in groups]
+    missing = [g for g in groups if g not in values]
+    if unknown or missing:
+        what = f"unknown group(s) {unknown}" if unknown else f"no value for {missing}"
+        raise ValueError(f"{where}: {what}; give one value for each of {groups}")
+    return jnp.stack([jnp.asarray(values[g], dtype=float) for g in labels])
+
+
+def per_contact(setup: "Setup", values: dict):
+    """An array with one value per contact of `setup` from a dict by contact
+    group (`Setup.contact_labels`), e.g. {"striker": 0, "steel": 1e6,
+    "steel|ptfe": 2e6, "ptfe": 3e6, "wall": 0} for a two-segment chain."""
+    return _spread("per_contact", setup.contact_labels(), values)
 
 
 # ---- checks shared by construction and by batch validation ---------------------
@@ -278,6 +326,11 @@ def check_chain_shapes(setup: Setup, batch_ndim: int = 0) -> None:
     for s in setup.segments:
         for field, value in (("diameter", s.diameter), ("mass", s.mass), ("E", s.material.E)):
             _check_bead_shape(f"{s.name}.{field}", value, s.count, batch_ndim)
+    for field, spec in param_specs(setup.dissipation).items():
+        shape = tuple(np.shape(getattr(setup.dissipation, field)))[batch_ndim:]
+        if spec.shape == "contact" and shape not in ((), (setup.n_contacts,)):
+            raise ValueError(f"{field} must be one value or one per contact, shape ({setup.n_contacts},), "
+                             f"got shape {shape}")
     # one value each: the striker and the wall, and a segment's nu and density
     owners = [("striker", setup.striker.material)] + [(s.name, s.material) for s in setup.segments]
     if setup.wall is not None:

@@ -6,16 +6,20 @@ this module names them and is the one place that sweeps, sensitivities,
 scenario files, `describe` and saved metadata use to find, check and set them.
 
 Names (SI units; SEGMENT is a segment's name):
-    gravity, magnetic_force, forces (one per bead of the chain), damping,
+    gravity, magnetic_force, forces (one per bead of the chain),
+    the coefficient of the set-up's dissipation law: damping (`LinearDashpot`),
+    eta (`Viscoelastic`) or alpha (`HuntCrossley`),
     striker.mass, striker.velocity (alias: velocity), striker.E, striker.nu,
     striker.diameter (spherical strikers), wall.E, wall.nu,
     SEGMENT.mass, SEGMENT.diameter, SEGMENT.E, SEGMENT.nu, SEGMENT.density.
 `SEGMENT.mass`, `SEGMENT.diameter` and `SEGMENT.E` hold one value for the
 segment or one per bead; `SEGMENT.mass[k]` addresses bead k alone (0-based,
 from the segment's impacted end), and so does `forces[k]` (bead k + 1 of the
-chain). A parameter that cannot act on a given set-up (a density where the
-masses are given, a wall modulus without a wall, a flat striker's diameter) is
-refused with the reason.
+chain). A dissipation coefficient holds one value for every contact or one
+per contact; `eta[c]` addresses contact c alone (0 = striker contact, the last
+the wall contact; `Setup.contact_labels` names them). A parameter that cannot
+act on a given set-up (a density where the masses are given, a wall modulus
+without a wall, a flat striker's diameter) is refused with the reason.
 """
 
 from __future__ import annotations
@@ -46,8 +50,8 @@ class Entry:
         name: its name (`striker.mass`, `ptfe.E`, ...).
         spec: unit, check and description (`ParamSpec`).
         get: set-up -> the array leaf (for `eqx.tree_at`).
-        size: beads the leaf may address one by one (per-bead and chain
-            arrays), else None.
+        size: beads (per-bead and chain arrays) or contacts (per-contact
+            arrays) the leaf may address one by one, else None.
         inactive: why it has no effect on this set-up, or None.
     """
 
@@ -82,7 +86,7 @@ def entries(setup: Setup) -> dict[str, Entry]:
             "Setup.wall is None: a free chain under a load has no static equilibrium; add a Wall")
         add(f, spec, (f,), setup.n_beads if spec.shape == "chain" else None, inactive=free)
     for f, spec in param_specs(type(setup.dissipation)).items():
-        add(f, spec, ("dissipation", f))
+        add(f, spec, ("dissipation", f), setup.n_contacts if spec.shape == "contact" else None)
     st = setup.striker
     for f, spec in param_specs(Striker).items():
         flat = f == "diameter" and st.shape == "flat"
@@ -161,7 +165,8 @@ def resolve(setup: Setup, name: str) -> Param:
         raise ValueError(f"parameter {name!r} has no effect: {entry.inactive}")
     if index is not None:
         if entry.size is None:
-            raise ValueError(f"parameter {name!r}: {base} holds one value, it has no per-bead entries")
+            raise ValueError(f"parameter {name!r}: {base} holds one value, it has no per-bead or per-contact "
+                             "entries")
         if not 0 <= index < entry.size:
             raise ValueError(f"parameter {name!r}: index must be in [0, {entry.size - 1}] (0-based), got {index}")
     canonical = base if index is None else f"{base}[{index}]"

@@ -4,7 +4,7 @@ See `jaxgran.contact.base` for how to add a law.
 """
 
 from .base import LAWS, AbstractContact, ContactPairs
-from .dissipation import DISSIPATIONS, AbstractDissipation, LinearDashpot
+from .dissipation import DISSIPATIONS, AbstractDissipation, HuntCrossley, LinearDashpot, Viscoelastic
 from .hertz import (
     Hertz,
     effective_modulus,
@@ -19,6 +19,7 @@ from .hertz import (
 )
 
 __all__ = [
-    "DISSIPATIONS", "LAWS", "AbstractContact", "AbstractDissipation", "ContactPairs", "Hertz", "LinearDashpot", "effective_modulus", "effective_radius",
+    "DISSIPATIONS", "LAWS", "AbstractContact", "AbstractDissipation", "ContactPairs", "Hertz", "HuntCrossley",
+    "LinearDashpot", "Viscoelastic", "effective_modulus", "effective_radius",
     "hertz_force", "hertz_potential", "hertz_prefactor", "hertz_stiffness", "pow32", "pow52", "static_overlap",
 ]
