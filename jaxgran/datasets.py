@@ -112,7 +112,8 @@ def solution_dataset(sol, metadata: dict):
         contact_label.append(f"{body_label[-1]}|wall")
     dims = {"u": ("time", "body"), "v": ("time", "body"), "ke": ("time", "body"),
             "contact_force": ("time", "contact"), "contact_energy": ("time", "contact"),
-            "gauge": ("time", "bead"), "segment_energy": ("time", "group"), "energy_error": ("time",)}
+            "gauge": ("time", "bead"), "segment_energy": ("time", "group"), "energy_error": ("time",),
+            "dissipated": ("time",)}
     data = {name: xr.Variable(dims[name], np.asarray(x), attrs={"units": FIELD_UNITS[name]})
             for name, x in sol.fields.items()}
     coords = {

@@ -8,7 +8,11 @@ With displacements u (bodies 0..N) and velocities v, the potential is
 
 with U the contact law's potential (`jaxgran.contact`), and
 m_i du_i/dt = v_i, m_i dv_i/dt = -dV/du_i + (dissipative forces). The
-Hamiltonian H = sum m v^2 / 2 + V is conserved without dissipation.
+Hamiltonian H = sum m v^2 / 2 + V is conserved without dissipation; with it,
+H + W is, W the work the dissipative forces have taken out
+(dW/dt = sum_c F_d,c d(delta_c)/dt = -sum_i f_d,i v_i >= 0), carried as a third
+state component w_i = (work through body i) / m_i when the run is damped
+(W = sum_i m_i w_i; docs/physics.md, "Dissipation").
 Source: Nesterenko, *Dynamics of Heterogeneous Materials* (2001), eq. (1.1);
 docs/physics.md, "Conventions" and "Contact law".
 """
@@ -48,8 +52,8 @@ class ChainDynamics(eqx.Module):
     @classmethod
     def from_setup(cls, setup: Setup, damped: bool = True) -> "ChainDynamics":
         """`damped=False` drops the dissipative force from `force` (static):
-        only for set-ups whose damping is known to be zero and is not
-        differentiated."""
+        only for set-ups whose dissipation coefficients are known to be zero
+        and are not differentiated."""
         pairs = contact_pairs(setup)
         law = setup.contact.from_pairs(pairs)
         F0, delta0, u0 = static_state(setup, law)
@@ -106,9 +110,23 @@ class ChainDynamics(eqx.Module):
         """-dV/du, N (autodiff of the potential)."""
         return -jax.grad(self.potential_energy)(u)
 
-    def dashpot_force(self, u, v):
+    def contact_dissipative_force(self, u, v):
+        """The dissipative force of each contact as applied, N (compression
+        positive; clipped so that the contact does not pull, unless the law
+        has `allow_pull`)."""
+        d = self.overlaps(u)
+        return self.dissipation.contact_force(d, self.overlap_rates(v), self.law.force(d))
+
+    def dissipative_force(self, u, v):
         """The dissipative force on each body, N."""
-        return self._contacts_to_bodies(self.dissipation.force(self.overlaps(u), self.overlap_rates(v)))
+        return self._contacts_to_bodies(self.contact_dissipative_force(u, v))
+
+    dashpot_force = dissipative_force  # the name of earlier releases
+
+    def dissipated_power(self, u, v):
+        """dW/dt = sum_c F_d,c d(delta_c)/dt, W: the rate at which the
+        dissipative forces take energy out (>= 0)."""
+        return jnp.sum(self.contact_dissipative_force(u, v) * self.overlap_rates(v))
 
     def force(self, u, v):
         """Total force on each body, N: f_ext plus, per contact, the elastic
@@ -119,8 +137,17 @@ class ChainDynamics(eqx.Module):
         d = self.overlaps(u)
         q = self.law.force(d)
         if self.damped:
-            q = q + self.dissipation.force(d, self.overlap_rates(v))
+            q = q + self.dissipation.contact_force(d, self.overlap_rates(v), q)
         return self.f_ext + self._contacts_to_bodies(q)
+
+    def forces(self, u, v):
+        """(total force, dissipative force) on each body, N, from one pass over
+        the contacts: what a kick of a damped splitting needs."""
+        d = self.overlaps(u)
+        rate = self.overlap_rates(v)
+        q = self.law.force(d)
+        q_d = self.dissipation.contact_force(d, rate, q)
+        return self.f_ext + self._contacts_to_bodies(q + q_d), self._contacts_to_bodies(q_d)
 
     def acceleration(self, u, v):
         """dv/dt, m/s^2 (times 1/m, computed once: a division per bead per
@@ -128,9 +155,34 @@ class ChainDynamics(eqx.Module):
         return self.force(u, v) * self.inv_mass
 
     def vector_field(self, t, y, args=None):
-        """d(u, v)/dt = (v, a(u, v)); the diffrax vector field."""
-        u, v = y
-        return v, self.acceleration(u, v)
+        """The diffrax vector field: d(u, v)/dt = (v, a(u, v)), or, for the
+        state (u, v, w) of a damped run (w_i the work dissipated through body
+        i per unit of its mass, J/kg), d(u, v, w)/dt = (v, a, -a_d v), a_d the
+        dissipative part of a."""
+        if len(y) == 2:
+            u, v = y
+            return v, self.acceleration(u, v)
+        u, v, _ = y
+        total, dissipative = self.forces(u, v)
+        return v, total * self.inv_mass, -dissipative * self.inv_mass * v
+
+    def splitting_field(self, t, y, args=None):
+        """The field the splittings take (`jaxgran.solvers`): `vector_field`
+        for (u, v); for a damped state (u, v, w), (v, a_c, a_d): the
+        acceleration of the conservative forces (the kicks) and that of the
+        dissipative ones (the dissipation sub-steps, at fixed u)."""
+        if len(y) == 2:
+            return self.vector_field(t, y)
+        u, v, _ = y
+        d = self.overlaps(u)
+        q = self.law.force(d)
+        q_d = self.dissipation.contact_force(d, self.overlap_rates(v), q)
+        return (v, (self.f_ext + self._contacts_to_bodies(q)) * self.inv_mass,
+                self._contacts_to_bodies(q_d) * self.inv_mass)
+
+    def dissipated_work(self, w):
+        """W = sum_i m_i w_i, J, from the per-unit-mass work of a damped state."""
+        return jnp.dot(self.mass, w)
 
     # ---- energy --------------------------------------------------------------
     def kinetic_energy(self, v):

@@ -7,8 +7,9 @@ non-negative local parts (docs/physics.md, "Energy partition"):
 - for each contact, e_c = U(delta_c) - U(delta0_c) - F0_c (delta_c - delta0_c),
   non-negative by the convexity of U (the work of the constant loads is
   absorbed by virtual work).
-The parts add up to the striker's kinetic energy E_in at all times (without
-dissipation).
+The parts add up to the striker's kinetic energy E_in at all times; with
+dissipation, the parts and the dissipated work W do ("dissipated", the fifth
+share beside the four sides).
 
 Groups: "striker" (its body and the striker contact), one per segment (its
 beads and internal contacts; the last segment also owns the wall contact), and
@@ -29,19 +30,23 @@ import numpy as np
 from ._checks import is_concrete
 
 SIDES = ("striker", "near", "interface", "transmitted")
+#: The shares of E_in: the four sides and the work of the dissipative forces.
+SHARES = (*SIDES, "dissipated")
 _DEPRECATED_SIDES = {"incident": "near"}
 
 
-def side_name(side: str, *, stacklevel: int = 3) -> str:
+def side_name(side: str, *, stacklevel: int = 3, dissipated: bool = False) -> str:
     """The canonical side name; 'incident' still means 'near' for one release
-    (with a DeprecationWarning attributed `stacklevel` frames up)."""
+    (with a DeprecationWarning attributed `stacklevel` frames up). With
+    `dissipated`, the share 'dissipated' is accepted too."""
     if side in _DEPRECATED_SIDES:
         new = _DEPRECATED_SIDES[side]
         warnings.warn(f"side {side!r} is deprecated; use {new!r} (the same side: the impacted side of the "
                       "interface)", DeprecationWarning, stacklevel=stacklevel)
         return new
-    if side not in SIDES:
-        raise ValueError(f"unknown side {side!r}; valid: {', '.join(SIDES)}")
+    valid = SHARES if dissipated else SIDES
+    if side not in valid:
+        raise ValueError(f"unknown side {side!r}; valid: {', '.join(valid)}")
     return side
 
 

@@ -245,7 +245,7 @@ class Custom(Observable):
 
 class EnergyFraction(Observable):
     """Share of E_in on `side` ('near' = reflected, 'transmitted', 'interface',
-    'striker'), at time `at`, averaged over `window` (`window_mean`), or, with
+    'striker', or 'dissipated': the work of the dissipative forces), at time `at`, averaged over `window` (`window_mean`), or, with
     neither, at the last save. Times are in seconds, or with
     `time_unit="natural"` in units of `natural_time`. With `kinetic=True`, only
     the kinetic energy of that side's beads counts.
@@ -268,12 +268,12 @@ class EnergyFraction(Observable):
     unit: ClassVar[str] = "1"
 
     def __init__(self, side: str = "near", window=None, at=None, kinetic: bool = False, time_unit: str = "s"):
-        side = side_name(side, stacklevel=_warn_stacklevel())
+        side = side_name(side, stacklevel=_warn_stacklevel(), dissipated=True)
         if time_unit not in TIME_UNITS:
             raise ValueError(f"time_unit must be 's' or 'natural', got {time_unit!r}")
         if window is not None and at is not None:
             raise ValueError("give at most one of window= and at=")
-        if kinetic and side == "interface":
+        if kinetic and side in ("interface", "dissipated"):
             raise ValueError("kinetic fractions exist for 'near', 'transmitted' and 'striker'")
         self.side = side
         self.window = None if window is None else _window(window)
@@ -298,6 +298,8 @@ class EnergyFraction(Observable):
 
     @property
     def fields(self) -> tuple[str, ...]:
+        if self.side == "dissipated":
+            return ("dissipated",)
         return ("ke",) if self.kinetic else ("segment_energy",)
 
     def t_required(self, setup) -> float | None:

@@ -20,6 +20,7 @@ import numpy as np
 
 from . import observables as obs_mod
 from ._checks import check_time
+from ._fields import param_specs
 from .batch import choose_dt_batch
 from .chain import Setup
 from .params import as_beads, check_distinct, get as get_param, lane, set_params, stack, validate
@@ -151,7 +152,8 @@ def sensitivity(
     obs_mod.check_covered(pairs, lanes, t_end)
     if dt is None:
         dt = derivative_step_fraction(solver) * choose_dt_batch(lanes, solver=solver)
-    damped = has_damping(lanes) or "damping" in names  # d/d damping at zero needs the dissipative force
+    # d/d(a dissipation coefficient) at zero needs the dissipative force
+    damped = has_damping(lanes) or any(p.base in param_specs(setup.dissipation) for p in resolved)
     cfg = make_config(lane(lanes, 0), t_end, save_every=save_every, fields=fields, dt=dt, solver=solver,
                       adjoint=adjoint, energy_tol=energy_tol, damped=damped)
     def start(s, n, p, nb):

@@ -73,7 +73,9 @@ class Field:
         unit: SI unit.
         size: number of columns for a set-up (its shape per save is (size,),
             or () when `size` returns None).
-        fn: `fn(dyn, u, v, ctx) -> array`, traceable.
+        fn: `fn(dyn, u, v, w, ctx) -> array`, traceable; w is the dissipated
+            work of a damped run's state (u, v, W), summed over the bodies,
+            and None for an undamped run.
         doc: one line.
     """
 
@@ -84,29 +86,39 @@ class Field:
     doc: str
 
 
-def _segment_energy(dyn, u, v, ctx):
+def _segment_energy(dyn, u, v, w, ctx):
     parts = jnp.concatenate([dyn.body_excess_energy(u, v), dyn.contact_excess_energy(u)])
     return ctx.group_matrix @ parts
 
 
-def _energy_error(dyn, u, v, ctx):
+def _energy_error(dyn, u, v, w, ctx):
     scale = jnp.where(ctx.E_in > 0, ctx.E_in, 1.0)
-    return (dyn.hamiltonian(u, v) - ctx.H0) / scale
+    change = dyn.hamiltonian(u, v) - ctx.H0
+    if w is not None:  # (an undamped run adds nothing, so its numbers stay as they were)
+        change = change + w
+    return change / scale
+
+
+def _dissipated(dyn, u, v, w, ctx):
+    return jnp.zeros_like(ctx.H0) if w is None else w
 
 
 _FIELDS = (
-    Field("u", "m", lambda s: s.n_bodies, lambda d, u, v, c: u, "displacement of each body"),
-    Field("v", "m/s", lambda s: s.n_bodies, lambda d, u, v, c: v, "velocity of each body"),
-    Field("contact_force", "N", lambda s: s.n_contacts, lambda d, u, v, c: d.contact_force(u),
+    Field("u", "m", lambda s: s.n_bodies, lambda d, u, v, w, c: u, "displacement of each body"),
+    Field("v", "m/s", lambda s: s.n_bodies, lambda d, u, v, w, c: v, "velocity of each body"),
+    Field("contact_force", "N", lambda s: s.n_contacts, lambda d, u, v, w, c: d.contact_force(u),
           "elastic force of each contact, compression positive"),
-    Field("gauge", "N", lambda s: s.n_beads, lambda d, u, v, c: d.gauge(u),
+    Field("gauge", "N", lambda s: s.n_beads, lambda d, u, v, w, c: d.gauge(u),
           "gauge reading of each bead (mean of its two contact forces); read with Solution.gauge_at"),
-    Field("ke", "J", lambda s: s.n_bodies, lambda d, u, v, c: d.kinetic_energy(v), "kinetic energy of each body"),
-    Field("contact_energy", "J", lambda s: s.n_contacts, lambda d, u, v, c: d.contact_excess_energy(u),
+    Field("ke", "J", lambda s: s.n_bodies, lambda d, u, v, w, c: d.kinetic_energy(v),
+          "kinetic energy of each body"),
+    Field("contact_energy", "J", lambda s: s.n_contacts, lambda d, u, v, w, c: d.contact_excess_energy(u),
           "excess energy e_c of each contact"),
     Field("segment_energy", "J", lambda s: len(energy.energy_groups(s)[0]), _segment_energy,
           "energy of each group (striker, segments, inter-segment contacts)"),
-    Field("energy_error", "1", lambda s: None, _energy_error, "(H(t) - H(0)) / E_in"),
+    Field("energy_error", "1", lambda s: None, _energy_error, "(H(t) + W(t) - H(0)) / E_in, W = dissipated"),
+    Field("dissipated", "J", lambda s: None, _dissipated,
+          "work W(t) done by the dissipative forces so far (>= 0; 0 without dissipation)"),
 )
 
 FIELD_REGISTRY: dict[str, Field] = {f.name: f for f in _FIELDS}
@@ -129,9 +141,10 @@ def floats_per_save(setup: Setup, fields) -> int:
 
 
 def save_fields(dyn, y, fields, ctx: SaveContext) -> dict:
-    """The saved fields of state y = (u, v)."""
-    u, v = y
-    return {name: FIELD_REGISTRY[name].fn(dyn, u, v, ctx) for name in fields}
+    """The saved fields of state y = (u, v), or (u, v, W) for a damped run."""
+    u, v = y[0], y[1]
+    w = dyn.dissipated_work(y[2]) if len(y) > 2 else None
+    return {name: FIELD_REGISTRY[name].fn(dyn, u, v, w, ctx) for name in fields}
 
 
 # ---- the solution ---------------------------------------------------------------------
@@ -204,14 +217,24 @@ class Solution:
     def side_energy(self) -> dict:
         """Energy on each side of the interface, J: 'striker', 'near' (the
         impacted side, where the reflected energy ends up), 'interface' and
-        'transmitted' (docs/physics.md, "Energy partition")."""
+        'transmitted', and, when the `dissipated` field was saved (it is by
+        default), the work 'dissipated' by the dissipative forces: together
+        they sum to E_in (1 + energy_error) (docs/physics.md, "Energy partition")."""
         e = _field(self, "segment_energy")
-        return {side: energy.side_sum(e, self.groups, self.setup, side) for side in energy.SIDES}
+        out = {side: energy.side_sum(e, self.groups, self.setup, side) for side in energy.SIDES}
+        if "dissipated" in self.fields:
+            out["dissipated"] = self.fields["dissipated"]
+        return out
 
     def energy_fraction(self, side: str = "near"):
         """Share of E_in on `side` (see `side_energy`) against time; 'near' is
-        the reflected-energy fraction (exact partition)."""
-        e = energy.side_sum(_field(self, "segment_energy"), self.groups, self.setup, side)
+        the reflected-energy fraction (exact partition), 'dissipated' the
+        share the dissipative forces have taken."""
+        side = energy.side_name(side, dissipated=True)
+        if side == "dissipated":
+            e = _field(self, "dissipated")
+        else:
+            e = energy.side_sum(_field(self, "segment_energy"), self.groups, self.setup, side)
         xp = np if is_concrete(self.input_energy) else jnp
         return e / xp.expand_dims(xp.asarray(self.input_energy), -1)
 

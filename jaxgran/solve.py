@@ -102,9 +102,11 @@ def make_config(
 ) -> SolveConfig:
     """Check the run options and turn them into a `SolveConfig`.
 
-    `damped` (static) keeps the dissipative force; by default it is dropped
-    only when `setup.damping` is concrete and zero. Batched callers pass it
-    for the whole batch, and derivatives with respect to damping need True.
+    `damped` (static) keeps the dissipative force and the dissipated work in
+    the state; by default they are dropped only when every coefficient of
+    `setup.dissipation` is concrete and zero. Batched callers pass it for the
+    whole batch, and derivatives with respect to a dissipation coefficient
+    need True.
     """
     t_end = check_time("t_end", t_end)
     save_every = t_end / 1000 if save_every is None else check_time("save_every", save_every)
@@ -144,6 +146,10 @@ def _vector_field(t, y, dyn: ChainDynamics):
     return dyn.vector_field(t, y)
 
 
+def _splitting_field(t, y, dyn: ChainDynamics):
+    return dyn.splitting_field(t, y)
+
+
 def solve_setup(setup: Setup, cfg: SolveConfig):
     """Core: integrate one set-up. Traceable (jit, vmap, jvp, grad).
 
@@ -151,8 +157,11 @@ def solve_setup(setup: Setup, cfg: SolveConfig):
     number of diffrax steps).
     """
     dyn = ChainDynamics.from_setup(setup, damped=cfg.damped)
-    y0 = (dyn.u0, dyn.v0)
-    ctx = SaveContext(group_matrix(setup), dyn.hamiltonian(*y0), dyn.input_energy())
+    # a damped run carries the dissipated work (per body and unit mass, see
+    # jaxgran.solvers) as a third state component; an undamped one keeps
+    # (u, v), so nothing new enters its computation
+    y0 = (dyn.u0, dyn.v0, jnp.zeros_like(dyn.v0)) if cfg.damped else (dyn.u0, dyn.v0)
+    ctx = SaveContext(group_matrix(setup), dyn.hamiltonian(dyn.u0, dyn.v0), dyn.input_energy())
     ts = jnp.asarray(cfg.save_times())
 
     def save_fn(t, y, args):
@@ -162,10 +171,12 @@ def solve_setup(setup: Setup, cfg: SolveConfig):
         solver = FIXED_STEP[cfg.solver](substeps=cfg.substeps, unroll=cfg.unroll)
         controller = diffrax.StepTo(ts=ts)
         dt0 = None
+        field = _splitting_field
     else:
         solver = adaptive_solver(cfg.solver)
         controller = diffrax.PIDController(rtol=cfg.rtol, atol=cfg.atol)
         dt0 = cfg.dt0
+        field = _vector_field
     if cfg.adjoint == "forward":
         adjoint = diffrax.ForwardMode()
     else:
@@ -175,7 +186,7 @@ def solve_setup(setup: Setup, cfg: SolveConfig):
         ckpt = cfg.max_steps if cfg.solver in FIXED_STEP else None
         adjoint = diffrax.RecursiveCheckpointAdjoint(checkpoints=ckpt)
     sol = diffrax.diffeqsolve(
-        diffrax.ODETerm(_vector_field),
+        diffrax.ODETerm(field),
         solver,
         t0=0.0,
         t1=cfg.t_end,

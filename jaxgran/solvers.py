@@ -21,13 +21,27 @@ off the hot loop.
   below Verlet's at equal step. tests/test_convergence.py checks order 4 on a
   smooth pendulum, and the error against Verlet on fig2.
 
-Both are symmetric and symplectic for forces that depend on u only. A dashpot
-force is evaluated with the velocity at the start of each kick (first order in
-the damping only). Each kick evaluates the vector field at its own time: the
-time the drifts before it have reached (t0 + h sum of the drift fractions so
-far), so time-dependent loads are integrated to the splitting's order. The
-step length comes from the term's control, as diffrax's term interface asks. Source for splittings in general: E. Hairer, C. Lubich,
-G. Wanner, *Geometric Numerical Integration* (Springer 2006), sec. II.5 and V.3.
+Both are symmetric and symplectic for forces that depend on u only. Each kick
+evaluates the vector field at its own time: the time the drifts before it have
+reached (t0 + h sum of the drift fractions so far), so time-dependent loads are
+integrated to the splitting's order. The step length comes from the term's
+control, as diffrax's term interface asks.
+
+Dissipation is split off (Strang): a damped state (u, v, w) carries w_i, the
+work dissipated through body i per unit of its mass (J/kg), and the term maps
+it to (v, a_c, a_d): a_c(u) the acceleration of the conservative forces,
+which the kicks use, and a_d(u, v) that of the dissipative forces. Each
+splitting step Phi_h is wrapped as D(h/2) Phi_h D(h/2), D the flow of
+dv/dt = a_d(u, v) at fixed u, integrated by the explicit midpoint rule. A D
+step from v to v' adds -(h/2) a_d(u, v_mid) (v + v') / 2 to w: exactly the
+kinetic energy per unit mass it takes (m (v'^2 - v^2) / 2 = m (v' - v)
+(v' + v) / 2), and with u fixed nothing else changes. So H + W, W = sum m_i w_i,
+changes only through the conservative splitting, as H does without
+dissipation, and the scheme is second order in the damping.
+
+Source for splittings in general (Strang splitting included): E. Hairer,
+C. Lubich, G. Wanner, *Geometric Numerical Integration* (Springer 2006),
+sec. II.5 and V.3.
 """
 
 from __future__ import annotations
@@ -41,7 +55,8 @@ import jax
 
 
 class SymplecticSplitting(diffrax.AbstractSolver):
-    """A symmetric drift-kick splitting for an `ODETerm` mapping (u, v) to (v, a).
+    """A symmetric drift-kick splitting for an `ODETerm` mapping (u, v) to
+    (v, a), or a damped state (u, v, w) to (v, a_c, a_d) (module doc).
 
     Subclasses set `kicks` and `drifts` (fractions of h) and `kick_first`:
     kick-first sequences b_0 a_0 b_1 ... a_{s-1} b_s carry the acceleration
@@ -87,12 +102,34 @@ class SymplecticSplitting(diffrax.AbstractSolver):
     def order(self, terms):
         return self.splitting_order
 
-    def _acc(self, terms, t, u, v, args):
-        return terms.vf(t, (u, v), args)[1]
+    def _forces(self, terms, t, y, args):
+        """What a kick takes from the field: (a,), the conservative a_c for a
+        damped state (the dissipative part is then not computed: XLA drops
+        unused outputs)."""
+        return (terms.vf(t, y, args)[1],)
+
+    @staticmethod
+    def _kick(b, y, f):
+        """v += b a."""
+        return (y[0], y[1] + b * f[0], *y[2:])
+
+    @staticmethod
+    def _drift(c, y):
+        """u += c v."""
+        return (y[0] + c * y[1], *y[1:])
+
+    @staticmethod
+    def _dissipate(terms, t, tau, y, args):
+        """D(tau) on a damped state (module doc): explicit midpoint at fixed u,
+        w taking exactly the kinetic energy per unit mass that v loses."""
+        u, v, w = y
+        v_mid = v + (0.5 * tau) * terms.vf(t, y, args)[2]
+        a_d = terms.vf(t, (u, v_mid, w), args)[2]
+        v_new = v + tau * a_d
+        return u, v_new, w - (0.5 * tau) * a_d * (v + v_new)
 
     def init(self, terms, t0, t1, y0, args):
-        u, v = y0
-        return self._acc(terms, t0, u, v, args) if self.kick_first else None
+        return self._forces(terms, t0, y0, args) if self.kick_first else None
 
     def _kick_times(self):
         """Fraction of h at which each kick evaluates the force: the time the
@@ -106,21 +143,21 @@ class SymplecticSplitting(diffrax.AbstractSolver):
                 t += self.drifts[i]
         return times
 
-    def _kick_first(self, terms, ts, kh, dh, u, v, a, args):
+    def _kick_first(self, terms, ts, kh, dh, y, f, args):
         for i, b in enumerate(kh):
             if i > 0:
-                a = self._acc(terms, ts[i], u, v, args)
-            v = v + b * a
+                f = self._forces(terms, ts[i], y, args)
+            y = self._kick(b, y, f)
             if i < len(dh):
-                u = u + dh[i] * v
-        return u, v, a
+                y = self._drift(dh[i], y)
+        return y, f
 
-    def _drift_first(self, terms, ts, kh, dh, u, v, args):
+    def _drift_first(self, terms, ts, kh, dh, y, args):
         for i, c in enumerate(dh):
-            u = u + c * v
+            y = self._drift(c, y)
             if i < len(kh):
-                v = v + kh[i] * self._acc(terms, ts[i], u, v, args)
-        return u, v
+                y = self._kick(kh[i], y, self._forces(terms, ts[i], y, args))
+        return y
 
     def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
         del made_jump
@@ -132,24 +169,26 @@ class SymplecticSplitting(diffrax.AbstractSolver):
         kh = [b * h for b in self.kicks]
         dh = [c * h for c in self.drifts]
         offsets = [f * tau for f in self._kick_times()]
-        u, v = y0
-        if self.kick_first:
+        y0 = tuple(y0)
+        damped = len(y0) == 3
 
-            def body(i, carry):
-                start = t0 + i * tau
-                return self._kick_first(terms, [start + o for o in offsets], kh, dh, *carry, args)
+        def conservative(start, y, f):
+            ts = [start + o for o in offsets]
+            if self.kick_first:
+                return self._kick_first(terms, ts, kh, dh, y, f, args)
+            return self._drift_first(terms, ts, kh, dh, y, args), f
 
-            u, v, a = jax.lax.fori_loop(0, self.substeps, body, (u, v, solver_state), unroll=self.unroll)
-        else:
+        def body(i, carry):
+            y, f = carry
+            start = t0 + i * tau
+            if not damped:
+                return conservative(start, y, f)
+            y = self._dissipate(terms, start, 0.5 * h, y, args)
+            y, f = conservative(start, y, f)
+            return self._dissipate(terms, start + tau, 0.5 * h, y, args), f
 
-            def body(i, carry):
-                start = t0 + i * tau
-                return self._drift_first(terms, [start + o for o in offsets], kh, dh, *carry, args)
-
-            u, v = jax.lax.fori_loop(0, self.substeps, body, (u, v), unroll=self.unroll)
-            a = None
-        y1 = (u, v)
-        return y1, None, dict(y0=y0, y1=y1), a, diffrax.RESULTS.successful
+        y1, f = jax.lax.fori_loop(0, self.substeps, body, (y0, solver_state), unroll=self.unroll)
+        return y1, None, dict(y0=y0, y1=y1), f, diffrax.RESULTS.successful
 
     def func(self, terms, t0, y0, args):
         return terms.vf(t0, y0, args)

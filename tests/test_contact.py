@@ -94,7 +94,9 @@ class QuadraticDrag(jg.contact.AbstractDissipation):
 
 def test_a_new_dissipative_piece_is_one_class():
     """Its parameter joins the table, scenario files name it, and it dissipates:
-    H(t) - H(0) falls and never rises (energy_error <= 0 to rounding)."""
+    the dissipated work W(t) grows and never falls, and H + W is conserved
+    (energy_error, docs/physics.md "Dissipation") without the class doing
+    anything for it."""
     base = jg.presets.fig2()
     setup = jg.Setup(base.striker, base.segments, base.wall, gravity=9.81, magnetic_force=2.38, interface=2,
                      dissipation=QuadraticDrag(5.0))
@@ -102,7 +104,8 @@ def test_a_new_dissipative_piece_is_one_class():
     again, _ = jg.scenario.loads(jg.scenario.dumps(setup))
     assert isinstance(again.dissipation, QuadraticDrag) and float(again.dissipation.b) == 5.0
     sol = jg.simulate(setup, 3e-4, save_every=1e-6, energy_tol=None)
-    err = np.asarray(sol.energy_error)
-    assert err[-1] < -1e-4 and np.all(np.diff(err) < 1e-9)
+    W = np.asarray(sol.energy_fraction("dissipated"))
+    assert W[-1] > 1e-4 and np.all(np.diff(W) >= 0)
+    assert np.abs(np.asarray(sol.energy_error)).max() < 1e-5
     with pytest.raises(ValueError, match="chain.damping has no effect"):
         jg.scenario.loads(jg.scenario.dumps(setup).replace("b = 5.0", "damping = 1.0"))

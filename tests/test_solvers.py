@@ -23,13 +23,16 @@ def test_tsit5_agrees_with_verlet():
 def test_damping_dissipates():
     setup = jg.Setup(*[getattr(jg.presets.fig2(), k) for k in ("striker", "segments", "wall")],
                      gravity=9.81, magnetic_force=2.38, damping=0.05, interface=2)
-    sol = jg.simulate(setup, 5e-4, save_every=1e-6, fields=("segment_energy", "energy_error"), energy_tol=None)
+    sol = jg.simulate(setup, 5e-4, save_every=1e-6, fields=("segment_energy", "energy_error", "dissipated"))
     total = sum(np.asarray(e) for e in sol.segment_energy.values())
-    # energy_error is then the (negative) dissipated share; it never increases
+    # the dissipated work grows and never falls; H + W is conserved (energy_error)
+    E_in = float(sol.input_energy)
+    W = np.asarray(sol.dissipated) / E_in
     err = np.asarray(sol.energy_error)
-    assert err[-1] < -0.01
-    assert np.all(np.diff(err) < 1e-9)
-    np.testing.assert_allclose(total / float(sol.input_energy) - 1, err, atol=1e-10)
+    assert W[-1] > 0.01
+    assert np.all(np.diff(W) >= 0)
+    assert np.abs(err).max() < 1e-5
+    np.testing.assert_allclose(total / E_in + W - 1, err, atol=1e-10)
 
 
 def test_force_is_minus_gradient_and_matches_hertz():
