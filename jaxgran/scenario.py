@@ -33,10 +33,15 @@ Layout (all values SI):
     forces = [0.0, ...]       # N per bead, optional
 
     [chain]
-    damping = 0.0             # N s/m, dashpot between touching neighbours
     interface = 2             # segments on the near (impacted) side
     contact = "hertz"         # the contact law
-    dissipation = "dashpot"   # the dissipative force (its parameters: damping)
+    dissipation = "dashpot"   # the dissipative force: "dashpot" (its parameter: damping),
+                              # "viscoelastic" (eta) or "hunt_crossley" (alpha)
+    damping = 0.0             # N s/m, dashpot between touching neighbours: one value,
+                              # a list (one per contact), or a table by contact group,
+                              # e.g. {striker = 0.0, steel = 0.1, "steel|ptfe" = 0.1, ptfe = 0.2, wall = 0.0}
+    allow_pull = false        # true: keep the unclipped elastic + dissipative sum (default:
+                              # clipped at zero, beads do not pull)
 
     [run]
     t_end = 1e-3              # s
@@ -72,7 +77,7 @@ _STRUCTURE = {
     "segment": {"name": str, "material": str, "count": int},
     "wall": {"material": str},
     "load": {},
-    "chain": {"interface": int, "contact": str, "dissipation": str},
+    "chain": {"interface": int, "contact": str, "dissipation": str, "allow_pull": bool},
     "run": {"t_end": float, "save_every": float, "dt": float, "solver": str},
     "materials": {"name": str},
 }
@@ -123,11 +128,15 @@ def _check_table(where: str, kind: str, table) -> dict:
                 continue
             if arrays and isinstance(value, list) and value and all(_is_number(x) for x in value):
                 continue
+            if spec.shape == "contact" and isinstance(value, dict) and all(_is_number(x) for x in value.values()):
+                continue  # values by contact group (`Setup.contact_labels`)
             want = "a number or a list of numbers" if arrays else "a number"
+            if spec.shape == "contact":
+                want += ", or a table of numbers by contact group"
             raise ScenarioError(f"{where}.{key} must be {want} ({spec.unit}), got {value!r}")
         elif key in structure:
             want = structure[key]
-            ok = isinstance(value, want) and not isinstance(value, bool)
+            ok = isinstance(value, want) and (want is bool or not isinstance(value, bool))
             if want is float and _is_number(value):
                 ok = True
             if not ok:
@@ -200,6 +209,13 @@ def from_dict(doc: dict) -> tuple[Setup, dict]:
     if stray:
         raise ScenarioError(f"chain.{stray[0]} has no effect with dissipation = {kind!r} (its parameters: "
                             f"{', '.join(own) or 'none'})")
+    options = {k: chain[k] for k in own if k in chain}
+    if "allow_pull" in chain:
+        options["allow_pull"] = chain["allow_pull"]
+    try:
+        dissipation = DISSIPATIONS[kind](**options)
+    except TypeError as e:
+        raise ScenarioError(f"chain: dissipation {kind!r} does not take these keys ({e})") from None
     try:
         setup = Setup(
             striker, segments, wall,
@@ -208,7 +224,7 @@ def from_dict(doc: dict) -> tuple[Setup, dict]:
             forces=load.get("forces"),
             interface=chain.get("interface"),
             contact=LAWS[law],
-            dissipation=DISSIPATIONS[kind](**{k: chain[k] for k in own if k in chain}),
+            dissipation=dissipation,
         )
     except ValueError as e:
         raise ScenarioError(str(e)) from None
@@ -302,6 +318,8 @@ def to_dict(setup: Setup, run: dict | None = None) -> dict:
     if DISSIPATIONS.get(diss.name) is not type(diss):
         raise ValueError(f"dissipation {type(diss).__name__} has no registered name; give the class a `name`")
     own = {k: _value(getattr(diss, k)) for k in param_specs(diss)}
+    if diss.allow_pull:
+        own["allow_pull"] = True
     doc["chain"] = {"dissipation": diss.name, **own, "interface": setup.interface, "contact": law}
     if run:
         doc["run"] = {k: v for k, v in run.items() if v is not None}
