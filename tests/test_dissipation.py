@@ -323,3 +323,17 @@ def test_sensitivity_with_respect_to_eta_at_zero():
     D1, D2 = share(h) / h, share(2 * h) / (2 * h)
     assert float(s.value) == 0 and float(s.gradient["eta"]) > 0
     assert float(s.gradient["eta"]) == pytest.approx(2 * D1 - D2, rel=1e-6)
+
+
+@pytest.mark.slow  # an adaptive solve (~10 s)
+def test_adaptive_solver_agrees_on_the_dissipated_work():
+    """Tsit5 integrates dW/dt as a plain ODE; PEFRL's Strang-split W agrees
+    with it (measured 3.7e-7 of E_in over 200 us)."""
+    setup = fig2_with(jg.Viscoelastic(3e6))
+    kw = dict(save_every=1e-5, fields=("dissipated", "energy_error"))
+    tsit5 = jg.simulate(setup, T, solver="tsit5", rtol=1e-10, atol=1e-15, **kw)
+    pefrl = jg.simulate(setup, T, dt=jg.choose_dt(setup) / 4, **kw)
+    E_in = float(tsit5.input_energy)
+    assert np.abs(np.asarray(tsit5.energy_error)).max() < 1e-8
+    np.testing.assert_allclose(np.asarray(pefrl.dissipated) / E_in, np.asarray(tsit5.dissipated) / E_in,
+                               rtol=0, atol=2e-6)

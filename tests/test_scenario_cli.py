@@ -112,7 +112,8 @@ def test_cli_preset_and_simulate(tmp_path):
     assert p.returncode == 0, p.stderr
     assert "energy fractions" in p.stdout and "max |energy_error|" in p.stdout
     arrays, meta = io.read_npz(out)
-    for key in ("t", "u", "v", "contact_force", "gauge", "ke", "contact_energy", "segment_energy", "energy_error"):
+    for key in ("t", "u", "v", "contact_force", "gauge", "ke", "contact_energy", "segment_energy", "energy_error",
+                "dissipated"):
         assert key in arrays
     assert arrays["u"].shape == (31, 43) and arrays["contact_force"].shape == (31, 43)
     assert meta["jaxgran_version"] == jg.__version__
