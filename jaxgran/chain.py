@@ -240,6 +240,9 @@ class Setup(eqx.Module):
     @property
     def damping(self):
         """The linear dashpot coefficient, N s/m (`dissipation.damping`)."""
+        if not hasattr(self.dissipation, "damping"):
+            raise AttributeError(f"Setup.damping: the dissipation is {type(self.dissipation).__name__}, not a "
+                                 "LinearDashpot; read its own coefficient from Setup.dissipation")
         return self.dissipation.damping
 
     # ---- static structure -------------------------------------------------

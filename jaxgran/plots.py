@@ -392,6 +392,8 @@ PARAMETER_LABELS = {
     "wall.nu": "wall Poisson's ratio",
     "gravity": "gravitational acceleration",
     "damping": "contact damping coefficient",
+    "eta": "viscoelastic (Kuwabara-Kono) damping coefficient",
+    "alpha": "Hunt-Crossley damping coefficient",
 }
 _SEGMENT_ATTRS = {"E": "{} Young's modulus", "nu": "{} Poisson's ratio", "density": "{} density",
                   "mass": "mass of one {} bead", "diameter": "{} bead diameter"}
