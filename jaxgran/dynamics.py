@@ -123,11 +123,6 @@ class ChainDynamics(eqx.Module):
 
     dashpot_force = dissipative_force  # the name of earlier releases
 
-    def dissipated_power(self, u, v):
-        """dW/dt = sum_c F_d,c d(delta_c)/dt, W: the rate at which the
-        dissipative forces take energy out (>= 0)."""
-        return jnp.sum(self.contact_dissipative_force(u, v) * self.overlap_rates(v))
-
     def force(self, u, v):
         """Total force on each body, N: f_ext plus, per contact, the elastic
         force dU/d delta and the dissipative force, assembled onto the bodies
@@ -142,7 +137,7 @@ class ChainDynamics(eqx.Module):
 
     def forces(self, u, v):
         """(total force, dissipative force) on each body, N, from one pass over
-        the contacts: what a kick of a damped splitting needs."""
+        the contacts (the damped state's `vector_field`)."""
         d = self.overlaps(u)
         rate = self.overlap_rates(v)
         q = self.law.force(d)
