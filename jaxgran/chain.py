@@ -482,8 +482,17 @@ def reversed_chain(setup: Setup) -> Setup:
     for s in reversed(setup.segments):
         material = eqx.tree_at(lambda m: m.E, s.material, _flip(s.material.E))
         segments.append(Segment(material, s.count, _flip(s.diameter), _flip(s.mass), name=s.name))
+    # a coefficient per contact: the striker's and the wall's keep their places,
+    # the bead-bead contacts between them reverse
+    diss = setup.dissipation
+    for name, spec in param_specs(type(diss)).items():
+        x = getattr(diss, name)
+        if spec.shape == "contact" and jnp.ndim(x) >= 1:
+            end = x.shape[-1] - (1 if setup.wall is not None else 0)
+            x = jnp.concatenate([x[..., :1], jnp.flip(x[..., 1:end], -1), x[..., end:]], axis=-1)
+            diss = eqx.tree_at(lambda d, name=name: getattr(d, name), diss, x)
     return Setup(
         setup.striker, tuple(segments), setup.wall, gravity=setup.gravity, magnetic_force=setup.magnetic_force,
         forces=_flip(setup.forces), interface=len(segments) - setup.interface, contact=setup.contact,
-        dissipation=setup.dissipation,
+        dissipation=diss,
     )

@@ -46,6 +46,17 @@ def test_reversed_chain_flips_per_bead_arrays():
     assert np.array_equal(np.asarray(jg.chain.body_masses(r))[1:], np.asarray(jg.chain.body_masses(s))[1:][::-1])
 
 
+def test_reversed_chain_keeps_the_striker_and_wall_contacts_and_reverses_the_rest():
+    s = presets.fig2()
+    eta = np.arange(s.n_contacts, dtype=float)
+    s = jg.Setup(s.striker, s.segments, s.wall, gravity=s.gravity, magnetic_force=s.magnetic_force,
+                 interface=s.interface, dissipation=jg.Viscoelastic(eta))
+    r = reversed_chain(s)
+    e = np.asarray(r.dissipation.eta)
+    assert e[0] == 0 and e[-1] == eta[-1] and np.array_equal(e[1:-1], eta[1:-1][::-1])
+    assert np.array_equal(np.asarray(reversed_chain(r).dissipation.eta), eta)
+
+
 # ---- the reparametrisation -------------------------------------------------------------
 
 
