@@ -31,6 +31,7 @@ import optax
 
 from . import objectives as obj_mod
 from ._checks import check_time
+from ._fields import param_specs
 from .batch import choose_dt_batch
 from .chain import Setup, reversed_chain
 from .objectives import DiodeAsymmetry, Objective
@@ -489,7 +490,7 @@ def prepare(
     fields = tuple(dict.fromkeys((*objective.fields, "energy_error")))
     cfg = make_config(setup, t_end, save_every=save_every, fields=fields, dt=dt, solver=solver,
                       adjoint="forward" if mode == "forward" else "reverse", energy_tol=energy_tol,
-                      damped=has_damping(setup) or any(p.base == "damping" for p in resolved))
+                      damped=has_damping(setup) or any(p.base in param_specs(setup.dissipation) for p in resolved))
     return DesignProblem(setup, objective, reparam, cfg, -1.0 if maximise else 1.0, mode,
                          len(objective.setups(setup)), Z, bool(maximise))
 
