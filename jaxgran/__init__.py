@@ -17,9 +17,9 @@ import types
 from ._version import __version__
 
 _SUBMODULES = (
-    "batch", "chain", "contact", "datasets", "devices", "dynamics", "energy", "io", "materials", "objectives",
-    "observables", "optimise", "params", "plots", "presets", "refine", "reproduce", "results", "scenario", "sensitivity", "signals",
-    "solution", "solve", "solvers", "stepping", "sweeps", "threshold",
+    "batch", "chain", "contact", "datasets", "devices", "dynamics", "energy", "fit", "fitplots", "io", "materials",
+    "objectives", "observables", "optimise", "params", "plots", "presets", "refine", "reproduce", "results",
+    "scenario", "sensitivity", "signals", "solution", "solve", "solvers", "stepping", "sweeps", "threshold", "traces",
 )
 _NAMES = {
     "Segment": "chain", "Setup": "chain", "Striker": "chain", "Wall": "chain", "reversed_chain": "chain",
@@ -29,6 +29,8 @@ _NAMES = {
     "hertz_potential": "contact", "hertz_prefactor": "contact",
     "parameter": "_fields",
     "ChainDynamics": "dynamics", "dynamics": "dynamics",
+    "FitResult": "fit", "ModelComparison": "fit", "compare_models": "fit", "fit": "fit",
+    "Traces": "traces", "read_traces": "traces",
     "Material": "materials",
     "OBJECTIVES": "objectives", "Objective": "objectives",
     "OptimiseResult": "optimise", "TotalMass": "optimise", "optimise": "optimise",
@@ -48,8 +50,8 @@ _NAMES = {
 __all__ = sorted([*_NAMES, *_SUBMODULES, "__version__"])
 
 
-# functions named like their module: `jg.sensitivity(...)`, `jg.dynamics(...)`
-_SHADOWED = {"dynamics", "optimise", "sensitivity"}
+# functions named like their module: `jg.sensitivity(...)`, `jg.dynamics(...)`, `jg.fit(...)`
+_SHADOWED = {"dynamics", "fit", "optimise", "sensitivity"}
 
 
 def __getattr__(name):
