@@ -572,6 +572,97 @@ def cmd_threshold(args) -> int:
         raise SystemExit(f"error: --plot: {e}") from None
     print(f"wrote {a.plot}")
     return 0 if curve.found.all() else 1
+def _parse_fit_param(text: str):
+    """NAME=LO:HI or NAME=LO:HI:START (SI units) -> (name, lo, hi, start or None)."""
+    usage = f"error: --param {text!r}: expected NAME=LO:HI or NAME=LO:HI:START (SI units)"
+    if "=" not in text:
+        raise SystemExit(usage)
+    name, spec = (x.strip() for x in text.split("=", 1))
+    parts = spec.split(":")
+    if not name or len(parts) not in (2, 3):
+        raise SystemExit(usage)
+    try:
+        lo, hi, *start = (float(x) for x in parts)
+    except ValueError:
+        raise SystemExit(usage) from None
+    return name, lo, hi, (start[0] if start else None)
+
+
+def cmd_fit(args) -> int:
+    import math
+    import os
+
+    from . import params as params_mod
+    from .fit import T0, fit
+    from .io import check_writable, write_json
+    from .plots import _format_of
+    from .solution import SolverError
+    from .solvers import DEFAULT_SOLVER
+    from .traces import read_traces
+
+    setup, run = _load_setup(args)
+    if not args.param:
+        raise SystemExit("error: give at least one --param NAME=LO:HI (e.g. --param ptfe.E=0.5e9:3e9)")
+    if not str(args.out).endswith(".json"):
+        raise SystemExit(f"error: --out {args.out!r}: the fit is written as .json")
+    _check_out(args.out)
+    if args.plot is not None:
+        try:
+            _format_of(args.plot)
+            check_writable(args.plot)
+        except ValueError as e:
+            raise SystemExit(f"error: --plot: {e}") from None
+    parsed = [_parse_fit_param(p) for p in args.param]
+    names = [n for n, *_ in parsed]
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        raise SystemExit(f"error: --param {', '.join(twice)} given more than once; give each parameter once")
+    try:
+        data = read_traces(args.data)
+    except ValueError as e:
+        raise SystemExit(f"error: --data: {e}") from None
+    starts, bounds = {}, {}
+    for name, lo, hi, start in parsed:
+        if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+            raise SystemExit(f"error: --param {name}: LO must be < HI, both finite, got {lo!r}:{hi!r}")
+        if start is None:
+            if name == T0:
+                start = args.t0 if args.t0 is not None and lo < args.t0 < hi else 0.5 * (lo + hi)
+            else:
+                try:
+                    start = float(params_mod.get(setup, name))
+                except (ValueError, TypeError) as e:
+                    raise SystemExit(f"error: --param {name}: {e}") from None
+                if not lo < start < hi:
+                    raise SystemExit(f"error: --param {name}: the set-up's value {start!r} lies outside {lo!r}:{hi!r}; "
+                                     f"widen the bounds or give a start, {name}={lo!r}:{hi!r}:START")
+        starts[name], bounds[name] = start, (lo, hi)
+    t0 = None if T0 in starts else args.t0
+    try:
+        res = fit(setup, data, starts, bounds, gauges=args.gauges, noise=args.noise, max_solves=args.max_solves,
+                  t_end=args.t_end, t0=t0, save_every=args.save_every, integrator=run.get("solver", DEFAULT_SOLVER))
+    except ValueError as e:
+        raise SystemExit(f"error: {e}") from None
+    except SolverError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 1
+    label = args.preset or os.path.basename(str(args.file))
+    print(f"fit of {label} to {args.data}: {res.total_points} points in {len(res.traces)} gauges, "
+          f"dt = {res.dt:.4g} s, saves every {res.save_every:.4g} s to {res.t_end:.4g} s")
+    print(res.summary())
+    out = res.to_dict() | {"data": str(args.data), "gauges": list(res.traces),
+                           "setup": args.preset or os.fspath(args.file)}
+    write_json(args.out, out)
+    print(f"wrote {args.out}")
+    if args.plot is not None:
+        from .fitplots import fit_traces
+
+        fit_traces(res, args.plot)
+        print(f"wrote {args.plot}")
+    if not res.converged:
+        print(f"error: the fit did not converge: {res.message}", file=sys.stderr)
+        return 1
+    return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -686,6 +777,27 @@ progress:
     s.add_argument("--out", help="output .json (one velocity: optional; several: default switching_curve.json)")
     s.add_argument("--plot", help="switching-curve plot .png/.pdf/.svg (default: beside --out, .png)")
     s.set_defaults(func=cmd_threshold)
+    s = sub.add_parser("fit", help="fit parameters to measured gauge traces (least squares)",
+                       description="Fit set-up parameters to measured gauge traces by least squares "
+                                   "(docs/physics.md, 'Identification from gauge traces'). The data: a CSV or .npz "
+                                   "with a time column t (s) and gauge columns (N) named SEGMENT:K (K-th bead of "
+                                   "SEGMENT counted from the interface, e.g. steel:8) or bead:I.")
+    s.add_argument("file", nargs="?", help="scenario TOML file")
+    s.add_argument("--preset", help="a preset name")
+    s.add_argument("--data", required=True, help="measured traces, .csv or .npz")
+    s.add_argument("--param", action="append",
+                   help="NAME=LO:HI or NAME=LO:HI:START, SI units (repeatable); the start defaults to the "
+                        "set-up's value; t0=LO:HI fits the impact time on the data's clock")
+    s.add_argument("--gauges", help="comma list of the gauges to fit (default: every column)")
+    s.add_argument("--noise", type=float, help="noise standard deviation, N (default: estimated from the residuals)")
+    s.add_argument("--t0", type=float, help="impact time on the data's clock, s, when not fitted (default 0)")
+    s.add_argument("--t-end", dest="t_end", type=float, help="simulate to this time, s (default: the data's end)")
+    s.add_argument("--save-every", dest="save_every", type=float, default=1e-6,
+                   help="save interval the model is interpolated on, s (default 1e-6)")
+    s.add_argument("--max-solves", dest="max_solves", type=int, default=50, help="simulations at most (default 50)")
+    s.add_argument("--out", default="fit.json", help="output .json (default fit.json)")
+    s.add_argument("--plot", help="figure of the data against the fitted traces (.png, .pdf or .svg)")
+    s.set_defaults(func=cmd_fit)
 
     s = sub.add_parser("reproduce", help="reproduce the paper's figures and numbers")
     s.add_argument("--out", default="jaxgran-out", help="output directory (default ./jaxgran-out)")

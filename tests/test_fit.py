@@ -260,3 +260,64 @@ def test_failed_solves_are_reported_not_swallowed(monkeypatch):
     with pytest.warns(FitWarning, match="trial solves failed"):
         res = jg.fit(setup, data, {"ptfe.E": 1.9e9, "velocity": 0.5}, max_solves=8)
     assert res.n_failed_solves > 0 and res.estimates["ptfe.E"] >= 1.6e9
+
+
+# ---- the command line -------------------------------------------------------------------------------
+
+
+def _cli(*argv):
+    from jaxgran.cli import main
+
+    return main(list(argv))
+
+
+def test_cli_refuses_bad_arguments_before_any_work(tmp_path):
+    data = tmp_path / "d.csv"
+    data.write_text("t,steel:8\n0,2.4\n1e-6,2.5\n2e-6,2.6\n")
+    (tmp_path / "dir.json").mkdir()
+    base = ["fit", "--preset", "fig2", "--data", str(data)]
+    cases = [
+        ([], "give at least one --param"),
+        (["--param", "ptfe.E"], "expected NAME=LO:HI"),
+        (["--param", "ptfe.E=1e9"], "expected NAME=LO:HI"),
+        (["--param", "ptfe.E=a:b"], "expected NAME=LO:HI"),
+        (["--param", "ptfe.E=2e9:1e9"], "LO must be < HI"),
+        (["--param", "velocity=0.1:1", "--param", "velocity=0.2:2"], "given more than once"),
+        (["--param", "velocity=0.5:1"], r"the set-up's value 0.44 lies outside 0.5:1.0; .*velocity=0.5:1.0:START"),
+        (["--param", "velocity=0.1:1", "--out", str(tmp_path / "fit.txt")], "written as .json"),
+        (["--param", "velocity=0.1:1", "--out", str(tmp_path / "dir.json")], "is a directory"),
+        (["--param", "velocity=0.1:1", "--plot", str(tmp_path / "fit.gif")], "--plot: .*cannot write a figure"),
+        (["--param", "ptfe.G=1:2"], "unknown parameter 'ptfe.G'"),
+        (["--param", "velocity=0.1:1", "--gauges", "ptfe:4"], r"\['ptfe:4'\] have no column"),
+    ]
+    for extra, match in cases:
+        with pytest.raises(SystemExit, match=match):
+            _cli(*base, *extra)
+    with pytest.raises(SystemExit, match="--data: .*no such file"):
+        _cli("fit", "--preset", "fig2", "--data", str(tmp_path / "none.csv"), "--param", "velocity=0.1:1")
+
+
+@pytest.mark.slow  # ~20 s: one compiled fit
+def test_cli_fit_prints_the_table_and_writes_json_and_png(truth_run, tmp_path, capsys):
+    """jaxgran fit on traces whose impact is at 20 us on their clock (--t0 given), with the noise given:
+    the table of estimate +- standard error, the residual RMS per gauge and the solves; FIT.json with
+    estimates, stderr, correlation, rms_residual, n_solves and converged; FIT.png."""
+    path = tmp_path / "traces.csv"
+    jg.traces.write_traces(path, measured(truth_run, 1e-6, seed=11))
+    out, plot = tmp_path / "fit.json", tmp_path / "fit.png"
+    rc = _cli("fit", "--preset", "fig2", "--data", str(path), "--param", "ptfe.E=0.5e9:3e9:1.9e9",
+              "--param", "velocity=0.2:0.8:0.57", "--t0", str(TRUE_T0), "--noise", str(NOISE),
+              "--gauges", "steel:8,steel:4,ptfe:4", "--out", str(out), "--plot", str(plot))
+    text = capsys.readouterr().out
+    assert rc == 0, text
+    for needle in ("ptfe.E", "velocity", "+-", "RMS residual (N)", "steel:8", "ptfe:4", "solves:",
+                   "converged: yes", "noise given; chi2"):
+        assert needle in text, (needle, text)
+    assert "ptfe:8" not in text.split("correlation:")[1]  # not among the gauges fitted
+    d = json.loads(out.read_text())
+    for key in ("estimates", "stderr", "correlation", "rms_residual", "n_solves", "converged"):
+        assert key in d
+    assert d["converged"] and set(d["rms_residual"]) == {"steel:8", "steel:4", "ptfe:4"}
+    for name, true in (("ptfe.E", 1.46e9), ("velocity", 0.44)):
+        assert abs(d["estimates"][name] - true) < 3 * d["stderr"][name], (name, d)
+    assert plot.read_bytes().startswith(b"\x89PNG\r\n\x1a\n")
