@@ -772,7 +772,10 @@ def _run(problems: list[_Problem], solver, dt=None) -> list[FitResult]:
             z, code, steps = _fit_lanes(jnp.asarray(np.stack([p.z0 for p in problems])), args, spec, solver)
             out = [(np.asarray(z[i]), int(code[i]), int(steps[i])) for i in range(len(problems))]
         records = _RECORDS.get(run, {})
-        return [_result(p, spec, solver, *o, records.get(i, []), run) for i, (p, o) in enumerate(zip(problems, out))]
+        results = []
+        for i, (p, o) in enumerate(zip(problems, out)):  # a loop, not a comprehension: warnings' stacklevel
+            results.append(_result(p, spec, solver, *o, records.get(i, []), run))
+        return results
     finally:
         _RECORDS.pop(run, None)
 

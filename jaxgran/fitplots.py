@@ -75,9 +75,11 @@ def confidence_ellipse(ax, result, x: str, y: str, n_sigma=(1, 2), scale=None, *
     return out
 
 
-def ellipse_figure(result, x: str, y: str, truth=None, scale=None, out=None):
+def ellipse_figure(result, x: str, y: str, truth=None, scale=None, labels=None, out=None):
     """The 1- and 2-sigma ellipses of `x` and `y` (`confidence_ellipse`),
-    with the true values when known. Returns the Figure."""
+    with the true values ({name: value}) when known; `scale` = (sx, sy)
+    divides the coordinates, `labels` = (x label, y label) names the axes.
+    Returns the Figure."""
     fig = new_figure(figsize=(5.0, 4.2))
     ax = fig.subplots()
     sx, sy = (1.0, 1.0) if scale is None else scale
@@ -89,8 +91,11 @@ def ellipse_figure(result, x: str, y: str, truth=None, scale=None, out=None):
     cx, cy = result.estimates[x] / sx, result.estimates[y] / sy
     ax.set_xlim(cx - 3 * se_x, cx + 3 * se_x)
     ax.set_ylim(cy - 3 * se_y, cy + 3 * se_y)
-    ax.set_xlabel(x if scale is None else f"{x} (/{sx:g})")
-    ax.set_ylabel(y if scale is None else f"{y} (/{sy:g})")
+    if labels is None:
+        labels = [f"{n} ({result.units.get(n, '')}" + (f" / {k:g}" if k != 1 else "") + ")"
+                  for n, k in ((x, sx), (y, sy))]
+    ax.set_xlabel(labels[0])
+    ax.set_ylabel(labels[1])
     i, j = result.names.index(x), result.names.index(y)
     ax.set_title(f"1- and 2-sigma ellipses (correlation {result.correlation[i, j]:+.2f})", fontsize=9)
     return _write(fig, out)

@@ -164,3 +164,28 @@ def test_design_optimisation_notebook(tmp_path):
     assert ns["r3"].objective > ns["r3"].initial
     assert abs(ns["t_new"] - ns["t_ref"] - 20e-6) < 1e-6
     assert len(_shown_figures(ns)) == 2
+
+@pytest.mark.slow  # ~45 s: five compiled fits
+def test_identification_notebook(tmp_path):
+    ns = run_notebook(NOTEBOOKS / "identification.ipynb", tmp_path, FAST)
+    assert len(_shown_figures(ns)) == 4  # fitted traces, ellipse, identifiability, interface ranking
+    assert (tmp_path / "identification_fit.png").read_bytes().startswith(PNG)
+    # the measured file reads back as what was simulated and noised
+    data = jg.read_traces(tmp_path / "fig2_traces.csv")
+    assert data.gauges == ns["GAUGES"] and np.array_equal(data.t, ns["columns"]["t"])
+
+    # PTFE modulus and striker speed recovered from 30 % away, within 3 standard errors
+    res, truth = ns["res"], ns["TRUTH"]
+    assert res.converged and res.n_failed_solves == 0
+    for n, value in truth.items():
+        assert abs(res.estimates[n] - value) < 3 * res.stderr[n], (n, res.summary())
+    assert all(res.identifiable.values()) and min(res.singular_values) > 1
+    assert abs(res.correlation[0, 1]) < 1
+    # steel gauges before the pulse reaches the interface cannot see the PTFE
+    blind = ns["blind"]
+    assert not blind.identifiable["ptfe.E"] and blind.identifiable["velocity"]
+    assert any("'ptfe.E' is not identifiable" in w for w in ns["blind_warnings"])
+    # the traces pick the true interface position, by a wide margin
+    cmp = ns["cmp"]
+    assert cmp.best == 20 and set(cmp.labels) == set(ns["steel_counts"])
+    assert min(d for n, d in cmp.delta.items() if n != 20) > 10, cmp.summary()
