@@ -1,0 +1,166 @@
+"""The fit benchmark: a two-parameter fit (PTFE modulus, striker speed) on
+noisy fig2 gauge traces from a start 30 % away, jaxgran.fit (optimistix
+Levenberg-Marquardt, forward-mode Jacobians) against
+scipy.optimize.least_squares with 2-point finite differences on the same
+problem: the same residuals (the same compiled simulation at the same step and
+saves, the same interpolation, the same data), the same start, no bounds.
+
+A solve is one simulation: for jaxgran one forward-mode solve (primal plus
+one tangent per parameter) per LM step; for scipy one primal solve per
+residual call, finite-difference Jacobians included (counted by wrapping the
+residual function). Times are medians of interleaved repeats (A B A B), after
+a first call that compiles; the first call is reported apart.
+
+    python -m benchmarks.fit_bench [--quick]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import jax
+import numpy as np
+
+jax.config.update("jax_enable_x64", True)  # jaxgran needs float64
+
+import jaxgran as jg  # noqa: E402
+
+GAUGES = ("steel:8", "steel:4", "ptfe:4", "ptfe:8")
+TRUTH = {"ptfe.E": 1.46e9, "velocity": 0.44}
+NOISE = 0.05  # N
+T_END = 6e-4  # s
+SPACING = 1e-6  # s, the data's sampling
+CASE = "fig2 fit: ptfe.E, velocity"
+
+
+def fig2_traces(seed: int = 0) -> dict:
+    """Noisy fig2 readings of the paper's four gauges over 600 us, every 1 us,
+    from a simulation at a tenth of the default step (finer than the fit's)."""
+    setup = jg.presets.fig2()
+    sol = jg.simulate(setup, T_END, save_every=0.25e-6, fields=("gauge",), dt=0.1 * jg.choose_dt(setup))
+    rng = np.random.default_rng(seed)
+    t = np.arange(0.0, T_END, SPACING)
+    cols = {"t": t}
+    for g in GAUGES:
+        clean = np.interp(t, np.asarray(sol.ts), np.asarray(sol.gauge_at(jg.traces.gauge_body(setup, g))))
+        cols[g] = clean + NOISE * rng.standard_normal(t.size)
+    return cols
+
+
+def _scipy_problem(setup, data, start):
+    """The residual function of jaxgran.fit's problem, primal only, in the
+    parameters scaled by the start (x = theta / start), with a call counter."""
+    import importlib
+
+    F = importlib.import_module("jaxgran.fit")  # the module (jg.fit is the function)
+    prob = F._prepare(setup, data, start, None, gauges=None, weights=None, noise=None, max_solves=50, t_end=None,
+                      t0=None, save_every=F.SAVE_EVERY, integrator=jg.solvers.DEFAULT_SOLVER, jac="auto",
+                      energy_tol=None)
+    spec = F._spec(prob, F._default_dt(prob))
+    args = F._args(prob, 0, -1)
+    ts = jax.numpy.asarray(spec.cfg.save_times())
+
+    @jax.jit
+    def residuals(theta, args):
+        G, code = F._gauges(args.setup, spec.table, theta, spec.cfg, args.bodies)
+        k, u, _, _ = F._locate(ts, args.t - args.t0)
+        return args.w * (F._interp(G, k, u, args.col) - args.d), code
+
+    scale = np.array([start[n] for n in prob.names])
+    calls = [0]
+
+    def fun(x):
+        calls[0] += 1
+        r, code = residuals(x * scale, args)
+        if int(code) != 0:
+            raise RuntimeError("a scipy trial solve failed")
+        return np.asarray(r)
+
+    return fun, scale, calls, spec.cfg.dt
+
+
+def _scipy_fit(fun, scale, calls):
+    from scipy.optimize import least_squares
+
+    calls[0] = 0
+    res = least_squares(fun, np.ones(scale.size), jac="2-point")
+    return res, calls[0]
+
+
+def fit_rows(quick: bool) -> list[dict]:
+    """Rows {case, method, seconds, n_solves, converged, note}: jaxgran.fit and
+    scipy least_squares (2-point) on the same problem from the same start
+    (+30 % in both parameters), medians of interleaved repeats; in the full run
+    also jaxgran from the other three corners 30 % away."""
+    setup = jg.presets.fig2()
+    data = fig2_traces()
+    start = {k: 1.3 * v for k, v in TRUTH.items()}
+    repeats = 2 if quick else 5
+    fun, scale, calls, dt = _scipy_problem(setup, data, start)
+
+    def run_jg():
+        return jg.fit(setup, data, start)
+
+    def run_scipy():
+        return _scipy_fit(fun, scale, calls)
+
+    first = {}
+    t = time.perf_counter()
+    ours = run_jg()
+    first["jg"] = time.perf_counter() - t
+    t = time.perf_counter()
+    theirs, n_scipy = run_scipy()
+    first["scipy"] = time.perf_counter() - t
+    times = {"jg": [], "scipy": []}
+    for _ in range(repeats):
+        for key, fn in (("jg", run_jg), ("scipy", run_scipy)):
+            t = time.perf_counter()
+            fn()
+            times[key].append(time.perf_counter() - t)
+    med = {k: statistics.median(v) for k, v in times.items()}
+    est_scipy = dict(zip(ours.names, theirs.x * scale))
+    apart = max(abs(est_scipy[n] - ours.estimates[n]) / ours.stderr[n] for n in ours.names)
+    truth_z = max(abs(ours.estimates[n] - TRUTH[n]) / ours.stderr[n] for n in ours.names)
+    rows = [
+        {"case": CASE, "method": "jaxgran fit (LM, forward mode)", "seconds": med["jg"], "n_solves": ours.n_solves,
+         "converged": bool(ours.converged),
+         "note": f"first call {first['jg']:.1f} s (compiles); dt={ours.dt:.3g}s; truth within "
+                 f"{truth_z:.2f} stderr; each solve carries {len(ours.names)} tangents"},
+        {"case": CASE, "method": "scipy least_squares 2-point", "seconds": med["scipy"], "n_solves": n_scipy,
+         "converged": bool(theirs.success),
+         "note": f"first call {first['scipy']:.1f} s; {theirs.nfev} steps + {theirs.njev} FD Jacobians "
+                 f"({theirs.message.rstrip('.')}); estimates {apart:.2f} jaxgran stderr from jaxgran's; "
+                 f"{med['scipy'] / med['jg']:.2f}x jaxgran's time, {n_scipy / ours.n_solves:.2f}x its solves"},
+    ]
+    if not quick:
+        for signs in ((-1, -1), (1, -1), (-1, 1)):
+            s = {k: (1 + 0.3 * sg) * v for (k, v), sg in zip(TRUTH.items(), signs)}
+            t = time.perf_counter()
+            r = jg.fit(setup, data, s)
+            el = time.perf_counter() - t
+            z = max(abs(r.estimates[n] - TRUTH[n]) / r.stderr[n] for n in r.names)
+            label = ", ".join(f"{n} {sg * 30:+d} %" for n, sg in zip(TRUTH, signs))
+            rows.append({"case": f"{CASE}, start {label}", "method": "jaxgran fit (LM, forward mode)", "seconds": el,
+                         "n_solves": r.n_solves, "converged": bool(r.converged),
+                         "note": f"one run; truth within {z:.2f} stderr" if z < 3 else
+                                 f"one run; a different minimum ({', '.join(f'{n}={r.estimates[n]:.4g}' for n in r.names)})"})
+    return rows
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="python -m benchmarks.fit_bench", description=__doc__.split("\n\n")[0])
+    p.add_argument("--quick", action="store_true", help="2 repeats, the +30 %% start only")
+    args = p.parse_args(argv)
+    rows = fit_rows(args.quick)
+    base = rows[0]["seconds"]
+    print(f"{'case':<58} {'method':<32} {'time':>9} {'vs jaxgran':>10} {'solves':>6} {'conv.':>5}  note")
+    for r in rows:
+        print(f"{r['case']:<58} {r['method']:<32} {r['seconds']:>8.2f}s {r['seconds'] / base:>9.2f}x "
+              f"{r['n_solves']:>6} {'yes' if r['converged'] else 'no':>5}  {r['note']}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
