@@ -56,8 +56,7 @@ def _scipy_problem(setup, data, start):
 
     F = importlib.import_module("jaxgran.fit")  # the module (jg.fit is the function)
     prob = F._prepare(setup, data, start, None, gauges=None, weights=None, noise=None, max_solves=50, t_end=None,
-                      t0=None, save_every=F.SAVE_EVERY, integrator=jg.solvers.DEFAULT_SOLVER, jac="auto",
-                      energy_tol=None)
+                      t0=None, save_every=F.SAVE_EVERY, integrator=jg.solvers.DEFAULT_SOLVER, jac="auto")
     spec = F._spec(prob, F._default_dt(prob))
     args = F._args(prob, 0, -1)
     ts = jax.numpy.asarray(spec.cfg.save_times())

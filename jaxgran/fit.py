@@ -242,7 +242,7 @@ class FitResult:
         else:
             fit_line = f"noise estimated from the residuals ({self.dof} degrees of freedom)"
         lines.append(f"{fit_line}; AIC {self.aic:.6g}, BIC {self.bic:.6g}")
-        lines.append(f"singular values of the scaled Jacobian: " + ", ".join(f"{s:.3g}" for s in self.singular_values))
+        lines.append("singular values of the scaled Jacobian: " + ", ".join(f"{s:.3g}" for s in self.singular_values))
         lines.append(f"solves: {self.n_solves} ({self.jac} mode"
                      + (f", {self.n_failed_solves} failed and rejected" if self.n_failed_solves else "")
                      + f"); converged: {'yes' if self.converged else 'no'} ({self.message})")
@@ -459,9 +459,9 @@ class _Problem:
     damped: bool
     jac: str
     max_steps: int
-    energy_tol: float | None
     data: dict            # t, col, d, w (numpy), weights per gauge, noise per gauge or None, scale
     traces: traces_mod.Traces
+    label: object = None  # the candidate's label in compare_models
 
 
 def _names_and_starts(setup, params, t0):
@@ -607,7 +607,7 @@ def _solver_of(solver):
 
 
 def _prepare(setup, data, params, bounds, *, gauges, weights, noise, max_solves, t_end, t0, save_every, integrator,
-             jac, energy_tol) -> _Problem:
+             jac) -> _Problem:
     validate(setup)
     tr = traces_mod.read_traces(data)
     parsed = _names_and_starts(setup, params, 0.0 if t0 is None else t0)
@@ -660,7 +660,7 @@ def _prepare(setup, data, params, bounds, *, gauges, weights, noise, max_solves,
     if save_every > t_end:
         raise ValueError(f"save_every ({save_every!r} s) must be <= t_end ({t_end!r} s)")
     t_cut = t_end + t0_lo  # later points could fall beyond the simulation: not fitted
-    ts, cols, ds, ws, counts = [], [], [], [], {}
+    ts, cols, ds, counts = [], [], [], {}
     for j, g in enumerate(gauges):
         tg, dg = tr.samples(g)
         keep = tg <= t_cut * (1 + 1e-12) + 1e-15
@@ -698,9 +698,9 @@ def _prepare(setup, data, params, bounds, *, gauges, weights, noise, max_solves,
         dt_rule=derivative_step_fraction(integrator), integrator=integrator,
         # a dissipation parameter being fitted needs the dissipative force compiled in
         damped=has_damping(setup) or bool(fitted_diss),
-        jac="fwd" if jac == "auto" else jac, max_steps=int(max_solves), energy_tol=energy_tol,
+        jac="fwd" if jac == "auto" else jac, max_steps=int(max_solves),
         data={"t": np.concatenate(ts), "col": np.concatenate(cols), "d": np.concatenate(ds), "w": w,
-              "weights": weights_g, "noise": noise_g, "scale": scale, "t0_lo": t0_lo},
+              "weights": weights_g, "noise": noise_g, "scale": scale},
         traces=tr,
     )
 
@@ -730,7 +730,7 @@ def _default_dt(prob: _Problem) -> float:
 def _spec(prob: _Problem, dt: float) -> _Spec:
     cfg = make_config(prob.setup, prob.t_end, save_every=prob.save_every, fields=("gauge",), dt=dt,
                       solver=prob.integrator, adjoint="forward" if prob.jac == "fwd" else "reverse",
-                      energy_tol=prob.energy_tol, damped=prob.damped)
+                      energy_tol=None, damped=prob.damped)
     return _Spec(names=prob.names, table=prob.table,
                  table_pos=tuple(i for i, n in enumerate(prob.names) if n != T0),
                  t0_pos=prob.names.index(T0) if T0 in prob.names else None,
@@ -774,20 +774,21 @@ def _run(problems: list[_Problem], solver, dt=None) -> list[FitResult]:
         records = _RECORDS.get(run, {})
         results = []
         for i, (p, o) in enumerate(zip(problems, out)):  # a loop, not a comprehension: warnings' stacklevel
-            results.append(_result(p, spec, solver, *o, records.get(i, []), run))
+            results.append(_result(p, spec, *o, records.get(i, []), run))
         return results
     finally:
         _RECORDS.pop(run, None)
 
 
-def _result(prob: _Problem, spec: _Spec, solver, z, code, steps, records, run) -> FitResult:
+def _result(prob: _Problem, spec: _Spec, z, code, steps, records, run) -> FitResult:
     # a lane of a batch keeps running (masked) after it has finished: its own
     # evaluations are the first `steps` records
     records = records[:steps]
     notes = []
+    who = "" if prob.label is None else f"candidate {prob.label!r}: "
     if records and records[0][4] != 0:
-        raise SolverError(f"the simulation at the start failed: {result_message(records[0][4])}; check the start "
-                          f"values {prob.start}")
+        raise SolverError(f"{who}the simulation at the start failed: {result_message(records[0][4])}; check the "
+                          f"start values {prob.start}")
     failed = sum(1 for rec in records if rec[4] != 0)
     at = [rec for rec in records if np.array_equal(rec[0], z)]
     n_solves = steps
@@ -798,7 +799,7 @@ def _result(prob: _Problem, spec: _Spec, solver, z, code, steps, records, run) -
         scode = int(scode)
         n_solves += 1
     if scode != 0:
-        raise SolverError(f"the simulation at the estimate failed: {result_message(scode)}")
+        raise SolverError(f"{who}the simulation at the estimate failed: {result_message(scode)}")
     theta, _ = (np.asarray(x) for x in _theta(jnp.asarray(z), prob.a, prob.b, prob.kinds))
     names = prob.names
     est = {n: float(v) for n, v in zip(names, theta)}
@@ -907,7 +908,6 @@ def fit(
     dt: float | None = None,
     integrator=DEFAULT_SOLVER,
     jac: str = "auto",
-    energy_tol: float | None = 1e-3,
 ) -> FitResult:
     """Fit set-up parameters (and the impact time t0) to measured gauge traces
     by least squares (module doc; docs/physics.md, "Identification from gauge
@@ -941,7 +941,6 @@ def fit(
         dt: fixed step, s (default: the derivative rule of `jaxgran.sensitivity`).
         integrator: the time integrator, "pefrl" (default) or "verlet".
         jac: "auto" (forward mode), "fwd" or "bwd".
-        energy_tol: a trial solve whose |energy_error| exceeds it counts as failed.
 
     Returns:
         A `FitResult`. Warnings (`IdentifiabilityWarning`, `FitWarning`) are
@@ -950,8 +949,7 @@ def fit(
         if the simulation fails at the start.
     """
     prob = _prepare(setup, data, params, bounds, gauges=gauges, weights=weights, noise=noise, max_solves=max_solves,
-                    t_end=t_end, t0=t0, save_every=save_every, integrator=integrator, jac=jac,
-                    energy_tol=energy_tol)
+                    t_end=t_end, t0=t0, save_every=save_every, integrator=integrator, jac=jac)
     return _run([prob], _solver_of(solver), dt)[0]
 
 
@@ -1042,7 +1040,7 @@ def compare_models(candidates, data, params, bounds: dict | None = None, *, crit
     solver = _solver_of(options.pop("solver", None))
     dt = options.pop("dt", None)
     defaults = dict(gauges=None, weights=None, noise=None, max_solves=50, t_end=None, t0=None,
-                    save_every=SAVE_EVERY, integrator=DEFAULT_SOLVER, jac="auto", energy_tol=1e-3)
+                    save_every=SAVE_EVERY, integrator=DEFAULT_SOLVER, jac="auto")
     unknown = sorted(set(options) - set(defaults))
     if unknown:
         raise ValueError(f"compare_models: unknown option(s) {unknown}; options: {sorted(defaults)} and solver, dt")
@@ -1053,7 +1051,7 @@ def compare_models(candidates, data, params, bounds: dict | None = None, *, crit
         if not isinstance(setup, Setup):
             raise ValueError(f"candidate {label!r} must be a jaxgran Setup, got {type(setup).__name__}")
         try:
-            probs.append(_prepare(setup, tr, params, bounds, **defaults))
+            probs.append(dataclasses.replace(_prepare(setup, tr, params, bounds, **defaults), label=label))
         except ValueError as e:
             raise ValueError(f"candidate {label!r}: {e}") from None
     groups: dict = {}
