@@ -381,44 +381,54 @@ def _evaluate(z, args: _Args, spec: _Spec):
     return r, J * dth[None, :], J, G, code
 
 
-# Records of every residual evaluation, by fit: the host side of the solve count.
+# The result code of every residual evaluation, by fit and lane: the host side of
+# the failure count (only small values cross: the arrays stay on the device).
 _RECORDS: dict[int, dict[int, list]] = {}
 _RUNS = itertools.count()
 
 
-def _record(run, lane, z, r, J, G, code):
-    _RECORDS.setdefault(int(run), {}).setdefault(int(lane), []).append(
-        (np.array(z), np.array(r), np.array(J), np.array(G), int(code)))
+def _record(run, lane, code):
+    _RECORDS.setdefault(int(run), {}).setdefault(int(lane), []).append(int(code))
 
 
 def _residual_fn(spec: _Spec):
-    """The residual function optimistix sees, r(z, args), with a custom JVP:
-    LM linearises it once per step, and the rule computes the Jacobian in one
-    forward-mode simulation (the primal rides along), then applies it as a
-    matrix. Without it, linearising the solve's while loop would rerun the
-    simulation for every Jacobian-vector product."""
+    """The residual function optimistix sees, z -> (r, aux = (dr/dtheta,
+    traces, result code)), with a custom JVP: LM linearises it once per step,
+    and the rule computes the Jacobian in one forward-mode simulation (the
+    primal rides along), then applies it as a matrix. Without it, linearising
+    the solve's while loop would rerun the simulation for every
+    Jacobian-vector product."""
 
     @jax.custom_jvp
     def residual(z, args):
-        return _evaluate(z, args, spec)[0]
+        r, _, J, G, code = _evaluate(z, args, spec)
+        return r, J, G, code
 
     @residual.defjvp
     def residual_jvp(primals, tangents):
         z, args = primals
-        dz = tangents[0]
         r, Jz, J, G, code = _evaluate(z, args, spec)
-        jax.debug.callback(_record, args.run, args.lane, z, r, J, G, code)
-        return r, Jz @ dz
+        jax.debug.callback(_record, args.run, args.lane, code)
+        # the aux outputs are not differentiated: zero tangents
+        zero = (jnp.zeros_like(J), jnp.zeros_like(G), np.zeros(jnp.shape(code), dtype=jax.dtypes.float0))
+        return (r, J, G, code), (Jz @ tangents[0], *zero)
 
-    return residual
+    def fn(z, args):
+        r, *aux = residual(z, args)
+        return r, tuple(aux)
+
+    return fn
 
 
 def _fit_core(z0, args: _Args, spec: _Spec, solver):
-    """Core: LM from z0. Returns (z, optimistix result code, LM steps)."""
-    residual = _residual_fn(spec)
-    sol = optx.least_squares(lambda z, a: residual(z, a), solver, z0, args=args, max_steps=spec.max_steps,
+    """Core: LM from z0. Returns (z, optimistix result code, LM steps, and at
+    z: the residuals, dr/dtheta, the traces and the result code). The state
+    optimistix ends in holds the last accepted point's residuals and aux,
+    which is the point it returns, already evaluated."""
+    sol = optx.least_squares(_residual_fn(spec), solver, z0, args=args, has_aux=True, max_steps=spec.max_steps,
                              throw=False)
-    return sol.value, sol.result._value, sol.stats["num_steps"]
+    J, G, code = sol.state.aux
+    return sol.value, sol.result._value, sol.stats["num_steps"], sol.state.f_info.residual, J, G, code
 
 
 _fit_one = eqx.filter_jit(_fit_core)
@@ -427,9 +437,6 @@ _fit_one = eqx.filter_jit(_fit_core)
 @eqx.filter_jit
 def _fit_lanes(z0, args, spec, solver):
     return jax.vmap(lambda z, a: _fit_core(z, a, spec, solver), in_axes=(0, _LANE_AXES))(z0, args)
-
-
-_evaluate_jit = eqx.filter_jit(_evaluate)
 
 
 # ---- checking and converting the inputs ----------------------------------------------
@@ -762,42 +769,37 @@ def _run(problems: list[_Problem], solver, dt=None) -> list[FitResult]:
     try:
         if len(problems) == 1:
             args = _args(problems[0], 0, run)
-            z, code, steps = _fit_one(jnp.asarray(problems[0].z0), args, spec, solver)
-            out = [(np.asarray(z), int(code), int(steps))]
+            out = [tuple(np.asarray(x) for x in _fit_one(jnp.asarray(problems[0].z0), args, spec, solver))]
         else:
             lanes = [_args(p, i, run) for i, p in enumerate(problems)]
             shared = lanes[0]
             args = _Args(*(_stack([getattr(x, f) for x in lanes]) if getattr(_LANE_AXES, f) == 0
                            else getattr(shared, f) for f in _Args._fields))
-            z, code, steps = _fit_lanes(jnp.asarray(np.stack([p.z0 for p in problems])), args, spec, solver)
-            out = [(np.asarray(z[i]), int(code[i]), int(steps[i])) for i in range(len(problems))]
+            batch = [np.asarray(x) for x in
+                     _fit_lanes(jnp.asarray(np.stack([p.z0 for p in problems])), args, spec, solver)]
+            out = [tuple(x[i] for x in batch) for i in range(len(problems))]
         records = _RECORDS.get(run, {})
         results = []
         for i, (p, o) in enumerate(zip(problems, out)):  # a loop, not a comprehension: warnings' stacklevel
-            results.append(_result(p, spec, *o, records.get(i, []), run))
+            results.append(_result(p, spec, o, records.get(i, [])))
         return results
     finally:
         _RECORDS.pop(run, None)
 
 
-def _result(prob: _Problem, spec: _Spec, z, code, steps, records, run) -> FitResult:
+def _result(prob: _Problem, spec: _Spec, out, codes) -> FitResult:
+    z, code, steps, r, J, G, scode = out
+    code, steps, scode = int(code), int(steps), int(scode)
     # a lane of a batch keeps running (masked) after it has finished: its own
     # evaluations are the first `steps` records
-    records = records[:steps]
+    codes = codes[:steps]
     notes = []
     who = "" if prob.label is None else f"candidate {prob.label!r}: "
-    if records and records[0][4] != 0:
-        raise SolverError(f"{who}the simulation at the start failed: {result_message(records[0][4])}; check the "
+    if codes and codes[0] != 0:
+        raise SolverError(f"{who}the simulation at the start failed: {result_message(codes[0])}; check the "
                           f"start values {prob.start}")
-    failed = sum(1 for rec in records if rec[4] != 0)
-    at = [rec for rec in records if np.array_equal(rec[0], z)]
+    failed = sum(1 for c in codes if c != 0)
     n_solves = steps
-    if at:
-        _, r, J, G, scode = at[-1]
-    else:  # not expected (the estimate is an evaluated point): evaluate it once more, and count it
-        r, _, J, G, scode = (np.asarray(x) for x in _evaluate_jit(jnp.asarray(z), _args(prob, 0, run), spec))
-        scode = int(scode)
-        n_solves += 1
     if scode != 0:
         raise SolverError(f"{who}the simulation at the estimate failed: {result_message(scode)}")
     theta, _ = (np.asarray(x) for x in _theta(jnp.asarray(z), prob.a, prob.b, prob.kinds))
