@@ -687,7 +687,7 @@ def _prepare(setup, data, params, bounds, *, gauges, weights, noise, max_solves,
         scale = 1.0
     else:
         # tolerances in units of the noise: a robust estimate from the data, floored for noise-free data
-        levels = [weights_g[g] * traces_mod.robust_noise(*tr.samples(g)) for g in gauges]
+        levels = [weights_g[g] * traces_mod.robust_noise(tr.samples(g)[1]) for g in gauges]
         levels = [x for x in levels if math.isfinite(x) and x > 0]
         spread = max(weights_g[g] * float(np.ptp(tr.samples(g)[1])) for g in gauges)
         floor = 1e-9 * spread if spread > 0 else 1.0

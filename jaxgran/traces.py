@@ -295,13 +295,12 @@ def gauge_bodies(setup: Setup, names) -> tuple[int, ...]:
     return tuple(bodies)
 
 
-def robust_noise(t: np.ndarray, y: np.ndarray) -> float:
+def robust_noise(y: np.ndarray) -> float:
     """A robust estimate of the noise level of a finely sampled reading, N:
     1.4826 MAD(y_{i+1} - y_i) / sqrt(2). The differences of a smooth signal
     sampled finely are small, so the median absolute deviation of the
     differences measures the noise; pulses, a minority of samples, barely move
     it. Used only to put the fit's tolerances in units of the noise."""
-    del t
     if y.size < 3:
         return math.nan
     d = np.diff(y)
