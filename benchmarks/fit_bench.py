@@ -141,10 +141,11 @@ def fit_rows(quick: bool) -> list[dict]:
             el = time.perf_counter() - t
             z = max(abs(r.estimates[n] - TRUTH[n]) / r.stderr[n] for n in r.names)
             label = ", ".join(f"{n} {sg * 30:+d} %" for n, sg in zip(TRUTH, signs))
+            found = ", ".join(f"{n}={r.estimates[n]:.4g}" for n in r.names)
             rows.append({"case": f"{CASE}, start {label}", "method": "jaxgran fit (LM, forward mode)", "seconds": el,
                          "n_solves": r.n_solves, "converged": bool(r.converged),
                          "note": f"one run; truth within {z:.2f} stderr" if z < 3 else
-                                 f"one run; a different minimum ({', '.join(f'{n}={r.estimates[n]:.4g}' for n in r.names)})"})
+                                 f"one run; a different minimum ({found})"})
     return rows
 
 

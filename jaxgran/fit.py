@@ -877,7 +877,7 @@ def _result(prob: _Problem, spec: _Spec, out, codes) -> FitResult:
     else:
         base = n * math.log(ssr / n) if ssr > 0 else -math.inf
         aic, bic = base + 2 * (p + 1), base + (p + 1) * math.log(n)
-    fitted_setup = set_params(prob.setup, {c: est[nm] for nm, c in zip(_table_names(prob), prob.table)})
+    fitted_setup = set_params(prob.setup, {canon: est[nm] for nm, canon in zip(_table_names(prob), prob.table)})
     ts = spec.cfg.save_times()
     return FitResult(
         names=names, estimates=est, stderr={nm: float(se[i]) for i, nm in enumerate(names)},
@@ -968,7 +968,9 @@ class ModelComparison:
         delta: {label: score - best score}.
         weights: {label: exp(-delta / 2) / sum}, the Akaike (or Schwarz) weights.
         ranking: labels, best first.
-        groups: the candidates fitted together as one vmapped program.
+        groups: the candidates fitted together as one vmapped program. Each
+            result's `n_solves` counts that candidate's own LM steps; a group
+            runs as many steps as its slowest lane (the finished lanes idle).
     """
 
     labels: tuple
