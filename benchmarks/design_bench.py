@@ -92,8 +92,8 @@ def problem_rows(quick: bool) -> dict:
     out["target reflection"] = {"optimise_s": r.wall_time, "n_solves": r.n_solves, "F": r.params["magnetic_force"],
                                 "threshold_F": th.value, "threshold_s": time.perf_counter() - t,
                                 "threshold_solves": th.n_solves}
-    spec = design.diode_problem()
-    r = spec.optimise(steps=20 if quick else 40, progress=False)
+    spec = design.diode_problem(steps=20 if quick else 60)
+    r = spec.optimise(progress=False)
     n = (6, 5) if quick else (21, 16)
     grid = design.diode_map(spec, np.linspace(0, 5, n[0]), np.geomspace(0.5e9, 5e9, n[1]))
     out["diode"] = {"optimise_s": r.wall_time, "n_solves": r.n_solves, "value": r.objective,

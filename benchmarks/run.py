@@ -29,7 +29,7 @@ import jaxgran as jg  # noqa: E402
 from jaxgran import observables as obs  # noqa: E402
 from jaxgran.io import write_json, write_text  # noqa: E402
 
-from . import baselines, design_bench  # noqa: E402
+from . import baselines, design_bench, fit_bench  # noqa: E402
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 TARGET_ERROR = 5e-4  # relative error of the steel-side energy fraction, all rows
@@ -408,6 +408,11 @@ def main(argv=None) -> int:
     sens = b.sensitivities(6.2e-4)
     thr = b.threshold(6.2e-4)
     des = design_bench.design_rows(b)
+    print("identification (jaxgran.fit against scipy least_squares)")
+    fits = fit_bench.fit_rows(args.quick)
+    for r in fits:
+        b.row(r["case"], r["method"], r["seconds"], note=f"{r['n_solves']} solves, converged {r['converged']}; "
+                                                        f"{r['note']}")
 
     key = 1024 if 1024 in sw else 256
     s = sw[key]
@@ -438,6 +443,9 @@ def main(argv=None) -> int:
     target("time ~ beads^1 and lanes^1", f"beads^{scal['beads_exponent']:.2f}, lanes^{scal['lanes_exponent']:.2f}",
            abs(scal["beads_exponent"] - 1) < 0.2 and abs(scal["lanes_exponent"] - 1) < 0.2)
     design_bench.design_targets(des, target)
+    ours = fits[0]
+    target("two-parameter fig2 fit from 30 % away converges in <= 15 solves (forward-mode Jacobians)",
+           f"{ours['n_solves']} solves, converged {ours['converged']}", ours["converged"] and ours["n_solves"] <= 15)
     print("\nratios (time / jaxgran's time in the same case):")
     base = {}
     for r in b.rows:
@@ -457,7 +465,7 @@ def main(argv=None) -> int:
            "cpu_count": os.cpu_count(), "python": platform.python_version(), "jaxgran": jg.__version__,
            "elapsed_s": time.time() - t0, "rows": b.rows, "targets": targets, "scaling": scal,
            "sensitivity": {k: v for k, v in sens.items()}, "threshold": thr, "sharded": shard,
-           "sweep_agreement": {str(k): v["agreement"] for k, v in sw.items()}, "design": des}
+           "sweep_agreement": {str(k): v["agreement"] for k, v in sw.items()}, "design": des, "fit": fits}
     os.makedirs(args.out, exist_ok=True)
     path = os.path.join(args.out, f"{res['date']}-{host}.json")
     write_json(path, json.loads(json.dumps(res, default=float)))

@@ -188,7 +188,12 @@ def cma_es(problem: DesignProblem, solves: int, *, sigma0: float = 1.0, popsize:
 DIODE_BOUNDS = {"magnetic_force": (0.0, 5.0), "ptfe.E": (0.5e9, 5e9)}
 
 
-def diode_problem(velocity: float = 0.44) -> DesignSpec:
+#: Adam's learning rate for the diode: its optimum lies at zero preload, on a
+#: bound, which the sigmoid approaches only as fast as the steps in z allow.
+DIODE_LEARNING_RATE = 0.3
+
+
+def diode_problem(velocity: float = 0.44, steps: int = 60, starts: int = 3) -> DesignSpec:
     """Problem 3: maximise the diode asymmetry over magnetic_force in [0, 5] N
     and the PTFE modulus in [0.5, 5] GPa, at `velocity` m/s: the reflected
     share (400-600 us) when struck from the PTFE end minus the share when
@@ -198,7 +203,8 @@ def diode_problem(velocity: float = 0.44) -> DesignSpec:
     and modulus, where the two directions become alike."""
     setup = set_params(presets.fig2(), {"velocity": velocity})
     return DesignSpec(setup, obj_mod.diode_asymmetry(far_first=True), tuple(DIODE_BOUNDS), dict(DIODE_BOUNDS),
-                      {"t_end": 6.02e-4, "maximise": True})
+                      {"t_end": 6.02e-4, "maximise": True, "steps": steps, "starts": starts,
+                       "optimiser": default_optimiser(steps, DIODE_LEARNING_RATE)})
 
 
 def diode_map(spec: DesignSpec, forces, moduli) -> dict:

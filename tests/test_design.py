@@ -41,8 +41,8 @@ def test_protector_improves_on_the_uniform_start_and_on_cma_at_equal_solves():
 
 
 def test_diode_asymmetry_rises_and_matches_the_grid():
-    spec = design.diode_problem()
-    r = spec.optimise(steps=8, progress=False)
+    spec = design.diode_problem(steps=8, starts=2)
+    r = spec.optimise(progress=False)
     assert r.mode == "forward" and r.maximise
     assert r.objective > r.initial
     # the reported value is the grid's value at the same point (an independent vmapped evaluation)

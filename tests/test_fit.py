@@ -144,14 +144,25 @@ def test_wrong_inputs_are_refused_before_any_simulation(tmp_path):
                           data, ["velocity"])
 
 
-@pytest.mark.skip(reason="the viscoelastic dissipation coefficient is being added by another developer; once it "
-                         "is in the parameter table, name it in VISCOELASTIC and drop this mark")
-def test_viscoelastic_coefficient_is_recovered(truth_run):
-    """Hook: any parameter of the table fits the same way, dissipation ones included (fit compiles
-    the dissipative force in when one is fitted). Simulate with a known coefficient, add noise, fit
-    from 30 % away, the truth within 3 standard errors."""
-    VISCOELASTIC = None  # its parameter-table name, e.g. "viscoelastic.gamma"
-    raise NotImplementedError(VISCOELASTIC)
+@pytest.mark.slow  # two compiled programs with the dissipative force (~30 s)
+def test_viscoelastic_coefficient_is_recovered():
+    """A dissipation coefficient fits like any parameter of the table: fig2 with viscoelastic
+    contacts (eta = 3e6 1/(m s), ~10 % of E_in dissipated over 1 ms), four noisy gauges, eta, the
+    PTFE modulus and the striker speed fitted from 30 % away; the truth within 3 standard errors."""
+    truth = {"eta": 3e6, "ptfe.E": 1.46e9, "velocity": 0.44}
+    base = jg.presets.fig2()
+    setup = jg.Setup(base.striker, base.segments, base.wall, gravity=base.gravity,
+                     magnetic_force=base.magnetic_force, interface=base.interface,
+                     dissipation=jg.Viscoelastic(truth["eta"]))
+    sol = jg.simulate(setup, T_END, save_every=0.125e-6, fields=("gauge",), dt=0.1 * jg.choose_dt(setup))
+    data = measured(sol, 1e-6, seed=3, t0=0.0)
+    start = {k: 1.3 * v for k, v in truth.items()}
+    bounds = {"eta": (1e5, 1e8), "ptfe.E": (0.3e9, 5e9), "velocity": (0.1, 1.0)}
+    res = jg.fit(setup, data, start, bounds, save_every=SAVE_EVERY)
+    assert res.converged, res.message
+    z = within(res, truth)
+    assert max(z.values()) < 3.0, (z, res.summary())
+    assert res.stderr["eta"] < 0.1 * truth["eta"]  # measured, not merely bounded
 
 
 # ---- slow: several compiled fits each -------------------------------------------------------------
