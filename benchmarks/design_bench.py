@@ -78,7 +78,14 @@ def protector_comparison(quick: bool) -> dict:
                        "E_GPa": (r.params["protector.E"] / 1e9).tolist()}}
     for k in (1, 10):
         c = design.cma_es(pb, k * budget)
-        out[f"cma x{k}"] = {"objective": c["best"], "n_solves": c["n_solves"], "wall_time": c["wall_time"]}
+        out[f"cma x{k}"] = {"objective": c["best"], "n_solves": c["n_solves"], "wall_time": c["wall_time"],
+                            "masses": (c["params"]["protector.mass"] / jg.presets.STEEL_BEAD_MASS).tolist(),
+                            "E_GPa": (c["params"]["protector.E"] / 1e9).tolist()}
+    for key in ("jaxgran", "cma x10"):
+        print(f"  {key} design: masses / steel bead {np.round(out[key]['masses'], 2).tolist()}, "
+              f"E (GPa) {np.round(out[key]['E_GPa'], 1).tolist()}; starts' best {np.round(r.starts['best'], 3).tolist()}"
+              if key == "jaxgran" else f"  {key} design: masses / steel bead {np.round(out[key]['masses'], 2).tolist()}, "
+              f"E (GPa) {np.round(out[key]['E_GPa'], 1).tolist()}")
     return out
 
 

@@ -33,8 +33,8 @@ from . import objectives as obj_mod
 from ._checks import check_time
 from ._fields import param_specs
 from .batch import choose_dt_batch
-from .chain import Setup, reversed_chain
-from .objectives import DiodeAsymmetry, Objective
+from .chain import Setup
+from .objectives import Objective
 from .params import check_distinct, set_params, stack, validate
 from .params import get as get_param
 from .solution import SUCCESS, Result, result_code
@@ -422,9 +422,10 @@ def _starting_points(reparam: Reparam, start: dict, starts: int, seed: int) -> n
     return np.stack(rows)
 
 
-def _dt_lanes(setup, reparam: Reparam, Z: np.ndarray, objective: Objective) -> Setup:
-    """Stacked set-ups spanning the design: every start, and the two corners of
-    the bounds (the corners may break a fixed total: only the step uses them)."""
+def _dt_lanes(setup, reparam: Reparam, Z: np.ndarray, objective: Objective) -> list:
+    """Stacked set-ups spanning the design, one per simulation of the objective
+    (the diode's reversed chain too): every start, and the two corners of the
+    bounds (the corners may break a fixed total: only the step uses them)."""
     rows = {n: [] for n in reparam.names}
     for n, v in _params_rows(reparam, Z).items():
         rows[n].extend(v)
@@ -432,11 +433,8 @@ def _dt_lanes(setup, reparam: Reparam, Z: np.ndarray, objective: Objective) -> S
         for n, v in zip(reparam.names, side):
             rows[n].append(np.asarray(v))
     lanes = stack(setup, {n: np.stack(v) for n, v in rows.items()})
-    if isinstance(objective, DiodeAsymmetry) or (isinstance(objective, obj_mod.Target)
-                                                 and isinstance(objective.objective, DiodeAsymmetry)):
-        rev = eqx.filter_vmap(reversed_chain)(lanes)
-        return lanes, rev
-    return lanes, None
+    n_sims = len(objective.setups(setup))
+    return [eqx.filter_vmap(lambda s, k=k: objective.setups(s)[k])(lanes) for k in range(n_sims)]
 
 
 def prepare(
@@ -482,10 +480,7 @@ def prepare(
         mode = "forward" if reparam.n <= FORWARD_MAX_PARAMS else "reverse"
     Z = _starting_points(reparam, start, int(starts), int(seed))
     if dt is None:
-        lanes, rev = _dt_lanes(setup, reparam, Z, objective)
-        h = choose_dt_batch(lanes, solver=solver)
-        if rev is not None:
-            h = min(h, choose_dt_batch(rev, solver=solver))
+        h = min(choose_dt_batch(lanes, solver=solver) for lanes in _dt_lanes(setup, reparam, Z, objective))
         dt = derivative_step_fraction(solver) * h
     fields = tuple(dict.fromkeys((*objective.fields, "energy_error")))
     cfg = make_config(setup, t_end, save_every=save_every, fields=fields, dt=dt, solver=solver,
