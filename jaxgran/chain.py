@@ -141,6 +141,11 @@ class Wall(eqx.Module):
     material: Material
 
 
+# The most beads a `Setup` may hold: a per-bead array of a billion beads is 8 GB
+# (a slip such as count = 1000000000 is refused at once, before it is allocated).
+MAX_BEADS = 1_000_000
+
+
 class Setup(eqx.Module):
     """A complete column: striker, segments (impacted end first), wall and loads.
 
@@ -207,6 +212,10 @@ class Setup(eqx.Module):
         if dissipation is not None and np.any(np.asarray(damping) != 0):
             raise ValueError("give either damping= or dissipation=, not both")
         n = sum(s.count for s in segments)
+        if n > MAX_BEADS:  # before any per-bead array (forces, contact labels) is built
+            counts = ", ".join(f"{s.name}: {s.count:,}" for s in segments)
+            raise ValueError(f"the chain has {n:,} beads ({counts}), more than the limit of {MAX_BEADS:,}: "
+                             "check the segments' counts, or raise jaxgran.chain.MAX_BEADS to go beyond")
         if interface is None:
             interface = max(len(segments) - 1, 0)
         if not (0 <= interface <= len(segments)) or isinstance(interface, bool):

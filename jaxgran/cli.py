@@ -44,9 +44,31 @@ def _run_options(args, run: dict) -> dict:
     return run
 
 
+def _note(est) -> None:
+    """The estimate on stderr, one line, before a large run."""
+    if est.large:
+        print(f"jaxgran: large run: {est}", file=sys.stderr)
+
+
+def _write_or_recover(write, out, kept: str = "") -> None:
+    """`write(out)`; if it fails, write the results to a recovery file with the
+    same writer and exit 1 with a message that names it."""
+    from .io import write_recovered
+
+    try:
+        write(out)
+    except (OSError, RuntimeError) as e:
+        where = write_recovered(write, out)
+        saved = (f"the results are in {where}" if where is not None
+                 else "no recovery file could be written either; the results are lost")
+        raise SystemExit(f"error: cannot write {out} ({getattr(e, 'strerror', None) or e}); {saved}{kept}") from None
+
+
 def cmd_simulate(args) -> int:
+    from .estimate import estimate
+    from .params import validate
     from .results import save_solution, summary
-    from .solve import simulate
+    from .solve import make_config, simulate
 
     setup, run = _load_setup(args)
     run = _run_options(args, run)
@@ -54,10 +76,12 @@ def cmd_simulate(args) -> int:
         raise SystemExit(f"error: --out {args.out!r}: a run is written as .nc (netCDF4) or .npz")
     _check_out(args.out)
     try:
+        validate(setup)
+        _note(estimate(setup, make_config(setup, **run)))  # refusals (jaxgran.estimate) come here
         sol = simulate(setup, **run, throw=False)
     except ValueError as e:
         raise SystemExit(f"error: {e}") from None
-    save_solution(args.out, sol, run)
+    _write_or_recover(lambda path: save_solution(path, sol, run), args.out)
     print(summary(sol))
     print(f"wrote {args.out}")
     if not bool(sol.ok):
@@ -107,7 +131,7 @@ def _parse_axis(text: str):
 
 
 def cmd_sweep(args) -> int:
-    from .sweeps import checkpoint_chunks, default_checkpoint, sweep
+    from .sweeps import checkpoint_chunks, default_checkpoint, remove_checkpoint, sweep
 
     setup, run = _load_setup(args)
     if not args.axis:
@@ -144,7 +168,12 @@ def cmd_sweep(args) -> int:
               f"ran {n_chunks - res.timings['chunks_resumed']}")
     elif args.resume:
         print(f"--resume: no finished chunks in {ckpt}; ran all {n_chunks} chunks")
-    res.save(args.out)  # then removes the checkpoint directory
+    kept = (f"; the finished chunks are kept in {ckpt}: rerun the same command with --resume to rebuild "
+            "the result from them" if checkpoint_chunks(ckpt) else "")
+    _write_or_recover(res._write, args.out, kept)  # as res.save(args.out) does, then as it does:
+    if res.checkpoint is not None:
+        remove_checkpoint(res.checkpoint)  # the file now holds all the checkpoint held
+        res.checkpoint = None
     print(res.summary())
     print(f"wrote {args.out}")
     return 1 if res.failed.all() else 0
@@ -665,12 +694,24 @@ def cmd_fit(args) -> int:
     return 0
 
 
+LIMITS_HELP = """limits:
+  Before any compiling, jaxgran estimates the steps, the saved bytes and the
+  output size; a large run (over ~10 s or 100 MB) prints that estimate on stderr
+  first. A run of more than 1e9 fixed steps (e.g. a dt far too small), one whose
+  saved fields would pass 4 GB, or a chain of more than 1e6 beads is refused with
+  'error: ...' saying what to change (dt, t_end, save_every, the counts).
+  If the output file cannot be written at the end, the results go to a recovery
+  file (OUT.recovered-PID.EXT beside it, else in the temp directory), the error
+  names it, and the exit status is 1."""
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="jaxgran", description="Differentiable granular-chain simulator (SI units).")
     p.add_argument("--version", action="version", version=f"jaxgran {__version__}")
     sub = p.add_subparsers(dest="command", required=True)
 
-    s = sub.add_parser("simulate", help="run one set-up and write an .npz")
+    s = sub.add_parser("simulate", help="run one set-up and write an .npz",
+                       formatter_class=argparse.RawDescriptionHelpFormatter, epilog=LIMITS_HELP)
     s.add_argument("file", nargs="?", help="scenario TOML file")
     s.add_argument("--preset", help="a preset name (fig1, fig2, fig3, fig1_reversed, fig2_reversed, protector)")
     s.add_argument("--t-end", dest="t_end", type=float, help="end time, s")
@@ -702,7 +743,9 @@ def build_parser() -> argparse.ArgumentParser:
   per chunk); it depends on the inputs only, so a resume cuts the same chunks.
 
 progress:
-  A bar on stderr when stderr is a terminal; --quiet turns it off.""")
+  A bar on stderr when stderr is a terminal; --quiet turns it off.
+
+""" + LIMITS_HELP)
     s.add_argument("file", nargs="?", help="scenario TOML file")
     s.add_argument("--preset", help="a preset name")
     s.add_argument("--axis", action="append", help="NAME=START:STOP:NUM or NAME=V1,V2 (SI units; repeatable)")
@@ -714,7 +757,9 @@ progress:
     s.add_argument("--dt", type=float, help="fixed step, s (default: automatic)")
     s.add_argument("--solver", help="pefrl (default, 4th order) or verlet")
     s.add_argument("--chunk-size", dest="chunk_size", type=int, help="lanes per compiled call")
-    s.add_argument("--memory-budget", dest="memory_budget", type=float, default=2e9, help="bytes per chunk")
+    s.add_argument("--memory-budget", dest="memory_budget", type=float, default=2e9,
+                   help="bytes of one chunk's working memory (sets the default chunk size; the whole sweep also "
+                        "holds the stacked set-up of all lanes, ~0.5 KB a lane for fig2)")
     s.add_argument("--out", default="sweep.npz", help="output .nc (netCDF4) or .npz (default sweep.npz)")
     s.add_argument("--checkpoint", metavar="DIR",
                    help="directory for the finished chunks (default: OUT.jaxgran-chunks beside --out)")

@@ -149,3 +149,31 @@ def lock_file(path):
         yield
     finally:
         os.close(fd)  # releases the lock
+
+
+def recovery_paths(path) -> list[str]:
+    """Where `write_recovered` tries to put results whose write to `path`
+    failed: beside it as `NAME.recovered-PID.EXT`, then in the system temp
+    directory as `jaxgran-recovered-PID-NAME.EXT`, then the same as .npz."""
+    path = os.fspath(path)
+    stem, ext = os.path.splitext(os.path.basename(path))
+    pid = os.getpid()
+    tmp = tempfile.gettempdir()
+    out = [os.path.join(os.path.dirname(os.path.abspath(path)), f"{stem}.recovered-{pid}{ext}"),
+           os.path.join(tmp, f"jaxgran-recovered-{pid}-{stem}{ext}")]
+    if ext.lower() != ".npz":
+        out.append(os.path.join(tmp, f"jaxgran-recovered-{pid}-{stem}.npz"))
+    return out
+
+
+def write_recovered(write, path) -> str | None:
+    """After `write(path)` failed, call `write(other)` for each of
+    `recovery_paths(path)` until one succeeds; return it (None if all failed).
+    `write` is the same writer, so the file reads back as the target would."""
+    for other in recovery_paths(path):
+        try:
+            write(other)
+            return other
+        except (OSError, ValueError, RuntimeError):  # netCDF reports some write errors as RuntimeError
+            continue
+    return None

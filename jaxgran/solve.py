@@ -21,6 +21,7 @@ from ._fields import param_specs
 from .chain import Setup
 from .dynamics import ChainDynamics
 from .energy import energy_groups, group_matrix
+from .estimate import check_limits
 from .params import validate
 from .solution import (
     FIELDS,
@@ -99,6 +100,7 @@ def make_config(
     adjoint: str = "reverse",
     energy_tol: float | None = 1e-3,
     damped: bool | None = None,
+    memory_limit: float | None = None,
 ) -> SolveConfig:
     """Check the run options and turn them into a `SolveConfig`.
 
@@ -107,6 +109,12 @@ def make_config(
     `setup.dissipation` is concrete and zero. Batched callers pass it for the
     whole batch, and derivatives with respect to a dissipation coefficient
     need True.
+
+    Limits, checked here before anything is traced or compiled
+    (`jaxgran.estimate`): a fixed-step run of more than `MAX_FIXED_STEPS`
+    (1e9) steps is refused unless `max_steps` is given explicitly, and one
+    whose saved fields would exceed `memory_limit` bytes (default
+    `MEMORY_LIMIT`, 4 GB) is refused; the message says what to change.
     """
     t_end = check_time("t_end", t_end)
     save_every = t_end / 1000 if save_every is None else check_time("save_every", save_every)
@@ -129,14 +137,20 @@ def make_config(
         steps = n_saves + 1
         if max_steps is not None and max_steps < steps:
             steps = max_steps
-        return SolveConfig(
+        cfg = SolveConfig(
             t_end, save_every, fields, solver, substeps, rtol, atol, None, int(steps), adjoint, energy_tol,
             damped=damped,
         )
-    if not (rtol > 0 and atol > 0):
-        raise ValueError(f"rtol and atol must be > 0, got rtol={rtol!r}, atol={atol!r}")
-    steps = 100_000 if max_steps is None else int(max_steps)
-    return SolveConfig(t_end, save_every, fields, solver, 1, rtol, atol, h, steps, adjoint, energy_tol, damped=damped)
+    else:
+        if not (rtol > 0 and atol > 0):
+            raise ValueError(f"rtol and atol must be > 0, got rtol={rtol!r}, atol={atol!r}")
+        steps = 100_000 if max_steps is None else int(max_steps)
+        cfg = SolveConfig(t_end, save_every, fields, solver, 1, rtol, atol, h, steps, adjoint, energy_tol,
+                          damped=damped)
+    if memory_limit is not None and not (isinstance(memory_limit, (int, float)) and memory_limit > 0):
+        raise ValueError(f"memory_limit must be a positive number of bytes, got {memory_limit!r}")
+    check_limits(setup, cfg, max_steps_given=max_steps is not None, memory_limit=memory_limit)
+    return cfg
 
 
 # ---- core -------------------------------------------------------------------------
@@ -263,6 +277,7 @@ def simulate(
     adjoint: str = "reverse",
     energy_tol: float | None = 1e-3,
     throw: bool = True,
+    memory_limit: float | None = None,
 ) -> Solution:
     """Integrate `setup` from t = 0 to `t_end` seconds.
 
@@ -278,10 +293,16 @@ def simulate(
             default) or "verlet" (second order), or a diffrax adaptive solver
             "tsit5", "dopri5", "dopri8" with a PID controller (rtol, atol); a
             name, or an instance such as `jaxgran.PEFRL()`.
-        max_steps: diffrax step limit (adaptive solvers; default 100 000).
+        max_steps: diffrax step limit (adaptive solvers; default 100 000). For
+            fixed-step solvers, the number of save intervals to run at most;
+            passing it also lifts the refusal of runs beyond
+            `jaxgran.estimate.MAX_FIXED_STEPS` (1e9) fixed steps.
         adjoint: "reverse" (for `jax.grad`) or "forward" (for `jax.jvp`/`jacfwd`).
         energy_tol: flag the run when |energy_error| exceeds it (None: never).
         throw: raise `SolverError` on failure; with False, inspect `Solution.result`.
+        memory_limit: the most bytes the saved fields may take (default
+            `jaxgran.estimate.MEMORY_LIMIT`, 4 GB); a run beyond it is refused
+            before it starts. `jaxgran.estimate.estimate` says what a run costs.
 
     Returns:
         A `Solution`.
@@ -289,7 +310,7 @@ def simulate(
     validate(setup)
     cfg = make_config(
         setup, t_end, save_every=save_every, fields=fields, dt=dt, solver=solver, rtol=rtol, atol=atol,
-        max_steps=max_steps, adjoint=adjoint, energy_tol=energy_tol,
+        max_steps=max_steps, adjoint=adjoint, energy_tol=energy_tol, memory_limit=memory_limit,
     )
     sol = wrap(setup, cfg, *_solve_jit(setup, cfg))
     return check_result(sol) if throw else sol

@@ -34,6 +34,7 @@ from . import observables as obs_mod
 from ._checks import check_time
 from .batch import choose_dt_batch
 from .chain import Setup
+from .estimate import MEMORY_LIMIT, estimate
 from .datasets import read_netcdf, sweep_dataset, sweep_fields, write_netcdf
 from .io import LockedError, lock_file, read_npz, write_json, write_npz
 from .params import check_distinct, lane, stack, validate
@@ -549,6 +550,16 @@ def sweep(
             bytes and about 2 s of work per device on a CPU (much more on GPUs),
             evened out over the chunks; a function of the inputs only, never of
             timings, so the same inputs always give the same chunks (and bits).
+        memory_budget: bytes of ONE CHUNK's working memory (its lanes' saved
+            fields, the observables' temporaries and slack), which sets the
+            default chunk size; not the memory of the whole sweep. Besides the
+            chunk in flight, the sweep holds the stacked set-up of every lane
+            for its whole run (8 bytes per parameter value per lane: 544 B a
+            lane for fig2; refused beyond `jaxgran.estimate.MEMORY_LIMIT`, 4 GB),
+            the lanes' axis values and the results (8 bytes per observable per
+            lane), and the temporaries of building and checking the stack
+            (a few times its size, briefly). A large sweep prints its estimate
+            first.
         devices: local devices to shard lanes over (default: all local devices).
         progress: a tqdm bar on stderr, in lanes, that moves once per chunk
             (hence the ~2 s default chunks: a bar that moved within a chunk
@@ -590,15 +601,28 @@ def sweep(
     if len(set(labels)) != len(labels):
         raise ValueError(f"observable names must be unique, got {labels}")
     fields = tuple(f for f in FIELDS if any(f in o.fields for _, o in obs) or f == "energy_error")
+    # the lanes' values and the stacked set-up of every lane are built here and
+    # held for the whole sweep (memory_budget bounds one chunk, not this):
+    # refuse them beyond the limit, before building either
+    n_lanes = math.prod(len(v) for v in axes.values()) if mode == "product" else len(next(iter(axes.values())))
+    setup_bytes = n_lanes * 8 * sum(int(np.size(x)) for x in jax.tree_util.tree_leaves(setup))
+    held = setup_bytes + n_lanes * 8 * sum(int(np.prod(v.shape[1:])) for v in axes.values())
+    if held > MEMORY_LIMIT:
+        raise ValueError(f"the stacked set-up of {n_lanes:,} lanes would take {held / 1e9:.3g} GB, more than "
+                         f"the limit of {MEMORY_LIMIT / 1e9:.3g} GB (jaxgran.estimate.MEMORY_LIMIT): use fewer "
+                         "lanes per sweep (split the axes) or raise the limit to go beyond")
     values, shape = _lane_values(axes, mode)
     n_lanes = int(np.prod(shape))
-
     stacked_all = stack(setup, values)
     obs_mod.check_covered(obs, stacked_all, t_end)
     if dt is None:
         dt = choose_dt_batch(stacked_all, solver=solver)
     cfg = make_config(lane(stacked_all, 0), t_end, save_every=save_every, fields=fields, dt=dt, solver=solver,
                       energy_tol=energy_tol, damped=has_damping(stacked_all))
+    est = estimate(lane(stacked_all, 0), cfg, n_lanes, outputs_per_lane=len(labels) + 1)
+    if est.large and progress is not False and jax.process_index() == 0:
+        print(f"jaxgran.sweep: large sweep: {est}; the stacked set-up holds {setup_bytes / 1e6:.3g} MB",
+              file=sys.stderr)
     devices = list(jax.local_devices() if devices is None else devices)
     if not devices:
         raise ValueError("devices must name at least one device (default: all local devices)")
