@@ -846,7 +846,7 @@ progress:
 
     s = sub.add_parser("reproduce", help="reproduce the paper's figures and numbers")
     s.add_argument("--out", default="jaxgran-out", help="output directory (default ./jaxgran-out)")
-    s.add_argument("--only", help="comma list of fig1,fig2,fig3,reverse,threshold")
+    s.add_argument("--only", help="comma list of fig1,fig2,fig3,reverse,threshold,dissipation")
     s.add_argument("--fast", action="store_true", help="reduced sizes (for tests, < 2 min)")
     s.add_argument("--pdf", action="store_true", help="also write PDF figures")
     s.set_defaults(func=cmd_reproduce)

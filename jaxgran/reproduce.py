@@ -18,14 +18,16 @@ import numpy as np
 from . import materials, presets, signals as obs
 from ._version import __version__
 from .batch import simulate_batch
-from .chain import Setup, Striker
+from .chain import Segment, Setup, Striker
+from .contact import Viscoelastic
 from .energy import side_bodies
 from .io import write_json, write_text
+from .params import lane
 from .scenario import describe
 from .solution import Solution
 from .solve import simulate
 
-PARTS = ("fig1", "fig2", "fig3", "reverse", "threshold")
+PARTS = ("fig1", "fig2", "fig3", "reverse", "threshold", "dissipation")
 
 
 def _log(msg: str) -> None:
@@ -174,8 +176,7 @@ def gap_threshold(base: Setup, velocities, t_end: float, refine: int, lanes: int
         else:
             lo = grid[-1]
     opened, amp, sol = run(np.array([lo, hi]))
-    one = Solution(sol.ts, {k: x[1] for k, x in sol.fields.items()}, jax.tree_util.tree_map(lambda x: x[1], sol.result), sol.n_steps[1],
-                   sol.input_energy[1], base, sol.dt, sol.groups)
+    one = lane_solution(sol, 1, base)
     t = _np(one.ts)
     r4 = _np(one.gauge_at(gi["incident_4"]))
     delay = obs.reflection_delay(t, r4, _np(one.gauge_at(gi["incident_8"])))
@@ -191,6 +192,14 @@ def gap_threshold(base: Setup, velocities, t_end: float, refine: int, lanes: int
         "interface_static_force": _interface_force(base),
         "history": history,
     }
+
+
+def lane_solution(sol: Solution, i: int, setup: Setup | None = None) -> Solution:
+    """Lane i of a batched solution (`simulate_batch`), as a one-run `Solution`
+    whose set-up is lane i of the stacked one (or `setup`)."""
+    return Solution(sol.ts, {k: x[i] for k, x in sol.fields.items()}, jax.tree_util.tree_map(lambda x: x[i], sol.result),
+                    sol.n_steps[i], sol.input_energy[i], lane(sol.setup, i) if setup is None else setup, sol.dt,
+                    sol.groups)
 
 
 def _interface_force(setup: Setup) -> float:
@@ -260,6 +269,253 @@ def analyse_fig3(sol: Solution, threshold: float = 0.05) -> dict:
     }
 
 
+# ---- the paper revisited: viscoelastic dissipation (issue 12) -----------------------
+
+#: Shares of its amplitude that the incident pulse loses over 20 steel beads at
+#: the two coefficients the dissipation part calibrates: a modest one and a
+#: strong one, where its sweep stops. Stated choices, not fitted to anything.
+#: (Not 30 %: past eta ~ 1e9 1/(m s) the loss over beads 20-40 levels off near
+#: 27 %, as the pulse has lost most of its amplitude before bead 20.)
+LOSS_SHARES = (0.10, 0.20)
+#: Steel beads (counted from the top of the steel segment) of the calibration
+#: chain between which the loss is measured: bead 20 is where fig2's incident
+#: pulse meets the PTFE, bead 40 lies 20 beads further on.
+LOSS_BEADS = (20, 40)
+#: Root-find tolerance on the measured loss (absolute share of the amplitude).
+LOSS_TOL = 1e-3
+#: Run time of the calibration chain, s: the incident peak has passed bead 40
+#: (~320 us at the strongest damping) and no echo from the wall is back.
+LOSS_T_END = 4.5e-4
+
+
+def with_dissipation(setup: Setup, dissipation) -> Setup:
+    """`setup` with another dissipation law (everything else as it is)."""
+    return Setup(setup.striker, setup.segments, setup.wall, gravity=setup.gravity,
+                 magnetic_force=setup.magnetic_force, forces=setup.forces, interface=setup.interface,
+                 contact=setup.contact, dissipation=dissipation)
+
+
+def calibration_chain(n_steel: int = 60) -> Setup:
+    """Fig. 2's column with its PTFE replaced by steel: the same striker,
+    magnetic bead, magnet, gravity and wall over `n_steel` stainless beads, with
+    a Viscoelastic(0) law so that `eta` is a sweepable parameter. The pulse
+    travels through uniform steel past the place of fig2's interface."""
+    s = presets.fig2()
+    magnet, steel = s.segments[0], s.segments[1]
+    longer = Segment(steel.material, n_steel, steel.diameter, steel.mass, name=steel.name)
+    return Setup(s.striker, (magnet, longer), s.wall, gravity=s.gravity, magnetic_force=s.magnetic_force,
+                 dissipation=Viscoelastic(0.0))
+
+
+def amplitude_loss(t, gauge, setup: Setup, beads=LOSS_BEADS) -> float:
+    """1 - P(k + 20) / P(k): the share of its amplitude the incident pulse loses
+    between steel beads k and k + 20 (`beads`), P the peak of the dynamic gauge
+    reading (`signals.incident_pulse`). `gauge`: (saves, beads) readings."""
+    p = [float(obs.incident_pulse(t, gauge[:, setup.bead("steel", k) - 1])[1]) for k in beads]
+    return 1.0 - p[1] / p[0]
+
+
+def calibrate_eta(shares=LOSS_SHARES, tol: float = LOSS_TOL, max_rounds: int = 8, t_end: float = LOSS_T_END) -> dict:
+    """The viscoelastic coefficients eta (1/(m s), the same on every contact) at
+    which the incident pulse loses each share of `shares` of its amplitude over
+    20 steel beads of `calibration_chain` (`amplitude_loss`), by a vmapped root
+    find on the measured loss, which grows with eta.
+
+    Each round runs 2 lanes per share (one compiled program for all rounds): a
+    decade grid 0, 1e7, 1e8, 1e9 (it must bracket every share), then
+    for each share two points around the interpolate (linear in log eta) of its
+    bracket, closer each round. The answer is the evaluated eta whose measured
+    loss is nearest the share, within `tol` unless `converged` is False.
+    """
+    setup = calibration_chain()
+    n = 2 * len(shares)
+    grid = np.concatenate([[0.0], np.geomspace(1e7, 1e9, n - 1)])
+    etas, losses = [], []
+
+    def run(lanes):
+        sol = simulate_batch(setup, {"eta": np.asarray(lanes, dtype=float)}, t_end, save_every=1e-6,
+                             fields=("gauge",), throw=True)
+        t, g = _np(sol.ts), _np(sol.gauge)
+        for i, e in enumerate(lanes):
+            etas.append(float(e))
+            losses.append(amplitude_loss(t, g[i], setup))
+
+    run(grid)
+    if max(losses) < max(shares):  # no widening: near 1e10 the explicit damping half-steps turn unstable
+        raise ValueError(f"calibrate_eta: a loss of {max(shares):.0%} is beyond the grid (at eta = {grid[-1]:.0e} "
+                         f"1/(m s) the loss is {max(losses):.1%})")
+    rounds, d = 1, 0.05
+    while True:
+        e, L = np.asarray(etas), np.asarray(losses)
+        best = [int(np.argmin(np.abs(L - s))) for s in shares]
+        if all(abs(L[b] - s) <= tol for b, s in zip(best, shares)) or rounds >= max_rounds:
+            break
+        lanes = []
+        for s in shares:
+            below, above = e[L < s], e[L >= s]
+            lo, hi = below.max(), above.min()
+            if lo > hi:
+                raise RuntimeError(f"calibrate_eta: the loss does not grow with eta near {s:.0%}")
+            L_lo, L_hi = L[e == lo][0], L[e == hi][0]
+            x = (s - L_lo) / (L_hi - L_lo)
+            mid = lo + x * (hi - lo) if lo == 0 else lo * (hi / lo) ** x
+            lanes += [max(mid * (1 - d), lo), min(mid * (1 + d), hi)]
+        run(lanes)
+        rounds, d = rounds + 1, d / 10
+    order = np.argsort(etas)
+    return {
+        "shares": list(shares),
+        "eta": [float(etas[b]) for b in best],
+        "loss": [float(losses[b]) for b in best],
+        "loss_elastic": float(np.asarray(losses)[np.asarray(etas) == 0][0]),
+        "tolerance": tol,
+        "converged": bool(all(abs(losses[b] - s) <= tol for b, s in zip(best, shares))),
+        "rounds": rounds,
+        "beads": list(LOSS_BEADS),
+        "evaluated": {"eta": np.asarray(etas)[order].tolist(), "loss": np.asarray(losses)[order].tolist()},
+    }
+
+
+def dissipation_sweep(etas, t_end: float = 1e-3) -> list:
+    """Fig. 2 with a Viscoelastic(eta) law on every contact, one vmapped lane
+    per eta: [(eta, Solution, analysis)] with the analysis of `analyse_column`
+    (the rows' own definitions) plus the dissipated share W / E_in at 500 us."""
+    setup = with_dissipation(presets.fig2(), Viscoelastic(0.0))
+    sol = simulate_batch(setup, {"eta": np.asarray(etas, dtype=float)}, t_end, save_every=1e-6, throw=True)
+    out = []
+    for i, eta in enumerate(etas):
+        one = lane_solution(sol, i)
+        an = analyse_column(one, "steel", "ptfe")
+        t = _np(one.ts)
+        k500 = int(np.argmin(np.abs(t - 5e-4)))
+        an["energy"]["dissipated_500us"] = _f(_np(one.dissipated)[k500] / float(one.input_energy))
+        an["energy"]["dissipated_end"] = _f(_np(one.dissipated)[-1] / float(one.input_energy))
+        out.append((float(eta), one, an))
+    return out
+
+
+def measure_losses(etas, t_end: float = LOSS_T_END, lanes: int = 2 * len(LOSS_SHARES)) -> list:
+    """`amplitude_loss` of `calibration_chain` at each eta, in vmapped batches of
+    `lanes` lanes (the root find's, so its compiled program is reused)."""
+    setup = calibration_chain()
+    etas = [float(e) for e in etas]
+    out = []
+    for i in range(0, len(etas), lanes):
+        chunk = etas[i : i + lanes]
+        padded = np.asarray(chunk + [chunk[-1]] * (lanes - len(chunk)))
+        sol = simulate_batch(setup, {"eta": padded}, t_end, save_every=1e-6, fields=("gauge",), throw=True)
+        t, g = _np(sol.ts), _np(sol.gauge)
+        out += [amplitude_loss(t, g[j], setup) for j in range(len(chunk))]
+    return out
+
+
+def damping_ratio_ptfe_over_steel(setup: Setup) -> float:
+    """How much more one eta damps a PTFE-PTFE contact than a steel-steel one,
+    per period of its own oscillation, at the same force F: the damping rate
+    F_d / (m_eff r) = eta sqrt(R* delta) over the contact's frequency
+    sqrt(k / m_eff), k = (3/2) A^(2/3) F^(1/3), delta = (F / A)^(2/3), is
+    eta sqrt(R* m_eff / 1.5) F^(1/6) A^(-2/3): the ratio of two contacts does
+    not depend on F."""
+    from .chain import contact_pairs, contact_prefactors
+
+    pairs, A = contact_pairs(setup), _np(contact_prefactors(setup))
+    iface = setup.interface_contact()
+    s, p = iface - 1, iface + 1  # the steel contact above the interface, the PTFE one below
+
+    def zeta(c):
+        return np.sqrt(float(pairs.R_star[c]) * float(pairs.m_eff[c])) * A[c] ** (-2 / 3)
+
+    return float(zeta(p) / zeta(s))
+
+
+def revisit_dissipation(fast: bool = False) -> dict:
+    """The dissipation part: how fig2's reflected pulse and energy split change
+    with viscoelastic damping on every contact, of Kuwabara-Kono form,
+
+        F_d = eta m_eff sqrt(R* delta) d(delta)/dt,   eta in 1/(m s)
+
+    (G. Kuwabara, K. Kono, Jpn. J. Appl. Phys. 26, 1230 (1987); N. V.
+    Brilliantov et al., Phys. Rev. E 53, 5382 (1996); `jaxgran.Viscoelastic`).
+    Calibrates eta by the incident pulse's loss over 20 beads
+    (`calibrate_eta`), then sweeps fig2 from eta = 0 to the strongest level
+    (`dissipation_sweep`): 6 lanes, 3 in `fast`. The loss of every swept eta
+    is measured too. Defaults stay elastic."""
+    cal = calibrate_eta()
+    e_lo, e_hi = cal["eta"][0], cal["eta"][-1]
+    etas = [0.0, e_lo, e_hi] if fast else [0.0, e_lo / 4, e_lo / 2, e_lo, float(np.sqrt(e_lo * e_hi)), e_hi]
+    known = {0.0: cal["loss_elastic"], **dict(zip(cal["eta"], cal["loss"]))}
+    others = [e for e in etas if e not in known]
+    known.update(zip(others, measure_losses(others)) if others else {})
+    lanes = dissipation_sweep(etas)
+    return {"calibration": cal, "lanes": lanes, "loss": [known[e] for e in etas],
+            "ptfe_over_steel_damping": damping_ratio_ptfe_over_steel(lanes[0][1].setup)}
+
+
+def dissipation_table(dis: dict) -> list:
+    """One dict per swept eta: its loss over 20 beads and fig2's numbers by the
+    definitions of rows 1 and 4."""
+    table = []
+    for (eta, _, an), loss in zip(dis["lanes"], dis["loss"]):
+        e, r = an["energy"], an["reflected"]
+        table.append({
+            "eta_per_m_s": eta, "loss_over_20_beads": loss,
+            "ratio_4th_gauge": r["incident_4"]["ratio_same_gauge"],
+            "ratio_8th_gauge": r["incident_8"]["ratio_same_gauge"],
+            "largest_after_incident_4th": r["incident_4"]["largest_after_incident"],
+            "delay_s": an["reflection_delay"],
+            "incident_amplitude_8th_N": an["incident"]["incident_8"]["amplitude"],
+            "near_500us": e["reflected_exact_500us"], "interface_500us": e["interface_exact_500us"],
+            "transmitted_500us": e["transmitted_exact_500us"],
+            "transmitted_paper_accounting_500us": e["transmitted_paper_accounting_500us"],
+            "striker_500us": e["striker_exact_500us"], "dissipated_500us": e["dissipated_500us"],
+        })
+    return table
+
+
+PAPER_REFLECTED = 0.5  # the paper's reflected pulse, in units of the incident one ("about half")
+
+
+def dissipation_verdict(dis: dict) -> str:
+    """The answer to issue 12, written from the numbers of `dissipation_table`."""
+    tab = dissipation_table(dis)
+    el = tab[0]
+    found = [t for t in tab[1:] if t["ratio_4th_gauge"] is not None]
+    best = max(found, key=lambda t: t["ratio_4th_gauge"]) if found else None
+    top = tab[-1]
+    gap0 = abs(el["ratio_4th_gauge"] - PAPER_REFLECTED)
+    lines = []
+    if best is None or abs(best["ratio_4th_gauge"] - PAPER_REFLECTED) >= gap0:
+        lines.append(f"No dissipation level swept brings the leading reflected pulse at the 4th steel gauge closer "
+                     f"to the paper's ≈ {PAPER_REFLECTED} than the elastic {el['ratio_4th_gauge']:.2f}.")
+    else:
+        reach = "reaches" if abs(best["ratio_4th_gauge"] - PAPER_REFLECTED) < 0.05 else "stays below"
+        lines.append(
+            f"Some dissipation brings the leading reflected pulse at the 4th steel gauge closer to the paper's "
+            f"≈ {PAPER_REFLECTED}, but it {reach} it: from {el['ratio_4th_gauge']:.2f} (elastic) to at most "
+            f"{best['ratio_4th_gauge']:.2f}, at eta = {best['eta_per_m_s']:.3g} 1/(m s) (incident pulse losing "
+            f"{best['loss_over_20_beads']:.1%} over 20 steel beads; 8th gauge: {el['ratio_8th_gauge']:.2f} → "
+            f"{best['ratio_8th_gauge']:.2f}). At the strongest level "
+            f"({top['loss_over_20_beads']:.1%} loss) it falls back to {top['ratio_4th_gauge']:.2f}.")
+    ref = best or top
+    lines.append(
+        f"The cost, at eta = {ref['eta_per_m_s']:.3g} 1/(m s): by 500 µs {ref['dissipated_500us']:.0%} of E_in has "
+        f"been dissipated; the PTFE side's share falls from {el['transmitted_500us']:.2f} to "
+        f"{ref['transmitted_500us']:.2f} (paper's accounting {el['transmitted_paper_accounting_500us']:.2f} → "
+        f"{ref['transmitted_paper_accounting_500us']:.2f}, against the paper's ≈ 0.86), the steel side's from "
+        f"{el['near_500us']:.2f} to {ref['near_500us']:.2f}, and the incident pulse at the 8th steel gauge from "
+        f"{el['incident_amplitude_8th_N']:.2f} N to {ref['incident_amplitude_8th_N']:.2f} N.")
+    lines.append(
+        f"One eta damps a PTFE contact {dis['ptfe_over_steel_damping']:.0f} times more per period of its "
+        f"oscillation than a steel one at the same force (a softer contact: a wider contact radius, a slower "
+        f"oscillation), so a level that costs the steel pulse a modest loss damps the transmitted pulse far more.")
+    if ref["transmitted_500us"] < el["transmitted_500us"]:
+        lines.append("So viscoelastic damping of this form, one coefficient for both media, does not give the "
+                     "paper's reflected amplitude, and what it gains moves the energy split further from the "
+                     "paper's.")
+    lines.append("The defaults stay elastic.")
+    return " ".join(lines)
+
+
 # ---- the driver --------------------------------------------------------------------
 
 
@@ -286,9 +542,10 @@ def reproduce(out: str = "jaxgran-out", only=None, fast: bool = False, pdf: bool
 
     Args:
         out: output directory.
-        only: subset of ("fig1", "fig2", "fig3", "reverse", "threshold").
+        only: subset of ("fig1", "fig2", "fig3", "reverse", "threshold",
+            "dissipation").
         fast: reduced sizes (Fig. 3 on a 5x shorter chain, a coarse threshold
-            search, no sensitivity reruns).
+            search, no sensitivity reruns, 3 dissipation lanes instead of 6).
         pdf: also write PDF figures.
     """
     parts = PARTS if only is None else tuple(only)
@@ -323,6 +580,16 @@ def reproduce(out: str = "jaxgran-out", only=None, fast: bool = False, pdf: bool
         _log("threshold: vmapped velocity sweep at the fig2 preload")
         vs = np.geomspace(0.003, 0.44, 8 if fast else 24)
         res["threshold"] = gap_threshold(presets.fig2(), vs, 6e-4, refine=1 if fast else 3, lanes=4 if fast else 8)
+    if "dissipation" in parts:
+        _log("dissipation: eta calibrated on a steel chain, then fig2 vmapped over eta")
+        dis = revisit_dissipation(fast)
+        res["dissipation"] = dis
+        report["runs"]["dissipation"] = {"setup": describe(dis["lanes"][0][1].setup), "t_end": T,
+                                         "dt": dis["lanes"][0][1].dt, "eta": [e for e, _, _ in dis["lanes"]],
+                                         "calibration_setup": describe(calibration_chain()), "calibration_t_end": LOSS_T_END}
+        report["dissipation"] = {"calibration": dis["calibration"], "table": dissipation_table(dis),
+                                 "ptfe_over_steel_damping": dis["ptfe_over_steel_damping"],
+                                 "verdict": dissipation_verdict(dis)}
     if "fig3" in parts:
         s3 = presets.fig3()
         t3 = 20e-3
@@ -495,6 +762,47 @@ def build_rows(res: dict, fast: bool) -> list:
                           "(steel-first) values use the same definition",
             "note": NOTES["7"],
         })
+    dis = res.get("dissipation")
+    if dis is not None:
+        rows += dissipation_rows(dis)
+    return rows
+
+
+def dissipation_rows(dis: dict) -> list:
+    """Row 8: the calibration of eta, then one row per swept eta."""
+    cal = dis["calibration"]
+    k0, k1 = cal["beads"]
+    rows = [{
+        "id": "8", "case": "dissipation: calibration",
+        "quantity": "viscoelastic coefficient eta at which the incident pulse loses "
+                    + " / ".join(f"{s:.0%}" for s in cal["shares"]) + " of its amplitude over 20 steel beads",
+        "paper": "— (the paper's analysis is elastic)",
+        "ours": {**{f"eta_{s:.0%}_per_m_s": e for s, e in zip(cal["shares"], cal["eta"])},
+                 **{f"loss_at_eta_{s:.0%}": L for s, L in zip(cal["shares"], cal["loss"])},
+                 "loss_elastic": cal["loss_elastic"], "tolerance": cal["tolerance"],
+                 "converged": cal["converged"]},
+        "definition": f"F_d = eta m_eff sqrt(R* delta) d(delta)/dt on every contact (Kuwabara-Kono); chain: "
+                      f"fig2's striker, magnetic bead, magnet, gravity and wall over 60 steel beads; loss = 1 - "
+                      f"P({k1}) / P({k0}), P = peak dynamic gauge reading of the incident pulse at steel bead k "
+                      f"from the top (bead {k0} is fig2's interfacial bead); eta by a vmapped root find on the "
+                      f"measured loss to ±{cal['tolerance']:g}",
+        "note": "A stated choice of two levels, not a fit: 10 % is a modest loss, 20 % a strong one. Past "
+                "eta ≈ 1e9 1/(m s) this loss levels off near 27 %: the pulse has lost most of its amplitude "
+                "before bead 20.",
+    }]
+    for t in dissipation_table(dis):
+        eta = t["eta_per_m_s"]
+        rows.append({
+            "id": "8", "case": "dissipation: fig2, eta = 0 (elastic)" if eta == 0 else
+                               f"dissipation: fig2, eta = {eta:.3g} 1/(m s)",
+            "quantity": "reflected compression pulse and energy split with viscoelastic damping",
+            "paper": f"≈ {PAPER_REFLECTED} of the incident amplitude; ≈ 0.86 into the PTFE (paper's accounting)",
+            "ours": {k: v for k, v in t.items() if k != "eta_per_m_s"},
+            "definition": "as rows 4 (reflected pulse, incident amplitude at the 8th steel gauge) and 1 "
+                          "(exact partition at 500 µs, paper's accounting); dissipated = W / E_in, W the work of "
+                          "the dissipative forces; loss as in the calibration row",
+        })
+    rows[-1]["note"] = dissipation_verdict(dis)
     return rows
 
 
@@ -568,5 +876,22 @@ def render_markdown(report: dict) -> str:
                   "| # | case | quantity | variants |", "|---|---|---|---|"]
         for r in sens:
             lines.append(f"| {r['id']} | {r['case']} | {r['quantity']} | {_fmt(r['sensitivity'])} |")
+    dis = report.get("dissipation")
+    if dis:
+        cal = dis["calibration"]
+        lines += ["", "## The paper revisited: viscoelastic dissipation", "",
+                  "Fig. 2 rerun with F_d = eta m_eff sqrt(R* delta) d(delta)/dt on every contact (Kuwabara and Kono "
+                  "1987; Brilliantov et al. 1996), eta from 0 up to where the incident pulse loses "
+                  f"{cal['shares'][-1]:.0%} of its amplitude over 20 steel beads (row 8). Shares of E_in at 500 µs, "
+                  "exact partition.", "",
+                  "| eta (1/(m s)) | loss over 20 beads | reflected / incident, 4th gauge | 8th gauge | incident "
+                  "at 8th (N) | steel side | interface | PTFE side | PTFE, paper's accounting | dissipated |",
+                  "|---|---|---|---|---|---|---|---|---|---|"]
+        for t in dis["table"]:
+            lines.append("| " + " | ".join(_fmt(t[k]) for k in (
+                "eta_per_m_s", "loss_over_20_beads", "ratio_4th_gauge", "ratio_8th_gauge", "incident_amplitude_8th_N",
+                "near_500us", "interface_500us", "transmitted_500us", "transmitted_paper_accounting_500us",
+                "dissipated_500us")) + " |")
+        lines += ["", dis["verdict"]]
     lines += ["", "## Figures", ""] + [f"- `{f}`" for f in report.get("figures", [])]
     return "\n".join(lines) + "\n"
