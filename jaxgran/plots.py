@@ -328,6 +328,88 @@ def threshold_figure(th, out, pdf, written):
     return _save(fig, out, "threshold", pdf, written)
 
 
+def dissipation_figure(dis, out, pdf, written):
+    """Fig. 2 against the viscoelastic coefficient eta (`reproduce.revisit_dissipation`):
+    the reflected pulse ratio, the energy split at 500 µs, the 4th steel gauge at
+    three eta values, and the calibration of eta by the incident pulse's loss."""
+    from .reproduce import PAPER_REFLECTED, dissipation_table
+
+    tab = dissipation_table(dis)
+    cal = dis["calibration"]
+    unit = 1e8
+    eta = np.array([t["eta_per_m_s"] for t in tab]) / unit
+    xlab = r"viscoelastic coefficient $\eta$ ($10^8$ 1/(m s)), the same on every contact"
+
+    def nan(x):
+        return np.nan if x is None else x
+
+    def levels(ax):
+        for share, e in zip(cal["shares"], cal["eta"]):
+            ax.axvline(e / unit, color="0.6", ls=":", lw=0.9)
+            ax.annotate(f"{share:.0%} loss", (e / unit, 1.0), xycoords=("data", "axes fraction"), xytext=(2, -10),
+                        textcoords="offset points", fontsize=7, color="0.4")
+
+    fig = new_figure(figsize=(12, 8.6))
+    (a, b), (c, d) = fig.subplots(2, 2)
+    for key, label, mk in (("ratio_4th_gauge", "4th steel gauge above the interface", "o"),
+                           ("ratio_8th_gauge", "8th steel gauge above the interface", "s")):
+        a.plot(eta, [nan(t[key]) for t in tab], marker=mk, label=label)
+    a.axhline(PAPER_REFLECTED, color="k", ls="--", lw=0.9, label=f"paper: ≈ {PAPER_REFLECTED} of the incident")
+    levels(a)
+    a.set_ylim(0, 0.6)
+    a.set_xlabel(xlab)
+    a.set_ylabel("leading reflected compression pulse / incident pulse")
+    a.set_title("(a) reflected compression pulse (dynamic gauge readings)", fontsize=10)
+    a.legend(fontsize=7, loc="lower left")
+
+    for key, label, style in (("near_500us", "steel side (reflected)", "-o"),
+                              ("transmitted_500us", "PTFE side + wall (transmitted)", "-s"),
+                              ("transmitted_paper_accounting_500us", "PTFE side, paper's accounting", "--s"),
+                              ("dissipated_500us", "dissipated", "-^"),
+                              ("interface_500us", "interface contact", "-v")):
+        b.plot(eta, [nan(t[key]) for t in tab], style, ms=4, label=label)
+    b.axhline(0.86, color="k", ls="--", lw=0.9, label="paper: ≈ 0.86 into the PTFE (its accounting)")
+    levels(b)
+    b.set_ylim(0, 1)
+    b.set_xlabel(xlab)
+    b.set_ylabel(r"share of the striker's kinetic energy $E_\mathrm{in}$ at 500 µs")
+    b.set_title(f"(b) where the energy is at 500 µs (exact partition, {PHYSICS_DOC})", fontsize=10)
+    b.legend(fontsize=7, loc="center right")
+
+    show = [0] + [i for i, t in enumerate(tab) if t["eta_per_m_s"] in cal["eta"]]
+    for i in show:
+        _, sol, an = dis["lanes"][i]
+        t = np.asarray(sol.ts) * 1e6
+        y = np.asarray(dynamic(sol.gauge_at(an["gauges"]["incident_4"])))
+        e = tab[i]["eta_per_m_s"]
+        label = "elastic (η = 0)" if e == 0 else f"η = {e:.3g} 1/(m s), {tab[i]['loss_over_20_beads']:.0%} loss over 20 beads"
+        (line,) = c.plot(t, y, lw=1.0, label=label)
+        tr = an["reflected"]["incident_4"]["time"]
+        if tr is not None:
+            c.annotate("R", (tr * 1e6, np.interp(tr * 1e6, t, y)), xytext=(3, 3), textcoords="offset points",
+                       fontsize=9, weight="bold", color=line.get_color())
+    c.set_xlim(0, 600)
+    c.set_xlabel("time (µs)")
+    c.set_ylabel("4th steel gauge above the interface, minus static force (N)")
+    c.set_title("(c) gauge force; R: leading reflected compression pulse", fontsize=10)
+    c.legend(fontsize=7)
+
+    ev = cal["evaluated"]
+    d.plot(np.asarray(ev["eta"]) / unit, ev["loss"], "o", color="C0", ms=4, label="measured (root-find evaluations)")
+    for share, e, L in zip(cal["shares"], cal["eta"], cal["loss"]):
+        d.axhline(share, color="0.6", ls=":", lw=0.9)
+        d.plot([e / unit], [L], "*", color="C3", ms=10)
+    d.plot([], [], "*", color="C3", ms=10, label="chosen: loss = stated share")
+    k0, k1 = cal["beads"]
+    d.set_xlabel(r"viscoelastic coefficient $\eta$ ($10^8$ 1/(m s))")
+    d.set_ylabel(f"1 - peak at steel bead {k1} / peak at bead {k0}")
+    d.set_title("(d) calibration: loss of the incident pulse over 20 beads\n"
+                "in a uniform steel chain (fig2's striker, magnet and gravity)", fontsize=10)
+    d.legend(fontsize=7, loc="lower right")
+    fig.suptitle("Fig. 2 column (2.38 N preload) with viscoelastic (Kuwabara-Kono) damping", fontsize=11)
+    return _save(fig, out, "dissipation", pdf, written)
+
+
 def draw_all(res, out, pdf=False, *, return_figures=False):
     """Draw every figure whose runs are in `res` into the folder `out`.
 
@@ -351,6 +433,8 @@ def draw_all(res, out, pdf=False, *, return_figures=False):
         figures["reverse"] = reverse_figure(res, out, pdf, written)
     if "threshold" in res:
         figures["threshold"] = threshold_figure(res["threshold"], out, pdf, written)
+    if "dissipation" in res:
+        figures["dissipation"] = dissipation_figure(res["dissipation"], out, pdf, written)
     return (written, figures) if return_figures else written
 
 
