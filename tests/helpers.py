@@ -1,5 +1,8 @@
 """Shared helpers for the tests (SI units)."""
 
+import struct
+import zlib
+
 import numpy as np
 
 import jaxgran as jg
@@ -23,3 +26,26 @@ def peak_time(t, f):
     y0, y1, y2 = f[k - 1], f[k], f[k + 1]
     d = 0.5 * (y0 - y2) / (y0 - 2 * y1 + y2)
     return t[k] + d * (t[1] - t[0]), y1 - 0.25 * (y0 - y2) * d
+
+
+def png_size(path):
+    """(width, height) of a PNG, after checking it is one: the signature, every
+    chunk's CRC, IHDR first and IEND last, and an image stream that inflates to
+    exactly the size the header implies (the file is complete and consistent)."""
+    b = path.read_bytes()
+    assert b[:8] == b"\x89PNG\r\n\x1a\n", f"{path.name}: not a PNG signature"
+    pos, chunks = 8, []
+    while pos < len(b):
+        n, kind = struct.unpack(">I4s", b[pos:pos + 8])
+        data = b[pos + 8:pos + 8 + n]
+        (crc,) = struct.unpack(">I", b[pos + 8 + n:pos + 12 + n])
+        assert zlib.crc32(kind + data) == crc, f"{path.name}: bad CRC in {kind}"
+        chunks.append((kind, data))
+        pos += 12 + n
+    assert pos == len(b) and chunks[0][0] == b"IHDR" and chunks[-1][0] == b"IEND", path.name
+    w, h, depth, colour, _, _, interlace = struct.unpack(">IIBBBBB", chunks[0][1])
+    channels = {0: 1, 2: 3, 3: 1, 4: 2, 6: 4}[colour]
+    raw = zlib.decompress(b"".join(d for k, d in chunks if k == b"IDAT"))
+    if interlace == 0:  # one filter byte per row, then the row's pixels
+        assert len(raw) == h * (1 + (w * channels * depth + 7) // 8), f"{path.name}: truncated image data"
+    return w, h

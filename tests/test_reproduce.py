@@ -6,10 +6,8 @@ are checked as inequalities; no number is the paper's and none is a stored
 output of an earlier run."""
 
 import json
-import struct
 import subprocess
 import sys
-import zlib
 
 import numpy as np
 import pytest
@@ -19,7 +17,9 @@ from jaxgran import materials, presets
 from jaxgran import signals as obs
 from jaxgran.reproduce import analyse_column
 
-FIGURES = ("fig1.png", "fig2.png", "fig3.png", "reverse.png", "threshold.png", "energy.png")
+from helpers import png_size
+
+FIGURES = ("fig1.png", "fig2.png", "fig3.png", "reverse.png", "threshold.png", "energy.png", "dissipation.png")
 N_ABOVE_INTERFACE = 1 + 20  # fig1/fig2 column: the magnetic bead and 20 steel beads above the PTFE
 E_IN = 0.5 * presets.STRIKER_MASS * presets.IMPACT_VELOCITY**2  # the report's E_in: striker KE, J
 
@@ -58,29 +58,6 @@ def row(rep, rid, case):
     return next(r for r in rep["rows"] if r["id"] == rid and r["case"].startswith(case))
 
 
-def png_size(path):
-    """(width, height) of a PNG, after checking it is one: the signature, every
-    chunk's CRC, IHDR first and IEND last, and an image stream that inflates to
-    exactly the size the header implies (the file is complete and consistent)."""
-    b = path.read_bytes()
-    assert b[:8] == b"\x89PNG\r\n\x1a\n", f"{path.name}: not a PNG signature"
-    pos, chunks = 8, []
-    while pos < len(b):
-        n, kind = struct.unpack(">I4s", b[pos:pos + 8])
-        data = b[pos + 8:pos + 8 + n]
-        (crc,) = struct.unpack(">I", b[pos + 8 + n:pos + 12 + n])
-        assert zlib.crc32(kind + data) == crc, f"{path.name}: bad CRC in {kind}"
-        chunks.append((kind, data))
-        pos += 12 + n
-    assert pos == len(b) and chunks[0][0] == b"IHDR" and chunks[-1][0] == b"IEND", path.name
-    w, h, depth, colour, _, _, interlace = struct.unpack(">IIBBBBB", chunks[0][1])
-    channels = {0: 1, 2: 3, 3: 1, 4: 2, 6: 4}[colour]
-    raw = zlib.decompress(b"".join(d for k, d in chunks if k == b"IDAT"))
-    if interlace == 0:  # one filter byte per row, then the row's pixels
-        assert len(raw) == h * (1 + (w * channels * depth + 7) // 8), f"{path.name}: truncated image data"
-    return w, h
-
-
 @pytest.mark.slow  # the reproduce --fast run (~30 s): run by .ci/run after the default suite
 def test_every_promised_file_and_the_report_parses(report):
     """Every figure is a valid, complete PNG of a plausible size for a matplotlib
@@ -91,7 +68,7 @@ def test_every_promised_file_and_the_report_parses(report):
         assert 300 <= w <= 5000 and 200 <= h <= 4000 and 0.2 <= h / w <= 2, (name, w, h)
     for name in ("report.md", "report.json"):
         assert (out / name).stat().st_size > 1000, name
-    assert {r["id"] for r in rep["rows"]} == {"1", "2", "3", "4", "5", "6", "7"}
+    assert {r["id"] for r in rep["rows"]} == {"1", "2", "3", "4", "5", "6", "7", "8"}
     for r in rep["rows"]:
         assert r["paper"] and r["definition"] and r["ours"]
     md = (out / "report.md").read_text()
@@ -187,6 +164,23 @@ def test_fig3_fast_conserves_energy(report):
     max |energy_error| < 1e-5 (solve.STEP_FACTORS), holds on the long chain too."""
     _, rep = report
     assert row(rep, "6", "fig3")["ours"]["max_abs_energy_error"] < 1e-5
+
+
+@pytest.mark.slow  # the reproduce --fast run (~30 s): run by .ci/run after the default suite
+def test_elastic_lane_of_the_dissipation_sweep_is_the_fig2_run(report):
+    """Row 8's eta = 0 lane is a lane of a vmapped, damped program; the fig2 rows
+    come from the plain elastic run of the same report. A zero coefficient adds
+    exact zeros (docs/physics.md, "Dissipation"), so the two agree to rounding."""
+    _, rep = report
+    lane = row(rep, "8", "dissipation: fig2, eta = 0")["ours"]
+    r1, r4 = row(rep, "1", "fig2")["ours"], row(rep, "4", "fig2")["ours"]
+    pairs = {"ratio_4th_gauge": r4["ratio_4th_gauge"], "ratio_8th_gauge": r4["ratio_8th_gauge"],
+             "largest_after_incident_4th": r4["largest_after_incident_4th"], "delay_s": r4["delay_s"],
+             "transmitted_500us": r1["exact_partition"],
+             "transmitted_paper_accounting_500us": r1["paper_accounting"]}
+    for k, v in pairs.items():
+        assert lane[k] == pytest.approx(v, rel=1e-9, abs=1e-12), k
+    assert lane["dissipated_500us"] == 0
 
 
 def test_gaps_open_near_interface_in_both_cases(fig1_run, fig2_run):
