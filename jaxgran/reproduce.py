@@ -495,7 +495,8 @@ def dissipation_verdict(dis: dict) -> str:
             f"{best['ratio_4th_gauge']:.2f}, at eta = {best['eta_per_m_s']:.3g} 1/(m s) (incident pulse losing "
             f"{best['loss_over_20_beads']:.1%} over 20 steel beads; 8th gauge: {el['ratio_8th_gauge']:.2f} → "
             f"{best['ratio_8th_gauge']:.2f}). At the strongest level "
-            f"({top['loss_over_20_beads']:.1%} loss) it falls back to {top['ratio_4th_gauge']:.2f}.")
+            f"({top['loss_over_20_beads']:.1%} loss) it falls back to {top['ratio_4th_gauge']:.2f} (largest later "
+            f"reading {top['largest_after_incident_4th']:.2f}).")
     ref = best or top
     lines.append(
         f"The cost, at eta = {ref['eta_per_m_s']:.3g} 1/(m s): by 500 µs {ref['dissipated_500us']:.0%} of E_in has "

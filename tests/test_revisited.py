@@ -24,7 +24,7 @@ from helpers import png_size
 
 @pytest.fixture(scope="module")
 def report(tmp_path_factory):
-    """The dissipation part alone in fast mode (3 lanes; measured ~15 s)."""
+    """The dissipation part alone in fast mode (3 lanes; measured 12 s, 21 s on a busy machine)."""
     out = tmp_path_factory.mktemp("revisited")
     p = subprocess.run([sys.executable, "-m", "jaxgran", "reproduce", "--fast", "--only", "dissipation",
                         "--out", str(out)], capture_output=True, text=True)
