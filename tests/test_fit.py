@@ -58,6 +58,7 @@ def within(res, truth, k=3.0):
     return {n: abs(res.estimates[n] - truth[n]) / res.stderr[n] for n in truth}
 
 
+@pytest.mark.slow  # two fits of ~2400 and ~9600 points (~15 s)
 def test_synthetic_recovery_and_stderr_shrink_as_one_over_sqrt_points(truth_run):
     """PTFE modulus, striker speed, preload and the impact time, from four noisy gauges and a start
     30 % away: the truth lies within 3 standard errors; four times denser data (same span, same

@@ -265,6 +265,7 @@ def test_wall_objective_without_a_wall_is_refused():
 # ---- the command line --------------------------------------------------------------------
 
 
+@pytest.mark.slow  # an optimisation and a simulation through the CLI (~12 s)
 def test_cli_optimise_round_trips_through_simulate(tmp_path, capsys):
     out, best = tmp_path / "r.json", tmp_path / "best.toml"
     src = tmp_path / "p.toml"

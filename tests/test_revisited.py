@@ -22,6 +22,9 @@ from jaxgran.reproduce import LOSS_BEADS, LOSS_SHARES, LOSS_T_END, analyse_colum
 from helpers import png_size
 
 
+pytestmark = pytest.mark.slow  # the part runs ~25 s of simulations (CI runs the slow checks)
+
+
 @pytest.fixture(scope="module")
 def report(tmp_path_factory):
     """The dissipation part alone in fast mode (3 lanes; measured 12 s, 21 s on a busy machine)."""
