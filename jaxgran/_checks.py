@@ -18,6 +18,23 @@ def is_concrete(x) -> bool:
     return not isinstance(x, jax.core.Tracer)
 
 
+def as_floats(name: str, x):
+    """`x` as a float64 jax array, refusing by name what is not a number:
+    strings, and None (which numpy would silently turn into NaN). Arrays and
+    tracers pass straight through."""
+    import jax.numpy as jnp
+
+    if isinstance(x, (jax.Array, np.ndarray, jax.core.Tracer)) and np.dtype(x.dtype).kind in "fiub":
+        return jnp.asarray(x, dtype=float)
+    items = np.asarray(x, dtype=object).ravel() if not isinstance(x, (str, bytes)) else [x]
+    if any(v is None or isinstance(v, (str, bytes)) for v in items):
+        raise ValueError(f"{name} must be a number or an array of numbers (SI units), got {x!r}")
+    try:
+        return jnp.asarray(x, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number or an array of numbers (SI units), got {x!r}") from None
+
+
 def _values(x):
     return np.asarray(x, dtype=float).ravel()
 

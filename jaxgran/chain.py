@@ -24,7 +24,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from ._checks import check_count, check_finite, check_positive, is_concrete
+from ._checks import as_floats, check_count, check_finite, check_positive, is_concrete
 from ._fields import check_params, param_specs, parameter
 from .contact import (
     AbstractContact,
@@ -78,8 +78,9 @@ class Segment(eqx.Module):
             raise ValueError(f"Segment.material must be a Material, got {material!r}")
         self.material = material
         self.count = int(count)
-        self.diameter = jnp.asarray(diameter, dtype=float)
-        self.mass = None if mass is None else jnp.asarray(mass, dtype=float)
+        where = f"Segment {name or material.name!r}:"
+        self.diameter = as_floats(f"{where} diameter", diameter)
+        self.mass = None if mass is None else as_floats(f"{where} mass", mass)
         self.name = material.name if name is None else str(name)
 
     def __check_init__(self):
@@ -124,11 +125,11 @@ class Striker(eqx.Module):
                              "give shape='sphere' or leave the diameter out")
         if not isinstance(material, Material):
             raise ValueError(f"Striker.material must be a Material, got {material!r}")
-        self.mass = jnp.asarray(mass, dtype=float)
-        self.velocity = jnp.asarray(velocity, dtype=float)
+        self.mass = as_floats("Striker.mass", mass)
+        self.velocity = as_floats("Striker.velocity", velocity)
         self.material = material
         self.shape = shape
-        self.diameter = None if shape == "flat" else jnp.asarray(diameter, dtype=float)
+        self.diameter = None if shape == "flat" else as_floats("Striker.diameter", diameter)
 
     def __check_init__(self):
         check_params(self, "Striker")
@@ -223,9 +224,9 @@ class Setup(eqx.Module):
         self.striker = striker
         self.segments = segments
         self.wall = wall
-        self.gravity = jnp.asarray(gravity, dtype=float)
-        self.magnetic_force = jnp.asarray(magnetic_force, dtype=float)
-        self.forces = jnp.zeros(n) if forces is None else jnp.asarray(forces, dtype=float)
+        self.gravity = as_floats("Setup.gravity", gravity)
+        self.magnetic_force = as_floats("Setup.magnetic_force", magnetic_force)
+        self.forces = jnp.zeros(n) if forces is None else as_floats("Setup.forces", forces)
         dissipation = LinearDashpot(damping) if dissipation is None else dissipation
         if not isinstance(dissipation, AbstractDissipation):
             raise ValueError(f"Setup.dissipation must be an AbstractDissipation (e.g. LinearDashpot), got "

@@ -10,7 +10,7 @@ import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from ._checks import check_poisson, check_positive, require_x64
+from ._checks import as_floats, check_poisson, check_positive, require_x64
 from ._fields import check_params, parameter
 
 
@@ -32,9 +32,9 @@ class Material(eqx.Module):
 
     def __init__(self, E, nu, density, name: str = "custom"):
         require_x64()
-        self.E = jnp.asarray(E, dtype=float)
-        self.nu = jnp.asarray(nu, dtype=float)
-        self.density = jnp.asarray(density, dtype=float)
+        self.E = as_floats(f"Material {name!r}: E", E)
+        self.nu = as_floats(f"Material {name!r}: nu", nu)
+        self.density = as_floats(f"Material {name!r}: density", density)
         self.name = name
 
     def __check_init__(self):

@@ -36,6 +36,7 @@ import numpy as np
 
 from ._checks import is_concrete, require_x64
 from ._fields import ParamSpec, param_specs
+from .contact import DISSIPATIONS
 from .chain import Setup, Striker, Segment, check_chain_shapes, check_loads
 from .materials import Material
 
@@ -152,13 +153,20 @@ def resolve(setup: Setup, name: str) -> Param:
     unknown, cannot act, or its index is out of range."""
     if not isinstance(name, str):
         raise ValueError(f"parameter names are strings, got {name!r}")
-    text = ALIASES.get(name.strip(), name.strip())
+    text = re.sub(r"\s+", "", name)  # 'steel.mass [3]' is 'steel.mass[3]'
+    text = ALIASES.get(text, text)
     m = _INDEXED.match(text)
     base, index = (m["base"], int(m["index"])) if m else (text, None)
     base = ALIASES.get(base, base)
     table = entries(setup)
     if base not in table:
         valid = ", ".join(names(setup))
+        owners = [cls for cls in DISSIPATIONS.values() if base in param_specs(cls)]
+        if owners and base not in param_specs(setup.dissipation):
+            raise ValueError(
+                f"parameter {name!r} belongs to the {owners[0].__name__} dissipation, but this set-up's is "
+                f"{type(setup.dissipation).__name__}, whose coefficients are "
+                f"{', '.join(param_specs(setup.dissipation)) or 'none'}")
         raise ValueError(f"unknown parameter {name!r}; valid: {valid} (per-bead entries as SEGMENT.mass[k])")
     entry = table[base]
     if entry.inactive is not None:
@@ -226,7 +234,11 @@ def set_params(setup: Setup, values: dict, *, batch_shape: tuple[int, ...] = ())
         allowed = _trailing(p)
         if shape[:nb] != tuple(batch_shape) or shape[nb:] not in allowed:
             want = " or ".join(str(tuple(batch_shape) + a) for a in allowed)
-            raise ValueError(f"parameter {p.name!r} must have shape {want}, got {shape}")
+            hint = ""
+            if p.index is None and p.entry.size is not None and shape[nb:] == ():
+                hint = (f"; for one bead give {p.name}[k] (0-based, k < {p.entry.size}), or one row of "
+                        f"{p.entry.size} values per lane for the whole array")
+            raise ValueError(f"parameter {p.name!r} must have shape {want}, got {shape}{hint}")
         if p.index is not None:
             whole = as_beads(p.entry.get(setup), p.entry.size, nb)
             value = whole.at[..., p.index].set(value)

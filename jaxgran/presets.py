@@ -139,10 +139,16 @@ def tapered(material: Material, count: int, d0: float, ratio: float, *, name: st
     """
     check_count("tapered: count", count)
     check_positive("tapered: d0", d0)
-    ratio = float(ratio)
+    try:
+        ratio = float(ratio)
+    except (TypeError, ValueError):
+        raise ValueError(f"tapered: ratio must be a number in [0, 1), got {ratio!r}") from None
     if not 0.0 <= ratio < 1.0:
         raise ValueError(f"tapered: ratio must lie in [0, 1), got {ratio!r}")
     d = float(d0) * (1.0 - ratio) ** np.arange(count)
+    if not d[-1] > 1e-9 * float(d0):  # the last beads would shrink to nothing (or underflow to 0)
+        raise ValueError(f"tapered: with ratio {ratio!r} over {count} beads the last bead's diameter is "
+                         f"{d[-1]:.3g} m, under 1e-9 of d0: use a smaller ratio or fewer beads")
     return Segment(material, count, d, name=name)
 
 

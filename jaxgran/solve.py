@@ -133,6 +133,10 @@ def make_config(
     damped = has_damping(setup) if damped is None else bool(damped)
     n_saves = _n_intervals(t_end, save_every) + 1
     if solver in FIXED_STEP:
+        if dt is not None and h > save_every * (1 + 1e-9):
+            # the step would be cut to save_every without a word: the run would not be the one asked
+            raise ValueError(f"dt = {h!r} s exceeds save_every = {save_every!r} s: a fixed step must fit in a save "
+                             "interval (the step is rounded down to divide it); lower dt or raise save_every")
         substeps = max(1, int(math.ceil(save_every / h - 1e-9)))
         steps = n_saves + 1
         if max_steps is not None and max_steps < steps:

@@ -31,7 +31,7 @@ from tqdm import tqdm
 
 from ._version import __version__
 from . import observables as obs_mod
-from ._checks import check_time
+from ._checks import as_floats, check_time
 from .batch import choose_dt_batch
 from .chain import Setup
 from .estimate import MEMORY_LIMIT, estimate
@@ -193,9 +193,9 @@ def _lane(setup: Setup, cfg, observables: tuple):
 def _axis_values(param, values) -> np.ndarray:
     """An axis as a float array of shape (n,) or (n, count) for a whole per-bead array."""
     try:
-        v = np.asarray(values, dtype=float)
+        v = np.asarray(as_floats(f"axis {param.name!r}: values", values))
     except (TypeError, ValueError):
-        raise ValueError(f"axis {param.name!r}: values must be numbers, got {values!r}") from None
+        raise ValueError(f"axis {param.name!r}: values must be numbers (SI units), got {values!r}") from None
     v = np.atleast_1d(v)
     size = param.entry.size if param.index is None and param.entry.spec.shape != "scalar" else None
     ok = v.ndim == 1 or (v.ndim == 2 and size is not None and v.shape[1] == size)

@@ -167,3 +167,35 @@ def test_ctrl_c_exits_130_with_one_line(tmp_path):
     assert p.returncode == 130, err[-2000:]
     assert "Traceback" not in err and err.strip().splitlines()[-1].startswith("jaxgran: interrupted")
     assert not out.exists()
+
+
+# ---- messages that name the argument (issue: clean failures) -----------------------------
+
+
+def _viscoelastic_fig2():
+    base = jg.presets.fig2()
+    return jg.Setup(base.striker, base.segments, base.wall, dissipation=jg.Viscoelastic(1.0))
+
+
+@pytest.mark.parametrize("make, match", [
+    (lambda: jg.Segment(jg.materials.ss316(), 3, 4.76e-3, ["a", "b", "c"]), r"Segment 'ss316': mass must be a number"),
+    (lambda: jg.Striker(None, 0.44, jg.materials.ss316()), "Striker.mass must be a number"),
+    (lambda: jg.Material("hard", 0.3, 7800.0), "Material 'custom': E must be a number"),
+    (lambda: jg.presets.tapered(jg.materials.ss316(), 5, 4.76e-3, "abc"), "ratio must be a number"),
+    (lambda: jg.presets.tapered(jg.materials.ss316(), 2000, 4.76e-3, 0.9), "last bead's diameter"),
+    (lambda: jg.sweep(jg.presets.fig2(), {"forces": [0.0, 1.0]}, ["energy_error"], 1e-5),
+     r"for one bead give forces\[k\]"),
+    (lambda: jg.sweep(jg.presets.fig2(), {"magnetic_force": [0.0, None]}, ["energy_error"], 1e-5),
+     "values must be numbers"),
+    (lambda: jg.simulate(jg.presets.fig2(), 1e-5, save_every=1e-6, dt=3e-6), "exceeds save_every"),
+    (lambda: jg.params.resolve(_viscoelastic_fig2(), "damping"),
+     "belongs to the LinearDashpot dissipation, but this set-up's is Viscoelastic, whose coefficients are eta"),
+])
+def test_messages_name_the_argument(make, match):
+    with pytest.raises(ValueError, match=match):
+        make()
+
+
+def test_whitespace_inside_a_parameter_name_is_ignored():
+    s = jg.presets.fig2()
+    assert jg.params.resolve(s, " steel.mass [3] ").name == "steel.mass[3]"
