@@ -24,7 +24,6 @@ large (`Estimate.large`: over `LARGE_SECONDS` or `LARGE_BYTES`).
 from __future__ import annotations
 
 import dataclasses
-import math
 
 from .solution import floats_per_save
 from .solvers import FIXED_STEP

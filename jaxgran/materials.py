@@ -7,7 +7,6 @@ in kg/m^3.
 from __future__ import annotations
 
 import equinox as eqx
-import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from ._checks import as_floats, check_poisson, check_positive, require_x64
