@@ -105,6 +105,7 @@ def test_sensitivity_inputs():
         jg.sensitivity(FIG2, "energy_error", "velocity", T, at={"velocity": []})
 
 
+@pytest.mark.slow  # moved with the default suite at 4 min 45 s; .ci/run still runs it
 def test_whole_per_bead_derivative_has_one_entry_per_bead():
     """d/d(steel.mass) of a segment whose mass is one value is still one
     derivative per bead (whose sum is the derivative of the common value)."""

@@ -48,6 +48,7 @@ def _first_crossing(values, level):
     return int(change[0])
 
 
+@pytest.mark.slow  # moved with the default suite at 4 min 45 s; .ci/run still runs it
 def test_preload_sweep_notebook(tmp_path):
     ns = run_notebook(NOTEBOOKS / "preload_sweep.ipynb", tmp_path, FAST)
     res = ns["res"]

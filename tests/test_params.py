@@ -106,6 +106,7 @@ def test_invalid_lane_value_is_named_with_its_lane():
         jg.sweep(jg.presets.fig2(), {"steel.E": [193e9, -1.0]}, ["energy_error"], T, progress=False)
 
 
+@pytest.mark.slow  # moved with the default suite at 4 min 45 s; .ci/run still runs it
 def test_one_bead_axis_equals_a_set_up_with_that_bead_changed():
     """A sweep over `steel.mass[3]` runs the same chain as a Setup whose mass
     array has that entry changed (the table addresses one element)."""

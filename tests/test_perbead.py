@@ -38,6 +38,7 @@ def test_per_bead_segment_equals_single_bead_segments():
     assert np.allclose(a.energy_fraction("near"), b.energy_fraction("near"), atol=1e-13)
 
 
+@pytest.mark.slow  # moved with the default suite at 4 min 45 s; .ci/run still runs it
 def test_tapered_chain_static_state_and_energy():
     """A tapered chain: d_k = d0 (1 - q)^k, m_k = rho pi d_k^3 / 6; its static
     contact forces are the loads above (closed form), its static state is in
@@ -93,6 +94,7 @@ material = "ss316"
         scenario.loads(toml.replace("[4.5e-4, 4.0e-4, 3.5e-4]", '"heavy"'))
 
 
+@pytest.mark.slow  # moved with the default suite at 4 min 45 s; .ci/run still runs it
 def test_gradient_with_respect_to_one_bead_mass_matches_finite_difference():
     """d(reflected share)/d(mass of steel bead 3), forward mode through the
     per-bead leaf, against a central difference."""

@@ -204,6 +204,7 @@ print("devices ok")
 """
 
 
+@pytest.mark.slow  # moved with the default suite at 4 min 45 s; .ci/run still runs it
 def test_use_cpu_devices():
     env = dict(os.environ)
     env.pop("XLA_FLAGS", None)

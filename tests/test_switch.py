@@ -228,6 +228,7 @@ def test_safeguarded_newton_keeps_brackets_and_marks_failures():
     assert out["iterations"][flat_lane] > max(out["iterations"][good & (np.arange(k) != flat_lane)])
 
 
+@pytest.mark.slow  # moved with the default suite at 4 min 45 s; .ci/run still runs it
 def test_switching_curve_marks_a_failed_lane_and_keeps_the_others():
     """A step fine at 0.44 m/s is far too large at 1e4 m/s: that lane's solves
     fail (energy drift or non-finite) and it is marked, not fatal."""
