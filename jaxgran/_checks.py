@@ -96,6 +96,17 @@ def check_count(name: str, n) -> None:
         raise ValueError(f"{name} must be a positive integer, got {n!r}")
 
 
+def finite_float(name: str, x) -> float:
+    """`x` as a finite float, or ValueError naming `name`."""
+    try:
+        v = float(x)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number, got {x!r}") from None
+    if not math.isfinite(v):
+        raise ValueError(f"{name} must be finite, got {v!r}")
+    return v
+
+
 def check_time(name: str, t, *, positive: bool = True) -> float:
     """Return `t` as a float after checking it is finite (and > 0)."""
     try:

@@ -24,13 +24,36 @@ def _load_setup(args):
         raise SystemExit(f"error: {args.file}: {e}") from None
 
 
-def _check_out(path) -> None:
+def _check_out(path, flag: str = "--out") -> None:
     from .io import check_writable
 
     try:
         check_writable(path)
     except ValueError as e:
-        raise SystemExit(f"error: --out: {e}") from None
+        raise SystemExit(f"error: {flag}: {e}") from None
+
+
+def _given_once(flag: str, names, what: str) -> None:
+    """Refuse a repeatable flag that names the same thing twice (the first would be dropped)."""
+    twice = sorted({n for n in names if list(names).count(n) > 1})
+    if twice:
+        raise SystemExit(f"error: {flag} {', '.join(twice)} given more than once; give each {what} once")
+
+
+def _parse_param_range(text: str, usage: str, *, allow_start: bool = False):
+    """NAME=LO:HI (or, with allow_start, NAME=LO:HI:START), SI units -> (name, lo,
+    hi, start or None); SystemExit(usage) for anything else."""
+    if "=" not in text:
+        raise SystemExit(usage)
+    name, spec = (x.strip() for x in text.split("=", 1))
+    parts = spec.split(":")
+    if not name or len(parts) not in ((2, 3) if allow_start else (2,)):
+        raise SystemExit(usage)
+    try:
+        lo, hi, *start = (float(x) for x in parts)
+    except ValueError:
+        raise SystemExit(usage) from None
+    return name, lo, hi, (start[0] if start else None)
 
 
 def _run_options(args, run: dict) -> dict:
@@ -137,10 +160,7 @@ def cmd_sweep(args) -> int:
     if not args.axis:
         raise SystemExit("error: give at least one --axis NAME=START:STOP:NUM")
     parsed = [_parse_axis(a) for a in args.axis]
-    names = [n for n, _ in parsed]
-    twice = sorted({n for n in names if names.count(n) > 1})
-    if twice:
-        raise SystemExit(f"error: --axis {', '.join(twice)} given more than once; give each axis once")
+    _given_once("--axis", [n for n, _ in parsed], "axis")
     axes = dict(parsed)
     run = _run_options(args, run)
     run.setdefault("save_every", 1e-6)
@@ -179,23 +199,9 @@ def cmd_sweep(args) -> int:
     return 1 if res.failed.all() else 0
 
 
-def _parse_range(flag: str, text: str):
-    """NAME=LO:HI -> (name, lo, hi), finite with lo < hi."""
-    import math
-
-    name, sep, spec = text.partition("=")
-    lo, sep2, hi = spec.partition(":")
-    try:
-        lo, hi = float(lo), float(hi)
-    except ValueError:
-        lo = hi = float("nan")
-    if not (sep and sep2 and name.strip() and math.isfinite(lo) and math.isfinite(hi) and lo < hi):
-        raise SystemExit(f"error: {flag} {text!r}: expected NAME=LO:HI with finite LO < HI (SI units)")
-    return name.strip(), lo, hi
-
-
 def cmd_optimise(args) -> int:
     import json
+    import math
 
     from . import scenario
     from .io import write_json, write_text
@@ -207,9 +213,11 @@ def cmd_optimise(args) -> int:
         raise SystemExit("error: give at least one --param NAME=LO:HI")
     bounds = {}
     for text in args.param:
-        name, lo, hi = _parse_range("--param", text)
-        if name in bounds:
-            raise SystemExit(f"error: --param {name} given more than once; give each parameter once")
+        usage = f"error: --param {text!r}: expected NAME=LO:HI with finite LO < HI (SI units)"
+        name, lo, hi, _ = _parse_param_range(text, usage)
+        if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+            raise SystemExit(usage)
+        _given_once("--param", [*bounds, name], "parameter")
         bounds[name] = (lo, hi)
     if not str(args.out).endswith(".json"):
         raise SystemExit(f"error: --out {args.out!r}: the result is written as .json")
@@ -217,12 +225,7 @@ def cmd_optimise(args) -> int:
         raise SystemExit(f"error: --scenario-out {args.scenario_out!r}: the set-up is written as .toml")
     _check_out(args.out)
     if args.scenario_out is not None:
-        from .io import check_writable
-
-        try:
-            check_writable(args.scenario_out)
-        except ValueError as e:
-            raise SystemExit(f"error: --scenario-out: {e}") from None
+        _check_out(args.scenario_out, "--scenario-out")
     constraints = []
     for text in args.fix_total or ():
         seg, _, value = text.partition("=")
@@ -601,20 +604,12 @@ def cmd_threshold(args) -> int:
         raise SystemExit(f"error: --plot: {e}") from None
     print(f"wrote {a.plot}")
     return 0 if curve.found.all() else 1
+
+
 def _parse_fit_param(text: str):
     """NAME=LO:HI or NAME=LO:HI:START (SI units) -> (name, lo, hi, start or None)."""
     usage = f"error: --param {text!r}: expected NAME=LO:HI or NAME=LO:HI:START (SI units)"
-    if "=" not in text:
-        raise SystemExit(usage)
-    name, spec = (x.strip() for x in text.split("=", 1))
-    parts = spec.split(":")
-    if not name or len(parts) not in (2, 3):
-        raise SystemExit(usage)
-    try:
-        lo, hi, *start = (float(x) for x in parts)
-    except ValueError:
-        raise SystemExit(usage) from None
-    return name, lo, hi, (start[0] if start else None)
+    return _parse_param_range(text, usage, allow_start=True)
 
 
 def cmd_fit(args) -> int:
@@ -623,7 +618,7 @@ def cmd_fit(args) -> int:
 
     from . import params as params_mod
     from .fit import T0, fit
-    from .io import check_writable, write_json
+    from .io import write_json
     from .plots import _format_of
     from .solution import SolverError
     from .solvers import DEFAULT_SOLVER
@@ -638,14 +633,11 @@ def cmd_fit(args) -> int:
     if args.plot is not None:
         try:
             _format_of(args.plot)
-            check_writable(args.plot)
         except ValueError as e:
             raise SystemExit(f"error: --plot: {e}") from None
+        _check_out(args.plot, "--plot")
     parsed = [_parse_fit_param(p) for p in args.param]
-    names = [n for n, *_ in parsed]
-    twice = sorted({n for n in names if names.count(n) > 1})
-    if twice:
-        raise SystemExit(f"error: --param {', '.join(twice)} given more than once; give each parameter once")
+    _given_once("--param", [n for n, *_ in parsed], "parameter")
     try:
         data = read_traces(args.data)
     except ValueError as e:

@@ -60,10 +60,11 @@ import numpy as np
 import optimistix as optx
 
 from . import traces as traces_mod
-from ._checks import check_nonnegative, check_positive, check_time
+from ._checks import check_nonnegative, check_positive, check_time, finite_float
 from ._fields import param_specs
 from .chain import Setup
-from .params import check_distinct, get as get_param, set_params, validate
+from .params import check_distinct, set_params, validate
+from .params import get as get_param
 from .solution import Result, SolverError, result_code, result_message
 from .solve import SolveConfig, has_damping, make_config, solve_setup
 from .solvers import DEFAULT_SOLVER
@@ -493,7 +494,7 @@ def _names_and_starts(setup, params, t0):
     out, it = [], iter(resolved)
     for (raw, start), name in zip(items, given):
         if name == T0:
-            out.append((T0, None, float(t0) if start is None else _number(f"params[{T0!r}]", start)))
+            out.append((T0, None, float(t0) if start is None else finite_float(f"params[{T0!r}]", start)))
             continue
         p = next(it)  # the name stays as the caller spelled it (velocity, not striker.velocity)
         current = np.asarray(get_param(setup, p.name))
@@ -503,20 +504,10 @@ def _names_and_starts(setup, params, t0):
         if start is None:
             start = float(current)
         else:
-            start = _number(f"params[{raw!r}]", start)
+            start = finite_float(f"params[{raw!r}]", start)
             p.entry.spec.check(f"params[{raw!r}] (start)", start)
         out.append((name, p, start))
     return out
-
-
-def _number(what, x) -> float:
-    try:
-        v = float(x)
-    except (TypeError, ValueError):
-        raise ValueError(f"{what} must be a number, got {x!r}") from None
-    if not math.isfinite(v):
-        raise ValueError(f"{what} must be finite, got {v!r}")
-    return v
 
 
 def _bounds_of(bounds, setup, parsed):
@@ -541,7 +532,7 @@ def _bounds_of(bounds, setup, parsed):
             raise ValueError(f"bounds: {name} is given twice")
         if not (isinstance(pair, Sequence) and len(pair) == 2):
             raise ValueError(f"bounds[{key!r}] must be a pair (lo, hi) (None for an open side), got {pair!r}")
-        lo, hi = (None if x is None else _number(f"bounds[{key!r}]", x) for x in pair)
+        lo, hi = (None if x is None else finite_float(f"bounds[{key!r}]", x) for x in pair)
         if lo is not None and hi is not None and not lo < hi:
             raise ValueError(f"bounds[{key!r}]: lo must be < hi, got ({lo!r}, {hi!r})")
         canon[name] = (lo, hi)
@@ -593,9 +584,9 @@ def _per_gauge(what, value, gauges, *, default=None):
         for g in gauges:
             if g not in value and default is None:
                 raise ValueError(f"{what}: no value for gauge {g!r}; give one per fitted gauge or one number")
-            out[g] = default if g not in value else _number(f"{what}[{g!r}]", value[g])
+            out[g] = default if g not in value else finite_float(f"{what}[{g!r}]", value[g])
     else:
-        out = {g: _number(what, value) for g in gauges}
+        out = {g: finite_float(what, value) for g in gauges}
     for g, v in out.items():
         if not v > 0:
             raise ValueError(f"{what}[{g!r}] must be > 0, got {v!r}")
@@ -618,7 +609,7 @@ def _prepare(setup, data, params, bounds, *, gauges, weights, noise, max_solves,
     validate(setup)
     tr = traces_mod.read_traces(data)
     parsed = _names_and_starts(setup, params, 0.0 if t0 is None else t0)
-    t0_given = _number("t0", 0.0 if t0 is None else t0)
+    t0_given = finite_float("t0", 0.0 if t0 is None else t0)
     if t0 is not None and any(n == T0 for n, _, _ in parsed):
         raise ValueError(f"t0 is both given (t0={t0!r}) and fitted (in params); give it one way")
     bnds = _bounds_of(bounds, setup, parsed)

@@ -30,7 +30,8 @@ import numpy as np
 import optax
 
 from . import objectives as obj_mod
-from ._checks import check_time
+from . import observables as obs_mod
+from ._checks import check_count, check_time
 from ._fields import param_specs
 from .batch import choose_dt_batch
 from .chain import Setup
@@ -461,20 +462,17 @@ def prepare(
     objective = obj_mod.resolve(objective)
     names = _param_names(params)
     resolved = check_distinct(setup, names)
-    if isinstance(starts, bool) or not isinstance(starts, (int, np.integer)) or starts < 1:
-        raise ValueError(f"starts must be a positive integer, got {starts!r}")
+    check_count("starts", starts)
     if mode not in ("auto", "forward", "reverse"):
         raise ValueError(f"mode must be 'auto', 'forward' or 'reverse', got {mode!r}")
     if objective.requires_wall() and setup.wall is None:
         raise ValueError(f"objective {objective.name!r} reads the wall's contact force, but the set-up has no wall")
     save_every = check_time("save_every", save_every)
-    t_req = objective.t_required(setup)
     if t_end is None:
+        t_req = objective.t_required(setup)
         t_end = 1e-3 if t_req is None else t_req + 2 * save_every
     t_end = check_time("t_end", t_end)
-    if t_req is not None and t_req > t_end * (1 + 1e-9):
-        raise ValueError(f"objective {objective.name!r} reads the run up to t = {t_req:.6g} s, but t_end = "
-                         f"{t_end:.6g} s: raise t_end to at least {t_req:.6g} s")
+    obs_mod.check_covered([(objective.name, objective)], setup, t_end)  # an objective states t_required too
     reparam, start = _reparam(setup, names, resolved, bounds, tuple(constraints), scales)
     if mode == "auto":
         mode = "forward" if reparam.n <= FORWARD_MAX_PARAMS else "reverse"
@@ -553,11 +551,9 @@ def optimise(
     and its step rejected: that start backs off halfway to its last good point
     and keeps its optimiser state. Returns an `OptimiseResult`.
     """
-    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
-        raise ValueError(f"steps must be a positive integer, got {steps!r}")
-    if max_solves is not None and (isinstance(max_solves, bool) or not isinstance(max_solves, (int, np.integer))
-                                   or max_solves < 1):
-        raise ValueError(f"max_solves must be a positive integer or None, got {max_solves!r}")
+    check_count("steps", steps)
+    if max_solves is not None:
+        check_count("max_solves", max_solves)
     if optimiser is not None and not isinstance(optimiser, optax.GradientTransformation):
         raise ValueError(f"optimiser must be an optax GradientTransformation, got {optimiser!r}")
     problem = prepare(setup, objective, params, bounds, starts=starts, constraints=constraints, t_end=t_end,
