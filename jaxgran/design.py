@@ -125,7 +125,8 @@ def tapered_scan(spec: DesignSpec, ratios=None, *, n_ratios: int = 41) -> dict:
     d0 = float(np.asarray(seg.diameter).ravel()[0])
     lo, hi = spec.bounds[f"{seg.name}.mass"]
     grid = np.linspace(-0.5, 0.5, 100001)
-    ok = np.all((_taper_masses(grid, n, total)[1] >= lo) & (_taper_masses(grid, n, total)[1] <= hi), axis=1)
+    masses = _taper_masses(grid, n, total)[1]
+    ok = np.all((masses >= lo) & (masses <= hi), axis=1)
     admissible = (float(grid[ok].min()), float(grid[ok].max()))
     q = np.linspace(*admissible, n_ratios) if ratios is None else np.atleast_1d(np.asarray(ratios, dtype=float))
     if np.any((q < admissible[0] - 1e-12) | (q > admissible[1] + 1e-12)):

@@ -20,7 +20,7 @@ def test_target_reflection_agrees_with_find_threshold():
     assert r.objective < r.initial
 
 
-def test_protector_improves_on_the_uniform_start_and_on_cma_at_equal_solves():
+def test_protector_improves_on_the_uniform_start_and_cma_runs_on_the_same_budget():
     spec = design.protector_problem(n_chain=5, n_protector=6, t_end=1e-3, starts=2, steps=15)
     r = spec.optimise(progress=False)
     m = presets.STEEL_BEAD_MASS
