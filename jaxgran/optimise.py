@@ -36,7 +36,7 @@ from ._fields import param_specs
 from .batch import choose_dt_batch
 from .chain import Setup
 from .objectives import Objective
-from .params import check_distinct, set_params, stack, validate
+from .params import as_names, check_distinct, set_params, stack, validate
 from .params import get as get_param
 from .solution import SUCCESS, Result, result_code
 from .solve import has_damping, make_config, solve_setup, wrap
@@ -319,14 +319,6 @@ class OptimiseResult:
 # ---- check and convert -------------------------------------------------------------------
 
 
-def _param_names(params) -> tuple[str, ...]:
-    if isinstance(params, str):
-        return (params,)
-    if isinstance(params, (list, tuple)) and params and all(isinstance(n, str) for n in params):
-        return tuple(params)
-    raise ValueError(f"params must be a parameter name or a non-empty sequence of names, got {params!r}")
-
-
 def _bounds_array(name, which, x, shape):
     try:
         a = np.asarray(x, dtype=float)
@@ -460,7 +452,7 @@ def prepare(
     `DesignProblem`, before any solve."""
     validate(setup)
     objective = obj_mod.resolve(objective)
-    names = _param_names(params)
+    names = as_names(params)
     resolved = check_distinct(setup, names)
     check_count("starts", starts)
     if mode not in ("auto", "forward", "reverse"):

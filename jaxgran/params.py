@@ -181,6 +181,19 @@ def resolve(setup: Setup, name: str) -> Param:
     return Param(canonical, entry, index)
 
 
+def as_names(params) -> tuple[str, ...]:
+    """A parameter name or a sequence of them as a non-empty tuple of names."""
+    if isinstance(params, str):
+        names_ = (params,)
+    elif isinstance(params, (list, tuple)) and all(isinstance(n, str) for n in params):
+        names_ = tuple(params)
+    else:
+        raise ValueError(f"params must be a parameter name or a sequence of names, got {params!r}")
+    if not names_:
+        raise ValueError("params must name at least one parameter")
+    return names_
+
+
 def check_distinct(setup: Setup, names_) -> list[Param]:
     """Resolve `names_`, refusing a name given twice, an alias of another
     (`velocity` and `striker.velocity`), or a bead entry beside its whole array."""

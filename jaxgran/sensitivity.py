@@ -23,7 +23,7 @@ from ._checks import check_time
 from ._fields import param_specs
 from .batch import choose_dt_batch
 from .chain import Setup
-from .params import as_beads, check_distinct, get as get_param, lane, set_params, stack, validate
+from .params import as_beads, as_names, check_distinct, get as get_param, lane, set_params, stack, validate
 from .solution import FIELDS, SUCCESS, Result, result_code
 from .solve import has_damping, make_config, solve_setup, wrap
 from .solvers import DEFAULT_SOLVER, FIXED_STEP
@@ -125,14 +125,7 @@ def sensitivity(
     """
     validate(setup)
     t_end = check_time("t_end", t_end)
-    if isinstance(params, str):
-        names = (params,)
-    elif isinstance(params, (list, tuple)) and all(isinstance(n, str) for n in params):
-        names = tuple(params)
-    else:
-        raise ValueError(f"params must be a parameter name or a sequence of names, got {params!r}")
-    if not names:
-        raise ValueError("params must name at least one parameter")
+    names = as_names(params)
     resolved = check_distinct(setup, names)
     if at is not None and not isinstance(at, dict):
         raise ValueError(f"at must be a dict {{parameter: lane values}}, got {type(at).__name__}")
