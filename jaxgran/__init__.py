@@ -17,11 +17,12 @@ import types
 from ._version import __version__
 
 _SUBMODULES = (
-    "batch", "chain", "contact", "datasets", "devices", "dynamics", "energy", "fit", "fitplots", "io", "materials",
+    "accuracy", "batch", "chain", "contact", "datasets", "devices", "dynamics", "energy", "fit", "fitplots", "io", "materials",
     "objectives", "observables", "optimise", "params", "plots", "presets", "refine", "reproduce", "results",
     "scenario", "sensitivity", "signals", "solution", "solve", "solvers", "stepping", "sweeps", "threshold", "traces",
 )
 _NAMES = {
+    "Accuracy": "accuracy", "PilotReport": "accuracy",
     "Segment": "chain", "Setup": "chain", "Striker": "chain", "Wall": "chain", "reversed_chain": "chain",
     "static_state": "chain",
     "AbstractContact": "contact", "Hertz": "contact", "LinearDashpot": "contact", "Viscoelastic": "contact",

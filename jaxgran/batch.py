@@ -19,8 +19,13 @@ from .stepping import contact_frequencies, step_factor
 
 
 @eqx.filter_jit
+def lane_frequencies(stacked):
+    """The largest linearised contact frequency of each lane, rad/s."""
+    return jax.vmap(lambda s: jnp.max(contact_frequencies(s)))(stacked)
+
+
 def _max_frequency(stacked):
-    return jnp.max(jax.vmap(lambda s: jnp.max(contact_frequencies(s)))(stacked))
+    return jnp.max(lane_frequencies(stacked))
 
 
 def choose_dt_batch(stacked: Setup, factor: float | None = None, *, solver=DEFAULT_SOLVER) -> float:

@@ -33,6 +33,7 @@ from . import objectives as obj_mod
 from . import observables as obs_mod
 from ._checks import check_count, check_time
 from ._fields import param_specs
+from .accuracy import as_accuracy, choose_step
 from .batch import choose_dt_batch
 from .chain import Setup
 from .objectives import Objective
@@ -40,7 +41,7 @@ from .params import as_names, check_distinct, set_params, stack, validate
 from .params import get as get_param
 from .solution import SUCCESS, Result, result_code
 from .solve import has_damping, make_config, solve_setup, wrap
-from .solvers import DEFAULT_SOLVER
+from .solvers import DEFAULT_SOLVER, FIXED_STEP, solver_name
 from .stepping import derivative_step_fraction
 
 __all__ = ["DesignProblem", "OptimiseResult", "Reparam", "TotalMass", "default_optimiser", "optimise", "prepare"]
@@ -164,11 +165,12 @@ def _shift(z, x_of, total):
 # ---- core and driver ---------------------------------------------------------------------
 
 
-def _evaluate(setup: Setup, z, reparam: Reparam, objective: Objective, cfg, sign: float):
+def _evaluate(setup: Setup, z, reparam: Reparam, objective: Objective, cfg, sign: float, substeps=None):
     """Core: sign x objective of the set-up with parameters reparam.params(z),
-    and the worst result code of its solves. Traceable and differentiable in z."""
+    and the worst result code of its solves. Traceable and differentiable in z.
+    `substeps`: a traced sub-step count (`solve_setup`; forward mode only)."""
     s = set_params(setup, reparam.params(z))
-    sols = tuple(wrap(si, cfg, *solve_setup(si, cfg)) for si in objective.setups(s))
+    sols = tuple(wrap(si, cfg, *solve_setup(si, cfg, substeps)) for si in objective.setups(s))
     codes = jnp.stack([result_code(sol.result) for sol in sols])
     return sign * objective(sols), jnp.max(codes)
 
@@ -195,6 +197,50 @@ def _step_values(setup, Z, reparam, objective, cfg, sign, mode):
 
 
 @eqx.filter_jit
+def _pilot_values(setup, Z, substeps, reparam, objective, cfg):
+    """Objective and d/dz (forward mode) at rows of Z, each with its own traced
+    sub-step count (the accuracy pilot)."""
+    def one(z, n):
+        def with_value(zz):
+            value, code = _evaluate(setup, zz, reparam, objective, cfg, 1.0, n)
+            return value, (value, code)
+
+        grad, (value, code) = jax.jacfwd(with_value, has_aux=True)(z)
+        return value, grad, code
+
+    return jax.vmap(one)(Z, substeps)
+
+
+def _step_pilot(setup, reparam, Z, objective, cfg, acc, solver, seed, lanes_for_dt):
+    """The `jaxgran.accuracy` pilot for the objective and its derivatives with
+    respect to the design variables z (dimensionless: a unit change of z moves
+    a parameter by a sizeable part of its bounds), at the starts and, up to
+    `acc.lanes` points, further points spread within the bounds (seeded)."""
+    name = solver_name(solver)
+    if name not in FIXED_STEP:
+        raise ValueError(f"accuracy= chooses a fixed step; give solver='pefrl' or 'verlet', got {solver!r}")
+    rng = np.random.default_rng(seed + 1)
+    extra = max(0, min(acc.lanes, Z.shape[0] + 2) - Z.shape[0])
+    u = rng.uniform(0.05, 0.95, size=(extra, Z.shape[1]))
+    P = np.concatenate([Z, np.log(u) - np.log1p(-u)])
+    k = P.shape[0]
+
+    def program(_, substeps):
+        reps = substeps.size // k
+        value, grad, code = _pilot_values(setup, jnp.asarray(np.concatenate([P] * reps)), jnp.asarray(substeps),
+                                          reparam, objective, cfg)
+        grad = np.asarray(grad)
+        out = {"objective": np.asarray(value), **{f"d/dz[{i}]": grad[:, i] for i in range(grad.shape[1])}}
+        ok = (np.asarray(code) == SUCCESS) & np.all([np.isfinite(v) for v in out.values()], axis=0)
+        return out, ok
+
+    h = min(choose_dt_batch(lanes, solver=name) for lanes in lanes_for_dt)
+    largest = acc.coarsest * derivative_step_fraction(name) * h
+    return choose_step(program, {"row": np.arange(k)}, np.arange(k), save_every=cfg.save_every, largest=largest,
+                       accuracy=acc, order=FIXED_STEP[name].splitting_order, derivative=True)
+
+
+@eqx.filter_jit
 def _values_only(setup, Z, reparam, objective, cfg, sign):
     return jax.vmap(lambda z: _evaluate(setup, z, reparam, objective, cfg, sign))(Z)
 
@@ -211,7 +257,8 @@ class DesignProblem:
         setup, objective, reparam, cfg (the `SolveConfig` of every solve),
         sign (-1 when maximising), mode ("forward"/"reverse"), n_sims
         (simulations per evaluation), z0 (starting points, (starts, n)),
-        maximise.
+        maximise, pilot (the `jaxgran.accuracy.PilotReport` when `accuracy`
+        chose the step, else None).
     """
 
     setup: Setup
@@ -223,6 +270,7 @@ class DesignProblem:
     n_sims: int
     z0: np.ndarray
     maximise: bool = False
+    pilot: object = None
 
     def params(self, z) -> dict:
         """{name: value} of one point z (SI)."""
@@ -269,6 +317,7 @@ class OptimiseResult:
             evaluation); n_evaluations: objective evaluations.
         wall_time: s; stopped: why it stopped; mode: "forward" or "reverse".
         dt: the fixed step of every solve, s; t_end, save_every: s.
+        pilot: with `accuracy`, the pilot's report (`jaxgran.accuracy`), as a dict.
     """
 
     params: dict
@@ -291,6 +340,7 @@ class OptimiseResult:
     t_end: float
     save_every: float
     solver: str = DEFAULT_SOLVER
+    pilot: dict | None = None
 
     def run_options(self) -> dict:
         """The run options that reproduce `objective` with `simulate`."""
@@ -313,6 +363,7 @@ class OptimiseResult:
             "starts": {"initial": list(map(float, self.starts["initial"])),
                        "best": list(map(float, self.starts["best"])),
                        "params": {k: np.asarray(v).tolist() for k, v in self.starts["params"].items()}},
+            "pilot": self.pilot,
         }
 
 
@@ -447,6 +498,7 @@ def prepare(
     save_every: float = 1e-6,
     energy_tol: float | None = 1e-3,
     scales: dict | None = None,
+    accuracy=None,
 ) -> DesignProblem:
     """Check and convert the arguments of `optimise` (see there) into a
     `DesignProblem`, before any solve."""
@@ -469,15 +521,26 @@ def prepare(
     if mode == "auto":
         mode = "forward" if reparam.n <= FORWARD_MAX_PARAMS else "reverse"
     Z = _starting_points(reparam, start, int(starts), int(seed))
+    fields = tuple(dict.fromkeys((*objective.fields, "energy_error")))
+    damped = has_damping(setup) or any(p.base in param_specs(setup.dissipation) for p in resolved)
+    acc = as_accuracy(accuracy)
+    pilot = None
+    if acc is not None:
+        if dt is not None:
+            raise ValueError("give dt= or accuracy=, not both: accuracy chooses the step")
+        pcfg = make_config(setup, t_end, save_every=save_every, fields=fields, dt=save_every, solver=solver,
+                           adjoint="forward", energy_tol=energy_tol, damped=damped)
+        pilot = _step_pilot(setup, reparam, Z, objective, pcfg, acc, solver, int(seed),
+                            _dt_lanes(setup, reparam, Z, objective))
+        dt = pilot.dt
     if dt is None:
         h = min(choose_dt_batch(lanes, solver=solver) for lanes in _dt_lanes(setup, reparam, Z, objective))
         dt = derivative_step_fraction(solver) * h
-    fields = tuple(dict.fromkeys((*objective.fields, "energy_error")))
     cfg = make_config(setup, t_end, save_every=save_every, fields=fields, dt=dt, solver=solver,
                       adjoint="forward" if mode == "forward" else "reverse", energy_tol=energy_tol,
-                      damped=has_damping(setup) or any(p.base in param_specs(setup.dissipation) for p in resolved))
+                      damped=damped)
     return DesignProblem(setup, objective, reparam, cfg, -1.0 if maximise else 1.0, mode,
-                         len(objective.setups(setup)), Z, bool(maximise))
+                         len(objective.setups(setup)), Z, bool(maximise), pilot)
 
 
 def optimise(
@@ -501,6 +564,7 @@ def optimise(
     save_every: float = 1e-6,
     energy_tol: float | None = 1e-3,
     scales: dict | None = None,
+    accuracy=None,
 ) -> OptimiseResult:
     """Minimise (or with `maximise=True` maximise) `objective` over `params`.
 
@@ -536,6 +600,11 @@ def optimise(
         energy_tol: a solve whose |energy_error| exceeds it fails.
         scales: {name: "linear" or "log"}: how z maps onto [lo, hi] (default:
             "log" for positive bounds spanning a decade or more, else "linear").
+        accuracy: an absolute tolerance (or `jaxgran.Accuracy`) on the
+            objective (in its unit) and on each derivative with respect to the
+            reparametrised variables z: the step is the largest that a pilot
+            at the starts and a few points spread within the bounds estimates
+            to meet it (`jaxgran.accuracy`; `OptimiseResult.pilot`). Not with `dt`.
 
     The optimiser is given the gradient of f / |f(start)| (each start's own
     value at step 0), so that its steps do not depend on the objective's unit.
@@ -550,7 +619,7 @@ def optimise(
         raise ValueError(f"optimiser must be an optax GradientTransformation, got {optimiser!r}")
     problem = prepare(setup, objective, params, bounds, starts=starts, constraints=constraints, t_end=t_end,
                       seed=seed, maximise=maximise, mode=mode, dt=dt, solver=solver, save_every=save_every,
-                      energy_tol=energy_tol, scales=scales)
+                      energy_tol=energy_tol, scales=scales, accuracy=accuracy)
     if max_solves is not None and max_solves < starts * problem.n_sims:
         raise ValueError(f"max_solves = {max_solves} is fewer than one evaluation of every start "
                          f"({starts} starts x {problem.n_sims} simulation(s))")
@@ -639,6 +708,7 @@ def _run(problem: DesignProblem, opt, steps, max_solves, progress):
         best_step=int(best_step[k]), n_solves=n_solves, n_evaluations=n_evals,
         wall_time=time.perf_counter() - t0, stopped=stopped, mode=mode, dt=cfg.dt, t_end=cfg.t_end,
         save_every=cfg.save_every, solver=cfg.solver,
+        pilot=None if problem.pilot is None else problem.pilot.as_dict(),
     )
 
 

@@ -98,6 +98,7 @@ class Crossings:
             ("newton", "bisect").
         tolerance; dt: the refinement step, s (NaN if no refinement ran);
         grid: the coarse parameter values; coarse: (K, n_coarse) observable.
+        pilot: with `accuracy`, the pilot's report (`jaxgran.accuracy`).
     """
 
     found: np.ndarray
@@ -116,6 +117,7 @@ class Crossings:
     dt: float
     grid: np.ndarray
     coarse: np.ndarray
+    pilot: dict | None = None
 
     @property
     def failed(self) -> np.ndarray:
@@ -210,6 +212,7 @@ def refine_crossings(
     max_iter: int = 20,
     dt: float | None = None,
     save_every: float = 1e-6,
+    accuracy=None,
 ) -> Crossings:
     """The smallest `param` in `bracket` at which `observable` crosses `level`,
     for each of K lanes.
@@ -229,6 +232,13 @@ def refine_crossings(
         n_coarse: coarse values of `param` per lane (>= 2).
         tol: stop when the step or the bracket is below `tol` (param units).
         max_iter: refinement solves per lane at most.
+        accuracy: an absolute tolerance on the observable (or a
+            `jaxgran.Accuracy`): the coarse sweep's pilot (over its lanes, so
+            over the whole range and every lane) chooses the step, and the
+            refinement keeps it. The crossing is then off by about
+            accuracy / |d observable / d param|; the derivative only steers
+            the Newton steps, and a less accurate one costs iterations, not
+            accuracy, so its step is not refined further. Not with `dt`.
     """
     try:
         lo, hi = map(float, bracket)
@@ -258,7 +268,13 @@ def refine_crossings(
     # 1. coarse pass: lane-major zipped lanes, reshaped to (K, n_coarse)
     xs = np.linspace(lo, hi, n_coarse)
     axes = {param: np.tile(xs, k), **{name: np.repeat(v, n_coarse) for name, v in lanes.items()}}
-    coarse = sweep(setup, axes, [obs], t_end, mode="zip", dt=dt, save_every=save_every, progress=False)
+    if accuracy is not None and dt is not None:
+        raise ValueError("give dt= or accuracy=, not both: accuracy chooses the step")
+    coarse = sweep(setup, axes, [obs], t_end, mode="zip", dt=dt, save_every=save_every, progress=False,
+                   accuracy=accuracy)
+    pilot = coarse.metadata.get("accuracy")
+    if pilot is not None:
+        dt = pilot["dt"]
     R = np.asarray(coarse.observables[obs.name], dtype=float).reshape(k, n_coarse)
     codes = np.asarray(coarse.result).reshape(k, n_coarse)
     n_solves = R.size
@@ -308,5 +324,5 @@ def refine_crossings(
         bracket_values=np.stack([out["ra"], out["rb"]], axis=1),
         iterations=out["iterations"], n_solves=n_solves + out["n_solves"], result=result, messages=messages,
         history=history, tolerance=float(tol), dt=float("nan") if step_dt[0] is None else float(step_dt[0]),
-        grid=xs, coarse=R,
+        grid=xs, coarse=R, pilot=pilot,
     )

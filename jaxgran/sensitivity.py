@@ -21,7 +21,8 @@ import numpy as np
 from . import observables as obs_mod
 from ._checks import check_time
 from ._fields import param_specs
-from .batch import choose_dt_batch
+from .accuracy import as_accuracy, choose_step, pilot_lanes
+from .batch import choose_dt_batch, lane_frequencies
 from .chain import Setup
 from .params import as_beads, as_names, check_distinct, get as get_param, lane, set_params, stack, validate
 from .solution import FIELDS, SUCCESS, Result, result_code
@@ -45,6 +46,8 @@ class Sensitivity:
         result: integer `Result` code(s) of the solve(s) (0 = success).
         dt: the fixed step used, s.
         mode: "forward" or "reverse".
+        pilot: the `jaxgran.accuracy.PilotReport` that chose `dt` when
+            `accuracy=` was given, else None.
     """
 
     value: np.ndarray
@@ -52,19 +55,21 @@ class Sensitivity:
     result: np.ndarray
     dt: float
     mode: str
+    pilot: object = None
 
 
-def observable_of(setup: Setup, theta: dict, observable, cfg):
+def observable_of(setup: Setup, theta: dict, observable, cfg, substeps=None):
     """Core: the observable of `setup` with the parameters in `theta` ({name:
-    value}) set, and the integer result code. Traceable and differentiable in `theta`."""
+    value}) set, and the integer result code. Traceable and differentiable in
+    `theta`. `substeps`: a traced sub-step count (`solve_setup`; forward mode)."""
     s = set_params(setup, theta)
-    sol = wrap(s, cfg, *solve_setup(s, cfg))
+    sol = wrap(s, cfg, *solve_setup(s, cfg, substeps))
     return observable(sol), result_code(sol.result)
 
 
-def _value_and_derivatives(setup, theta, observable, cfg, mode):
+def _value_and_derivatives(setup, theta, observable, cfg, mode, substeps=None):
     def f(th):
-        return observable_of(setup, th, observable, cfg)
+        return observable_of(setup, th, observable, cfg, substeps)
 
     if mode == "forward":
         # the value rides along as aux: one solve carries primal and tangents
@@ -93,6 +98,56 @@ def _vd_lanes(stacked, theta, observable, cfg, mode):
     return jax.vmap(lambda s, th: _value_and_derivatives(s, th, observable, cfg, mode))(stacked, theta)
 
 
+@eqx.filter_jit
+def _vd_lanes_traced(stacked, theta, substeps, observable, cfg):
+    return jax.vmap(lambda s, th, n: _value_and_derivatives(s, th, observable, cfg, "forward", n))(
+        stacked, theta, substeps)
+
+
+def _start(s, n, p, nb):
+    """The value of parameter `n` (resolved `p`) in `s` (`nb` batch axes), as
+    differentiated: a whole per-bead array held as one value is spread bead by bead."""
+    x = jnp.asarray(get_param(s, n, batch_ndim=nb), dtype=float)
+    if p.index is None and p.entry.spec.per_bead:
+        x = as_beads(x, p.entry.size, nb)
+    return x
+
+
+def derivative_pilot(lanes: Setup, observable, names, resolved, t_end, *, accuracy, solver, save_every, fields,
+                     energy_tol, damped):
+    """The `jaxgran.accuracy` pilot for `observable` and its derivatives with
+    respect to `names` over the lanes of `lanes` (stacked) -> PilotReport.
+    Quantities: the value and each derivative times |theta| (1 where theta = 0)."""
+    name = FIXED_STEP.get(solver if isinstance(solver, str) else getattr(solver, "name", ""), None)
+    if name is None:
+        raise ValueError(f"accuracy= chooses a fixed step for derivatives; give solver='pefrl' or 'verlet', "
+                         f"got {solver!r}")
+    idx = pilot_lanes(lanes, accuracy.lanes, extra=np.argmax(np.asarray(lane_frequencies(lanes))))
+    sub = jax.tree_util.tree_map(lambda x: jnp.asarray(x)[idx], lanes)
+    theta0 = {n: _start(sub, n, p, 1) for n, p in zip(names, resolved)}
+    scale = {n: np.where(np.asarray(x) != 0, np.abs(np.asarray(x)), 1.0) for n, x in theta0.items()}
+    cfg = make_config(lane(sub, 0), t_end, save_every=save_every, fields=fields, dt=save_every, solver=name.name,
+                      adjoint="forward", energy_tol=energy_tol, damped=damped)
+    k = len(idx)
+
+    def program(stacked, substeps):
+        reps = substeps.size // k
+        theta = {n: jnp.concatenate([x] * reps) for n, x in theta0.items()}
+        value, jac, code = _vd_lanes_traced(stacked, theta, jnp.asarray(substeps), observable, cfg)
+        out = {"value": np.asarray(value)}
+        for n in names:
+            g = np.asarray(jac[n]).reshape(substeps.size, -1) * np.concatenate([scale[n]] * reps).reshape(
+                substeps.size, -1)
+            for i in range(g.shape[1]):
+                out[f"d/d{n}" + (f"[{i}]" if g.shape[1] > 1 else "")] = g[:, i]
+        ok = (np.asarray(code) == SUCCESS) & np.all([np.isfinite(v) for v in out.values()], axis=0)
+        return out, ok
+
+    largest = accuracy.coarsest * derivative_step_fraction(name.name) * choose_dt_batch(sub, solver=name.name)
+    return choose_step(program, sub, idx, save_every=save_every, largest=largest, accuracy=accuracy,
+                       order=name.splitting_order, derivative=True)
+
+
 def sensitivity(
     setup: Setup,
     observable,
@@ -105,6 +160,7 @@ def sensitivity(
     solver=DEFAULT_SOLVER,
     save_every: float = 1e-6,
     energy_tol: float | None = 1e-3,
+    accuracy=None,
 ) -> Sensitivity:
     """Value and derivatives of `observable` with respect to `params`.
 
@@ -122,6 +178,12 @@ def sensitivity(
         dt: fixed step, s (default: the solver's `derivative_step_fraction` x `choose_dt`).
         solver: "pefrl" (default) or "verlet".
         save_every: save interval, s.
+        accuracy: an absolute tolerance (or `jaxgran.Accuracy`) on the value
+            and on each derivative times |parameter| (1 where the parameter is
+            0): the step is the largest that a pilot on a few lanes of `at`
+            (the extremes of each, evenly spaced ones) estimates to meet it
+            for every one of them (`jaxgran.accuracy`); its report is
+            `Sensitivity.pilot`. Not with `dt`.
     """
     validate(setup)
     t_end = check_time("t_end", t_end)
@@ -143,28 +205,30 @@ def sensitivity(
             raise ValueError(f"at[{k!r}] is empty: give one value per lane")
     lanes = stack(setup, values) if values else jax.tree_util.tree_map(lambda x: jnp.asarray(x)[None], setup)
     obs_mod.check_covered(pairs, lanes, t_end)
-    if dt is None:
-        dt = derivative_step_fraction(solver) * choose_dt_batch(lanes, solver=solver)
     # d/d(a dissipation coefficient) at zero needs the dissipative force
     damped = has_damping(lanes) or any(p.base in param_specs(setup.dissipation) for p in resolved)
+    acc = as_accuracy(accuracy)
+    pilot = None
+    if acc is not None:
+        if dt is not None:
+            raise ValueError("give dt= or accuracy=, not both: accuracy chooses the step")
+        pilot = derivative_pilot(lanes, observable, names, resolved, t_end, accuracy=acc, solver=solver,
+                                 save_every=check_time("save_every", save_every), fields=fields,
+                                 energy_tol=energy_tol, damped=damped)
+        dt = pilot.dt
+    if dt is None:
+        dt = derivative_step_fraction(solver) * choose_dt_batch(lanes, solver=solver)
     cfg = make_config(lane(lanes, 0), t_end, save_every=save_every, fields=fields, dt=dt, solver=solver,
                       adjoint=adjoint, energy_tol=energy_tol, damped=damped)
-    def start(s, n, p, nb):
-        # a whole per-bead array held as one value: differentiate bead by bead
-        x = jnp.asarray(get_param(s, n, batch_ndim=nb), dtype=float)
-        if p.index is None and p.entry.spec.per_bead:
-            x = as_beads(x, p.entry.size, nb)
-        return x
-
     if not values:
-        theta = {n: start(setup, n, p, 0) for n, p in zip(names, resolved)}
+        theta = {n: _start(setup, n, p, 0) for n, p in zip(names, resolved)}
         value, jac, code = _vd_jit(setup, theta, observable, cfg, mode)
         grad = {n: np.asarray(jac[n]) for n in names}
-        return Sensitivity(np.asarray(value), grad, np.asarray(code), cfg.dt, mode)
-    theta = {n: start(lanes, n, p, 1) for n, p in zip(names, resolved)}
+        return Sensitivity(np.asarray(value), grad, np.asarray(code), cfg.dt, mode, pilot)
+    theta = {n: _start(lanes, n, p, 1) for n, p in zip(names, resolved)}
     value, jac, code = _vd_lanes(lanes, theta, observable, cfg, mode)
     grad = {n: np.asarray(jac[n]) for n in names}
     code = np.asarray(code)
     bad = ~np.isfinite(np.asarray(value)) | np.any([~np.isfinite(g) for g in grad.values()], axis=0)
     code = np.where((code == SUCCESS) & bad, int(result_code(Result.nonfinite)), code)
-    return Sensitivity(np.asarray(value), grad, code, cfg.dt, mode)
+    return Sensitivity(np.asarray(value), grad, code, cfg.dt, mode, pilot)

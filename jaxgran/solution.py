@@ -153,7 +153,7 @@ def save_fields(dyn, y, fields, ctx: SaveContext) -> dict:
 @functools.partial(
     __import__("jax").tree_util.register_dataclass,
     data_fields=["ts", "fields", "result", "n_steps", "input_energy", "setup"],
-    meta_fields=["dt", "groups"],
+    meta_fields=["dt", "groups", "pilot"],
 )
 @dataclasses.dataclass(frozen=True)
 class Solution:
@@ -179,6 +179,8 @@ class Solution:
         setup: the simulated `Setup`.
         dt: fixed step, s (for adaptive solvers, the initial step).
         groups: names of the `segment_energy` columns (static).
+        pilot: the `jaxgran.accuracy.PilotReport` that chose `dt` when
+            `simulate` was given `accuracy=` (static), else None.
     """
 
     ts: Array
@@ -189,6 +191,7 @@ class Solution:
     setup: Setup
     dt: float
     groups: tuple[str, ...]
+    pilot: object = None
 
     def __getattr__(self, name):
         # the saved fields as attributes; only reached for names that are not attributes

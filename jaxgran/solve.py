@@ -8,6 +8,7 @@ the batch and sweep modules vmap the core.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 
 import diffrax
@@ -16,7 +17,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from . import observables as obs_mod
 from ._checks import check_time, is_concrete
+from .accuracy import as_accuracy, choose_step, pilot_lanes
 from ._fields import param_specs
 from .chain import Setup
 from .dynamics import ChainDynamics
@@ -25,11 +28,13 @@ from .estimate import check_limits
 from .params import validate
 from .solution import (
     FIELDS,
+    SUCCESS,
     Result,
     SaveContext,
     Solution,
     SolverError,
     check_fields,
+    result_code,
     result_message,
     save_fields,
 )
@@ -168,8 +173,12 @@ def _splitting_field(t, y, dyn: ChainDynamics):
     return dyn.splitting_field(t, y)
 
 
-def solve_setup(setup: Setup, cfg: SolveConfig):
+def solve_setup(setup: Setup, cfg: SolveConfig, substeps=None):
     """Core: integrate one set-up. Traceable (jit, vmap, jvp, grad).
+
+    `substeps` (fixed-step solvers): a traced number of sub-steps per save
+    interval that overrides `cfg.substeps`, so that one compiled program runs
+    any step (forward mode only: the loop's trip count is then dynamic).
 
     Returns (fields: dict of arrays with a leading time axis, `Result` item,
     number of diffrax steps).
@@ -186,7 +195,7 @@ def solve_setup(setup: Setup, cfg: SolveConfig):
         return save_fields(args, y, cfg.fields, ctx)
 
     if cfg.solver in FIXED_STEP:
-        solver = FIXED_STEP[cfg.solver](substeps=cfg.substeps, unroll=cfg.unroll)
+        solver = FIXED_STEP[cfg.solver](substeps=cfg.substeps, unroll=cfg.unroll, traced_substeps=substeps)
         controller = diffrax.StepTo(ts=ts)
         dt0 = None
         field = _splitting_field
@@ -255,6 +264,41 @@ def wrap(setup: Setup, cfg: SolveConfig, fields, result, n_steps) -> Solution:
     )
 
 
+def observe(setup: Setup, cfg: SolveConfig, observables: tuple, substeps=None):
+    """Core: solve one lane and reduce it to observables ((label, Observable)
+    pairs) -> ({label: value}, ok), ok = success and every value finite.
+    `substeps` as for `solve_setup`."""
+    sol = wrap(setup, cfg, *solve_setup(setup, cfg, substeps))
+    values = {label: jnp.asarray(o(sol), dtype=float) for label, o in observables}
+    finite = jnp.all(jnp.stack([jnp.all(jnp.isfinite(v)) for v in values.values()]))
+    return values, (result_code(sol.result) == SUCCESS) & finite
+
+
+@functools.partial(jax.jit, static_argnums=(2, 3))
+def _observe_lanes(stacked, substeps, cfg, observables):
+    return jax.vmap(lambda s, n: observe(s, cfg, observables, n))(stacked, substeps)
+
+
+def value_pilot(stacked: Setup, observables: tuple, t_end, *, save_every, fields, solver, energy_tol, accuracy,
+                damped: bool):
+    """The `jaxgran.accuracy` pilot for the values of `observables` over the
+    lanes of `stacked` (every leaf with a leading lane axis) -> PilotReport."""
+    from .batch import choose_dt_batch, lane_frequencies  # batch builds on this module
+    from .params import lane
+
+    name = solver_name(solver)
+    if name not in FIXED_STEP:
+        raise ValueError(f"accuracy= chooses a fixed step; the adaptive solver {name!r} takes rtol/atol instead")
+    idx = pilot_lanes(stacked, accuracy.lanes, extra=np.argmax(np.asarray(lane_frequencies(stacked))))
+    sub = jax.tree_util.tree_map(lambda x: x[idx], stacked)
+    # the program's own step is irrelevant: each lane takes its traced sub-step count
+    cfg = make_config(lane(sub, 0), t_end, save_every=save_every, fields=fields, dt=save_every, solver=name,
+                      energy_tol=energy_tol, damped=damped)
+    return choose_step(lambda lanes, n: _observe_lanes(lanes, n, cfg, tuple(observables)), sub, idx,
+                       save_every=save_every, largest=accuracy.coarsest * choose_dt_batch(sub, solver=name),
+                       accuracy=accuracy, order=FIXED_STEP[name].splitting_order)
+
+
 def check_result(sol: Solution) -> Solution:
     """Raise `SolverError` if a concrete solution failed; under a trace, attach
     a runtime error instead."""
@@ -282,6 +326,8 @@ def simulate(
     energy_tol: float | None = 1e-3,
     throw: bool = True,
     memory_limit: float | None = None,
+    accuracy=None,
+    accuracy_of=None,
 ) -> Solution:
     """Integrate `setup` from t = 0 to `t_end` seconds.
 
@@ -307,18 +353,49 @@ def simulate(
         memory_limit: the most bytes the saved fields may take (default
             `jaxgran.estimate.MEMORY_LIMIT`, 4 GB); a run beyond it is refused
             before it starts. `jaxgran.estimate.estimate` says what a run costs.
+        accuracy: an absolute tolerance (or a `jaxgran.Accuracy`) on each
+            observable of `accuracy_of`: the step is then the largest that a
+            short pilot estimates to meet it (`jaxgran.accuracy`), and
+            `Solution.pilot` says what it measured. Not with `dt`; fixed-step
+            solvers only. None (default): `choose_dt`.
+        accuracy_of: the observables (names or `Observable`s) the tolerance
+            applies to; default: the final energy fractions on the near
+            (reflected) and transmitted sides.
 
     Returns:
         A `Solution`.
     """
     validate(setup)
+    acc = as_accuracy(accuracy)
+    pilot = None
+    if acc is None and accuracy_of is not None:
+        raise ValueError("accuracy_of= names what accuracy= applies to; give accuracy= too")
+    if acc is not None:
+        if dt is not None:
+            raise ValueError("give dt= or accuracy=, not both: accuracy chooses the step")
+        t_end = check_time("t_end", t_end)
+        pairs = obs_mod.resolve_many(DEFAULT_ACCURACY_OF if accuracy_of is None else accuracy_of)
+        obs_mod.check_covered(pairs, setup, t_end)
+        every = t_end / 1000 if save_every is None else check_time("save_every", save_every)
+        needed = tuple(f for f in FIELDS if any(f in o.fields for _, o in pairs) or f == "energy_error")
+        one = jax.tree_util.tree_map(lambda x: jnp.asarray(x)[None], setup)
+        pilot = value_pilot(one, pairs, t_end, save_every=every, fields=needed, solver=solver,
+                            energy_tol=energy_tol, accuracy=acc, damped=has_damping(setup))
+        dt = pilot.dt
     cfg = make_config(
         setup, t_end, save_every=save_every, fields=fields, dt=dt, solver=solver, rtol=rtol, atol=atol,
         max_steps=max_steps, adjoint=adjoint, energy_tol=energy_tol, memory_limit=memory_limit,
     )
     sol = wrap(setup, cfg, *_solve_jit(setup, cfg))
+    if pilot is not None:
+        sol = dataclasses.replace(sol, pilot=pilot)
     return check_result(sol) if throw else sol
 
 
-__all__ = ["SolveConfig", "SolverError", "check_result", "has_damping", "make_config", "simulate", "solve_setup",
-           "wrap"]
+#: What `simulate(accuracy=)` applies to unless told: the final shares of E_in
+#: on the near (reflected) and transmitted sides.
+DEFAULT_ACCURACY_OF = (obs_mod.EnergyFraction("near"), obs_mod.EnergyFraction("transmitted"))
+
+
+__all__ = ["DEFAULT_ACCURACY_OF", "SolveConfig", "SolverError", "check_result", "has_damping", "make_config",
+           "observe", "simulate", "solve_setup", "value_pilot", "wrap"]

@@ -76,6 +76,9 @@ class SymplecticSplitting(diffrax.AbstractSolver):
 
     substeps: int = eqx.field(static=True, default=1)
     unroll: int = eqx.field(static=True, default=1)
+    # a traced number of sub-steps, which overrides `substeps`: one compiled
+    # program then runs any step (the accuracy pilot runs several steps at once)
+    traced_substeps: jax.Array | None = None
 
     kicks: ClassVar[tuple[float, ...]]
     drifts: ClassVar[tuple[float, ...]]
@@ -162,8 +165,9 @@ class SymplecticSplitting(diffrax.AbstractSolver):
     def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
         del made_jump
         # the term's control over the diffrax step (t1 - t0 for an ODETerm)
-        h = terms.contr(t0, t1) / self.substeps
-        tau = (t1 - t0) / self.substeps
+        n = self.substeps if self.traced_substeps is None else self.traced_substeps
+        h = terms.contr(t0, t1) / n
+        tau = (t1 - t0) / n
         # the scaled coefficients once per diffrax step, not inside the loop:
         # scalar ops in the loop body cost as much as a small chain's force
         kh = [b * h for b in self.kicks]
@@ -187,7 +191,8 @@ class SymplecticSplitting(diffrax.AbstractSolver):
             y, f = conservative(start, y, f)
             return self._dissipate(terms, start + tau, 0.5 * h, y, args), f
 
-        y1, f = jax.lax.fori_loop(0, self.substeps, body, (y0, solver_state), unroll=self.unroll)
+        unroll = self.unroll if self.traced_substeps is None else None  # a traced count cannot be unrolled
+        y1, f = jax.lax.fori_loop(0, n, body, (y0, solver_state), unroll=unroll)
         return y1, None, dict(y0=y0, y1=y1), f, diffrax.RESULTS.successful
 
     def func(self, terms, t0, y0, args):

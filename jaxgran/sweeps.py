@@ -32,6 +32,7 @@ from tqdm import tqdm
 from ._version import __version__
 from . import observables as obs_mod
 from ._checks import as_floats, check_time
+from .accuracy import as_accuracy
 from .batch import choose_dt_batch
 from .chain import Setup
 from .estimate import MEMORY_LIMIT, estimate
@@ -40,7 +41,7 @@ from .io import LockedError, lock_file, read_npz, write_json, write_npz
 from .params import check_distinct, lane, stack, validate
 from .scenario import describe, to_dict
 from .solution import FIELDS, SUCCESS, Result, floats_per_save, result_code, result_message
-from .solve import has_damping, make_config, solve_setup, wrap
+from .solve import has_damping, make_config, solve_setup, value_pilot, wrap
 from .solvers import DEFAULT_SOLVER, solver_name
 
 
@@ -532,6 +533,7 @@ def sweep(
     energy_tol: float | None = 1e-3,
     checkpoint=None,
     resume: bool = False,
+    accuracy=None,
 ) -> SweepResult:
     """Sweep `setup` over parameter axes and reduce each lane to observables.
 
@@ -544,8 +546,16 @@ def sweep(
         mode: "product" (outer product of the axes) or "zip" (lane i takes value i
             of every axis).
         save_every: save interval inside each lane, s (observables see these saves).
-        dt: fixed step, s (default: the smallest any lane needs).
+        dt: fixed step, s (default: the smallest any lane needs, or the pilot's
+            with `accuracy`).
         solver: "pefrl" (default) or "verlet" (see `jaxgran.simulate`).
+        accuracy: an absolute tolerance on every observable (in its unit), or
+            a `jaxgran.Accuracy`: the step is the largest that a short pilot on
+            a few lanes spanning the sweep (the extremes of each axis, the
+            stiffest lane, evenly spaced ones) estimates to meet it
+            (`jaxgran.accuracy`); the pilot's report is in
+            `metadata["accuracy"]`. Not with `dt`. None (default): the
+            solver's default step (|energy_error| ~ 1e-6).
         chunk_size: lanes per compiled call. Default: at most `memory_budget`
             bytes and about 2 s of work per device on a CPU (much more on GPUs),
             evened out over the chunks; a function of the inputs only, never of
@@ -615,6 +625,14 @@ def sweep(
     n_lanes = int(np.prod(shape))
     stacked_all = stack(setup, values)
     obs_mod.check_covered(obs, stacked_all, t_end)
+    acc = as_accuracy(accuracy)
+    pilot = None
+    if acc is not None:
+        if dt is not None:
+            raise ValueError("give dt= or accuracy=, not both: accuracy chooses the step")
+        pilot = value_pilot(stacked_all, obs, t_end, save_every=save_every, fields=fields, solver=solver,
+                            energy_tol=energy_tol, accuracy=acc, damped=has_damping(stacked_all))
+        dt = pilot.dt
     if dt is None:
         dt = choose_dt_batch(stacked_all, solver=solver)
     cfg = make_config(lane(stacked_all, 0), t_end, save_every=save_every, fields=fields, dt=dt, solver=solver,
@@ -738,6 +756,8 @@ def sweep(
         "t_end": t_end, "save_every": save_every, "dt": cfg.dt, "solver": solver_name(cfg.solver), "energy_tol": energy_tol,
         "fields": list(fields), "chunk_size": chunk, "devices": n_dev, "processes": n_proc,
     }
+    if pilot is not None:
+        metadata["accuracy"] = pilot.as_dict()
     timings = {"total_s": time.time() - t_start, "chunks_s": chunk_times,
                "first_chunk_s": chunk_times[0] if chunk_times else 0.0, "chunks_resumed": n_resumed}
     result = SweepResult(

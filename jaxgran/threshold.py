@@ -41,6 +41,7 @@ class Threshold:
         bracket_values: the observable at the two bracket ends.
         result: `Result` code of the failed solve (SUCCESS unless one failed).
         dt: the refinement's step, s (NaN if none ran).
+        pilot: with `accuracy`, the pilot's report (`jaxgran.accuracy`).
     """
 
     found: bool
@@ -58,6 +59,7 @@ class Threshold:
     bracket_values: tuple = (float("nan"), float("nan"))
     result: int = SUCCESS
     dt: float = float("nan")
+    pilot: dict | None = None
 
 
 def default_observable() -> Observable:
@@ -78,6 +80,7 @@ def find_threshold(
     max_iter: int = 20,
     dt: float | None = None,
     save_every: float = 1e-6,
+    accuracy=None,
 ) -> Threshold:
     """Smallest `param` in `bracket` at which `observable` crosses `level`.
 
@@ -93,16 +96,22 @@ def find_threshold(
         n_coarse: lanes of the coarse vmapped pass.
         tol: stop when the step or the bracket is below `tol` (param units).
         max_iter: Newton iterations at most.
+        dt: fixed step, s (default: the sweep's for the coarse pass, the
+            sensitivity's for the refinement).
+        accuracy: an absolute tolerance on the observable (or a
+            `jaxgran.Accuracy`): the step of both passes from a pilot
+            (`refine.refine_crossings`); the threshold is then off by about
+            accuracy / |derivative|. Not with `dt`.
     """
     obs = default_observable() if observable is None else resolve_observable(observable)
     c = refine_crossings(setup, obs, param, bracket, level, t_end=t_end, n_coarse=n_coarse, tol=tol,
-                         max_iter=max_iter, dt=dt, save_every=save_every)
+                         max_iter=max_iter, dt=dt, save_every=save_every, accuracy=accuracy)
     return Threshold(
         found=bool(c.found[0]), value=float(c.value[0]), observable=float(c.observable[0]),
         derivative=float(c.derivative[0]), level=float(c.level[0]), bracket=tuple(map(float, c.bracket[0])),
         iterations=int(c.iterations[0]), n_solves=int(c.n_solves), tolerance=c.tolerance, history=c.history[0],
         message=c.messages[0], param=param, bracket_values=tuple(map(float, c.bracket_values[0])),
-        result=int(c.result[0]), dt=c.dt,
+        result=int(c.result[0]), dt=c.dt, pilot=c.pilot,
     )
 
 
@@ -140,6 +149,7 @@ class SwitchingCurve:
     result: np.ndarray | None = None
     messages: list | None = None
     dt: float = float("nan")
+    pilot: dict | None = None
 
 
 def switching_curve(
@@ -158,6 +168,7 @@ def switching_curve(
     max_iter: int = 20,
     dt: float | None = None,
     save_every: float = 1e-6,
+    accuracy=None,
 ) -> SwitchingCurve:
     """The threshold F*(v) at which `observable` first crosses `level`, for each
     striker velocity (m/s), all velocities batched.
@@ -169,7 +180,8 @@ def switching_curve(
     time units, pure Hertz contacts make the problem self-similar and
     F*(v) = C v^(6/5) (docs/physics.md, "Self-similar scaling"). `t_end` defaults to 5 % past
     the end of `window` (at the slowest velocity when in natural units); pass
-    it explicitly for an `observable` that reads later times.
+    it explicitly for an `observable` that reads later times. `accuracy`: as
+    for `find_threshold`.
     """
     v = np.asarray(velocities, dtype=float)
     if v.ndim != 1 or v.size < 1 or not np.all(v > 0):
@@ -182,7 +194,7 @@ def switching_curve(
             scale = float(natural_time(set_params(setup, {"velocity": float(v.min())})))
         t_end = window[1] * scale * 1.05 + 2 * save_every
     c = refine_crossings(setup, obs, param, bracket, level, lanes={"velocity": v}, t_end=t_end, n_coarse=n_coarse,
-                         tol=tol, max_iter=max_iter, dt=dt, save_every=save_every)
+                         tol=tol, max_iter=max_iter, dt=dt, save_every=save_every, accuracy=accuracy)
     thresholds = c.value
     ok = c.found & (thresholds > 0)
     if ok.sum() >= 2:
@@ -199,5 +211,5 @@ def switching_curve(
         velocities=v, thresholds=thresholds, found=c.found, derivative=c.derivative, level=float(level),
         power_law=power, iterations=int(c.iterations.max()), n_solves=int(c.n_solves), time_unit=time_unit,
         message=msg, bracket=c.bracket, bracket_values=c.bracket_values, observable=c.observable,
-        result=c.result, messages=c.messages, dt=c.dt,
+        result=c.result, messages=c.messages, dt=c.dt, pilot=c.pilot,
     )

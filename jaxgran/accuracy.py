@@ -1,0 +1,292 @@
+"""The largest fixed step that gives the accuracy asked: a short pilot.
+
+`accuracy=a` on `simulate`, `sweep`, `sensitivity`, `find_threshold`,
+`optimise` and `fit` is an absolute tolerance on each requested quantity (an
+observable in its own SI unit; for derivatives, see below). Instead of the
+solver's default step (chosen for |energy_error| < 1e-5, far finer than most
+observables need), the step is taken from a pilot:
+
+1. Pilot lanes (`pilot_lanes`): for every parameter that varies over the
+   lanes, the lanes of its smallest and largest value (where the peak forces
+   and velocities are largest or smallest), the lane of the stiffest contact,
+   and evenly spaced lanes in between, at most `Accuracy.lanes` in all.
+2. A ladder of steps h_0 > h_1 = h_0/2 > h_2 = h_0/4 ... (`step_ladder`),
+   each dividing the save interval, from h_0 = the largest that is at most
+   `Accuracy.coarsest` x the solver's default step. The pilot lanes are run at
+   h_0, h_1, h_2 and, while needed, at further halvings.
+3. Richardson's estimate (`error_estimates`): with Q_j the quantity at h_j and
+   d_j = |Q_j - Q_{j+1}|, the observed order over the finest three steps is
+   q = log2(d_{n-2} / d_{n-1}), clipped to [1, p] (p the solver's order; a
+   ratio outside it means the coarse steps are not yet asymptotic, and the
+   clip keeps the estimate on the safe side). The error of the finest value is
+   e_n = d_{n-1} / (2^q - 1), and of each coarser one e_j = d_j + e_{j+1} (the
+   triangle inequality: no extrapolation beyond the steps actually run). A
+   lane that fails at h_j (non-finite, energy drift) has e = inf there and at
+   every coarser step.
+4. The step is the largest tested h_j whose estimate, the largest over the
+   pilot lanes and quantities, is at most `safety` x a (default safety 0.5);
+   if none is, the ladder goes on, down to `max_halvings`.
+
+Derivatives: where a step is chosen for derivatives (`sensitivity`,
+`find_threshold`, `optimise`, `fit`), the quantities are the value and each
+derivative times the parameter's magnitude |theta| (1 where theta = 0), the
+change of the observable that the derivative predicts for a change of the
+parameter by its own size; each must meet the tolerance. Derivatives of these
+C^1 contact laws converge more slowly than values (docs/physics.md, "Steps for
+derivatives"), and the pilot measures that instead of assuming it.
+
+Sources: L. F. Richardson, Phil. Trans. R. Soc. A 210, 307 (1911); E. Hairer,
+S. P. Norsett, G. Wanner, *Solving Ordinary Differential Equations I*
+(Springer 1993), sec. II.4 (step-size estimates from two steps).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from collections.abc import Callable
+
+import jax
+import numpy as np
+
+__all__ = ["Accuracy", "PilotReport", "as_accuracy", "choose_step", "error_estimates", "pilot_lanes", "run_pilot",
+           "step_ladder"]
+
+
+@dataclasses.dataclass(frozen=True)
+class Accuracy:
+    """What `accuracy=` asks (a number is `Accuracy(number)`).
+
+    Attributes:
+        tolerance: absolute tolerance on each quantity, in its SI unit.
+        safety: the chosen step's estimated error is at most `safety` x
+            `tolerance` (default 0.5).
+        lanes: pilot lanes at most (default 9).
+        coarsest: the largest step tried, in units of the solver's default
+            step (default 8).
+        max_halvings: ladder steps at most beyond the first (default 8: down to
+            h_0 / 256).
+    """
+
+    tolerance: float
+    safety: float = 0.5
+    lanes: int = 9
+    coarsest: float = 8.0
+    max_halvings: int = 8
+
+    def __post_init__(self):
+        for name in ("tolerance", "safety", "coarsest"):
+            x = getattr(self, name)
+            if isinstance(x, bool) or not isinstance(x, (int, float, np.floating, np.integer)) \
+                    or not math.isfinite(x) or not x > 0:
+                raise ValueError(f"accuracy: {name} must be a positive finite number, got {x!r}")
+        if not self.safety <= 1:
+            raise ValueError(f"accuracy: safety must be in (0, 1], got {self.safety!r}")
+        for name, lowest in (("lanes", 1), ("max_halvings", 2)):
+            x = getattr(self, name)
+            if isinstance(x, bool) or not isinstance(x, (int, np.integer)) or x < lowest:
+                raise ValueError(f"accuracy: {name} must be an integer >= {lowest}, got {x!r}")
+
+
+def as_accuracy(accuracy) -> Accuracy | None:
+    """None, an `Accuracy`, or a positive number (the tolerance) -> Accuracy or None."""
+    if accuracy is None or isinstance(accuracy, Accuracy):
+        return accuracy
+    if isinstance(accuracy, (bool, np.bool_)):
+        raise ValueError(f"accuracy must be a positive number (an absolute tolerance), got {accuracy!r}")
+    try:
+        tol = float(accuracy)
+    except (TypeError, ValueError):
+        raise ValueError(f"accuracy must be a positive number (an absolute tolerance) or jaxgran.Accuracy, "
+                         f"got {accuracy!r}") from None
+    return Accuracy(tol)
+
+
+@dataclasses.dataclass(frozen=True)
+class PilotReport:
+    """What the pilot measured (hashable: a `Solution` may carry it).
+
+    Attributes:
+        tolerance, safety: as asked.
+        dt: the chosen step, s.
+        steps: the steps run, s, coarsest first.
+        errors: ((quantity, (estimated error at each step, the largest over
+            the pilot lanes; inf where a lane failed)), ...).
+        orders: ((quantity, smallest observed order over the lanes), ...).
+        lanes: the pilot lanes (indices into the caller's lanes).
+        solves: simulations run; seconds: wall time of the pilot.
+        derivative: whether derivatives were among the quantities.
+    """
+
+    tolerance: float
+    safety: float
+    dt: float
+    steps: tuple
+    errors: tuple
+    orders: tuple
+    lanes: tuple
+    solves: int
+    seconds: float
+    derivative: bool
+
+    @property
+    def estimate(self) -> dict:
+        """{quantity: estimated error at the chosen step}."""
+        j = self.steps.index(self.dt)
+        return {name: e[j] for name, e in self.errors}
+
+    def as_dict(self) -> dict:
+        """Plain JSON-able form (for metadata)."""
+        return {"tolerance": self.tolerance, "safety": self.safety, "dt": self.dt, "steps": list(self.steps),
+                "estimate": self.estimate, "errors": {k: list(v) for k, v in self.errors},
+                "orders": dict(self.orders), "lanes": list(self.lanes), "solves": self.solves,
+                "seconds": self.seconds, "derivative": self.derivative}
+
+    def __str__(self) -> str:
+        worst = max(self.estimate.values())
+        return (f"accuracy {self.tolerance:g}: dt = {self.dt:.4g} s from a pilot of {len(self.lanes)} lane(s) at "
+                f"{len(self.steps)} steps ({self.solves} solves, {self.seconds:.1f} s); estimated error "
+                f"{worst:.2g} at that step")
+
+
+def pilot_lanes(stacked, most: int, extra: np.ndarray | None = None) -> np.ndarray:
+    """Indices of the pilot lanes of a stacked set-up (every leaf has a leading
+    lane axis): for each varying leaf, the lanes of its smallest and largest
+    value; the lanes in `extra` (e.g. the stiffest contact); then evenly
+    spaced lanes, up to `most` in all (the extremes first: they are where the
+    forces are largest or smallest)."""
+    leaves = [np.asarray(x) for x in jax.tree_util.tree_leaves(stacked)]
+    n = leaves[0].shape[0] if leaves and leaves[0].ndim else 1
+    picks = []
+    for x in leaves:
+        flat = x.reshape(n, -1).astype(float)
+        if flat.size and np.any(flat != flat[:1]):
+            m = flat.mean(axis=1)
+            picks += [int(np.argmin(m)), int(np.argmax(m))]
+    if extra is not None:
+        picks += [int(i) for i in np.ravel(extra)]
+    picks += [int(i) for i in np.linspace(0, n - 1, max(most, 2)).round()]
+    out = []
+    for i in picks:
+        if i not in out:
+            out.append(i)
+    return np.asarray(sorted(out[:max(most, 1)]), dtype=int)
+
+
+def step_ladder(save_every: float, largest: float, halvings: int) -> list[float]:
+    """h_0 = save_every / k, k the smallest integer with h_0 <= `largest`, then
+    h_0 / 2, h_0 / 4, ... (`halvings` more): every step divides the save interval."""
+    k = max(1, math.ceil(save_every / largest * (1 - 1e-12)))
+    return [save_every / (k * 2**j) for j in range(halvings + 1)]
+
+
+def error_estimates(values: list[np.ndarray], ok: list[np.ndarray], order: int):
+    """Richardson's estimate (module doc, step 3) for one quantity.
+
+    Args:
+        values: per step (coarsest first), the quantity on each pilot lane.
+        ok: per step, which lanes succeeded.
+        order: the solver's order p.
+
+    Returns:
+        (errors: (n_steps, lanes) estimated errors, orders: (lanes,) observed q).
+    """
+    Q = np.asarray(values, dtype=float)
+    good = np.asarray(ok, bool) & np.isfinite(Q)
+    n = Q.shape[0]
+    d = np.abs(np.diff(Q, axis=0))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        q = np.log2(d[-2] / d[-1])
+    q = np.where(d[-1] == 0, order, np.where(np.isfinite(q), q, 1.0))
+    q = np.clip(q, 1.0, order)
+    e = np.empty_like(Q)
+    e[-1] = d[-1] / (2.0**q - 1.0)
+    for j in range(n - 2, -1, -1):
+        e[j] = d[j] + e[j + 1]
+    # a failure at a step spoils that step's estimate and every coarser one,
+    # and the Richardson estimate needs the finest three
+    bad = ~good
+    spoiled = np.flip(np.logical_or.accumulate(np.flip(bad, axis=0), axis=0), axis=0)
+    spoiled[: n] |= np.any(bad[n - 3:], axis=0)
+    e[spoiled] = np.inf
+    return e, q
+
+
+def run_pilot(
+    evaluate: Callable[[list], list],
+    ladder: list[float],
+    accuracy: Accuracy,
+    order: int,
+    *,
+    lanes,
+    derivative: bool = False,
+) -> PilotReport:
+    """Run the pilot (module doc): `evaluate([h, ...]) -> [({quantity: (L,)
+    values}, (L,) ok), ...]` on the pilot lanes at each step h (the first call
+    asks for the first three steps at once, so that a caller can run them as
+    one batch, and each later call for one); steps from `ladder` (coarsest first), at least three. Raises
+    ValueError when no step of the ladder meets the tolerance."""
+    t0 = time.perf_counter()
+    target = accuracy.safety * accuracy.tolerance
+    steps: list[float] = []
+    vals: list[dict] = []
+    oks: list[np.ndarray] = []
+    if len(ladder) < 3:
+        raise ValueError("the pilot needs at least three steps")
+    errors = orders = None
+    chosen = None
+    batches = [ladder[:3]] + [[h] for h in ladder[3:]]
+    for hs in batches:
+        for h, (got, ok) in zip(hs, evaluate(list(hs))):
+            steps.append(h)
+            vals.append({k: np.asarray(v, dtype=float).reshape(-1) for k, v in got.items()})
+            oks.append(np.asarray(ok, bool).reshape(-1))
+        errors, orders = {}, {}
+        for name in vals[0]:
+            e, q = error_estimates([v[name] for v in vals], oks, order)
+            errors[name] = e.max(axis=1)
+            orders[name] = float(q.min())
+        worst = np.max(np.stack(list(errors.values())), axis=0)
+        meets = np.flatnonzero(worst <= target)
+        if meets.size:
+            chosen = steps[int(meets[0])]
+            break
+    n_lanes = len(oks[0]) if oks else 0
+    if chosen is None:
+        detail = "" if errors is None else ", ".join(f"{k}: {v[-1]:.2g}" for k, v in errors.items())
+        raise ValueError(
+            f"accuracy {accuracy.tolerance:g} was not reached by the pilot down to dt = {steps[-1]:.3g} s "
+            f"(estimated errors at that step: {detail}): ask for a looser accuracy, or give dt= explicitly")
+    return PilotReport(
+        tolerance=float(accuracy.tolerance), safety=float(accuracy.safety), dt=float(chosen), steps=tuple(steps),
+        errors=tuple((k, tuple(float(x) for x in v)) for k, v in errors.items()),
+        orders=tuple(orders.items()), lanes=tuple(int(i) for i in lanes), solves=n_lanes * len(steps),
+        seconds=time.perf_counter() - t0, derivative=bool(derivative),
+    )
+
+
+def choose_step(program, lanes_setup, lanes, *, save_every: float, largest: float, accuracy: Accuracy, order: int,
+                derivative: bool = False) -> PilotReport:
+    """The pilot on a stacked set-up of K pilot lanes.
+
+    `program(stacked, substeps) -> ({quantity: (M,) values}, (M,) ok)` runs M
+    lanes, each with its own traced sub-step count per save interval (one
+    compiled program for every step of the ladder). The first call runs the
+    first three steps for the K lanes at once (3K lanes), each later call one
+    step (K lanes; a second program, reused down the ladder). `lanes`: the
+    pilot lanes' indices, for the report. Steps: `step_ladder(save_every,
+    largest, accuracy.max_halvings)`.
+    """
+    k = int(np.shape(jax.tree_util.tree_leaves(lanes_setup)[0])[0])
+
+    def evaluate(hs):
+        n = np.repeat([round(save_every / h) for h in hs], k)
+        both = jax.tree_util.tree_map(lambda x: np.concatenate([np.asarray(x)] * len(hs)), lanes_setup)
+        vals, ok = program(both, n)
+        ok = np.asarray(ok).reshape(len(hs), k)
+        vals = {q: np.asarray(v).reshape(len(hs), k) for q, v in vals.items()}
+        return [({q: v[j] for q, v in vals.items()}, ok[j]) for j in range(len(hs))]
+
+    ladder = step_ladder(save_every, largest, accuracy.max_halvings)
+    return run_pilot(evaluate, ladder, accuracy, order, lanes=lanes, derivative=derivative)

@@ -1,0 +1,147 @@
+"""accuracy=: the step from a pilot (jaxgran.accuracy).
+
+Checked against independent things: Richardson's estimate against a closed-form
+error model; every lane of a sweep against a converged reference (the default
+step / 4, whose own error is ~1e-8), including lanes the pilot never ran."""
+
+import numpy as np
+import pytest
+
+import jaxgran as jg
+from jaxgran.accuracy import Accuracy, as_accuracy, error_estimates, pilot_lanes, run_pilot, step_ladder
+
+T = 6.2e-4  # covers the 400-600 us window of reflected_fraction
+
+
+def test_richardson_estimate_is_exact_for_a_pure_power_law():
+    # Q(h) = Q* + C h^p: the estimate of the finest value's error is its true error
+    p, C, Q = 4, 3e20, 0.25
+    hs = np.array([1e-6, 5e-7, 2.5e-7])
+    vals = [np.array([Q + C * h**p, Q - C * h**p]) for h in hs]
+    e, q = error_estimates(vals, [np.ones(2, bool)] * 3, order=p)
+    np.testing.assert_allclose(q, p, rtol=1e-9)
+    np.testing.assert_allclose(e[-1], C * hs[-1] ** p, rtol=1e-9)
+    # coarser steps: bounded above by the triangle inequality, never below the truth
+    assert np.all(e[:-1] >= C * hs[:-1, None] ** p * (1 - 1e-9))
+
+
+def test_an_order_above_the_solvers_is_clipped_and_a_failed_step_spoils_coarser_ones():
+    hs = [4e-7, 2e-7, 1e-7, 5e-8]
+    vals = [np.array([1 + (h / 1e-7) ** 8]) for h in hs]  # "order 8" from a 4th-order solver
+    ok = [np.array([False]), np.array([True]), np.array([True]), np.array([True])]
+    e, q = error_estimates(vals, ok, order=4)
+    assert q[0] == 4.0  # clipped to the solver's order: the safe side
+    assert np.isinf(e[0, 0]) and np.all(np.isfinite(e[1:, 0]))
+    # the clipped order overestimates the finest error (2^8 - 1 > 2^4 - 1)
+    assert e[-1, 0] > (hs[-1] / 1e-7) ** 8
+
+
+def test_run_pilot_takes_the_largest_step_that_meets_the_tolerance():
+    C = 1e24  # error C h^4 in units of the quantity
+    ladder = step_ladder(1e-6, 1e-6, 6)
+
+    def evaluate(hs):
+        return [({"q": np.array([0.5 + C * h**4])}, np.array([True])) for h in hs]
+
+    rep = run_pilot(evaluate, ladder, Accuracy(1e-3), 4, lanes=[0])
+    # true errors: 1e0, 6e-2, 3.9e-3, 2.4e-4, ...; safety 0.5 -> the first below 5e-4
+    true = C * np.asarray(rep.steps) ** 4
+    assert rep.dt == ladder[int(np.flatnonzero(true <= 5e-4)[0])]
+    assert rep.estimate["q"] <= 5e-4 + 1e-12
+    with pytest.raises(ValueError, match="accuracy 1e-30 was not reached"):
+        run_pilot(evaluate, ladder, Accuracy(1e-30), 4, lanes=[0])
+
+
+def test_pilot_lanes_hold_the_extremes_of_every_axis():
+    s = jg.params.stack(jg.presets.fig2(), {"magnetic_force": np.linspace(0, 5, 40),
+                                            "velocity": np.tile([0.6, 0.2, 0.4, 0.3], 10)})
+    idx = pilot_lanes(s, 9).tolist()
+    # F: smallest in lane 0, largest in lane 39; v: largest (0.6) first in lane 0, smallest (0.2) in lane 1
+    assert {0, 1, 39} <= set(idx) and len(idx) <= 9
+
+
+@pytest.mark.parametrize("bad", [0, -1e-4, float("nan"), float("inf"), "tight", True])
+def test_bad_accuracy_is_refused_naming_it(bad):
+    with pytest.raises(ValueError, match="accuracy"):
+        as_accuracy(bad)
+
+
+def test_accuracy_with_dt_or_an_adaptive_solver_is_refused_before_any_work():
+    s = jg.presets.fig2()
+    with pytest.raises(ValueError, match="dt= or accuracy="):
+        jg.sweep(s, {"magnetic_force": [1.0, 2.0]}, ["reflected_fraction"], T, dt=1e-7, accuracy=1e-4)
+    with pytest.raises(ValueError, match="dt= or accuracy="):
+        jg.simulate(s, T, dt=1e-7, accuracy=1e-4)
+    with pytest.raises(ValueError, match="adaptive solver 'tsit5'"):
+        jg.simulate(s, T, solver="tsit5", accuracy=1e-4)
+    with pytest.raises(ValueError, match="accuracy_of= names what accuracy= applies to"):
+        jg.simulate(s, T, accuracy_of=["reflected_fraction"])
+    with pytest.raises(ValueError, match="dt= or accuracy="):
+        jg.find_threshold(s, dt=1e-7, accuracy=1e-4, t_end=T)
+
+
+def _reference(setup, axes, obs, mode="product"):
+    return jg.sweep(setup, axes, obs, T, mode=mode, dt=jg.choose_dt(setup) / 4, progress=False).observables
+
+
+def test_every_lane_of_a_sweep_meets_the_accuracy_asked():
+    s = jg.presets.fig2()
+    axes = {"magnetic_force": np.linspace(0, 5, 8), "velocity": [0.25, 0.6]}
+    obs = ["reflected_fraction", "transmitted_fraction"]
+    ref = _reference(s, axes, obs)
+    for a in (1e-3,):
+        res = jg.sweep(s, axes, obs, T, accuracy=a, progress=False)
+        pilot = res.metadata["accuracy"]
+        assert pilot["dt"] == res.metadata["dt"] and pilot["tolerance"] == a
+        assert len(pilot["lanes"]) < res.result.size  # most lanes were never in the pilot
+        for k in obs:
+            err = np.abs(res.observables[k] - ref[k])
+            assert err.max() <= a, (a, k, err.max())
+        assert not res.failed.any()
+
+
+@pytest.mark.slow
+def test_simulate_meets_the_accuracy_on_the_final_fractions():
+    s = jg.presets.fig2()
+    sol = jg.simulate(s, T, accuracy=1e-4)
+    ref = jg.simulate(s, T, dt=jg.choose_dt(s) / 4)
+    assert sol.pilot is not None and sol.dt == sol.pilot.dt
+    for side in ("near", "transmitted"):
+        assert abs(float(sol.energy_fraction(side)[-1] - ref.energy_fraction(side)[-1])) <= 1e-4
+
+
+@pytest.mark.slow
+def test_every_lane_of_a_large_sweep_meets_the_accuracy_far_from_the_pilot():
+    s = jg.presets.fig2()
+    axes = {"magnetic_force": np.linspace(0, 5, 128), "velocity": [0.2, 0.33, 0.47, 0.6]}
+    obs = ["reflected_fraction", "transmitted_fraction", "reflected_fraction_500us", "peak_gauge_ptfe4"]
+    ref = _reference(s, axes, obs)
+    for a in (1e-3, 1e-4, 1e-5):
+        res = jg.sweep(s, axes, obs, T, accuracy=a, progress=False)
+        for k in obs[:3]:
+            assert np.abs(res.observables[k] - ref[k]).max() <= a
+        # a force in N is held to the same absolute tolerance in N
+        assert np.abs(res.observables["peak_gauge_ptfe4"] - ref["peak_gauge_ptfe4"]).max() <= a
+
+
+@pytest.mark.slow
+def test_sensitivity_accuracy_holds_for_the_derivative():
+    s = jg.presets.fig2()
+    F = np.linspace(0.2, 3.0, 8)
+    a = 1e-3
+    r = jg.sensitivity(s, "reflected_fraction", "magnetic_force", T, at={"magnetic_force": F}, accuracy=a)
+    ref = jg.sensitivity(s, "reflected_fraction", "magnetic_force", T, at={"magnetic_force": F}, dt=r.dt / 8)
+    assert r.pilot is not None and r.pilot.derivative
+    assert np.abs(r.value - ref.value).max() <= a
+    # the derivative times |F|: the change of R it predicts for a change of F by F
+    assert np.abs((r.gradient["magnetic_force"] - ref.gradient["magnetic_force"]) * F).max() <= a
+
+
+@pytest.mark.slow
+def test_threshold_with_accuracy_is_within_accuracy_over_the_slope():
+    s = jg.presets.fig2()
+    ref = jg.find_threshold(s, level=0.3, tol=1e-7, t_end=T)
+    for a in (1e-3, 1e-4):
+        th = jg.find_threshold(s, level=0.3, tol=1e-7, t_end=T, accuracy=a)
+        assert th.found and th.pilot["tolerance"] == a
+        assert abs(th.value - ref.value) <= a / abs(ref.derivative)
