@@ -185,15 +185,19 @@ def error_estimates(values: list[np.ndarray], ok: list[np.ndarray], order: int):
     """Richardson's estimate (module doc, step 3) for one quantity.
 
     Args:
-        values: per step (coarsest first), the quantity on each pilot lane.
-        ok: per step, which lanes succeeded.
+        values: per step (coarsest first), the quantity on each pilot lane:
+            (lanes,) or (lanes, ...) for an array quantity (each element is
+            estimated on its own).
+        ok: per step, which lanes succeeded, (lanes,).
         order: the solver's order p.
 
     Returns:
-        (errors: (n_steps, lanes) estimated errors, orders: (lanes,) observed q).
+        (errors: (n_steps, lanes, ...) estimated errors, orders: (lanes, ...)
+        observed q).
     """
     Q = np.asarray(values, dtype=float)
-    good = np.asarray(ok, bool) & np.isfinite(Q)
+    ok = np.asarray(ok, bool)
+    good = ok.reshape(ok.shape + (1,) * (Q.ndim - 2)) & np.isfinite(Q)
     n = Q.shape[0]
     d = np.abs(np.diff(Q, axis=0))
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -240,12 +244,12 @@ def run_pilot(
     for hs in batches:
         for h, (got, ok) in zip(hs, evaluate(list(hs))):
             steps.append(h)
-            vals.append({k: np.asarray(v, dtype=float).reshape(-1) for k, v in got.items()})
+            vals.append({k: np.asarray(v, dtype=float) for k, v in got.items()})
             oks.append(np.asarray(ok, bool).reshape(-1))
         errors, orders = {}, {}
         for name in vals[0]:
             e, q = error_estimates([v[name] for v in vals], oks, order)
-            errors[name] = e.max(axis=1)
+            errors[name] = e.reshape(e.shape[0], -1).max(axis=1)
             orders[name] = float(q.min())
         worst = np.max(np.stack(list(errors.values())), axis=0)
         meets = np.flatnonzero(worst <= target)
@@ -270,7 +274,7 @@ def choose_step(program, lanes_setup, lanes, *, save_every: float, largest: floa
                 derivative: bool = False) -> PilotReport:
     """The pilot on a stacked set-up of K pilot lanes.
 
-    `program(stacked, substeps) -> ({quantity: (M,) values}, (M,) ok)` runs M
+    `program(stacked, substeps) -> ({quantity: (M, ...) values}, (M,) ok)` runs M
     lanes, each with its own traced sub-step count per save interval (one
     compiled program for every step of the ladder). The first call runs the
     first three steps for the K lanes at once (3K lanes), each later call one
@@ -285,7 +289,7 @@ def choose_step(program, lanes_setup, lanes, *, save_every: float, largest: floa
         both = jax.tree_util.tree_map(lambda x: np.concatenate([np.asarray(x)] * len(hs)), lanes_setup)
         vals, ok = program(both, n)
         ok = np.asarray(ok).reshape(len(hs), k)
-        vals = {q: np.asarray(v).reshape(len(hs), k) for q, v in vals.items()}
+        vals = {q: np.asarray(v).reshape((len(hs), k) + np.shape(v)[1:]) for q, v in vals.items()}
         return [({q: v[j] for q, v in vals.items()}, ok[j]) for j in range(len(hs))]
 
     ladder = step_ladder(save_every, largest, accuracy.max_halvings)

@@ -67,6 +67,24 @@ def _run_options(args, run: dict) -> dict:
     return run
 
 
+def _accuracy(args, run: dict):
+    """--accuracy, checked (None when not given). It chooses the step, so the
+    [run] table's dt yields to it; --dt with it is refused."""
+    value = getattr(args, "accuracy", None)
+    if value is None:
+        return None
+    from .accuracy import as_accuracy
+
+    if getattr(args, "dt", None) is not None:
+        raise SystemExit("error: --dt and --accuracy: give one (--accuracy chooses the step)")
+    try:
+        acc = as_accuracy(value)
+    except ValueError as e:
+        raise SystemExit(f"error: --accuracy: {e}") from None
+    run.pop("dt", None)
+    return acc
+
+
 def _note(est) -> None:
     """The estimate on stderr, one line, before a large run."""
     if est.large:
@@ -95,15 +113,21 @@ def cmd_simulate(args) -> int:
 
     setup, run = _load_setup(args)
     run = _run_options(args, run)
+    acc = _accuracy(args, run)
     if not str(args.out).endswith((".npz", ".nc")):
         raise SystemExit(f"error: --out {args.out!r}: a run is written as .nc (netCDF4) or .npz")
     _check_out(args.out)
     try:
         validate(setup)
-        _note(estimate(setup, make_config(setup, **run)))  # refusals (jaxgran.estimate) come here
-        sol = simulate(setup, **run, throw=False)
+        # refusals (jaxgran.estimate) come here; with --accuracy, at the default step
+        # first, and again at the pilot's (simulate checks its own configuration)
+        _note(estimate(setup, make_config(setup, **run)))
+        sol = simulate(setup, **run, throw=False, accuracy=acc)
     except ValueError as e:
         raise SystemExit(f"error: {e}") from None
+    if sol.pilot is not None:
+        run = run | {"dt": sol.dt}
+        print(sol.pilot)
     _write_or_recover(lambda path: save_solution(path, sol, run), args.out)
     print(summary(sol))
     print(f"wrote {args.out}")
@@ -164,6 +188,7 @@ def cmd_sweep(args) -> int:
     axes = dict(parsed)
     run = _run_options(args, run)
     run.setdefault("save_every", 1e-6)
+    acc = _accuracy(args, run)
     if not str(args.out).endswith((".npz", ".nc")):
         raise SystemExit(f"error: --out {args.out!r}: sweep results are written as .nc (netCDF4) or .npz")
     _check_out(args.out)
@@ -171,7 +196,7 @@ def cmd_sweep(args) -> int:
     try:
         res = sweep(setup, axes, args.observable or ["reflected_fraction"], run.pop("t_end"), mode=args.mode,
                     chunk_size=args.chunk_size, memory_budget=args.memory_budget, checkpoint=ckpt,
-                    resume=args.resume, progress=False if args.quiet else None, **run)
+                    resume=args.resume, progress=False if args.quiet else None, accuracy=acc, **run)
     except ValueError as e:
         raise SystemExit(f"error: {e}") from None
     except KeyboardInterrupt:
@@ -194,6 +219,11 @@ def cmd_sweep(args) -> int:
     if res.checkpoint is not None:
         remove_checkpoint(res.checkpoint)  # the file now holds all the checkpoint held
         res.checkpoint = None
+    if "accuracy" in res.metadata:
+        p = res.metadata["accuracy"]
+        print(f"accuracy {p['tolerance']:g}: dt = {p['dt']:.4g} s from a pilot of {len(p['lanes'])} lanes at "
+              f"{len(p['steps'])} steps ({p['seconds']:.1f} s); estimated error "
+              f"{max(p['estimate'].values()):.2g}")
     print(res.summary())
     print(f"wrote {args.out}")
     return 1 if res.failed.all() else 0
@@ -238,13 +268,14 @@ def cmd_optimise(args) -> int:
     # the scenario's [run] table (t_end, dt, solver, save_every), the flags overriding it
     t_end = args.t_end if args.t_end is not None else run.get("t_end")
     options = {k: run[k] for k in ("dt", "solver", "save_every") if k in run}
+    acc = _accuracy(args, options)
     try:
         objective = resolve(args.objective)
         if args.target is not None:
             objective = Target(objective, args.target)
         res = optimise(setup, objective, list(bounds), bounds, steps=args.steps, starts=args.starts,
                        constraints=constraints, t_end=t_end, max_solves=args.max_solves, seed=args.seed,
-                       progress=not args.quiet, maximise=args.maximise, **options)
+                       progress=not args.quiet, maximise=args.maximise, accuracy=acc, **options)
     except (ValueError, TypeError) as e:
         raise SystemExit(f"error: {e}") from None
     except RuntimeError as e:
@@ -464,6 +495,7 @@ def _threshold_inputs(args):
             refuse(where, str(e).removeprefix(f"{where} "))
 
     t_end = seconds("--t-end", args.t_end, None, default["t_end"])  # [run] t_end: a simulation's, not the search's
+    accuracy = _accuracy(args, run)  # the [run] table's dt yields to it
     dt = seconds("--dt", args.dt, "dt", None)
     save_every = seconds("--save-every", args.save_every, "save_every", default["save_every"])
     if save_every > t_end:
@@ -507,7 +539,7 @@ def _threshold_inputs(args):
                      f"runs {DEFAULT_SOLVER}")
     return types.SimpleNamespace(
         setup=setup, param=param.name, unit=unit, obs_name=obs_name, obs=obs, level=args.level, bracket=(lo, hi),
-        velocities=velocities, several=several, t_end=t_end, dt=dt, save_every=save_every, tol=tol,
+        velocities=velocities, several=several, t_end=t_end, dt=dt, accuracy=accuracy, save_every=save_every, tol=tol,
         n_coarse=n_coarse, max_iter=max_iter, out=out, plot=plot, notes=notes)
 
 
@@ -532,7 +564,7 @@ def cmd_threshold(args) -> int:
     p, u, lo, hi = a.param, a.unit, *a.bracket
     d_name, d_unit = f"d({a.obs_name})/d({p})", _per_unit(a.obs.unit, u)
     options = {"t_end": a.t_end, "n_coarse": a.n_coarse, "tol": a.tol, "max_iter": a.max_iter, "dt": a.dt,
-               "save_every": a.save_every}
+               "save_every": a.save_every, "accuracy": a.accuracy}
     # the set-up's own value of the searched parameter plays no part: say so beside the set-up recorded
     record = {"jaxgran_version": __version__, "param": p, "unit": u, "observable": a.obs_name,
               "setup_note": f"the set-up searched; its own {p} is not used by the search",
@@ -563,7 +595,7 @@ def cmd_threshold(args) -> int:
                 derivative=_json_number(th.derivative), derivative_unit=d_unit, level=_json_number(th.level),
                 observable_at_value=_json_number(th.observable), final_bracket=[_json_number(x) for x in th.bracket],
                 bracket_values=[_json_number(x) for x in th.bracket_values], n_solves=th.n_solves,
-                iterations=th.iterations, message=th.message, dt=_json_number(th.dt),
+                iterations=th.iterations, message=th.message, dt=_json_number(th.dt), pilot=th.pilot,
                 velocity=float(a.setup.striker.velocity), setup=scenario.to_dict(a.setup),
                 units={"value": u, "derivative": d_unit, "level": a.obs.unit, "bracket": u, "tolerance": u,
                        "velocity": "m/s", "t_end": "s", "save_every": "s", "dt": "s"})
@@ -592,7 +624,8 @@ def cmd_threshold(args) -> int:
         power_law={"C": _json_number(C), "exponent": _json_number(expo),
                    "formula": f"{p} = C * (velocity / (1 m/s))^exponent, over the found thresholds"},
         final_bracket=[[_json_number(x) for x in b] for b in curve.bracket], messages=list(curve.messages),
-        n_solves=curve.n_solves, iterations=curve.iterations, dt=_json_number(curve.dt), plot=a.plot,
+        n_solves=curve.n_solves, iterations=curve.iterations, dt=_json_number(curve.dt), pilot=curve.pilot,
+        plot=a.plot,
         setup=scenario.to_dict(a.setup), setup_note=f"the set-up searched; its own {p} and velocity are not used",
         units={"velocities": "m/s", "thresholds": u, "derivative": d_unit, "level": a.obs.unit,
                "power_law.C": u, "bracket": u, "tolerance": u, "t_end": "s", "save_every": "s", "dt": "s"})
@@ -659,9 +692,11 @@ def cmd_fit(args) -> int:
                                      f"widen the bounds or give a start, {name}={lo!r}:{hi!r}:START")
         starts[name], bounds[name] = start, (lo, hi)
     t0 = None if T0 in starts else args.t0
+    acc = _accuracy(args, {})
     try:
         res = fit(setup, data, starts, bounds, gauges=args.gauges, noise=args.noise, max_solves=args.max_solves,
-                  t_end=args.t_end, t0=t0, save_every=args.save_every, integrator=run.get("solver", DEFAULT_SOLVER))
+                  t_end=args.t_end, t0=t0, save_every=args.save_every, integrator=run.get("solver", DEFAULT_SOLVER),
+                  accuracy=acc)
     except ValueError as e:
         raise SystemExit(f"error: {e}") from None
     except SolverError as e:
@@ -710,6 +745,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--save-every", dest="save_every", type=float, help="save interval, s")
     s.add_argument("--dt", type=float, help="fixed step, s (default: automatic)")
     s.add_argument("--solver", help="pefrl (default, 4th order), verlet, tsit5, dopri5, dopri8")
+    s.add_argument("--accuracy", type=float, metavar="A",
+                   help="absolute tolerance on the final reflected and transmitted energy fractions: the step from a pilot (not with --dt)")
     s.add_argument("--out", default="run.npz", help="output .nc (netCDF4) or .npz (default run.npz)")
     s.set_defaults(func=cmd_simulate)
 
@@ -748,6 +785,8 @@ progress:
     s.add_argument("--save-every", dest="save_every", type=float, help="save interval inside lanes, s")
     s.add_argument("--dt", type=float, help="fixed step, s (default: automatic)")
     s.add_argument("--solver", help="pefrl (default, 4th order) or verlet")
+    s.add_argument("--accuracy", type=float, metavar="A",
+                   help="absolute tolerance on every observable, in its unit: the largest step a pilot on a few lanes spanning the sweep says meets it (not with --dt)")
     s.add_argument("--chunk-size", dest="chunk_size", type=int, help="lanes per compiled call")
     s.add_argument("--memory-budget", dest="memory_budget", type=float, default=2e9,
                    help="bytes of one chunk's working memory (sets the default chunk size; the whole sweep also "
@@ -784,6 +823,9 @@ progress:
     s.add_argument("--t-end", dest="t_end", type=float,
                    help="end time of each simulation, s (default: the scenario's [run] t_end)")
     s.add_argument("--seed", type=int, default=0, help="seed of the starting points after the first")
+    s.add_argument("--accuracy", type=float, metavar="A",
+                   help="absolute tolerance on the objective and its derivatives: the step from a pilot")
+
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     s.add_argument("--out", required=True, help="result .json (objective, initial, params, n_solves, history)")
     s.add_argument("--scenario-out", dest="scenario_out", help="the optimised set-up as a scenario .toml")
@@ -807,6 +849,8 @@ progress:
     s.add_argument("--t-end", dest="t_end", type=float, help="end time of each run, s (default 6.5e-4)")
     s.add_argument("--save-every", dest="save_every", type=float, help="save interval, s (default: [run] or 1e-6)")
     s.add_argument("--dt", type=float, help="fixed step, s (default: [run] or automatic)")
+    s.add_argument("--accuracy", type=float, metavar="A",
+                   help="absolute tolerance on the observable: the step from a pilot over the coarse pass (not with --dt)")
     s.add_argument("--tol", type=float, help="stop when the step or bracket is below this, --param units "
                                              "(default 1e-4)")
     s.add_argument("--n-coarse", dest="n_coarse", type=int, help="coarse pass values per velocity (default 16)")
@@ -832,6 +876,9 @@ progress:
     s.add_argument("--save-every", dest="save_every", type=float, default=1e-6,
                    help="save interval the model is interpolated on, s (default 1e-6)")
     s.add_argument("--max-solves", dest="max_solves", type=int, default=50, help="simulations at most (default 50)")
+    s.add_argument("--accuracy", type=float, metavar="A",
+                   help="absolute tolerance, N, on the modelled readings and their derivatives: the step from a pilot")
+
     s.add_argument("--out", default="fit.json", help="output .json (default fit.json)")
     s.add_argument("--plot", help="figure of the data against the fitted traces (.png, .pdf or .svg)")
     s.set_defaults(func=cmd_fit)

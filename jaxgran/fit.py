@@ -62,12 +62,13 @@ import optimistix as optx
 from . import traces as traces_mod
 from ._checks import check_nonnegative, check_positive, check_time, finite_float
 from ._fields import param_specs
+from .accuracy import PilotReport, as_accuracy, choose_step
 from .chain import Setup
 from .params import check_distinct, set_params, validate
 from .params import get as get_param
 from .solution import Result, SolverError, result_code, result_message
 from .solve import SolveConfig, has_damping, make_config, solve_setup
-from .solvers import DEFAULT_SOLVER
+from .solvers import DEFAULT_SOLVER, FIXED_STEP
 from .stepping import choose_dt, derivative_step_fraction
 
 T0 = "t0"
@@ -153,6 +154,7 @@ class FitResult:
         t0: the impact time on the data's clock (estimate or given), s.
         dt, save_every, t_end: the simulation's step, save interval and end, s.
         jac: "fwd" or "bwd".
+        pilot: with `accuracy`, the pilot's report (`jaxgran.accuracy`), as a dict.
     """
 
     names: tuple
@@ -189,6 +191,7 @@ class FitResult:
     t_end: float
     jac: str
     units: dict = dataclasses.field(default_factory=dict)
+    pilot: dict | None = None
 
     @property
     def total_points(self) -> int:
@@ -219,6 +222,7 @@ class FitResult:
             "start": {k: f(v) for k, v in self.start.items()},
             "bounds": {k: [None if b is None else f(b) for b in v] for k, v in self.bounds.items()},
             "warnings": list(self.warnings),
+            "pilot": self.pilot,
         }
 
     def summary(self) -> str:
@@ -315,10 +319,11 @@ def _theta(z, a, b, kinds):
     return jnp.stack(th), jnp.stack(dth)
 
 
-def _gauges(setup, table, theta_s, cfg, bodies):
-    """Simulated readings of the gauges (n_saves, n_g), N, and the result code."""
+def _gauges(setup, table, theta_s, cfg, bodies, substeps=None):
+    """Simulated readings of the gauges (n_saves, n_g), N, and the result code
+    (`substeps`: a traced sub-step count, `solve_setup`)."""
     s = set_params(setup, dict(zip(table, [theta_s[i] for i in range(len(table))])))
-    fields, code, _ = solve_setup(s, cfg)
+    fields, code, _ = solve_setup(s, cfg, substeps)
     return fields["gauge"][:, bodies - 1], result_code(code)
 
 
@@ -708,6 +713,56 @@ def _table_names(prob: _Problem) -> list[str]:
     return [n for n in prob.names if n != T0]
 
 
+@eqx.filter_jit
+def _pilot_model(Z, substeps, args: _Args, spec: _Spec):
+    """At rows of Z, each with its own traced sub-step count: the model
+    readings at the data points (N) and their derivatives times |theta| (N)."""
+    def one(z, n):
+        theta, _ = _theta(z, args.a, args.b, spec.kinds)
+        theta_s = theta[jnp.asarray(spec.table_pos, dtype=int)]
+        t0 = args.t0 if spec.t0_pos is None else theta[spec.t0_pos]
+        k, u, _, _ = _locate(jnp.asarray(spec.cfg.save_times()), args.t - t0)
+
+        def at_points(th):
+            G, code = _gauges(args.setup, spec.table, th, spec.cfg, args.bodies, n)
+            m = _interp(G, k, u, args.col)
+            return m, (m, code)
+
+        J, (m, code) = jax.jacfwd(at_points, has_aux=True)(theta_s)
+        scale = jnp.where(theta_s != 0, jnp.abs(theta_s), 1.0)
+        return m, J * scale[None, :], code
+
+    return jax.vmap(one)(Z, substeps)
+
+
+def _pilot_dt(prob: _Problem, acc) -> PilotReport:
+    """The `jaxgran.accuracy` pilot for the fit: the model readings at the data
+    points (N) and their derivatives with respect to the set-up parameters
+    times |theta| (N), at the start and at z0 -/+ 1 in the reparametrised
+    variables (a sizeable move within the bounds)."""
+    if prob.integrator not in FIXED_STEP:
+        raise ValueError(f"accuracy= chooses a fixed step; give integrator='pefrl' or 'verlet', got "
+                         f"{prob.integrator!r}")
+    if not _table_names(prob):
+        raise ValueError("accuracy= needs a set-up parameter among those fitted (t0 alone moves no step)")
+    P = np.stack([prob.z0, prob.z0 - 1.0, prob.z0 + 1.0])
+    spec = _spec(dataclasses.replace(prob, jac="fwd"), prob.save_every)
+    args = _args(prob, 0, -1)
+
+    def program(_, substeps):
+        reps = substeps.size // P.shape[0]
+        m, J, code = _pilot_model(jnp.asarray(np.concatenate([P] * reps)), jnp.asarray(substeps), args, spec)
+        out = {"model": np.asarray(m), "d/dtheta x |theta|": np.asarray(J)}
+        ok = (np.asarray(code) == 0) & np.all(np.isfinite(out["model"]), axis=1) \
+            & np.all(np.isfinite(out["d/dtheta x |theta|"]), axis=(1, 2))
+        return out, ok
+
+    largest = acc.coarsest * _default_dt(prob)
+    return choose_step(program, {"row": np.arange(P.shape[0])}, np.arange(P.shape[0]), save_every=prob.save_every,
+                       largest=largest, accuracy=acc, order=FIXED_STEP[prob.integrator].splitting_order,
+                       derivative=True)
+
+
 def _default_dt(prob: _Problem) -> float:
     """The derivative step at the start and at each bound of each set-up
     parameter, the smallest: the stiffest contact moves with the parameters."""
@@ -750,8 +805,16 @@ def _stack(trees):
     return jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *trees)
 
 
-def _run(problems: list[_Problem], solver, dt=None) -> list[FitResult]:
+def _run(problems: list[_Problem], solver, dt=None, accuracy=None) -> list[FitResult]:
     """Fit `problems` (one, or several sharing structure and data, vmapped)."""
+    acc = as_accuracy(accuracy)
+    pilot = None
+    if acc is not None:
+        if dt is not None:
+            raise ValueError("give dt= or accuracy=, not both: accuracy chooses the step")
+        reports = [_pilot_dt(p, acc) for p in problems]
+        pilot = min(reports, key=lambda r: r.dt)
+        dt = pilot.dt
     if dt is None:
         dt = min(_default_dt(p) for p in problems)
     dt = check_time("dt", dt)
@@ -773,6 +836,8 @@ def _run(problems: list[_Problem], solver, dt=None) -> list[FitResult]:
         results = []
         for i, (p, o) in enumerate(zip(problems, out)):  # a loop, not a comprehension: warnings' stacklevel
             results.append(_result(p, spec, o, records.get(i, [])))
+            if pilot is not None:
+                results[-1].pilot = pilot.as_dict()
         return results
     finally:
         _RECORDS.pop(run, None)
@@ -901,6 +966,7 @@ def fit(
     dt: float | None = None,
     integrator=DEFAULT_SOLVER,
     jac: str = "auto",
+    accuracy=None,
 ) -> FitResult:
     """Fit set-up parameters (and the impact time t0) to measured gauge traces
     by least squares (module doc; docs/physics.md, "Identification from gauge
@@ -934,6 +1000,11 @@ def fit(
         dt: fixed step, s (default: the derivative rule of `jaxgran.sensitivity`).
         integrator: the time integrator, "pefrl" (default) or "verlet".
         jac: "auto" (forward mode), "fwd" or "bwd".
+        accuracy: an absolute tolerance, N (or a `jaxgran.Accuracy`), on the
+            modelled readings at the data points and on their derivatives
+            times |parameter|: the step is the largest that a pilot at the
+            start and at two points around it estimates to meet it
+            (`jaxgran.accuracy`; `FitResult.pilot`). Not with `dt`.
 
     Returns:
         A `FitResult`. Warnings (`IdentifiabilityWarning`, `FitWarning`) are
@@ -943,7 +1014,7 @@ def fit(
     """
     prob = _prepare(setup, data, params, bounds, gauges=gauges, weights=weights, noise=noise, max_solves=max_solves,
                     t_end=t_end, t0=t0, save_every=save_every, integrator=integrator, jac=jac)
-    return _run([prob], _solver_of(solver), dt)[0]
+    return _run([prob], _solver_of(solver), dt, accuracy)[0]
 
 
 @dataclasses.dataclass

@@ -145,3 +145,81 @@ def test_threshold_with_accuracy_is_within_accuracy_over_the_slope():
         th = jg.find_threshold(s, level=0.3, tol=1e-7, t_end=T, accuracy=a)
         assert th.found and th.pilot["tolerance"] == a
         assert abs(th.value - ref.value) <= a / abs(ref.derivative)
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["sweep", "--preset", "fig2", "--axis", "magnetic_force=0:5:4", "--accuracy", "1e-4", "--dt", "1e-7"],
+     "--dt and --accuracy: give one"),
+    (["sweep", "--preset", "fig2", "--axis", "magnetic_force=0:5:4", "--accuracy", "-1"], "--accuracy"),
+    (["simulate", "--preset", "fig2", "--accuracy", "nan"], "--accuracy"),
+    (["fit", "--preset", "fig2", "--data", "x.csv", "--param", "ptfe.E=1e9:2e9", "--accuracy", "0"], "--accuracy"),
+])
+def test_cli_refuses_a_bad_accuracy_before_any_work(argv, message, tmp_path, monkeypatch, capsys):
+    from jaxgran.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    if argv[0] == "fit":
+        (tmp_path / "x.csv").write_text("t,steel:8\n0,0\n1e-6,1\n2e-6,0\n")
+    with pytest.raises(SystemExit) as e:
+        main(argv)
+    assert message in str(e.value.code)
+    assert not list(tmp_path.glob("*.nc")) and not list(tmp_path.glob("*.npz"))
+
+
+@pytest.mark.slow
+def test_cli_sweep_with_accuracy_reports_the_pilot_and_records_it(tmp_path, capsys):
+    from jaxgran.cli import main
+
+    out = tmp_path / "s.nc"
+    assert main(["sweep", "--preset", "fig2", "--axis", "magnetic_force=0:5:6", "--t-end", str(T), "--accuracy",
+                 "1e-3", "--out", str(out), "--quiet"]) == 0
+    printed = capsys.readouterr().out
+    assert "accuracy 0.001: dt = " in printed
+    res = jg.load_sweep(out)
+    assert res.metadata["accuracy"]["tolerance"] == 1e-3 and res.metadata["dt"] == res.metadata["accuracy"]["dt"]
+
+
+@pytest.mark.slow
+def test_fit_accuracy_holds_for_the_model_at_the_data_points():
+    import sys
+    import pathlib
+
+    sys.path.insert(0, str(pathlib.Path(__file__).parent))
+    from test_fit import SAVE_EVERY, T_END, measured
+
+    setup = jg.presets.fig2()
+    truth = jg.simulate(setup, T_END, save_every=0.125e-6, fields=("gauge",), dt=0.1 * jg.choose_dt(setup))
+    data = measured(truth, 2e-6, 1)
+    start = {"ptfe.E": 1.3 * 1.46e9, "velocity": 1.3 * 0.44}
+    a = 0.02  # N: below the 0.05 N noise
+    res = jg.fit(setup, data, start, save_every=SAVE_EVERY, t0=20e-6, accuracy=a)
+    assert res.pilot is not None and res.pilot["dt"] == res.dt and res.converged
+    # the fitted model at the chosen step against the same model at dt / 8, at every data point
+    fine = jg.simulate(res.setup, res.t_end, save_every=SAVE_EVERY, fields=("gauge",), dt=res.dt / 8)
+    coarse = jg.simulate(res.setup, res.t_end, save_every=SAVE_EVERY, fields=("gauge",), dt=res.dt)
+    for g, tr in res.traces.items():
+        b = jg.traces.gauge_body(setup, g)
+        t = np.asarray(tr["t"]) - res.t0
+        m1 = np.interp(t, np.asarray(coarse.ts), np.asarray(coarse.gauge_at(b)))
+        m2 = np.interp(t, np.asarray(fine.ts), np.asarray(fine.gauge_at(b)))
+        assert np.abs(m1 - m2).max() <= a
+    for n, v in {"ptfe.E": 1.46e9, "velocity": 0.44}.items():
+        assert abs(res.estimates[n] - v) <= 3 * res.stderr[n]
+
+
+@pytest.mark.slow
+def test_optimise_accuracy_holds_for_the_objective_at_the_result():
+    from jaxgran.objectives import Target
+
+    s = jg.presets.fig2()
+    obj = Target(jg.observables.REGISTRY["reflected_fraction"], 0.3)
+    a = 1e-4
+    res = jg.optimise(s, obj, "magnetic_force", {"magnetic_force": (0.0, 3.0)}, steps=5, accuracy=a, progress=False,
+                      t_end=T)
+    assert res.pilot is not None and res.pilot["dt"] == res.dt and res.pilot["derivative"]
+    # the objective at the best point: at the chosen step against dt / 8
+    o = jg.observables.REGISTRY["reflected_fraction"]
+    r1 = jg.sweep(res.setup, {"velocity": [0.44]}, [o], T, dt=res.dt, progress=False).observables[o.name][0]
+    r2 = jg.sweep(res.setup, {"velocity": [0.44]}, [o], T, dt=res.dt / 8, progress=False).observables[o.name][0]
+    assert abs((r1 - 0.3) ** 2 - (r2 - 0.3) ** 2) <= a
+    assert abs(res.objective - (r1 - 0.3) ** 2) <= 1e-12
