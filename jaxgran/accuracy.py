@@ -25,7 +25,12 @@ observables need), the step is taken from a pilot:
    every coarser step.
 4. The step is the largest tested h_j whose estimate, the largest over the
    pilot lanes and quantities, is at most `safety` x a (default safety 0.5);
-   if none is, the ladder goes on, down to `max_halvings`.
+   if none is, the ladder goes on, down to `max_halvings`. When the coarser
+   rung h_{j-1} was run too (and failed the target), the step is raised
+   towards it, to where the error interpolated between the two rungs'
+   estimates, e(h) = e_j (h / h_j)^g with g = log(e_{j-1} / e_j) / log 2,
+   meets the target, then rounded down to divide the save interval: a
+   factor-2 ladder alone would give away up to half the step.
 
 Derivatives: where a step is chosen for derivatives (`sensitivity`,
 `find_threshold`, `optimise`, `fit`), the quantities are the value and each
@@ -117,6 +122,7 @@ class PilotReport:
         lanes: the pilot lanes (indices into the caller's lanes).
         solves: simulations run; seconds: wall time of the pilot.
         derivative: whether derivatives were among the quantities.
+        estimates: ((quantity, estimated error at `dt`), ...).
     """
 
     tolerance: float
@@ -129,12 +135,12 @@ class PilotReport:
     solves: int
     seconds: float
     derivative: bool
+    estimates: tuple = ()
 
     @property
     def estimate(self) -> dict:
         """{quantity: estimated error at the chosen step}."""
-        j = self.steps.index(self.dt)
-        return {name: e[j] for name, e in self.errors}
+        return dict(self.estimates)
 
     def as_dict(self) -> dict:
         """Plain JSON-able form (for metadata)."""
@@ -225,12 +231,17 @@ def run_pilot(
     *,
     lanes,
     derivative: bool = False,
+    snap: Callable[[float], float] | None = None,
 ) -> PilotReport:
     """Run the pilot (module doc): `evaluate([h, ...]) -> [({quantity: (L,)
     values}, (L,) ok), ...]` on the pilot lanes at each step h (the first call
     asks for the first three steps at once, so that a caller can run them as
-    one batch, and each later call for one); steps from `ladder` (coarsest first), at least three. Raises
-    ValueError when no step of the ladder meets the tolerance."""
+    one batch, and each later call for one); steps from `ladder` (coarsest first),
+    at least three. Raises ValueError when no step of the ladder meets the
+    tolerance. `snap(h)`: the largest admissible step <= h; with it, a step
+    between the chosen rung and the coarser one that failed is taken where
+    the error, interpolated log-linearly between the two rungs' estimates,
+    meets the target (module doc, step 4)."""
     t0 = time.perf_counter()
     target = accuracy.safety * accuracy.tolerance
     steps: list[float] = []
@@ -254,7 +265,8 @@ def run_pilot(
         worst = np.max(np.stack(list(errors.values())), axis=0)
         meets = np.flatnonzero(worst <= target)
         if meets.size:
-            chosen = steps[int(meets[0])]
+            j = int(meets[0])
+            chosen = steps[j]
             break
     n_lanes = len(oks[0]) if oks else 0
     if chosen is None:
@@ -262,7 +274,23 @@ def run_pilot(
         raise ValueError(
             f"accuracy {accuracy.tolerance:g} was not reached by the pilot down to dt = {steps[-1]:.3g} s "
             f"(estimated errors at that step: {detail}): ask for a looser accuracy, or give dt= explicitly")
+    at_dt = {k: float(v[j]) for k, v in errors.items()}
+    if snap is not None and j > 0 and np.all(np.isfinite(worst[j - 1])):
+        # between rung j (meets) and rung j - 1 (fails): e(h) = e_j (h / h_j)^g, g from the two estimates
+        h_j, h_up = steps[j], steps[j - 1]
+        best = h_up
+        for k, v in errors.items():
+            if v[j] > 0:
+                g = max(math.log(v[j - 1] / v[j]) / math.log(h_up / h_j), 1e-3)
+                best = min(best, h_j * (target / v[j]) ** (1.0 / g))
+        h = snap(min(best, h_up) * (1 - 1e-9))
+        if h > h_j:
+            for k, v in errors.items():
+                g = max(math.log(v[j - 1] / v[j]) / math.log(h_up / h_j), 1e-3) if v[j] > 0 else 0.0
+                at_dt[k] = float(v[j] * (h / h_j) ** g)
+            chosen = h
     return PilotReport(
+        estimates=tuple(at_dt.items()),
         tolerance=float(accuracy.tolerance), safety=float(accuracy.safety), dt=float(chosen), steps=tuple(steps),
         errors=tuple((k, tuple(float(x) for x in v)) for k, v in errors.items()),
         orders=tuple(orders.items()), lanes=tuple(int(i) for i in lanes), solves=n_lanes * len(steps),
@@ -293,4 +321,5 @@ def choose_step(program, lanes_setup, lanes, *, save_every: float, largest: floa
         return [({q: v[j] for q, v in vals.items()}, ok[j]) for j in range(len(hs))]
 
     ladder = step_ladder(save_every, largest, accuracy.max_halvings)
-    return run_pilot(evaluate, ladder, accuracy, order, lanes=lanes, derivative=derivative)
+    return run_pilot(evaluate, ladder, accuracy, order, lanes=lanes, derivative=derivative,
+                     snap=lambda h: save_every / math.ceil(save_every / h * (1 - 1e-12)))

@@ -48,6 +48,11 @@ def test_run_pilot_takes_the_largest_step_that_meets_the_tolerance():
     true = C * np.asarray(rep.steps) ** 4
     assert rep.dt == ladder[int(np.flatnonzero(true <= 5e-4)[0])]
     assert rep.estimate["q"] <= 5e-4 + 1e-12
+    # with steps between the rungs (any divisor of 1e-4 s), the step rises towards the failed rung,
+    # and its true error still meets the target
+    fine = run_pilot(evaluate, ladder, Accuracy(1e-3), 4, lanes=[0], snap=lambda h: 1e-4 / np.ceil(1e-4 / h))
+    assert rep.dt < fine.dt < 2 * rep.dt
+    assert C * fine.dt**4 <= 5e-4
     with pytest.raises(ValueError, match="accuracy 1e-30 was not reached"):
         run_pilot(evaluate, ladder, Accuracy(1e-30), 4, lanes=[0])
 
