@@ -28,6 +28,19 @@ given), `fields` (the saved fields it reads), `unit` (SI) and
 whole run). `Observable(name, fields, fn, unit)` still works: calling the
 abstract base builds a `Custom`.
 
+In-loop form. An observable with `reducible = True` can also be reduced as
+the integration runs, at the same save times, without keeping the frames
+(`jaxgran.solve.solve_reduced`; a sweep does so by default when it can):
+`reduce_init(setup, t, sample)` gives a carry (a small pytree) at the first
+save, `reduce_update(setup, carry, t, sample)` folds in each later save, and
+`reduce_finish(setup, carry)` gives the value, equal to `__call__` on the
+frames of those saves up to rounding (tests/test_reductions.py: 1e-12). A
+sample is the dict of fields `jaxgran.solution.save_fields` gives at one save.
+The running forms are in `jaxgran.reductions`. Reducible: EnergyFraction,
+MaxEnergyError, PeakGauge, SmoothPeakGauge, ArrivalCentroid, GapOpened. Not:
+ArrivalTime and ReflectedPulseRatio (which peak counts depends on the largest
+reading, known only at the end) and Custom.
+
 `REGISTRY` holds the named observables the CLI offers; `resolve` and
 `resolve_many` turn registry names or observables into (label, observable)
 pairs, the label being the key of the value in results.
@@ -50,7 +63,8 @@ import numpy as np
 
 from . import signals as sig
 from .chain import contact_law
-from .energy import side_bodies, side_name
+from .energy import energy_groups, side_bodies, side_name, side_sum
+from .reductions import Interp, LogSumExp, WindowMean
 from .signals import smooth_max, window_mean
 
 __all__ = [
@@ -152,6 +166,19 @@ def _num(x: float) -> str:
     return repr(float(x))
 
 
+def _input_energy(setup):
+    """E_in = m_s v^2 / 2, J, as `Solution.input_energy` holds it (`jaxgran.solve.wrap`)."""
+    return 0.5 * setup.striker.mass * setup.striker.velocity**2
+
+
+def _sample_gauge(setup, sample, gauge):
+    """The reading of `gauge` in one save, as `Solution.gauge_at` reads it at every save."""
+    body = _body_index(setup, gauge)
+    if not 1 <= body <= setup.n_beads:
+        raise ValueError(f"gauge: body must be a bead's body index in [1, {setup.n_beads}], got {body!r}")
+    return sample["gauge"][body - 1]
+
+
 def _warn_stacklevel() -> int:
     """Stack level of the first frame outside this module and equinox (the
     user's call), so that a DeprecationWarning is attributed to it."""
@@ -187,8 +214,14 @@ class Observable(eqx.Module, metaclass=_ObservableMeta):
             the whole run (a sweep should refuse t_end < t_required).
         __call__(sol): the value (traceable).
 
+    Reducible ones (`reducible = True`) also give their in-loop form
+    (`reduce_init`, `reduce_update`, `reduce_finish`; module doc).
+
     Calling `Observable(name, fields, fn, unit)` itself builds a `Custom`.
     """
+
+    #: whether `reduce_init`, `reduce_update` and `reduce_finish` are provided
+    reducible: ClassVar[bool] = False
 
     if TYPE_CHECKING:  # provided by each subclass (a field, a property or a ClassVar)
         name: str
@@ -203,6 +236,18 @@ class Observable(eqx.Module, metaclass=_ObservableMeta):
     def t_required(self, setup) -> float | None:
         """The latest time read, s, for `setup` (the largest over the lanes of
         a stacked set-up), or None when the whole run is read."""
+
+    def reduce_init(self, setup, t, sample):
+        """The carry after the first save, at time `t` (in-loop form; traceable)."""
+        raise NotImplementedError(f"{type(self).__name__} has no in-loop form: it reads the whole trace")
+
+    def reduce_update(self, setup, carry, t, sample):
+        """The carry after one more save, at time `t` (after the carry's saves)."""
+        raise NotImplementedError(f"{type(self).__name__} has no in-loop form: it reads the whole trace")
+
+    def reduce_finish(self, setup, carry):
+        """The value from the carry after the last save."""
+        raise NotImplementedError(f"{type(self).__name__} has no in-loop form: it reads the whole trace")
 
 
 class Custom(Observable):
@@ -321,6 +366,35 @@ class EnergyFraction(Observable):
             return jnp.interp(self.at * scale, sol.ts, series)
         return window_mean(sol.ts, series, self.window[0] * scale, self.window[1] * scale)
 
+    # in-loop: the same series, one save at a time; the carry is its last value
+    # (final), an `Interp` (at) or a `WindowMean` (window)
+    reducible: ClassVar[bool] = True
+
+    def _share(self, setup, sample):
+        """The series `__call__` reads, at one save."""
+        e_in = _input_energy(setup)
+        if self.kinetic:
+            return sample["ke"][jnp.asarray(side_bodies(setup, self.side))].sum() / e_in
+        if self.side == "dissipated":
+            return sample["dissipated"] / e_in
+        return side_sum(sample["segment_energy"], energy_groups(setup)[0], setup, self.side) / e_in
+
+    def reduce_init(self, setup, t, sample):
+        y = self._share(setup, sample)
+        scale = natural_time(setup) if self.time_unit == "natural" else 1.0
+        if self.at is not None:
+            return Interp.start(self.at * scale, t, y)
+        if self.window is not None:
+            return WindowMean.start(self.window[0] * scale, self.window[1] * scale, t, y)
+        return y
+
+    def reduce_update(self, setup, carry, t, sample):
+        y = self._share(setup, sample)
+        return y if self.at is None and self.window is None else carry.add(t, y)
+
+    def reduce_finish(self, setup, carry):
+        return carry if self.at is None and self.window is None else carry.result()
+
 
 class MaxEnergyError(Observable):
     """max |energy_error| over the run (relative energy error; docs/physics.md, "Energy error")."""
@@ -334,6 +408,17 @@ class MaxEnergyError(Observable):
 
     def __call__(self, sol):
         return jnp.max(jnp.abs(sol.energy_error))
+
+    reducible: ClassVar[bool] = True  # a running max
+
+    def reduce_init(self, setup, t, sample):
+        return jnp.abs(sample["energy_error"])
+
+    def reduce_update(self, setup, carry, t, sample):
+        return jnp.maximum(carry, jnp.abs(sample["energy_error"]))
+
+    def reduce_finish(self, setup, carry):
+        return carry
 
 
 # ---- gauges ------------------------------------------------------------------------------
@@ -364,6 +449,22 @@ class PeakGauge(Observable):
     def __call__(self, sol):
         g = sol.gauge_at(_body_index(sol.setup, self.gauge))
         return jnp.max(sig.dynamic(g) if self.dynamic else g)
+
+    reducible: ClassVar[bool] = True  # carry: (reading at t = 0, running max)
+
+    def _value(self, g0, g):
+        return g - g0 if self.dynamic else g
+
+    def reduce_init(self, setup, t, sample):
+        g0 = _sample_gauge(setup, sample, self.gauge)
+        return g0, self._value(g0, g0)
+
+    def reduce_update(self, setup, carry, t, sample):
+        g0, top = carry
+        return g0, jnp.maximum(top, self._value(g0, _sample_gauge(setup, sample, self.gauge)))
+
+    def reduce_finish(self, setup, carry):
+        return carry[1]
 
 
 class SmoothPeakGauge(Observable):
@@ -398,6 +499,30 @@ class SmoothPeakGauge(Observable):
             inside = (sol.ts >= self.window[0]) & (sol.ts <= self.window[1])
             g = jnp.where(inside, g, -1e3 * self.temperature + jnp.min(g))
         return smooth_max(g, self.temperature)
+
+    # in-loop: a running log-sum-exp of g / T over the saves inside the window;
+    # the saves outside add exp(<= -1000) = 0 to the frames' sum, so they are
+    # left out, but they count in n. The running min gives the frames' value
+    # when no save falls inside. Carry: (g(0), LogSumExp, min g, n).
+    reducible: ClassVar[bool] = True
+
+    def _fold(self, g0, lse, low, n, t, g):
+        x = g - g0
+        inside = True if self.window is None else (t >= self.window[0]) & (t <= self.window[1])
+        return g0, lse.add(x / self.temperature, inside), jnp.minimum(low, x), n + 1
+
+    def reduce_init(self, setup, t, sample):
+        g0 = _sample_gauge(setup, sample, self.gauge)
+        zero = g0 - g0
+        return self._fold(g0, LogSumExp.empty(zero), zero, zero, t, g0)
+
+    def reduce_update(self, setup, carry, t, sample):
+        return self._fold(*carry, t, _sample_gauge(setup, sample, self.gauge))
+
+    def reduce_finish(self, setup, carry):
+        _, lse, low, n = carry
+        T = self.temperature
+        return jnp.where(lse.s > 0, T * (lse.result() - jnp.log(n)), -1e3 * T + low)
 
 
 class ArrivalTime(Observable):
@@ -457,6 +582,25 @@ class ArrivalCentroid(Observable):
         w = jnp.where(inside, jnp.maximum(g, 0.0), 0.0) ** self.power
         return jnp.sum(w * sol.ts) / jnp.maximum(jnp.sum(w), 1e-300)
 
+    reducible: ClassVar[bool] = True  # carry: (reading at t = 0, sum w, sum w t)
+
+    def _fold(self, g0, sw, swt, t, g):
+        inside = (t >= self.window[0]) & (t <= self.window[1])
+        w = jnp.where(inside, jnp.maximum(g - g0, 0.0), 0.0) ** self.power
+        return g0, sw + w, swt + w * t
+
+    def reduce_init(self, setup, t, sample):
+        g0 = _sample_gauge(setup, sample, self.gauge)
+        zero = g0 - g0
+        return self._fold(g0, zero, zero, t, g0)
+
+    def reduce_update(self, setup, carry, t, sample):
+        return self._fold(*carry, t, _sample_gauge(setup, sample, self.gauge))
+
+    def reduce_finish(self, setup, carry):
+        _, sw, swt = carry
+        return swt / jnp.maximum(sw, 1e-300)
+
 
 class ReflectedPulseRatio(Observable):
     """Leading reflected compression pulse at a gauge over the incident
@@ -513,6 +657,20 @@ class GapOpened(Observable):
     def __call__(self, sol):
         i, j = _body_index(sol.setup, self.upper), _body_index(sol.setup, self.lower)
         return sig.gap_opened(sol.u, i, j)[0].astype(float)
+
+    reducible: ClassVar[bool] = True  # carry: the running min of the overlap
+
+    def _overlap(self, setup, sample):
+        return sample["u"][_body_index(setup, self.upper)] - sample["u"][_body_index(setup, self.lower)]
+
+    def reduce_init(self, setup, t, sample):
+        return self._overlap(setup, sample)
+
+    def reduce_update(self, setup, carry, t, sample):
+        return jnp.minimum(carry, self._overlap(setup, sample))
+
+    def reduce_finish(self, setup, carry):
+        return (carry < 0).astype(float)
 
 
 # ---- constructor functions (the API of earlier releases) ---------------------------------
