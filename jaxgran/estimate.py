@@ -72,7 +72,9 @@ class Estimate:
         n_saves: save times.
         lanes: runs (1 for `simulate`).
         saved_bytes: bytes of the saved fields of one lane (n_saves x floats
-            per save x 8), the arrays a `Solution` holds.
+            per save x 8), the arrays a `Solution` holds; 0 when the
+            observables are reduced in the loop (`SolveConfig.in_loop`: the
+            fields are computed at every save, and folded in, not kept).
         state_bytes: bytes of one lane's state (u, v and, when damped, W).
         output_bytes: bytes of the output file, before compression.
         seconds: rough wall time on one CPU core (`FORCE_EVAL_S`, `SAVED_FLOAT_S`).
@@ -118,7 +120,7 @@ def estimate(setup, cfg, lanes: int = 1, *, outputs_per_lane: int | None = None)
     steps = int(cfg.max_steps) if adaptive else fixed_steps(cfg)
     evals = steps * FORCE_EVALS.get(cfg.solver, 6)
     per_save = floats_per_save(setup, cfg.fields)
-    saved = cfg.n_saves * per_save * 8
+    saved = 0 if cfg.in_loop else cfg.n_saves * per_save * 8
     state = (3 if cfg.damped else 2) * setup.n_bodies * 8
     if outputs_per_lane is None:
         output = lanes * (saved + cfg.n_saves * 8)

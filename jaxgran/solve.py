@@ -25,6 +25,7 @@ from .chain import Setup
 from .dynamics import ChainDynamics
 from .energy import energy_groups, group_matrix
 from .estimate import check_limits
+from .observables import MaxEnergyError
 from .params import validate
 from .solution import (
     FIELDS,
@@ -38,7 +39,7 @@ from .solution import (
     result_message,
     save_fields,
 )
-from .solvers import DEFAULT_SOLVER, FIXED_STEP, adaptive_solver, solver_name
+from .solvers import DEFAULT_SOLVER, FIXED_STEP, Folding, adaptive_solver, solver_name
 from .stepping import choose_dt
 
 # ---- configuration (static) ------------------------------------------------------
@@ -51,7 +52,12 @@ def _n_intervals(t_end: float, every: float) -> int:
 
 @dataclasses.dataclass(frozen=True)
 class SolveConfig:
-    """Static description of one integration (hashable: part of the compiled program)."""
+    """Static description of one integration (hashable: part of the compiled program).
+
+    `in_loop`: the observables are reduced as the run goes (`solve_reduced`,
+    fixed-step solvers only); `fields` are then computed at every save and
+    folded in, never saved. Otherwise (`solve_setup`) they are saved.
+    """
 
     t_end: float
     save_every: float
@@ -66,6 +72,7 @@ class SolveConfig:
     energy_tol: float | None = 1e-3
     unroll: int = 2
     damped: bool = True
+    in_loop: bool = False
 
     @property
     def n_saves(self) -> int:
@@ -106,6 +113,7 @@ def make_config(
     energy_tol: float | None = 1e-3,
     damped: bool | None = None,
     memory_limit: float | None = None,
+    in_loop: bool = False,
 ) -> SolveConfig:
     """Check the run options and turn them into a `SolveConfig`.
 
@@ -113,7 +121,7 @@ def make_config(
     the state; by default they are dropped only when every coefficient of
     `setup.dissipation` is concrete and zero. Batched callers pass it for the
     whole batch, and derivatives with respect to a dissipation coefficient
-    need True.
+    need True. `in_loop` (static): see `SolveConfig`; a fixed-step solver only.
 
     Limits, checked here before anything is traced or compiled
     (`jaxgran.estimate`): a fixed-step run of more than `MAX_FIXED_STEPS`
@@ -127,6 +135,9 @@ def make_config(
         raise ValueError(f"save_every must be <= t_end ({t_end!r} s), got {save_every!r}")
     fields = check_fields(fields)
     solver = solver_name(solver)
+    if in_loop and solver not in FIXED_STEP:
+        raise ValueError(f"in_loop needs a fixed-step solver ({', '.join(FIXED_STEP)}): the reductions fold in "
+                         f"the saves, which only fixed steps land on; got solver={solver!r}")
     if adjoint not in ("reverse", "forward"):
         raise ValueError(f"adjoint must be 'reverse' or 'forward', got {adjoint!r}")
     if energy_tol is not None and not energy_tol > 0:
@@ -156,6 +167,8 @@ def make_config(
         steps = 100_000 if max_steps is None else int(max_steps)
         cfg = SolveConfig(t_end, save_every, fields, solver, 1, rtol, atol, h, steps, adjoint, energy_tol,
                           damped=damped)
+    if in_loop:
+        cfg = dataclasses.replace(cfg, in_loop=True)
     if memory_limit is not None and not (isinstance(memory_limit, (int, float)) and memory_limit > 0):
         raise ValueError(f"memory_limit must be a positive number of bytes, got {memory_limit!r}")
     check_limits(setup, cfg, max_steps_given=max_steps is not None, memory_limit=memory_limit)
@@ -171,6 +184,12 @@ def _vector_field(t, y, dyn: ChainDynamics):
 
 def _splitting_field(t, y, dyn: ChainDynamics):
     return dyn.splitting_field(t, y)
+
+
+def _folding_field(t, state, dyn: ChainDynamics):
+    """The field of (chain state, carry) under `solvers.Folding`: the carry does not move."""
+    y, carry = state
+    return dyn.splitting_field(t, y), jax.tree_util.tree_map(jnp.zeros_like, carry)
 
 
 def solve_setup(setup: Setup, cfg: SolveConfig, substeps=None):
@@ -204,14 +223,6 @@ def solve_setup(setup: Setup, cfg: SolveConfig, substeps=None):
         controller = diffrax.PIDController(rtol=cfg.rtol, atol=cfg.atol)
         dt0 = cfg.dt0
         field = _vector_field
-    if cfg.adjoint == "forward":
-        adjoint = diffrax.ForwardMode()
-    else:
-        # fixed steps: one checkpoint per step (max_steps = saves + 1, a few MB),
-        # so the reverse pass recomputes nothing (5x a solve instead of 10x);
-        # adaptive runs keep diffrax's logarithmic default
-        ckpt = cfg.max_steps if cfg.solver in FIXED_STEP else None
-        adjoint = diffrax.RecursiveCheckpointAdjoint(checkpoints=ckpt)
     sol = diffrax.diffeqsolve(
         diffrax.ODETerm(field),
         solver,
@@ -223,22 +234,104 @@ def solve_setup(setup: Setup, cfg: SolveConfig, substeps=None):
         saveat=diffrax.SaveAt(ts=ts, fn=save_fn),
         stepsize_controller=controller,
         max_steps=cfg.max_steps,
-        adjoint=adjoint,
+        adjoint=_adjoint(cfg),
         throw=False,
     )
     out = sol.ys
-    code = Result.where(
-        sol.result == diffrax.RESULTS.successful,
-        Result.success,
-        Result.where(sol.result == diffrax.RESULTS.max_steps_reached, Result.max_steps, Result.solver_failed),
-    )
-    finite = jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in jax.tree_util.tree_leaves(out)]))
-    code = Result.where((code == Result.success) & ~finite, Result.nonfinite, code)
+    drift = None
     if cfg.energy_tol is not None and "energy_error" in cfg.fields:
         drift = jnp.max(jnp.abs(out["energy_error"])) > cfg.energy_tol
-        code = Result.where((code == Result.success) & drift, Result.energy_drift, code)
+    code = _result(sol.result, _all_finite(out), drift)
     n_steps = sol.stats["num_steps"]
     return out, code, n_steps
+
+
+def _adjoint(cfg: SolveConfig):
+    if cfg.adjoint == "forward":
+        return diffrax.ForwardMode()
+    # fixed steps: one checkpoint per step (max_steps = saves + 1, a few MB),
+    # so the reverse pass recomputes nothing (5x a solve instead of 10x);
+    # adaptive runs keep diffrax's logarithmic default
+    ckpt = cfg.max_steps if cfg.solver in FIXED_STEP else None
+    return diffrax.RecursiveCheckpointAdjoint(checkpoints=ckpt)
+
+
+def _all_finite(tree):
+    return jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in jax.tree_util.tree_leaves(tree)]))
+
+
+def _result(diffrax_result, finite, drift):
+    """The `Result` of a run: diffrax's outcome, then non-finite values, then
+    energy drift (`drift`: whether max |energy_error| > energy_tol, or None)."""
+    code = Result.where(
+        diffrax_result == diffrax.RESULTS.successful,
+        Result.success,
+        Result.where(diffrax_result == diffrax.RESULTS.max_steps_reached, Result.max_steps, Result.solver_failed),
+    )
+    code = Result.where((code == Result.success) & ~finite, Result.nonfinite, code)
+    if drift is not None:
+        code = Result.where((code == Result.success) & drift, Result.energy_drift, code)
+    return code
+
+
+def solve_reduced(setup: Setup, cfg: SolveConfig, observables):
+    """Core of the in-loop path: integrate one set-up and reduce `observables`
+    ((label, Observable) pairs, each `reducible`) as the run goes. Traceable
+    (jit, vmap, jvp with `cfg.adjoint="forward"`); a fixed-step `cfg`.
+
+    The state is (chain state, carry) under `solvers.Folding`: after each
+    `StepTo` step, which ends at a save time, the fields of `cfg.fields` are
+    computed (`save_fields`, as `solve_setup` saves them) and each
+    observable's `reduce_update` folds them into its carry; nothing else is
+    kept. The result codes are those of `solve_setup`: non-finite fields at
+    any save, or a non-finite final state or carry, flag the lane; with
+    `energy_tol`, a running max |energy_error| (`MaxEnergyError`) flags the drift.
+
+    Returns ({label: value}, `Result` item, number of diffrax steps).
+    """
+    if cfg.solver not in FIXED_STEP:
+        raise ValueError(f"solve_reduced needs a fixed-step solver ({', '.join(FIXED_STEP)}), got {cfg.solver!r}")
+    dyn = ChainDynamics.from_setup(setup, damped=cfg.damped)
+    y0 = (dyn.u0, dyn.v0, jnp.zeros_like(dyn.v0)) if cfg.damped else (dyn.u0, dyn.v0)
+    ctx = SaveContext(group_matrix(setup), dyn.hamiltonian(dyn.u0, dyn.v0), dyn.input_energy())
+    ts = cfg.save_times()
+    reducers = tuple(o for _, o in observables)
+    check_drift = cfg.energy_tol is not None and "energy_error" in cfg.fields
+    if check_drift:
+        reducers += (MaxEnergyError(),)
+
+    def sample_at(y, d):
+        sample = save_fields(d, y, cfg.fields, ctx)
+        return sample, _all_finite(sample).astype(float)
+
+    sample, finite = sample_at(y0, dyn)
+    carry0 = (finite, tuple(o.reduce_init(setup, ts[0], sample) for o in reducers))
+
+    def fold(carry, t, y, d):
+        sample, finite = sample_at(y, d)
+        return carry[0] * finite, tuple(o.reduce_update(setup, c, t, sample) for o, c in zip(reducers, carry[1]))
+
+    solver = FIXED_STEP[cfg.solver](substeps=cfg.substeps, unroll=cfg.unroll)
+    sol = diffrax.diffeqsolve(
+        diffrax.ODETerm(_folding_field),
+        Folding(solver, fold),
+        t0=0.0,
+        t1=cfg.t_end,
+        dt0=None,
+        y0=(y0, carry0),
+        args=dyn,
+        saveat=diffrax.SaveAt(t1=True),
+        stepsize_controller=diffrax.StepTo(ts=jnp.asarray(ts)),
+        max_steps=cfg.max_steps,
+        adjoint=_adjoint(cfg),
+        throw=False,
+    )
+    y1, (finite, carries) = jax.tree_util.tree_map(lambda x: x[0], sol.ys)
+    values = tuple(o.reduce_finish(setup, c) for o, c in zip(reducers, carries))
+    finite = (finite > 0) & _all_finite((y1, carries))
+    drift = values[-1] > cfg.energy_tol if check_drift else None
+    code = _result(sol.result, finite, drift)
+    return {label: v for (label, _), v in zip(observables, values)}, code, sol.stats["num_steps"]
 
 
 # jax.jit rather than eqx.filter_jit: every leaf of a Setup is an array and the
@@ -398,4 +491,4 @@ DEFAULT_ACCURACY_OF = (obs_mod.EnergyFraction("near"), obs_mod.EnergyFraction("t
 
 
 __all__ = ["DEFAULT_ACCURACY_OF", "SolveConfig", "SolverError", "check_result", "has_damping", "make_config",
-           "observe", "simulate", "solve_setup", "value_pilot", "wrap"]
+           "observe", "simulate", "solve_reduced", "solve_setup", "value_pilot", "wrap"]

@@ -235,6 +235,62 @@ class PEFRL(SymplecticSplitting):
     derivative_step_fraction: ClassVar = 0.25
 
 
+class _TermOfY(diffrax.AbstractTerm):
+    """The term of y from a term of (y, carry) whose vector field does not
+    read the carry (it is called with carry None)."""
+
+    term: diffrax.AbstractTerm
+
+    def vf(self, t, y, args):
+        return self.term.vf(t, (y, None), args)[0]
+
+    def contr(self, t0, t1, **kwargs):
+        return self.term.contr(t0, t1, **kwargs)
+
+    def prod(self, vf, control):
+        return self.term.prod((vf, None), control)[0]
+
+
+class Folding(diffrax.AbstractSolver):
+    """Runs `solver` on the y of a state (y, carry) and folds each new y into
+    the carry: carry_1 = fold(carry_0, t1, y1, args) after the step from t0 to
+    t1. With `StepTo` steps at the save times, the carry reduces the run as it
+    goes (`jaxgran.solve.solve_reduced`), where `SaveAt(ts=...)` would keep
+    every save; `SaveAt(t1=True)` then returns the final y and carry only.
+
+    Its term is one of the whole state (diffrax checks it against y0), whose
+    vector field maps (y, carry) to (dy/dt, 0) without reading the carry:
+    `solver` steps y with it, the carry passed as None.
+
+    Attributes:
+        solver: the solver of y (its term sees y only).
+        fold: `fold(carry, t, y, args) -> carry` (static; traceable).
+    """
+
+    solver: diffrax.AbstractSolver
+    fold: Callable = eqx.field(static=True)
+
+    term_structure: ClassVar = diffrax.AbstractTerm
+    interpolation_cls: ClassVar[Callable[..., diffrax.LocalLinearInterpolation]] = (
+        diffrax.LocalLinearInterpolation
+    )
+
+    def order(self, terms):
+        return self.solver.order(terms)
+
+    def init(self, terms, t0, t1, y0, args):
+        return self.solver.init(_TermOfY(terms), t0, t1, y0[0], args)
+
+    def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
+        y1, _, _, solver_state, result = self.solver.step(_TermOfY(terms), t0, t1, y0[0], args, solver_state,
+                                                          made_jump)
+        state1 = (y1, self.fold(y0[1], t1, y1, args))
+        return state1, None, {"y0": y0, "y1": state1}, solver_state, result
+
+    def func(self, terms, t0, y0, args):
+        return terms.vf(t0, y0, args)
+
+
 FIXED_STEP = {cls.name: cls for cls in (VelocityVerlet, PEFRL)}
 """The fixed-step solvers, by name."""
 
