@@ -41,8 +41,8 @@ from .io import LockedError, lock_file, read_npz, write_json, write_npz
 from .params import check_distinct, lane, stack, validate
 from .scenario import describe, to_dict
 from .solution import FIELDS, SUCCESS, Result, floats_per_save, result_code, result_message
-from .solve import has_damping, make_config, solve_setup, value_pilot, wrap
-from .solvers import DEFAULT_SOLVER, solver_name
+from .solve import has_damping, make_config, solve_reduced, solve_setup, value_pilot, wrap
+from .solvers import DEFAULT_SOLVER, FIXED_STEP, solver_name
 
 
 # ---- result ----------------------------------------------------------------------
@@ -182,10 +182,15 @@ def sweep_from_npz(arrays: dict, meta: dict, path="arrays") -> SweepResult:
 
 def _lane(setup: Setup, cfg, observables: tuple):
     """One lane: solve, reduce to the observables ({label: Observable}), and
-    mark non-finite values as a failure of the lane."""
-    sol = wrap(setup, cfg, *solve_setup(setup, cfg))
-    code = result_code(sol.result)
-    values = {label: jnp.asarray(o(sol), dtype=float) for label, o in observables}
+    mark non-finite values as a failure of the lane. The reductions run in
+    the time loop (`solve_reduced`) when `cfg.in_loop`, else on the saved frames."""
+    if cfg.in_loop:
+        values, result, _ = solve_reduced(setup, cfg, observables)
+    else:
+        sol = wrap(setup, cfg, *solve_setup(setup, cfg))
+        values, result = {label: o(sol) for label, o in observables}, sol.result
+    code = result_code(result)
+    values = {label: jnp.asarray(v, dtype=float) for label, v in values.items()}
     finite = jnp.all(jnp.stack([jnp.all(jnp.isfinite(v)) for v in values.values()]))
     code = jnp.where((code == SUCCESS) & ~finite, result_code(Result.nonfinite), code)
     return values, code
@@ -233,7 +238,10 @@ def _compiled(plan: _Plan, devices: tuple):
 
 
 def _bytes_per_lane(setup: Setup, cfg) -> int:
-    floats = cfg.n_saves * floats_per_save(setup, cfg.fields) + 20 * setup.n_bodies
+    # reduced in the loop, a lane holds one save's fields (the sample being
+    # folded in) instead of all of them
+    saves = 1 if cfg.in_loop else cfg.n_saves
+    floats = saves * floats_per_save(setup, cfg.fields) + 20 * setup.n_bodies
     return 8 * floats * 3  # outputs, the observables' temporaries, and slack
 
 
@@ -501,6 +509,19 @@ class _Checkpoint:
             self._lock = None
 
 
+def _in_loop(in_loop, observables, solver) -> bool:
+    """`sweep(in_loop=...)` resolved against the observables and the solver."""
+    if in_loop is not None and not isinstance(in_loop, (bool, np.bool_)):
+        raise TypeError(f"in_loop must be True, False or None, got {in_loop!r}")
+    frames = [label for label, o in observables if not o.reducible]
+    fixed = solver_name(solver) in FIXED_STEP
+    if in_loop and (frames or not fixed):
+        why = (f"the observables {frames} read the whole trace" if frames else
+               f"solver {solver_name(solver)!r} is adaptive (the reductions need fixed steps)")
+        raise ValueError(f"in_loop=True: {why}; use in_loop=None or False to reduce on saved frames")
+    return bool(in_loop) if in_loop is not None else not frames and fixed
+
+
 def _lane_values(axes: dict, mode: str) -> tuple[dict, tuple[int, ...]]:
     """{axis: value of each lane (lanes first)} and the grid shape. An axis is
     (n,) or, for a whole per-bead array, (n, count)."""
@@ -531,6 +552,7 @@ def sweep(
     devices=None,
     progress: bool | None = None,
     energy_tol: float | None = 1e-3,
+    in_loop: bool | None = None,
     checkpoint=None,
     resume: bool = False,
     accuracy=None,
@@ -578,6 +600,16 @@ def sweep(
             (so not in pipes, logs or notebooks); False also silences the
             failed-lanes warning.
         energy_tol: lanes whose |energy_error| exceeds it are flagged.
+        in_loop: reduce the observables as the integration runs, at the same
+            save times, instead of saving every field at every save and
+            reducing the frames after (`jaxgran.solve.solve_reduced`): a lane
+            then holds no frames, so the default chunks can be larger. The
+            values agree with the frames' to rounding (1e-12). None (default):
+            in the loop when every observable is reducible
+            (`Observable.reducible`) and the solver is a fixed-step one, else
+            on frames (a sweep with one observable that needs the whole trace
+            runs all of them on frames); True: in the loop, refused otherwise;
+            False: on frames. `metadata["reduction"]` says which ran.
         checkpoint: a directory that keeps every finished chunk (written
             atomically: a crash, a kill -9 or a Ctrl-C loses at most the chunk
             in flight), with a manifest holding a fingerprint of the inputs (the
@@ -611,6 +643,7 @@ def sweep(
     if len(set(labels)) != len(labels):
         raise ValueError(f"observable names must be unique, got {labels}")
     fields = tuple(f for f in FIELDS if any(f in o.fields for _, o in obs) or f == "energy_error")
+    in_loop = _in_loop(in_loop, obs, solver)
     # the lanes' values and the stacked set-up of every lane are built here and
     # held for the whole sweep (memory_budget bounds one chunk, not this):
     # refuse them beyond the limit, before building either
@@ -636,7 +669,7 @@ def sweep(
     if dt is None:
         dt = choose_dt_batch(stacked_all, solver=solver)
     cfg = make_config(lane(stacked_all, 0), t_end, save_every=save_every, fields=fields, dt=dt, solver=solver,
-                      energy_tol=energy_tol, damped=has_damping(stacked_all))
+                      energy_tol=energy_tol, damped=has_damping(stacked_all), in_loop=in_loop)
     est = estimate(lane(stacked_all, 0), cfg, n_lanes, outputs_per_lane=len(labels) + 1)
     if est.large and progress is not False and jax.process_index() == 0:
         print(f"jaxgran.sweep: large sweep: {est}; the stacked set-up holds {setup_bytes / 1e6:.3g} MB",
@@ -755,6 +788,7 @@ def sweep(
         "setup": describe(setup),
         "t_end": t_end, "save_every": save_every, "dt": cfg.dt, "solver": solver_name(cfg.solver), "energy_tol": energy_tol,
         "fields": list(fields), "chunk_size": chunk, "devices": n_dev, "processes": n_proc,
+        "reduction": "in-loop" if cfg.in_loop else "frames",
     }
     if pilot is not None:
         metadata["accuracy"] = pilot.as_dict()
