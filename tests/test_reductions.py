@@ -116,7 +116,7 @@ def test_forward_derivative_agrees():
     for label, _ in pairs:
         np.testing.assert_allclose(v_loop[label], v_frames[label], **TOL, err_msg=label)
         assert np.isfinite(dv_frames[label]) and dv_frames[label] != 0, label
-        np.testing.assert_allclose(dv_loop[label], dv_frames[label], rtol=1e-10, err_msg=label)
+        np.testing.assert_allclose(dv_loop[label], dv_frames[label], rtol=1e-12, err_msg=label)  # measured 1e-15
 
 
 def test_a_lane_reduced_in_the_loop_is_counted_smaller():
