@@ -17,9 +17,10 @@ import types
 from ._version import __version__
 
 _SUBMODULES = (
-    "accuracy", "batch", "chain", "contact", "datasets", "devices", "dynamics", "energy", "fit", "fitplots", "io", "materials",
-    "objectives", "observables", "optimise", "params", "plots", "presets", "refine", "reproduce", "results",
-    "scenario", "sensitivity", "signals", "solution", "solve", "solvers", "stepping", "sweeps", "threshold", "traces",
+    "accuracy", "batch", "chain", "contact", "datasets", "devices", "dynamics", "energy", "fit", "fitplots", "io",
+    "materials", "objectives", "observables", "optimise", "params", "plots", "presets", "reductions", "refine",
+    "reproduce", "results", "scenario", "sensitivity", "signals", "solution", "solve", "solvers", "stepping",
+    "sweeps", "threshold", "traces",
 )
 _NAMES = {
     "Accuracy": "accuracy", "PilotReport": "accuracy",
