@@ -6,9 +6,10 @@ loops can compute from their final states. The error of a lane is |value -
 reference| (absolute, as accuracy= states it), the reference being jaxgran at
 the default step / 4 (its own error ~1e-9).
 
-- jaxgran at today's default step (`dt=None`, saves every 1e-6 s as a user's
-  default sweep does) and with `accuracy=1e-4` and `accuracy=1e-3` (the pilot
-  included in the time: only its compile is cached between repeats);
+- jaxgran at today's default step (`dt=None`), and with `accuracy=1e-4` and
+  `accuracy=1e-3` (the pilot included in the time: only its compile is cached
+  between repeats), all saving every t_end / 10 (the observable reads t_end
+  only); and the default step with a user's default saves (every 1 us);
 - numba fastmath prange Verlet and numba prange PEFRL, each at the largest
   step of a ladder (multiples of Verlet's `choose_dt`, scanned upward, stopping
   at the first miss) whose every lane meets the same accuracy.
@@ -97,9 +98,13 @@ def measure(quick: bool) -> dict:
     def jg_run(**kw):
         return jg.sweep(setup, axes, [o], T_END, progress=False, **kw)
 
-    fns["jaxgran default step"] = lambda: jg_run()
+    # the observable reads t_end only, as numba's final state does: saves every t_end / 10
+    # (a user's default sweep saves every 1 us; that row is kept to show what it costs)
+    every = T_END / 10
+    fns["jaxgran default step"] = lambda: jg_run(save_every=every)
+    fns["jaxgran default step, saves every 1 us"] = lambda: jg_run()
     for tol in TOLERANCES:
-        fns[f"jaxgran accuracy={tol:g}"] = lambda tol=tol: jg_run(accuracy=tol)
+        fns[f"jaxgran accuracy={tol:g}"] = lambda tol=tol: jg_run(accuracy=tol, save_every=every)
         for name, batch, method in (("numba prange fastmath verlet", verlet_fm, "verlet"),
                                     ("numba prange pefrl", pefrl, "pefrl")):
             dt, n, err = _numba_step(batch, arr, stacked, ref, tol, method)

@@ -25,12 +25,15 @@ observables need), the step is taken from a pilot:
    every coarser step.
 4. The step is the largest tested h_j whose estimate, the largest over the
    pilot lanes and quantities, is at most `safety` x a (default safety 0.5);
-   if none is, the ladder goes on, down to `max_halvings`. When the coarser
-   rung h_{j-1} was run too (and failed the target), the step is raised
-   towards it, to where the error interpolated between the two rungs'
-   estimates, e(h) = e_j (h / h_j)^g with g = log(e_{j-1} / e_j) / log 2,
-   meets the target, then rounded down to divide the save interval: a
-   factor-2 ladder alone would give away up to half the step.
+   if none is, the ladder goes on, down to `max_halvings`. Only rungs that
+   were run are taken, never a step interpolated between them: lanes the
+   pilot did not run can have larger errors than its own (on a 256-lane fig2
+   preload sweep, the worst lane's error at a given step was 3 to 5 times the
+   worst pilot lane's, where the reflection switches on, 1.4-2 N), and the
+   margin that covers them is the safety factor together with the estimate's
+   own caution (the order clipped, the triangle inequality). A step raised to
+   meet the target exactly on the pilot lanes missed it on other lanes, by up
+   to 2.3x; tests/test_accuracy.py checks every lane of large sweeps.
 
 Derivatives: where a step is chosen for derivatives (`sensitivity`,
 `find_threshold`, `optimise`, `fit`), the quantities are the value and each
@@ -231,17 +234,13 @@ def run_pilot(
     *,
     lanes,
     derivative: bool = False,
-    snap: Callable[[float], float] | None = None,
 ) -> PilotReport:
     """Run the pilot (module doc): `evaluate([h, ...]) -> [({quantity: (L,)
-    values}, (L,) ok), ...]` on the pilot lanes at each step h (the first call
-    asks for the first three steps at once, so that a caller can run them as
-    one batch, and each later call for one); steps from `ladder` (coarsest first),
+    values}, (L,) ok), ...]` on the pilot lanes at each step h (one step per
+    call: a batched loop would run every lane to the finest step's count);
+    steps from `ladder` (coarsest first),
     at least three. Raises ValueError when no step of the ladder meets the
-    tolerance. `snap(h)`: the largest admissible step <= h; with it, a step
-    between the chosen rung and the coarser one that failed is taken where
-    the error, interpolated log-linearly between the two rungs' estimates,
-    meets the target (module doc, step 4)."""
+    tolerance."""
     t0 = time.perf_counter()
     target = accuracy.safety * accuracy.tolerance
     steps: list[float] = []
@@ -251,12 +250,14 @@ def run_pilot(
         raise ValueError("the pilot needs at least three steps")
     errors = orders = None
     chosen = None
-    batches = [ladder[:3]] + [[h] for h in ladder[3:]]
+    batches = [[h] for h in ladder]
     for hs in batches:
         for h, (got, ok) in zip(hs, evaluate(list(hs))):
             steps.append(h)
             vals.append({k: np.asarray(v, dtype=float) for k, v in got.items()})
             oks.append(np.asarray(ok, bool).reshape(-1))
+        if len(steps) < 3:
+            continue
         errors, orders = {}, {}
         for name in vals[0]:
             e, q = error_estimates([v[name] for v in vals], oks, order)
@@ -275,20 +276,6 @@ def run_pilot(
             f"accuracy {accuracy.tolerance:g} was not reached by the pilot down to dt = {steps[-1]:.3g} s "
             f"(estimated errors at that step: {detail}): ask for a looser accuracy, or give dt= explicitly")
     at_dt = {k: float(v[j]) for k, v in errors.items()}
-    if snap is not None and j > 0 and np.all(np.isfinite(worst[j - 1])):
-        # between rung j (meets) and rung j - 1 (fails): e(h) = e_j (h / h_j)^g, g from the two estimates
-        h_j, h_up = steps[j], steps[j - 1]
-        best = h_up
-        for k, v in errors.items():
-            if v[j] > 0:
-                g = max(math.log(v[j - 1] / v[j]) / math.log(h_up / h_j), 1e-3)
-                best = min(best, h_j * (target / v[j]) ** (1.0 / g))
-        h = snap(min(best, h_up) * (1 - 1e-9))
-        if h > h_j:
-            for k, v in errors.items():
-                g = max(math.log(v[j - 1] / v[j]) / math.log(h_up / h_j), 1e-3) if v[j] > 0 else 0.0
-                at_dt[k] = float(v[j] * (h / h_j) ** g)
-            chosen = h
     return PilotReport(
         estimates=tuple(at_dt.items()),
         tolerance=float(accuracy.tolerance), safety=float(accuracy.safety), dt=float(chosen), steps=tuple(steps),
@@ -304,10 +291,8 @@ def choose_step(program, lanes_setup, lanes, *, save_every: float, largest: floa
 
     `program(stacked, substeps) -> ({quantity: (M, ...) values}, (M,) ok)` runs M
     lanes, each with its own traced sub-step count per save interval (one
-    compiled program for every step of the ladder). The first call runs the
-    first three steps for the K lanes at once (3K lanes), each later call one
-    step (K lanes; a second program, reused down the ladder). `lanes`: the
-    pilot lanes' indices, for the report. Steps: `step_ladder(save_every,
+    compiled program for every step of the ladder), one step at a time.
+    `lanes`: the pilot lanes' indices, for the report. Steps: `step_ladder(save_every,
     largest, accuracy.max_halvings)`.
     """
     k = int(np.shape(jax.tree_util.tree_leaves(lanes_setup)[0])[0])
@@ -321,5 +306,4 @@ def choose_step(program, lanes_setup, lanes, *, save_every: float, largest: floa
         return [({q: v[j] for q, v in vals.items()}, ok[j]) for j in range(len(hs))]
 
     ladder = step_ladder(save_every, largest, accuracy.max_halvings)
-    return run_pilot(evaluate, ladder, accuracy, order, lanes=lanes, derivative=derivative,
-                     snap=lambda h: save_every / math.ceil(save_every / h * (1 - 1e-12)))
+    return run_pilot(evaluate, ladder, accuracy, order, lanes=lanes, derivative=derivative)

@@ -48,11 +48,6 @@ def test_run_pilot_takes_the_largest_step_that_meets_the_tolerance():
     true = C * np.asarray(rep.steps) ** 4
     assert rep.dt == ladder[int(np.flatnonzero(true <= 5e-4)[0])]
     assert rep.estimate["q"] <= 5e-4 + 1e-12
-    # with steps between the rungs (any divisor of 1e-4 s), the step rises towards the failed rung,
-    # and its true error still meets the target
-    fine = run_pilot(evaluate, ladder, Accuracy(1e-3), 4, lanes=[0], snap=lambda h: 1e-4 / np.ceil(1e-4 / h))
-    assert rep.dt < fine.dt < 2 * rep.dt
-    assert C * fine.dt**4 <= 5e-4
     with pytest.raises(ValueError, match="accuracy 1e-30 was not reached"):
         run_pilot(evaluate, ladder, Accuracy(1e-30), 4, lanes=[0])
 
@@ -127,6 +122,14 @@ def test_every_lane_of_a_large_sweep_meets_the_accuracy_far_from_the_pilot():
             assert np.abs(res.observables[k] - ref[k]).max() <= a
         # a force in N is held to the same absolute tolerance in N
         assert np.abs(res.observables["peak_gauge_ptfe4"] - ref["peak_gauge_ptfe4"]).max() <= a
+    # an instantaneous share at t_end, saved every T / 10, so that steps up to 8x the default
+    # are open to the pilot: the steepest case (the worst lane's error is 3-5x the worst pilot lane's)
+    at_end = jg.observables.EnergyFraction("near", at=T)
+    F = {"magnetic_force": np.linspace(0, 5, 256)}
+    ref = jg.sweep(s, F, [at_end], T, save_every=T / 10, dt=jg.choose_dt(s) / 4, progress=False).observables
+    for a in (1e-3, 1e-4):
+        res = jg.sweep(s, F, [at_end], T, save_every=T / 10, accuracy=a, progress=False)
+        assert np.abs(res.observables[at_end.name] - ref[at_end.name]).max() <= a
 
 
 @pytest.mark.slow
