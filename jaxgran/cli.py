@@ -122,7 +122,7 @@ def cmd_simulate(args) -> int:
         # refusals (jaxgran.estimate) come here; with --accuracy, at the default step
         # first, and again at the pilot's (simulate checks its own configuration)
         _note(estimate(setup, make_config(setup, **run)))
-        sol = simulate(setup, **run, throw=False, accuracy=acc)
+        sol = simulate(setup, **run, throw=False, accuracy=acc, progress=False if args.quiet else None)
     except ValueError as e:
         raise SystemExit(f"error: {e}") from None
     if sol.pilot is not None:
@@ -153,7 +153,7 @@ def cmd_reproduce(args) -> int:
 
     only = None if args.only is None else [x.strip() for x in args.only.split(",") if x.strip()]
     try:
-        reproduce(out=args.out, only=only, fast=args.fast, pdf=args.pdf)
+        reproduce(out=args.out, only=only, fast=args.fast, pdf=args.pdf, progress=False if args.quiet else None)
     except ValueError as e:
         raise SystemExit(f"error: {e}") from None
     return 0
@@ -748,6 +748,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--accuracy", type=float, metavar="A",
                    help="absolute tolerance on the final reflected and transmitted energy fractions: the step from a pilot (not with --dt)")
     s.add_argument("--out", default="run.npz", help="output .nc (netCDF4) or .npz (default run.npz)")
+    s.add_argument("--quiet", action="store_true",
+                   help="no progress bar (by default one appears, on a terminal, for a run estimated over 10 s)")
     s.set_defaults(func=cmd_simulate)
 
     s = sub.add_parser("preset", help="print a preset as a scenario TOML file")
@@ -888,6 +890,7 @@ progress:
     s.add_argument("--only", help="comma list of fig1,fig2,fig3,reverse,threshold,dissipation")
     s.add_argument("--fast", action="store_true", help="reduced sizes (for tests, < 2 min)")
     s.add_argument("--pdf", action="store_true", help="also write PDF figures")
+    s.add_argument("--quiet", action="store_true", help="no progress bar (by default one on a terminal's stderr)")
     s.set_defaults(func=cmd_reproduce)
     return p
 

@@ -9,6 +9,7 @@ the paper: each row gives the paper's value, ours, and the definition we used.
 from __future__ import annotations
 
 import os
+import sys
 import time
 
 import equinox as eqx
@@ -30,8 +31,32 @@ from .solve import simulate
 PARTS = ("fig1", "fig2", "fig3", "reverse", "threshold", "dissipation")
 
 
+#: The bar of the reproduction in progress (None: none shown).
+_BAR = [None]
+
+
 def _log(msg: str) -> None:
-    print(f"[jaxgran reproduce {time.strftime('%H:%M:%S')}] {msg}", flush=True)
+    """A timestamped line on stdout; with a bar, it also moves the bar by one
+    step (each line opens a step) and prints above it."""
+    line = f"[jaxgran reproduce {time.strftime('%H:%M:%S')}] {msg}"
+    bar = _BAR[0]
+    if bar is None:
+        print(line, flush=True)
+        return
+    if bar.n < bar.total and getattr(bar, "_opened", False):
+        bar.update(1)
+    bar._opened = True
+    bar.write(line, file=sys.stdout)
+    bar.set_postfix_str(msg.split(":")[0], refresh=True)
+
+
+def _plan(parts, fast: bool) -> int:
+    """The steps `reproduce` logs (each `_log` line opens one)."""
+    n = 0
+    if "fig1" in parts or "fig2" in parts:
+        n += 3 + (0 if fast else 6)
+    n += 2 * ("reverse" in parts) + ("threshold" in parts) + ("dissipation" in parts) + ("fig3" in parts)
+    return n + 1  # drawing the figures
 
 
 def _np(x):
@@ -538,7 +563,8 @@ def _variant(setup: Setup, kind: str) -> Setup:
     raise ValueError(kind)
 
 
-def reproduce(out: str = "jaxgran-out", only=None, fast: bool = False, pdf: bool = False) -> dict:
+def reproduce(out: str = "jaxgran-out", only=None, fast: bool = False, pdf: bool = False,
+              progress: bool | None = None) -> dict:
     """Run the reproduction, write figures and `report.{json,md}` into `out`.
 
     Args:
@@ -548,11 +574,31 @@ def reproduce(out: str = "jaxgran-out", only=None, fast: bool = False, pdf: bool
         fast: reduced sizes (Fig. 3 on a 5x shorter chain, a coarse threshold
             search, no sensitivity reruns, 3 dissipation lanes instead of 6).
         pdf: also write PDF figures.
+        progress: a tqdm bar on stderr over the runs (and one in simulated
+            time inside the long Fig. 3 run); None (default): only where
+            stderr is a terminal.
     """
     parts = PARTS if only is None else tuple(only)
     unknown = [p for p in parts if p not in PARTS]
     if unknown:
         raise ValueError(f"--only: unknown part(s) {unknown}; valid: {', '.join(PARTS)}")
+    try:
+        show = bool(progress) if progress is not None else sys.stderr.isatty()
+    except (AttributeError, ValueError):
+        show = False
+    from tqdm import tqdm
+
+    with tqdm(total=_plan(parts, fast), desc="reproduce", unit="run", file=sys.stderr, disable=not show) as bar:
+        _BAR[0] = None if not show else bar
+        try:
+            report = _reproduce(out, parts, fast, pdf, show)
+            bar.update(bar.total - bar.n)
+        finally:
+            _BAR[0] = None
+    return report
+
+
+def _reproduce(out, parts, fast: bool, pdf: bool, show: bool) -> dict:
     os.makedirs(out, exist_ok=True)
     t0 = time.time()
     report = {"jaxgran_version": __version__, "fast": fast, "parts": list(parts), "runs": {}, "rows": []}
@@ -598,7 +644,8 @@ def reproduce(out: str = "jaxgran-out", only=None, fast: bool = False, pdf: bool
             s3 = _shorter_fig3(5)
             t3 = 4e-3
         _log(f"fig3: {s3.n_beads} beads, {t3 * 1e3:g} ms")
-        sol3 = simulate(s3, t3, save_every=5e-6, fields=("u", "contact_force", "segment_energy", "energy_error"))
+        sol3 = simulate(s3, t3, save_every=5e-6, fields=("u", "contact_force", "segment_energy", "energy_error"),
+                        progress=None if show else False)
         report["runs"]["fig3"] = {"setup": describe(s3), "t_end": t3, "dt": sol3.dt}
         res["fig3"] = (sol3, analyse_fig3(sol3))
 

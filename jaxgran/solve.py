@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+import sys
 
 import diffrax
 import equinox as eqx
@@ -24,7 +25,7 @@ from ._fields import param_specs
 from .chain import Setup
 from .dynamics import ChainDynamics
 from .energy import energy_groups, group_matrix
-from .estimate import check_limits
+from .estimate import check_limits, estimate
 from .observables import MaxEnergyError
 from .params import validate
 from .solution import (
@@ -73,6 +74,7 @@ class SolveConfig:
     unroll: int = 2
     damped: bool = True
     in_loop: bool = False
+    progress: bool = False
 
     @property
     def n_saves(self) -> int:
@@ -211,6 +213,9 @@ def solve_setup(setup: Setup, cfg: SolveConfig, substeps=None):
     ts = jnp.asarray(cfg.save_times())
 
     def save_fn(t, y, args):
+        if cfg.progress:
+            # one host call per save interval, not per step, and only when asked (`simulate(progress=)`)
+            jax.debug.callback(_progress_tick, t)
         return save_fields(args, y, cfg.fields, ctx)
 
     if cfg.solver in FIXED_STEP:
@@ -244,6 +249,29 @@ def solve_setup(setup: Setup, cfg: SolveConfig, substeps=None):
     code = _result(sol.result, _all_finite(out), drift)
     n_steps = sol.stats["num_steps"]
     return out, code, n_steps
+
+
+#: The bar a `simulate(progress=True)` run moves (one run at a time: the CLI's and reproduce's).
+_BAR = [None]
+
+
+def _progress_tick(t) -> None:
+    bar = _BAR[0]
+    if bar is not None:
+        bar.update(float(t) - bar.n)
+
+
+def _show_progress(progress, est) -> bool:
+    """progress=None: a bar only for a run estimated to take longer than
+    `jaxgran.estimate.LARGE_SECONDS`, and only where stderr is a terminal."""
+    if progress is not None:
+        return bool(progress)
+    from .estimate import LARGE_SECONDS
+
+    try:
+        return est.seconds > LARGE_SECONDS and sys.stderr.isatty()
+    except (AttributeError, ValueError):
+        return False
 
 
 def _adjoint(cfg: SolveConfig):
@@ -421,6 +449,7 @@ def simulate(
     memory_limit: float | None = None,
     accuracy=None,
     accuracy_of=None,
+    progress: bool | None = False,
 ) -> Solution:
     """Integrate `setup` from t = 0 to `t_end` seconds.
 
@@ -454,6 +483,12 @@ def simulate(
         accuracy_of: the observables (names or `Observable`s) the tolerance
             applies to; default: the final energy fractions on the near
             (reflected) and transmitted sides.
+        progress: a tqdm bar on stderr in simulated time (us), moved once per
+            save interval by a host callback (so off by default: the callback
+            costs a little every save and is compiled into the run). None: a
+            bar only for a run estimated to take over
+            `jaxgran.estimate.LARGE_SECONDS` when stderr is a terminal (what
+            the CLI does).
 
     Returns:
         A `Solution`.
@@ -479,7 +514,20 @@ def simulate(
         setup, t_end, save_every=save_every, fields=fields, dt=dt, solver=solver, rtol=rtol, atol=atol,
         max_steps=max_steps, adjoint=adjoint, energy_tol=energy_tol, memory_limit=memory_limit,
     )
-    sol = wrap(setup, cfg, *_solve_jit(setup, cfg))
+    if progress is not False and _show_progress(progress, estimate(setup, cfg)):
+        from tqdm import tqdm
+
+        cfg = dataclasses.replace(cfg, progress=True)
+        with tqdm(total=cfg.t_end, desc="simulate", unit="s", unit_scale=True, file=sys.stderr,
+                  bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.3g}/{total:.3g} s [{elapsed}<{remaining}]") as bar:
+            _BAR[0] = bar
+            try:
+                sol = wrap(setup, cfg, *jax.block_until_ready(_solve_jit(setup, cfg)))
+                bar.update(cfg.t_end - bar.n)
+            finally:
+                _BAR[0] = None
+    else:
+        sol = wrap(setup, cfg, *_solve_jit(setup, cfg))
     if pilot is not None:
         sol = dataclasses.replace(sol, pilot=pilot)
     return check_result(sol) if throw else sol
