@@ -195,7 +195,7 @@ def cmd_sweep(args) -> int:
     ckpt = args.checkpoint or default_checkpoint(args.out)
     try:
         res = sweep(setup, axes, args.observable or ["reflected_fraction"], run.pop("t_end"), mode=args.mode,
-                    chunk_size=args.chunk_size, memory_budget=args.memory_budget, checkpoint=ckpt,
+                    chunk_size=args.chunk_size, chunk_memory=args.chunk_memory, checkpoint=ckpt,
                     resume=args.resume, progress=False if args.quiet else None, accuracy=acc, **run)
     except ValueError as e:
         raise SystemExit(f"error: {e}") from None
@@ -790,9 +790,11 @@ progress:
     s.add_argument("--accuracy", type=float, metavar="A",
                    help="absolute tolerance on every observable, in its unit: the largest step a pilot on a few lanes spanning the sweep says meets it (not with --dt)")
     s.add_argument("--chunk-size", dest="chunk_size", type=int, help="lanes per compiled call")
-    s.add_argument("--memory-budget", dest="memory_budget", type=float, default=2e9,
-                   help="bytes of one chunk's working memory (sets the default chunk size; the whole sweep also "
-                        "holds the stacked set-up of all lanes, ~0.5 KB a lane for fig2)")
+    s.add_argument("--chunk-memory", "--memory-budget", dest="chunk_memory", type=float, default=2e9,
+                   metavar="BYTES",
+                   help="bytes of one chunk's working memory (sets the default chunk size; not the whole process, "
+                        "which also holds the stacked set-up of all lanes, ~0.5 KB a lane for fig2; "
+                        "--memory-budget is its former name)")
     s.add_argument("--out", default="sweep.npz", help="output .nc (netCDF4) or .npz (default sweep.npz)")
     s.add_argument("--checkpoint", metavar="DIR",
                    help="directory for the finished chunks (default: OUT.jaxgran-chunks beside --out)")

@@ -1,5 +1,5 @@
 """Parameter sweeps: many lanes of one set-up in one compiled, vmapped program,
-reduced to named observables inside it, chunked to a memory budget, sharded
+reduced to named observables inside it, chunked to a per-chunk memory bound, sharded
 over local devices and over processes (`jax.distributed`).
 
 Three layers: `sweep` checks and converts (axes, observables, options); the
@@ -22,6 +22,7 @@ import math
 import os
 import sys
 import time
+import warnings
 
 import equinox as eqx
 import jax
@@ -254,13 +255,13 @@ _CHUNK_WORK_ACCELERATOR = 2e10
 _FORCE_EVALS = {"verlet": 1, "pefrl": 4, "tsit5": 6, "dopri5": 6, "dopri8": 12}
 
 
-def _default_chunk(setup: Setup, cfg, n_lanes: int, n_dev: int, memory_budget: float, platform: str) -> int:
-    """Lanes per chunk when `chunk_size` is not given: at most `memory_budget`
+def _default_chunk(setup: Setup, cfg, n_lanes: int, n_dev: int, chunk_memory: float, platform: str) -> int:
+    """Lanes per chunk when `chunk_size` is not given: at most `chunk_memory`
     bytes and about two seconds of work per device (see `_CHUNK_WORK`), then
     evened out over the chunks so that the last one is not mostly padding.
     A function of the inputs alone (never of timings or free memory), so a
     resumed sweep cuts its lanes into the same chunks."""
-    by_memory = max(1, int(memory_budget // _bytes_per_lane(setup, cfg)))
+    by_memory = max(1, int(chunk_memory // _bytes_per_lane(setup, cfg)))
     steps = max(1, math.ceil(cfg.t_end / cfg.dt * (1 - 1e-9)))
     per_lane = steps * _FORCE_EVALS.get(cfg.solver, 6) * setup.n_bodies
     by_work = n_dev * max(1, int(_CHUNK_WORK.get(platform, _CHUNK_WORK_ACCELERATOR) // per_lane))
@@ -548,7 +549,7 @@ def sweep(
     dt: float | None = None,
     solver=DEFAULT_SOLVER,
     chunk_size: int | None = None,
-    memory_budget: float = 2e9,
+    chunk_memory: float = 2e9,
     devices=None,
     progress: bool | None = None,
     energy_tol: float | None = 1e-3,
@@ -556,6 +557,7 @@ def sweep(
     checkpoint=None,
     resume: bool = False,
     accuracy=None,
+    memory_budget: float | None = None,
 ) -> SweepResult:
     """Sweep `setup` over parameter axes and reduce each lane to observables.
 
@@ -578,11 +580,11 @@ def sweep(
             (`jaxgran.accuracy`); the pilot's report is in
             `metadata["accuracy"]`. Not with `dt`. None (default): the
             solver's default step (|energy_error| ~ 1e-6).
-        chunk_size: lanes per compiled call. Default: at most `memory_budget`
+        chunk_size: lanes per compiled call. Default: at most `chunk_memory`
             bytes and about 2 s of work per device on a CPU (much more on GPUs),
             evened out over the chunks; a function of the inputs only, never of
             timings, so the same inputs always give the same chunks (and bits).
-        memory_budget: bytes of ONE CHUNK's working memory (its lanes' saved
+        chunk_memory: bytes of ONE CHUNK's working memory (its lanes' saved
             fields, the observables' temporaries and slack), which sets the
             default chunk size; not the memory of the whole sweep. Besides the
             chunk in flight, the sweep holds the stacked set-up of every lane
@@ -591,7 +593,8 @@ def sweep(
             the lanes' axis values and the results (8 bytes per observable per
             lane), and the temporaries of building and checking the stack
             (a few times its size, briefly). A large sweep prints its estimate
-            first.
+            first. (Called `memory_budget` before; that name still works, with
+            a DeprecationWarning: it was never a budget for the process.)
         devices: local devices to shard lanes over (default: all local devices).
         progress: a tqdm bar on stderr, in lanes, that moves once per chunk
             (hence the ~2 s default chunks: a bar that moved within a chunk
@@ -645,7 +648,7 @@ def sweep(
     fields = tuple(f for f in FIELDS if any(f in o.fields for _, o in obs) or f == "energy_error")
     in_loop = _in_loop(in_loop, obs, solver)
     # the lanes' values and the stacked set-up of every lane are built here and
-    # held for the whole sweep (memory_budget bounds one chunk, not this):
+    # held for the whole sweep (chunk_memory bounds one chunk, not this):
     # refuse them beyond the limit, before building either
     n_lanes = math.prod(len(v) for v in axes.values()) if mode == "product" else len(next(iter(axes.values())))
     setup_bytes = n_lanes * 8 * sum(int(np.size(x)) for x in jax.tree_util.tree_leaves(setup))
@@ -677,9 +680,13 @@ def sweep(
     devices = list(jax.local_devices() if devices is None else devices)
     if not devices:
         raise ValueError("devices must name at least one device (default: all local devices)")
-    if chunk_size is None and not (isinstance(memory_budget, (int, float)) and math.isfinite(memory_budget)
-                                   and memory_budget > 0):
-        raise ValueError(f"memory_budget must be a positive number of bytes, got {memory_budget!r}")
+    if memory_budget is not None:
+        warnings.warn("sweep(memory_budget=) is now chunk_memory=: it bounds one chunk's working memory, not the "
+                      "whole process (see the docstring)", DeprecationWarning, stacklevel=2)
+        chunk_memory = memory_budget
+    if chunk_size is None and not (isinstance(chunk_memory, (int, float)) and math.isfinite(chunk_memory)
+                                   and chunk_memory > 0):
+        raise ValueError(f"chunk_memory must be a positive number of bytes, got {chunk_memory!r}")
     if chunk_size is not None and (isinstance(chunk_size, bool) or not isinstance(chunk_size, (int, np.integer))
                                    or chunk_size < 1):
         raise ValueError(f"chunk_size must be a positive integer, got {chunk_size!r}")
@@ -694,7 +701,7 @@ def sweep(
     # the chunking follows from the share, not from this process's lanes, so that
     # every process (and every resume) cuts the same chunks and has the same fingerprint
     if chunk_size is None:
-        chunk_size = _default_chunk(setup, cfg, share, n_dev, memory_budget, platform)
+        chunk_size = _default_chunk(setup, cfg, share, n_dev, chunk_memory, platform)
     chunk = min(chunk_size, max(share, 1))
     chunk = n_dev * math.ceil(chunk / n_dev)
     n_chunks = math.ceil(len(mine) / chunk)

@@ -13,7 +13,7 @@ T = 2e-4
 
 @pytest.mark.parametrize("kwargs, match", [
     ({"devices": []}, "devices must name at least one device"),
-    ({"memory_budget": float("nan")}, "memory_budget must be a positive number of bytes"),
+    ({"chunk_memory": float("nan")}, "chunk_memory must be a positive number of bytes"),
     ({"chunk_size": 0}, "chunk_size must be a positive integer"),
     ({"save_every": 0.0}, "save_every must be > 0"),
 ])
@@ -200,3 +200,10 @@ def test_messages_name_the_argument(make, match):
 def test_whitespace_inside_a_parameter_name_is_ignored():
     s = jg.presets.fig2()
     assert jg.params.resolve(s, " steel.mass [3] ").name == "steel.mass[3]"
+
+
+def test_memory_budget_is_the_former_name_of_chunk_memory():
+    s = jg.presets.fig2()
+    with pytest.warns(DeprecationWarning, match="chunk_memory"), \
+            pytest.raises(ValueError, match="chunk_memory must be a positive number of bytes"):
+        jg.sweep(s, {"magnetic_force": [1.0]}, ["reflected_fraction"], 6.2e-4, memory_budget=float("nan"))
