@@ -97,8 +97,12 @@ class Accuracy:
                 raise ValueError(f"accuracy: {name} must be an integer >= {lowest}, got {x!r}")
 
 
-def as_accuracy(accuracy) -> Accuracy | None:
-    """None, an `Accuracy`, or a positive number (the tolerance) -> Accuracy or None."""
+def as_accuracy(accuracy, dt=None) -> Accuracy | None:
+    """None, an `Accuracy`, or a positive number (the tolerance) -> Accuracy or
+    None. `dt`: the caller's explicit step, refused beside an accuracy (which
+    chooses the step)."""
+    if accuracy is not None and dt is not None:
+        raise ValueError("give dt= or accuracy=, not both: accuracy chooses the step")
     if accuracy is None or isinstance(accuracy, Accuracy):
         return accuracy
     if isinstance(accuracy, (bool, np.bool_)):

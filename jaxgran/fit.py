@@ -807,11 +807,9 @@ def _stack(trees):
 
 def _run(problems: list[_Problem], solver, dt=None, accuracy=None) -> list[FitResult]:
     """Fit `problems` (one, or several sharing structure and data, vmapped)."""
-    acc = as_accuracy(accuracy)
+    acc = as_accuracy(accuracy, dt)
     pilot = None
     if acc is not None:
-        if dt is not None:
-            raise ValueError("give dt= or accuracy=, not both: accuracy chooses the step")
         reports = [_pilot_dt(p, acc) for p in problems]
         pilot = min(reports, key=lambda r: r.dt)
         dt = pilot.dt

@@ -523,11 +523,9 @@ def prepare(
     Z = _starting_points(reparam, start, int(starts), int(seed))
     fields = tuple(dict.fromkeys((*objective.fields, "energy_error")))
     damped = has_damping(setup) or any(p.base in param_specs(setup.dissipation) for p in resolved)
-    acc = as_accuracy(accuracy)
+    acc = as_accuracy(accuracy, dt)
     pilot = None
     if acc is not None:
-        if dt is not None:
-            raise ValueError("give dt= or accuracy=, not both: accuracy chooses the step")
         pcfg = make_config(setup, t_end, save_every=save_every, fields=fields, dt=save_every, solver=solver,
                            adjoint="forward", energy_tol=energy_tol, damped=damped)
         pilot = _step_pilot(setup, reparam, Z, objective, pcfg, acc, solver, int(seed),

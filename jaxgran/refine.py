@@ -50,6 +50,7 @@ import math
 import numpy as np
 
 from . import observables as obs_mod
+from .accuracy import as_accuracy
 from .observables import Observable
 from .sensitivity import sensitivity
 from .solution import SUCCESS, result_message
@@ -268,8 +269,7 @@ def refine_crossings(
     # 1. coarse pass: lane-major zipped lanes, reshaped to (K, n_coarse)
     xs = np.linspace(lo, hi, n_coarse)
     axes = {param: np.tile(xs, k), **{name: np.repeat(v, n_coarse) for name, v in lanes.items()}}
-    if accuracy is not None and dt is not None:
-        raise ValueError("give dt= or accuracy=, not both: accuracy chooses the step")
+    as_accuracy(accuracy, dt)  # refused together, before the coarse pass
     coarse = sweep(setup, axes, [obs], t_end, mode="zip", dt=dt, save_every=save_every, progress=False,
                    accuracy=accuracy)
     pilot = coarse.metadata.get("accuracy")

@@ -207,11 +207,9 @@ def sensitivity(
     obs_mod.check_covered(pairs, lanes, t_end)
     # d/d(a dissipation coefficient) at zero needs the dissipative force
     damped = has_damping(lanes) or any(p.base in param_specs(setup.dissipation) for p in resolved)
-    acc = as_accuracy(accuracy)
+    acc = as_accuracy(accuracy, dt)
     pilot = None
     if acc is not None:
-        if dt is not None:
-            raise ValueError("give dt= or accuracy=, not both: accuracy chooses the step")
         pilot = derivative_pilot(lanes, observable, names, resolved, t_end, accuracy=acc, solver=solver,
                                  save_every=check_time("save_every", save_every), fields=fields,
                                  energy_tol=energy_tol, damped=damped)

@@ -494,13 +494,11 @@ def simulate(
         A `Solution`.
     """
     validate(setup)
-    acc = as_accuracy(accuracy)
+    acc = as_accuracy(accuracy, dt)
     pilot = None
     if acc is None and accuracy_of is not None:
         raise ValueError("accuracy_of= names what accuracy= applies to; give accuracy= too")
     if acc is not None:
-        if dt is not None:
-            raise ValueError("give dt= or accuracy=, not both: accuracy chooses the step")
         t_end = check_time("t_end", t_end)
         pairs = obs_mod.resolve_many(DEFAULT_ACCURACY_OF if accuracy_of is None else accuracy_of)
         obs_mod.check_covered(pairs, setup, t_end)

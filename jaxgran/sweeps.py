@@ -661,11 +661,9 @@ def sweep(
     n_lanes = int(np.prod(shape))
     stacked_all = stack(setup, values)
     obs_mod.check_covered(obs, stacked_all, t_end)
-    acc = as_accuracy(accuracy)
+    acc = as_accuracy(accuracy, dt)
     pilot = None
     if acc is not None:
-        if dt is not None:
-            raise ValueError("give dt= or accuracy=, not both: accuracy chooses the step")
         pilot = value_pilot(stacked_all, obs, t_end, save_every=save_every, fields=fields, solver=solver,
                             energy_tol=energy_tol, accuracy=acc, damped=has_damping(stacked_all))
         dt = pilot.dt
