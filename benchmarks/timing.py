@@ -1,0 +1,95 @@
+"""Timing and verdicts shared by the benchmark modules.
+
+Every timed row keeps each repeat's time and reports the median and the
+min-max. Callables that are compared run interleaved (A B A B ...), and a
+ratio against a baseline is taken round by round (A / B within one round), so
+that a slow spell on this shared machine hits both sides of a ratio.
+
+A target gets one of three verdicts:
+- "met": the worst repeat meets it (the slowest run for a rate, the worst
+  round's ratio for "at most k x" / "at least k x", the fits to the min-times
+  and to the max-times for a scaling exponent);
+- "marginal": only the median meets it;
+- "not met": the median misses it.
+A target on a count or a value (solves, objective, memory) has no repeats:
+"met" or "not met".
+"""
+
+from __future__ import annotations
+
+import itertools
+import statistics
+import time
+
+MET, MARGINAL, NOT_MET = "met", "marginal", "not met"
+_groups = itertools.count()
+
+
+def spread(times) -> dict:
+    """{median_s, min_s, max_s, repeats, times_s} of a list of times (s)."""
+    times = [float(t) for t in times]
+    return {"median_s": statistics.median(times), "min_s": min(times), "max_s": max(times), "repeats": len(times),
+            "times_s": times}
+
+
+def interleaved(fns: dict, repeats: int, inner: int = 1) -> dict:
+    """Call each callable once (its first call, which compiles: timed apart as
+    'first_s' and never counted as a repeat), then `repeats` rounds A B A B ...
+    A repeat is `inner` calls back to back, timed together and divided by
+    `inner` (for runs of ~1 ms, so that one scheduler hiccup does not decide
+    a repeat). Returns per name: spread() of the repeats, 'first_s', 'value'
+    (the first call's result) and 'group' (an id shared by the callables of
+    one call, whose i-th repeats ran in the same round)."""
+    group = next(_groups)
+    first, times, values = {}, {k: [] for k in fns}, {}
+    for k, f in fns.items():
+        t = time.perf_counter()
+        values[k] = f()
+        first[k] = time.perf_counter() - t
+    for _ in range(repeats):
+        for k, f in fns.items():
+            t = time.perf_counter()
+            for _ in range(inner):
+                f()
+            times[k].append((time.perf_counter() - t) / inner)
+    return {k: {**spread(times[k]), "first_s": first[k], "value": values[k], "group": group} for k in fns}
+
+
+def round_ratios(a, b) -> dict:
+    """Per-round ratios a_i / b_i of two timings from one interleaved call
+    (dicts with 'times_s', or lists): {median, min, max, rounds}."""
+    ta = a["times_s"] if isinstance(a, dict) else a
+    tb = b["times_s"] if isinstance(b, dict) else b
+    if len(ta) != len(tb) or not ta:
+        raise ValueError("round ratios need the same number of rounds on both sides")
+    r = [x / y for x, y in zip(ta, tb)]
+    return {"median": statistics.median(r), "min": min(r), "max": max(r), "rounds": r}
+
+
+def verdict(worst_ok: bool, median_ok: bool | None = None) -> str:
+    """Met when the worst repeat meets the target, marginal when only the
+    median does, else not met (median_ok=None: a target without repeats)."""
+    if worst_ok:
+        return MET
+    return MARGINAL if (median_ok if median_ok is not None else False) else NOT_MET
+
+
+def at_most(ratio: dict, k: float) -> str:
+    """Verdict of "A <= k x B" from round_ratios(A, B): the worst round is the largest ratio."""
+    return verdict(ratio["max"] <= k, ratio["median"] <= k)
+
+
+def at_least(ratio: dict, k: float) -> str:
+    """Verdict of "A >= k x B" (a speed-up) from round_ratios: the worst round is the smallest ratio."""
+    return verdict(ratio["min"] >= k, ratio["median"] >= k)
+
+
+def fmt_ratio(ratio: dict) -> str:
+    return f"{ratio['median']:.2f}x median ({ratio['min']:.2f}-{ratio['max']:.2f} over {len(ratio['rounds'])} rounds)"
+
+
+def fmt_time(t: dict) -> str:
+    """'median (min-max)' in ms, or one value for a single run."""
+    if t.get("repeats", 1) <= 1:
+        return f"{t['median_s'] * 1e3:.1f} ms (1 run)"
+    return f"{t['median_s'] * 1e3:.1f} ms ({t['min_s'] * 1e3:.1f}-{t['max_s'] * 1e3:.1f})"
