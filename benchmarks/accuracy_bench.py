@@ -1,7 +1,7 @@
 """accuracy= sweeps against numba at equal accuracy on every lane.
 
-The case: a fig2 preload sweep (magnetic_force 0..5 N, 1024 lanes; --quick 256),
-t_end 1 ms, the near-side (reflected) energy fraction at t_end, which the numba
+The case: a fig2 preload sweep (magnetic_force 0..5 N, 1024 lanes, in the full
+run and in --quick, which takes fewer repeats), t_end 1 ms, the near-side (reflected) energy fraction at t_end, which the numba
 loops can compute from their final states. The error of a lane is |value -
 reference| (absolute, as accuracy= states it), the reference being jaxgran at
 the default step / 4 (its own error ~1e-9).
@@ -14,11 +14,14 @@ the default step / 4 (its own error ~1e-9).
   step of a ladder (multiples of Verlet's `choose_dt`, scanned upward, stopping
   at the first miss) whose every lane meets the same accuracy.
 
-jaxgran runs on every local device (the parent runs this module in a process
-with one XLA host device per core; the device count is printed with the rows);
-numba's prange uses every core. Each method's time is kept per repeat, in
-interleaved rounds (A B C ... A B C ...), so that ratios can be taken round by
-round.
+jaxgran runs on every local device (`accuracy_rows` runs this module in a
+process with one XLA host device per core; the device count is printed with
+the rows); numba's prange uses every core. Each method's time is kept per
+repeat, in interleaved rounds (`benchmarks.timing.interleaved`), so that
+ratios are taken round by round.
+
+`accuracy_rows(bench)` and `accuracy_targets(res, target)` are what the main
+benchmark calls (as `design_bench.design_rows` / `design_targets`).
 
     python -m benchmarks.accuracy_bench [--quick]   # prints one JSON line last
 """
@@ -27,7 +30,9 @@ from __future__ import annotations
 
 import argparse
 import json
-import time
+import os
+import subprocess
+import sys
 
 import jax
 import numpy as np
@@ -37,6 +42,7 @@ jax.config.update("jax_enable_x64", True)
 import jaxgran as jg  # noqa: E402
 
 from . import baselines  # noqa: E402
+from .timing import at_least, fmt_ratio, interleaved, round_ratios, verdict  # noqa: E402
 
 T_END = 1e-3
 TOLERANCES = (1e-4, 1e-3)
@@ -78,14 +84,14 @@ def _numba_step(batch, arr, stacked, ref, tol, method):
 
 
 def measure(quick: bool) -> dict:
-    lanes = 256 if quick else 1024
-    repeats = 3 if quick else 5
+    lanes = 1024
+    repeats = 2 if quick else 5
     setup = jg.presets.fig2()
     F = np.linspace(0.0, 5.0, lanes)
     o = jg.observables.EnergyFraction("near", at=T_END)
     axes = {"magnetic_force": F}
     stacked = jg.params.stack(setup, axes)
-    ref = jg.sweep(setup, axes, [o], T_END, dt=jg.choose_dt(setup) / 4, progress=False,
+    ref = jg.sweep(setup, axes, [o], T_END, dt=jg.choose_dt(setup) / 4, save_every=T_END / 10, progress=False,
                    energy_tol=None).observables[o.name]
 
     dyn = jax.vmap(jg.dynamics)(stacked)
@@ -112,27 +118,63 @@ def measure(quick: bool) -> dict:
             fns[key] = lambda batch=batch, dt=dt, n=n: batch(*arr, True, dt, n)
             errors[key] = err
             notes[key] = f"dt={dt:.3g}s, {n} steps"
-    # first calls (compiles; the pilot's programs too), then interleaved rounds
-    first = {}
-    for k, f in fns.items():
-        t = time.perf_counter()
-        out = f()
-        first[k] = time.perf_counter() - t
+    # first calls (compiles, the pilot's programs too), then interleaved rounds
+    res = interleaved(fns, repeats)
+    for k, r in res.items():
+        out = r.pop("value")
         if k.startswith("jaxgran"):
             errors[k] = float(np.max(np.abs(out.observables[o.name] - ref)))
             md = out.metadata
             notes[k] = f"dt={md['dt']:.3g}s"
             if "accuracy" in md:
                 p = md["accuracy"]
-                notes[k] += f", pilot {len(p['lanes'])} lanes x {len(p['steps'])} steps"
-    times = {k: [] for k in fns}
-    for _ in range(repeats):
-        for k, f in fns.items():
-            t = time.perf_counter()
-            f()
-            times[k].append(time.perf_counter() - t)
-    return {"lanes": lanes, "devices": len(jax.devices()), "tolerances": list(TOLERANCES), "times": times,
-            "first": first, "errors": errors, "notes": notes}
+                notes[k] += f", pilot {len(p['lanes'])} lanes x {len(p['steps'])} steps ({p['seconds']:.2f} s)"
+    return {"lanes": lanes, "devices": len(jax.devices()), "tolerances": list(TOLERANCES), "rows": res,
+            "errors": errors, "notes": notes}
+
+
+def accuracy_rows(b) -> dict:
+    """The accuracy= rows, measured in a subprocess with one XLA host device
+    per core (numba's prange uses them all too), added to `b`."""
+    print("accuracy= sweeps against numba at equal accuracy on every lane (both cores)")
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    env = dict(os.environ, XLA_FLAGS=f"--xla_force_host_platform_device_count={os.cpu_count() or 1}",
+               PYTHONPATH=os.pathsep.join([root, os.environ.get("PYTHONPATH", "")]).rstrip(os.pathsep))
+    cmd = [sys.executable, "-m", "benchmarks.accuracy_bench", *(["--quick"] if b.quick else [])]
+    p = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=root, check=False)
+    if p.returncode != 0:
+        print(p.stderr[-2000:])
+        return {}
+    res = json.loads(p.stdout.strip().splitlines()[-1])
+    case = f"fig2 preload sweep {res['lanes']} lanes, equal accuracy"
+    for k, r in res["rows"].items():
+        r["group"] = "accuracy"  # one group of rounds, apart from this process's group ids
+        b.row(case, k, r, error=res["errors"][k], note=f"{res['notes'][k]}, {res['devices']} devices, max abs error")
+    return res
+
+
+def accuracy_targets(res: dict, target) -> None:
+    """The issue's accuracy= targets (goals, printed, never asserted)."""
+    if not res:
+        return
+    rows, err = res["rows"], res["errors"]
+    ours = rows["jaxgran accuracy=0.0001"]
+    n = res["lanes"]
+    r = round_ratios(rows["numba prange fastmath verlet @ 0.0001"], ours)
+    target(f"{n}-lane fig2 sweep, accuracy=1e-4, both cores: >= 3x faster than numba fastmath prange Verlet at "
+           "its 1e-4 step", fmt_ratio(r), at_least(r, 3.0))
+    r = round_ratios(rows["numba prange pefrl @ 0.0001"], ours)
+    target(f"{n}-lane fig2 sweep, accuracy=1e-4: >= 1.5x faster than numba prange PEFRL at equal accuracy",
+           fmt_ratio(r), at_least(r, 1.5))
+    r = round_ratios(rows["jaxgran default step, saves every 1 us"], ours)
+    meets = err["jaxgran accuracy=0.0001"] <= 1e-4
+    v = at_least(r, 10.0) if meets else verdict(False)
+    target("accuracy=1e-4 sweep >= 10x faster than the default-step sweep (a user's defaults), every lane within 1e-4",
+           f"{fmt_ratio(r)}; worst lane {err['jaxgran accuracy=0.0001']:.2g}", v)
+    for tol in res["tolerances"]:
+        k = f"jaxgran accuracy={tol:g}"
+        target(f"accuracy={tol:g}: every one of the {n} lanes within {tol:g} of a converged reference",
+               f"worst lane {err[k]:.2g}", verdict(err[k] <= tol))
 
 
 def main(argv=None) -> int:
@@ -140,9 +182,9 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true")
     args = ap.parse_args(argv)
     res = measure(args.quick)
-    for k, ts in res["times"].items():
-        print(f"  {k:<36} median {np.median(ts) * 1e3:9.1f} ms  (min {min(ts) * 1e3:.1f}, max {max(ts) * 1e3:.1f})"
-              f"  max error {res['errors'][k]:.2e}  {res['notes'][k]}", flush=True)
+    for k, r in res["rows"].items():
+        print(f"  {k:<40} median {r['median_s'] * 1e3:9.1f} ms (min {r['min_s'] * 1e3:.1f}, max "
+              f"{r['max_s'] * 1e3:.1f})  max error {res['errors'][k]:.2e}  {res['notes'][k]}", flush=True)
     print(json.dumps(res))
     return 0
 

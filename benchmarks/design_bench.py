@@ -12,19 +12,18 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import statistics
 import time
 
 import jax
-
-jax.config.update("jax_enable_x64", True)  # jaxgran needs float64
-
 import jax.numpy as jnp
 import numpy as np
 
 import jaxgran as jg
 from jaxgran import design
-from jaxgran import optimise as opt_mod
+
+from .timing import at_most, fmt_ratio, interleaved, round_ratios
+
+opt_mod = importlib.import_module("jaxgran.optimise")  # the module (jaxgran.optimise is the function)
 
 
 def _peak_bytes(fn, *args) -> float:
@@ -36,32 +35,34 @@ def _peak_bytes(fn, *args) -> float:
 
 def gradient_step_cost(repeats: int) -> dict:
     """One gradient of the 20-parameter protector (reverse mode) against one
-    forward solve of the same program, interleaved; times per repeat and the
-    compiled peak memory of each."""
+    forward solve of the same program (one start), and one optimisation step
+    as `optimise` takes it (`optimise(steps=1)`: the gradients of the
+    problem's 4 starts, vmapped, and the Adam update, with the call's own
+    preparation) against a forward solve of the same 4 starts; all four
+    interleaved, every repeat kept, and the compiled peak memory of the
+    one-start forward solve and gradient."""
     spec = design.protector_problem()
     pb = spec.prepare()
     Z = jnp.asarray(pb.z0[:1])
-    pb.values(Z)
-    pb.values_and_grads(Z)  # compile both
-    times = {"forward solve": [], "gradient (reverse mode)": []}
-    for _ in range(repeats):
-        for key, f in (("forward solve", lambda: pb.values(Z)), ("gradient (reverse mode)",
-                                                                 lambda: pb.values_and_grads(Z))):
-            t = time.perf_counter()
-            f()
-            times[key].append(time.perf_counter() - t)
-    ratios = [g / f for g, f in zip(times["gradient (reverse mode)"], times["forward solve"])]
-    opt_mod = importlib.import_module("jaxgran.optimise")  # the module (jaxgran.optimise is the function)
+    Zall = jnp.asarray(pb.z0)
+    fns = {"forward solve": lambda: pb.values(Z), "gradient (reverse mode)": lambda: pb.values_and_grads(Z),
+           "forward solve, all starts": lambda: pb.values(Zall),
+           "optimisation step": lambda: spec.optimise(steps=1, progress=False)}
+    res = interleaved(fns, repeats)
     args = (pb.setup, Z, pb.reparam, pb.objective, pb.cfg, pb.sign)
     mem_f = _peak_bytes(jax.jit(opt_mod._values_only.__wrapped__, static_argnums=(3, 4, 5)), *args)
     mem_g = _peak_bytes(jax.jit(opt_mod._step_values.__wrapped__, static_argnums=(3, 4, 5, 6)), *args, pb.mode)
-    return {"times": times, "ratios": ratios, "mem_forward": mem_f, "mem_gradient": mem_g, "mode": pb.mode,
-            "n_params": pb.reparam.n, "dt": pb.cfg.dt}
+    return {"timings": {k: {kk: vv for kk, vv in r.items() if kk != "value"} for k, r in res.items()},
+            "ratios": round_ratios(res["gradient (reverse mode)"], res["forward solve"]),
+            "step_ratios": round_ratios(res["optimisation step"], res["forward solve, all starts"]),
+            "mem_forward": mem_f, "mem_gradient": mem_g, "mode": pb.mode, "n_params": pb.reparam.n,
+            "n_starts": int(pb.z0.shape[0]), "dt": pb.cfg.dt}
 
 
-def protector_comparison(quick: bool) -> dict:
-    """The protector designed four ways on the same problem."""
-    spec = design.protector_problem(t_end=1e-3, starts=2, steps=20) if quick else design.protector_problem()
+def protector_comparison() -> dict:
+    """The protector designed four ways on the documented problem (single runs
+    after a first call that compiles)."""
+    spec = design.protector_problem()
     spec.optimise(steps=1, starts=spec.options["starts"], progress=False)  # compile the step
     r = spec.optimise(progress=False)
     budget = r.n_solves
@@ -90,7 +91,8 @@ def protector_comparison(quick: bool) -> dict:
 
 
 def problem_rows(quick: bool) -> dict:
-    """Problems 1, 3 and 4: value, solves, wall time, and the independent check."""
+    """Problems 1, 3 and 4: value, solves, wall time, and the independent
+    check (single runs; the diode, the longest, in the full run only)."""
     out = {}
     spec = design.reflection_target(0.30)
     r = spec.optimise(steps=100, progress=False)
@@ -99,13 +101,13 @@ def problem_rows(quick: bool) -> dict:
     out["target reflection"] = {"optimise_s": r.wall_time, "n_solves": r.n_solves, "F": r.params["magnetic_force"],
                                 "threshold_F": th.value, "threshold_s": time.perf_counter() - t,
                                 "threshold_solves": th.n_solves}
-    spec = design.diode_problem(steps=20 if quick else 60)
-    r = spec.optimise(progress=False)
-    n = (6, 5) if quick else (21, 16)
-    grid = design.diode_map(spec, np.linspace(0, 5, n[0]), np.geomspace(0.5e9, 5e9, n[1]))
-    out["diode"] = {"optimise_s": r.wall_time, "n_solves": r.n_solves, "value": r.objective,
-                    "params": r.params, "grid_best": grid["best"], "grid_params": grid["best_params"],
-                    "grid_s": grid["wall_time"], "grid_solves": grid["n_solves"]}
+    if not quick:
+        spec = design.diode_problem()
+        r = spec.optimise(progress=False)
+        grid = design.diode_map(spec, np.linspace(0, 5, 21), np.geomspace(0.5e9, 5e9, 16))
+        out["diode"] = {"optimise_s": r.wall_time, "n_solves": r.n_solves, "value": r.objective,
+                        "params": r.params, "grid_best": grid["best"], "grid_params": grid["best_params"],
+                        "grid_s": grid["wall_time"], "grid_solves": grid["n_solves"]}
     spec = design.delay_problem(20e-6)
     r = spec.optimise(steps=40, progress=False)
     t_new = design.reflected_arrival(r.setup, dt=r.dt)
@@ -118,28 +120,41 @@ def design_rows(b) -> dict:
     """Add the design rows to a `benchmarks.run.Bench` and return the numbers."""
     print("design by gradient (jaxgran.optimise, jaxgran.design)")
     cost = gradient_step_cost(2 * b.repeats)
-    med_f = statistics.median(cost["times"]["forward solve"])
-    med_g = statistics.median(cost["times"]["gradient (reverse mode)"])
-    b.row("protector gradient step", "forward solve", med_f, note=f"peak {cost['mem_forward'] / 2**20:.1f} MiB")
-    b.row("protector gradient step", f"gradient, {cost['n_params']} params ({cost['mode']})", med_g,
-          note=f"x{med_g / med_f:.2f} solve (repeats {min(cost['ratios']):.2f}-{max(cost['ratios']):.2f}), peak "
+    tm, q, qs = cost["timings"], cost["ratios"], cost["step_ratios"]
+    case = "protector: one optimisation step"
+    b.row(case, "forward solve (1 start)", tm["forward solve"], note=f"peak {cost['mem_forward'] / 2**20:.1f} MiB")
+    b.row(case, f"jaxgran gradient, 1 start x {cost['n_params']} params ({cost['mode']})",
+          tm["gradient (reverse mode)"],
+          note=f"x{q['median']:.2f} solve ({q['min']:.2f}-{q['max']:.2f} per round), peak "
                f"{cost['mem_gradient'] / 2**20:.1f} MiB = x{cost['mem_gradient'] / cost['mem_forward']:.2f}")
-    prot = protector_comparison(b.quick)
-    for key, r in prot.items():
-        b.row("protector peak wall force", key, r["wall_time"],
-              note=f"{r['objective']:.3f} N, {r['n_solves']} solves")
+    b.row(case, f"forward solve ({cost['n_starts']} starts, vmapped)", tm["forward solve, all starts"])
+    b.row(case, f"jaxgran optimise(steps=1): {cost['n_starts']} starts x {cost['n_params']} params",
+          tm["optimisation step"],
+          note=f"x{qs['median']:.2f} the {cost['n_starts']}-start solve ({qs['min']:.2f}-{qs['max']:.2f} per round); "
+               f"the whole call: preparation, the vmapped gradients, the Adam update")
+    if b.quick:
+        b.skip("the protector designed four ways (optimise, taper sweep, CMA-ES x1 and x10) and its target")
+        prot = None
+    else:
+        prot = protector_comparison()
+        for key, r in prot.items():
+            b.row("protector peak wall force", key, r["wall_time"],
+                  note=f"{r['objective']:.3f} N, {r['n_solves']} solves")
     probs = problem_rows(b.quick)
     p = probs["target reflection"]
     b.row("target reflection 0.30 (fig2)", "optimise", p["optimise_s"],
           note=f"F = {p['F']:.5f} N, {p['n_solves']} solves; find_threshold {p['threshold_F']:.5f} N")
     b.row("target reflection 0.30 (fig2)", "find_threshold", p["threshold_s"], note=f"{p['threshold_solves']} solves")
-    p = probs["diode"]
-    b.row("diode asymmetry (fig2, 0.44 m/s)", "optimise", p["optimise_s"],
-          note=f"{p['value']:.4f} at F = {p['params']['magnetic_force']:.2f} N, "
-               f"E = {p['params']['ptfe.E'] / 1e9:.2f} GPa, {p['n_solves']} solves")
-    b.row("diode asymmetry (fig2, 0.44 m/s)", "dense grid", p["grid_s"],
-          note=f"{p['grid_best']:.4f} at F = {p['grid_params']['magnetic_force']:.2f} N, "
-               f"E = {p['grid_params']['ptfe.E'] / 1e9:.2f} GPa, {p['grid_solves']} solves")
+    if "diode" in probs:
+        p = probs["diode"]
+        b.row("diode asymmetry (fig2, 0.44 m/s)", "optimise", p["optimise_s"],
+              note=f"{p['value']:.4f} at F = {p['params']['magnetic_force']:.2f} N, "
+                   f"E = {p['params']['ptfe.E'] / 1e9:.2f} GPa, {p['n_solves']} solves")
+        b.row("diode asymmetry (fig2, 0.44 m/s)", "dense grid", p["grid_s"],
+              note=f"{p['grid_best']:.4f} at F = {p['grid_params']['magnetic_force']:.2f} N, "
+                   f"E = {p['grid_params']['ptfe.E'] / 1e9:.2f} GPa, {p['grid_solves']} solves")
+    else:
+        b.skip("the diode problem (optimise and its 21 x 16 grid)")
     p = probs["delay"]
     b.row("delay line +20 us (fig2)", "optimise", p["optimise_s"],
           note=f"F = {p['F']:.4f} N, delay {p['delay_us']:.3f} us, {p['n_solves']} solves")
@@ -147,18 +162,19 @@ def design_rows(b) -> dict:
 
 
 def design_targets(res: dict, target) -> None:
-    """The issue's design targets, through the main benchmark's `target(text, measured, met)`."""
+    """The issue's design targets, through the main benchmark's `target(text, measured, verdict)`."""
     cost = res["gradient_step"]
-    worst = max(cost["ratios"])
     mem = cost["mem_gradient"] / cost["mem_forward"]
-    target("protector gradient step (20 params, reverse) <= 4x a forward solve in time, every repeat",
-           f"{statistics.median(cost['ratios']):.2f}x median, {worst:.2f}x slowest repeat", worst <= 4)
-    target("protector gradient step <= 4x a forward solve in peak memory", f"{mem:.2f}x", mem <= 4)
+    q = cost["ratios"]
+    target(f"protector gradient (1 start, {cost['n_params']} params, reverse) <= 4x a forward solve in time, every "
+           "round", fmt_ratio(q), at_most(q, 4))
+    target("protector gradient <= 4x a forward solve in peak memory", f"{mem:.2f}x", bool(mem <= 4))
     prot = res["protector"]
-    ours, cma10 = prot["jaxgran"]["objective"], prot["cma x10"]["objective"]
-    target("protector: jaxgran's optimiser reaches a lower peak wall force than CMA-ES with 10x the solves",
-           f"{ours:.3f} N ({prot['jaxgran']['n_solves']} solves) vs {cma10:.3f} N "
-           f"({prot['cma x10']['n_solves']} solves)", ours < cma10)
+    if prot is not None:
+        ours, cma10 = prot["jaxgran"]["objective"], prot["cma x10"]["objective"]
+        target("protector: jaxgran's optimiser reaches a lower peak wall force than CMA-ES with 10x the solves",
+               f"{ours:.3f} N ({prot['jaxgran']['n_solves']} solves) vs {cma10:.3f} N "
+               f"({prot['cma x10']['n_solves']} solves)", bool(ours < cma10))
 
 
 def main(argv=None) -> int:
@@ -170,10 +186,10 @@ def main(argv=None) -> int:
     b = Bench(args.quick)
     res = design_rows(b)
     targets = []
-    design_targets(res, lambda text, measured, met: targets.append((text, measured, met)))
-    print("\ntargets (goals, not assertions):")
-    for text, measured, met in targets:
-        print(f"  [{'met' if met else 'NOT met'}] {text}: {measured}")
+    design_targets(res, lambda text, measured, v: targets.append((text, measured, v)))
+    print("\ntargets (goals, not assertions; met: the worst round meets it, marginal: only the median does):")
+    for text, measured, v in targets:
+        print(f"  [{v if isinstance(v, str) else ('met' if v else 'not met')}] {text}: {measured}")
     return 0
 
 

@@ -8,8 +8,9 @@ saves, the same interpolation, the same data), the same start, no bounds.
 A solve is one simulation: for jaxgran one forward-mode solve (primal plus
 one tangent per parameter) per LM step; for scipy one primal solve per
 residual call, finite-difference Jacobians included (counted by wrapping the
-residual function). Times are medians of interleaved repeats (A B A B), after
-a first call that compiles; the first call is reported apart.
+residual function). The two run interleaved (A B A B) after a first call that
+compiles (reported apart); every repeat is kept (median, min-max) and the
+ratio is taken round by round.
 
     python -m benchmarks.fit_bench [--quick]
 """
@@ -17,15 +18,14 @@ a first call that compiles; the first call is reported apart.
 from __future__ import annotations
 
 import argparse
-import statistics
 import time
 
 import jax
 import numpy as np
 
-jax.config.update("jax_enable_x64", True)  # jaxgran needs float64
+import jaxgran as jg
 
-import jaxgran as jg  # noqa: E402
+from .timing import fmt_ratio, interleaved, round_ratios
 
 GAUGES = ("steel:8", "steel:4", "ptfe:4", "ptfe:8")
 TRUTH = {"ptfe.E": 1.46e9, "velocity": 0.44}
@@ -88,50 +88,35 @@ def _scipy_fit(fun, scale, calls):
     return res, calls[0]
 
 
-def fit_rows(quick: bool) -> list[dict]:
-    """Rows {case, method, seconds, n_solves, converged, note}: jaxgran.fit and
-    scipy least_squares (2-point) on the same problem from the same start
-    (+30 % in both parameters), medians of interleaved repeats; in the full run
-    also jaxgran from the other three corners 30 % away."""
+def fit_rows(quick: bool, repeats: int | None = None) -> list[dict]:
+    """Rows {case, method, timing, seconds, n_solves, converged, note}:
+    jaxgran.fit and scipy least_squares (2-point) on the same problem from the
+    same start (+30 % in both parameters), interleaved repeats (`timing`:
+    benchmarks.timing's spread, `seconds` its median); in the full run also
+    jaxgran from the other three corners 30 % away (one run each)."""
     setup = jg.presets.fig2()
     data = fig2_traces()
     start = {k: 1.3 * v for k, v in TRUTH.items()}
-    repeats = 2 if quick else 5
-    fun, scale, calls, dt = _scipy_problem(setup, data, start)
-
-    def run_jg():
-        return jg.fit(setup, data, start)
-
-    def run_scipy():
-        return _scipy_fit(fun, scale, calls)
-
-    first = {}
-    t = time.perf_counter()
-    ours = run_jg()
-    first["jg"] = time.perf_counter() - t
-    t = time.perf_counter()
-    theirs, n_scipy = run_scipy()
-    first["scipy"] = time.perf_counter() - t
-    times = {"jg": [], "scipy": []}
-    for _ in range(repeats):
-        for key, fn in (("jg", run_jg), ("scipy", run_scipy)):
-            t = time.perf_counter()
-            fn()
-            times[key].append(time.perf_counter() - t)
-    med = {k: statistics.median(v) for k, v in times.items()}
+    repeats = (3 if quick else 5) if repeats is None else repeats
+    fun, scale, calls, _ = _scipy_problem(setup, data, start)
+    res = interleaved({"jg": lambda: jg.fit(setup, data, start), "scipy": lambda: _scipy_fit(fun, scale, calls)},
+                      repeats)
+    ours, (theirs, n_scipy) = res["jg"]["value"], res["scipy"]["value"]
+    timing = {k: {kk: vv for kk, vv in r.items() if kk != "value"} for k, r in res.items()}
+    q = round_ratios(res["scipy"], res["jg"])
     est_scipy = dict(zip(ours.names, theirs.x * scale))
     apart = max(abs(est_scipy[n] - ours.estimates[n]) / ours.stderr[n] for n in ours.names)
     truth_z = max(abs(ours.estimates[n] - TRUTH[n]) / ours.stderr[n] for n in ours.names)
     rows = [
-        {"case": CASE, "method": "jaxgran fit (LM, forward mode)", "seconds": med["jg"], "n_solves": ours.n_solves,
-         "converged": bool(ours.converged),
-         "note": f"first call {first['jg']:.1f} s (compiles); dt={ours.dt:.3g}s; truth within "
+        {"case": CASE, "method": "jaxgran fit (LM, forward mode)", "timing": timing["jg"],
+         "seconds": timing["jg"]["median_s"], "n_solves": ours.n_solves, "converged": bool(ours.converged),
+         "note": f"first call {timing['jg']['first_s']:.1f} s (compiles); dt={ours.dt:.3g}s; truth within "
                  f"{truth_z:.2f} stderr; each solve carries {len(ours.names)} tangents"},
-        {"case": CASE, "method": "scipy least_squares 2-point", "seconds": med["scipy"], "n_solves": n_scipy,
-         "converged": bool(theirs.success),
-         "note": f"first call {first['scipy']:.1f} s; {theirs.nfev} steps + {theirs.njev} FD Jacobians "
+        {"case": CASE, "method": "scipy least_squares 2-point", "timing": timing["scipy"],
+         "seconds": timing["scipy"]["median_s"], "n_solves": n_scipy, "converged": bool(theirs.success),
+         "note": f"first call {timing['scipy']['first_s']:.1f} s; {theirs.nfev} steps + {theirs.njev} FD Jacobians "
                  f"({theirs.message.rstrip('.')}); estimates {apart:.2f} jaxgran stderr from jaxgran's; "
-                 f"{med['scipy'] / med['jg']:.2f}x jaxgran's time, {n_scipy / ours.n_solves:.2f}x its solves"},
+                 f"{fmt_ratio(q)} jaxgran's time, {n_scipy / ours.n_solves:.2f}x its solves"},
     ]
     if not quick:
         for signs in ((-1, -1), (1, -1), (-1, 1)):
@@ -142,7 +127,8 @@ def fit_rows(quick: bool) -> list[dict]:
             z = max(abs(r.estimates[n] - TRUTH[n]) / r.stderr[n] for n in r.names)
             label = ", ".join(f"{n} {sg * 30:+d} %" for n, sg in zip(TRUTH, signs))
             found = ", ".join(f"{n}={r.estimates[n]:.4g}" for n in r.names)
-            rows.append({"case": f"{CASE}, start {label}", "method": "jaxgran fit (LM, forward mode)", "seconds": el,
+            rows.append({"case": f"{CASE}, start {label}", "method": "jaxgran fit (LM, forward mode)",
+                         "timing": el, "seconds": el,
                          "n_solves": r.n_solves, "converged": bool(r.converged),
                          "note": f"one run; truth within {z:.2f} stderr" if z < 3 else
                                  f"one run; a different minimum ({found})"})
@@ -151,13 +137,16 @@ def fit_rows(quick: bool) -> list[dict]:
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="python -m benchmarks.fit_bench", description=__doc__.split("\n\n")[0])
-    p.add_argument("--quick", action="store_true", help="2 repeats, the +30 %% start only")
+    p.add_argument("--quick", action="store_true", help="3 repeats, the +30 %% start only")
     args = p.parse_args(argv)
     rows = fit_rows(args.quick)
     base = rows[0]["seconds"]
-    print(f"{'case':<58} {'method':<32} {'time':>9} {'vs jaxgran':>10} {'solves':>6} {'conv.':>5}  note")
+    print(f"{'case':<58} {'method':<32} {'time, median (min-max)':>24} {'vs jaxgran':>10} {'solves':>6} "
+          f"{'conv.':>5}  note")
     for r in rows:
-        print(f"{r['case']:<58} {r['method']:<32} {r['seconds']:>8.2f}s {r['seconds'] / base:>9.2f}x "
+        t = r["timing"]
+        spr = f"({t['min_s']:.2f}-{t['max_s']:.2f})" if isinstance(t, dict) else "(1 run)"
+        print(f"{r['case']:<58} {r['method']:<32} {r['seconds']:>8.2f} s {spr:>13} {r['seconds'] / base:>9.2f}x "
               f"{r['n_solves']:>6} {'yes' if r['converged'] else 'no':>5}  {r['note']}")
     return 0
 

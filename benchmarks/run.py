@@ -1,9 +1,29 @@
 """One process, every comparison: jaxgran against the tools a user would
-otherwise pick, at the same accuracy, interleaved (A B A B) with medians, and
-printed as ratios. Writes benchmarks/results/<date>-<host>.json and
+otherwise pick, at the same accuracy, interleaved (A B A B), and printed as
+ratios. Writes benchmarks/results/<date>-<host>.json and
 benchmarks/results/latest.md, and refreshes the table in README.md.
 
     python -m benchmarks [--quick] [--no-readme]
+
+Every timed row keeps each repeat: the median and the min-max are reported,
+and the first call of each callable (which compiles) is timed apart and never
+counted as a repeat, so the rows are steady-state calls. Ratios are taken
+round by round and targets get a verdict, met / marginal / not met, by the
+rule in `benchmarks.timing`.
+
+`--quick` measures the same cases as the full run (the same chains, t_end,
+steps, observables and methods) at fewer repeats and fewer sizes; a case that
+cannot be measured quickly is left out of it (and listed) rather than replaced
+by a smaller one, so that a verdict in `--quick` is a verdict on the full
+run's case.
+
+The rows run on the CPU (the package pins JAX's default backend to it). If a
+GPU or TPU is visible to JAX, `accelerator_rows` adds rows on it on its own.
+Nothing in the timed loops needs the host: jaxgran's time loop has no host
+callback (no pure_callback, io_callback or jax.debug in jaxgran/ outside
+jaxgran/fit.py, whose jax.debug.callback runs once per Levenberg-Marquardt
+Jacobian to count the solves, outside the time loop; sweep's progress bar
+moves between chunks, on the host).
 """
 
 from __future__ import annotations
@@ -15,7 +35,6 @@ import os
 import platform
 import resource
 import socket
-import statistics
 import subprocess
 import sys
 import time
@@ -23,19 +42,49 @@ import time
 import jax
 import numpy as np
 
-jax.config.update("jax_enable_x64", True)  # jaxgran needs float64
+import jaxgran as jg
+from jaxgran import observables as obs
+from jaxgran.io import write_json, write_text
 
-import jaxgran as jg  # noqa: E402
-from jaxgran import observables as obs  # noqa: E402
-from jaxgran.io import write_json, write_text  # noqa: E402
-
-from . import baselines, design_bench, fit_bench  # noqa: E402
+from . import accuracy_bench, baselines, design_bench, fit_bench
+from .timing import (
+    MET,
+    at_least,
+    at_most,
+    fmt_ratio,
+    interleaved,
+    round_ratios,
+    spread,
+    verdict,
+)
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 TARGET_ERROR = 5e-4  # relative error of the steel-side energy fraction, all rows
 DEFAULT_SOLVER = jg.solvers.DEFAULT_SOLVER
 # candidate steps, in units of Verlet's choose_dt, scanned upward for each solver
 STEP_MULTIPLES = {"verlet": (1, 2, 4, 6, 8, 10, 12, 16), "pefrl": (8, 16, 24, 32, 40, 48, 56, 64, 80)}
+T2 = 1e-3  # s, the fig2 runs and sweeps
+T3 = 20e-3  # s, the Fig. 3 chain (quick and full: the step is chosen for this t_end)
+T_SENS = 6.2e-4  # s, the sensitivity and threshold runs
+SCALING_STEPS = 10_000  # steps per scaling run (quick and full)
+BEADS_FIT_FROM, LANES_FIT_FROM = 200, 64  # the scaling exponents are fitted from these sizes up
+SWEEP_TARGET_LANES = 1024  # the sweep targets' case (quick and full)
+
+
+def cpu():
+    return jax.devices("cpu")[0]
+
+
+def accelerators() -> list:
+    """The GPUs (else TPUs) visible to JAX; [] on a CPU-only machine."""
+    for kind in ("gpu", "tpu"):
+        try:
+            devs = jax.devices(kind)
+        except RuntimeError:
+            continue
+        if devs:
+            return list(devs)
+    return []
 
 
 def largest_step(setup, t_end, ref, solver):
@@ -55,26 +104,10 @@ def peak_rss_mib() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-def interleaved(fns: dict, repeats: int) -> dict:
-    """Run each callable once untimed-for-steady-state (its first call, timed
-    as 'first'), then `repeats` rounds A B A B...; medians per name."""
-    first, times, values = {}, {k: [] for k in fns}, {}
-    for k, f in fns.items():
-        t = time.perf_counter()
-        values[k] = f()
-        first[k] = time.perf_counter() - t
-    for _ in range(repeats):
-        for k, f in fns.items():
-            t = time.perf_counter()
-            f()
-            times[k].append(time.perf_counter() - t)
-    return {k: {"median_s": statistics.median(times[k]), "first_s": first[k], "value": values[k]} for k in fns}
-
-
 def fraction_from_state(setup, u, v) -> float:
     """Near-side (reflected) share of E_in from a state, by jaxgran's partition."""
     d = jg.dynamics(setup)
-    names, bg, cg = jg.energy.energy_groups(setup)
+    names, _, _ = jg.energy.energy_groups(setup)
     parts = np.concatenate([np.asarray(d.body_excess_energy(u, v)), np.asarray(d.contact_excess_energy(u))])
     e = jg.energy.group_matrix(setup) @ parts
     return float(jg.energy.side_sum(e, names, setup, "near") / float(d.input_energy()))
@@ -86,21 +119,101 @@ def jg_fraction(setup, t_end, dt, solver=DEFAULT_SOLVER, rtol=1e-8):
     return float(sol.energy_fraction("near")[-1])
 
 
+def fig2_sweep_case(lanes_F, lanes_v, t_end, steps):
+    """The fig2 sweep of one case: F (and v) axes, the observable, the stacked
+    set-up, the numba arrays, and the PEFRL and Verlet steps rounded to t_end."""
+    dt_p, dt_v = steps
+    setup = jg.presets.fig2()
+    F = np.linspace(0.0, 5.0, lanes_F)
+    v = np.linspace(0.2, 0.6, lanes_v) if lanes_v > 1 else np.array([0.44])
+    FF, VV = np.meshgrid(F, v, indexing="ij")
+    stacked = jg.params.stack(setup, {"magnetic_force": FF.ravel(), "velocity": VV.ravel()})
+    n_p, n_v = round(t_end / dt_p), round(t_end / dt_v)
+    dyn = jax.vmap(jg.dynamics)(stacked)
+    arr = [np.ascontiguousarray(np.asarray(x)) for x in (dyn.u0, dyn.v0, dyn.mass, dyn.law.A, dyn.f_ext)]
+    return {"setup": setup, "axes": {"magnetic_force": F, "velocity": v}, "FF": FF, "VV": VV, "stacked": stacked,
+            "o": obs.energy_fraction("near", at=t_end), "arr": arr, "n_p": n_p, "dt_p": t_end / n_p, "n_v": n_v,
+            "dt_v": t_end / n_v, "t_end": t_end}
+
+
+def jg_sweep_fn(case, devices):
+    c = case
+    return lambda: jg.sweep(c["setup"], c["axes"], [c["o"]], c["t_end"], dt=c["dt_p"], save_every=c["t_end"] / 10,
+                            progress=False, energy_tol=None, devices=devices)
+
+
+def numba_sweep_fns(case) -> dict:
+    c = case
+    _, batch = baselines.numba_kernels(False)
+    _, batch_fm = baselines.numba_kernels(True)
+    _, batch_p = baselines.numba_kernels(False, "pefrl")
+    return {"numba prange": lambda: batch(*c["arr"], True, c["dt_v"], c["n_v"]),
+            "numba prange fastmath": lambda: batch_fm(*c["arr"], True, c["dt_v"], c["n_v"]),
+            "numba prange pefrl": lambda: batch_p(*c["arr"], True, c["dt_p"], c["n_p"])}
+
+
+def sharded_worker(lanes: int, t_end: float, dt_p: float, dt_v: float, repeats: int) -> None:
+    """Run in a subprocess started with 2 XLA host devices: the F sweep on one
+    device and on two, and the numba prange loops on the same lanes,
+    interleaved; prints the timings as JSON (the last line)."""
+    devs = jax.devices("cpu")
+    case = fig2_sweep_case(lanes, 1, t_end, (dt_p, dt_v))
+    nb = numba_sweep_fns(case)
+    fns = {"1 device": jg_sweep_fn(case, devs[:1]), "2 devices": jg_sweep_fn(case, devs[:2]),
+           "numba prange fastmath": nb["numba prange fastmath"], "numba prange": nb["numba prange"]}
+    res = interleaved(fns, repeats)
+    print(json.dumps({"n_devices": len(devs), "rows": {k: {kk: vv for kk, vv in r.items() if kk != "value"}
+                                                        for k, r in res.items()}}))
+
+
+def fit_exponent(sizes, times, start):
+    sel = [i for i, n in enumerate(sizes) if n >= start]
+    return float(np.polyfit(np.log(np.asarray(sizes)[sel]), np.log(np.asarray(times)[sel]), 1)[0])
+
+
+def exponent_fits(sizes, timings, start) -> dict:
+    """Exponents of time ~ size^k fitted from `start` up on the medians, the
+    min-times and the max-times."""
+    return {key: fit_exponent(sizes, [t[f"{key}_s"] for t in timings], start) for key in ("median", "min", "max")}
+
+
+def exponent_verdict(k: dict, lo=0.9, hi=1.1) -> str:
+    ok = lambda x: lo <= x <= hi
+    return verdict(ok(k["min"]) and ok(k["max"]), ok(k["median"]))
+
+
 class Bench:
     def __init__(self, quick: bool):
         self.quick = quick
         self.repeats = 3 if quick else 5
         self.rows = []
+        self.left_out = []  # the full run's cases that --quick leaves out
 
-    def row(self, case, method, seconds, *, first=None, error=None, bead_steps=None, target=None, note=""):
-        r = {"case": case, "method": method, "time_s": seconds, "first_call_s": first,
-             "compile_s": None if first is None else max(first - seconds, 0.0), "rel_error": error,
-             "bead_steps_per_s": None if bead_steps is None else bead_steps / seconds,
-             "peak_rss_mib": peak_rss_mib(), "target": target, "note": note}
+    def skip(self, what: str) -> None:
+        """Note a case the full run measures and --quick leaves out."""
+        self.left_out.append(what)
+        print(f"  (left out of --quick: {what})")
+
+    def row(self, case, method, timing, *, error=None, bead_steps=None, note=""):
+        """One row. `timing`: an interleaved() entry, a list of times, or one
+        time (s, a single run)."""
+        if isinstance(timing, dict):
+            t = timing
+        else:
+            t = spread(timing if isinstance(timing, (list, tuple)) else [timing])
+        first = t.get("first_s")
+        r = {"case": case, "method": method, "time_s": t["median_s"], "min_s": t["min_s"], "max_s": t["max_s"],
+             "repeats": t["repeats"], "times_s": t["times_s"], "group": t.get("group"), "first_call_s": first,
+             "compile_s": None if first is None else max(first - t["median_s"], 0.0), "rel_error": error,
+             "bead_steps_per_s": None if bead_steps is None else bead_steps / t["median_s"],
+             "bead_steps_per_s_slowest": None if bead_steps is None else bead_steps / t["max_s"],
+             "peak_rss_mib": peak_rss_mib(), "note": note}
         self.rows.append(r)
         err = "" if error is None else f" err {error:.1e}"
-        bs = "" if bead_steps is None else f" {bead_steps / seconds:.2e} bead-steps/s"
-        print(f"  {case:<34} {method:<34} {seconds * 1e3:10.2f} ms{bs}{err} {note}", flush=True)
+        bs = "" if bead_steps is None else f" {bead_steps / t['median_s']:.2e} bead-steps/s"
+        spr = (f"({t['min_s'] * 1e3:.2f}-{t['max_s'] * 1e3:.2f}, {t['repeats']} runs)" if t["repeats"] > 1
+               else "(1 run)")
+        print(f"  {case:<34} {method:<34} {t['median_s'] * 1e3:10.2f} ms {spr}{bs}{err} {note}", flush=True)
         return r
 
     # -- one simulation --------------------------------------------------------------
@@ -112,7 +225,7 @@ class Bench:
         steps_of = {}
         for solver in ("pefrl", "verlet"):
             dt = largest_step(setup, t_end, ref, solver)
-            n = int(round(t_end / dt))
+            n = round(t_end / dt)
             steps_of[solver] = (t_end / n, n)
         (dt_p, n_p), (dt_v, n_v) = steps_of["pefrl"], steps_of["verlet"]
         m, A, fe, u0, v0, wall = baselines.chain_arrays(setup)
@@ -126,17 +239,21 @@ class Bench:
             "numba serial fastmath": lambda: serial_fm(u0, v0, m, A, fe, wall, dt_v, n_v),
             "numba serial pefrl": lambda: serial_p(u0, v0, m, A, fe, wall, dt_p, n_p),
         }
-        # runs of ~1 ms are at the mercy of scheduler noise: take many rounds
-        res = interleaved(fns, self.repeats if setup.n_beads > 500 else 20 * self.repeats)
+        # runs of ~1 ms are at the mercy of scheduler noise: a repeat is 20 calls back to back
+        inner = 1 if setup.n_beads > 500 else 20
+        res = interleaved(fns, self.repeats, inner=inner)
         for k in ("numba serial", "numba serial fastmath", "numba serial pefrl"):
             res[k]["value"] = fraction_from_state(setup, *res[k]["value"])
         out = {}
         for k, r in res.items():
             dt, n = steps_of["pefrl" if "pefrl" in k else "verlet"]
-            out[k] = self.row(name, k, r["median_s"], first=r["first_s"], error=abs(r["value"] / ref - 1),
-                              bead_steps=setup.n_beads * n, note=f"dt={dt:.3g}s")
-            out[k]["verlet_equivalent_bead_steps_per_s"] = veq = setup.n_beads * n_v / r["median_s"]
-            out[k]["note"] += f", {veq:.2e} Verlet-equivalent bead-steps/s"
+            veq, veq_slow = setup.n_beads * n_v / r["median_s"], setup.n_beads * n_v / r["max_s"]
+            out[k] = self.row(name, k, r, error=abs(r["value"] / ref - 1), bead_steps=setup.n_beads * n,
+                              note=f"dt={dt:.3g}s, {veq:.2e} Verlet-equivalent bead-steps/s (slowest run "
+                                   f"{veq_slow:.2e})" + (f"; a run = mean of {inner} calls" if inner > 1 else ""))
+            out[k]["verlet_equivalent_bead_steps_per_s"] = veq
+            out[k]["verlet_equivalent_bead_steps_per_s_slowest"] = veq_slow
+        out["ratios"] = {k: round_ratios(res[k], res["numba serial"]) for k in res}
         return out, (dt_p, dt_v)
 
     def adaptive_rows(self, name, setup, t_end, ref):
@@ -144,22 +261,21 @@ class Bench:
             v = jg_fraction(setup, t_end, None, solver="tsit5", rtol=rtol)
             if abs(v / ref - 1) < TARGET_ERROR:
                 break
-        r = interleaved({"jaxgran tsit5": lambda: jg_fraction(setup, t_end, None, solver="tsit5", rtol=rtol)}, 1)
-        self.row(name, f"jaxgran tsit5+PID rtol={rtol:g}", r["jaxgran tsit5"]["median_s"],
-                 first=r["jaxgran tsit5"]["first_s"], error=abs(r["jaxgran tsit5"]["value"] / ref - 1))
+        r = interleaved({"x": lambda: jg_fraction(setup, t_end, None, solver="tsit5", rtol=rtol)}, self.repeats)["x"]
+        self.row(name, f"jaxgran tsit5+PID rtol={rtol:g}", r, error=abs(r["value"] / ref - 1))
 
     def scipy_row(self, name, setup, t_end, ref):
         from scipy.integrate import solve_ivp
 
         m, A, fe, u0, v0, wall = baselines.chain_arrays(setup)
         rhs = baselines.scipy_rhs(m, A, fe, wall)
-        t = time.perf_counter()
-        sol = solve_ivp(rhs, (0.0, t_end), np.concatenate([u0, v0]), method="DOP853", rtol=1e-8, atol=1e-14)
-        el = time.perf_counter() - t
-        n = m.size
+        y0 = np.concatenate([u0, v0])
+        r = interleaved({"x": lambda: solve_ivp(rhs, (0.0, t_end), y0, method="DOP853", rtol=1e-8, atol=1e-14)},
+                        self.repeats)["x"]
+        sol, n = r["value"], m.size
         val = fraction_from_state(setup, sol.y[:n, -1], sol.y[n:, -1])
-        return self.row(name, "scipy solve_ivp DOP853 rtol 1e-8", el, error=abs(val / ref - 1),
-                        note=f"{sol.nfev} rhs calls, 1 run")
+        return self.row(name, "scipy solve_ivp DOP853 rtol 1e-8", r, error=abs(val / ref - 1),
+                        note=f"{sol.nfev} rhs calls")
 
     # -- sweeps -------------------------------------------------------------------------
     def sweep_rows(self, lanes_F, lanes_v, t_end, steps):
@@ -167,36 +283,17 @@ class Bench:
         Verlet loops at Verlet's, the numba prange PEFRL loop at PEFRL's. The
         error column is the largest over 8 lanes spread through the sweep,
         against jaxgran at Verlet's choose_dt with PEFRL (converged)."""
-        (dt_p, dt_v) = steps
-        setup = jg.presets.fig2()
-        F = np.linspace(0.0, 5.0, lanes_F)
-        v = np.linspace(0.2, 0.6, lanes_v) if lanes_v > 1 else np.array([0.44])
+        c = fig2_sweep_case(lanes_F, lanes_v, t_end, steps)
+        setup, o, FF, VV, stacked = c["setup"], c["o"], c["FF"], c["VV"], c["stacked"]
         label = f"fig2 sweep {lanes_F * lanes_v} lanes" + (" (F x v)" if lanes_v > 1 else " (F)")
         print(label)
-        o = obs.energy_fraction("near", at=t_end)
-        FF, VV = np.meshgrid(F, v, indexing="ij")
-        stacked = jg.params.stack(setup, {"magnetic_force": FF.ravel(), "velocity": VV.ravel()})
-        n_p, n_v = int(round(t_end / dt_p)), int(round(t_end / dt_v))
-        dt_p, dt_v = t_end / n_p, t_end / n_v
-        dyn = jax.vmap(jg.dynamics)(stacked)
-        arr = [np.ascontiguousarray(np.asarray(x)) for x in (dyn.u0, dyn.v0, dyn.mass, dyn.law.A, dyn.f_ext)]
-        _, batch = baselines.numba_kernels(False)
-        _, batch_fm = baselines.numba_kernels(True)
-        _, batch_p = baselines.numba_kernels(False, "pefrl")
-        fns = {
-            "jaxgran sweep (pefrl)": lambda: jg.sweep(setup, {"magnetic_force": F, "velocity": v}, [o], t_end,
-                                                      dt=dt_p, save_every=t_end / 10, progress=False,
-                                                      energy_tol=None),
-            "numba prange": lambda: batch(*arr, True, dt_v, n_v),
-            "numba prange fastmath": lambda: batch_fm(*arr, True, dt_v, n_v),
-            "numba prange pefrl": lambda: batch_p(*arr, True, dt_p, n_p),
-        }
-        res = interleaved(fns, max(1, self.repeats - 2))
+        fns = {"jaxgran sweep (pefrl)": jg_sweep_fn(c, [cpu()]), **numba_sweep_fns(c)}
+        res = interleaved(fns, self.repeats)
         # accuracy on 8 lanes spread over the sweep, against a converged reference
         idx = np.unique(np.linspace(0, FF.size - 1, 8).round().astype(int))
         ref = jg.sweep(setup, {"magnetic_force": FF.ravel()[idx], "velocity": VV.ravel()[idx]}, [o], t_end,
                        mode="zip", dt=jg.choose_dt(setup, solver="verlet"), save_every=t_end / 10,
-                       progress=False, energy_tol=None).observables[o.name]
+                       progress=False, energy_tol=None, devices=[cpu()]).observables[o.name]
         sw = res["jaxgran sweep (pefrl)"]["value"].observables[o.name].ravel()[idx]
         errors = {"jaxgran sweep (pefrl)": np.max(np.abs(sw / ref - 1))}
         for k in ("numba prange", "numba prange fastmath", "numba prange pefrl"):
@@ -205,73 +302,78 @@ class Bench:
             errors[k] = np.max(np.abs(vals / ref - 1))
         out = {}
         for k, r in res.items():
-            dt, n = (dt_p, n_p) if "pefrl" in k else (dt_v, n_v)
-            out[k] = self.row(label, k, r["median_s"], first=r["first_s"], error=errors[k],
-                              bead_steps=setup.n_beads * n * FF.size, note=f"dt={dt:.3g}s, max error of 8 lanes")
+            dt, n = (c["dt_p"], c["n_p"]) if "pefrl" in k else (c["dt_v"], c["n_v"])
+            out[k] = self.row(label, k, r, error=errors[k], bead_steps=setup.n_beads * n * FF.size,
+                              note=f"dt={dt:.3g}s, max error of 8 lanes")
         U, V = res["numba prange pefrl"]["value"]
         out["agreement"] = abs(fraction_from_state(jg.params.lane(stacked, 0), U[0], V[0])
                                - res["jaxgran sweep (pefrl)"]["value"].observables[o.name].ravel()[0])
+        out["ratios"] = {k: round_ratios(res["jaxgran sweep (pefrl)"], res[k]) for k in numba_sweep_fns(c)}
         return out
 
-    def sharded(self, lanes, t_end, dt):
+    def sharded(self, lanes, t_end, steps):
+        """The F sweep on 2 simulated CPU devices (XLA host devices, one per
+        core) against 1, and against the numba prange loops, interleaved in
+        a subprocess (the device count is fixed when JAX starts)."""
         print(f"sweep over 2 simulated CPU devices vs 1 ({lanes} lanes)")
-        code = (
-            "import json, time, numpy as np, jax\n"
-            "jax.config.update('jax_enable_x64', True)\n"
-            "import jaxgran as jg\n"
-            f"F = np.linspace(0, 5, {lanes}); kw = dict(t_end={t_end}, dt={dt}, save_every={t_end / 10}, "
-            "progress=False, energy_tol=None)\n"
-            "o = ['reflected_fraction_500us'] if kw['t_end'] >= 5e-4 else ['energy_error']\n"
-            "out = {}\n"
-            "for name, devs in (('1 device', jax.devices()[:1]), ('2 devices', jax.devices())):\n"
-            "    jg.sweep(jg.presets.fig2(), {'magnetic_force': F}, o, devices=devs, **kw)\n"
-            "    ts = []\n"
-            "    for _ in range(3):\n"
-            "        t = time.perf_counter(); jg.sweep(jg.presets.fig2(), {'magnetic_force': F}, o, devices=devs, **kw)\n"
-            "        ts.append(time.perf_counter() - t)\n"
-            "    out[name] = sorted(ts)[1]\n"
-            "print(json.dumps(out))\n"
-        )
-        env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2")
-        p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
+        root = os.path.dirname(HERE)
+        code = (f"from benchmarks.run import sharded_worker; "
+                f"sharded_worker({lanes}, {t_end!r}, {steps[0]!r}, {steps[1]!r}, {self.repeats})")
+        env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2",
+                   PYTHONPATH=os.pathsep.join([root, os.environ.get("PYTHONPATH", "")]).rstrip(os.pathsep))
+        p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, cwd=root,
+                           check=False)
         if p.returncode != 0:
             print(p.stderr[-2000:])
             return None
-        t = json.loads(p.stdout.strip().splitlines()[-1])
-        for k, v in t.items():
-            self.row(f"fig2 sweep {lanes} lanes, devices", f"jaxgran, {k}", v)
-        return t
+        got = json.loads(p.stdout.strip().splitlines()[-1])
+        rows = got["rows"]
+        case = f"fig2 sweep {lanes} lanes, devices"
+        for k in ("1 device", "2 devices"):
+            self.row(case, f"jaxgran, {k}", rows[k], bead_steps=None)
+        for k in ("numba prange fastmath", "numba prange"):
+            self.row(case, f"{k} (same process)", rows[k])
+        return {"times": rows, "speedup": round_ratios(rows["1 device"], rows["2 devices"]),
+                "vs_fastmath": round_ratios(rows["2 devices"], rows["numba prange fastmath"]),
+                "vs_prange": round_ratios(rows["2 devices"], rows["numba prange"])}
 
     # -- scaling -------------------------------------------------------------------------
     def scaling(self, beads, lanes, steps):
-        print(f"scaling (jaxgran {DEFAULT_SOLVER}, fixed step count)")
-        times = []
-        for n in beads:
+        """Time against beads (one steel chain) and against lanes (the fig2 F
+        sweep) at a fixed step count, every size interleaved in each round;
+        exponents fitted from BEADS_FIT_FROM and LANES_FIT_FROM up, on the
+        medians, the min-times and the max-times."""
+        print(f"scaling (jaxgran {DEFAULT_SOLVER}, {steps} steps a run)")
+
+        def chain_fn(n):
             setup = _steel_chain(n)
             dt = jg.choose_dt(setup)
             T = steps * dt
-            f = lambda: jg.simulate(setup, T, save_every=T / 2, dt=dt, fields=("energy_error",), energy_tol=None)
-            r = interleaved({"x": lambda: f().result_code.block_until_ready()}, self.repeats)["x"]
-            times.append(r["median_s"])
-            self.row(f"scaling: {n} beads", f"jaxgran {DEFAULT_SOLVER}", r["median_s"], first=r["first_s"],
-                     bead_steps=n * steps)
-        kb = float(np.polyfit(np.log(beads), np.log(times), 1)[0])
-        ltimes = []
+            return lambda: jg.simulate(setup, T, save_every=T / 2, dt=dt, fields=("energy_error",),
+                                       energy_tol=None).result_code.block_until_ready()
+
+        res = interleaved({n: chain_fn(n) for n in beads}, self.repeats)
+        for n in beads:
+            self.row(f"scaling: {n} beads", f"jaxgran {DEFAULT_SOLVER}", res[n], bead_steps=n * steps)
+        kb = exponent_fits(beads, [res[n] for n in beads], BEADS_FIT_FROM)
         setup = jg.presets.fig2()
         dt = jg.choose_dt(setup)
         T = steps * dt
-        for L in lanes:
+
+        def sweep_fn(L):
             F = np.linspace(0, 5, L)
-            f = lambda: jg.sweep(setup, {"magnetic_force": F}, ["energy_error"], T, dt=dt, save_every=T / 2,
-                                 progress=False, energy_tol=None)
-            r = interleaved({"x": f}, max(1, self.repeats - 2))["x"]
-            ltimes.append(r["median_s"])
-            self.row(f"scaling: {L} lanes", "jaxgran sweep", r["median_s"], first=r["first_s"],
-                     bead_steps=setup.n_beads * steps * L)
-        big = [i for i, L in enumerate(lanes) if L >= 16]
-        kl = float(np.polyfit(np.log(np.asarray(lanes)[big]), np.log(np.asarray(ltimes)[big]), 1)[0])
-        print(f"  fitted exponents: time ~ beads^{kb:.2f}, time ~ lanes^{kl:.2f} (lanes >= 16)")
-        return {"beads_exponent": kb, "lanes_exponent": kl}
+            return lambda: jg.sweep(setup, {"magnetic_force": F}, ["energy_error"], T, dt=dt, save_every=T / 2,
+                                    progress=False, energy_tol=None, devices=[cpu()])
+
+        res = interleaved({L: sweep_fn(L) for L in lanes}, self.repeats)
+        for L in lanes:
+            self.row(f"scaling: {L} lanes", "jaxgran sweep", res[L], bead_steps=setup.n_beads * steps * L)
+        kl = exponent_fits(lanes, [res[L] for L in lanes], LANES_FIT_FROM)
+        for what, k, start in (("beads", kb, BEADS_FIT_FROM), ("lanes", kl, LANES_FIT_FROM)):
+            print(f"  time ~ {what}^{k['median']:.2f} from {start} {what} up (fits to the min-times "
+                  f"{k['min']:.2f}, to the max-times {k['max']:.2f})")
+        return {"beads_exponent": kb, "lanes_exponent": kl, "beads": list(beads), "lanes": list(lanes),
+                "steps": steps, "beads_fit_from": BEADS_FIT_FROM, "lanes_fit_from": LANES_FIT_FROM}
 
     # -- derivatives -------------------------------------------------------------------
     def sensitivities(self, t_end):
@@ -292,10 +394,11 @@ class Bench:
                                                              mode="reverse"),
         }
         res = interleaved(fns, 2 * self.repeats)
-        base = res["forward solve"]["median_s"]
+        ratios = {k: round_ratios(res[k], res["forward solve"]) for k in fns}
         for k, r in res.items():
-            self.row("sensitivity", k, r["median_s"], first=r["first_s"],
-                     note=f"x{r['median_s'] / base:.2f} solve, dt={dt:.3g}s")
+            q = ratios[k]
+            self.row("sensitivity", k, r, note=f"x{q['median']:.2f} solve ({q['min']:.2f}-{q['max']:.2f} per round), "
+                                               f"dt={dt:.3g}s")
         # the step each solver needs for 1e-3 in the derivative (forward and reverse
         # mode differentiate the same discrete map, so they need the same step)
         acc = {}
@@ -308,35 +411,94 @@ class Bench:
                 acc[solver][f] = abs(float(g.gradient["magnetic_force"]) / float(ref) - 1)
                 print(f"  {solver}: derivative at dt = {f:g} x choose_dt ({g.dt:.3g} s): relative error "
                       f"{acc[solver][f]:.1e} (reference dt/16)")
-        return {"ratio_forward_1": res["forward mode, 1 param"]["median_s"] / base,
-                "ratio_forward_2": res["forward mode, 2 params"]["median_s"] / base,
-                "ratio_reverse_2": res["reverse mode, 2 params"]["median_s"] / base, "derivative_error": acc,
-                "dt": dt}
+        return {"forward_1": ratios["forward mode, 1 param"], "forward_2": ratios["forward mode, 2 params"],
+                "reverse_2": ratios["reverse mode, 2 params"], "derivative_error": acc, "dt": dt}
 
     def threshold(self, t_end):
+        """find_threshold against the dense F sweep of equal accuracy: the
+        fewest of 64, 256, 1024 lanes whose interpolated crossing lies within
+        1e-4 N of the search's (found once; then the two interleaved)."""
         print("threshold search vs a dense sweep of equal accuracy")
         setup = jg.presets.fig2()
-        jg.find_threshold(setup, t_end=t_end, tol=1e-4)  # compile
-        t = time.perf_counter()
-        th = jg.find_threshold(setup, t_end=t_end, tol=1e-4)
-        t_search = time.perf_counter() - t
-        self.row("threshold (fig2)", "find_threshold", t_search, note=f"{th.n_solves} solves, F*={th.value:.5f} N")
+        search = lambda: jg.find_threshold(setup, t_end=t_end, tol=1e-4)
+        th = search()
         o = obs.energy_fraction("near", window=(4e-4, 6e-4))
         dt = jg.sensitivity(setup, o, "magnetic_force", t_end).dt  # the step of the search's Newton solves
-        for n in (64, 256) if self.quick else (64, 256, 1024):
+
+        def dense_fn(n):
             F = np.linspace(0, 5, n)
-            jg.sweep(setup, {"magnetic_force": F}, [o], t_end, dt=dt, progress=False)  # compile
-            t = time.perf_counter()
-            r = jg.sweep(setup, {"magnetic_force": F}, [o], t_end, dt=dt, progress=False).observables[o.name]
-            el = time.perf_counter() - t
+            return lambda: jg.sweep(setup, {"magnetic_force": F}, [o], t_end, dt=dt, progress=False,
+                                    devices=[cpu()]).observables[o.name]
+
+        def crossing_error(n, r):
+            F = np.linspace(0, 5, n)
             d = r - th.level
             k = int(np.flatnonzero(np.sign(d[:-1]) != np.sign(d[1:]))[0])
-            Fx = F[k] - d[k] * (F[k + 1] - F[k]) / (d[k + 1] - d[k])
-            err = abs(Fx - th.value)
-            self.row("threshold (fig2)", f"dense sweep {n} lanes", el, note=f"abs(F - F*) = {err:.1e} N")
-            if err < 1e-4:
-                return {"search_s": t_search, "dense_s": el, "dense_lanes": n, "dense_error": err}
-        return {"search_s": t_search, "dense_s": el, "dense_lanes": n, "dense_error": err}
+            return abs(F[k] - d[k] * (F[k + 1] - F[k]) / (d[k + 1] - d[k]) - th.value)
+
+        for n in (64, 256, 1024):
+            f = dense_fn(n)
+            err = crossing_error(n, f())  # compiles
+            if err < 1e-4 or n == 1024:
+                break
+            t = time.perf_counter()
+            f()
+            self.row("threshold (fig2)", f"dense sweep {n} lanes", time.perf_counter() - t,
+                     note=f"abs(F - F*) = {err:.1e} N: misses 1e-4 N")
+        res = interleaved({"find_threshold": search, "dense": f}, self.repeats)
+        self.row("threshold (fig2)", "find_threshold", res["find_threshold"],
+                 note=f"{th.n_solves} solves, F*={th.value:.5f} N")
+        self.row("threshold (fig2)", f"dense sweep {n} lanes", res["dense"], note=f"abs(F - F*) = {err:.1e} N")
+        return {"ratio": round_ratios(res["find_threshold"], res["dense"]), "dense_lanes": n, "dense_error": err,
+                "search_s": res["find_threshold"]["median_s"], "dense_s": res["dense"]["median_s"]}
+
+    # -- accelerators --------------------------------------------------------------------
+    def accelerator_rows(self, steps2, fig3, steps3, ref3):
+        """Rows on a visible GPU or TPU, added on their own: the sweep of the
+        sweep targets and the Fig. 3 chain, at the CPU rows' steps, placed with
+        jax.default_device (and sweep's devices=); with two or more devices,
+        the sweep on one against two. Skipped on a CPU-only machine."""
+        devs = accelerators()
+        if not devs:
+            print("no GPU or TPU visible to JAX: no accelerator rows")
+            return None
+        dev = devs[0]
+        kind = dev.platform
+        print(f"accelerator rows on {len(devs)} x {dev.device_kind} ({kind})")
+        out = {"platform": kind, "device_kind": dev.device_kind, "n_devices": len(devs)}
+        for lanes_F, lanes_v in ((SWEEP_TARGET_LANES, 1), (64, 64)):
+            c = fig2_sweep_case(lanes_F, lanes_v, T2, steps2)
+            f = jg_sweep_fn(c, [dev])
+
+            def on_dev(f=f):
+                # sweep with one device runs where the default device is: pin it
+                with jax.default_device(dev):
+                    return f()
+
+            r = interleaved({"x": on_dev}, self.repeats)["x"]
+            n = lanes_F * lanes_v
+            label = f"fig2 sweep {n} lanes" + (" (F x v)" if lanes_v > 1 else " (F)") + f", {kind}"
+            out[label] = self.row(label, f"jaxgran sweep (pefrl), 1 {kind}", r,
+                                  bead_steps=c["setup"].n_beads * c["n_p"] * n, note=f"dt={c['dt_p']:.3g}s")
+            if len(devs) >= 2:
+                f2 = jg_sweep_fn(c, devs[:2])
+                res = interleaved({"1": on_dev, "2": f2}, self.repeats)
+                self.row(label, f"jaxgran sweep (pefrl), 1 {kind} (with 2)", res["1"])
+                self.row(label, f"jaxgran sweep (pefrl), 2 {kind}s", res["2"])
+                out[f"{label} speedup"] = round_ratios(res["1"], res["2"])
+        dt_p, dt_v = steps3
+        n_v = round(T3 / dt_v)
+
+        def fig3_run():
+            with jax.default_device(dev):
+                return jg_fraction(fig3, T3, dt_p, "pefrl")
+
+        r = interleaved({"x": fig3_run}, self.repeats)["x"]
+        veq = fig3.n_beads * n_v / r["median_s"]
+        out["fig3"] = self.row(f"fig3, {T3 * 1e3:g} ms, {kind}", "jaxgran pefrl (default)", r,
+                               error=abs(r["value"] / ref3 - 1), bead_steps=fig3.n_beads * round(T3 / dt_p),
+                               note=f"{veq:.2e} Verlet-equivalent bead-steps/s")
+        return out
 
 
 def _steel_chain(n):
@@ -346,49 +508,81 @@ def _steel_chain(n):
     return jg.Setup(st, [jg.Segment(mat, n, d)], jg.Wall(mat), magnetic_force=1.0)
 
 
-def _markdown(res) -> str:
-    lines = [f"Benchmarks on {res['host']} ({res['cpu_count']} CPUs), {res['date']}, "
-             f"{'quick' if res['quick'] else 'full'} run; error = relative error of the steel-side energy "
-             f"fraction at t_end against a converged reference (target {TARGET_ERROR:g}); each solver runs at "
-             f"its largest step meeting the target, and a PEFRL step costs 4 force evaluations, so "
-             f"'Verlet-equivalent bead-steps/s' counts the Verlet steps of equal accuracy per second.", "",
-             "| case | method | time per run | vs jaxgran | compile | bead-steps/s | rel. error | note |",
-             "|---|---|---|---|---|---|---|---|"]
+def _vs(r, base) -> str:
+    """A row's time against its case's first jaxgran row: per-round ratios
+    (median, min-max) when the two ran interleaved, else the medians' ratio."""
+    if base is None:
+        return ""
+    if r is base:
+        return "1.00x"
+    if r["group"] is not None and r["group"] == base["group"] and r["repeats"] == base["repeats"] > 1:
+        q = round_ratios(r["times_s"], base["times_s"])
+        return f"{q['median']:.2f}x ({q['min']:.2f}-{q['max']:.2f})"
+    return f"{r['time_s'] / base['time_s']:.2f}x"
+
+
+def _bases(rows) -> dict:
     base = {}
-    for r in res["rows"]:
+    for r in rows:
         if r["method"].startswith("jaxgran") and r["case"] not in base:
-            base[r["case"]] = r["time_s"]
+            base[r["case"]] = r
+    return base
+
+
+def _markdown(res) -> str:
+    lines = [(f"Benchmarks on {res['host']} ({res['cpu_count']} CPUs), {res['date']}, "
+             f"{'quick' if res['quick'] else 'full'} run; times are steady-state calls (the first call, which "
+             f"compiles, is the 'compile' column's), median (min-max) over the runs; 'vs jaxgran' is taken round by "
+             f"round against the case's first jaxgran row (median, min-max); error = relative error of the "
+             f"steel-side energy fraction at t_end against a converged reference (target {TARGET_ERROR:g}); each "
+             f"solver runs at its largest step meeting the target, and a PEFRL step costs 4 force evaluations, so "
+             f"'Verlet-equivalent bead-steps/s' counts the Verlet steps of equal accuracy per second."), "",
+             ("| case | method | time per run, median (min-max) | runs | vs jaxgran | compile | bead-steps/s | "
+              "rel. error | note |"),
+             "|---|---|---|---|---|---|---|---|---|"]
+    base = _bases(res["rows"])
     for r in res["rows"]:
         comp = "" if r["compile_s"] is None else f"{r['compile_s']:.2f} s"
         bsps = "" if r["bead_steps_per_s"] is None else f"{r['bead_steps_per_s']:.2e}"
         err = "" if r["rel_error"] is None else f"{r['rel_error']:.1e}"
-        ratio = f"{r['time_s'] / base[r['case']]:.2f}x" if r["case"] in base else ""
-        lines.append(f"| {r['case']} | {r['method']} | {r['time_s'] * 1e3:.1f} ms | {ratio} | {comp} | {bsps} | "
-                     f"{err} | {r['note']} |")
-    lines += ["", "| target | measured | met |", "|---|---|---|"]
+        t = (f"{r['time_s'] * 1e3:.1f} ms ({r['min_s'] * 1e3:.1f}-{r['max_s'] * 1e3:.1f})" if r["repeats"] > 1
+             else f"{r['time_s'] * 1e3:.1f} ms")
+        lines.append(f"| {r['case']} | {r['method']} | {t} | {r['repeats']} | {_vs(r, base.get(r['case']))} | {comp} | "
+                     f"{bsps} | {err} | {r['note']} |")
+    lines += ["", "| target | measured | verdict |", "|---|---|---|"]
     for t in res["targets"]:
-        lines.append(f"| {t['target']} | {t['measured']} | {'yes' if t['met'] else 'no'} |")
+        lines.append(f"| {t['target']} | {t['measured']} | {t['verdict']} |")
+    if res.get("left_out_of_quick"):
+        lines += ["", "Left out of this quick run (measured by the full run only): "
+                  + "; ".join(res["left_out_of_quick"]) + "."]
     return "\n".join(lines) + "\n"
 
 
 def refresh_readme(md: str) -> None:
     readme = os.path.join(HERE, "..", "README.md")
-    text = open(readme, encoding="utf-8").read()
+    with open(readme, encoding="utf-8") as f:
+        text = f.read()
     a, z = "<!-- benchmarks:start -->", "<!-- benchmarks:end -->"
     if a in text and z in text:
         write_text(readme, text[: text.index(a) + len(a)] + "\n" + md + text[text.index(z):])
 
 
+def _plain(x):
+    """The JSON form of the results (drops the rows' callables' values)."""
+    return json.loads(json.dumps(x, default=lambda v: float(v) if np.ndim(v) == 0 else np.asarray(v).tolist()))
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m benchmarks")
-    ap.add_argument("--quick", action="store_true", help="reduced sizes, under 2 minutes")
+    ap.add_argument("--quick", action="store_true",
+                    help="the same cases at 3 repeats instead of 5 and fewer sizes; cases too long for it are left "
+                         "out (and listed)")
     ap.add_argument("--no-readme", action="store_true", help="do not refresh the README table")
     ap.add_argument("--out", default=os.path.join(HERE, "results"))
     args = ap.parse_args(argv)
     t0 = time.time()
     b = Bench(args.quick)
     fig2 = jg.presets.fig2()
-    T2 = 1e-3
     # converged references: PEFRL at Verlet's default step (at 1/8 of it the
     # fraction moves by 8e-10 relative)
     ref2 = jg_fraction(fig2, T2, jg.choose_dt(fig2, solver="verlet") / 2, "pefrl")
@@ -396,82 +590,111 @@ def main(argv=None) -> int:
     b.adaptive_rows("fig2, 1 ms", fig2, T2, ref2)
     b.scipy_row("fig2, 1 ms", fig2, T2, ref2)
     fig3 = jg.presets.fig3()
-    T3 = 2e-3 if args.quick else 20e-3
+    # 20 ms in both runs: the step chosen (the largest meeting the error target at
+    # t_end) and the per-call share of the run both depend on t_end, so a shorter
+    # run would be another case
     ref3 = jg_fraction(fig3, T3, jg.choose_dt(fig3, solver="verlet"), "pefrl")
-    single3, _ = b.single(f"fig3, {T3 * 1e3:g} ms", fig3, T3, ref3)
-    sw = {n: b.sweep_rows(n, 1, T2, dt2) for n in ((256,) if args.quick else (256, 1024))}
-    if not args.quick:
+    single3, dt3 = b.single(f"fig3, {T3 * 1e3:g} ms", fig3, T3, ref3)
+    sw = {256: b.sweep_rows(256, 1, T2, dt2), SWEEP_TARGET_LANES: b.sweep_rows(SWEEP_TARGET_LANES, 1, T2, dt2)}
+    if args.quick:
+        b.skip("the 4096-lane fig2 sweep (F x v)")
+    else:
         sw["4096"] = b.sweep_rows(64, 64, T2, dt2)
-    shard = b.sharded(256 if args.quick else 1024, T2, dt2[0])
-    scal = b.scaling((43, 200, 1000) if args.quick else (43, 200, 1000, 2000, 10000),
-                     (1, 16, 64) if args.quick else (1, 4, 16, 64, 256, 1024, 4096), 2000 if args.quick else 10000)
-    sens = b.sensitivities(6.2e-4)
-    thr = b.threshold(6.2e-4)
+    shard = b.sharded(SWEEP_TARGET_LANES, T2, dt2)
+    if args.quick:
+        b.skip("scaling at 4 lanes, 1024 and 4096 lanes, 2000 and 10000 beads (quick fits 200-1000 beads, 64-256 lanes)")
+    scal = b.scaling((43, 200, 400, 1000) if args.quick else (43, 200, 400, 1000, 2000, 10000),
+                     (1, 16, 64, 128, 256) if args.quick else (1, 4, 16, 64, 128, 256, 1024, 4096), SCALING_STEPS)
+    sens = b.sensitivities(T_SENS)
+    thr = b.threshold(T_SENS)
     des = design_bench.design_rows(b)
     print("identification (jaxgran.fit against scipy least_squares)")
-    fits = fit_bench.fit_rows(args.quick)
+    fits = fit_bench.fit_rows(b.quick, b.repeats)
     for r in fits:
-        b.row(r["case"], r["method"], r["seconds"], note=f"{r['n_solves']} solves, converged {r['converged']}; "
+        b.row(r["case"], r["method"], r["timing"], note=f"{r['n_solves']} solves, converged {r['converged']}; "
                                                         f"{r['note']}")
+    if args.quick:
+        b.skip("the fit from the other three corners 30 % away")
+    acc = accuracy_bench.accuracy_rows(b)
+    accel = b.accelerator_rows(dt2, fig3, dt3, ref3)
 
-    key = 1024 if 1024 in sw else 256
-    s = sw[key]
     targets = []
 
-    def target(text, measured, met):
-        targets.append({"target": text, "measured": measured, "met": bool(met)})
+    def target(text, measured, v):
+        """v: a verdict (timing.verdict), or a bool for a target without repeats."""
+        v = (MET if v else "not met") if isinstance(v, (bool, np.bool_)) else v
+        targets.append({"target": text, "measured": measured, "verdict": v})
 
-    jx, nfm, nno = (s[k].get("time_s") for k in ("jaxgran sweep (pefrl)", "numba prange fastmath", "numba prange"))
-    target(f"{key}-lane fig2 sweep <= numba prange fastmath", f"{jx / nfm:.2f}x its time", jx <= nfm)
-    target(f"{key}-lane fig2 sweep <= 0.5 x numba prange (no fastmath)", f"{jx / nno:.2f}x its time", jx <= 0.5 * nno)
-    if shard and not args.quick:
-        allc = shard["2 devices"]
-        target("1024-lane fig2 sweep on both cores (2 XLA host devices) <= numba prange fastmath",
-               f"{allc / nfm:.2f}x its time", allc <= nfm)
-        target("1024-lane fig2 sweep on both cores <= 0.5 x numba prange (no fastmath)",
-               f"{allc / nno:.2f}x its time", allc <= 0.5 * nno)
-    r1 = single2["jaxgran pefrl (default)"]["time_s"] / single2["numba serial"]["time_s"]
-    target("one fig2 simulation within 1.2x of numba serial", f"{r1:.2f}x", r1 <= 1.2)
-    bs3 = single3["jaxgran pefrl (default)"]["verlet_equivalent_bead_steps_per_s"]
-    own3 = single3["jaxgran pefrl (default)"]["bead_steps_per_s"]
-    target("Fig. 3 chain >= 5e8 bead-steps/s (Verlet steps of equal accuracy per second)",
-           f"{bs3:.2e} ({own3:.2e} PEFRL steps/s, 4 forces each)", bs3 >= 5e8)
-    target("forward sensitivity (1 param) <= 2x a solve", f"{sens['ratio_forward_1']:.2f}x", sens["ratio_forward_1"] <= 2)
-    ratio_t = thr["search_s"] / thr["dense_s"]
-    target(f"threshold search <= 1/5 of the dense sweep ({thr['dense_lanes']} lanes, dF {thr['dense_error']:.1e} N)",
-           f"{ratio_t:.2f}x", ratio_t <= 0.2)
-    target("time ~ beads^1 and lanes^1", f"beads^{scal['beads_exponent']:.2f}, lanes^{scal['lanes_exponent']:.2f}",
-           abs(scal["beads_exponent"] - 1) < 0.2 and abs(scal["lanes_exponent"] - 1) < 0.2)
+    s, key = sw[SWEEP_TARGET_LANES], SWEEP_TARGET_LANES
+    q = s["ratios"]["numba prange fastmath"]
+    target(f"{key}-lane fig2 sweep <= numba prange fastmath, every round", f"{fmt_ratio(q)} its time", at_most(q, 1))
+    q = s["ratios"]["numba prange"]
+    target(f"{key}-lane fig2 sweep <= 0.5 x numba prange (no fastmath), every round", f"{fmt_ratio(q)} its time",
+           at_most(q, 0.5))
+    if shard:
+        q = shard["vs_fastmath"]
+        target(f"{key}-lane fig2 sweep on both cores (2 XLA host devices) <= numba prange fastmath, every round",
+               f"{fmt_ratio(q)} its time", at_most(q, 1))
+        q = shard["vs_prange"]
+        target(f"{key}-lane fig2 sweep on both cores <= 0.5 x numba prange (no fastmath), every round",
+               f"{fmt_ratio(q)} its time", at_most(q, 0.5))
+        q = shard["speedup"]
+        target(f"two devices >= 1.7x over one ({key}-lane fig2 sweep, 2 XLA host devices), every round",
+               f"{fmt_ratio(q)} faster", at_least(q, 1.7))
+    q = single2["ratios"]["jaxgran pefrl (default)"]
+    target("one fig2 simulation within 1.2x of numba serial, every round", fmt_ratio(q), at_most(q, 1.2))
+    j3 = single3["jaxgran pefrl (default)"]
+    lo3, med3 = j3["verlet_equivalent_bead_steps_per_s_slowest"], j3["verlet_equivalent_bead_steps_per_s"]
+    target("Fig. 3 chain >= 1e9 Verlet-equivalent bead-steps/s (Verlet steps of equal accuracy per second), every run",
+           f"{med3:.2e} median, {lo3:.2e} slowest run ({j3['bead_steps_per_s']:.2e} PEFRL steps/s, 4 forces each)",
+           verdict(lo3 >= 1e9, med3 >= 1e9))
+    q = sens["forward_1"]
+    target("forward sensitivity (1 param) <= 2x a solve, every round", fmt_ratio(q), at_most(q, 2))
+    q = thr["ratio"]
+    target(f"threshold search <= 1/5 of the dense sweep ({thr['dense_lanes']} lanes, dF {thr['dense_error']:.1e} N), "
+           "every round", fmt_ratio(q), at_most(q, 0.2))
+    for what, start in (("beads", BEADS_FIT_FROM), ("lanes", LANES_FIT_FROM)):
+        k = scal[f"{what}_exponent"]
+        sizes = [n for n in scal[what] if n >= start]
+        target(f"time linear in {what} from {start} {what} up (fitted exponent 0.9-1.1 on the min-times and on the "
+               f"max-times)", f"{what}^{k['median']:.2f} on the medians ({k['min']:.2f} min-times, {k['max']:.2f} "
+               f"max-times; {sizes[0]}-{sizes[-1]} {what})", exponent_verdict(k))
     design_bench.design_targets(des, target)
     ours = fits[0]
     target("two-parameter fig2 fit from 30 % away converges in <= 15 solves (forward-mode Jacobians)",
            f"{ours['n_solves']} solves, converged {ours['converged']}", ours["converged"] and ours["n_solves"] <= 15)
-    print("\nratios (time / jaxgran's time in the same case):")
-    base = {}
-    for r in b.rows:
-        if r["method"].startswith("jaxgran") and r["case"] not in base:
-            base[r["case"]] = r["time_s"]
+    accuracy_bench.accuracy_targets(acc, target)
+    if accel:
+        for k, q in accel.items():
+            if k.endswith("speedup"):
+                target(f"two {accel['platform']} devices >= 1.7x over one ({k[:-len(' speedup')]}), every round",
+                       f"{fmt_ratio(q)} faster", at_least(q, 1.7))
+
+    print("\nratios (time / jaxgran's time in the same case; per round where interleaved):")
+    base = _bases(b.rows)
     for r in b.rows:
         if r["case"] in base and not r["method"].startswith("jaxgran"):
-            print(f"  {r['case']:<34} {r['method']:<34} {r['time_s'] / base[r['case']]:6.2f}x")
-    print("\ntargets (goals, not assertions):")
+            print(f"  {r['case']:<34} {r['method']:<34} {_vs(r, base[r['case']])}")
+    print("\ntargets (goals, not assertions; met: the worst run meets it, marginal: only the median does):")
     for t in targets:
-        print(f"  [{'met' if t['met'] else 'NOT met'}] {t['target']}: {t['measured']}")
-    if shard:
-        print(f"  2 simulated devices vs 1: {shard['1 device'] / shard['2 devices']:.2f}x faster")
+        print(f"  [{t['verdict']}] {t['target']}: {t['measured']}")
+    if b.left_out:
+        print("left out of --quick (the full run measures them): " + "; ".join(b.left_out))
 
     host = socket.gethostname()
     res = {"host": host, "date": datetime.date.today().isoformat(), "quick": args.quick,
            "cpu_count": os.cpu_count(), "python": platform.python_version(), "jaxgran": jg.__version__,
-           "elapsed_s": time.time() - t0, "rows": b.rows, "targets": targets, "scaling": scal,
-           "sensitivity": {k: v for k, v in sens.items()}, "threshold": thr, "sharded": shard,
-           "sweep_agreement": {str(k): v["agreement"] for k, v in sw.items()}, "design": des, "fit": fits}
+           "jax": jax.__version__, "devices": [str(d) for d in jax.devices()] + [str(d) for d in accelerators()],
+           "elapsed_s": time.time() - t0, "rows": b.rows, "targets": targets, "left_out_of_quick": b.left_out,
+           "scaling": scal, "sensitivity": sens, "threshold": thr, "sharded": shard,
+           "sweep_agreement": {str(k): v["agreement"] for k, v in sw.items()}, "design": des,
+           "fit": [{k: v for k, v in r.items()} for r in fits], "accuracy": acc, "accelerators": accel}
     os.makedirs(args.out, exist_ok=True)
-    path = os.path.join(args.out, f"{res['date']}-{host}.json")
-    write_json(path, json.loads(json.dumps(res, default=float)))
+    path = os.path.join(args.out, f"{res['date']}-{host}{'-quick' if args.quick else ''}.json")
+    write_json(path, _plain(res))
     md = _markdown(res)
     write_text(os.path.join(args.out, "latest.md"), md)
     if not args.no_readme:
         refresh_readme(md)
-    print(f"\nwrote {path} and results/latest.md in {time.time() - t0:.0f} s")
+    print(f"\nwrote {path} and latest.md in {time.time() - t0:.0f} s")
     return 0
