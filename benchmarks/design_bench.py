@@ -68,6 +68,7 @@ def protector_comparison() -> dict:
     budget = r.n_solves
     pb = spec.prepare()
     design.cma_es(pb, pb.z0.shape[0] * 2)  # compile the vmapped values
+    design.tapered_scan(spec)  # compiles its batch
     taper = design.tapered_scan(spec)
     t = time.perf_counter()
     pb.values(pb.z0[:1])
@@ -92,10 +93,13 @@ def protector_comparison() -> dict:
 
 def problem_rows(quick: bool) -> dict:
     """Problems 1, 3 and 4: value, solves, wall time, and the independent
-    check (single runs; the diode, the longest, in the full run only)."""
+    check; single runs, each after a first call that compiles (the diode, the
+    longest, in the full run only)."""
     out = {}
     spec = design.reflection_target(0.30)
+    spec.optimise(steps=1, progress=False)  # compiles the step
     r = spec.optimise(steps=100, progress=False)
+    jg.find_threshold(spec.setup, level=0.30)  # compiles
     t = time.perf_counter()
     th = jg.find_threshold(spec.setup, level=0.30)
     out["target reflection"] = {"optimise_s": r.wall_time, "n_solves": r.n_solves, "F": r.params["magnetic_force"],
@@ -103,12 +107,16 @@ def problem_rows(quick: bool) -> dict:
                                 "threshold_solves": th.n_solves}
     if not quick:
         spec = design.diode_problem()
+        spec.optimise(steps=1, progress=False)
         r = spec.optimise(progress=False)
-        grid = design.diode_map(spec, np.linspace(0, 5, 21), np.geomspace(0.5e9, 5e9, 16))
+        axes = (np.linspace(0, 5, 21), np.geomspace(0.5e9, 5e9, 16))
+        design.diode_map(spec, *axes)  # compiles
+        grid = design.diode_map(spec, *axes)
         out["diode"] = {"optimise_s": r.wall_time, "n_solves": r.n_solves, "value": r.objective,
                         "params": r.params, "grid_best": grid["best"], "grid_params": grid["best_params"],
                         "grid_s": grid["wall_time"], "grid_solves": grid["n_solves"]}
     spec = design.delay_problem(20e-6)
+    spec.optimise(steps=1, progress=False)
     r = spec.optimise(steps=40, progress=False)
     t_new = design.reflected_arrival(r.setup, dt=r.dt)
     out["delay"] = {"optimise_s": r.wall_time, "n_solves": r.n_solves, "F": r.params["magnetic_force"],
