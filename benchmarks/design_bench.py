@@ -91,10 +91,10 @@ def protector_comparison() -> dict:
     return out
 
 
-def problem_rows(quick: bool) -> dict:
+def problem_rows() -> dict:
     """Problems 1, 3 and 4: value, solves, wall time, and the independent
-    check; single runs, each after a first call that compiles (the diode, the
-    longest, in the full run only)."""
+    check; single runs, each after a first call that compiles (the full run
+    only)."""
     out = {}
     spec = design.reflection_target(0.30)
     spec.optimise(steps=1, progress=False)  # compiles the step
@@ -105,16 +105,15 @@ def problem_rows(quick: bool) -> dict:
     out["target reflection"] = {"optimise_s": r.wall_time, "n_solves": r.n_solves, "F": r.params["magnetic_force"],
                                 "threshold_F": th.value, "threshold_s": time.perf_counter() - t,
                                 "threshold_solves": th.n_solves}
-    if not quick:
-        spec = design.diode_problem()
-        spec.optimise(steps=1, progress=False)
-        r = spec.optimise(progress=False)
-        axes = (np.linspace(0, 5, 21), np.geomspace(0.5e9, 5e9, 16))
-        design.diode_map(spec, *axes)  # compiles
-        grid = design.diode_map(spec, *axes)
-        out["diode"] = {"optimise_s": r.wall_time, "n_solves": r.n_solves, "value": r.objective,
-                        "params": r.params, "grid_best": grid["best"], "grid_params": grid["best_params"],
-                        "grid_s": grid["wall_time"], "grid_solves": grid["n_solves"]}
+    spec = design.diode_problem()
+    spec.optimise(steps=1, progress=False)
+    r = spec.optimise(progress=False)
+    axes = (np.linspace(0, 5, 21), np.geomspace(0.5e9, 5e9, 16))
+    design.diode_map(spec, *axes)  # compiles
+    grid = design.diode_map(spec, *axes)
+    out["diode"] = {"optimise_s": r.wall_time, "n_solves": r.n_solves, "value": r.objective,
+                    "params": r.params, "grid_best": grid["best"], "grid_params": grid["best_params"],
+                    "grid_s": grid["wall_time"], "grid_solves": grid["n_solves"]}
     spec = design.delay_problem(20e-6)
     spec.optimise(steps=1, progress=False)
     r = spec.optimise(steps=40, progress=False)
@@ -148,21 +147,21 @@ def design_rows(b) -> dict:
         for key, r in prot.items():
             b.row("protector peak wall force", key, r["wall_time"],
                   note=f"{r['objective']:.3f} N, {r['n_solves']} solves")
-    probs = problem_rows(b.quick)
+    if b.quick:
+        b.skip("the design problems 1, 3 and 4 (single runs of optimise against find_threshold and a grid)")
+        return {"gradient_step": cost, "protector": prot, "problems": None}
+    probs = problem_rows()
     p = probs["target reflection"]
     b.row("target reflection 0.30 (fig2)", "optimise", p["optimise_s"],
           note=f"F = {p['F']:.5f} N, {p['n_solves']} solves; find_threshold {p['threshold_F']:.5f} N")
     b.row("target reflection 0.30 (fig2)", "find_threshold", p["threshold_s"], note=f"{p['threshold_solves']} solves")
-    if "diode" in probs:
-        p = probs["diode"]
-        b.row("diode asymmetry (fig2, 0.44 m/s)", "optimise", p["optimise_s"],
-              note=f"{p['value']:.4f} at F = {p['params']['magnetic_force']:.2f} N, "
-                   f"E = {p['params']['ptfe.E'] / 1e9:.2f} GPa, {p['n_solves']} solves")
-        b.row("diode asymmetry (fig2, 0.44 m/s)", "dense grid", p["grid_s"],
-              note=f"{p['grid_best']:.4f} at F = {p['grid_params']['magnetic_force']:.2f} N, "
-                   f"E = {p['grid_params']['ptfe.E'] / 1e9:.2f} GPa, {p['grid_solves']} solves")
-    else:
-        b.skip("the diode problem (optimise and its 21 x 16 grid)")
+    p = probs["diode"]
+    b.row("diode asymmetry (fig2, 0.44 m/s)", "optimise", p["optimise_s"],
+          note=f"{p['value']:.4f} at F = {p['params']['magnetic_force']:.2f} N, "
+               f"E = {p['params']['ptfe.E'] / 1e9:.2f} GPa, {p['n_solves']} solves")
+    b.row("diode asymmetry (fig2, 0.44 m/s)", "dense grid", p["grid_s"],
+          note=f"{p['grid_best']:.4f} at F = {p['grid_params']['magnetic_force']:.2f} N, "
+               f"E = {p['grid_params']['ptfe.E'] / 1e9:.2f} GPa, {p['grid_solves']} solves")
     p = probs["delay"]
     b.row("delay line +20 us (fig2)", "optimise", p["optimise_s"],
           note=f"F = {p['F']:.4f} N, delay {p['delay_us']:.3f} us, {p['n_solves']} solves")

@@ -581,11 +581,16 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=os.path.join(HERE, "results"))
     args = ap.parse_args(argv)
     t0 = time.time()
+
+    def stamp():
+        print(f"[{time.time() - t0:.0f} s]", flush=True)
+
     b = Bench(args.quick)
     fig2 = jg.presets.fig2()
     # converged references: PEFRL at Verlet's default step (at 1/8 of it the
     # fraction moves by 8e-10 relative)
     ref2 = jg_fraction(fig2, T2, jg.choose_dt(fig2, solver="verlet") / 2, "pefrl")
+    stamp()
     single2, dt2 = b.single("fig2, 1 ms", fig2, T2, ref2)
     b.adaptive_rows("fig2, 1 ms", fig2, T2, ref2)
     b.scipy_row("fig2, 1 ms", fig2, T2, ref2)
@@ -594,20 +599,28 @@ def main(argv=None) -> int:
     # t_end) and the per-call share of the run both depend on t_end, so a shorter
     # run would be another case
     ref3 = jg_fraction(fig3, T3, jg.choose_dt(fig3, solver="verlet"), "pefrl")
+    stamp()
     single3, dt3 = b.single(f"fig3, {T3 * 1e3:g} ms", fig3, T3, ref3)
+    stamp()
     sw = {256: b.sweep_rows(256, 1, T2, dt2), SWEEP_TARGET_LANES: b.sweep_rows(SWEEP_TARGET_LANES, 1, T2, dt2)}
     if args.quick:
         b.skip("the 4096-lane fig2 sweep (F x v)")
     else:
         sw["4096"] = b.sweep_rows(64, 64, T2, dt2)
+    stamp()
     shard = b.sharded(SWEEP_TARGET_LANES, T2, dt2)
+    stamp()
     if args.quick:
         b.skip("scaling at 4 lanes, 1024 and 4096 lanes, 2000 and 10000 beads (quick fits 200-1000 beads, 64-256 lanes)")
     scal = b.scaling((43, 200, 400, 1000) if args.quick else (43, 200, 400, 1000, 2000, 10000),
                      (1, 16, 64, 128, 256) if args.quick else (1, 4, 16, 64, 128, 256, 1024, 4096), SCALING_STEPS)
+    stamp()
     sens = b.sensitivities(T_SENS)
+    stamp()
     thr = b.threshold(T_SENS)
+    stamp()
     des = design_bench.design_rows(b)
+    stamp()
     print("identification (jaxgran.fit against scipy least_squares)")
     fits = fit_bench.fit_rows(b.quick, b.repeats)
     for r in fits:
@@ -615,7 +628,9 @@ def main(argv=None) -> int:
                                                         f"{r['note']}")
     if args.quick:
         b.skip("the fit from the other three corners 30 % away")
+    stamp()
     acc = accuracy_bench.accuracy_rows(b)
+    stamp()
     accel = b.accelerator_rows(dt2, fig3, dt3, ref3)
 
     targets = []
