@@ -328,6 +328,8 @@ class Bench:
             return None
         got = json.loads(p.stdout.strip().splitlines()[-1])
         rows = got["rows"]
+        for r in rows.values():  # one group of rounds, apart from this process's group ids
+            r["group"] = "sharded"
         case = f"fig2 sweep {lanes} lanes, devices"
         for k in ("1 device", "2 devices"):
             self.row(case, f"jaxgran, {k}", rows[k], bead_steps=None)
@@ -610,10 +612,13 @@ def main(argv=None) -> int:
     stamp()
     shard = b.sharded(SWEEP_TARGET_LANES, T2, dt2)
     stamp()
+    # the fitted range's ends decide the exponent (a fixed cost per step bends the
+    # beads curve at the small end, wider vectors the lanes curve), so --quick fits
+    # the full run's bead sizes, and its lanes up to 1024 instead of 4096
     if args.quick:
-        b.skip("scaling at 4 lanes, 1024 and 4096 lanes, 2000 and 10000 beads (quick fits 200-1000 beads, 64-256 lanes)")
-    scal = b.scaling((43, 200, 400, 1000) if args.quick else (43, 200, 400, 1000, 2000, 10000),
-                     (1, 16, 64, 128, 256) if args.quick else (1, 4, 16, 64, 128, 256, 1024, 4096), SCALING_STEPS)
+        b.skip("scaling at 4, 128 and 4096 lanes (quick fits 64-1024 lanes, the full run 64-4096)")
+    scal = b.scaling((43, 200, 400, 1000, 2000, 10000),
+                     (1, 16, 64, 256, 1024) if args.quick else (1, 4, 16, 64, 128, 256, 1024, 4096), SCALING_STEPS)
     stamp()
     sens = b.sensitivities(T_SENS)
     stamp()
