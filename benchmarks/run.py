@@ -1,7 +1,8 @@
 """One process, every comparison: jaxgran against the tools a user would
 otherwise pick, at the same accuracy, interleaved (A B A B), and printed as
-ratios. Writes benchmarks/results/<date>-<host>.json and
-benchmarks/results/latest.md, and refreshes the table in README.md.
+ratios. Writes benchmarks/results/<date>-<host>.json (-quick.json for
+--quick) and benchmarks/results/latest.md, and refreshes the table in
+README.md.
 
     python -m benchmarks [--quick] [--no-readme]
 
@@ -547,8 +548,9 @@ def _markdown(res) -> str:
         comp = "" if r["compile_s"] is None else f"{r['compile_s']:.2f} s"
         bsps = "" if r["bead_steps_per_s"] is None else f"{r['bead_steps_per_s']:.2e}"
         err = "" if r["rel_error"] is None else f"{r['rel_error']:.1e}"
-        t = (f"{r['time_s'] * 1e3:.1f} ms ({r['min_s'] * 1e3:.1f}-{r['max_s'] * 1e3:.1f})" if r["repeats"] > 1
-             else f"{r['time_s'] * 1e3:.1f} ms")
+        nd = 2 if r["time_s"] < 0.01 else 1  # decimals of the ms
+        t = (f"{r['time_s'] * 1e3:.{nd}f} ms ({r['min_s'] * 1e3:.{nd}f}-{r['max_s'] * 1e3:.{nd}f})"
+             if r["repeats"] > 1 else f"{r['time_s'] * 1e3:.{nd}f} ms")
         lines.append(f"| {r['case']} | {r['method']} | {t} | {r['repeats']} | {_vs(r, base.get(r['case']))} | {comp} | "
                      f"{bsps} | {err} | {r['note']} |")
     lines += ["", "| target | measured | verdict |", "|---|---|---|"]
