@@ -478,16 +478,15 @@ class Bench:
                 with jax.default_device(dev):
                     return f()
 
-            r = interleaved({"x": on_dev}, self.repeats)["x"]
+            fns = {"1": on_dev} if len(devs) < 2 else {"1": on_dev, "2": jg_sweep_fn(c, devs[:2])}
+            res = interleaved(fns, self.repeats)
             n = lanes_F * lanes_v
             label = f"fig2 sweep {n} lanes" + (" (F x v)" if lanes_v > 1 else " (F)") + f", {kind}"
-            out[label] = self.row(label, f"jaxgran sweep (pefrl), 1 {kind}", r,
+            out[label] = self.row(label, f"jaxgran sweep (pefrl), 1 {kind}", res["1"],
                                   bead_steps=c["setup"].n_beads * c["n_p"] * n, note=f"dt={c['dt_p']:.3g}s")
-            if len(devs) >= 2:
-                f2 = jg_sweep_fn(c, devs[:2])
-                res = interleaved({"1": on_dev, "2": f2}, self.repeats)
-                self.row(label, f"jaxgran sweep (pefrl), 1 {kind} (with 2)", res["1"])
-                self.row(label, f"jaxgran sweep (pefrl), 2 {kind}s", res["2"])
+            if "2" in res:
+                self.row(label, f"jaxgran sweep (pefrl), 2 {kind}s", res["2"],
+                         bead_steps=c["setup"].n_beads * c["n_p"] * n)
                 out[f"{label} speedup"] = round_ratios(res["1"], res["2"])
         dt_p, dt_v = steps3
         n_v = round(T3 / dt_v)
