@@ -24,16 +24,18 @@ observables need), the step is taken from a pilot:
    lane that fails at h_j (non-finite, energy drift) has e = inf there and at
    every coarser step.
 4. The step is the largest tested h_j whose estimate, the largest over the
-   pilot lanes and quantities, is at most `safety` x a (default safety 0.5);
-   if none is, the ladder goes on, down to `max_halvings`. Only rungs that
-   were run are taken, never a step interpolated between them: lanes the
-   pilot did not run can have larger errors than its own (on a 256-lane fig2
-   preload sweep, the worst lane's error at a given step was 3 to 5 times the
-   worst pilot lane's, where the reflection switches on, 1.4-2 N), and the
-   margin that covers them is the safety factor together with the estimate's
-   own caution (the order clipped, the triangle inequality). A step raised to
-   meet the target exactly on the pilot lanes missed it on other lanes, by up
-   to 2.3x; tests/test_accuracy.py checks every lane of large sweeps.
+   pilot lanes and quantities, is at most `safety` x a (default safety
+   0.25); if none is, the ladder goes on, down to `max_halvings`. Only rungs
+   that were run are taken, never a step interpolated between them.
+
+Why 0.25: lanes the pilot did not run can have larger errors than its own.
+On a 1024-lane fig2 preload sweep of the share at t_end (steps 5.2e-7 s), the
+worst lane (F = 1.40 N, where the reflection switches on) was off by 1.0e-4
+while the pilot's estimate was 3.1e-5 with 9 lanes and 3.7e-5 with 33: rare
+spikes between lanes, not a matter of sampling more of them. At safety 0.5
+that sweep missed accuracy=1e-4 by 1 %; a step interpolated between rungs to
+meet the target exactly on the pilot lanes missed it by up to 2.3x.
+tests/test_accuracy.py checks every lane of large sweeps.
 
 Derivatives: where a step is chosen for derivatives (`sensitivity`,
 `find_threshold`, `optimise`, `fit`), the quantities are the value and each
@@ -69,7 +71,7 @@ class Accuracy:
     Attributes:
         tolerance: absolute tolerance on each quantity, in its SI unit.
         safety: the chosen step's estimated error is at most `safety` x
-            `tolerance` (default 0.5).
+            `tolerance` (default 0.25; module doc).
         lanes: pilot lanes at most (default 9).
         coarsest: the largest step tried, in units of the solver's default
             step (default 8).
@@ -78,7 +80,7 @@ class Accuracy:
     """
 
     tolerance: float
-    safety: float = 0.5
+    safety: float = 0.25
     lanes: int = 9
     coarsest: float = 8.0
     max_halvings: int = 8

@@ -44,10 +44,10 @@ def test_run_pilot_takes_the_largest_step_that_meets_the_tolerance():
         return [({"q": np.array([0.5 + C * h**4])}, np.array([True])) for h in hs]
 
     rep = run_pilot(evaluate, ladder, Accuracy(1e-3), 4, lanes=[0])
-    # true errors: 1e0, 6e-2, 3.9e-3, 2.4e-4, ...; safety 0.5 -> the first below 5e-4
+    # true errors: 1e0, 6e-2, 3.9e-3, 2.4e-4, ...; safety 0.25 -> the first below 2.5e-4
     true = C * np.asarray(rep.steps) ** 4
-    assert rep.dt == ladder[int(np.flatnonzero(true <= 5e-4)[0])]
-    assert rep.estimate["q"] <= 5e-4 + 1e-12
+    assert rep.dt == ladder[int(np.flatnonzero(true <= 2.5e-4)[0])]
+    assert rep.estimate["q"] <= 2.5e-4 + 1e-12
     with pytest.raises(ValueError, match="accuracy 1e-30 was not reached"):
         run_pilot(evaluate, ladder, Accuracy(1e-30), 4, lanes=[0])
 
@@ -123,9 +123,9 @@ def test_every_lane_of_a_large_sweep_meets_the_accuracy_far_from_the_pilot():
         # a force in N is held to the same absolute tolerance in N
         assert np.abs(res.observables["peak_gauge_ptfe4"] - ref["peak_gauge_ptfe4"]).max() <= a
     # an instantaneous share at t_end, saved every T / 10, so that steps up to 8x the default
-    # are open to the pilot: the steepest case (the worst lane's error is 3-5x the worst pilot lane's)
+    # are open to the pilot: the steepest case (a lane at 1.40 N was off 3x the pilot's estimate at 5.2e-7 s)
     at_end = jg.observables.EnergyFraction("near", at=T)
-    F = {"magnetic_force": np.linspace(0, 5, 256)}
+    F = {"magnetic_force": np.linspace(0, 5, 1024)}
     ref = jg.sweep(s, F, [at_end], T, save_every=T / 10, dt=jg.choose_dt(s) / 4, progress=False).observables
     for a in (1e-3, 1e-4):
         res = jg.sweep(s, F, [at_end], T, save_every=T / 10, accuracy=a, progress=False)
