@@ -743,13 +743,16 @@ def sweep(
                   ncols=None if sized else 80, nrows=None if sized else 24) as bar:
             if todo:
                 fn = _compiled(_Plan(cfg, tuple(obs), n_dev), tuple(devices))
+                # the lanes on the host, so that cutting a chunk is a numpy copy, not one
+                # dispatched JAX gather per leaf (~30 ms a chunk for fig2, serial to the devices)
+                host = jax.tree_util.tree_map(np.asarray, stacked_all)
                 bar.set_postfix_str("compiling", refresh=True)  # the first chunk waits for XLA
             for i, c in enumerate(todo):
                 t0 = time.time()
                 start, stop = bounds[c]
                 idx = mine[c * chunk : c * chunk + stop - start]
                 padded = np.concatenate([idx, np.full(chunk - idx.size, idx[-1])])
-                part = jax.tree_util.tree_map(lambda x: x[padded], stacked_all)
+                part = jax.tree_util.tree_map(lambda x: x[padded], host)
                 vals, code = fn(part)
                 # the types of the result's arrays, so that a chunk read back is the same bits
                 code = np.asarray(code, dtype=np.int64)[: idx.size]
