@@ -899,6 +899,13 @@ progress:
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
+    if argv is None:  # run as the program (not called in-process): one CPU device per core, before JAX starts
+        from .devices import default_cpu_devices
+
+        try:
+            default_cpu_devices()
+        except ValueError as e:
+            raise SystemExit(f"error: {e}") from None
     import jax
 
     jax.config.update("jax_enable_x64", True)  # the CLI owns its process: float64, as jaxgran needs

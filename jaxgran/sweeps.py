@@ -291,6 +291,17 @@ def _show_progress(progress, stream) -> bool:
         return False
 
 
+def _progress_desc(devices) -> str:
+    """The bar's label, short enough for an 80-column bar: the devices the lanes
+    are sharded over ('sweep on 2 cpus'), and the cores when one CPU device
+    leaves some idle ('sweep on 1 of 2 cpus': see `jaxgran.use_cpu_devices`)."""
+    from .devices import usable_cores
+
+    n, kind = len(devices), devices[0].platform
+    cores = usable_cores() if kind == "cpu" and n == 1 else 1
+    return f"sweep on {n}{f' of {cores}' if cores > 1 else ''} {kind}{'s' * (max(n, cores) > 1)}"
+
+
 # ---- checkpoints: finished chunks on disk ------------------------------------------------
 #
 # A checkpoint directory holds
@@ -739,7 +750,7 @@ def sweep(
         show = proc == 0 and _show_progress(progress, sys.stderr)
         sized = show and _has_size(sys.stderr)
         with tqdm(total=len(mine), initial=len(mine) - sum(bounds[c][1] - bounds[c][0] for c in todo),
-                  unit="lane", desc="sweep", file=sys.stderr, disable=not show, dynamic_ncols=sized,
+                  unit="lane", desc=_progress_desc(devices), file=sys.stderr, disable=not show, dynamic_ncols=sized,
                   ncols=None if sized else 80, nrows=None if sized else 24) as bar:
             if todo:
                 fn = _compiled(_Plan(cfg, tuple(obs), n_dev), tuple(devices))

@@ -10,6 +10,7 @@ after a SIGINT); the slow test kills a real subprocess with SIGKILL.
 
 import io
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -180,13 +181,14 @@ def test_progress_bar_only_on_a_terminal_and_not_with_quiet(monkeypatch, tmp_pat
 
     run = lambda **kw: lambda: jg.sweep(FIG2, AXES, OBS, T, chunk_size=2, **kw)  # noqa: E731
     bar = stderr_of(run(), Terminal())
-    assert "sweep: 100%" in bar and "10/10" in bar and "lane/s" in bar and "chunk 5/5" in bar
+    assert re.search(r"sweep on \d+( of \d+)? cpus?: 100%", bar)  # the label says the devices
+    assert "10/10" in bar and "lane/s" in bar and "chunk 5/5" in bar
     assert stderr_of(run(), io.StringIO()) == ""  # not a terminal (a pipe, a log, a notebook)
     assert stderr_of(run(progress=False), Terminal()) == ""
     assert "10/10" in stderr_of(run(progress=True), io.StringIO())
     out = str(tmp_path / "q.npz")
     assert stderr_of(lambda: main(CLI + ["--out", out, "--quiet"]), Terminal()) == ""
-    assert "sweep: 100%" in stderr_of(lambda: main(CLI + ["--out", out]), Terminal())
+    assert re.search(r"sweep on .*: 100%", stderr_of(lambda: main(CLI + ["--out", out]), Terminal()))
 
 
 @pytest.mark.slow  # two subprocess sweeps and a reference: ~20-40 s on 2 cores

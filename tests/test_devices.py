@@ -1,0 +1,116 @@
+"""How many CPU devices jaxgran asks JAX for (jaxgran.devices): the command line
+makes one per usable core unless told otherwise; a library import changes nothing.
+Each case needs a fresh process (the count is fixed when JAX starts its backends),
+so they run as subprocesses, side by side, each importing JAX but computing nothing."""
+
+import os
+import subprocess
+import sys
+
+import jax
+import numpy as np
+import pytest
+
+import jaxgran as jg
+from jaxgran.devices import requested_cpu_devices, usable_cores
+
+CORES = usable_cores()
+
+# the command line's start-up, as the console script runs it (main() with no argv),
+# on a command that starts no JAX backend itself; then the count JAX ends up with
+CLI_START = """
+import sys
+sys.argv = ["jaxgran", "preset", "fig2"]
+from jaxgran.cli import main
+code = main()
+import jax
+print("DEVICES", len(jax.devices("cpu")), code)
+"""
+
+# a library user who sets nothing: importing jaxgran leaves JAX's single device
+LIBRARY = """
+import jaxgran as jg, jax
+jax.config.update("jax_enable_x64", True)
+jg.presets.fig2()
+print("DEVICES", len(jax.devices("cpu")), 0)
+"""
+
+# a library user who opts in; JAXGRAN_CPU_DEVICES picks the count when set
+OPT_IN = """
+import jaxgran as jg, jax
+print("DEVICES", jg.use_cpu_devices(), 0)
+"""
+
+
+def clean_env(**extra):
+    """The environment of a fresh shell: no device count given to JAX or jaxgran."""
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("XLA_FLAGS", "JAX_NUM_CPU_DEVICES", "JAXGRAN_CPU_DEVICES", "JAX_PLATFORMS")}
+    return env | extra
+
+
+def run_all(cases: dict) -> dict:
+    """{name: (code, env)} -> {name: (devices, exit code, stderr)}, the subprocesses side by side."""
+    procs = {name: subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                    text=True, env=env)
+             for name, (code, env) in cases.items()}
+    out = {}
+    for name, p in procs.items():
+        stdout, stderr = p.communicate(timeout=300)
+        line = [x for x in stdout.splitlines() if x.startswith("DEVICES")]
+        out[name] = (int(line[0].split()[1]) if line else None, p.returncode, stderr)
+    return out
+
+
+def test_command_line_defaults_to_one_device_per_core_and_respects_what_it_is_given():
+    got = run_all({
+        "default": (CLI_START, clean_env()),
+        "opt-out": (CLI_START, clean_env(JAXGRAN_CPU_DEVICES="1")),
+        "xla flags": (CLI_START, clean_env(XLA_FLAGS="--xla_force_host_platform_device_count=5")),
+        "jax env": (CLI_START, clean_env(JAX_NUM_CPU_DEVICES="4")),
+        "malformed": (CLI_START, clean_env(JAXGRAN_CPU_DEVICES="lots")),
+        "library": (LIBRARY, clean_env()),
+        "opt-in, env": (OPT_IN, clean_env(JAXGRAN_CPU_DEVICES="3")),
+    })
+    want = {"default": CORES, "opt-out": 1, "xla flags": 5, "jax env": 4, "library": 1, "opt-in, env": 3}
+    for name, n in want.items():
+        assert got[name][:2] == (n, 0), (name, got[name])
+    n, code, err = got["malformed"]
+    assert n is None and code != 0 and "JAXGRAN_CPU_DEVICES='lots'" in err and "Traceback" not in err, err
+
+
+def test_requested_cpu_devices(monkeypatch):
+    for text, n in (("", None), ("auto", None), (" AUTO ", None), ("1", 1), ("8", 8)):
+        monkeypatch.setenv("JAXGRAN_CPU_DEVICES", text)
+        assert requested_cpu_devices() == n
+    for text in ("0", "-2", "two", "1.5"):
+        monkeypatch.setenv("JAXGRAN_CPU_DEVICES", text)
+        with pytest.raises(ValueError, match="positive number of CPU devices"):
+            requested_cpu_devices()
+
+
+def test_the_progress_label_says_the_devices():
+    from jaxgran.sweeps import _progress_desc
+
+    cpu = jax.devices("cpu")
+    one = f"sweep on 1 of {CORES} cpus" if CORES > 1 else "sweep on 1 cpu"
+    assert _progress_desc(cpu[:1]) == one
+    assert _progress_desc(cpu * 3) == "sweep on 3 cpus"
+
+
+@pytest.mark.slow  # two command-line sweeps in fresh processes: ~20-40 s on 2 cores
+def test_command_line_sweep_shards_over_the_cores_unless_told_not_to(tmp_path):
+    args = ["-m", "jaxgran", "sweep", "--preset", "fig2", "--axis", "magnetic_force=0:4:6", "--observable",
+            "energy_error", "--t-end", "2e-4", "--save-every", "1e-5", "--dt", "4e-8"]
+    outs = {n: tmp_path / f"{n}.npz" for n in ("all", "one")}
+    procs = {n: subprocess.Popen([sys.executable, *args, "--out", str(out)], stdout=subprocess.PIPE,
+                                 stderr=subprocess.STDOUT, text=True,
+                                 env=clean_env(**({"JAXGRAN_CPU_DEVICES": "1"} if n == "one" else {})))
+             for n, out in outs.items()}
+    for p in procs.values():
+        log = p.communicate(timeout=300)[0]
+        assert p.returncode == 0, log
+    every, one = (jg.load_sweep(outs[n]) for n in ("all", "one"))
+    assert every.metadata["devices"] == CORES and one.metadata["devices"] == 1
+    np.testing.assert_allclose(every.observables["energy_error"], one.observables["energy_error"],
+                               rtol=1e-14, atol=1e-18)
