@@ -235,7 +235,11 @@ def _compiled(plan: _Plan, devices: tuple):
 
         mesh = Mesh(np.asarray(devices), ("lanes",))
         run = jax.shard_map(run, mesh=mesh, in_specs=P("lanes"), out_specs=P("lanes"), check_vma=False)
-    return eqx.filter_jit(run)
+        return eqx.filter_jit(run)
+    # one device: the chunk is put there, and the program follows its argument
+    # (without this, sweep(devices=[d]) ran on JAX's default device)
+    compiled = eqx.filter_jit(run)
+    return lambda stacked: compiled(jax.device_put(stacked, devices[0]))
 
 
 def _bytes_per_lane(setup: Setup, cfg) -> int:

@@ -114,3 +114,20 @@ def test_command_line_sweep_shards_over_the_cores_unless_told_not_to(tmp_path):
     assert every.metadata["devices"] == CORES and one.metadata["devices"] == 1
     np.testing.assert_allclose(every.observables["energy_error"], one.observables["energy_error"],
                                rtol=1e-14, atol=1e-18)
+
+
+def test_a_single_device_given_is_the_one_used():
+    import jax
+    import numpy as np
+
+    import jaxgran as jg
+
+    dev = jax.devices()[-1]
+    res = jg.sweep(jg.presets.fig2(), {"magnetic_force": [1.0, 2.0]}, ["energy_error"], 1e-4, devices=[dev],
+                   progress=False)
+    assert res.metadata["devices"] == 1 and not res.failed.any()
+    fn = jg.sweeps._compiled(jg.sweeps._Plan(jg.solve.make_config(jg.presets.fig2(), 1e-4, fields=("energy_error",)),
+                                             (("energy_error", jg.observables.MaxEnergyError()),), 1), (dev,))
+    stacked = jg.params.stack(jg.presets.fig2(), {"magnetic_force": np.array([1.0])})
+    vals, code = fn(stacked)
+    assert code.devices() == {dev}
