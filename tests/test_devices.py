@@ -62,6 +62,7 @@ def run_all(cases: dict) -> dict:
     return out
 
 
+@pytest.mark.slow  # fresh compiles or processes: ~25-30 s on 2 cores
 def test_command_line_defaults_to_one_device_per_core_and_respects_what_it_is_given():
     got = run_all({
         "default": (CLI_START, clean_env()),
@@ -116,6 +117,7 @@ def test_command_line_sweep_shards_over_the_cores_unless_told_not_to(tmp_path):
                                rtol=1e-14, atol=1e-18)
 
 
+@pytest.mark.slow  # fresh compiles or processes: ~25-30 s on 2 cores
 def test_a_single_device_given_is_the_one_used():
     import jax
     import numpy as np

@@ -53,6 +53,7 @@ def both():
     return jg.sweep(damped_fig2(), **kw), jg.sweep(damped_fig2(), in_loop=False, **kw)
 
 
+@pytest.mark.slow  # compiles both paths of several sweeps: ~20-45 s on 2 cores
 def test_every_reducible_observable_agrees_with_the_frames(both):
     loop, frames = both
     assert loop.metadata["reduction"] == "in-loop" and frames.metadata["reduction"] == "frames"
@@ -78,6 +79,7 @@ def test_observables_that_need_the_whole_trace_run_on_frames():
         make_config(jg.presets.fig2(), T_END, solver="tsit5", in_loop=True)
 
 
+@pytest.mark.slow  # compiles both paths of several sweeps: ~20-45 s on 2 cores
 def test_result_codes_agree_drift_and_nonfinite():
     # at a 10 us step: lane 0.44 m/s drifts by 0.31 (under energy_tol), 5 m/s by
     # 0.69 (flagged), and 50 m/s becomes non-finite
@@ -93,6 +95,7 @@ def test_result_codes_agree_drift_and_nonfinite():
         assert np.isnan(loop.observables[k][2]) and np.isnan(frames.observables[k][2])
 
 
+@pytest.mark.slow  # compiles both paths of several sweeps: ~20-45 s on 2 cores
 def test_forward_derivative_agrees():
     """d/d(velocity) by jax.jvp through a sweep's lane, as `jaxgran.sensitivity`
     takes it (forward adjoint), in the loop and on frames."""
