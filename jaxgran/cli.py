@@ -151,7 +151,12 @@ def cmd_preset(args) -> int:
 def cmd_reproduce(args) -> int:
     from .reproduce import reproduce
 
+    import os
+
     only = None if args.only is None else [x.strip() for x in args.only.split(",") if x.strip()]
+    if os.path.exists(args.out) and not os.path.isdir(args.out):
+        raise SystemExit(f"error: --out {args.out!r} is a file; reproduce writes a directory of figures and reports")
+    _check_out(os.path.join(args.out, "report.json"))  # refused before any work, as the other commands do
     try:
         reproduce(out=args.out, only=only, fast=args.fast, pdf=args.pdf, progress=False if args.quiet else None)
     except ValueError as e:

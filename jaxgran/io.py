@@ -16,17 +16,21 @@ import numpy as np
 
 def check_writable(path) -> None:
     """Refuse, before any work, an output path that cannot be written: an
-    existing directory, or a directory that does not exist or is not writable."""
+    existing directory, or one whose directory cannot be written or created
+    (its nearest existing ancestor is a file or not writable). Nothing is
+    created here: a run refused later must leave no trace, and the write
+    creates the missing directories itself."""
     path = os.fspath(path)
     if os.path.isdir(path):
         raise ValueError(f"{path!r} is a directory; give a file name")
     directory = os.path.dirname(os.path.abspath(path))
-    try:
-        os.makedirs(directory, exist_ok=True)  # the write would create it anyway: do it now
-    except OSError as e:
-        raise ValueError(f"cannot write {path!r}: cannot create its directory ({e.strerror})") from None
-    if not os.access(directory, os.W_OK | os.X_OK):
-        raise ValueError(f"cannot write {path!r}: {directory!r} is not a writable directory")
+    existing = directory
+    while not os.path.exists(existing):
+        existing = os.path.dirname(existing)
+    if not os.path.isdir(existing):
+        raise ValueError(f"cannot write {path!r}: {existing!r} is a file, not a directory")
+    if not os.access(existing, os.W_OK | os.X_OK):
+        raise ValueError(f"cannot write {path!r}: {existing!r} is not a writable directory")
 
 
 def _tmp_prefix(path: str) -> str:

@@ -120,8 +120,24 @@ def test_output_path_checked_before_the_work(tmp_path):
     (tmp_path / "d.npz").mkdir()
     with pytest.raises(SystemExit, match="is a directory"):
         main(["simulate", "--preset", "fig2", "--t-end", str(T), "--out", str(tmp_path / "d.npz")])
-    with pytest.raises(SystemExit, match="cannot create its directory"):
-        main(["simulate", "--preset", "fig2", "--t-end", str(T), "--out", "/proc/nope/x.npz"])
+    (tmp_path / "f").write_text("")
+    with pytest.raises(SystemExit, match="is a file, not a directory"):
+        main(["simulate", "--preset", "fig2", "--t-end", str(T), "--out", str(tmp_path / "f" / "sub" / "x.npz")])
+
+
+def test_a_refused_run_leaves_no_new_directory(tmp_path):
+    # the early check of --out creates nothing: the missing directory is made by the write
+    with pytest.raises(SystemExit, match="t_end must be finite"):
+        main(["simulate", "--preset", "fig2", "--t-end", "nan", "--out", str(tmp_path / "newdir" / "run.npz")])
+    with pytest.raises(SystemExit, match="unknown parameter 'nope'"):
+        main(["sweep", "--preset", "fig2", "--axis", "nope=1,2", "--out", str(tmp_path / "newdir" / "s.npz")])
+    assert not (tmp_path / "newdir").exists()
+
+
+def test_reproduce_refuses_a_file_as_its_output_directory(tmp_path):
+    (tmp_path / "rep").write_text("")
+    with pytest.raises(SystemExit, match="is a file; reproduce writes a directory"):
+        main(["reproduce", "--fast", "--only", "fig2", "--out", str(tmp_path / "rep")])
 
 
 def test_duplicated_toml_key_is_quoted():
