@@ -174,6 +174,12 @@ def _parse_axis(text: str):
     try:
         if ":" in spec:
             a, b, n = spec.split(":")
+            from .estimate import check_lanes
+
+            try:  # before linspace builds it: 1e9 values are 8 GB
+                check_lanes(f"--axis {name.strip()}: NUM", int(n), 8 * 70)  # the value and the lane's set-up
+            except ValueError as e:
+                raise SystemExit(f"error: {e}") from None
             values = np.linspace(float(a), float(b), int(n))
         else:
             values = np.array([float(x) for x in spec.split(",")])

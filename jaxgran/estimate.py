@@ -150,4 +150,15 @@ def check_limits(setup, cfg, *, max_steps_given: bool, memory_limit: float | Non
             "(bytes) explicitly to go beyond")
 
 
-__all__ = ["Estimate", "FORCE_EVAL_S", "MAX_FIXED_STEPS", "MEMORY_LIMIT", "check_limits", "estimate", "fixed_steps"]
+def check_lanes(what: str, n_lanes, bytes_per_lane: float) -> None:
+    """Refuse, before anything is built, `n_lanes` lanes (asked through
+    `what`, an argument's name) whose arrays would take more than
+    `MEMORY_LIMIT` bytes at `bytes_per_lane` each."""
+    need = float(n_lanes) * float(bytes_per_lane)
+    if need > MEMORY_LIMIT:
+        raise ValueError(f"{what} = {int(n_lanes):,} would need {_bytes(need)} for its lanes alone, more than the "
+                         f"limit of {_bytes(MEMORY_LIMIT)} (jaxgran.estimate.MEMORY_LIMIT): ask for fewer")
+
+
+__all__ = ["Estimate", "FORCE_EVAL_S", "MAX_FIXED_STEPS", "MEMORY_LIMIT", "check_lanes", "check_limits", "estimate",
+           "fixed_steps"]

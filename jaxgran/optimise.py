@@ -35,6 +35,7 @@ from ._checks import check_count, check_time
 from ._fields import param_specs
 from .accuracy import as_accuracy, choose_step
 from .batch import choose_dt_batch
+from .estimate import check_lanes
 from .chain import Setup
 from .objectives import Objective
 from .params import as_names, check_distinct, set_params, stack, validate
@@ -507,6 +508,7 @@ def prepare(
     names = as_names(params)
     resolved = check_distinct(setup, names)
     check_count("starts", starts)
+    check_lanes("starts", starts, 8 * 8 * len(jax.tree_util.tree_leaves(setup)))  # each start stacks a set-up
     if mode not in ("auto", "forward", "reverse"):
         raise ValueError(f"mode must be 'auto', 'forward' or 'reverse', got {mode!r}")
     if objective.requires_wall() and setup.wall is None:

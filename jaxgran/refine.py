@@ -51,6 +51,7 @@ import numpy as np
 
 from . import observables as obs_mod
 from .accuracy import as_accuracy
+from .estimate import check_lanes
 from .observables import Observable
 from .sensitivity import sensitivity
 from .solution import SUCCESS, result_message
@@ -267,6 +268,9 @@ def refine_crossings(
         raise ValueError("lane axes must not be empty")
 
     # 1. coarse pass: lane-major zipped lanes, reshaped to (K, n_coarse)
+    import jax
+
+    check_lanes("n_coarse x lanes", n_coarse * k, 8 * (1 + len(jax.tree_util.tree_leaves(setup))) * 8)
     xs = np.linspace(lo, hi, n_coarse)
     axes = {param: np.tile(xs, k), **{name: np.repeat(v, n_coarse) for name, v in lanes.items()}}
     as_accuracy(accuracy, dt)  # refused together, before the coarse pass

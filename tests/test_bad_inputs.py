@@ -223,3 +223,19 @@ def test_memory_budget_is_the_former_name_of_chunk_memory():
     with pytest.warns(DeprecationWarning, match="chunk_memory"), \
             pytest.raises(ValueError, match="chunk_memory must be a positive number of bytes"):
         jg.sweep(s, {"magnetic_force": [1.0]}, ["reflected_fraction"], 6.2e-4, memory_budget=float("nan"))
+
+
+@pytest.mark.parametrize("argv, flag", [
+    (["sweep", "--preset", "fig2", "--axis", "magnetic_force=0:3:1000000000"], "--axis magnetic_force: NUM"),
+    (["threshold", "--preset", "fig2", "--n-coarse", "1000000000"], "n_coarse x lanes"),
+    (["optimise", "--preset", "fig2", "--objective", "reflected_fraction", "--param", "magnetic_force=0:3",
+      "--out", "o.json", "--starts", "1000000000"], "starts"),
+])
+def test_a_billion_lanes_is_refused_before_anything_is_built(argv, flag, tmp_path, monkeypatch, capsys):
+    # each of these once grew past 6 GB before any message (the probe's cases 2.16, 2.18, 2.19)
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(SystemExit) as e:
+        code = main(argv)
+        raise SystemExit(code)
+    text = str(e.value.code) + capsys.readouterr().err
+    assert flag in text and "MEMORY_LIMIT" in text
