@@ -84,6 +84,7 @@ def _reference(setup, axes, obs, mode="product"):
     return jg.sweep(setup, axes, obs, T, mode=mode, dt=jg.choose_dt(setup) / 4, progress=False).observables
 
 
+@pytest.mark.slow  # three compiles (reference, pilot, sweep): ~12 s on 2 cores
 def test_every_lane_of_a_sweep_meets_the_accuracy_asked():
     s = jg.presets.fig2()
     axes = {"magnetic_force": np.linspace(0, 5, 8), "velocity": [0.25, 0.6]}

@@ -2,10 +2,12 @@
 stderr when asked (or on a terminal), and the bar changes no number."""
 
 import numpy as np
+import pytest
 
 import jaxgran as jg
 
 
+@pytest.mark.slow  # three compiles of fig2: ~7 s on 2 cores
 def test_a_simulation_with_a_bar_gives_the_same_bits(capsys):
     s = jg.presets.fig2()
     quiet = jg.simulate(s, 1e-4, fields=("u", "energy_error"))
