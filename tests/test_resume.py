@@ -223,6 +223,9 @@ def test_kill_9_loses_at_most_the_chunk_in_flight(tmp_path):
     resumed = jg.load_sweep(out)
     assert resumed.timings["chunks_resumed"] == done
     ref = tmp_path / "ref.nc"
-    assert main(args + ["--out", str(ref), "--quiet"]) == 0
+    # the reference through the same command line (it makes one CPU device per core, as the runs above did)
+    r = subprocess.run([sys.executable, "-m", "jaxgran", *args, "--out", str(ref), "--quiet"], capture_output=True,
+                       text=True, timeout=600)
+    assert r.returncode == 0, r.stdout + r.stderr
     assert_same_bits(resumed, jg.load_sweep(ref))
     print(f"killed after {done} of {n_lanes // chunk} chunks; the resume ran {n_lanes // chunk - done}")
