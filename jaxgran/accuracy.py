@@ -60,8 +60,8 @@ from collections.abc import Callable
 import jax
 import numpy as np
 
-__all__ = ["Accuracy", "PilotReport", "as_accuracy", "choose_step", "error_estimates", "pilot_lanes", "run_pilot",
-           "step_ladder"]
+__all__ = ["Accuracy", "PilotReport", "as_accuracy", "choose_step", "error_estimates", "pilot_lanes", "pilot_solver",
+           "run_pilot", "step_ladder"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -115,6 +115,19 @@ def as_accuracy(accuracy, dt=None) -> Accuracy | None:
         raise ValueError(f"accuracy must be a positive number (an absolute tolerance) or jaxgran.Accuracy, "
                          f"got {accuracy!r}") from None
     return Accuracy(tol)
+
+
+def pilot_solver(solver, what: str = "solver"):
+    """The fixed-step splitting class of `solver` (a name or an instance), or
+    ValueError: a pilot chooses a fixed step, which adaptive solvers do not
+    take. `what`: the argument's name in the message."""
+    from .solvers import FIXED_STEP, solver_name
+
+    name = solver_name(solver)
+    if name not in FIXED_STEP:
+        raise ValueError(f"accuracy= chooses a fixed step: give {what}='pefrl' or 'verlet' (the adaptive solver "
+                         f"{name!r} takes rtol/atol instead)")
+    return FIXED_STEP[name]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -296,7 +309,8 @@ def choose_step(program, lanes_setup, lanes, *, save_every: float, largest: floa
     """The pilot on a stacked set-up of K pilot lanes.
 
     `program(stacked, substeps) -> ({quantity: (M, ...) values}, (M,) ok)` runs M
-    lanes, each with its own traced sub-step count per save interval (one
+    lanes (`lanes_setup`, any pytree whose leaves have K rows, repeated once per
+    step asked), each with its own traced sub-step count per save interval (one
     compiled program for every step of the ladder), one step at a time.
     `lanes`: the pilot lanes' indices, for the report. Steps: `step_ladder(save_every,
     largest, accuracy.max_halvings)`.

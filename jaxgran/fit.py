@@ -62,13 +62,13 @@ import optimistix as optx
 from . import traces as traces_mod
 from ._checks import check_nonnegative, check_positive, check_time, finite_float
 from ._fields import param_specs
-from .accuracy import PilotReport, as_accuracy, choose_step
+from .accuracy import PilotReport, as_accuracy, choose_step, pilot_solver
 from .chain import Setup
 from .params import check_distinct, set_params, validate
 from .params import get as get_param
 from .solution import Result, SolverError, result_code, result_message
 from .solve import SolveConfig, has_damping, make_config, solve_setup
-from .solvers import DEFAULT_SOLVER, FIXED_STEP
+from .solvers import DEFAULT_SOLVER
 from .stepping import choose_dt, derivative_step_fraction
 
 T0 = "t0"
@@ -740,27 +740,23 @@ def _pilot_dt(prob: _Problem, acc) -> PilotReport:
     points (N) and their derivatives with respect to the set-up parameters
     times |theta| (N), at the start and at z0 -/+ 1 in the reparametrised
     variables (a sizeable move within the bounds)."""
-    if prob.integrator not in FIXED_STEP:
-        raise ValueError(f"accuracy= chooses a fixed step; give integrator='pefrl' or 'verlet', got "
-                         f"{prob.integrator!r}")
+    splitting = pilot_solver(prob.integrator, "integrator")
     if not _table_names(prob):
         raise ValueError("accuracy= needs a set-up parameter among those fitted (t0 alone moves no step)")
     P = np.stack([prob.z0, prob.z0 - 1.0, prob.z0 + 1.0])
     spec = _spec(dataclasses.replace(prob, jac="fwd"), prob.save_every)
     args = _args(prob, 0, -1)
 
-    def program(_, substeps):
-        reps = substeps.size // P.shape[0]
-        m, J, code = _pilot_model(jnp.asarray(np.concatenate([P] * reps)), jnp.asarray(substeps), args, spec)
+    def program(rows, substeps):  # rows: the points P, repeated once per step asked
+        m, J, code = _pilot_model(jnp.asarray(rows), jnp.asarray(substeps), args, spec)
         out = {"model": np.asarray(m), "d/dtheta x |theta|": np.asarray(J)}
         ok = (np.asarray(code) == 0) & np.all(np.isfinite(out["model"]), axis=1) \
             & np.all(np.isfinite(out["d/dtheta x |theta|"]), axis=(1, 2))
         return out, ok
 
     largest = acc.coarsest * _default_dt(prob)
-    return choose_step(program, {"row": np.arange(P.shape[0])}, np.arange(P.shape[0]), save_every=prob.save_every,
-                       largest=largest, accuracy=acc, order=FIXED_STEP[prob.integrator].splitting_order,
-                       derivative=True)
+    return choose_step(program, P, np.arange(P.shape[0]), save_every=prob.save_every, largest=largest,
+                       accuracy=acc, order=splitting.splitting_order, derivative=True)
 
 
 def _default_dt(prob: _Problem) -> float:

@@ -33,7 +33,7 @@ from . import objectives as obj_mod
 from . import observables as obs_mod
 from ._checks import check_count, check_time
 from ._fields import param_specs
-from .accuracy import as_accuracy, choose_step
+from .accuracy import as_accuracy, choose_step, pilot_solver
 from .batch import choose_dt_batch
 from .estimate import check_lanes
 from .chain import Setup
@@ -42,7 +42,7 @@ from .params import as_names, check_distinct, set_params, stack, validate
 from .params import get as get_param
 from .solution import SUCCESS, Result, result_code
 from .solve import has_damping, make_config, solve_setup, wrap
-from .solvers import DEFAULT_SOLVER, FIXED_STEP, solver_name
+from .solvers import DEFAULT_SOLVER
 from .stepping import derivative_step_fraction
 
 __all__ = ["DesignProblem", "OptimiseResult", "Reparam", "TotalMass", "default_optimiser", "optimise", "prepare"]
@@ -217,28 +217,24 @@ def _step_pilot(setup, reparam, Z, objective, cfg, acc, solver, seed, lanes_for_
     respect to the design variables z (dimensionless: a unit change of z moves
     a parameter by a sizeable part of its bounds), at the starts and, up to
     `acc.lanes` points, further points spread within the bounds (seeded)."""
-    name = solver_name(solver)
-    if name not in FIXED_STEP:
-        raise ValueError(f"accuracy= chooses a fixed step; give solver='pefrl' or 'verlet', got {solver!r}")
+    splitting = pilot_solver(solver)
     rng = np.random.default_rng(seed + 1)
     extra = max(0, min(acc.lanes, Z.shape[0] + 2) - Z.shape[0])
     u = rng.uniform(0.05, 0.95, size=(extra, Z.shape[1]))
     P = np.concatenate([Z, np.log(u) - np.log1p(-u)])
     k = P.shape[0]
 
-    def program(_, substeps):
-        reps = substeps.size // k
-        value, grad, code = _pilot_values(setup, jnp.asarray(np.concatenate([P] * reps)), jnp.asarray(substeps),
-                                          reparam, objective, cfg)
+    def program(rows, substeps):  # rows: the points P, repeated once per step asked
+        value, grad, code = _pilot_values(setup, jnp.asarray(rows), jnp.asarray(substeps), reparam, objective, cfg)
         grad = np.asarray(grad)
         out = {"objective": np.asarray(value), **{f"d/dz[{i}]": grad[:, i] for i in range(grad.shape[1])}}
         ok = (np.asarray(code) == SUCCESS) & np.all([np.isfinite(v) for v in out.values()], axis=0)
         return out, ok
 
-    h = min(choose_dt_batch(lanes, solver=name) for lanes in lanes_for_dt)
-    largest = acc.coarsest * derivative_step_fraction(name) * h
-    return choose_step(program, {"row": np.arange(k)}, np.arange(k), save_every=cfg.save_every, largest=largest,
-                       accuracy=acc, order=FIXED_STEP[name].splitting_order, derivative=True)
+    h = min(choose_dt_batch(lanes, solver=splitting.name) for lanes in lanes_for_dt)
+    largest = acc.coarsest * splitting.derivative_step_fraction * h
+    return choose_step(program, P, np.arange(k), save_every=cfg.save_every, largest=largest, accuracy=acc,
+                       order=splitting.splitting_order, derivative=True)
 
 
 @eqx.filter_jit

@@ -21,7 +21,7 @@ import numpy as np
 from . import observables as obs_mod
 from ._checks import check_time
 from ._fields import param_specs
-from .accuracy import as_accuracy, choose_step, pilot_lanes
+from .accuracy import as_accuracy, choose_step, pilot_lanes, pilot_solver
 from .batch import choose_dt_batch, lane_frequencies
 from .chain import Setup
 from .params import as_beads, as_names, check_distinct, get as get_param, lane, set_params, stack, validate
@@ -118,34 +118,28 @@ def derivative_pilot(lanes: Setup, observable, names, resolved, t_end, *, accura
     """The `jaxgran.accuracy` pilot for `observable` and its derivatives with
     respect to `names` over the lanes of `lanes` (stacked) -> PilotReport.
     Quantities: the value and each derivative times |theta| (1 where theta = 0)."""
-    name = FIXED_STEP.get(solver if isinstance(solver, str) else getattr(solver, "name", ""), None)
-    if name is None:
-        raise ValueError(f"accuracy= chooses a fixed step for derivatives; give solver='pefrl' or 'verlet', "
-                         f"got {solver!r}")
+    splitting = pilot_solver(solver)
     idx = pilot_lanes(lanes, accuracy.lanes, extra=np.argmax(np.asarray(lane_frequencies(lanes))))
     sub = jax.tree_util.tree_map(lambda x: jnp.asarray(x)[idx], lanes)
     theta0 = {n: _start(sub, n, p, 1) for n, p in zip(names, resolved)}
     scale = {n: np.where(np.asarray(x) != 0, np.abs(np.asarray(x)), 1.0) for n, x in theta0.items()}
-    cfg = make_config(lane(sub, 0), t_end, save_every=save_every, fields=fields, dt=save_every, solver=name.name,
-                      adjoint="forward", energy_tol=energy_tol, damped=damped)
-    k = len(idx)
+    cfg = make_config(lane(sub, 0), t_end, save_every=save_every, fields=fields, dt=save_every,
+                      solver=splitting.name, adjoint="forward", energy_tol=energy_tol, damped=damped)
 
-    def program(stacked, substeps):
-        reps = substeps.size // k
-        theta = {n: jnp.concatenate([x] * reps) for n, x in theta0.items()}
+    def program(rows, substeps):
+        stacked, theta, scales = rows  # the pilot lanes, repeated once per step asked
         value, jac, code = _vd_lanes_traced(stacked, theta, jnp.asarray(substeps), observable, cfg)
         out = {"value": np.asarray(value)}
         for n in names:
-            g = np.asarray(jac[n]).reshape(substeps.size, -1) * np.concatenate([scale[n]] * reps).reshape(
-                substeps.size, -1)
+            g = (np.asarray(jac[n]) * scales[n]).reshape(substeps.size, -1)
             for i in range(g.shape[1]):
                 out[f"d/d{n}" + (f"[{i}]" if g.shape[1] > 1 else "")] = g[:, i]
         ok = (np.asarray(code) == SUCCESS) & np.all([np.isfinite(v) for v in out.values()], axis=0)
         return out, ok
 
-    largest = accuracy.coarsest * derivative_step_fraction(name.name) * choose_dt_batch(sub, solver=name.name)
-    return choose_step(program, sub, idx, save_every=save_every, largest=largest, accuracy=accuracy,
-                       order=name.splitting_order, derivative=True)
+    largest = accuracy.coarsest * splitting.derivative_step_fraction * choose_dt_batch(sub, solver=splitting.name)
+    return choose_step(program, (sub, theta0, scale), idx, save_every=save_every, largest=largest,
+                       accuracy=accuracy, order=splitting.splitting_order, derivative=True)
 
 
 def sensitivity(

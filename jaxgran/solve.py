@@ -20,7 +20,7 @@ import numpy as np
 
 from . import observables as obs_mod
 from ._checks import check_time, is_concrete
-from .accuracy import as_accuracy, choose_step, pilot_lanes
+from .accuracy import as_accuracy, choose_step, pilot_lanes, pilot_solver
 from ._fields import param_specs
 from .chain import Setup
 from .dynamics import ChainDynamics
@@ -407,9 +407,8 @@ def value_pilot(stacked: Setup, observables: tuple, t_end, *, save_every, fields
     from .batch import choose_dt_batch, lane_frequencies  # batch builds on this module
     from .params import lane
 
-    name = solver_name(solver)
-    if name not in FIXED_STEP:
-        raise ValueError(f"accuracy= chooses a fixed step; the adaptive solver {name!r} takes rtol/atol instead")
+    splitting = pilot_solver(solver)
+    name = splitting.name
     idx = pilot_lanes(stacked, accuracy.lanes, extra=np.argmax(np.asarray(lane_frequencies(stacked))))
     sub = jax.tree_util.tree_map(lambda x: x[idx], stacked)
     # the program's own step is irrelevant: each lane takes its traced sub-step count
@@ -417,7 +416,7 @@ def value_pilot(stacked: Setup, observables: tuple, t_end, *, save_every, fields
                       energy_tol=energy_tol, damped=damped)
     return choose_step(lambda lanes, n: _observe_lanes(lanes, n, cfg, tuple(observables)), sub, idx,
                        save_every=save_every, largest=accuracy.coarsest * choose_dt_batch(sub, solver=name),
-                       accuracy=accuracy, order=FIXED_STEP[name].splitting_order)
+                       accuracy=accuracy, order=splitting.splitting_order)
 
 
 def check_result(sol: Solution) -> Solution:

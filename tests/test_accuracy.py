@@ -72,7 +72,7 @@ def test_accuracy_with_dt_or_an_adaptive_solver_is_refused_before_any_work():
         jg.sweep(s, {"magnetic_force": [1.0, 2.0]}, ["reflected_fraction"], T, dt=1e-7, accuracy=1e-4)
     with pytest.raises(ValueError, match="dt= or accuracy="):
         jg.simulate(s, T, dt=1e-7, accuracy=1e-4)
-    with pytest.raises(ValueError, match="adaptive solver 'tsit5'"):
+    with pytest.raises(ValueError, match="adaptive solver .tsit5."):
         jg.simulate(s, T, solver="tsit5", accuracy=1e-4)
     with pytest.raises(ValueError, match="accuracy_of= names what accuracy= applies to"):
         jg.simulate(s, T, accuracy_of=["reflected_fraction"])
