@@ -119,17 +119,23 @@ def test_command_line_sweep_shards_over_the_cores_unless_told_not_to(tmp_path):
 
 @pytest.mark.slow  # fresh compiles or processes: ~25-30 s on 2 cores
 def test_a_single_device_given_is_the_one_used():
-    import jax
-    import numpy as np
-
-    import jaxgran as jg
-
-    dev = jax.devices()[-1]
-    res = jg.sweep(jg.presets.fig2(), {"magnetic_force": [1.0, 2.0]}, ["energy_error"], 1e-4, devices=[dev],
-                   progress=False)
-    assert res.metadata["devices"] == 1 and not res.failed.any()
-    fn = jg.sweeps._compiled(jg.sweeps._Plan(jg.solve.make_config(jg.presets.fig2(), 1e-4, fields=("energy_error",)),
-                                             (("energy_error", jg.observables.MaxEnergyError()),), 1), (dev,))
-    stacked = jg.params.stack(jg.presets.fig2(), {"magnetic_force": np.array([1.0])})
-    vals, code = fn(stacked)
-    assert code.devices() == {dev}
+    """In a process with two CPU devices, sweep(devices=[the second]) runs its
+    chunk there (it had gone to JAX's default device, the first)."""
+    code = (
+        "import jax, numpy as np\n"
+        "jax.config.update('jax_enable_x64', True)\n"
+        "import jaxgran as jg\n"
+        "dev = jax.devices()[1]\n"
+        "s = jg.presets.fig2()\n"
+        "res = jg.sweep(s, {'magnetic_force': [1.0, 2.0]}, ['energy_error'], 1e-4, devices=[dev], progress=False)\n"
+        "assert res.metadata['devices'] == 1 and not res.failed.any()\n"
+        "cfg = jg.solve.make_config(s, 1e-4, fields=('energy_error',))\n"
+        "fn = jg.sweeps._compiled(jg.sweeps._Plan(cfg, (('e', jg.observables.MaxEnergyError()),), 1), (dev,))\n"
+        "vals, c = fn(jg.params.stack(s, {'magnetic_force': np.array([1.0])}))\n"
+        "print(sorted(d.id for d in c.devices()))\n"
+    )
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2")
+    env.pop("JAX_NUM_CPU_DEVICES", None)
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert r.stdout.strip().splitlines()[-1] == "[1]"
