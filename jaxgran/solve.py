@@ -386,13 +386,22 @@ def wrap(setup: Setup, cfg: SolveConfig, fields, result, n_steps) -> Solution:
 
 
 def observe(setup: Setup, cfg: SolveConfig, observables: tuple, substeps=None):
-    """Core: solve one lane and reduce it to observables ((label, Observable)
-    pairs) -> ({label: value}, ok), ok = success and every value finite.
-    `substeps` as for `solve_setup`."""
-    sol = wrap(setup, cfg, *solve_setup(setup, cfg, substeps))
-    values = {label: jnp.asarray(o(sol), dtype=float) for label, o in observables}
+    """Core of a sweep's lane: solve one set-up and reduce it to observables
+    ((label, Observable) pairs) -> ({label: value}, integer result code), a
+    non-finite value marking the lane `Result.nonfinite`. The reductions run
+    in the time loop (`solve_reduced`) when `cfg.in_loop`, else on the saved
+    frames; `substeps` (frames only) as for `solve_setup`."""
+    if cfg.in_loop:
+        if substeps is not None:
+            raise ValueError("a traced sub-step count needs the frames path (cfg.in_loop=False)")
+        values, result, _ = solve_reduced(setup, cfg, observables)
+    else:
+        sol = wrap(setup, cfg, *solve_setup(setup, cfg, substeps))
+        values, result = {label: o(sol) for label, o in observables}, sol.result
+    code = result_code(result)
+    values = {label: jnp.asarray(v, dtype=float) for label, v in values.items()}
     finite = jnp.all(jnp.stack([jnp.all(jnp.isfinite(v)) for v in values.values()]))
-    return values, (result_code(sol.result) == SUCCESS) & finite
+    return values, jnp.where((code == SUCCESS) & ~finite, result_code(Result.nonfinite), code)
 
 
 @functools.partial(jax.jit, static_argnums=(2, 3))
@@ -414,7 +423,11 @@ def value_pilot(stacked: Setup, observables: tuple, t_end, *, save_every, fields
     # the program's own step is irrelevant: each lane takes its traced sub-step count
     cfg = make_config(lane(sub, 0), t_end, save_every=save_every, fields=fields, dt=save_every, solver=name,
                       energy_tol=energy_tol, damped=damped)
-    return choose_step(lambda lanes, n: _observe_lanes(lanes, n, cfg, tuple(observables)), sub, idx,
+    def program(lanes, substeps):
+        values, code = _observe_lanes(lanes, substeps, cfg, tuple(observables))
+        return values, np.asarray(code) == SUCCESS
+
+    return choose_step(program, sub, idx,
                        save_every=save_every, largest=accuracy.coarsest * choose_dt_batch(sub, solver=name),
                        accuracy=accuracy, order=splitting.splitting_order)
 

@@ -26,7 +26,6 @@ import warnings
 
 import equinox as eqx
 import jax
-import jax.numpy as jnp
 import numpy as np
 from tqdm import tqdm
 
@@ -41,8 +40,8 @@ from .datasets import read_netcdf, sweep_dataset, sweep_fields, write_netcdf
 from .io import LockedError, lock_file, read_npz, write_json, write_npz
 from .params import check_distinct, lane, stack, validate
 from .scenario import describe, to_dict
-from .solution import FIELDS, SUCCESS, Result, floats_per_save, result_code, result_message
-from .solve import has_damping, make_config, solve_reduced, solve_setup, value_pilot, wrap
+from .solution import FIELDS, SUCCESS, floats_per_save, result_message
+from .solve import has_damping, make_config, observe, value_pilot
 from .solvers import DEFAULT_SOLVER, FIXED_STEP, solver_name
 
 
@@ -181,22 +180,6 @@ def sweep_from_npz(arrays: dict, meta: dict, path="arrays") -> SweepResult:
 # ---- core: one lane -------------------------------------------------------------------
 
 
-def _lane(setup: Setup, cfg, observables: tuple):
-    """One lane: solve, reduce to the observables ({label: Observable}), and
-    mark non-finite values as a failure of the lane. The reductions run in
-    the time loop (`solve_reduced`) when `cfg.in_loop`, else on the saved frames."""
-    if cfg.in_loop:
-        values, result, _ = solve_reduced(setup, cfg, observables)
-    else:
-        sol = wrap(setup, cfg, *solve_setup(setup, cfg))
-        values, result = {label: o(sol) for label, o in observables}, sol.result
-    code = result_code(result)
-    values = {label: jnp.asarray(v, dtype=float) for label, v in values.items()}
-    finite = jnp.all(jnp.stack([jnp.all(jnp.isfinite(v)) for v in values.values()]))
-    code = jnp.where((code == SUCCESS) & ~finite, result_code(Result.nonfinite), code)
-    return values, code
-
-
 def _axis_values(param, values) -> np.ndarray:
     """An axis as a float array of shape (n,) or (n, count) for a whole per-bead array."""
     try:
@@ -228,7 +211,7 @@ def _compiled(plan: _Plan, devices: tuple):
     sweeps many observables does not keep every program alive)."""
 
     def run(stacked):
-        return jax.vmap(lambda s: _lane(s, plan.cfg, plan.observables))(stacked)
+        return jax.vmap(lambda s: observe(s, plan.cfg, plan.observables))(stacked)
 
     if len(devices) > 1:
         from jax.sharding import Mesh, PartitionSpec as P

@@ -109,7 +109,7 @@ def test_forward_derivative_agrees():
 
         @jax.jit
         def f(v):
-            return sweeps._lane(jg.params.set_params(setup, {"velocity": v}), cfg, pairs)
+            return jg.solve.observe(jg.params.set_params(setup, {"velocity": v}), cfg, pairs)
 
         return jax.jvp(f, (0.44,), (1.0,))
 
