@@ -1,7 +1,8 @@
 """Writing results safely: every file is written to a temporary file in the
 target directory, flushed, and renamed over the destination (atomic on POSIX).
 The file gets the mode a plain `open` would give it (0666 less the umask), or
-keeps the mode of the file it replaces."""
+keeps the mode of the file it replaces. Also: whether an output stream is a
+terminal (where progress bars go)."""
 
 from __future__ import annotations
 
@@ -12,6 +13,15 @@ import tempfile
 import zipfile
 
 import numpy as np
+
+
+def is_terminal(stream) -> bool:
+    """Whether `stream` is a terminal (a log, a pipe or a notebook's stderr is
+    not); False for a stream without isatty or a closed one."""
+    try:
+        return bool(stream.isatty())
+    except (AttributeError, ValueError):
+        return False
 
 
 def check_writable(path) -> None:

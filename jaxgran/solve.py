@@ -25,7 +25,8 @@ from ._fields import param_specs
 from .chain import Setup
 from .dynamics import ChainDynamics
 from .energy import energy_groups, group_matrix
-from .estimate import check_limits, estimate
+from .io import is_terminal
+from .estimate import LARGE_SECONDS, check_limits, estimate
 from .observables import MaxEnergyError
 from .params import validate
 from .solution import (
@@ -266,12 +267,7 @@ def _show_progress(progress, est) -> bool:
     `jaxgran.estimate.LARGE_SECONDS`, and only where stderr is a terminal."""
     if progress is not None:
         return bool(progress)
-    from .estimate import LARGE_SECONDS
-
-    try:
-        return est.seconds > LARGE_SECONDS and sys.stderr.isatty()
-    except (AttributeError, ValueError):
-        return False
+    return est.seconds > LARGE_SECONDS and is_terminal(sys.stderr)
 
 
 def _adjoint(cfg: SolveConfig):

@@ -37,7 +37,7 @@ from .batch import choose_dt_batch
 from .chain import Setup
 from .estimate import MEMORY_LIMIT, estimate
 from .datasets import read_netcdf, sweep_dataset, sweep_fields, write_netcdf
-from .io import LockedError, lock_file, read_npz, write_json, write_npz
+from .io import LockedError, is_terminal, lock_file, read_npz, write_json, write_npz
 from .params import check_distinct, lane, stack, validate
 from .scenario import describe, to_dict
 from .solution import FIELDS, SUCCESS, floats_per_save, result_message
@@ -270,12 +270,7 @@ def _has_size(stream) -> bool:
 def _show_progress(progress, stream) -> bool:
     """progress=None: a bar only where `stream` is a terminal (not in logs,
     pipes or notebooks, whose stderr is no terminal)."""
-    if progress is not None:
-        return bool(progress)
-    try:
-        return bool(stream.isatty())
-    except (AttributeError, ValueError):  # no isatty, or a closed stream
-        return False
+    return bool(progress) if progress is not None else is_terminal(stream)
 
 
 def _progress_desc(devices) -> str:
