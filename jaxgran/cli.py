@@ -164,7 +164,7 @@ def cmd_reproduce(args) -> int:
     return 0
 
 
-def _parse_axis(text: str):
+def _parse_axis(text: str, setup):
     """NAME=START:STOP:NUM (inclusive linspace) or NAME=V1,V2,..."""
     import numpy as np
 
@@ -177,7 +177,7 @@ def _parse_axis(text: str):
             from .estimate import check_lanes
 
             try:  # before linspace builds it: 1e9 values are 8 GB
-                check_lanes(f"--axis {name.strip()}: NUM", int(n), 8 * 70)  # the value and the lane's set-up
+                check_lanes(f"--axis {name.strip()}: NUM", int(n), setup, 8)  # each lane's set-up and value
             except ValueError as e:
                 raise SystemExit(f"error: {e}") from None
             values = np.linspace(float(a), float(b), int(n))
@@ -194,7 +194,7 @@ def cmd_sweep(args) -> int:
     setup, run = _load_setup(args)
     if not args.axis:
         raise SystemExit("error: give at least one --axis NAME=START:STOP:NUM")
-    parsed = [_parse_axis(a) for a in args.axis]
+    parsed = [_parse_axis(a, setup) for a in args.axis]
     _given_once("--axis", [n for n, _ in parsed], "axis")
     axes = dict(parsed)
     run = _run_options(args, run)

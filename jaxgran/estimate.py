@@ -25,6 +25,9 @@ from __future__ import annotations
 
 import dataclasses
 
+import jax
+import numpy as np
+
 from .solution import floats_per_save
 from .solvers import FIXED_STEP
 
@@ -150,15 +153,21 @@ def check_limits(setup, cfg, *, max_steps_given: bool, memory_limit: float | Non
             "(bytes) explicitly to go beyond")
 
 
-def check_lanes(what: str, n_lanes, bytes_per_lane: float) -> None:
-    """Refuse, before anything is built, `n_lanes` lanes (asked through
-    `what`, an argument's name) whose arrays would take more than
-    `MEMORY_LIMIT` bytes at `bytes_per_lane` each."""
-    need = float(n_lanes) * float(bytes_per_lane)
+def lane_bytes(setup) -> int:
+    """Bytes one lane of a stacked `setup` holds: 8 per parameter value (544
+    for fig2)."""
+    return 8 * sum(int(np.size(x)) for x in jax.tree_util.tree_leaves(setup))
+
+
+def check_lanes(what: str, n_lanes, setup, extra_bytes: int = 0) -> None:
+    """Refuse, before anything is built, `n_lanes` lanes of `setup` (asked
+    through `what`, an argument's name) whose stacked set-ups, with
+    `extra_bytes` more per lane, would take more than `MEMORY_LIMIT` bytes."""
+    need = float(n_lanes) * float(lane_bytes(setup) + extra_bytes)
     if need > MEMORY_LIMIT:
         raise ValueError(f"{what} = {int(n_lanes):,} would need {_bytes(need)} for its lanes alone, more than the "
                          f"limit of {_bytes(MEMORY_LIMIT)} (jaxgran.estimate.MEMORY_LIMIT): ask for fewer")
 
 
 __all__ = ["Estimate", "FORCE_EVAL_S", "MAX_FIXED_STEPS", "MEMORY_LIMIT", "check_lanes", "check_limits", "estimate",
-           "fixed_steps"]
+           "fixed_steps", "lane_bytes"]

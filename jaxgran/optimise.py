@@ -504,7 +504,7 @@ def prepare(
     names = as_names(params)
     resolved = check_distinct(setup, names)
     check_count("starts", starts)
-    check_lanes("starts", starts, 8 * 8 * len(jax.tree_util.tree_leaves(setup)))  # each start stacks a set-up
+    check_lanes("starts", starts, setup)  # each start stacks a set-up
     if mode not in ("auto", "forward", "reverse"):
         raise ValueError(f"mode must be 'auto', 'forward' or 'reverse', got {mode!r}")
     if objective.requires_wall() and setup.wall is None:

@@ -268,9 +268,7 @@ def refine_crossings(
         raise ValueError("lane axes must not be empty")
 
     # 1. coarse pass: lane-major zipped lanes, reshaped to (K, n_coarse)
-    import jax
-
-    check_lanes("n_coarse x lanes", n_coarse * k, 8 * (1 + len(jax.tree_util.tree_leaves(setup))) * 8)
+    check_lanes("n_coarse x lanes", n_coarse * k, setup, 8)  # each lane's set-up and parameter value
     xs = np.linspace(lo, hi, n_coarse)
     axes = {param: np.tile(xs, k), **{name: np.repeat(v, n_coarse) for name, v in lanes.items()}}
     as_accuracy(accuracy, dt)  # refused together, before the coarse pass

@@ -35,7 +35,7 @@ from ._checks import as_floats, check_time
 from .accuracy import as_accuracy
 from .batch import choose_dt_batch
 from .chain import Setup
-from .estimate import MEMORY_LIMIT, estimate
+from .estimate import MEMORY_LIMIT, estimate, lane_bytes
 from .datasets import read_netcdf, sweep_dataset, sweep_fields, write_netcdf
 from .io import LockedError, is_terminal, lock_file, read_npz, write_json, write_npz
 from .params import check_distinct, lane, stack, validate
@@ -644,7 +644,7 @@ def sweep(
     # held for the whole sweep (chunk_memory bounds one chunk, not this):
     # refuse them beyond the limit, before building either
     n_lanes = math.prod(len(v) for v in axes.values()) if mode == "product" else len(next(iter(axes.values())))
-    setup_bytes = n_lanes * 8 * sum(int(np.size(x)) for x in jax.tree_util.tree_leaves(setup))
+    setup_bytes = n_lanes * lane_bytes(setup)
     held = setup_bytes + n_lanes * 8 * sum(int(np.prod(v.shape[1:])) for v in axes.values())
     if held > MEMORY_LIMIT:
         raise ValueError(f"the stacked set-up of {n_lanes:,} lanes would take {held / 1e9:.3g} GB, more than "
