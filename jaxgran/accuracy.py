@@ -60,7 +60,7 @@ from collections.abc import Callable
 import jax
 import numpy as np
 
-__all__ = ["Accuracy", "PilotReport", "as_accuracy", "choose_step", "error_estimates", "pilot_lanes", "pilot_solver",
+__all__ = ["Accuracy", "PilotReport", "as_accuracy", "choose_step", "describe", "error_estimates", "pilot_lanes", "pilot_solver",
            "run_pilot", "step_ladder"]
 
 
@@ -172,10 +172,15 @@ class PilotReport:
                 "seconds": self.seconds, "derivative": self.derivative}
 
     def __str__(self) -> str:
-        worst = max(self.estimate.values())
-        return (f"accuracy {self.tolerance:g}: dt = {self.dt:.4g} s from a pilot of {len(self.lanes)} lane(s) at "
-                f"{len(self.steps)} steps ({self.solves} solves, {self.seconds:.1f} s); estimated error "
-                f"{worst:.2g} at that step")
+        return describe(self.as_dict())
+
+
+def describe(report: dict) -> str:
+    """One line on a pilot, from its report (`PilotReport.as_dict()`, as a
+    result's metadata keeps it)."""
+    return (f"accuracy {report['tolerance']:g}: dt = {report['dt']:.4g} s from a pilot of {len(report['lanes'])} "
+            f"lane(s) at {len(report['steps'])} steps ({report['solves']} solves, {report['seconds']:.1f} s); "
+            f"estimated error {max(report['estimate'].values()):.2g} at that step")
 
 
 def pilot_lanes(stacked, most: int, extra: np.ndarray | None = None) -> np.ndarray:

@@ -231,10 +231,9 @@ def cmd_sweep(args) -> int:
         remove_checkpoint(res.checkpoint)  # the file now holds all the checkpoint held
         res.checkpoint = None
     if "accuracy" in res.metadata:
-        p = res.metadata["accuracy"]
-        print(f"accuracy {p['tolerance']:g}: dt = {p['dt']:.4g} s from a pilot of {len(p['lanes'])} lanes at "
-              f"{len(p['steps'])} steps ({p['seconds']:.1f} s); estimated error "
-              f"{max(p['estimate'].values()):.2g}")
+        from .accuracy import describe
+
+        print(describe(res.metadata["accuracy"]))
     print(res.summary())
     print(f"wrote {args.out}")
     return 1 if res.failed.all() else 0
