@@ -20,6 +20,7 @@ import math
 from typing import Literal
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
@@ -96,6 +97,16 @@ class Segment(eqx.Module):
         return sphere_mass(self.diameter, self.material.density)
 
 
+def _check_impact_velocity(name: str, x) -> None:
+    """v > 0: a striker at rest or moving away never strikes, and the energy
+    shares and the energy error are fractions of E_in = m v^2 / 2."""
+    try:
+        check_positive(name, x)
+    except ValueError as err:
+        raise ValueError(f"{err}: a striker at rest or moving away never strikes the chain, and every energy "
+                         "share is a fraction of its kinetic energy m v^2 / 2") from None
+
+
 class Striker(eqx.Module):
     """The impactor, body 0. It starts touching bead 1 with zero overlap.
 
@@ -110,7 +121,7 @@ class Striker(eqx.Module):
     """
 
     mass: Float[Array, ""] = parameter("kg", check_positive, "striker mass")
-    velocity: Float[Array, ""] = parameter("m/s", check_finite, "impact velocity toward the wall")
+    velocity: Float[Array, ""] = parameter("m/s", _check_impact_velocity, "impact velocity toward the wall")
     material: Material
     diameter: Float[Array, ""] | None = parameter("m", check_positive, "striker diameter (sphere only)")
     shape: Literal["flat", "sphere"] = eqx.field(static=True)
@@ -359,13 +370,17 @@ def check_chain_shapes(setup: Setup, batch_ndim: int = 0) -> None:
 
 
 def check_loads(setup: Setup, batch_ndim: int = 0) -> None:
-    """A free chain (no wall) has no static equilibrium under a load: refuse
-    gravity, a magnetic force or constant forces without a wall, naming the
-    first offending lane of a batch."""
-    if setup.wall is not None:
-        return
+    """The loads must have a static equilibrium, naming the first offending
+    lane of a batch. A free chain (no wall) has none under any load. Against
+    a wall, every static contact force F0_c (`static_contact_forces`) must be
+    >= 0: contacts carry no tension, so a net load that pulls beads away from
+    the wall (a negative magnetic force larger than bead 1's weight, say)
+    would start the run from a state that is not at rest."""
     loads = {"gravity": setup.gravity, "magnetic_force": setup.magnetic_force, "forces": setup.forces}
-    if not all(is_concrete(x) for x in loads.values()):
+    if not all(is_concrete(x) for x in jax.tree_util.tree_leaves(setup)):
+        return
+    if setup.wall is not None:
+        _check_no_static_tension(setup, batch_ndim)
         return
     for name, x in loads.items():
         a = np.asarray(x)
@@ -379,6 +394,43 @@ def check_loads(setup: Setup, batch_ndim: int = 0) -> None:
                 f"Setup.wall is None but {name} is non-zero{where}: a free chain under a load has no "
                 "static equilibrium; add a Wall or remove the load"
             )
+
+
+def _check_no_static_tension(setup: Setup, batch_ndim: int) -> None:
+    # numpy, not static_contact_forces: this runs on every Setup construction
+    batch = np.shape(setup.gravity)[:batch_ndim]
+
+    def lanes(x, count):
+        x = np.asarray(x, dtype=float)
+        return np.broadcast_to(x[..., None] if x.ndim == batch_ndim else x, batch + (count,))
+
+    masses = []
+    for seg in setup.segments:
+        m = seg.mass
+        if m is None:
+            d = lanes(seg.diameter, seg.count)
+            m = np.asarray(seg.material.density, dtype=float)[..., None] * np.pi * d**3 / 6
+        masses.append(lanes(m, seg.count))
+    f = np.concatenate(masses, axis=-1) * np.asarray(setup.gravity, dtype=float)[..., None]
+    f = f + np.asarray(setup.forces, dtype=float)
+    f[..., 0] += np.asarray(setup.magnetic_force, dtype=float)
+    F0 = np.concatenate([np.zeros(batch + (1,)), np.cumsum(f, axis=-1)], axis=-1)[..., : setup.n_contacts]
+    scale = np.max(np.abs(F0), axis=-1, keepdims=True)
+    bad = F0 < -1e-12 * np.maximum(scale, 1e-300)
+    if not np.any(bad):
+        return
+    idx = np.unravel_index(int(np.argmax(bad)), bad.shape)
+    where = f" in lane {list(map(int, idx[:-1]))} of the batch" if batch_ndim else ""
+    c = int(idx[-1])
+    pick = tuple(i for i in idx[:-1])
+    g = float(np.asarray(setup.gravity)[pick])
+    fm = float(np.asarray(setup.magnetic_force)[pick])
+    raise ValueError(
+        f"the loads (gravity = {g!r} m/s^2, magnetic_force = {fm!r} N, Setup.forces) leave contact {c} "
+        f"({setup.contact_labels()[c]!r}) in tension{where}: its static force is {float(F0[idx]):.6g} N. Contacts "
+        f"carry no tension, so the chain has no state at rest; the net load on beads 1..{c} must push toward the "
+        "wall (magnetic_force and gravity >= 0, or a magnetic pull smaller than bead 1's weight)"
+    )
 
 
 # ---- derived arrays (pure jnp, traceable) -------------------------------------

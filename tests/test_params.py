@@ -64,6 +64,38 @@ def test_free_chain_under_load_refused_alone_and_in_a_sweep():
         jg.sensitivity(free, "energy_error", "gravity", T)
 
 
+def test_a_load_that_leaves_a_contact_in_tension_is_refused_at_the_weight_of_bead_1():
+    """fig2's bead 1 (the magnet) weighs m1 g; a magnetic pull just below it
+    leaves contact 1 compressed (m1 g - F > 0) and is a state at rest, one just
+    above it would put contact 1 in tension, which a contact cannot carry."""
+    import equinox as eqx
+    import jax.numpy as jnp
+
+    setup = jg.presets.fig2()
+    m1 = float(np.asarray(jg.chain.body_masses(setup))[1])
+    weight = m1 * float(setup.gravity)
+    pull = lambda f: eqx.tree_at(lambda s: s.magnetic_force, setup, jnp.asarray(f))  # noqa: E731
+    params.validate(pull(-0.99 * weight))
+    F0 = np.asarray(jg.chain.static_contact_forces(pull(-0.99 * weight)))
+    assert F0[1] == pytest.approx(0.01 * weight, rel=1e-9) and np.all(F0 >= 0)
+    with pytest.raises(ValueError, match=r"leave contact 1 \('magnet\|steel'\) in tension"):
+        params.validate(pull(-1.01 * weight))
+    with pytest.raises(ValueError, match=r"magnetic_force = -1.0 N.*in tension"):
+        jg.simulate(pull(-1.0), T)
+    with pytest.raises(ValueError, match=r"in tension in lane \[2\] of the batch"):
+        jg.sweep(setup, {"magnetic_force": [0.0, 1.0, -1.0]}, ["energy_error"], T, progress=False)
+
+
+@pytest.mark.parametrize("v", [0.0, -0.44])
+def test_a_striker_that_does_not_strike_is_refused(v):
+    """E_in = m v^2 / 2 is the denominator of every share: v = 0 would give 0/0."""
+    s = jg.presets.fig2()
+    with pytest.raises(ValueError, match=r"Striker.velocity must be > 0.*never strikes"):
+        jg.Striker(s.striker.mass, v, s.striker.material)
+    with pytest.raises(ValueError, match=r"striker.velocity must be > 0.*index \[1\].*never strikes"):
+        jg.sweep(s, {"velocity": [0.44, v]}, ["energy_error"], T, progress=False)
+
+
 @pytest.mark.parametrize("name, why", [
     ("ptfe.density", "explicit masses"),
     ("striker.density", "striker's mass is given"),
