@@ -9,8 +9,8 @@ arithmetic on the static configuration: it costs microseconds.
 Limits (module constants; the messages say how to go beyond each):
 
 * `MAX_FIXED_STEPS`: fixed steps (substeps) of one run of a fixed-step solver,
-  1e9. `make_config` refuses more unless `max_steps` is passed explicitly
-  (then the run stops after that many saves, as diffrax's max_steps does).
+  1e9. `make_config` refuses more, or more than an explicit `max_steps`
+  (a larger one allows it), before any work.
   `dt = 1e-15` on fig2 asks for ~1e12 steps and is refused at once.
 * `MEMORY_LIMIT`: bytes of the saved fields of one run (one lane), 4 GB.
   `make_config(memory_limit=...)` raises or lowers it for one call.
@@ -134,16 +134,19 @@ def estimate(setup, cfg, lanes: int = 1, *, outputs_per_lane: int | None = None)
                     seconds)
 
 
-def check_limits(setup, cfg, *, max_steps_given: bool, memory_limit: float | None = None) -> None:
-    """Refuse (ValueError) a configuration beyond `MAX_FIXED_STEPS` (unless
-    `max_steps` was passed) or whose saved fields exceed `memory_limit`
-    (default `MEMORY_LIMIT`) bytes per run, naming what to change."""
+def check_limits(setup, cfg, *, max_steps: int | None = None, memory_limit: float | None = None) -> None:
+    """Refuse (ValueError) a fixed-step configuration of more than
+    `max_steps` steps (default `MAX_FIXED_STEPS`) or one whose saved fields
+    exceed `memory_limit` (default `MEMORY_LIMIT`) bytes per run, naming what
+    to change."""
     est = estimate(setup, cfg)
-    if not est.adaptive and not max_steps_given and est.steps > MAX_FIXED_STEPS:
+    if not est.adaptive and est.steps > (MAX_FIXED_STEPS if max_steps is None else max_steps):
+        limit = (f"the limit of {MAX_FIXED_STEPS:.0e}" if max_steps is None
+                 else f"max_steps = {int(max_steps):,}")
         raise ValueError(
             f"this run needs {est.steps:.3g} fixed steps (t_end {cfg.t_end:.3g} s / dt {cfg.dt:.3g} s), more than "
-            f"the limit of {MAX_FIXED_STEPS:.0e} (~{_seconds(est.seconds)}): raise dt, lower t_end, or pass "
-            "max_steps explicitly to go beyond (the run then stops after max_steps saves)")
+            f"{limit} (~{_seconds(est.seconds)}): raise dt, lower t_end, or pass max_steps >= {est.steps:.3g} "
+            "to allow it")
     limit = MEMORY_LIMIT if memory_limit is None else float(memory_limit)
     if est.saved_bytes > limit:
         raise ValueError(

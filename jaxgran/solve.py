@@ -127,8 +127,8 @@ def make_config(
     need True. `in_loop` (static): see `SolveConfig`; a fixed-step solver only.
 
     Limits, checked here before anything is traced or compiled
-    (`jaxgran.estimate`): a fixed-step run of more than `MAX_FIXED_STEPS`
-    (1e9) steps is refused unless `max_steps` is given explicitly, and one
+    (`jaxgran.estimate`): a fixed-step run of more than `max_steps` steps
+    (default `MAX_FIXED_STEPS`, 1e9) is refused, and one
     whose saved fields would exceed `memory_limit` bytes (default
     `MEMORY_LIMIT`, 4 GB) is refused; the message says what to change.
     """
@@ -157,11 +157,9 @@ def make_config(
             raise ValueError(f"dt = {h!r} s exceeds save_every = {save_every!r} s: a fixed step must fit in a save "
                              "interval (the step is rounded down to divide it); lower dt or raise save_every")
         substeps = max(1, int(math.ceil(save_every / h - 1e-9)))
-        steps = n_saves + 1
-        if max_steps is not None and max_steps < steps:
-            steps = max_steps
+        # diffrax's steps are save intervals here; max_steps bounds the fixed steps (check_limits)
         cfg = SolveConfig(
-            t_end, save_every, fields, solver, substeps, rtol, atol, None, int(steps), adjoint, energy_tol,
+            t_end, save_every, fields, solver, substeps, rtol, atol, None, n_saves + 1, adjoint, energy_tol,
             damped=damped,
         )
     else:
@@ -174,7 +172,7 @@ def make_config(
         cfg = dataclasses.replace(cfg, in_loop=True)
     if memory_limit is not None and not (isinstance(memory_limit, (int, float)) and memory_limit > 0):
         raise ValueError(f"memory_limit must be a positive number of bytes, got {memory_limit!r}")
-    check_limits(setup, cfg, max_steps_given=max_steps is not None, memory_limit=memory_limit)
+    check_limits(setup, cfg, max_steps=max_steps, memory_limit=memory_limit)
     return cfg
 
 
@@ -473,10 +471,12 @@ def simulate(
             default) or "verlet" (second order), or a diffrax adaptive solver
             "tsit5", "dopri5", "dopri8" with a PID controller (rtol, atol); a
             name, or an instance such as `jaxgran.PEFRL()`.
-        max_steps: diffrax step limit (adaptive solvers; default 100 000). For
-            fixed-step solvers, the number of save intervals to run at most;
-            passing it also lifts the refusal of runs beyond
-            `jaxgran.estimate.MAX_FIXED_STEPS` (1e9) fixed steps.
+        max_steps: diffrax step limit (adaptive solvers; default 100 000;
+            a run that reaches it fails with `Result.max_steps`). For
+            fixed-step solvers the step count is known before the run: one
+            that needs more than max_steps steps (default
+            `jaxgran.estimate.MAX_FIXED_STEPS`, 1e9) is refused before any
+            work; pass a larger max_steps to allow it.
         adjoint: "reverse" (for `jax.grad`) or "forward" (for `jax.jvp`/`jacfwd`).
         energy_tol: flag the run when |energy_error| exceeds it (None: never).
         throw: raise `SolverError` on failure; with False, inspect `Solution.result`.
@@ -521,11 +521,11 @@ def simulate(
         max_steps=max_steps, adjoint=adjoint, energy_tol=energy_tol, memory_limit=memory_limit,
     )
     if progress is not False and _show_progress(progress, estimate(setup, cfg)):
-        from tqdm import tqdm
+        from .io import terminal_bar
 
         cfg = dataclasses.replace(cfg, progress=True)
-        with tqdm(total=cfg.t_end, desc="simulate", unit="s", unit_scale=True, file=sys.stderr,
-                  bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.3g}/{total:.3g} s [{elapsed}<{remaining}]") as bar:
+        with terminal_bar(total=cfg.t_end, desc="simulate", unit="s", unit_scale=True,
+                          bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.3g}/{total:.3g} s [{elapsed}<{remaining}]") as bar:
             _BAR[0] = bar
             try:
                 sol = wrap(setup, cfg, *jax.block_until_ready(_solve_jit(setup, cfg)))

@@ -30,9 +30,24 @@ def test_tiny_dt_is_refused_at_once():
     with pytest.raises(ValueError, match=r"1e\+12 fixed steps.*raise dt, lower t_end, or pass max_steps"):
         jg.simulate(setup, 1e-3, dt=1e-15)
     assert time.perf_counter() - t0 < 1.0
-    # passing max_steps is the stated way past the limit: the config is made (not run here)
-    cfg = make_config(setup, 1e-3, dt=1e-15, max_steps=3)
-    assert cfg.max_steps == 3
+    # a larger max_steps is the stated way past the limit: the config is made (not run here)
+    cfg = make_config(setup, 1e-3, dt=1e-15, max_steps=10**12)
+    assert cfg.substeps * (cfg.n_saves - 1) == 10**12
+
+
+def test_a_fixed_step_run_longer_than_max_steps_is_refused_not_run():
+    """The fixed step count is known before the run: (t_end / save_every) x
+    ceil(save_every / dt) = 1000 x 1e9 here. max_steps = 100 does not cap the
+    run at 100 saves of 1e9 steps each (hours), it refuses it at once."""
+    setup = jg.presets.get("fig2")
+    t0 = time.perf_counter()
+    with pytest.raises(ValueError, match=r"needs 1e\+12 fixed steps .*more than max_steps = 100 .*max_steps >= 1e\+12"):
+        jg.simulate(setup, 1e-3, dt=1e-15, max_steps=100)
+    assert time.perf_counter() - t0 < 1.0
+    cfg = make_config(setup, 1e-3, dt=1e-7, max_steps=10_000)  # exactly 1000 x 10 steps: allowed
+    assert cfg.substeps * (cfg.n_saves - 1) == 10_000
+    with pytest.raises(ValueError, match="more than max_steps = 9,999"):
+        make_config(setup, 1e-3, dt=1e-7, max_steps=9_999)
 
 
 def test_tiny_dt_is_refused_by_the_cli(tmp_path, capsys):
