@@ -35,7 +35,8 @@ from ._checks import check_count, check_time
 from ._fields import param_specs
 from .accuracy import as_accuracy, choose_step, pilot_solver
 from .batch import choose_dt_batch
-from .estimate import check_lanes
+from .estimate import LARGE_SECONDS, MEMORY_LIMIT, _bytes, _seconds, check_lanes, estimate
+from .io import is_terminal, terminal_bar
 from .chain import Setup
 from .objectives import Objective
 from .params import as_names, check_distinct, set_params, stack, validate
@@ -619,8 +620,33 @@ def optimise(
     if max_solves is not None and max_solves < starts * problem.n_sims:
         raise ValueError(f"max_solves = {max_solves} is fewer than one evaluation of every start "
                          f"({starts} starts x {problem.n_sims} simulation(s))")
+    _check_size(problem, int(steps), starts, max_solves, progress)
     opt = default_optimiser(steps) if optimiser is None else optimiser
     return _run(problem, opt, int(steps), max_solves, progress)
+
+
+def _check_size(problem: DesignProblem, steps: int, starts: int, max_solves: int | None, progress) -> None:
+    """Before any solve: refuse a history that would not fit in memory (one
+    row of 4 + n floats per step and start), and print the estimate of a
+    large run on stderr (a gradient costs about (1 + n) solves in forward
+    mode, 3 in reverse: jvp and vjp rules of thumb)."""
+    K, n = int(starts), problem.reparam.n
+    evals = steps if max_solves is None else min(steps, max_solves // (K * problem.n_sims))
+    hist = float(evals) * K * 8 * (4 + n)
+    if hist > MEMORY_LIMIT:
+        raise ValueError(f"steps = {steps:,} with starts = {K:,} would keep {_bytes(hist)} of history (objective, "
+                         f"gradient norm, result and {n} parameter(s) per step and start), more than the limit of "
+                         f"{_bytes(MEMORY_LIMIT)} (jaxgran.estimate.MEMORY_LIMIT): ask for fewer steps or set "
+                         "max_solves")
+    one = estimate(problem.setup, problem.cfg)
+    solves = evals * K * problem.n_sims
+    cost = (1 + n) if problem.mode == "forward" else 3
+    seconds = solves * cost * one.seconds
+    if seconds > LARGE_SECONDS and progress is not False:
+        print(f"jaxgran.optimise: large optimisation: estimate: up to {solves:,} solves with their gradients "
+              f"({evals:,} steps x {K:,} starts x {problem.n_sims} simulation(s), {problem.mode} mode, ~{cost}x a "
+              f"solve each; one solve: {one.steps:,} steps x {one.n_bodies} bodies), ~{_seconds(seconds)}",
+              file=sys.stderr)
 
 
 def _run(problem: DesignProblem, opt, steps, max_solves, progress):
@@ -740,13 +766,13 @@ def _progress_bar(steps, progress, name):
     line per step (a log file keeps every step's objective); None when off."""
     if not progress:
         return None
-    try:
+    if "ipykernel" in sys.modules:
         from tqdm.auto import tqdm
-    except ImportError:  # pragma: no cover - tqdm is a dependency
+
+        return tqdm(total=steps, desc=f"optimise {name}", file=sys.stderr, leave=True)
+    if not is_terminal(sys.stderr):
         return "lines"
-    if not (sys.stderr.isatty() or "ipykernel" in sys.modules):
-        return "lines"
-    return tqdm(total=steps, desc=f"optimise {name}", file=sys.stderr, leave=True)
+    return terminal_bar(total=steps, desc=f"optimise {name}", leave=True)
 
 
 def _bar_update(bar, step, best_f, sign, ok):

@@ -240,6 +240,7 @@ def test_max_solves_stops_the_run():
     ({"steps": 0}, "steps must be"),
     ({"starts": 2, "max_solves": 1}, "fewer than one evaluation"),
     ({"scales": {"magnetic_force": "cubic"}}, "'linear' or 'log'"),
+    ({"steps": 10**9}, r"steps = 1,000,000,000 with starts = 1 would keep 40 GB of history"),
 ])
 def test_bad_arguments_are_refused_before_any_solve(kwargs, match):
     args = {"objective": "reflected_fraction", "params": ["magnetic_force"],
@@ -247,6 +248,23 @@ def test_bad_arguments_are_refused_before_any_solve(kwargs, match):
     with pytest.raises((ValueError, TypeError), match=match):
         optimise(presets.fig2(), args.pop("objective"), args.pop("params"), args.pop("bounds"), progress=False,
                  **args)
+
+
+def test_a_large_optimisation_prints_its_estimate_first(capsys):
+    """steps x starts solves, each with a forward-mode gradient (~2 solves for
+    one parameter), at ~10^4 steps x 43 bodies per solve: the note comes
+    before any solve and names each factor."""
+    from jaxgran.optimise import _check_size
+
+    pb = prepare(presets.fig2(), "reflected_fraction", ["magnetic_force"], {"magnetic_force": (0.0, 5.0)})
+    _check_size(pb, 3, 1, None, True)
+    assert capsys.readouterr().err == ""
+    _check_size(pb, 100_000, 4, None, True)
+    err = capsys.readouterr().err
+    assert "large optimisation: estimate: up to 400,000 solves" in err
+    assert "100,000 steps x 4 starts x 1 simulation(s), forward mode, ~2x" in err
+    _check_size(pb, 100_000, 4, 8, True)  # max_solves caps the steps: 2 per start
+    assert capsys.readouterr().err == ""
 
 
 def test_total_mass_out_of_reach_of_the_bounds_is_refused():
