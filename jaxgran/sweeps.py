@@ -27,7 +27,6 @@ import warnings
 import equinox as eqx
 import jax
 import numpy as np
-from tqdm import tqdm
 
 from ._version import __version__
 from . import observables as obs_mod
@@ -37,7 +36,7 @@ from .batch import choose_dt_batch
 from .chain import Setup
 from .estimate import MEMORY_LIMIT, estimate, lane_bytes
 from .datasets import read_netcdf, sweep_dataset, sweep_fields, write_netcdf
-from .io import LockedError, is_terminal, lock_file, read_npz, write_json, write_npz
+from .io import LockedError, is_terminal, lock_file, read_npz, terminal_bar, write_json, write_npz
 from .params import check_distinct, lane, stack, validate
 from .scenario import describe, to_dict
 from .solution import FIELDS, SUCCESS, floats_per_save, result_message
@@ -257,16 +256,6 @@ def _default_chunk(setup: Setup, cfg, n_lanes: int, n_dev: int, chunk_memory: fl
     return math.ceil(n / math.ceil(n / cap))
 
 
-def _has_size(stream) -> bool:
-    """Whether the terminal says its size. A pseudo-terminal without one says
-    0 x 0, where tqdm would draw nothing at all."""
-    try:
-        size = os.get_terminal_size(stream.fileno())
-    except (AttributeError, ValueError, OSError):
-        return False
-    return size.columns > 0 and size.lines > 0
-
-
 def _show_progress(progress, stream) -> bool:
     """progress=None: a bar only where `stream` is a terminal (not in logs,
     pipes or notebooks, whose stderr is no terminal)."""
@@ -405,6 +394,7 @@ class _Checkpoint:
         self.proc, self.n_proc = proc, n_proc
         self._lock = None
         self.opened = False  # True once this sweep has checked, locked and taken the directory
+        self.failed = False  # a chunk could not be written: no more checkpoints this run
 
     def _refuse(self, why: str):
         raise ValueError(f"checkpoint {self.shown!r}: {why}")
@@ -463,13 +453,17 @@ class _Checkpoint:
     def write_manifest(self, n_chunks: int, n_lanes: int) -> None:
         if self._had_chunks:
             return  # the manifest there is this sweep's already
-        write_json(os.path.join(self.dir, _MANIFEST), {
-            "format": _MANIFEST_FORMAT,
-            "about": "finished chunks of a jaxgran sweep: rerun the same command with --resume to skip them, "
-                     "or remove this directory to start over",
-            "digest": self.digest, "fingerprint": self.fingerprint, "n_chunks": n_chunks, "n_lanes": n_lanes,
-            "created_directory": self.created, "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-        })
+        try:
+            write_json(os.path.join(self.dir, _MANIFEST), {
+                "format": _MANIFEST_FORMAT,
+                "about": "finished chunks of a jaxgran sweep: rerun the same command with --resume to skip them, "
+                         "or remove this directory to start over",
+                "digest": self.digest, "fingerprint": self.fingerprint, "n_chunks": n_chunks, "n_lanes": n_lanes,
+                "created_directory": self.created, "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+            })
+        except OSError as e:  # before any compiling: refuse (the caller removes what it made)
+            self._refuse(f"cannot write its {_MANIFEST} ({e.strerror or e}); free space there or give another "
+                         "--checkpoint (checkpoint=)")
 
     def load(self, start: int, stop: int, labels) -> tuple[dict, np.ndarray, float] | None:
         """A finished chunk's (observables, result codes, seconds), or None if it
@@ -493,9 +487,20 @@ class _Checkpoint:
             return None
 
     def save(self, start: int, stop: int, vals: dict, code: np.ndarray, seconds: float) -> None:
+        """Write a finished chunk. If that fails (a full disk), say so once and
+        go on without checkpoints: the results are still in memory, and the
+        final write has its own recovery."""
+        if self.failed:
+            return
         arrays = {f"obs:{k}": v for k, v in vals.items()} | {"result": code}
-        write_npz(os.path.join(self.dir, _chunk_name(start, stop)), arrays,
-                  {"format": _CHUNK_FORMAT, "digest": self.digest, "start": start, "stop": stop, "seconds": seconds})
+        try:
+            write_npz(os.path.join(self.dir, _chunk_name(start, stop)), arrays,
+                      {"format": _CHUNK_FORMAT, "digest": self.digest, "start": start, "stop": stop,
+                       "seconds": seconds})
+        except OSError as e:
+            self.failed = True
+            print(f"jaxgran.sweep: warning: checkpoint {self.shown!r}: cannot write a chunk ({e.strerror or e}); "
+                  "going on without checkpoints (a --resume would rerun the chunks from here on)", file=sys.stderr)
 
     def close(self) -> None:
         if self._lock is not None:
@@ -730,10 +735,8 @@ def sweep(
         n_resumed = n_chunks - len(todo)
 
         show = proc == 0 and _show_progress(progress, sys.stderr)
-        sized = show and _has_size(sys.stderr)
-        with tqdm(total=len(mine), initial=len(mine) - sum(bounds[c][1] - bounds[c][0] for c in todo),
-                  unit="lane", desc=_progress_desc(devices), file=sys.stderr, disable=not show, dynamic_ncols=sized,
-                  ncols=None if sized else 80, nrows=None if sized else 24) as bar:
+        with terminal_bar(total=len(mine), initial=len(mine) - sum(bounds[c][1] - bounds[c][0] for c in todo),
+                          unit="lane", desc=_progress_desc(devices), disable=not show) as bar:
             if todo:
                 fn = _compiled(_Plan(cfg, tuple(obs), n_dev), tuple(devices))
                 # the lanes on the host, so that cutting a chunk is a numpy copy, not one

@@ -103,6 +103,42 @@ def test_interrupted_then_resumed_is_bit_identical(uninterrupted, tmp_path, monk
     assert_same_bits(again, uninterrupted)
 
 
+def _full_disk(monkeypatch, name, after=0):
+    """Make sweeps.`name` (a writer) fail with ENOSPC from its `after`-th call on."""
+    import errno
+
+    real, calls = getattr(sweeps, name), []
+
+    def write(*a, **k):
+        calls.append(1)
+        if len(calls) > after:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return real(*a, **k)
+
+    monkeypatch.setattr(sweeps, name, write)
+
+
+def test_a_checkpoint_that_cannot_be_written_is_refused_before_the_work(tmp_path, monkeypatch):
+    ck = tmp_path / "ck"
+    _full_disk(monkeypatch, "write_json")
+    with monkeypatch.context() as m:
+        interrupt_at(m, 0)  # a refusal must come before the first chunk
+        with pytest.raises(ValueError, match=r"checkpoint .*ck': cannot write its manifest.json \(No space left"):
+            jg.sweep(FIG2, AXES, OBS, T, checkpoint=ck, **KW)
+    assert not ck.exists()  # it made the directory, and took it away again
+
+
+def test_a_chunk_that_cannot_be_written_warns_once_and_the_sweep_goes_on(uninterrupted, tmp_path, monkeypatch,
+                                                                          capsys):
+    ck = tmp_path / "ck"
+    _full_disk(monkeypatch, "write_npz", after=2)  # the disk fills after two chunks
+    res = jg.sweep(FIG2, AXES, OBS, T, checkpoint=ck, **KW)
+    err = capsys.readouterr().err
+    assert err.count("cannot write a chunk (No space left on device); going on without checkpoints") == 1
+    assert chunks_in(ck) == ["lanes-000000000-000000002.npz", "lanes-000000002-000000004.npz"]
+    assert_same_bits(res, uninterrupted)
+
+
 def test_other_inputs_or_no_resume_are_refused_and_nothing_is_lost(tmp_path, monkeypatch):
     ck = tmp_path / "ck"
     with monkeypatch.context() as m:
