@@ -9,6 +9,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import sys
 import tempfile
 import zipfile
 
@@ -22,6 +23,21 @@ def is_terminal(stream) -> bool:
         return bool(stream.isatty())
     except (AttributeError, ValueError):
         return False
+
+
+def terminal_bar(**kwargs):
+    """A tqdm bar on stderr, sized to the terminal when it says its size. A
+    pseudo-terminal without one says 0 x 0, where tqdm would draw nothing at
+    all, so the bar is then 80 columns wide. One place for every bar."""
+    from tqdm import tqdm
+
+    try:
+        size = os.get_terminal_size(sys.stderr.fileno())
+        sized = size.columns > 0 and size.lines > 0
+    except (AttributeError, ValueError, OSError):
+        sized = False
+    size_kw = {"dynamic_ncols": True} if sized else {"ncols": 80, "nrows": 24}
+    return tqdm(file=sys.stderr, **size_kw, **kwargs)
 
 
 def check_writable(path) -> None:

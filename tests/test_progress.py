@@ -26,3 +26,29 @@ def test_reproduce_plans_one_bar_step_per_logged_run():
     # fig1 and fig2 with their variants (3 + 6 full, 3 fast), two reversed, threshold, dissipation, fig3, figures
     assert _plan(PARTS, fast=False) == 9 + 2 + 1 + 1 + 1 + 1
     assert _plan(("reverse",), fast=True) == 3
+
+
+def test_a_bar_on_a_terminal_without_a_size_is_drawn_80_columns_wide(monkeypatch):
+    """A fresh pseudo-terminal says 0 x 0 (ssh without a tty size, some CI
+    runners): tqdm sized to it draws nothing. `io.terminal_bar`, which every
+    jaxgran bar uses, falls back to 80 columns there."""
+    import os
+    import pty
+    import sys
+
+    from jaxgran.io import is_terminal, terminal_bar
+
+    master, slave = pty.openpty()
+    stream = os.fdopen(slave, "w")
+    try:
+        assert os.get_terminal_size(slave).columns == 0 and is_terminal(stream)
+        monkeypatch.setattr(sys, "stderr", stream)
+        with terminal_bar(total=4, desc="reproduce", unit="run") as bar:
+            bar.update(4)
+        stream.flush()
+        text = os.read(master, 65536).decode()
+    finally:
+        stream.close()
+        os.close(master)
+    last = text.replace("\r\n", "\n").split("\r")[-1].strip()
+    assert last.startswith("reproduce: 100%|") and "4/4" in last and len(last) <= 80
