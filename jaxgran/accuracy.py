@@ -25,8 +25,15 @@ observables need), the step is taken from a pilot:
    every coarser step.
 4. The step is the largest tested h_j whose estimate, the largest over the
    pilot lanes and quantities, is at most `safety` x a (default safety
-   0.25); if none is, the ladder goes on, down to `max_halvings`. Only rungs
+   0.25); if none is, the ladder goes on, down to `max_halvings`. Only steps
    that were run are taken, never a step interpolated between them.
+5. If the rung above the chosen one failed, one more step is run between
+   them, h_j sqrt 2 rounded to divide the save interval (`between`). Its
+   error on each lane is bounded as the rungs' are, by the triangle
+   inequality through the rung below, |Q(h) - Q_j| + e_j; it is taken if
+   that is at most `safety` x a on every pilot lane and quantity. A ladder of
+   halvings lands up to 2x below the largest step that meets the target;
+   this halves that gap, for one more pilot run.
 
 Why 0.25: lanes the pilot did not run can have larger errors than its own.
 On a 1024-lane fig2 preload sweep of the share at t_end (steps 5.2e-7 s), the
@@ -137,7 +144,8 @@ class PilotReport:
     Attributes:
         tolerance, safety: as asked.
         dt: the chosen step, s.
-        steps: the steps run, s, coarsest first.
+        steps: the steps run, s: the ladder's, coarsest first, then the
+            step between two rungs if one was tried (module doc, step 5).
         errors: ((quantity, (estimated error at each step, the largest over
             the pilot lanes; inf where a lane failed)), ...).
         orders: ((quantity, smallest observed order over the lanes), ...).
@@ -258,13 +266,15 @@ def run_pilot(
     *,
     lanes,
     derivative: bool = False,
+    refine: Callable[[float, float], float | None] | None = None,
 ) -> PilotReport:
-    """Run the pilot (module doc): `evaluate([h, ...]) -> [({quantity: (L,)
-    values}, (L,) ok), ...]` on the pilot lanes at each step h (one step per
-    call: a batched loop would run every lane to the finest step's count);
-    steps from `ladder` (coarsest first),
-    at least three. Raises ValueError when no step of the ladder meets the
-    tolerance."""
+    """Run the pilot (module doc): `evaluate([h]) -> [({quantity: (L,)
+    values}, (L,) ok)]` on the pilot lanes at one step h (one step per call:
+    a batched loop would run every lane to the finest step's count); steps
+    from `ladder` (coarsest first), at least three. `refine(h, above)`: a
+    step between the chosen rung h and the failed rung above it, tried once
+    (step 5 of the module doc); None: rungs only. Raises ValueError when no
+    step of the ladder meets the tolerance."""
     t0 = time.perf_counter()
     target = accuracy.safety * accuracy.tolerance
     steps: list[float] = []
@@ -272,19 +282,19 @@ def run_pilot(
     oks: list[np.ndarray] = []
     if len(ladder) < 3:
         raise ValueError("the pilot needs at least three steps")
-    errors = orders = None
+    errors = orders = per_lane = None
     chosen = None
-    batches = [[h] for h in ladder]
-    for hs in batches:
-        for h, (got, ok) in zip(hs, evaluate(list(hs))):
-            steps.append(h)
-            vals.append({k: np.asarray(v, dtype=float) for k, v in got.items()})
-            oks.append(np.asarray(ok, bool).reshape(-1))
+    for h in ladder:
+        (got, ok), = evaluate([h])
+        steps.append(h)
+        vals.append({k: np.asarray(v, dtype=float) for k, v in got.items()})
+        oks.append(np.asarray(ok, bool).reshape(-1))
         if len(steps) < 3:
             continue
-        errors, orders = {}, {}
+        errors, orders, per_lane = {}, {}, {}
         for name in vals[0]:
             e, q = error_estimates([v[name] for v in vals], oks, order)
+            per_lane[name] = e
             errors[name] = e.reshape(e.shape[0], -1).max(axis=1)
             orders[name] = float(q.min())
         worst = np.max(np.stack(list(errors.values())), axis=0)
@@ -300,6 +310,23 @@ def run_pilot(
             f"accuracy {accuracy.tolerance:g} was not reached by the pilot down to dt = {steps[-1]:.3g} s "
             f"(estimated errors at that step: {detail}): ask for a looser accuracy, or give dt= explicitly")
     at_dt = {k: float(v[j]) for k, v in errors.items()}
+    if j > 0 and refine is not None:
+        # the rung above failed: try one step between them (a factor ~sqrt 2), run on the pilot
+        # lanes; its error is bounded as the rungs' are, by the triangle inequality through h_j
+        h = refine(chosen, steps[j - 1])
+        if h is not None and chosen < h < steps[j - 1]:
+            (got, ok), = evaluate([h])
+            ok = np.asarray(ok, bool).reshape(-1)
+            mid = {}
+            for name in vals[0]:
+                v = np.asarray(got[name], dtype=float)
+                e = np.abs(v - vals[j][name]) + per_lane[name][j]
+                bad = ~(ok.reshape(ok.shape + (1,) * (v.ndim - 1)) & np.isfinite(e))
+                mid[name] = float(np.max(np.where(bad, np.inf, e)))
+            steps.append(h)
+            errors = {k: np.append(v, mid[k]) for k, v in errors.items()}
+            if max(mid.values()) <= target:
+                chosen, at_dt = h, mid
     return PilotReport(
         estimates=tuple(at_dt.items()),
         tolerance=float(accuracy.tolerance), safety=float(accuracy.safety), dt=float(chosen), steps=tuple(steps),
@@ -307,6 +334,16 @@ def run_pilot(
         orders=tuple(orders.items()), lanes=tuple(int(i) for i in lanes), solves=n_lanes * len(steps),
         seconds=time.perf_counter() - t0, derivative=bool(derivative),
     )
+
+
+def between(save_every: float):
+    """The `refine` rule of `choose_step`: the step nearest the geometric mean
+    of a rung h and the failed rung 2h above it that still divides
+    `save_every` (h sqrt 2, rounded to a whole number of steps per save)."""
+    def mid(h, above):
+        n = max(1, round(save_every / math.sqrt(h * above)))
+        return save_every / n
+    return mid
 
 
 def choose_step(program, lanes_setup, lanes, *, save_every: float, largest: float, accuracy: Accuracy, order: int,
@@ -331,4 +368,5 @@ def choose_step(program, lanes_setup, lanes, *, save_every: float, largest: floa
         return [({q: v[j] for q, v in vals.items()}, ok[j]) for j in range(len(hs))]
 
     ladder = step_ladder(save_every, largest, accuracy.max_halvings)
-    return run_pilot(evaluate, ladder, accuracy, order, lanes=lanes, derivative=derivative)
+    return run_pilot(evaluate, ladder, accuracy, order, lanes=lanes, derivative=derivative,
+                     refine=between(save_every))

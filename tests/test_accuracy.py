@@ -52,6 +52,30 @@ def test_run_pilot_takes_the_largest_step_that_meets_the_tolerance():
         run_pilot(evaluate, ladder, Accuracy(1e-30), 4, lanes=[0])
 
 
+def test_a_step_between_two_rungs_is_taken_when_its_bound_meets_the_target():
+    """Error C h^4: the rung 1.25e-7 s (true 4.9e-5) meets 2.5e-4, the one above
+    (2.5e-7 s, 7.8e-4) does not; the step between, 1e-6 / 6 s (true 1.5e-4),
+    is run, and its bound |Q(h) - Q_j| + e_j holds and meets the target."""
+    from jaxgran.accuracy import between
+
+    C = 2e23
+    ladder = step_ladder(1e-6, 1e-6, 6)
+
+    def evaluate(hs):
+        return [({"q": np.array([0.5 + C * h**4])}, np.array([True])) for h in hs]
+
+    rungs = run_pilot(evaluate, ladder, Accuracy(1e-3), 4, lanes=[0])
+    assert rungs.dt == 1.25e-7
+    rep = run_pilot(evaluate, ladder, Accuracy(1e-3), 4, lanes=[0], refine=between(1e-6))
+    assert rep.dt == pytest.approx(1e-6 / 6, rel=1e-15) and rep.steps[-1] == rep.dt
+    true = C * rep.dt**4
+    assert true <= rep.estimate["q"] <= 2.5e-4
+    assert rep.solves == rungs.solves + 1
+    # when the bound misses, the rung stays
+    rep = run_pilot(evaluate, ladder, Accuracy(1e-3, safety=0.1), 4, lanes=[0], refine=between(1e-6))
+    assert rep.dt == 1.25e-7 and len(rep.steps) == len(rungs.steps) + 1
+
+
 def test_pilot_lanes_hold_the_extremes_of_every_axis():
     s = jg.params.stack(jg.presets.fig2(), {"magnetic_force": np.linspace(0, 5, 40),
                                             "velocity": np.tile([0.6, 0.2, 0.4, 0.3], 10)})
