@@ -36,8 +36,6 @@ import os
 import platform
 import resource
 import socket
-import subprocess
-import sys
 import time
 
 import jax
@@ -54,6 +52,7 @@ from .timing import (
     at_most,
     fmt_ratio,
     interleaved,
+    interleaved_processes,
     round_ratios,
     spread,
     verdict,
@@ -153,18 +152,14 @@ def numba_sweep_fns(case) -> dict:
             "numba prange pefrl": lambda: batch_p(*c["arr"], True, c["dt_p"], c["n_p"])}
 
 
-def sharded_worker(lanes: int, t_end: float, dt_p: float, dt_v: float, repeats: int) -> None:
-    """Run in a subprocess started with 2 XLA host devices: the F sweep on one
-    device and on two, and the numba prange loops on the same lanes,
-    interleaved; prints the timings as JSON (the last line)."""
-    devs = jax.devices("cpu")
+def sharded_call(kind: str, lanes: int, t_end: float, dt_p: float, dt_v: float):
+    """The callable of one `Bench.sharded` worker: the F sweep on every XLA
+    device of its process ("jaxgran"), or a numba prange loop ("numba prange",
+    "numba prange fastmath") on the same lanes."""
     case = fig2_sweep_case(lanes, 1, t_end, (dt_p, dt_v))
-    nb = numba_sweep_fns(case)
-    fns = {"1 device": jg_sweep_fn(case, devs[:1]), "2 devices": jg_sweep_fn(case, devs[:2]),
-           "numba prange fastmath": nb["numba prange fastmath"], "numba prange": nb["numba prange"]}
-    res = interleaved(fns, repeats)
-    print(json.dumps({"n_devices": len(devs), "rows": {k: {kk: vv for kk, vv in r.items() if kk != "value"}
-                                                        for k, r in res.items()}}))
+    if kind == "jaxgran":
+        return jg_sweep_fn(case, jax.devices("cpu"))
+    return numba_sweep_fns(case)[kind]
 
 
 def fit_exponent(sizes, times, start):
@@ -313,30 +308,40 @@ class Bench:
         return out
 
     def sharded(self, lanes, t_end, steps):
-        """The F sweep on 2 simulated CPU devices (XLA host devices, one per
-        core) against 1, and against the numba prange loops, interleaved in
-        a subprocess (the device count is fixed when JAX starts)."""
-        print(f"sweep over 2 simulated CPU devices vs 1 ({lanes} lanes)")
+        """The F sweep on 2 XLA host devices (one per core) against 1 device,
+        and against 1 device held to one core (the one-core baseline: a single
+        XLA device already runs some of its work on XLA's intra-op threads on
+        the other core), and against the numba prange loops. Each runs in its
+        own process (the device count and the CPU set are fixed when a
+        process starts), interleaved round by round (`interleaved_processes`)."""
+        print(f"sweep over 2 XLA host devices vs 1 ({lanes} lanes), one process each, interleaved")
         root = os.path.dirname(HERE)
-        code = (f"from benchmarks.run import sharded_worker; "
-                f"sharded_worker({lanes}, {t_end!r}, {steps[0]!r}, {steps[1]!r}, {self.repeats})")
-        env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2",
-                   PYTHONPATH=os.pathsep.join([root, os.environ.get("PYTHONPATH", "")]).rstrip(os.pathsep))
-        p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, cwd=root,
-                           check=False)
-        if p.returncode != 0:
-            print(p.stderr[-2000:])
+        args = [lanes, t_end, steps[0], steps[1]]
+        one = "--xla_force_host_platform_device_count=1"
+        two = "--xla_force_host_platform_device_count=2"
+        build = "benchmarks.run:sharded_call"
+        workers = {
+            "1 device, one core": {"build": build, "args": ["jaxgran", *args], "xla_flags": one, "cpus": [0]},
+            "1 device": {"build": build, "args": ["jaxgran", *args], "xla_flags": one},
+            "2 devices": {"build": build, "args": ["jaxgran", *args], "xla_flags": two},
+            "numba prange fastmath": {"build": build, "args": ["numba prange fastmath", *args]},
+            "numba prange": {"build": build, "args": ["numba prange", *args]},
+        }
+        try:
+            rows = interleaved_processes(workers, self.repeats, cwd=root,
+                                         pythonpath=os.pathsep.join([root, os.environ.get("PYTHONPATH", "")]))
+        except (RuntimeError, OSError) as e:
+            print(f"  sharded rows failed: {e}")
             return None
-        got = json.loads(p.stdout.strip().splitlines()[-1])
-        rows = got["rows"]
-        for r in rows.values():  # one group of rounds, apart from this process's group ids
+        for r in rows.values():
             r["group"] = "sharded"
         case = f"fig2 sweep {lanes} lanes, devices"
-        for k in ("1 device", "2 devices"):
-            self.row(case, f"jaxgran, {k}", rows[k], bead_steps=None)
+        for k in ("1 device, one core", "1 device", "2 devices"):
+            self.row(case, f"jaxgran, {k}", rows[k], note="own process")
         for k in ("numba prange fastmath", "numba prange"):
-            self.row(case, f"{k} (same process)", rows[k])
+            self.row(case, k, rows[k], note="own process, every core")
         return {"times": rows, "speedup": round_ratios(rows["1 device"], rows["2 devices"]),
+                "speedup_one_core": round_ratios(rows["1 device, one core"], rows["2 devices"]),
                 "vs_fastmath": round_ratios(rows["2 devices"], rows["numba prange fastmath"]),
                 "vs_prange": round_ratios(rows["2 devices"], rows["numba prange"])}
 
@@ -660,7 +665,10 @@ def main(argv=None) -> int:
         target(f"{key}-lane fig2 sweep on both cores <= 0.5 x numba prange (no fastmath), every round",
                f"{fmt_ratio(q)} its time", at_most(q, 0.5))
         q = shard["speedup"]
-        target(f"two devices >= 1.7x over one ({key}-lane fig2 sweep, 2 XLA host devices), every round",
+        target(f"two devices >= 1.7x over one device ({key}-lane fig2 sweep, each in its own process), every round",
+               f"{fmt_ratio(q)} faster", at_least(q, 1.7))
+        q = shard["speedup_one_core"]
+        target(f"two devices >= 1.7x over one device held to one core ({key}-lane fig2 sweep), every round",
                f"{fmt_ratio(q)} faster", at_least(q, 1.7))
     q = single2["ratios"]["jaxgran pefrl (default)"]
     target("one fig2 simulation within 1.2x of numba serial, every round", fmt_ratio(q), at_most(q, 1.2))

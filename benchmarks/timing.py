@@ -93,3 +93,59 @@ def fmt_time(t: dict) -> str:
     if t.get("repeats", 1) <= 1:
         return f"{t['median_s'] * 1e3:.1f} ms (1 run)"
     return f"{t['median_s'] * 1e3:.1f} ms ({t['min_s'] * 1e3:.1f}-{t['max_s'] * 1e3:.1f})"
+
+
+def interleaved_processes(workers: dict, repeats: int, *, cwd: str, pythonpath: str) -> dict:
+    """As `interleaved`, with each callable in a process of its own, so that
+    each can start JAX with its own device count and CPU set (both are fixed
+    when a process starts). `workers`: {name: {"build": "module:function",
+    "args": [...], "xla_flags": str or None, "cpus": [core, ...] or None}};
+    the function returns a zero-argument callable. Every worker builds and
+    calls it once (the compile, 'first_s'), then waits; the rounds then go
+    A B A B ..., one worker running at a time, each reporting its own call's
+    time. Returns per name: spread() of the repeats, 'first_s', 'group'."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    script = (
+        "import json, os, sys, time\n"
+        "w = json.loads(sys.argv[1])\n"
+        "if w.get('cpus'): os.sched_setaffinity(0, set(w['cpus']))  # before JAX starts its threads\n"
+        "import importlib\n"
+        "mod, _, fn = w['build'].partition(':')\n"
+        "call = getattr(importlib.import_module(mod), fn)(*w.get('args', []))\n"
+        "t = time.perf_counter(); call(); print(json.dumps(time.perf_counter() - t), flush=True)\n"
+        "for line in sys.stdin:\n"
+        "    if line.strip() != 'run': break\n"
+        "    t = time.perf_counter(); call(); print(json.dumps(time.perf_counter() - t), flush=True)\n"
+    )
+    group = next(_groups)
+    procs = {}
+    try:
+        for name, w in workers.items():
+            env = dict(os.environ, PYTHONPATH=pythonpath)
+            env.pop("XLA_FLAGS", None)
+            if w.get("xla_flags"):
+                env["XLA_FLAGS"] = w["xla_flags"]
+            procs[name] = subprocess.Popen([sys.executable, "-c", script, json.dumps(w)], cwd=cwd, env=env,
+                                           stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+        first = {}
+        for name, p in procs.items():  # one at a time: each compile has the machine to itself
+            line = p.stdout.readline()
+            if not line:
+                raise RuntimeError(f"benchmark worker {name!r} exited (code {p.wait()})")
+            first[name] = float(json.loads(line))
+        times = {k: [] for k in procs}
+        for _ in range(repeats):
+            for name, p in procs.items():
+                p.stdin.write("run\n")
+                p.stdin.flush()
+                times[name].append(float(json.loads(p.stdout.readline())))
+    finally:
+        for p in procs.values():
+            if p.stdin and not p.stdin.closed:
+                p.stdin.close()
+            p.wait(timeout=60)
+    return {k: {**spread(times[k]), "first_s": first[k], "group": group} for k in procs}
