@@ -401,7 +401,9 @@ class Bench:
             "reverse mode, 2 params": lambda: jg.sensitivity(setup, o, ["magnetic_force", "velocity"], t_end, dt=dt,
                                                              mode="reverse"),
         }
-        res = interleaved(fns, 2 * self.repeats)
+        # each call is ~20-50 ms: three back to back per repeat, so that one scheduler
+        # hiccup on this shared machine does not decide a round's ratio
+        res = interleaved(fns, 2 * self.repeats, inner=3)
         ratios = {k: round_ratios(res[k], res["forward solve"]) for k in fns}
         for k, r in res.items():
             q = ratios[k]
