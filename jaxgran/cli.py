@@ -188,7 +188,27 @@ def _parse_axis(text: str, setup):
     return name.strip(), values
 
 
+def _chunk_memory(args, default: float) -> float:
+    """--chunk-memory (or its former name --memory-budget), checked here so that the
+    message names the flag given (sweep's own names its argument, chunk_memory)."""
+    import math
+
+    given = [(flag, v) for flag, v in (("--chunk-memory", args.chunk_memory),
+                                       ("--memory-budget", args.memory_budget)) if v is not None]
+    if len(given) > 1:
+        raise SystemExit("error: --chunk-memory and --memory-budget: give one (--memory-budget is the former name "
+                         "of --chunk-memory)")
+    if not given:
+        return default
+    flag, value = given[0]
+    if not (math.isfinite(value) and value > 0):
+        raise SystemExit(f"error: {flag}: must be a positive number of bytes, got {value!r}")
+    return value
+
+
 def cmd_sweep(args) -> int:
+    import inspect
+
     from .sweeps import checkpoint_chunks, default_checkpoint, remove_checkpoint, sweep
 
     setup, run = _load_setup(args)
@@ -197,6 +217,7 @@ def cmd_sweep(args) -> int:
     parsed = [_parse_axis(a, setup) for a in args.axis]
     _given_once("--axis", [n for n, _ in parsed], "axis")
     axes = dict(parsed)
+    chunk_memory = _chunk_memory(args, inspect.signature(sweep).parameters["chunk_memory"].default)
     run = _run_options(args, run)
     run.setdefault("save_every", 1e-6)
     acc = _accuracy(args, run)
@@ -206,7 +227,7 @@ def cmd_sweep(args) -> int:
     ckpt = args.checkpoint or default_checkpoint(args.out)
     try:
         res = sweep(setup, axes, args.observable or ["reflected_fraction"], run.pop("t_end"), mode=args.mode,
-                    chunk_size=args.chunk_size, chunk_memory=args.chunk_memory, checkpoint=ckpt,
+                    chunk_size=args.chunk_size, chunk_memory=chunk_memory, checkpoint=ckpt,
                     resume=args.resume, progress=False if args.quiet else None, accuracy=acc, **run)
     except ValueError as e:
         raise SystemExit(f"error: {e}") from None
@@ -800,11 +821,12 @@ progress:
     s.add_argument("--accuracy", type=float, metavar="A",
                    help="absolute tolerance on every observable, in its unit: the largest step a pilot on a few lanes spanning the sweep says meets it (not with --dt)")
     s.add_argument("--chunk-size", dest="chunk_size", type=int, help="lanes per compiled call")
-    s.add_argument("--chunk-memory", "--memory-budget", dest="chunk_memory", type=float, default=2e9,
-                   metavar="BYTES",
-                   help="bytes of one chunk's working memory (sets the default chunk size; not the whole process, "
-                        "which also holds the stacked set-up of all lanes, ~0.5 KB a lane for fig2; "
-                        "--memory-budget is its former name)")
+    s.add_argument("--chunk-memory", dest="chunk_memory", type=float, metavar="BYTES",
+                   help="bytes of one chunk's working memory (default 2e9; sets the default chunk size; not the "
+                        "whole process, which also holds the stacked set-up of all lanes, ~0.5 KB a lane for fig2)")
+    # the former name: its own dest, so that a refusal names the flag that was typed
+    s.add_argument("--memory-budget", dest="memory_budget", type=float, metavar="BYTES",
+                   help="the former name of --chunk-memory")
     s.add_argument("--out", default="sweep.npz", help="output .nc (netCDF4) or .npz (default sweep.npz)")
     s.add_argument("--checkpoint", metavar="DIR",
                    help="directory for the finished chunks (default: OUT.jaxgran-chunks beside --out)")

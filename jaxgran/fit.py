@@ -671,13 +671,21 @@ def _prepare(setup, data, params, bounds, *, gauges, weights, noise, max_solves,
         ts.append(tg[keep]), ds.append(dg[keep]), cols.append(np.full(counts[g], j))
     n = sum(counts.values())
     p = len(names)
-    if n < p or (noise is None and n <= p):
-        need = "more" if noise is None else "at least as many"
-        raise ValueError(f"fewer data points ({n}) than parameters ({p}): a fit needs {need} points than "
-                         "parameters" + (" (the noise level is estimated from the residuals)" if noise is None else ""))
+    # an explicit t_end short of the data: a gauge it leaves without a point is refused (every
+    # gauge asked for is fitted, or said not to be); one that still leaves too few points says so
     empty = [g for g, c in counts.items() if c == 0]
     if empty:
-        raise ValueError(f"gauge(s) {empty} have no data points before t_end + t0 = {t_cut:.6g} s")
+        first = ", ".join(f"{g} at t = {float(tr.samples(g)[0][0]):.6g} s" for g in empty)
+        raise ValueError(f"t_end = {t_end:.6g} s does not cover the data: gauge(s) {empty} have no data points "
+                         f"before t_end + t0 = {t_cut:.6g} s (the first: {first}); raise t_end, or leave it out "
+                         "(it defaults to the data's end)")
+    if n < p or (noise is None and n <= p):
+        need = "more" if noise is None else "at least as many"
+        cut = sum(tr.samples(g)[0].size for g in gauges) - n
+        raise ValueError(f"fewer data points ({n}) than parameters ({p}): a fit needs {need} points than "
+                         "parameters" + (" (the noise level is estimated from the residuals)" if noise is None else "")
+                         + (f"; t_end = {t_end:.6g} s leaves out the {cut} points after t_end + t0 = {t_cut:.6g} s"
+                            if cut else ""))
     if noise_g is not None:
         w_g = {g: 1.0 / noise_g[g] for g in gauges}
         scale = 1.0
@@ -987,7 +995,8 @@ def fit(
             an optimistix solver instance.
         max_solves: LM steps at most (one simulation each).
         t_end: simulate to this time, s (default: the last data time minus
-            the smallest t0); later points are left out.
+            the smallest t0); later points are left out, and a t_end that
+            leaves a fitted gauge without any point is refused.
         t0: the impact time on the data's clock, s, when it is not fitted.
         save_every: save interval of the simulation the model is interpolated
             on, s.
