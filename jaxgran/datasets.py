@@ -71,24 +71,48 @@ def sweep_dataset(res):
 
 
 def sweep_fields(ds, where: str = "dataset") -> dict:
-    """The `SweepResult` fields of a Dataset made by `sweep_dataset` (exact)."""
+    """The `SweepResult` fields of a Dataset made by `sweep_dataset` (exact).
+    A file with a missing, unreadable or ill-typed entry is refused with a
+    ValueError naming `where` and the entry."""
     if ds.attrs.get("format") != FORMAT_SWEEP:
         raise ValueError(f"{where}: not a jaxgran sweep (format {ds.attrs.get('format')!r}, expected {FORMAT_SWEEP!r})")
+    damaged = f"{where}: a jaxgran sweep file with missing or damaged entries"
+
+    def names(x):
+        return isinstance(x, list) and all(isinstance(n, str) for n in x)
+
+    def is_dict(x):
+        return isinstance(x, dict)
+
+    expected = {"axes": (names, "a list of names"), "observables": (names, "a list of names"),
+                "units": (is_dict, "an object"), "timings": (is_dict, "an object"), "metadata": (is_dict, "an object")}
+    entries = {}
+    for key, (ok, what) in expected.items():
+        if key not in ds.attrs:
+            raise ValueError(f"{damaged} (attribute {key!r} is missing)")
+        try:
+            entries[key] = json.loads(ds.attrs[key])
+        except (TypeError, json.JSONDecodeError) as e:  # TypeError: an attribute that is not text
+            raise ValueError(f"{damaged} (attribute {key!r} is not valid JSON: {e})") from None
+        if not ok(entries[key]):
+            raise ValueError(f"{damaged} (attribute {key!r} should be {what} in JSON, got {ds.attrs[key]!r})")
+    mode = ds.attrs.get("mode")
+    if not (isinstance(mode, str) and mode in ("product", "zip")):
+        raise ValueError(f"{damaged} (attribute 'mode' should be 'product' or 'zip', got {mode!r})")
+    axes = tuple(entries["axes"])
     try:
-        axes = tuple(json.loads(ds.attrs["axes"]))
-        names = json.loads(ds.attrs["observables"])
-        return dict(
-            axes=axes,
-            coords={a: np.asarray(ds[a].values) for a in axes},
-            mode=str(ds.attrs["mode"]),
-            observables={k: np.asarray(ds[k].values) for k in names},
-            result=np.asarray(ds["result"].values, dtype=np.int64),
-            units=json.loads(ds.attrs["units"]),
-            timings=json.loads(ds.attrs["timings"]),
-            metadata=json.loads(ds.attrs["metadata"]),
-        )
-    except (KeyError, json.JSONDecodeError) as e:
-        raise ValueError(f"{where}: a jaxgran sweep file with missing or damaged entries ({e})") from None
+        return {
+            "axes": axes,
+            "coords": {a: np.asarray(ds[a].values) for a in axes},
+            "mode": str(mode),
+            "observables": {k: np.asarray(ds[k].values) for k in entries["observables"]},
+            "result": np.asarray(ds["result"].values, dtype=np.int64),
+            "units": entries["units"],
+            "timings": entries["timings"],
+            "metadata": entries["metadata"],
+        }
+    except KeyError as e:
+        raise ValueError(f"{damaged} ({e})") from None
 
 
 # ---- single runs --------------------------------------------------------------------------
