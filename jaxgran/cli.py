@@ -207,9 +207,7 @@ def _chunk_memory(args, default: float) -> float:
 
 
 def cmd_sweep(args) -> int:
-    import inspect
-
-    from .sweeps import checkpoint_chunks, default_checkpoint, remove_checkpoint, sweep
+    from .sweeps import CHUNK_MEMORY, checkpoint_chunks, default_checkpoint, remove_checkpoint, sweep
 
     setup, run = _load_setup(args)
     if not args.axis:
@@ -217,7 +215,7 @@ def cmd_sweep(args) -> int:
     parsed = [_parse_axis(a, setup) for a in args.axis]
     _given_once("--axis", [n for n, _ in parsed], "axis")
     axes = dict(parsed)
-    chunk_memory = _chunk_memory(args, inspect.signature(sweep).parameters["chunk_memory"].default)
+    chunk_memory = _chunk_memory(args, CHUNK_MEMORY)
     run = _run_options(args, run)
     run.setdefault("save_every", 1e-6)
     acc = _accuracy(args, run)

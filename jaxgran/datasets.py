@@ -70,12 +70,11 @@ def sweep_dataset(res):
     return xr.Dataset(data, coords=coords, attrs=attrs)
 
 
-def sweep_fields(ds, where: str = "dataset") -> dict:
-    """The `SweepResult` fields of a Dataset made by `sweep_dataset` (exact).
-    A file with a missing, unreadable or ill-typed entry is refused with a
-    ValueError naming `where` and the entry."""
-    if ds.attrs.get("format") != FORMAT_SWEEP:
-        raise ValueError(f"{where}: not a jaxgran sweep (format {ds.attrs.get('format')!r}, expected {FORMAT_SWEEP!r})")
+def check_sweep_entries(entries: dict, where: str) -> dict:
+    """The parsed entries of a saved sweep (axes, observables, units, timings,
+    metadata, mode), as the .nc attributes and the .npz metadata hold them,
+    or a ValueError naming `where` and the entry that is missing or of the
+    wrong kind. One check for both formats."""
     damaged = f"{where}: a jaxgran sweep file with missing or damaged entries"
 
     def names(x):
@@ -86,25 +85,39 @@ def sweep_fields(ds, where: str = "dataset") -> dict:
 
     expected = {"axes": (names, "a list of names"), "observables": (names, "a list of names"),
                 "units": (is_dict, "an object"), "timings": (is_dict, "an object"), "metadata": (is_dict, "an object")}
-    entries = {}
     for key, (ok, what) in expected.items():
+        if key not in entries:
+            raise ValueError(f"{damaged} (entry {key!r} is missing)")
+        if not ok(entries[key]):
+            raise ValueError(f"{damaged} (entry {key!r} should be {what}, got {entries[key]!r})")
+    mode = entries.get("mode")
+    if not (isinstance(mode, str) and mode in ("product", "zip")):
+        raise ValueError(f"{damaged} (entry 'mode' should be 'product' or 'zip', got {mode!r})")
+    return entries
+
+
+def sweep_fields(ds, where: str = "dataset") -> dict:
+    """The `SweepResult` fields of a Dataset made by `sweep_dataset` (exact).
+    A file with a missing, unreadable or ill-typed entry is refused with a
+    ValueError naming `where` and the entry (`check_sweep_entries`)."""
+    if ds.attrs.get("format") != FORMAT_SWEEP:
+        raise ValueError(f"{where}: not a jaxgran sweep (format {ds.attrs.get('format')!r}, expected {FORMAT_SWEEP!r})")
+    damaged = f"{where}: a jaxgran sweep file with missing or damaged entries"
+    entries = {"mode": ds.attrs.get("mode")}
+    for key in ("axes", "observables", "units", "timings", "metadata"):
         if key not in ds.attrs:
             raise ValueError(f"{damaged} (attribute {key!r} is missing)")
         try:
             entries[key] = json.loads(ds.attrs[key])
         except (TypeError, json.JSONDecodeError) as e:  # TypeError: an attribute that is not text
             raise ValueError(f"{damaged} (attribute {key!r} is not valid JSON: {e})") from None
-        if not ok(entries[key]):
-            raise ValueError(f"{damaged} (attribute {key!r} should be {what} in JSON, got {ds.attrs[key]!r})")
-    mode = ds.attrs.get("mode")
-    if not (isinstance(mode, str) and mode in ("product", "zip")):
-        raise ValueError(f"{damaged} (attribute 'mode' should be 'product' or 'zip', got {mode!r})")
+    entries = check_sweep_entries(entries, where)
     axes = tuple(entries["axes"])
     try:
         return {
             "axes": axes,
             "coords": {a: np.asarray(ds[a].values) for a in axes},
-            "mode": str(mode),
+            "mode": str(entries["mode"]),
             "observables": {k: np.asarray(ds[k].values) for k in entries["observables"]},
             "result": np.asarray(ds["result"].values, dtype=np.int64),
             "units": entries["units"],

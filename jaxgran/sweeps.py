@@ -35,7 +35,7 @@ from .accuracy import as_accuracy
 from .batch import choose_dt_batch
 from .chain import Setup
 from .estimate import MEMORY_LIMIT, estimate, lane_bytes
-from .datasets import read_netcdf, sweep_dataset, sweep_fields, write_netcdf
+from .datasets import check_sweep_entries, read_netcdf, sweep_dataset, sweep_fields, write_netcdf
 from .io import LockedError, is_terminal, lock_file, read_npz, terminal_bar, write_json, write_npz
 from .params import check_distinct, lane, stack, validate
 from .scenario import describe, to_dict
@@ -163,17 +163,22 @@ def sweep_from_npz(arrays: dict, meta: dict, path="arrays") -> SweepResult:
     """The `SweepResult` of the arrays and metadata read from a jaxgran .npz file."""
     if meta.get("format") != "jaxgran-sweep-1":
         raise ValueError(f"{path}: not a jaxgran sweep file")
+    meta = check_sweep_entries(meta, str(path))
     axes = tuple(meta["axes"])
-    return SweepResult(
-        axes=axes,
-        coords={a: arrays[f"coord:{a}"] for a in axes},
-        mode=meta["mode"],
-        observables={k: arrays[f"obs:{k}"] for k in meta["observables"]},
-        result=arrays["result"],
-        units=meta["units"],
-        timings=meta["timings"],
-        metadata=meta["metadata"],
-    )
+    try:
+        return SweepResult(
+            axes=axes,
+            coords={a: arrays[f"coord:{a}"] for a in axes},
+            mode=meta["mode"],
+            observables={k: arrays[f"obs:{k}"] for k in meta["observables"]},
+            result=arrays["result"],
+            units=meta["units"],
+            timings=meta["timings"],
+            metadata=meta["metadata"],
+        )
+    except KeyError as e:
+        raise ValueError(f"{path}: a jaxgran sweep file with missing or damaged entries (array {e} is missing)") \
+            from None
 
 
 # ---- core: one lane -------------------------------------------------------------------
@@ -234,16 +239,22 @@ def _bytes_per_lane(setup: Setup, cfg) -> int:
 
 # Work of one default chunk on one device, in body-force evaluations (lanes x
 # steps x force evaluations per step x bodies). On a CPU core one costs ~5 ns
-# (fig2, PEFRL, measured), so a chunk takes ~2 s and the progress bar moves that
-# often; GPUs and TPUs need wide batches to be busy, so they get far more.
-_CHUNK_WORK = {"cpu": 4e8}
+# (fig2, PEFRL, measured), so a chunk takes ~1 s and the progress bar moves that
+# often (a 1024-lane, 1 ms fig2 sweep on 2 devices: 3 chunks, where 4e8 gave one
+# and the bar jumped from 0 to done; 342-lane chunks ran as fast as 1024-lane
+# ones, 2.36-2.60 s against 2.54-2.75 s); GPUs and TPUs need wide batches to be
+# busy, so they get far more.
+_CHUNK_WORK = {"cpu": 1.5e8}
 _CHUNK_WORK_ACCELERATOR = 2e10
+
+#: Bytes one chunk of a sweep may use by default (`sweep(chunk_memory=)`, `--chunk-memory`).
+CHUNK_MEMORY = 2e9
 _FORCE_EVALS = {"verlet": 1, "pefrl": 4, "tsit5": 6, "dopri5": 6, "dopri8": 12}
 
 
 def _default_chunk(setup: Setup, cfg, n_lanes: int, n_dev: int, chunk_memory: float, platform: str) -> int:
     """Lanes per chunk when `chunk_size` is not given: at most `chunk_memory`
-    bytes and about two seconds of work per device (see `_CHUNK_WORK`), then
+    bytes and about one second of work per device (see `_CHUNK_WORK`), then
     evened out over the chunks so that the last one is not mostly padding.
     A function of the inputs alone (never of timings or free memory), so a
     resumed sweep cuts its lanes into the same chunks."""
@@ -547,7 +558,7 @@ def sweep(
     dt: float | None = None,
     solver=DEFAULT_SOLVER,
     chunk_size: int | None = None,
-    chunk_memory: float = 2e9,
+    chunk_memory: float = CHUNK_MEMORY,
     devices=None,
     progress: bool | None = None,
     energy_tol: float | None = 1e-3,

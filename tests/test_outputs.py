@@ -340,13 +340,13 @@ def _assert_clear(path, match):
 @pytest.mark.parametrize("attr, value, match", [
     ("metadata", "{not json", "attribute 'metadata' is not valid JSON"),
     ("timings", '{"total_s": 1.0', "attribute 'timings' is not valid JSON"),
-    ("metadata", "[1, 2]", "attribute 'metadata' should be an object"),
-    ("axes", "5", "attribute 'axes' should be a list of names"),
-    ("axes", "null", "attribute 'axes' should be a list of names"),
+    ("metadata", "[1, 2]", "entry 'metadata' should be an object"),
+    ("axes", "5", "entry 'axes' should be a list of names"),
+    ("axes", "null", "entry 'axes' should be a list of names"),
     ("axes", None, "attribute 'axes' is missing"),
     ("observables", '["nope"]', "nope"),
-    ("units", "[1]", "attribute 'units' should be an object"),
-    ("mode", "sideways", "attribute 'mode' should be 'product' or 'zip'"),
+    ("units", "[1]", "entry 'units' should be an object"),
+    ("mode", "sideways", "entry 'mode' should be 'product' or 'zip'"),
     ("metadata", 5, "attribute 'metadata' is not valid JSON"),
 ])
 def test_load_sweep_on_damaged_metadata_is_a_clear_error(tmp_path, grid_nc, attr, value, match):
@@ -394,12 +394,9 @@ def test_load_sweep_on_a_foreign_or_broken_netcdf_is_a_clear_error(tmp_path, gri
     _assert_clear(text, "not a readable netCDF file")
 
 
-@pytest.mark.xfail(strict=True, raises=KeyError,
-                   reason="jaxgran.sweeps.sweep_from_npz indexes the metadata without checking it: a raw "
-                          "KeyError('axes') (sweeps.py is outside the files this change may touch)")
 def test_load_sweep_on_an_npz_with_incomplete_metadata_is_a_clear_error(tmp_path, grid):
     """The .npz counterpart: metadata that is valid JSON but lacks 'axes'
-    should give a ValueError naming the file; today it is a raw KeyError."""
+    gives a ValueError naming the file and the entry (it was a raw KeyError)."""
     grid.save(tmp_path / "s.npz")
     with np.load(tmp_path / "s.npz") as f:
         arrays = {k: f[k] for k in f.files}
@@ -408,5 +405,5 @@ def test_load_sweep_on_an_npz_with_incomplete_metadata_is_a_clear_error(tmp_path
     arrays["metadata"] = np.asarray(json.dumps(meta))
     path = tmp_path / "damaged.npz"
     np.savez(path, **arrays)
-    with pytest.raises(ValueError, match=f"^{path}: .*axes"):
+    with pytest.raises(ValueError, match=f"^{path}: .*entry .axes. is missing"):
         jg.load_sweep(path)
