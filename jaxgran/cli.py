@@ -174,13 +174,14 @@ def _parse_axis(text: str, setup):
     try:
         if ":" in spec:
             a, b, n = spec.split(":")
+            a, b, n = float(a), float(b), int(n)  # a bad one is the usage error below
             from .estimate import check_lanes
 
             try:  # before linspace builds it: 1e9 values are 8 GB
-                check_lanes(f"--axis {name.strip()}: NUM", int(n), setup, 8)  # each lane's set-up and value
+                check_lanes(f"--axis {name.strip()}: NUM", n, setup, 8)  # each lane's set-up and value
             except ValueError as e:
                 raise SystemExit(f"error: {e}") from None
-            values = np.linspace(float(a), float(b), int(n))
+            values = np.linspace(a, b, n)
         else:
             values = np.array([float(x) for x in spec.split(",")])
     except ValueError:

@@ -27,6 +27,15 @@ def test_axis_values_must_be_numbers():
         jg.sweep(FIG2, {"magnetic_force": ["a", "b"]}, ["energy_error"], T, progress=False)
 
 
+@pytest.mark.parametrize("spec", ["magnetic_force=0:1:2.5", "magnetic_force=0:x:3", "magnetic_force=0:1",
+                                  "magnetic_force=0,abc", "magnetic_force="])
+def test_a_malformed_cli_axis_names_the_flag_and_its_form(spec, tmp_path):
+    """A NUM that is not an integer was reported as int()'s own message."""
+    with pytest.raises(SystemExit, match=rf"^error: --axis '{spec}': expected NAME=START:STOP:NUM or NAME=V1,V2"):
+        main(["sweep", "--preset", "fig2", "--axis", spec, "--out", str(tmp_path / "s.nc")])
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_a_single_observable_name_is_accepted():
     r = jg.sweep(FIG2, {"magnetic_force": [1.0]}, "energy_error", T, progress=False)
     assert list(r.observables) == ["energy_error"]
