@@ -361,11 +361,15 @@ def _read_result(path):
 
 
 def cmd_plot(args) -> int:
-    from .plots import run_traces, sweep_map
+    from .plots import _format_of, run_traces, sweep_map
 
-    kind, data = _read_result(args.file)
     out = args.out or str(args.file).rsplit(".", 1)[0] + ".png"
+    try:
+        _format_of(out)  # by its extension, as sweep and simulate refuse theirs: before reading anything
+    except ValueError as e:
+        raise SystemExit(f"error: --out: {e}") from None
     _check_out(out)
+    kind, data = _read_result(args.file)
     try:
         if kind == "sweep":
             sweep_map(data, out, observable=args.observable)
