@@ -726,11 +726,18 @@ def cmd_fit(args) -> int:
                                      f"widen the bounds or give a start, {name}={lo!r}:{hi!r}:START")
         starts[name], bounds[name] = start, (lo, hi)
     t0 = None if T0 in starts else args.t0
-    acc = _accuracy(args, {})
+    # a scenario file's [run] table (t_end, dt, save_every, solver), the flags overriding it; a
+    # preset's run defaults are its figure's, and a fit's times come from its data instead
+    if args.preset:
+        run = {k: v for k, v in run.items() if k == "solver"}
+    options = {k: run[k] for k in ("dt", "save_every") if k in run}
+    if args.save_every is not None:
+        options["save_every"] = args.save_every
+    acc = _accuracy(args, options)
     try:
         res = fit(setup, data, starts, bounds, gauges=args.gauges, noise=args.noise, max_solves=args.max_solves,
-                  t_end=args.t_end, t0=t0, save_every=args.save_every, integrator=run.get("solver", DEFAULT_SOLVER),
-                  accuracy=acc)
+                  t_end=args.t_end if args.t_end is not None else run.get("t_end"), t0=t0,
+                  integrator=run.get("solver", DEFAULT_SOLVER), accuracy=acc, **options)
     except ValueError as e:
         raise SystemExit(f"error: {e}") from None
     except SolverError as e:
@@ -912,8 +919,8 @@ progress:
     s.add_argument("--noise", type=float, help="noise standard deviation, N (default: estimated from the residuals)")
     s.add_argument("--t0", type=float, help="impact time on the data's clock, s, when not fitted (default 0)")
     s.add_argument("--t-end", dest="t_end", type=float, help="simulate to this time, s (default: the data's end)")
-    s.add_argument("--save-every", dest="save_every", type=float, default=1e-6,
-                   help="save interval the model is interpolated on, s (default 1e-6)")
+    s.add_argument("--save-every", dest="save_every", type=float,
+                   help="save interval the model is interpolated on, s (default: [run] or 1e-6)")
     s.add_argument("--max-solves", dest="max_solves", type=int, default=50, help="simulations at most (default 50)")
     s.add_argument("--accuracy", type=float, metavar="A",
                    help="absolute tolerance, N, on the modelled readings and their derivatives: the step from a pilot")

@@ -181,6 +181,36 @@ def test_optimise_takes_the_run_table_and_t_end_flag_overrides_it(monkeypatch, t
     assert got == {"t_end": 4e-4, "save_every": 2e-6, "solver": "verlet", "dt": 5e-8}
 
 
+def test_fit_takes_a_scenario_files_run_table_and_the_flags_override_it(monkeypatch, tmp_path):
+    """A preset's run defaults are its figure's (the fit's times come from the
+    data); a scenario file's [run] table is the user's, as in every command."""
+    calls = []
+
+    def spy(*args, **kwargs):
+        calls.append(kwargs)
+        raise Stop
+
+    monkeypatch.setattr(fit_mod, "fit", spy)
+    csv = tmp_path / "traces.csv"
+    jg.traces.write_traces(csv, _traces())
+    toml = _toml(tmp_path, {"t_end": 9e-5, "save_every": 2e-6, "solver": "verlet", "dt": 5e-8})
+    args = ["fit", str(toml), "--data", str(csv), "--param", "velocity=0.3:0.6", "--out", str(tmp_path / "f.json")]
+    pick = lambda: {k: calls[-1].get(k) for k in ("t_end", "save_every", "integrator", "dt")}  # noqa: E731
+    with pytest.raises(Stop):
+        main(args)
+    assert pick() == {"t_end": 9e-5, "save_every": 2e-6, "integrator": "verlet", "dt": 5e-8}
+    with pytest.raises(Stop):
+        main([*args, "--t-end", "8e-5", "--save-every", "1e-6"])
+    assert pick() == {"t_end": 8e-5, "save_every": 1e-6, "integrator": "verlet", "dt": 5e-8}
+    with pytest.raises(Stop):
+        main([*args, "--accuracy", "1e-3"])  # accuracy chooses the step: the table's dt yields
+    assert pick()["dt"] is None and calls[-1]["accuracy"] is not None
+    with pytest.raises(Stop):  # a preset: the data decide t_end, the default save interval stays
+        main(["fit", "--preset", "fig2", *args[2:]])
+    assert {k: calls[-1].get(k) for k in ("t_end", "save_every", "dt")} == {"t_end": None, "save_every": None,
+                                                                          "dt": None}
+
+
 # ---- 11: dt = 1e-15 is refused by sweep at once ----------------------------------------------
 
 
