@@ -65,6 +65,7 @@ def sweep_dataset(res):
         "observables": json.dumps(list(res.observables)), "units": json.dumps(res.units),
         "timings": json.dumps(res.timings), "metadata": json.dumps(res.metadata, sort_keys=True),
         "jaxgran_version": str(res.metadata.get("jaxgran_version", "")),
+        "versions": json.dumps(res.metadata.get("versions", {}), sort_keys=True),
         "title": f"jaxgran sweep over {', '.join(res.axes)} ({res.mode})",
     }
     return xr.Dataset(data, coords=coords, attrs=attrs)
@@ -163,7 +164,8 @@ def solution_dataset(sol, metadata: dict):
         "group": xr.Variable(("group",), np.asarray(sol.groups, dtype=object)),
     }
     attrs = {"format": FORMAT_RUN, "metadata": json.dumps(metadata, sort_keys=True),
-             "jaxgran_version": metadata["jaxgran_version"], "result": int(np.asarray(sol.result_code)),
+             "jaxgran_version": metadata["jaxgran_version"],
+             "versions": json.dumps(metadata.get("versions", {}), sort_keys=True), "result": int(np.asarray(sol.result_code)),
              "result_message": result_message(sol.result_code), "input_energy_J": float(np.asarray(sol.input_energy)),
              "dt_s": float(sol.dt), "title": f"jaxgran run: {setup.n_beads} beads, {float(sol.ts[-1]):.6g} s"}
     return xr.Dataset(data, coords=coords, attrs=attrs)

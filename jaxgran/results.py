@@ -6,7 +6,7 @@ import os
 
 import numpy as np
 
-from ._version import __version__
+from ._version import __version__, versions
 from .datasets import solution_dataset, write_netcdf
 from .energy import sides
 from .io import write_npz
@@ -17,7 +17,7 @@ from .solution import FIELD_UNITS, Solution, result_message
 def solution_metadata(sol: Solution, run: dict | None = None) -> dict:
     """Every parameter, the run options, the units and the version, as JSON."""
     return {
-        "jaxgran_version": __version__,
+        "jaxgran_version": __version__, "versions": versions(),
         "setup": describe(sol.setup),
         "run": dict(run or {}),
         "dt": sol.dt,

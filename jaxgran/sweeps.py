@@ -28,7 +28,7 @@ import equinox as eqx
 import jax
 import numpy as np
 
-from ._version import __version__
+from ._version import __version__, versions
 from . import observables as obs_mod
 from ._checks import as_floats, check_time
 from .accuracy import as_accuracy
@@ -799,7 +799,7 @@ def sweep(
 
     units = {name: p.unit for p, name in zip(params, axes)} | {label: o.unit for label, o in obs}
     metadata = {
-        "jaxgran_version": __version__,
+        "jaxgran_version": __version__, "versions": versions(),
         "setup": describe(setup),
         "t_end": t_end, "save_every": save_every, "dt": cfg.dt, "solver": solver_name(cfg.solver), "energy_tol": energy_tol,
         "fields": list(fields), "chunk_size": chunk, "devices": n_dev, "processes": n_proc,

@@ -16,6 +16,8 @@ import subprocess
 import sys
 import sysconfig
 
+import diffrax
+import jax
 import numpy as np
 import pytest
 
@@ -248,6 +250,10 @@ def test_sweep_dataset_carries_axes_observables_flags_and_provenance(grid):
     assert timings == grid.timings and timings["total_s"] > 0 and len(timings["chunks_s"]) >= 1
     meta = json.loads(ds.attrs["metadata"])
     assert ds.attrs["jaxgran_version"] == jg.__version__ == meta["jaxgran_version"]
+    # the versions the numbers depend on, not only jaxgran's
+    versions = json.loads(ds.attrs["versions"])
+    assert versions == meta["versions"] and versions["jax"] == jax.__version__
+    assert versions["diffrax"] == diffrax.__version__ and versions["numpy"] == np.__version__
     assert meta == grid.metadata and meta["setup"] == jg.scenario.describe(jg.presets.fig2())
     assert meta["t_end"] == T and meta["energy_tol"] == 1e-6
 
