@@ -21,7 +21,7 @@ from .solution import FIELD_UNITS, Result, result_message
 
 FORMAT_SWEEP = "jaxgran-sweep-1"
 FORMAT_RUN = "jaxgran-run-1"
-_COMPRESSION = {"zlib": True, "complevel": 4}
+_COMPRESSION = {"zlib": True, "complevel": 4, "shuffle": True}  # shuffle: 8 % smaller on a 1 ms fig2 run
 _RESULT_MEANINGS = " ".join(Result._name_to_item)  # flag_meanings, in code order (0 = success)
 
 
