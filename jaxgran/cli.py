@@ -482,10 +482,15 @@ def _threshold_inputs(args):
             refuse("--bracket", f"{args.bracket!r}: expected LO:HI, two numbers in {unit}")
         if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
             refuse("--bracket", f"{args.bracket!r}: need finite LO < HI ({unit})")
+    if args.velocity and param.base == "striker.velocity":
+        refuse("--velocity", f"the searched parameter --param {args.param} is the velocity; give no --velocity")
     for end in (lo, hi):  # the bracket ends must be values the parameter may take
         try:
             param.entry.spec.check(param.name, np.asarray(float(end)))
         except ValueError as e:
+            if args.bracket is None:
+                refuse("--bracket", f"the default bracket {lo:g}:{hi:g} does not suit --param {args.param} ({e}); "
+                                    f"give --bracket LO:HI in {unit}")
             refuse("--bracket", e)
 
     if args.level is not None and not math.isfinite(args.level):
@@ -503,8 +508,6 @@ def _threshold_inputs(args):
         twice = sorted({v for v in velocities if velocities.count(v) > 1})
         if twice:
             refuse("--velocity", f"{', '.join(f'{v:g}' for v in twice)} m/s given more than once; give each once")
-        if param.base == "striker.velocity":
-            refuse("--velocity", f"the searched parameter --param {args.param} is the velocity; give no --velocity")
     several = velocities is not None and len(velocities) > 1
     if velocities is not None and not several:
         setup = params.set_params(setup, {"velocity": velocities[0]})

@@ -247,6 +247,8 @@ def test_scenario_run_table_is_honoured(monkeypatch, tmp_path, capsys):
     (("--velocity", "0.3,0.3", "--level", "0.3"), "--velocity", "more than once"),
     (("--velocity", "0.3", "--velocity", "0.44"), "--level", "one level for all velocities"),
     (("--param", "velocity", "--velocity", "1"), "--velocity", "is the velocity"),
+    (("--param", "velocity"), "--bracket", "the default bracket 0:5 does not suit --param velocity"),
+    (("--param", "velocity", "--bracket", "0:2"), "--bracket", "striker.velocity must be > 0"),
     (("--observable", "nope"), "--observable", "unknown observable 'nope'"),
     (("--t-end", "5e-4"), "--t-end", "reads the run up to t = 0.0006 s"),
     (("--t-end", "-1"), "--t-end", "must be > 0"),
