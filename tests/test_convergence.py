@@ -53,6 +53,7 @@ def test_verlet_order_two():
         assert abs(order - 2.0) < 0.15, ("uv"[k], order)
 
 
+@pytest.mark.slow  # moved to .ci/run's slow pass: the default suite reached 5 min (300 s) on a fresh clone
 def test_pefrl_error_against_verlet_at_larger_steps():
     """State error on fig2 after 300 us against PEFRL at 2.5e-8 s. Measured:
     PEFRL at 2e-7 s (4x Verlet's 5e-8 s) has 0.04x Verlet's error in u and

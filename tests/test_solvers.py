@@ -9,6 +9,7 @@ import pytest
 import jaxgran as jg
 
 
+@pytest.mark.slow  # moved to .ci/run's slow pass: the default suite reached 5 min (300 s) on a fresh clone
 def test_tsit5_agrees_with_verlet():
     setup = jg.presets.fig2()
     kw = dict(save_every=1e-5, fields=("segment_energy", "energy_error"))

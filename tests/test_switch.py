@@ -28,7 +28,8 @@ def converged_dt():
     return jg.choose_dt(jg.presets.fig2()) / 8
 
 
-@pytest.mark.parametrize("mode", ["forward", pytest.param("reverse", marks=pytest.mark.slow)])
+@pytest.mark.slow  # moved to .ci/run's slow pass: the default suite reached 5 min (300 s) on a fresh clone
+@pytest.mark.parametrize("mode", ["forward", "reverse"])
 def test_sensitivity_matches_central_difference(mode, converged_dt):
     setup = jg.presets.fig2()
     s = jg.sensitivity(setup, WINDOWED, ["magnetic_force", "velocity"], T_END, mode=mode, dt=converged_dt)
@@ -39,6 +40,7 @@ def test_sensitivity_matches_central_difference(mode, converged_dt):
         assert float(s.gradient[name]) == pytest.approx(fd, rel=1e-4), name
 
 
+@pytest.mark.slow  # moved to .ci/run's slow pass: the default suite reached 5 min (300 s) on a fresh clone
 def test_default_step_derivative_accuracy(converged_dt):
     """The default call (DERIVATIVE_STEP_FRACTIONS of choose_dt) against the
     converged step: the derivative to better than 1e-3 relative (measured:
@@ -54,6 +56,7 @@ def test_default_step_derivative_accuracy(converged_dt):
     assert rel < 1e-3, rel
 
 
+@pytest.mark.slow  # moved to .ci/run's slow pass: the default suite reached 5 min (300 s) on a fresh clone
 def test_windowed_derivative_follows_the_dense_sweep():
     """Over a dense preload sweep, the forward-mode derivative of the windowed
     fraction agrees with the slope of the sweep itself (central differences
@@ -80,6 +83,7 @@ def fig2_threshold():
     return jg.find_threshold(jg.presets.fig2(), bracket=(0.0, 5.0), t_end=T_END)
 
 
+@pytest.mark.slow  # moved to .ci/run's slow pass: the default suite reached 5 min (300 s) on a fresh clone
 def test_find_threshold_agrees_with_dense_sweep(fig2_threshold):
     setup = jg.presets.fig2()
     th = fig2_threshold
@@ -164,6 +168,7 @@ def test_switching_curve_and_find_threshold_share_one_driver(fig2_threshold):
         assert_valid_bracket(curve.thresholds[j], curve.bracket[j], curve.bracket_values[j], curve.level)
 
 
+@pytest.mark.slow  # moved to .ci/run's slow pass: the default suite reached 5 min (300 s) on a fresh clone
 def test_bracket_is_valid_and_holds_up_independently(fig2_threshold):
     """The returned bracket contains the value, and the observable at its two
     ends, recomputed by an independent sweep at the refinement's step, lies on
