@@ -1,9 +1,17 @@
+import functools
+
 __version__ = "0.1.0"
 
 
 def versions() -> dict:
     """The versions the numbers depend on: jaxgran, Python and the numerical
-    stack, recorded with every saved result."""
+    stack, recorded with every saved result (a copy of `_versions`)."""
+    return dict(_versions())
+
+
+@functools.cache
+def _versions() -> dict:
+    # looked up once per process: importlib.metadata takes ~3 ms a call, and every sweep asks
     import platform
     from importlib import metadata
 
