@@ -407,9 +407,8 @@ def _check_no_static_tension(setup: Setup, batch_ndim: int) -> None:
     masses = []
     for seg in setup.segments:
         m = seg.mass
-        if m is None:
-            d = lanes(seg.diameter, seg.count)
-            m = np.asarray(seg.material.density, dtype=float)[..., None] * np.pi * d**3 / 6
+        if m is None:  # Segment.bead_mass, on numpy arrays with the lane axes kept apart
+            m = sphere_mass(lanes(seg.diameter, seg.count), np.asarray(seg.material.density, dtype=float)[..., None])
         masses.append(lanes(m, seg.count))
     f = np.concatenate(masses, axis=-1) * np.asarray(setup.gravity, dtype=float)[..., None]
     f = f + np.asarray(setup.forces, dtype=float)
@@ -422,9 +421,8 @@ def _check_no_static_tension(setup: Setup, batch_ndim: int) -> None:
     idx = np.unravel_index(int(np.argmax(bad)), bad.shape)
     where = f" in lane {list(map(int, idx[:-1]))} of the batch" if batch_ndim else ""
     c = int(idx[-1])
-    pick = tuple(i for i in idx[:-1])
-    g = float(np.asarray(setup.gravity)[pick])
-    fm = float(np.asarray(setup.magnetic_force)[pick])
+    g = float(np.asarray(setup.gravity)[idx[:-1]])
+    fm = float(np.asarray(setup.magnetic_force)[idx[:-1]])
     raise ValueError(
         f"the loads (gravity = {g!r} m/s^2, magnetic_force = {fm!r} N, Setup.forces) leave contact {c} "
         f"({setup.contact_labels()[c]!r}) in tension{where}: its static force is {float(F0[idx]):.6g} N. Contacts "

@@ -56,14 +56,16 @@ def _parse_param_range(text: str, usage: str, *, allow_start: bool = False):
     return name, lo, hi, (start[0] if start else None)
 
 
-def _run_options(args, run: dict) -> dict:
-    """The scenario's (or preset's) [run] table, overridden by the flags given."""
+def _run_options(args, run: dict, t_end: float | None = 1e-3) -> dict:
+    """The scenario's (or preset's) [run] table, overridden by the flags given;
+    `t_end` when neither gives one (None: leave it out)."""
     run = dict(run)
     for key in ("t_end", "save_every", "dt", "solver"):
         value = getattr(args, key, None)
         if value is not None:
             run[key] = value
-    run.setdefault("t_end", 1e-3)
+    if t_end is not None:
+        run.setdefault("t_end", t_end)
     return run
 
 
@@ -733,14 +735,12 @@ def cmd_fit(args) -> int:
     # preset's run defaults are its figure's, and a fit's times come from its data instead
     if args.preset:
         run = {k: v for k, v in run.items() if k == "solver"}
-    options = {k: run[k] for k in ("dt", "save_every") if k in run}
-    if args.save_every is not None:
-        options["save_every"] = args.save_every
-    acc = _accuracy(args, options)
+    run = _run_options(args, run, t_end=None)
+    acc = _accuracy(args, run)
     try:
         res = fit(setup, data, starts, bounds, gauges=args.gauges, noise=args.noise, max_solves=args.max_solves,
-                  t_end=args.t_end if args.t_end is not None else run.get("t_end"), t0=t0,
-                  integrator=run.get("solver", DEFAULT_SOLVER), accuracy=acc, **options)
+                  t_end=run.pop("t_end", None), t0=t0, integrator=run.pop("solver", DEFAULT_SOLVER), accuracy=acc,
+                  **run)
     except ValueError as e:
         raise SystemExit(f"error: {e}") from None
     except SolverError as e:

@@ -25,6 +25,12 @@ def is_terminal(stream) -> bool:
         return False
 
 
+def wants_bar(progress, stream) -> bool:
+    """progress=None: a bar only where `stream` is a terminal (not in logs,
+    pipes or notebooks, whose stderr is no terminal); else as asked."""
+    return bool(progress) if progress is not None else is_terminal(stream)
+
+
 def terminal_bar(**kwargs):
     """A tqdm bar on stderr, sized to the terminal when it says its size. A
     pseudo-terminal without one says 0 x 0, where tqdm would draw nothing at

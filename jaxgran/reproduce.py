@@ -22,7 +22,7 @@ from .batch import simulate_batch
 from .chain import Segment, Setup, Striker
 from .contact import Viscoelastic
 from .energy import side_bodies
-from .io import is_terminal, terminal_bar, write_json, write_text
+from .io import terminal_bar, wants_bar, write_json, write_text
 from .params import lane
 from .scenario import describe
 from .solution import Solution
@@ -582,7 +582,7 @@ def reproduce(out: str = "jaxgran-out", only=None, fast: bool = False, pdf: bool
     unknown = [p for p in parts if p not in PARTS]
     if unknown:
         raise ValueError(f"--only: unknown part(s) {unknown}; valid: {', '.join(PARTS)}")
-    show = bool(progress) if progress is not None else is_terminal(sys.stderr)
+    show = wants_bar(progress, sys.stderr)
     with terminal_bar(total=_plan(parts, fast), desc="reproduce", unit="run", disable=not show) as bar:
         _BAR[0] = None if not show else bar
         try:

@@ -25,7 +25,7 @@ from ._fields import param_specs
 from .chain import Setup
 from .dynamics import ChainDynamics
 from .energy import energy_groups, group_matrix
-from .io import is_terminal
+from .io import is_terminal, terminal_bar
 from .estimate import LARGE_SECONDS, check_limits, estimate
 from .observables import MaxEnergyError
 from .params import validate
@@ -417,6 +417,7 @@ def value_pilot(stacked: Setup, observables: tuple, t_end, *, save_every, fields
     # the program's own step is irrelevant: each lane takes its traced sub-step count
     cfg = make_config(lane(sub, 0), t_end, save_every=save_every, fields=fields, dt=save_every, solver=name,
                       energy_tol=energy_tol, damped=damped)
+
     def program(lanes, substeps):
         values, code = _observe_lanes(lanes, substeps, cfg, tuple(observables))
         return values, np.asarray(code) == SUCCESS
@@ -521,8 +522,6 @@ def simulate(
         max_steps=max_steps, adjoint=adjoint, energy_tol=energy_tol, memory_limit=memory_limit,
     )
     if progress is not False and _show_progress(progress, estimate(setup, cfg)):
-        from .io import terminal_bar
-
         cfg = dataclasses.replace(cfg, progress=True)
         with terminal_bar(total=cfg.t_end, desc="simulate", unit="s", unit_scale=True,
                           bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.3g}/{total:.3g} s [{elapsed}<{remaining}]") as bar:

@@ -36,7 +36,7 @@ from .batch import choose_dt_batch
 from .chain import Setup
 from .estimate import MEMORY_LIMIT, estimate, lane_bytes
 from .datasets import check_sweep_entries, read_netcdf, sweep_dataset, sweep_fields, write_netcdf
-from .io import LockedError, is_terminal, lock_file, read_npz, terminal_bar, write_json, write_npz
+from .io import LockedError, lock_file, read_npz, terminal_bar, wants_bar, write_json, write_npz
 from .params import check_distinct, lane, stack, validate
 from .scenario import describe, to_dict
 from .solution import FIELDS, SUCCESS, floats_per_save, result_message
@@ -265,12 +265,6 @@ def _default_chunk(setup: Setup, cfg, n_lanes: int, n_dev: int, chunk_memory: fl
     cap = min(by_memory, by_work)
     n = max(n_lanes, 1)
     return math.ceil(n / math.ceil(n / cap))
-
-
-def _show_progress(progress, stream) -> bool:
-    """progress=None: a bar only where `stream` is a terminal (not in logs,
-    pipes or notebooks, whose stderr is no terminal)."""
-    return bool(progress) if progress is not None else is_terminal(stream)
 
 
 def _progress_desc(devices) -> str:
@@ -745,7 +739,7 @@ def sweep(
             chunk_times[c] = got[2]
         n_resumed = n_chunks - len(todo)
 
-        show = proc == 0 and _show_progress(progress, sys.stderr)
+        show = proc == 0 and wants_bar(progress, sys.stderr)
         with terminal_bar(total=len(mine), initial=len(mine) - sum(bounds[c][1] - bounds[c][0] for c in todo),
                           unit="lane", desc=_progress_desc(devices), disable=not show) as bar:
             if todo:
