@@ -28,6 +28,18 @@ def test_reproduce_plans_one_bar_step_per_logged_run():
     assert _plan(("reverse",), fast=True) == 3
 
 
+def _read_all(fd) -> str:
+    """Everything written so far to a pseudo-terminal's slave, read from its
+    master (one read may return only part of it)."""
+    import os
+    import select
+
+    chunks = []
+    while select.select([fd], [], [], 0.2)[0]:
+        chunks.append(os.read(fd, 65536))
+    return b"".join(chunks).decode()
+
+
 def test_a_bar_on_a_terminal_without_a_size_is_drawn_80_columns_wide(monkeypatch):
     """A fresh pseudo-terminal says 0 x 0 (ssh without a tty size, some CI
     runners): tqdm sized to it draws nothing. `io.terminal_bar`, which every
@@ -46,7 +58,7 @@ def test_a_bar_on_a_terminal_without_a_size_is_drawn_80_columns_wide(monkeypatch
         with terminal_bar(total=4, desc="reproduce", unit="run") as bar:
             bar.update(4)
         stream.flush()
-        text = os.read(master, 65536).decode()
+        text = _read_all(master)
     finally:
         stream.close()
         os.close(master)
