@@ -20,13 +20,14 @@ import numpy as np
 
 from . import observables as obs_mod
 from ._checks import check_time, is_concrete
-from .accuracy import as_accuracy, choose_step, pilot_lanes, pilot_solver
 from ._fields import param_specs
+from .accuracy import as_accuracy, choose_step, pilot_lanes, pilot_solver
+from .adjoint import with_discrete_adjoint
 from .chain import Setup
 from .dynamics import ChainDynamics
 from .energy import energy_groups, group_matrix
-from .io import is_terminal, terminal_bar
 from .estimate import LARGE_SECONDS, check_limits, estimate
+from .io import is_terminal, terminal_bar
 from .observables import MaxEnergyError
 from .params import validate
 from .solution import (
@@ -208,14 +209,50 @@ def solve_setup(setup: Setup, cfg: SolveConfig, substeps=None):
     # jaxgran.solvers) as a third state component; an undamped one keeps
     # (u, v), so nothing new enters its computation
     y0 = (dyn.u0, dyn.v0, jnp.zeros_like(dyn.v0)) if cfg.damped else (dyn.u0, dyn.v0)
-    ctx = SaveContext(group_matrix(setup), dyn.hamiltonian(dyn.u0, dyn.v0), dyn.input_energy())
+    extra = (dyn.hamiltonian(dyn.u0, dyn.v0), dyn.input_energy())
+    groups = group_matrix(setup)
+    run = functools.partial(_run_frames, cfg, groups, substeps)
+    if uses_discrete_adjoint(cfg, substeps):
+        solve = with_discrete_adjoint(
+            run, splitting=FIXED_STEP[cfg.solver], ts=cfg.save_times(), substeps=cfg.substeps,
+            acceleration=_kick_field, save=lambda d, y, e: save_fields(d, y, cfg.fields, SaveContext(groups, *e)),
+        )
+        out, result, n_steps = solve(dyn, y0, extra)
+    else:
+        out, result, n_steps, _ = run(dyn, y0, extra, False)
+    drift = None
+    if cfg.energy_tol is not None and "energy_error" in cfg.fields:
+        drift = jnp.max(jnp.abs(out["energy_error"])) > cfg.energy_tol
+    code = _result(result, _all_finite(out), drift)
+    return out, code, n_steps
+
+
+def uses_discrete_adjoint(cfg: SolveConfig, substeps=None) -> bool:
+    """Whether reverse-mode derivatives of `solve_setup` under `cfg` take the
+    splitting's discrete adjoint (`jaxgran.adjoint`): a splitting at a static
+    sub-step count, an undamped run, `adjoint="reverse"`. Otherwise diffrax's
+    `RecursiveCheckpointAdjoint` differentiates the run."""
+    return cfg.adjoint == "reverse" and cfg.solver in FIXED_STEP and not cfg.damped and substeps is None
+
+
+def _kick_field(dyn: ChainDynamics, u):
+    """The kicks' acceleration of an undamped state (autonomous: no t)."""
+    return dyn.splitting_field(0.0, (u, u))[1]
+
+
+def _run_frames(cfg: SolveConfig, groups, substeps, dyn: ChainDynamics, y0, extra, keep_states: bool):
+    """The diffrax run of `solve_setup`: (fields at the saves, diffrax result,
+    number of diffrax steps, the state (u, v) at every save when
+    `keep_states`, else None). `extra` = (H0, E_in) of the `SaveContext`."""
+    ctx = SaveContext(groups, *extra)
     ts = jnp.asarray(cfg.save_times())
 
     def save_fn(t, y, args):
         if cfg.progress:
             # one host call per save interval, not per step, and only when asked (`simulate(progress=)`)
             jax.debug.callback(_progress_tick, t)
-        return save_fields(args, y, cfg.fields, ctx)
+        fields = save_fields(args, y, cfg.fields, ctx)
+        return (fields, (y[0], y[1])) if keep_states else fields
 
     if cfg.solver in FIXED_STEP:
         solver = FIXED_STEP[cfg.solver](substeps=cfg.substeps, unroll=cfg.unroll, traced_substeps=substeps)
@@ -241,13 +278,8 @@ def solve_setup(setup: Setup, cfg: SolveConfig, substeps=None):
         adjoint=_adjoint(cfg),
         throw=False,
     )
-    out = sol.ys
-    drift = None
-    if cfg.energy_tol is not None and "energy_error" in cfg.fields:
-        drift = jnp.max(jnp.abs(out["energy_error"])) > cfg.energy_tol
-    code = _result(sol.result, _all_finite(out), drift)
-    n_steps = sol.stats["num_steps"]
-    return out, code, n_steps
+    fields, states = sol.ys if keep_states else (sol.ys, None)
+    return fields, sol.result, sol.stats["num_steps"], states
 
 
 #: The bar a `simulate(progress=True)` run moves (one run at a time: the CLI's and reproduce's).
@@ -271,9 +303,9 @@ def _show_progress(progress, est) -> bool:
 def _adjoint(cfg: SolveConfig):
     if cfg.adjoint == "forward":
         return diffrax.ForwardMode()
-    # fixed steps: one checkpoint per step (max_steps = saves + 1, a few MB),
-    # so the reverse pass recomputes nothing (5x a solve instead of 10x);
-    # adaptive runs keep diffrax's logarithmic default
+    # fixed steps (damped runs: undamped ones take jaxgran.adjoint): one
+    # checkpoint per save interval (max_steps = saves + 1, a few MB), each
+    # recomputed once; adaptive runs keep diffrax's logarithmic default
     ckpt = cfg.max_steps if cfg.solver in FIXED_STEP else None
     return diffrax.RecursiveCheckpointAdjoint(checkpoints=ckpt)
 
