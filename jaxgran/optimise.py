@@ -51,10 +51,11 @@ __all__ = ["DesignProblem", "OptimiseResult", "Reparam", "TotalMass", "default_o
 #: Rules of thumb for the cost of one gradient, in forward solves, from the
 #: benchmarks on the 20-bead protector and fig2 (2026-12-14): forward mode
 #: (one solve carries the n tangents) ~1 + n/2 (measured 1.6 for n = 1, 2.5-2.8
-#: for 2-3); reverse mode, whatever n, ~2 through the splitting's discrete
-#: adjoint (undamped runs: 2.0-2.7) and ~18 through diffrax's checkpointed
-#: adjoint (damped runs: 18.3 for 3 and 18.8 for 20 parameters).
-REVERSE_COST = {"discrete adjoint": 2.0, "checkpointed": 18.0}
+#: for 2-3, 3.2 for 3 on a damped run); reverse mode, whatever n, through the
+#: splitting's discrete adjoint (`jaxgran.adjoint`), ~2 on an undamped run
+#: (measured 2.0-2.7) and ~6.5 on a damped one (5.9 for 20 and 7.1 for 3
+#: parameters: its sub-steps are stored and pulled back one by one).
+REVERSE_COST = {"undamped": 2.0, "damped": 6.5}
 
 
 def forward_cost(n: int) -> float:
@@ -64,7 +65,7 @@ def forward_cost(n: int) -> float:
 
 def reverse_cost(damped: bool) -> float:
     """Rule-of-thumb cost of a reverse-mode gradient, in solves (`REVERSE_COST`)."""
-    return REVERSE_COST["checkpointed" if damped else "discrete adjoint"]
+    return REVERSE_COST["damped" if damped else "undamped"]
 
 #: Default learning rate on the reparametrised variables z (a sigmoid's
 #: argument: 0.1 moves x by at most 2.5 % of its range per step), decayed by a
@@ -602,9 +603,8 @@ def optimise(
         seed: seeds the starting points 1..K-1.
         progress: a tqdm bar on stderr with the best objective.
         mode: "auto" (the cheaper by `forward_cost` and `reverse_cost`:
-            forward mode for up to 2 scalar parameters on an undamped run, up
-            to 34 on a damped one, whose reverse pass takes diffrax's adjoint),
-            "forward" or "reverse".
+            forward mode for up to 2 scalar parameters on an undamped run and
+            up to 11 on a damped one), "forward" or "reverse".
         dt: fixed step, s (default: the solver's `derivative_step_fraction`
             of the smallest `choose_dt` over the starts and the corners of the
             bounds, the rule `sensitivity` uses).

@@ -269,13 +269,13 @@ def test_a_large_optimisation_prints_its_estimate_first(capsys):
 
 
 def test_auto_mode_takes_the_cheaper_by_the_rules_of_thumb():
-    """Forward mode costs ~1 + n/2 solves, reverse ~2 through the discrete
-    adjoint (undamped) and ~18 through diffrax's (damped): undamped runs turn
-    to reverse mode at 3 parameters, damped ones only past 34."""
+    """Forward mode costs ~1 + n/2 solves, reverse ~2 (undamped) or ~6.5
+    (damped) whatever n: undamped runs turn to reverse mode at 3 parameters,
+    damped ones at 12."""
     from jaxgran.optimise import forward_cost, reverse_cost
 
     assert forward_cost(2) <= reverse_cost(False) < forward_cost(3)
-    assert forward_cost(34) <= reverse_cost(True) < forward_cost(35)
+    assert forward_cost(11) <= reverse_cost(True) < forward_cost(12)
     setup = presets.fig2()
     names = ["magnetic_force", "velocity", "ptfe.E"]
     bounds = {"magnetic_force": (0.0, 5.0), "velocity": (0.3, 0.6), "ptfe.E": (0.5e9, 5e9)}
