@@ -253,8 +253,8 @@ def _one_substep(splitting, dyn: ChainDynamics, y, t, h):
 
 def _run_frames(cfg: SolveConfig, groups, substeps, dyn: ChainDynamics, y0, extra, keep_states: bool):
     """The diffrax run of `solve_setup`: (fields at the saves, diffrax result,
-    number of diffrax steps, the state (u, v) at every save when
-    `keep_states`, else None). `extra` = (H0, E_in) of the `SaveContext`."""
+    number of diffrax steps, the state y at every save when `keep_states`,
+    else None). `extra` = (H0, E_in) of the `SaveContext`."""
     ctx = SaveContext(groups, *extra)
     ts = jnp.asarray(cfg.save_times())
 
