@@ -1,4 +1,5 @@
-"""The discrete adjoint of a fixed-step splitting, for reverse-mode gradients.
+"""The discrete adjoint of a fixed-step splitting, for reverse-mode gradients
+of undamped runs.
 
 A splitting step is a sequence of drifts u += c h v and kicks
 v += b h a(u); its reverse-mode derivative takes the same operations in
@@ -8,29 +9,23 @@ reverse order on the cotangents (lambda_u, lambda_v):
     kick:   lambda_u += (da/du)^T (b h lambda_v),  lambda_theta += (da/dtheta)^T (b h lambda_v)
 
 with a(u) evaluated at the position the forward kick saw, and at each save
-the cotangent of the saved fields is pulled back onto the state and the
-parameters. This is the derivative of the computed trajectory (the discrete
-adjoint; J. M. Sanz-Serna, SIAM Rev. 58, 3 (2016), sec. 3-4: for a
+the cotangent of the saved fields is pulled back onto (u, v) and the
+parameters. This is the exact derivative of the computed trajectory (the
+discrete adjoint; J. M. Sanz-Serna, SIAM Rev. 58, 3 (2016), sec. 3-4: for a
 symplectic partitioned scheme it is the same scheme applied to the adjoint
 equations), not an approximation of the continuous adjoint.
 
-The forward run keeps only the state at the saves. Undamped runs: each save
-interval is undone from its end, operation by operation (drift
-u -= c h v, kick v -= b h a(u)), which recovers every kick's position to
-rounding; one `jax.vjp` per kick gives a(u) and the pull-back together, and
-nothing inside the interval is stored. Damped runs: the dissipation
-half-steps (explicit midpoint) cannot be undone explicitly, so each interval
-is recomputed once, keeping the state at every sub-step, and each sub-step is
-pulled back by `jax.vjp` of the solver's own step.
-
 Why not diffrax's `RecursiveCheckpointAdjoint`: with one checkpoint per save
 interval it recomputes each interval, and JAX's transpose of the sub-step loop
-stacks every intermediate of every force evaluation: on the 20-parameter
-protector a gradient cost 5-6x a forward solve undamped and ~18x damped,
-against ~2x and ~6x here (benchmarks).
+stacks every intermediate of every force evaluation; on the 20-parameter
+protector that made a gradient 5-6x a forward solve. Here the forward run
+keeps only the state at the saves (2 N floats per save), each interval is
+recomputed once to recover the kick positions, and the reverse sweep applies
+one `jax.vjp` of the acceleration per kick.
 
-`solve.solve_setup` uses it when `adjoint="reverse"`, the solver is a
-splitting and the sub-step count is static. Forward-mode derivatives
+Only for undamped runs at a static number of sub-steps (`solve.solve_setup`
+uses it when `adjoint="reverse"`, the solver is a splitting and the run is
+undamped); damped runs keep diffrax's adjoint. Forward-mode derivatives
 (`jax.jvp`) do not pass through a `jax.custom_vjp`, so `adjoint="forward"`
 never uses it.
 """
@@ -62,26 +57,19 @@ def splitting_ops(splitting: type[SymplecticSplitting]) -> tuple[tuple[str, floa
 
 
 def with_discrete_adjoint(run: Callable, *, splitting: type[SymplecticSplitting], ts: np.ndarray, substeps: int,
-                          acceleration: Callable, save: Callable, substep: Callable | None = None,
-                          unroll: int = 1) -> Callable:
+                          acceleration: Callable, save: Callable, unroll: int = 1) -> Callable:
     """`run(dyn, y0, extra, keep_states)` with the discrete adjoint as its VJP.
 
     Args:
         run: the forward solve: `run(dyn, y0, extra, keep_states) -> (fields,
             result, n_steps, states)`, fields a dict of arrays with a leading
-            save axis (at `ts`), states the state y at every save when
+            save axis (at `ts`), states (u, v) at every save when
             `keep_states` (else None). Must not close over traced values.
         splitting: the splitting class the run steps with.
         ts: the save times, s (the run steps from each to the next).
         substeps: splitting steps per save interval.
         acceleration: `acceleration(dyn, u) -> a` (the kicks' field).
-        save: `save(dyn, y, extra) -> fields` at one save.
-        substep: for a damped state (u, v, w), `substep(dyn, y, t, h) -> y`,
-            one splitting step with its dissipation half-steps, as the run
-            takes it. The dissipation half-steps cannot be undone explicitly,
-            so each interval is recomputed once, keeping the state at every
-            sub-step, and each sub-step is pulled back by its own `jax.vjp`.
-            None: an undamped state (u, v), undone operation by operation.
+        save: `save(dyn, (u, v), extra) -> fields` at one save.
 
     Returns `solve(dyn, y0, extra) -> (fields, result, n_steps)`, differentiable
     in reverse mode with respect to dyn, y0 and extra (pytrees of float arrays).
@@ -100,7 +88,7 @@ def with_discrete_adjoint(run: Callable, *, splitting: type[SymplecticSplitting]
         return (fields, result, n_steps), (dyn, extra, states)
 
     def pull_save(k, lam, g_dyn, g_extra, dyn, extra, states, ct_fields):
-        y = tuple(x[k] for x in states)
+        y = (states[0][k], states[1][k])
         _, vjp = jax.vjp(lambda yy, d, e: save(d, yy, e), y, dyn, extra)
         gy, gd, ge = vjp(jax.tree_util.tree_map(lambda c: c[k], ct_fields))
         return _add(lam, gy), _add(g_dyn, gd), _add(g_extra, ge)
@@ -126,42 +114,18 @@ def with_discrete_adjoint(run: Callable, *, splitting: type[SymplecticSplitting]
 
         return jax.lax.scan(back, ((u, v), lam, g_dyn), None, length=substeps, unroll=unroll)[0][1:]
 
-    def interval_adjoint_stored(dyn, y, t, h, lam, g_dyn):
-        """The same for a damped state, from the state at the interval's
-        start: the sub-steps recomputed (keeping each one's start), then each
-        pulled back by `jax.vjp` of `substep`, last first."""
-        idx = jnp.arange(substeps)
-
-        def forward(y, i):
-            return substep(dyn, y, t + i * h, h), y
-
-        starts = jax.lax.scan(forward, y, idx)[1]
-
-        def back(carry, inp):
-            lam, g = carry
-            y_i, i = inp
-            _, vjp = jax.vjp(lambda d, yy: substep(d, yy, t + i * h, h), dyn, y_i)
-            gd, lam = vjp(lam)
-            return (lam, _add(g, gd)), None
-
-        return jax.lax.scan(back, (lam, g_dyn), (starts, idx), reverse=True)[0]
-
     def solve_bwd(res, ct):
         dyn, extra, states = res
         ct_fields = ct[0]
-        hs, times = jnp.asarray(steps), jnp.asarray(ts)
-        zeros = tuple(jnp.zeros_like(x[0]) for x in states)
+        hs = jnp.asarray(steps)
+        zeros = (jnp.zeros_like(states[0][0]), jnp.zeros_like(states[1][0]))
         lam, g_dyn, g_extra = pull_save(n_saves - 1, zeros, _zeros(dyn), _zeros(extra), dyn, extra, states,
                                         ct_fields)
 
         def body(i, carry):
             k = n_saves - 2 - i
             lam, g_dyn, g_extra = carry
-            if substep is None:
-                lam, g_dyn = interval_adjoint(dyn, states[0][k + 1], states[1][k + 1], hs[k], lam, g_dyn)
-            else:
-                lam, g_dyn = interval_adjoint_stored(dyn, tuple(x[k] for x in states), times[k], hs[k], lam,
-                                                     g_dyn)
+            lam, g_dyn = interval_adjoint(dyn, states[0][k + 1], states[1][k + 1], hs[k], lam, g_dyn)
             return pull_save(k, lam, g_dyn, g_extra, dyn, extra, states, ct_fields)
 
         lam, g_dyn, g_extra = jax.lax.fori_loop(0, n_saves - 1, body, (lam, g_dyn, g_extra))

@@ -48,24 +48,10 @@ from .stepping import derivative_step_fraction
 
 __all__ = ["DesignProblem", "OptimiseResult", "Reparam", "TotalMass", "default_optimiser", "optimise", "prepare"]
 
-#: Rules of thumb for the cost of one gradient, in forward solves, from the
-#: benchmarks on the 20-bead protector and fig2 (2026-12-14): forward mode
-#: (one solve carries the n tangents) ~1 + n/2 (measured 1.6 for n = 1, 2.5-2.8
-#: for 2-3, 3.2 for 3 on a damped run); reverse mode, whatever n, through the
-#: splitting's discrete adjoint (`jaxgran.adjoint`), ~2 on an undamped run
-#: (measured 2.0-2.7) and ~6.5 on a damped one (5.9 for 20 and 7.1 for 3
-#: parameters: its sub-steps are stored and pulled back one by one).
-REVERSE_COST = {"undamped": 2.0, "damped": 6.5}
-
-
-def forward_cost(n: int) -> float:
-    """Rule-of-thumb cost of a forward-mode gradient of n scalar parameters, in solves."""
-    return 1.0 + 0.5 * n
-
-
-def reverse_cost(damped: bool) -> float:
-    """Rule-of-thumb cost of a reverse-mode gradient, in solves (`REVERSE_COST`)."""
-    return REVERSE_COST["damped" if damped else "undamped"]
+#: Scalar parameters up to which gradients use forward mode (one solve
+#: carries the tangents, ~1 + n/2 solves of work); above it reverse mode
+#: (~3-4 solves of work whatever n; docs/physics.md, "Design by gradient").
+FORWARD_MAX_PARAMS = 3
 
 #: Default learning rate on the reparametrised variables z (a sigmoid's
 #: argument: 0.1 moves x by at most 2.5 % of its range per step), decayed by a
@@ -531,11 +517,11 @@ def prepare(
     t_end = check_time("t_end", t_end)
     obs_mod.check_covered([(objective.name, objective)], setup, t_end)  # an objective states t_required too
     reparam, start = _reparam(setup, names, resolved, bounds, tuple(constraints), scales)
-    damped = has_damping(setup) or any(p.base in param_specs(setup.dissipation) for p in resolved)
-    if mode == "auto":  # the cheaper by the rules of thumb; forward on a tie (it stores nothing)
-        mode = "forward" if forward_cost(reparam.n) <= reverse_cost(damped) else "reverse"
+    if mode == "auto":
+        mode = "forward" if reparam.n <= FORWARD_MAX_PARAMS else "reverse"
     Z = _starting_points(reparam, start, int(starts), int(seed))
     fields = tuple(dict.fromkeys((*objective.fields, "energy_error")))
+    damped = has_damping(setup) or any(p.base in param_specs(setup.dissipation) for p in resolved)
     acc = as_accuracy(accuracy, dt)
     pilot = None
     if acc is not None:
@@ -602,9 +588,8 @@ def optimise(
         max_solves: stop before the simulations run would exceed it.
         seed: seeds the starting points 1..K-1.
         progress: a tqdm bar on stderr with the best objective.
-        mode: "auto" (the cheaper by `forward_cost` and `reverse_cost`:
-            forward mode for up to 2 scalar parameters on an undamped run and
-            up to 11 on a damped one), "forward" or "reverse".
+        mode: "auto" (forward mode for up to `FORWARD_MAX_PARAMS` scalar
+            parameters, reverse mode above), "forward" or "reverse".
         dt: fixed step, s (default: the solver's `derivative_step_fraction`
             of the smallest `choose_dt` over the starts and the corners of the
             bounds, the rule `sensitivity` uses).
@@ -643,8 +628,8 @@ def optimise(
 def _check_size(problem: DesignProblem, steps: int, starts: int, max_solves: int | None, progress) -> None:
     """Before any solve: refuse a history that would not fit in memory (one
     row of 4 + n floats per step and start), and print the estimate of a
-    large run on stderr (a gradient's cost in solves: `forward_cost`,
-    `reverse_cost`)."""
+    large run on stderr (a gradient costs about (1 + n) solves in forward
+    mode, 3 in reverse: jvp and vjp rules of thumb)."""
     K, n = int(starts), problem.reparam.n
     evals = steps if max_solves is None else min(steps, max_solves // (K * problem.n_sims))
     hist = float(evals) * K * 8 * (4 + n)
@@ -655,11 +640,11 @@ def _check_size(problem: DesignProblem, steps: int, starts: int, max_solves: int
                          "max_solves")
     one = estimate(problem.setup, problem.cfg)
     solves = evals * K * problem.n_sims
-    cost = forward_cost(n) if problem.mode == "forward" else reverse_cost(problem.cfg.damped)
+    cost = (1 + n) if problem.mode == "forward" else 3
     seconds = solves * cost * one.seconds
     if seconds > LARGE_SECONDS and progress is not False:
         print(f"jaxgran.optimise: large optimisation: estimate: up to {solves:,} solves with their gradients "
-              f"({evals:,} steps x {K:,} starts x {problem.n_sims} simulation(s), {problem.mode} mode, ~{cost:g}x a "
+              f"({evals:,} steps x {K:,} starts x {problem.n_sims} simulation(s), {problem.mode} mode, ~{cost}x a "
               f"solve each; one solve: {one.steps:,} steps x {one.n_bodies} bodies), ~{_seconds(seconds)}",
               file=sys.stderr)
 

@@ -216,7 +216,6 @@ def solve_setup(setup: Setup, cfg: SolveConfig, substeps=None):
         solve = with_discrete_adjoint(
             run, splitting=FIXED_STEP[cfg.solver], ts=cfg.save_times(), substeps=cfg.substeps,
             acceleration=_kick_field, save=lambda d, y, e: save_fields(d, y, cfg.fields, SaveContext(groups, *e)),
-            substep=functools.partial(_one_substep, FIXED_STEP[cfg.solver]) if cfg.damped else None,
         )
         out, result, n_steps = solve(dyn, y0, extra)
     else:
@@ -231,9 +230,9 @@ def solve_setup(setup: Setup, cfg: SolveConfig, substeps=None):
 def uses_discrete_adjoint(cfg: SolveConfig, substeps=None) -> bool:
     """Whether reverse-mode derivatives of `solve_setup` under `cfg` take the
     splitting's discrete adjoint (`jaxgran.adjoint`): a splitting at a static
-    sub-step count, `adjoint="reverse"`. Otherwise diffrax's
+    sub-step count, an undamped run, `adjoint="reverse"`. Otherwise diffrax's
     `RecursiveCheckpointAdjoint` differentiates the run."""
-    return cfg.adjoint == "reverse" and cfg.solver in FIXED_STEP and substeps is None
+    return cfg.adjoint == "reverse" and cfg.solver in FIXED_STEP and not cfg.damped and substeps is None
 
 
 def _kick_field(dyn: ChainDynamics, u):
@@ -241,20 +240,10 @@ def _kick_field(dyn: ChainDynamics, u):
     return dyn.splitting_field(0.0, (u, u))[1]
 
 
-def _one_substep(splitting, dyn: ChainDynamics, y, t, h):
-    """One step h of `splitting` from y at t, as the run's sub-steps take it
-    (for a damped state, with its dissipation half-steps)."""
-    solver = splitting(substeps=1)
-    term = diffrax.ODETerm(_splitting_field)
-    y = tuple(y)
-    state = solver.init(term, t, t + h, y, dyn)
-    return solver.step(term, t, t + h, y, dyn, state, False)[0]
-
-
 def _run_frames(cfg: SolveConfig, groups, substeps, dyn: ChainDynamics, y0, extra, keep_states: bool):
     """The diffrax run of `solve_setup`: (fields at the saves, diffrax result,
-    number of diffrax steps, the state y at every save when `keep_states`,
-    else None). `extra` = (H0, E_in) of the `SaveContext`."""
+    number of diffrax steps, the state (u, v) at every save when
+    `keep_states`, else None). `extra` = (H0, E_in) of the `SaveContext`."""
     ctx = SaveContext(groups, *extra)
     ts = jnp.asarray(cfg.save_times())
 
@@ -263,7 +252,7 @@ def _run_frames(cfg: SolveConfig, groups, substeps, dyn: ChainDynamics, y0, extr
             # one host call per save interval, not per step, and only when asked (`simulate(progress=)`)
             jax.debug.callback(_progress_tick, t)
         fields = save_fields(args, y, cfg.fields, ctx)
-        return (fields, tuple(y)) if keep_states else fields
+        return (fields, (y[0], y[1])) if keep_states else fields
 
     if cfg.solver in FIXED_STEP:
         solver = FIXED_STEP[cfg.solver](substeps=cfg.substeps, unroll=cfg.unroll, traced_substeps=substeps)
@@ -314,9 +303,9 @@ def _show_progress(progress, est) -> bool:
 def _adjoint(cfg: SolveConfig):
     if cfg.adjoint == "forward":
         return diffrax.ForwardMode()
-    # fixed steps (the in-loop path: solve_setup's reverse mode takes
-    # jaxgran.adjoint): one checkpoint per save interval (max_steps = saves + 1,
-    # a few MB), each recomputed once; adaptive runs keep diffrax's default
+    # fixed steps (damped runs: undamped ones take jaxgran.adjoint): one
+    # checkpoint per save interval (max_steps = saves + 1, a few MB), each
+    # recomputed once; adaptive runs keep diffrax's logarithmic default
     ckpt = cfg.max_steps if cfg.solver in FIXED_STEP else None
     return diffrax.RecursiveCheckpointAdjoint(checkpoints=ckpt)
 

@@ -50,16 +50,13 @@ def test_splitting_ops_follow_the_class_sequences():
     assert sum(c for op, c in ops if op == "drift") == pytest.approx(1.0, abs=1e-15)
 
 
-@pytest.mark.slow  # 10-20 s each (diffrax's reverse pass compiles slowly); the default suite checks
-# reverse against forward mode (below, and tests/test_gradients.py)
-@pytest.mark.parametrize("solver,wall,damping", [
-    ("pefrl", True, 0.0), ("pefrl", True, 0.3), ("verlet", True, 0.0), ("verlet", True, 0.3),
-    ("pefrl", False, 0.0), ("verlet", False, 0.0),
+@pytest.mark.parametrize("solver,wall", [
+    ("pefrl", True),
+    pytest.param("verlet", True, marks=pytest.mark.slow),
+    pytest.param("pefrl", False, marks=pytest.mark.slow),
+    pytest.param("verlet", False, marks=pytest.mark.slow),
 ])
-def test_discrete_adjoint_equals_autodiff_of_the_diffrax_run(solver, wall, damping, monkeypatch):
-    """Undamped runs are undone operation by operation, damped ones (a linear
-    dashpot of `damping` N s/m, its coefficient among the parameters) pulled
-    back sub-step by sub-step."""
+def test_discrete_adjoint_equals_autodiff_of_the_diffrax_run(solver, wall, monkeypatch):
     setup = jg.presets.protector(4, 4)
     if not wall:
         setup = jg.Setup(setup.striker, setup.segments, None, interface=1)
@@ -67,13 +64,9 @@ def test_discrete_adjoint_equals_autodiff_of_the_diffrax_run(solver, wall, dampi
     # terms, and its derivative, the difference of their large derivatives,
     # agrees between the two methods only to ~1e-8 (rounding in both)
     fields = ("u", "v", "contact_force", "gauge", "segment_energy")
-    values = _values(setup)
-    if damping:
-        setup = set_params(setup, {"damping": damping})
-        fields += ("dissipated",)
-        values["damping"] = damping
     cfg = make_config(setup, 1e-4, save_every=1e-5, dt=1e-7, fields=fields, solver=solver)
-    assert uses_discrete_adjoint(cfg) and cfg.damped == bool(damping)
+    assert uses_discrete_adjoint(cfg)
+    values = _values(setup)
     f = _loss(setup, cfg, fields, values)
     value, g_adjoint = jax.value_and_grad(f)(values)
     monkeypatch.setattr(solve_mod, "uses_discrete_adjoint", lambda *a, **k: False)
@@ -107,30 +100,26 @@ def test_discrete_adjoint_matches_central_differences():
         assert got == pytest.approx(float(fd), rel=1e-5), name
 
 
-@pytest.mark.parametrize("damping", [0.0, 0.3])
-def test_vmapped_gradients_equal_forward_mode_derivatives(damping):
-    """jax.grad through the discrete adjoint, vmapped over three lanes,
-    against jax.jvp of the same discrete run (diffrax's forward mode), on an
-    undamped run and on a damped one (a linear dashpot, N s/m)."""
-    setup = set_params(jg.presets.protector(4, 4), {"damping": damping})
+def test_vmapped_lanes_get_their_own_gradients():
+    setup = jg.presets.protector(4, 4)
     fields = ("contact_force",)
+    cfg = make_config(setup, 1e-4, save_every=1e-5, dt=1e-7, fields=fields)
 
-    def f(v, adjoint):
-        cfg = make_config(setup, 1e-4, save_every=1e-5, dt=1e-7, fields=fields, adjoint=adjoint)
+    def f(v):
         out, _, _ = solve_setup(set_params(setup, {"velocity": v}), cfg)
         return jnp.sum(out["contact_force"][:, -1])
 
     vs = jnp.array([0.3, 0.5, 0.8])
-    reverse = jax.jit(jax.vmap(jax.grad(lambda v: f(v, "reverse"))))(vs)
-    forward = jax.jit(jax.vmap(lambda v: jax.jvp(lambda x: f(x, "forward"), (v,), (1.0,))[1]))(vs)
-    assert np.all(np.asarray(forward) != 0)
-    np.testing.assert_allclose(np.asarray(reverse), np.asarray(forward), rtol=1e-10)
+    batched = jax.jit(jax.vmap(jax.grad(f)))(vs)
+    grad = jax.jit(jax.grad(f))
+    one_by_one = np.array([float(grad(v)) for v in vs])
+    np.testing.assert_allclose(np.asarray(batched), one_by_one, rtol=1e-12)
 
 
-def test_only_reverse_mode_splittings_at_a_static_step_take_it():
+def test_only_undamped_reverse_mode_splittings_take_it():
     setup = jg.presets.protector(4, 4)
     assert uses_discrete_adjoint(make_config(setup, 1e-4, save_every=1e-5))
-    assert uses_discrete_adjoint(make_config(setup, 1e-4, save_every=1e-5, damped=True))
     assert not uses_discrete_adjoint(make_config(setup, 1e-4, save_every=1e-5, adjoint="forward"))
     assert not uses_discrete_adjoint(make_config(setup, 1e-4, save_every=1e-5, solver="tsit5"))
+    assert not uses_discrete_adjoint(make_config(setup, 1e-4, save_every=1e-5, damped=True))
     assert not uses_discrete_adjoint(make_config(setup, 1e-4, save_every=1e-5), substeps=jnp.asarray(3))

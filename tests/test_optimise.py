@@ -13,7 +13,6 @@ from jaxgran import cli, objectives, presets, scenario
 from jaxgran.chain import reversed_chain
 from jaxgran.objectives import Objective
 from jaxgran.optimise import TotalMass, optimise, prepare
-from jaxgran.params import set_params
 
 M = presets.STEEL_BEAD_MASS
 
@@ -263,27 +262,9 @@ def test_a_large_optimisation_prints_its_estimate_first(capsys):
     _check_size(pb, 100_000, 4, None, True)
     err = capsys.readouterr().err
     assert "large optimisation: estimate: up to 400,000 solves" in err
-    assert "100,000 steps x 4 starts x 1 simulation(s), forward mode, ~1.5x" in err
+    assert "100,000 steps x 4 starts x 1 simulation(s), forward mode, ~2x" in err
     _check_size(pb, 100_000, 4, 8, True)  # max_solves caps the steps: 2 per start
     assert capsys.readouterr().err == ""
-
-
-def test_auto_mode_takes_the_cheaper_by_the_rules_of_thumb():
-    """Forward mode costs ~1 + n/2 solves, reverse ~2 (undamped) or ~6.5
-    (damped) whatever n: undamped runs turn to reverse mode at 3 parameters,
-    damped ones at 12."""
-    from jaxgran.optimise import forward_cost, reverse_cost
-
-    assert forward_cost(2) <= reverse_cost(False) < forward_cost(3)
-    assert forward_cost(11) <= reverse_cost(True) < forward_cost(12)
-    setup = presets.fig2()
-    names = ["magnetic_force", "velocity", "ptfe.E"]
-    bounds = {"magnetic_force": (0.0, 5.0), "velocity": (0.3, 0.6), "ptfe.E": (0.5e9, 5e9)}
-    two = {k: bounds[k] for k in names[:2]}
-    assert prepare(setup, "reflected_fraction", names[:2], two).mode == "forward"
-    assert prepare(setup, "reflected_fraction", names, bounds).mode == "reverse"
-    damped = set_params(setup, {"damping": 0.1})
-    assert prepare(damped, "reflected_fraction", names, bounds).mode == "forward"
 
 
 def test_total_mass_out_of_reach_of_the_bounds_is_refused():
