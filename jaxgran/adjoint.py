@@ -19,9 +19,10 @@ Why not diffrax's `RecursiveCheckpointAdjoint`: with one checkpoint per save
 interval it recomputes each interval, and JAX's transpose of the sub-step loop
 stacks every intermediate of every force evaluation; on the 20-parameter
 protector that made a gradient 5-6x a forward solve. Here the forward run
-keeps only the state at the saves (2 N floats per save), each interval is
-recomputed once to recover the kick positions, and the reverse sweep applies
-one `jax.vjp` of the acceleration per kick.
+keeps only the state at the saves (2 N floats per save), and the reverse sweep
+undoes each interval from its end (drift u -= c h v, kick v -= b h a(u)),
+which recovers every kick's position to rounding, with one `jax.vjp` of the
+acceleration per kick and nothing stored inside the interval.
 
 Only for undamped runs at a static number of sub-steps (`solve.solve_setup`
 uses it when `adjoint="reverse"`, the solver is a splitting and the run is
@@ -57,7 +58,7 @@ def splitting_ops(splitting: type[SymplecticSplitting]) -> tuple[tuple[str, floa
 
 
 def with_discrete_adjoint(run: Callable, *, splitting: type[SymplecticSplitting], ts: np.ndarray, substeps: int,
-                          acceleration: Callable, save: Callable, unroll: int = 1) -> Callable:
+                          acceleration: Callable, save: Callable) -> Callable:
     """`run(dyn, y0, extra, keep_states)` with the discrete adjoint as its VJP.
 
     Args:
@@ -112,7 +113,7 @@ def with_discrete_adjoint(run: Callable, *, splitting: type[SymplecticSplitting]
                     lu, g = lu + gu, _add(g, gd)
             return ((u, v), (lu, lv), g), None
 
-        return jax.lax.scan(back, ((u, v), lam, g_dyn), None, length=substeps, unroll=unroll)[0][1:]
+        return jax.lax.scan(back, ((u, v), lam, g_dyn), None, length=substeps)[0][1:]
 
     def solve_bwd(res, ct):
         dyn, extra, states = res

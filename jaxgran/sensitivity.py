@@ -4,9 +4,10 @@
 optimise"): forward mode (`jax.jacfwd`, diffrax `ForwardMode`) by default, one
 tangent per parameter, primal and tangents in one solve; reverse mode
 (`jax.grad`: the splitting's discrete adjoint, `jaxgran.adjoint`, for undamped
-runs, else diffrax's `RecursiveCheckpointAdjoint`) for many parameters. Derivatives need a finer step than values (docs/physics.md,
-"Steps for derivatives"): by default the step is the solver's
-`derivative_step_fraction` of `choose_dt`.
+runs, else diffrax's `RecursiveCheckpointAdjoint`) for many parameters.
+Derivatives need a finer step than values (docs/physics.md, "Steps for
+derivatives"): by default the step is the solver's `derivative_step_fraction`
+of `choose_dt`.
 """
 
 from __future__ import annotations
