@@ -27,13 +27,17 @@ observables need), the step is taken from a pilot:
    pilot lanes and quantities, is at most `safety` x a (default safety
    0.25); if none is, the ladder goes on, down to `max_halvings`. Only steps
    that were run are taken, never a step interpolated between them.
-5. If the rung above the chosen one failed, one more step is run between
-   them, h_j sqrt 2 rounded to divide the save interval (`between`). Its
-   error on each lane is bounded as the rungs' are, by the triangle
-   inequality through the rung below, |Q(h) - Q_j| + e_j; it is taken if
-   that is at most `safety` x a on every pilot lane and quantity. A ladder of
-   halvings lands up to 2x below the largest step that meets the target;
-   this halves that gap, for one more pilot run.
+5. If the rung above the chosen one failed, the gap between them is bisected
+   in log h, `Accuracy.refinements` times (default 2): each try is the
+   geometric mean of the largest step taken so far and the smallest that
+   failed, rounded to divide the save interval (`between`). Its error on
+   each lane is bounded as the rungs' are, by the triangle inequality
+   through a step already taken, |Q(h) - Q_k| + e_k (the smaller of the
+   bounds through the rung h_j and through the last step taken); it is
+   taken if that is at most `safety` x a on every pilot lane and quantity,
+   and otherwise becomes the new upper end. A ladder of halvings lands up to
+   2x below the largest step that meets the target; two bisections leave at
+   most 2^(1/4) = 1.19x, for two more pilot runs.
 
 Why 0.25: lanes the pilot did not run can have larger errors than its own.
 On a 1024-lane fig2 preload sweep of the share at t_end (steps 5.2e-7 s), the
@@ -84,6 +88,8 @@ class Accuracy:
             step (default 8).
         max_halvings: ladder steps at most beyond the first (default 8: down to
             h_0 / 256).
+        refinements: bisections between the chosen rung and the failed rung
+            above it (module doc, step 5; default 2, 0 for rungs only).
     """
 
     tolerance: float
@@ -91,6 +97,7 @@ class Accuracy:
     lanes: int = 9
     coarsest: float = 8.0
     max_halvings: int = 8
+    refinements: int = 2
 
     def __post_init__(self):
         for name in ("tolerance", "safety", "coarsest"):
@@ -100,7 +107,7 @@ class Accuracy:
                 raise ValueError(f"accuracy: {name} must be a positive finite number, got {x!r}")
         if not self.safety <= 1:
             raise ValueError(f"accuracy: safety must be in (0, 1], got {self.safety!r}")
-        for name, lowest in (("lanes", 1), ("max_halvings", 2)):
+        for name, lowest in (("lanes", 1), ("max_halvings", 2), ("refinements", 0)):
             x = getattr(self, name)
             if isinstance(x, bool) or not isinstance(x, (int, np.integer)) or x < lowest:
                 raise ValueError(f"accuracy: {name} must be an integer >= {lowest}, got {x!r}")
@@ -145,7 +152,8 @@ class PilotReport:
         tolerance, safety: as asked.
         dt: the chosen step, s.
         steps: the steps run, s: the ladder's, coarsest first, then the
-            step between two rungs if one was tried (module doc, step 5).
+            steps between two rungs that were tried, in order (module doc,
+            step 5).
         errors: ((quantity, (estimated error at each step, the largest over
             the pilot lanes; inf where a lane failed)), ...).
         orders: ((quantity, smallest observed order over the lanes), ...).
@@ -272,9 +280,9 @@ def run_pilot(
     values}, (L,) ok)]` on the pilot lanes at one step h (one step per call:
     a batched loop would run every lane to the finest step's count); steps
     from `ladder` (coarsest first), at least three. `refine(h, above)`: a
-    step between the chosen rung h and the failed rung above it, tried once
-    (step 5 of the module doc); None: rungs only. Raises ValueError when no
-    step of the ladder meets the tolerance."""
+    step between a step h taken and a failed step above it, tried up to
+    `accuracy.refinements` times (step 5 of the module doc); None: rungs
+    only. Raises ValueError when no step of the ladder meets the tolerance."""
     t0 = time.perf_counter()
     target = accuracy.safety * accuracy.tolerance
     steps: list[float] = []
@@ -311,22 +319,30 @@ def run_pilot(
             f"(estimated errors at that step: {detail}): ask for a looser accuracy, or give dt= explicitly")
     at_dt = {k: float(v[j]) for k, v in errors.items()}
     if j > 0 and refine is not None:
-        # the rung above failed: try one step between them (a factor ~sqrt 2), run on the pilot
-        # lanes; its error is bounded as the rungs' are, by the triangle inequality through h_j
-        h = refine(chosen, steps[j - 1])
-        if h is not None and chosen < h < steps[j - 1]:
+        # the rung above failed: bisect the gap in log h, each try run on the pilot lanes and
+        # bounded through a step already taken (the rung h_j, and the last step taken)
+        taken = [(vals[j], {k: per_lane[k][j] for k in per_lane})]
+        above = steps[j - 1]
+        for _ in range(accuracy.refinements):
+            h = refine(chosen, above)
+            if h is None or not chosen < h < above or h in steps:
+                break
             (got, ok), = evaluate([h])
             ok = np.asarray(ok, bool).reshape(-1)
-            mid = {}
+            mid, lane_bounds = {}, {}
             for name in vals[0]:
                 v = np.asarray(got[name], dtype=float)
-                e = np.abs(v - vals[j][name]) + per_lane[name][j]
+                e = np.min([np.abs(v - q[name]) + eq[name] for q, eq in taken], axis=0)
                 bad = ~(ok.reshape(ok.shape + (1,) * (v.ndim - 1)) & np.isfinite(e))
-                mid[name] = float(np.max(np.where(bad, np.inf, e)))
+                lane_bounds[name] = np.where(bad, np.inf, e)
+                mid[name] = float(np.max(lane_bounds[name]))
             steps.append(h)
             errors = {k: np.append(v, mid[k]) for k, v in errors.items()}
             if max(mid.values()) <= target:
                 chosen, at_dt = h, mid
+                taken = taken[:1] + [({k: np.asarray(got[k], dtype=float) for k in vals[0]}, lane_bounds)]
+            else:
+                above = h
     return PilotReport(
         estimates=tuple(at_dt.items()),
         tolerance=float(accuracy.tolerance), safety=float(accuracy.safety), dt=float(chosen), steps=tuple(steps),
@@ -338,8 +354,8 @@ def run_pilot(
 
 def between(save_every: float):
     """The `refine` rule of `choose_step`: the step nearest the geometric mean
-    of a rung h and the failed rung 2h above it that still divides
-    `save_every` (h sqrt 2, rounded to a whole number of steps per save)."""
+    of a step h taken and a failed step above it that still divides
+    `save_every` (rounded to a whole number of steps per save)."""
     def mid(h, above):
         n = max(1, round(save_every / math.sqrt(h * above)))
         return save_every / n

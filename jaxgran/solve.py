@@ -430,29 +430,54 @@ def observe(setup: Setup, cfg: SolveConfig, observables: tuple, substeps=None):
     return values, jnp.where((code == SUCCESS) & ~finite, result_code(Result.nonfinite), code)
 
 
-@functools.partial(jax.jit, static_argnums=(2, 3))
-def _observe_lanes(stacked, substeps, cfg, observables):
-    return jax.vmap(lambda s, n: observe(s, cfg, observables, n))(stacked, substeps)
+@functools.lru_cache(maxsize=8)
+def _observe_lanes(cfg, observables: tuple, devices: tuple):
+    """The pilot's program: lanes with their own traced sub-step counts,
+    vmapped, and sharded over `devices` when there are several (the lane count
+    a multiple of theirs)."""
+    def run(stacked, substeps):
+        return jax.vmap(lambda s, n: observe(s, cfg, observables, n))(stacked, substeps)
+
+    if len(devices) > 1:
+        from jax.sharding import Mesh, PartitionSpec as P
+
+        mesh = Mesh(np.asarray(devices), ("lanes",))
+        run = jax.shard_map(run, mesh=mesh, in_specs=P("lanes"), out_specs=P("lanes"), check_vma=False)
+    return eqx.filter_jit(run)
 
 
 def value_pilot(stacked: Setup, observables: tuple, t_end, *, save_every, fields, solver, energy_tol, accuracy,
-                damped: bool):
+                damped: bool, devices=None):
     """The `jaxgran.accuracy` pilot for the values of `observables` over the
-    lanes of `stacked` (every leaf with a leading lane axis) -> PilotReport."""
+    lanes of `stacked` (every leaf with a leading lane axis) -> PilotReport.
+    `devices`: local devices to shard the pilot's lanes over (default: JAX's
+    default device)."""
     from .batch import choose_dt_batch, lane_frequencies  # batch builds on this module
     from .params import lane
 
     splitting = pilot_solver(solver)
     name = splitting.name
     idx = pilot_lanes(stacked, accuracy.lanes, extra=np.argmax(np.asarray(lane_frequencies(stacked))))
-    sub = jax.tree_util.tree_map(lambda x: x[idx], stacked)
+    # numpy on the host: a dispatched JAX gather per leaf costs ~1 ms, ~50 ms for fig2's leaves
+    sub = jax.tree_util.tree_map(lambda x: np.asarray(x)[idx], stacked)
     # the program's own step is irrelevant: each lane takes its traced sub-step count
     cfg = make_config(lane(sub, 0), t_end, save_every=save_every, fields=fields, dt=save_every, solver=name,
                       energy_tol=energy_tol, damped=damped)
+    devices = tuple(devices) if devices else (jax.devices()[0],)
+    fn = _observe_lanes(cfg, tuple(observables), devices)
 
     def program(lanes, substeps):
-        values, code = _observe_lanes(lanes, substeps, cfg, tuple(observables))
-        return values, np.asarray(code) == SUCCESS
+        m = len(substeps)
+        pad = -m % len(devices)  # repeats of the last lane, dropped from the outputs
+        if pad:
+            take = np.concatenate([np.arange(m), np.full(pad, m - 1)])
+            lanes = jax.tree_util.tree_map(lambda x: np.asarray(x)[take], lanes)
+            substeps = np.asarray(substeps)[take]
+        if len(devices) == 1:
+            lanes, substeps = jax.device_put((lanes, substeps), devices[0])
+        values, code = fn(lanes, substeps)
+        values = {k: np.asarray(v)[:m] for k, v in values.items()}
+        return values, np.asarray(code)[:m] == SUCCESS
 
     return choose_step(program, sub, idx,
                        save_every=save_every, largest=accuracy.coarsest * choose_dt_batch(sub, solver=name),

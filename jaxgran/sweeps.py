@@ -665,10 +665,13 @@ def sweep(
     stacked_all = stack(setup, values)
     obs_mod.check_covered(obs, stacked_all, t_end)
     acc = as_accuracy(accuracy, dt)
+    devices = list(jax.local_devices() if devices is None else devices)
+    if not devices:
+        raise ValueError("devices must name at least one device (default: all local devices)")
     pilot = None
     if acc is not None:
         pilot = value_pilot(stacked_all, obs, t_end, save_every=save_every, fields=fields, solver=solver,
-                            energy_tol=energy_tol, accuracy=acc, damped=has_damping(stacked_all))
+                            energy_tol=energy_tol, accuracy=acc, damped=has_damping(stacked_all), devices=devices)
         dt = pilot.dt
     if dt is None:
         dt = choose_dt_batch(stacked_all, solver=solver)
@@ -678,9 +681,6 @@ def sweep(
     if est.large and progress is not False and jax.process_index() == 0:
         print(f"jaxgran.sweep: large sweep: {est}; the stacked set-up holds {setup_bytes / 1e6:.3g} MB",
               file=sys.stderr)
-    devices = list(jax.local_devices() if devices is None else devices)
-    if not devices:
-        raise ValueError("devices must name at least one device (default: all local devices)")
     if memory_budget is not None:
         warnings.warn("sweep(memory_budget=) is now chunk_memory=: it bounds one chunk's working memory, not the "
                       "whole process (see the docstring)", DeprecationWarning, stacklevel=2)

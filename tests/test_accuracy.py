@@ -66,14 +66,47 @@ def test_a_step_between_two_rungs_is_taken_when_its_bound_meets_the_target():
 
     rungs = run_pilot(evaluate, ladder, Accuracy(1e-3), 4, lanes=[0])
     assert rungs.dt == 1.25e-7
-    rep = run_pilot(evaluate, ladder, Accuracy(1e-3), 4, lanes=[0], refine=between(1e-6))
+    rep = run_pilot(evaluate, ladder, Accuracy(1e-3, refinements=1), 4, lanes=[0], refine=between(1e-6))
     assert rep.dt == pytest.approx(1e-6 / 6, rel=1e-15) and rep.steps[-1] == rep.dt
     true = C * rep.dt**4
     assert true <= rep.estimate["q"] <= 2.5e-4
     assert rep.solves == rungs.solves + 1
     # when the bound misses, the rung stays
-    rep = run_pilot(evaluate, ladder, Accuracy(1e-3, safety=0.1), 4, lanes=[0], refine=between(1e-6))
+    rep = run_pilot(evaluate, ladder, Accuracy(1e-3, safety=0.1, refinements=1), 4, lanes=[0],
+                    refine=between(1e-6))
     assert rep.dt == 1.25e-7 and len(rep.steps) == len(rungs.steps) + 1
+
+
+def test_bisections_between_rungs_close_in_on_the_largest_step_that_meets_the_target():
+    """Error C h^4 with steps 1e-5 / n: the largest step whose bound meets
+    2.5e-4 lies between the rungs 1.25e-7 and 2.5e-7 s. Each bisection halves
+    the gap in log h; every estimate bounds the true error; the step taken is
+    the largest tried whose bound meets the target."""
+    from jaxgran.accuracy import between
+
+    C = 2e23
+    ladder = step_ladder(1e-5, 1e-6, 6)
+
+    def evaluate(hs):
+        return [({"q": np.array([0.5 + C * h**4])}, np.array([True])) for h in hs]
+
+    rungs = run_pilot(evaluate, ladder, Accuracy(1e-3), 4, lanes=[0])
+    last = rungs.dt
+    for k in (1, 2, 3):
+        rep = run_pilot(evaluate, ladder, Accuracy(1e-3, refinements=k), 4, lanes=[0], refine=between(1e-5))
+        tried = rep.steps[len(rungs.steps):]
+        assert len(tried) == k and all(rungs.dt < h < 2 * rungs.dt for h in tried)
+        errs = dict(rep.errors)["q"][len(rungs.steps):]
+        for h, e in zip(tried, errs):
+            assert C * h**4 <= e  # a bound, never below the truth
+        ok = [h for h, e in zip(tried, errs) if e <= 2.5e-4]
+        assert rep.dt == max([rungs.dt, *ok]) and rep.dt >= last
+        last = rep.dt
+        # the step taken is within 2^(1/2^k) of the smallest that failed (up to the rounding to 1e-5 / n)
+        failed = [h for h, e in zip(tried, errs) if e > 2.5e-4] + [2 * rungs.dt]
+        assert min(failed) / rep.dt <= 2 ** (1 / 2**k) * 1.1
+    with pytest.raises(ValueError, match="refinements"):
+        Accuracy(1e-3, refinements=-1)
 
 
 def test_pilot_lanes_hold_the_extremes_of_every_axis():

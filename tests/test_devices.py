@@ -139,3 +139,35 @@ def test_a_single_device_given_is_the_one_used():
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300)
     assert r.returncode == 0, r.stderr[-2000:]
     assert r.stdout.strip().splitlines()[-1] == "[1]"
+
+
+@pytest.mark.slow  # a fresh process with two devices: ~20 s on 2 cores
+def test_the_accuracy_pilot_shards_its_lanes_and_chooses_as_on_one_device():
+    """The pilot of sweep(accuracy=) runs its lanes over the sweep's devices
+    (padded to a multiple of their count); on one device or two it takes the
+    same step from the same estimates, and the lanes get the same values."""
+    code = (
+        "import jax, json, numpy as np\n"
+        "jax.config.update('jax_enable_x64', True)\n"
+        "import jaxgran as jg\n"
+        "s = jg.presets.fig2()\n"
+        "axes = {'magnetic_force': np.linspace(0, 4, 7)}\n"
+        "run = lambda d: jg.sweep(s, axes, ['reflected_fraction'], 1e-3, accuracy=1e-3, devices=d, progress=False)\n"
+        "two, one = run(jax.devices()), run(jax.devices()[:1])\n"
+        "p2, p1 = two.metadata['accuracy'], one.metadata['accuracy']\n"
+        "print('RESULT', json.dumps([two.metadata['devices'], len(p2['lanes']), p2['dt'], p1['dt'], "
+        "p2['errors'], p1['errors'], two.observables['reflected_fraction'].tolist(), "
+        "one.observables['reflected_fraction'].tolist()]))\n"
+    )
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2")
+    env.pop("JAX_NUM_CPU_DEVICES", None)
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    import json
+
+    devices, lanes, dt2, dt1, e2, e1, v2, v1 = json.loads(r.stdout.split("RESULT", 1)[1])
+    assert devices == 2 and lanes % 2 == 1  # an odd pilot: one lane of padding
+    assert dt2 == dt1
+    for k in e1:
+        np.testing.assert_allclose(e2[k], e1[k], rtol=1e-9, atol=1e-15)
+    np.testing.assert_allclose(v2, v1, rtol=1e-12, atol=1e-15)
