@@ -439,7 +439,8 @@ def _observe_lanes(cfg, observables: tuple, devices: tuple):
         return jax.vmap(lambda s, n: observe(s, cfg, observables, n))(stacked, substeps)
 
     if len(devices) > 1:
-        from jax.sharding import Mesh, PartitionSpec as P
+        from jax.sharding import Mesh
+        from jax.sharding import PartitionSpec as P
 
         mesh = Mesh(np.asarray(devices), ("lanes",))
         run = jax.shard_map(run, mesh=mesh, in_specs=P("lanes"), out_specs=P("lanes"), check_vma=False)

@@ -161,7 +161,7 @@ def test_the_accuracy_pilot_shards_its_lanes_and_chooses_as_on_one_device():
     )
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2")
     env.pop("JAX_NUM_CPU_DEVICES", None)
-    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300)
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300, check=False)
     assert r.returncode == 0, r.stderr[-2000:]
     import json
 
