@@ -403,7 +403,7 @@ class Bench:
         }
         # each call is ~20-50 ms: three back to back per repeat, so that one scheduler
         # hiccup on this shared machine does not decide a round's ratio
-        res = interleaved(fns, 2 * self.repeats, inner=3)
+        res = interleaved(fns, 2 * self.repeats, inner=8)
         ratios = {k: round_ratios(res[k], res["forward solve"]) for k in fns}
         for k, r in res.items():
             q = ratios[k]

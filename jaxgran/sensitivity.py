@@ -198,7 +198,9 @@ def sensitivity(
     for k, v in values.items():
         if v.shape[0] == 0:
             raise ValueError(f"at[{k!r}] is empty: give one value per lane")
-    lanes = stack(setup, values) if values else jax.tree_util.tree_map(lambda x: jnp.asarray(x)[None], setup)
+    # a single set-up's lane in numpy: its config and checks read it, and a dispatched JAX op
+    # per leaf (twice, with `lane` below) cost ~6 ms of a ~20 ms fig2 sensitivity
+    lanes = stack(setup, values) if values else jax.tree_util.tree_map(lambda x: np.asarray(x)[None], setup)
     obs_mod.check_covered(pairs, lanes, t_end)
     # d/d(a dissipation coefficient) at zero needs the dissipative force
     damped = has_damping(lanes) or any(p.base in param_specs(setup.dissipation) for p in resolved)
