@@ -328,7 +328,8 @@ class Bench:
             "numba prange": {"build": build, "args": ["numba prange", *args]},
         }
         try:
-            rows = interleaved_processes(workers, self.repeats, cwd=root,
+            # a repeat is 3 calls (~0.2-0.4 s each): one call's ratios ranged 1.38-2.88 on a quiet machine
+            rows = interleaved_processes(workers, self.repeats, cwd=root, inner=3,
                                          pythonpath=os.pathsep.join([root, os.environ.get("PYTHONPATH", "")]))
         except (RuntimeError, OSError) as e:
             print(f"  sharded rows failed: {e}")

@@ -95,15 +95,19 @@ def fmt_time(t: dict) -> str:
     return f"{t['median_s'] * 1e3:.1f} ms ({t['min_s'] * 1e3:.1f}-{t['max_s'] * 1e3:.1f})"
 
 
-def interleaved_processes(workers: dict, repeats: int, *, cwd: str, pythonpath: str) -> dict:
+def interleaved_processes(workers: dict, repeats: int, *, cwd: str, pythonpath: str, inner: int = 1,
+                          warmup: int = 1) -> dict:
     """As `interleaved`, with each callable in a process of its own, so that
     each can start JAX with its own device count and CPU set (both are fixed
     when a process starts). `workers`: {name: {"build": "module:function",
     "args": [...], "xla_flags": str or None, "cpus": [core, ...] or None}};
     the function returns a zero-argument callable. Every worker builds and
-    calls it once (the compile, 'first_s'), then waits; the rounds then go
-    A B A B ..., one worker running at a time, each reporting its own call's
-    time. Returns per name: spread() of the repeats, 'first_s', 'group'."""
+    calls it once (the compile, 'first_s'), then waits; `warmup` untimed
+    rounds follow (a process's first calls after its compile ran up to 25 %
+    slower: its allocator and page tables still growing), then the rounds
+    A B A B ..., one worker running at a time, each reporting the mean of
+    `inner` calls back to back. Returns per name: spread() of the repeats,
+    'first_s', 'group'."""
     import json
     import os
     import subprocess
@@ -118,8 +122,11 @@ def interleaved_processes(workers: dict, repeats: int, *, cwd: str, pythonpath: 
         "call = getattr(importlib.import_module(mod), fn)(*w.get('args', []))\n"
         "t = time.perf_counter(); call(); print(json.dumps(time.perf_counter() - t), flush=True)\n"
         "for line in sys.stdin:\n"
-        "    if line.strip() != 'run': break\n"
-        "    t = time.perf_counter(); call(); print(json.dumps(time.perf_counter() - t), flush=True)\n"
+        "    if not line.startswith('run'): break\n"
+        "    n = int(line.split()[1])\n"
+        "    t = time.perf_counter()\n"
+        "    for _ in range(n): call()\n"
+        "    print(json.dumps((time.perf_counter() - t) / n), flush=True)\n"
     )
     group = next(_groups)
     procs = {}
@@ -138,11 +145,13 @@ def interleaved_processes(workers: dict, repeats: int, *, cwd: str, pythonpath: 
                 raise RuntimeError(f"benchmark worker {name!r} exited (code {p.wait()})")
             first[name] = float(json.loads(line))
         times = {k: [] for k in procs}
-        for _ in range(repeats):
+        for r in range(warmup + repeats):
             for name, p in procs.items():
-                p.stdin.write("run\n")
+                p.stdin.write(f"run {inner}\n")
                 p.stdin.flush()
-                times[name].append(float(json.loads(p.stdout.readline())))
+                t = float(json.loads(p.stdout.readline()))
+                if r >= warmup:
+                    times[name].append(t)
     finally:
         for p in procs.values():
             if p.stdin and not p.stdin.closed:

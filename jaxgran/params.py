@@ -275,15 +275,28 @@ def stack(setup: Setup, values: dict) -> Setup:
     for name, v in values.items():
         if np.ndim(v) < 1:
             raise ValueError(f"parameter {name!r} needs one value per lane, got shape {np.shape(v)}")
-    base = jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (B,) + jnp.shape(x)), setup)
+    base = _leafwise(setup, lambda a: np.broadcast_to(a, (B,) + a.shape),
+                     lambda a: jnp.broadcast_to(a, (B,) + jnp.shape(a)))
     stacked = set_params(base, values, batch_shape=(B,))
     validate(stacked, batch_ndim=1)
     return stacked
 
 
+def _leafwise(tree, on_host, traced):
+    """`on_host` on every leaf in numpy, the results put on the default device
+    in one transfer; `traced` on every leaf when any is a tracer. Why: each
+    dispatched JAX op on a leaf costs ~0.1-0.2 ms, and a set-up has ~27 leaves
+    (a 1024-lane fig2 sweep spent ~20 ms of ~190 ms in them, on the Python
+    thread, before any lane ran)."""
+    leaves, treedef = jax.tree_util.tree_flatten(tree)
+    if any(isinstance(x, jax.core.Tracer) for x in leaves):
+        return treedef.unflatten([traced(x) for x in leaves])
+    return treedef.unflatten(jax.device_put([on_host(np.asarray(x)) for x in leaves]))
+
+
 def lane(stacked: Setup, i: int) -> Setup:
     """Lane i of a stacked set-up."""
-    return jax.tree_util.tree_map(lambda x: x[i], stacked)
+    return _leafwise(stacked, lambda a: a[i], lambda a: a[i])
 
 
 # Set-ups that passed `validate`, by id. Only set-ups whose leaves are all
