@@ -50,12 +50,10 @@ def test_splitting_ops_follow_the_class_sequences():
     assert sum(c for op, c in ops if op == "drift") == pytest.approx(1.0, abs=1e-15)
 
 
-@pytest.mark.parametrize("solver,wall", [
-    ("pefrl", True),
-    pytest.param("verlet", True, marks=pytest.mark.slow),
-    pytest.param("pefrl", False, marks=pytest.mark.slow),
-    pytest.param("verlet", False, marks=pytest.mark.slow),
-])
+# ~23 s a case (diffrax's reverse mode compiles slowly): all in the slow pass. By default
+# tests/test_gradients.py checks the adjoint against forward mode (1e-10) and differences
+@pytest.mark.slow
+@pytest.mark.parametrize("solver,wall", [("pefrl", True), ("verlet", True), ("pefrl", False), ("verlet", False)])
 def test_discrete_adjoint_equals_autodiff_of_the_diffrax_run(solver, wall, monkeypatch):
     setup = jg.presets.protector(4, 4)
     if not wall:
