@@ -451,8 +451,9 @@ def value_pilot(stacked: Setup, observables: tuple, t_end, *, save_every, fields
                 damped: bool, devices=None):
     """The `jaxgran.accuracy` pilot for the values of `observables` over the
     lanes of `stacked` (every leaf with a leading lane axis) -> PilotReport.
-    `devices`: local devices to shard the pilot's lanes over (default: JAX's
-    default device)."""
+    `devices`: local devices to shard the pilot's lanes over (default: this
+    process's first local device; in a multi-process run `jax.devices()[0]`
+    may belong to another process)."""
     from .batch import choose_dt_batch, lane_frequencies  # batch builds on this module
     from .params import lane
 
@@ -464,7 +465,7 @@ def value_pilot(stacked: Setup, observables: tuple, t_end, *, save_every, fields
     # the program's own step is irrelevant: each lane takes its traced sub-step count
     cfg = make_config(lane(sub, 0), t_end, save_every=save_every, fields=fields, dt=save_every, solver=name,
                       energy_tol=energy_tol, damped=damped)
-    devices = tuple(devices) if devices else (jax.devices()[0],)
+    devices = tuple(devices) if devices else (jax.local_devices()[0],)
     fn = _observe_lanes(cfg, tuple(observables), devices)
 
     def program(lanes, substeps):
