@@ -430,21 +430,30 @@ def observe(setup: Setup, cfg: SolveConfig, observables: tuple, substeps=None):
     return values, jnp.where((code == SUCCESS) & ~finite, result_code(Result.nonfinite), code)
 
 
-@functools.lru_cache(maxsize=8)
-def _observe_lanes(cfg, observables: tuple, devices: tuple):
-    """The pilot's program: lanes with their own traced sub-step counts,
-    vmapped, and sharded over `devices` when there are several (the lane count
-    a multiple of theirs)."""
-    def run(stacked, substeps):
-        return jax.vmap(lambda s, n: observe(s, cfg, observables, n))(stacked, substeps)
-
+def over_lanes(run, devices: tuple):
+    """`run` (arguments and results with a leading lane axis) compiled for
+    `devices`: sharded over them along the lanes when there are several (the
+    lane count a multiple of theirs), else with its arguments put on the one
+    device (without that the program runs on JAX's default device)."""
     if len(devices) > 1:
         from jax.sharding import Mesh
         from jax.sharding import PartitionSpec as P
 
         mesh = Mesh(np.asarray(devices), ("lanes",))
-        run = jax.shard_map(run, mesh=mesh, in_specs=P("lanes"), out_specs=P("lanes"), check_vma=False)
-    return eqx.filter_jit(run)
+        return eqx.filter_jit(jax.shard_map(run, mesh=mesh, in_specs=P("lanes"), out_specs=P("lanes"),
+                                            check_vma=False))
+    compiled = eqx.filter_jit(run)
+    return lambda *args: compiled(*jax.device_put(args, devices[0]))
+
+
+@functools.lru_cache(maxsize=8)
+def _observe_lanes(cfg, observables: tuple, devices: tuple):
+    """The pilot's program: lanes with their own traced sub-step counts,
+    vmapped, over `devices` (`over_lanes`)."""
+    def run(stacked, substeps):
+        return jax.vmap(lambda s, n: observe(s, cfg, observables, n))(stacked, substeps)
+
+    return over_lanes(run, devices)
 
 
 def value_pilot(stacked: Setup, observables: tuple, t_end, *, save_every, fields, solver, energy_tol, accuracy,
@@ -475,8 +484,6 @@ def value_pilot(stacked: Setup, observables: tuple, t_end, *, save_every, fields
             take = np.concatenate([np.arange(m), np.full(pad, m - 1)])
             lanes = jax.tree_util.tree_map(lambda x: np.asarray(x)[take], lanes)
             substeps = np.asarray(substeps)[take]
-        if len(devices) == 1:
-            lanes, substeps = jax.device_put((lanes, substeps), devices[0])
         values, code = fn(lanes, substeps)
         values = {k: np.asarray(v)[:m] for k, v in values.items()}
         return values, np.asarray(code)[:m] == SUCCESS
@@ -603,4 +610,4 @@ DEFAULT_ACCURACY_OF = (obs_mod.EnergyFraction("near"), obs_mod.EnergyFraction("t
 
 
 __all__ = ["DEFAULT_ACCURACY_OF", "SolveConfig", "SolverError", "check_result", "has_damping", "make_config",
-           "observe", "simulate", "solve_reduced", "solve_setup", "value_pilot", "wrap"]
+           "observe", "over_lanes", "simulate", "solve_reduced", "solve_setup", "value_pilot", "wrap"]

@@ -24,7 +24,6 @@ import sys
 import time
 import warnings
 
-import equinox as eqx
 import jax
 import numpy as np
 
@@ -40,7 +39,7 @@ from .io import LockedError, lock_file, read_npz, terminal_bar, wants_bar, write
 from .params import check_distinct, lane, stack, validate
 from .scenario import describe, to_dict
 from .solution import FIELDS, SUCCESS, floats_per_save, result_message
-from .solve import has_damping, make_config, observe, value_pilot
+from .solve import has_damping, make_config, observe, over_lanes, value_pilot
 from .solvers import DEFAULT_SOLVER, FIXED_STEP, solver_name
 
 
@@ -217,16 +216,7 @@ def _compiled(plan: _Plan, devices: tuple):
     def run(stacked):
         return jax.vmap(lambda s: observe(s, plan.cfg, plan.observables))(stacked)
 
-    if len(devices) > 1:
-        from jax.sharding import Mesh, PartitionSpec as P
-
-        mesh = Mesh(np.asarray(devices), ("lanes",))
-        run = jax.shard_map(run, mesh=mesh, in_specs=P("lanes"), out_specs=P("lanes"), check_vma=False)
-        return eqx.filter_jit(run)
-    # one device: the chunk is put there, and the program follows its argument
-    # (without this, sweep(devices=[d]) ran on JAX's default device)
-    compiled = eqx.filter_jit(run)
-    return lambda stacked: compiled(jax.device_put(stacked, devices[0]))
+    return over_lanes(run, devices)
 
 
 def _bytes_per_lane(setup: Setup, cfg) -> int:

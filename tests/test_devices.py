@@ -117,6 +117,17 @@ def test_command_line_sweep_shards_over_the_cores_unless_told_not_to(tmp_path):
                                rtol=1e-14, atol=1e-18)
 
 
+def on_two_devices(code: str) -> str:
+    """Run `code` in a fresh Python with two XLA host devices; its stdout (the
+    test fails with its stderr if it exits non-zero)."""
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2")
+    env.pop("JAX_NUM_CPU_DEVICES", None)
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300,
+                       check=False)
+    assert r.returncode == 0, r.stderr[-2000:]
+    return r.stdout
+
+
 @pytest.mark.slow  # fresh compiles or processes: ~25-30 s on 2 cores
 def test_a_single_device_given_is_the_one_used():
     """In a process with two CPU devices, sweep(devices=[the second]) runs its
@@ -134,11 +145,7 @@ def test_a_single_device_given_is_the_one_used():
         "vals, c = fn(jg.params.stack(s, {'magnetic_force': np.array([1.0])}))\n"
         "print(sorted(d.id for d in c.devices()))\n"
     )
-    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2")
-    env.pop("JAX_NUM_CPU_DEVICES", None)
-    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300)
-    assert r.returncode == 0, r.stderr[-2000:]
-    assert r.stdout.strip().splitlines()[-1] == "[1]"
+    assert on_two_devices(code).strip().splitlines()[-1] == "[1]"
 
 
 @pytest.mark.slow  # a fresh process with two devices: ~20 s on 2 cores
@@ -159,13 +166,9 @@ def test_the_accuracy_pilot_shards_its_lanes_and_chooses_as_on_one_device():
         "p2['errors'], p1['errors'], two.observables['reflected_fraction'].tolist(), "
         "one.observables['reflected_fraction'].tolist()]))\n"
     )
-    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2")
-    env.pop("JAX_NUM_CPU_DEVICES", None)
-    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300, check=False)
-    assert r.returncode == 0, r.stderr[-2000:]
     import json
 
-    devices, lanes, dt2, dt1, e2, e1, v2, v1 = json.loads(r.stdout.split("RESULT", 1)[1])
+    devices, lanes, dt2, dt1, e2, e1, v2, v1 = json.loads(on_two_devices(code).split("RESULT", 1)[1])
     assert devices == 2 and lanes % 2 == 1  # an odd pilot: one lane of padding
     assert dt2 == dt1
     for k in e1:
