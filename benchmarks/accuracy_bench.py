@@ -56,10 +56,10 @@ def _near_fractions(stacked, U, V):
     """Near-side share of E_in of each lane from its final state, by jaxgran's partition."""
     def one(s, u, v):
         d = jg.dynamics(s)
-        names, _, _ = jg.energy.energy_groups(s)
+        names, _, _ = jg.model.energy.energy_groups(s)
         parts = jax.numpy.concatenate([d.body_excess_energy(u, v), d.contact_excess_energy(u)])
-        e = jg.energy.group_matrix(s) @ parts
-        return jg.energy.side_sum(e, names, s, "near") / d.input_energy()
+        e = jg.model.energy.group_matrix(s) @ parts
+        return jg.model.energy.side_sum(e, names, s, "near") / d.input_energy()
 
     return jax.vmap(one)(stacked, U, V)
 
@@ -88,9 +88,9 @@ def measure(quick: bool) -> dict:
     repeats = 2 if quick else 5
     setup = jg.presets.fig2()
     F = np.linspace(0.0, 5.0, lanes)
-    o = jg.observables.EnergyFraction("near", at=T_END)
+    o = jg.observe.observables.EnergyFraction("near", at=T_END)
     axes = {"magnetic_force": F}
-    stacked = jg.params.stack(setup, axes)
+    stacked = jg.model.params.stack(setup, axes)
     ref = jg.sweep(setup, axes, [o], T_END, dt=jg.choose_dt(setup) / 4, save_every=T_END / 10, progress=False,
                    energy_tol=None).observables[o.name]
 

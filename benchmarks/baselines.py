@@ -89,7 +89,7 @@ def _make_numba_pefrl(fastmath: bool):
     drift D4, with jaxgran's coefficients."""
     import numba
 
-    from jaxgran.solvers import PEFRL
+    from jaxgran.integrate.solvers import PEFRL
 
     accel = _make_accel(fastmath)
     D0, D1, D2, D3, D4 = PEFRL.drifts

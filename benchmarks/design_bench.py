@@ -1,5 +1,5 @@
 """Design by gradient against the alternatives, on the documented problems
-(`jaxgran.design`): the cost of one gradient step against a forward solve (time
+(`jaxgran.paper.design`): the cost of one gradient step against a forward solve (time
 and compiled peak memory), and the protector designed by jaxgran's optimiser,
 by a taper sweep and by CMA-ES with the same and with 10x the solves.
 
@@ -19,11 +19,11 @@ import jax.numpy as jnp
 import numpy as np
 
 import jaxgran as jg
-from jaxgran import design
+from jaxgran.paper import design
 
 from .timing import at_most, fmt_ratio, interleaved, round_ratios
 
-opt_mod = importlib.import_module("jaxgran.optimise")  # the module (jaxgran.optimise is the function)
+opt_mod = importlib.import_module("jaxgran.workflows.optimise")
 
 
 def _peak_bytes(fn, *args) -> float:
@@ -125,7 +125,7 @@ def problem_rows() -> dict:
 
 def design_rows(b) -> dict:
     """Add the design rows to a `benchmarks.run.Bench` and return the numbers."""
-    print("design by gradient (jaxgran.optimise, jaxgran.design)")
+    print("design by gradient (jaxgran.optimise, jaxgran.paper.design)")
     cost = gradient_step_cost(2 * b.repeats)
     tm, q, qs = cost["timings"], cost["ratios"], cost["step_ratios"]
     case = "protector: one optimisation step"

@@ -44,7 +44,7 @@ def fig2_traces(seed: int = 0) -> dict:
     t = np.arange(0.0, T_END, SPACING)
     cols = {"t": t}
     for g in GAUGES:
-        clean = np.interp(t, np.asarray(sol.ts), np.asarray(sol.gauge_at(jg.traces.gauge_body(setup, g))))
+        clean = np.interp(t, np.asarray(sol.ts), np.asarray(sol.gauge_at(jg.io.traces.gauge_body(setup, g))))
         cols[g] = clean + NOISE * rng.standard_normal(t.size)
     return cols
 
@@ -54,9 +54,9 @@ def _scipy_problem(setup, data, start):
     parameters scaled by the start (x = theta / start), with a call counter."""
     import importlib
 
-    F = importlib.import_module("jaxgran.fit")  # the module (jg.fit is the function)
+    F = importlib.import_module("jaxgran.workflows.fit")
     prob = F._prepare(setup, data, start, None, gauges=None, weights=None, noise=None, max_solves=50, t_end=None,
-                      t0=None, save_every=F.SAVE_EVERY, integrator=jg.solvers.DEFAULT_SOLVER, jac="auto")
+                      t0=None, save_every=F.SAVE_EVERY, integrator=jg.integrate.solvers.DEFAULT_SOLVER, jac="auto")
     spec = F._spec(prob, F._default_dt(prob))
     args = F._args(prob, 0, -1)
     ts = jax.numpy.asarray(spec.cfg.save_times())

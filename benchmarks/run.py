@@ -42,8 +42,8 @@ import jax
 import numpy as np
 
 import jaxgran as jg
-from jaxgran import observables as obs
-from jaxgran.io import write_json, write_text
+from jaxgran.observe import observables as obs
+from jaxgran.io.files import write_json, write_text
 
 from . import accuracy_bench, baselines, design_bench, fit_bench
 from .timing import (
@@ -60,7 +60,7 @@ from .timing import (
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 TARGET_ERROR = 5e-4  # relative error of the steel-side energy fraction, all rows
-DEFAULT_SOLVER = jg.solvers.DEFAULT_SOLVER
+DEFAULT_SOLVER = jg.integrate.solvers.DEFAULT_SOLVER
 # candidate steps, in units of Verlet's choose_dt, scanned upward for each solver
 STEP_MULTIPLES = {"verlet": (1, 2, 4, 6, 8, 10, 12, 16), "pefrl": (8, 16, 24, 32, 40, 48, 56, 64, 80)}
 T2 = 1e-3  # s, the fig2 runs and sweeps
@@ -107,10 +107,10 @@ def peak_rss_mib() -> float:
 def fraction_from_state(setup, u, v) -> float:
     """Near-side (reflected) share of E_in from a state, by jaxgran's partition."""
     d = jg.dynamics(setup)
-    names, _, _ = jg.energy.energy_groups(setup)
+    names, _, _ = jg.model.energy.energy_groups(setup)
     parts = np.concatenate([np.asarray(d.body_excess_energy(u, v)), np.asarray(d.contact_excess_energy(u))])
-    e = jg.energy.group_matrix(setup) @ parts
-    return float(jg.energy.side_sum(e, names, setup, "near") / float(d.input_energy()))
+    e = jg.model.energy.group_matrix(setup) @ parts
+    return float(jg.model.energy.side_sum(e, names, setup, "near") / float(d.input_energy()))
 
 
 def jg_fraction(setup, t_end, dt, solver=DEFAULT_SOLVER, rtol=1e-8):
@@ -127,7 +127,7 @@ def fig2_sweep_case(lanes_F, lanes_v, t_end, steps):
     F = np.linspace(0.0, 5.0, lanes_F)
     v = np.linspace(0.2, 0.6, lanes_v) if lanes_v > 1 else np.array([0.44])
     FF, VV = np.meshgrid(F, v, indexing="ij")
-    stacked = jg.params.stack(setup, {"magnetic_force": FF.ravel(), "velocity": VV.ravel()})
+    stacked = jg.model.params.stack(setup, {"magnetic_force": FF.ravel(), "velocity": VV.ravel()})
     n_p, n_v = round(t_end / dt_p), round(t_end / dt_v)
     dyn = jax.vmap(jg.dynamics)(stacked)
     arr = [np.ascontiguousarray(np.asarray(x)) for x in (dyn.u0, dyn.v0, dyn.mass, dyn.law.A, dyn.f_ext)]
@@ -294,7 +294,7 @@ class Bench:
         errors = {"jaxgran sweep (pefrl)": np.max(np.abs(sw / ref - 1))}
         for k in ("numba prange", "numba prange fastmath", "numba prange pefrl"):
             U, V = res[k]["value"]
-            vals = np.array([fraction_from_state(jg.params.lane(stacked, int(i)), U[i], V[i]) for i in idx])
+            vals = np.array([fraction_from_state(jg.model.params.lane(stacked, int(i)), U[i], V[i]) for i in idx])
             errors[k] = np.max(np.abs(vals / ref - 1))
         out = {}
         for k, r in res.items():
@@ -302,7 +302,7 @@ class Bench:
             out[k] = self.row(label, k, r, error=errors[k], bead_steps=setup.n_beads * n * FF.size,
                               note=f"dt={dt:.3g}s, max error of 8 lanes")
         U, V = res["numba prange pefrl"]["value"]
-        out["agreement"] = abs(fraction_from_state(jg.params.lane(stacked, 0), U[0], V[0])
+        out["agreement"] = abs(fraction_from_state(jg.model.params.lane(stacked, 0), U[0], V[0])
                                - res["jaxgran sweep (pefrl)"]["value"].observables[o.name].ravel()[0])
         out["ratios"] = {k: round_ratios(res["jaxgran sweep (pefrl)"], res[k]) for k in numba_sweep_fns(c)}
         return out
@@ -514,7 +514,7 @@ class Bench:
 def _steel_chain(n):
     mat = jg.materials.ss316()
     d = 4.76e-3
-    st = jg.Striker(jg.chain.sphere_mass(d, mat.density), 0.44, mat, shape="sphere", diameter=d)
+    st = jg.Striker(jg.model.chain.sphere_mass(d, mat.density), 0.44, mat, shape="sphere", diameter=d)
     return jg.Setup(st, [jg.Segment(mat, n, d)], jg.Wall(mat), magnetic_force=1.0)
 
 

@@ -6,7 +6,7 @@ import zlib
 import numpy as np
 
 import jaxgran as jg
-from jaxgran import materials
+from jaxgran.model import materials
 
 BEAD = 4.76e-3
 
@@ -14,7 +14,7 @@ BEAD = 4.76e-3
 def steel_chain(n, velocity, preload=0.0, wall=None):
     """A homogeneous 316 chain struck by an equal 316 sphere (no gravity)."""
     mat = materials.ss316()
-    striker = jg.Striker(jg.chain.sphere_mass(BEAD, mat.density), velocity, mat, shape="sphere", diameter=BEAD)
+    striker = jg.Striker(jg.model.chain.sphere_mass(BEAD, mat.density), velocity, mat, shape="sphere", diameter=BEAD)
     if wall is None:
         wall = preload > 0
     return jg.Setup(striker, [jg.Segment(mat, n, BEAD)], jg.Wall(mat) if wall else None, magnetic_force=preload)

@@ -1,4 +1,4 @@
-"""accuracy=: the step from a pilot (jaxgran.accuracy).
+"""accuracy=: the step from a pilot (jaxgran.integrate.accuracy).
 
 Checked against independent things: Richardson's estimate against a closed-form
 error model; every lane of a sweep against a converged reference (the default
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import jaxgran as jg
-from jaxgran.accuracy import Accuracy, as_accuracy, error_estimates, pilot_lanes, run_pilot, step_ladder
+from jaxgran.integrate.accuracy import Accuracy, as_accuracy, error_estimates, pilot_lanes, run_pilot, step_ladder
 
 T = 6.2e-4  # covers the 400-600 us window of reflected_fraction
 
@@ -56,7 +56,7 @@ def test_a_step_between_two_rungs_is_taken_when_its_bound_meets_the_target():
     """Error C h^4: the rung 1.25e-7 s (true 4.9e-5) meets 2.5e-4, the one above
     (2.5e-7 s, 7.8e-4) does not; the step between, 1e-6 / 6 s (true 1.5e-4),
     is run, and its bound |Q(h) - Q_j| + e_j holds and meets the target."""
-    from jaxgran.accuracy import between
+    from jaxgran.integrate.accuracy import between
 
     C = 2e23
     ladder = step_ladder(1e-6, 1e-6, 6)
@@ -82,7 +82,7 @@ def test_bisections_between_rungs_close_in_on_the_largest_step_that_meets_the_ta
     2.5e-4 lies between the rungs 1.25e-7 and 2.5e-7 s. Each bisection halves
     the gap in log h; every estimate bounds the true error; the step taken is
     the largest tried whose bound meets the target."""
-    from jaxgran.accuracy import between
+    from jaxgran.integrate.accuracy import between
 
     C = 2e23
     ladder = step_ladder(1e-5, 1e-6, 6)
@@ -110,7 +110,7 @@ def test_bisections_between_rungs_close_in_on_the_largest_step_that_meets_the_ta
 
 
 def test_pilot_lanes_hold_the_extremes_of_every_axis():
-    s = jg.params.stack(jg.presets.fig2(), {"magnetic_force": np.linspace(0, 5, 40),
+    s = jg.model.params.stack(jg.presets.fig2(), {"magnetic_force": np.linspace(0, 5, 40),
                                             "velocity": np.tile([0.6, 0.2, 0.4, 0.3], 10)})
     idx = pilot_lanes(s, 9).tolist()
     # F: smallest in lane 0, largest in lane 39; v: largest (0.6) first in lane 0, smallest (0.2) in lane 1
@@ -182,7 +182,7 @@ def test_every_lane_of_a_large_sweep_meets_the_accuracy_far_from_the_pilot():
         assert np.abs(res.observables["peak_gauge_ptfe4"] - ref["peak_gauge_ptfe4"]).max() <= a
     # an instantaneous share at t_end, saved every T / 10, so that steps up to 8x the default
     # are open to the pilot: the steepest case (a lane at 1.40 N was off 3x the pilot's estimate at 5.2e-7 s)
-    at_end = jg.observables.EnergyFraction("near", at=T)
+    at_end = jg.observe.observables.EnergyFraction("near", at=T)
     F = {"magnetic_force": np.linspace(0, 5, 1024)}
     ref = jg.sweep(s, F, [at_end], T, save_every=T / 10, dt=jg.choose_dt(s) / 4, progress=False).observables
     for a in (1e-3, 1e-4):
@@ -264,7 +264,7 @@ def test_fit_accuracy_holds_for_the_model_at_the_data_points():
     fine = jg.simulate(res.setup, res.t_end, save_every=SAVE_EVERY, fields=("gauge",), dt=res.dt / 8)
     coarse = jg.simulate(res.setup, res.t_end, save_every=SAVE_EVERY, fields=("gauge",), dt=res.dt)
     for g, tr in res.traces.items():
-        b = jg.traces.gauge_body(setup, g)
+        b = jg.io.traces.gauge_body(setup, g)
         t = np.asarray(tr["t"]) - res.t0
         m1 = np.interp(t, np.asarray(coarse.ts), np.asarray(coarse.gauge_at(b)))
         m2 = np.interp(t, np.asarray(fine.ts), np.asarray(fine.gauge_at(b)))
@@ -275,16 +275,16 @@ def test_fit_accuracy_holds_for_the_model_at_the_data_points():
 
 @pytest.mark.slow
 def test_optimise_accuracy_holds_for_the_objective_at_the_result():
-    from jaxgran.objectives import Target
+    from jaxgran.observe.objectives import Target
 
     s = jg.presets.fig2()
-    obj = Target(jg.observables.REGISTRY["reflected_fraction"], 0.3)
+    obj = Target(jg.observe.observables.REGISTRY["reflected_fraction"], 0.3)
     a = 1e-4
     res = jg.optimise(s, obj, "magnetic_force", {"magnetic_force": (0.0, 3.0)}, steps=5, accuracy=a, progress=False,
                       t_end=T)
     assert res.pilot is not None and res.pilot["dt"] == res.dt and res.pilot["derivative"]
     # the objective at the best point: at the chosen step against dt / 8
-    o = jg.observables.REGISTRY["reflected_fraction"]
+    o = jg.observe.observables.REGISTRY["reflected_fraction"]
     r1 = jg.sweep(res.setup, {"velocity": [0.44]}, [o], T, dt=res.dt, progress=False).observables[o.name][0]
     r2 = jg.sweep(res.setup, {"velocity": [0.44]}, [o], T, dt=res.dt / 8, progress=False).observables[o.name][0]
     assert abs((r1 - 0.3) ** 2 - (r2 - 0.3) ** 2) <= a

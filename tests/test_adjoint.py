@@ -1,4 +1,4 @@
-"""The splittings' discrete adjoint (`jaxgran.adjoint`) against JAX's own
+"""The splittings' discrete adjoint (`jaxgran.integrate.adjoint`) against JAX's own
 reverse-mode derivative of the diffrax run (diffrax's
 RecursiveCheckpointAdjoint, the path `solve_setup` takes when the discrete
 adjoint is off), and against central finite differences."""
@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 import jaxgran as jg
-import jaxgran.solve as solve_mod
-from jaxgran.adjoint import splitting_ops
-from jaxgran.params import set_params
-from jaxgran.solve import make_config, solve_setup, uses_discrete_adjoint
+import jaxgran.integrate.solve as solve_mod
+from jaxgran.integrate.adjoint import splitting_ops
+from jaxgran.model.params import set_params
+from jaxgran.integrate.solve import make_config, solve_setup, uses_discrete_adjoint
 
 
 def _loss(setup, cfg, fields, values):

@@ -71,7 +71,7 @@ def test_cli_uses_the_run_table_and_refuses_save_every_zero(tmp_path):
     """`jaxgran sweep FILE.toml` takes dt, solver and save_every from [run];
     flags override them; `--save-every 0` is refused, as simulate refuses it."""
     toml = tmp_path / "s.toml"
-    toml.write_text(jg.scenario.dumps(FIG2, {"t_end": T, "save_every": 2e-5, "solver": "verlet", "dt": 4e-8}))
+    toml.write_text(jg.io.scenario.dumps(FIG2, {"t_end": T, "save_every": 2e-5, "solver": "verlet", "dt": 4e-8}))
     out = tmp_path / "s.npz"
     assert main(["sweep", str(toml), "--axis", "magnetic_force=1,2", "--observable", "energy_error",
                  "--out", str(out)]) == 0
@@ -87,7 +87,7 @@ def test_cli_uses_the_run_table_and_refuses_save_every_zero(tmp_path):
 
 def test_shapes_that_cannot_be_right_are_refused():
     """Per-bead values only where a segment allows them; one value elsewhere."""
-    from jaxgran.materials import Material, ss316
+    from jaxgran.model.materials import Material, ss316
 
     seg = FIG2.segments
     with pytest.raises(ValueError, match="has no effect for shape='flat'"):
@@ -118,7 +118,7 @@ def test_sensitivity_inputs():
 def test_whole_per_bead_derivative_has_one_entry_per_bead():
     """d/d(steel.mass) of a segment whose mass is one value is still one
     derivative per bead (whose sum is the derivative of the common value)."""
-    obs = jg.observables.PeakGauge(("ptfe", 4, False))
+    obs = jg.observe.observables.PeakGauge(("ptfe", 4, False))
     s = jg.sensitivity(FIG2, obs, "steel.mass", T, mode="reverse")
     one = jg.sensitivity(FIG2, obs, "steel.mass[0]", T, dt=s.dt)
     g = np.asarray(s.gradient["steel.mass"])
@@ -150,9 +150,9 @@ def test_reproduce_refuses_a_file_as_its_output_directory(tmp_path):
 
 
 def test_duplicated_toml_key_is_quoted():
-    text = jg.scenario.dumps(FIG2).replace("[striker]\n", "[striker]\nmass = 1e-3\n", 1)
-    with pytest.raises(jg.scenario.ScenarioError, match=r"Cannot overwrite a value .*: `mass = .*` \(a key given twice\?\)"):
-        jg.scenario.loads(text)
+    text = jg.io.scenario.dumps(FIG2).replace("[striker]\n", "[striker]\nmass = 1e-3\n", 1)
+    with pytest.raises(jg.io.scenario.ScenarioError, match=r"Cannot overwrite a value .*: `mass = .*` \(a key given twice\?\)"):
+        jg.io.scenario.loads(text)
 
 
 def test_plot_a_run_and_refuse_foreign_files(tmp_path, capsys):
@@ -214,7 +214,7 @@ def _viscoelastic_fig2():
     (lambda: jg.sweep(jg.presets.fig2(), {"magnetic_force": [0.0, None]}, ["energy_error"], 1e-5),
      "values must be numbers"),
     (lambda: jg.simulate(jg.presets.fig2(), 1e-5, save_every=1e-6, dt=3e-6), "exceeds save_every"),
-    (lambda: jg.params.resolve(_viscoelastic_fig2(), "damping"),
+    (lambda: jg.model.params.resolve(_viscoelastic_fig2(), "damping"),
      "belongs to the LinearDashpot dissipation, but this set-up's is Viscoelastic, whose coefficients are eta"),
 ])
 def test_messages_name_the_argument(make, match):
@@ -224,7 +224,7 @@ def test_messages_name_the_argument(make, match):
 
 def test_whitespace_inside_a_parameter_name_is_ignored():
     s = jg.presets.fig2()
-    assert jg.params.resolve(s, " steel.mass [3] ").name == "steel.mass[3]"
+    assert jg.model.params.resolve(s, " steel.mass [3] ").name == "steel.mass[3]"
 
 
 def test_memory_budget_is_the_former_name_of_chunk_memory():

@@ -16,9 +16,10 @@ import numpy as np
 import pytest
 
 import jaxgran as jg
-from jaxgran import cli, params
-from jaxgran import refine as refine_mod
-from jaxgran import threshold as threshold_mod
+from jaxgran.cli import commands as cli
+from jaxgran.model import params
+from jaxgran.workflows import refine as refine_mod
+from jaxgran.workflows import threshold as threshold_mod
 
 LEVEL, TOL, N_COARSE, DT = 0.3, 1e-3, 6, 6e-8
 FAST = ("--level", str(LEVEL), "--tol", str(TOL), "--n-coarse", str(N_COARSE), "--dt", str(DT))
@@ -107,7 +108,7 @@ def test_json_round_trips_the_same_numbers(one_velocity):
     # --dt reached the refinement: its step is the largest <= DT that divides save_every
     assert doc["dt"] == th.dt == 1e-6 / np.ceil(1e-6 / DT - 1e-9)
     # the recorded set-up rebuilds the one searched
-    setup, _ = jg.scenario.from_dict(doc["setup"])
+    setup, _ = jg.io.scenario.from_dict(doc["setup"])
     assert float(setup.striker.velocity) == 0.44 and setup.n_beads == jg.presets.get("fig2").n_beads
 
 
@@ -217,7 +218,7 @@ def test_scenario_run_table_is_honoured(monkeypatch, tmp_path, capsys):
 
     monkeypatch.setattr(threshold_mod, "find_threshold", spy)
     toml = tmp_path / "fig2.toml"
-    text = jg.scenario.dumps(jg.presets.get("fig2"), {"t_end": 1e-3, "save_every": 2e-6, "dt": 5e-8,
+    text = jg.io.scenario.dumps(jg.presets.get("fig2"), {"t_end": 1e-3, "save_every": 2e-6, "dt": 5e-8,
                                                        "solver": "verlet"})
     toml.write_text(text)
     with pytest.raises(Stop):
@@ -311,7 +312,7 @@ def test_derivative_units(num, den, want):
 def test_switching_curve_figure_marks_missing_thresholds(tmp_path):
     """A velocity without a threshold is marked on the axis edge, never drawn
     as a value; the axes carry physical names and units."""
-    from jaxgran.plots import switching_curve_figure
+    from jaxgran.plots.figures import switching_curve_figure
 
     curve = threshold_mod.SwitchingCurve(
         velocities=np.array([0.2, 0.44, 1.0]), thresholds=np.array([0.3, np.nan, 2.6]),

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 import jaxgran as jg
-from jaxgran.contact import AbstractContact, ContactPairs, Hertz
+from jaxgran.model.contact import AbstractContact, ContactPairs, Hertz
 from jaxgran._checks import check_nonnegative
-from jaxgran.materials import ss316
+from jaxgran.model.materials import ss316
 
 
 def test_hertz_law_is_consistent_with_its_potential():
@@ -62,9 +62,9 @@ def test_a_new_contact_law_is_one_class():
     m = 4.5e-4
     striker = jg.Striker(m, 0.1, mat, shape="sphere", diameter=4.76e-3)
     setup = jg.Setup(striker, [jg.Segment(mat, 1, 4.76e-3, m)], None, contact=LinearSpring)
-    law = jg.chain.contact_law(setup)
+    law = jg.model.chain.contact_law(setup)
     k = float(law.k[0])
-    assert np.isclose(k, float(jg.contact.effective_modulus(193e9, 0.3, 193e9, 0.3)) * 4.76e-3 / 4, rtol=1e-14)
+    assert np.isclose(k, float(jg.model.contact.effective_modulus(193e9, 0.3, 193e9, 0.3)) * 4.76e-3 / 4, rtol=1e-14)
     duration = np.pi * np.sqrt((m / 2) / k)
     sol = jg.simulate(setup, 3 * duration, save_every=duration / 200)
     F = np.asarray(sol.contact_force[:, 0])
@@ -75,11 +75,11 @@ def test_a_new_contact_law_is_one_class():
     assert np.allclose(v, [0.0, 0.1], atol=1e-6)
     assert np.max(np.abs(np.asarray(sol.energy_error))) < 1e-5
     # the law registered itself: scenario files and saved metadata name it
-    again, _ = jg.scenario.from_dict(jg.describe(setup))
+    again, _ = jg.io.scenario.from_dict(jg.describe(setup))
     assert again.contact is LinearSpring
 
 
-class QuadraticDrag(jg.contact.AbstractDissipation):
+class QuadraticDrag(jg.model.contact.AbstractDissipation):
     """A toy dissipative piece, F_d = b rate |rate| on touching contacts."""
 
     b: jax.Array = jg.parameter("N s^2/m^2", check_nonnegative, "drag coefficient")
@@ -100,12 +100,12 @@ def test_a_new_dissipative_piece_is_one_class():
     base = jg.presets.fig2()
     setup = jg.Setup(base.striker, base.segments, base.wall, gravity=9.81, magnetic_force=2.38, interface=2,
                      dissipation=QuadraticDrag(5.0))
-    assert "b" in jg.params.names(setup) and "damping" not in jg.params.names(setup)
-    again, _ = jg.scenario.loads(jg.scenario.dumps(setup))
+    assert "b" in jg.model.params.names(setup) and "damping" not in jg.model.params.names(setup)
+    again, _ = jg.io.scenario.loads(jg.io.scenario.dumps(setup))
     assert isinstance(again.dissipation, QuadraticDrag) and float(again.dissipation.b) == 5.0
     sol = jg.simulate(setup, 3e-4, save_every=1e-6, energy_tol=None)
     W = np.asarray(sol.energy_fraction("dissipated"))
     assert W[-1] > 1e-4 and np.all(np.diff(W) >= 0)
     assert np.abs(np.asarray(sol.energy_error)).max() < 1e-5
     with pytest.raises(ValueError, match="chain.damping has no effect"):
-        jg.scenario.loads(jg.scenario.dumps(setup).replace("b = 5.0", "damping = 1.0"))
+        jg.io.scenario.loads(jg.io.scenario.dumps(setup).replace("b = 5.0", "damping = 1.0"))

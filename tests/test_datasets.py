@@ -26,7 +26,7 @@ def test_sweep_as_dataset(grid):
     np.testing.assert_array_equal(ds["peak_gauge_ptfe4"].sel(magnetic_force=2.38, velocity=0.44).values,
                                   grid.observables["peak_gauge_ptfe4"][2, 1])
     assert int(ds["failed"].sum()) == 0 and ds.attrs["jaxgran_version"] == jg.__version__
-    again, _ = jg.scenario.from_dict(__import__("json").loads(ds.attrs["metadata"])["setup"])
+    again, _ = jg.io.scenario.from_dict(__import__("json").loads(ds.attrs["metadata"])["setup"])
     assert again.n_beads == 42
 
 
@@ -59,7 +59,7 @@ def test_run_as_dataset_and_file(tmp_path):
     bead = jg.presets.fig2().bead("ptfe", 4)
     np.testing.assert_array_equal(ds["gauge"].sel(bead=bead).values, np.asarray(sol.gauge_at(bead)))
     nc, npz = tmp_path / "run.nc", tmp_path / "run.npz"
-    from jaxgran.results import save_solution
+    from jaxgran.io.results import save_solution
 
     save_solution(nc, sol)
     save_solution(npz, sol)

@@ -1,4 +1,4 @@
-"""The documented design problems (jaxgran.design) at reduced size: the
+"""The documented design problems (jaxgran.paper.design) at reduced size: the
 optimiser improves each, keeps its bounds and constraint, and agrees with an
 independent route where one exists."""
 
@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 import jaxgran as jg
-from jaxgran import design, presets
+from jaxgran.paper import design
+from jaxgran.model import presets
 
 pytestmark = pytest.mark.slow  # each problem runs tens of solves
 

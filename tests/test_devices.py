@@ -1,4 +1,4 @@
-"""How many CPU devices jaxgran asks JAX for (jaxgran.devices): the command line
+"""How many CPU devices jaxgran asks JAX for (jaxgran.integrate.devices): the command line
 makes one per usable core unless told otherwise; a library import changes nothing.
 Each case needs a fresh process (the count is fixed when JAX starts its backends),
 so they run as subprocesses, side by side, each importing JAX but computing nothing."""
@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import jaxgran as jg
-from jaxgran.devices import requested_cpu_devices, usable_cores
+from jaxgran.integrate.devices import requested_cpu_devices, usable_cores
 
 CORES = usable_cores()
 
@@ -91,7 +91,7 @@ def test_requested_cpu_devices(monkeypatch):
 
 
 def test_the_progress_label_says_the_devices():
-    from jaxgran.sweeps import _progress_desc
+    from jaxgran.workflows.sweep import _progress_desc
 
     cpu = jax.devices("cpu")
     one = f"sweep on 1 of {CORES} cpus" if CORES > 1 else "sweep on 1 cpu"
@@ -140,9 +140,9 @@ def test_a_single_device_given_is_the_one_used():
         "s = jg.presets.fig2()\n"
         "res = jg.sweep(s, {'magnetic_force': [1.0, 2.0]}, ['energy_error'], 1e-4, devices=[dev], progress=False)\n"
         "assert res.metadata['devices'] == 1 and not res.failed.any()\n"
-        "cfg = jg.solve.make_config(s, 1e-4, fields=('energy_error',))\n"
-        "fn = jg.sweeps._compiled(jg.sweeps._Plan(cfg, (('e', jg.observables.MaxEnergyError()),), 1), (dev,))\n"
-        "vals, c = fn(jg.params.stack(s, {'magnetic_force': np.array([1.0])}))\n"
+        "cfg = jg.integrate.solve.make_config(s, 1e-4, fields=('energy_error',))\n"
+        "fn = jg.workflows.sweep._compiled(jg.workflows.sweep._Plan(cfg, (('e', jg.observe.observables.MaxEnergyError()),), 1), (dev,))\n"
+        "vals, c = fn(jg.model.params.stack(s, {'magnetic_force': np.array([1.0])}))\n"
         "print(sorted(d.id for d in c.devices()))\n"
     )
     assert on_two_devices(code).strip().splitlines()[-1] == "[1]"

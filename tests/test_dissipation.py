@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 import jaxgran as jg
-from jaxgran.contact import ContactPairs
-from jaxgran.materials import ss316
-from jaxgran.solve import make_config, solve_setup
+from jaxgran.model.contact import ContactPairs
+from jaxgran.model.materials import ss316
+from jaxgran.integrate.solve import make_config, solve_setup
 
 T = 2e-4  # s: the pulse has crossed the steel and entered the PTFE
 
@@ -39,7 +39,7 @@ ONE_FAST = [pytest.param(n, marks=() if n == "eta" else pytest.mark.slow) for n 
 @pytest.mark.parametrize("name", ONE_FAST)
 def test_zero_coefficient_reproduces_the_elastic_run_bit_for_bit(name, elastic):
     setup = fig2_with(LAWS[name](0.0))
-    assert name in jg.params.names(setup)
+    assert name in jg.model.params.names(setup)
     sol = jg.simulate(setup, T, save_every=1e-6)
     assert set(sol.fields) == set(elastic.fields)
     for k in elastic.fields:
@@ -85,7 +85,7 @@ def test_energy_balance_holds_with_dissipation(name):
     total = sum(np.asarray(e) for e in shares.values()) / float(sol.input_energy)
     np.testing.assert_allclose(total, 1 + err, rtol=0, atol=1e-12)
     # the observable of the same share
-    o = jg.observables.EnergyFraction("dissipated")
+    o = jg.observe.observables.EnergyFraction("dissipated")
     assert o.fields == ("dissipated",) and float(o(sol)) == pytest.approx(share[-1], rel=1e-14)
 
 
@@ -108,7 +108,7 @@ def restitution(speeds, dissipation):
     duration for all (so one compiled program per law): the step of the
     fastest impact of SPEEDS over 4, four natural times of the slowest."""
     dt = jg.choose_dt(pair(max(SPEEDS), dissipation)) / 4
-    t_end = 4 * float(jg.observables.natural_time(pair(min(SPEEDS), dissipation)))
+    t_end = 4 * float(jg.observe.observables.natural_time(pair(min(SPEEDS), dissipation)))
     e = []
     for v in speeds:
         sol = jg.simulate(pair(v, dissipation), t_end, save_every=t_end / 4, dt=dt,
@@ -122,8 +122,8 @@ def restitution(speeds, dissipation):
 
 def _impact_constants():
     s = pair(0.1, jg.LinearDashpot())
-    pairs = jg.chain.contact_pairs(s)
-    return float(pairs.R_star[0]), float(pairs.m_eff[0]), float(jg.chain.contact_prefactors(s)[0])
+    pairs = jg.model.chain.contact_pairs(s)
+    return float(pairs.R_star[0]), float(pairs.m_eff[0]), float(jg.model.chain.contact_prefactors(s)[0])
 
 
 def test_viscoelastic_restitution_falls_with_eta_and_as_v_to_the_one_fifth():
@@ -237,14 +237,14 @@ def test_per_contact_coefficients_by_group_and_index():
     assert eta.shape == (setup.n_contacts,) and labels[0] == "striker" and labels[-1] == "wall"
     assert eta[setup.interface_contact()] == 2e6 and labels[setup.interface_contact()] == "steel|ptfe"
     assert eta[0] == 0 and eta[-1] == 0 and eta[5] == 1e6 and eta[30] == 3e6
-    np.testing.assert_array_equal(jg.chain.per_contact(setup, dict(zip(labels, eta))), eta)
+    np.testing.assert_array_equal(jg.model.chain.per_contact(setup, dict(zip(labels, eta))), eta)
     # eta[c] addresses one contact; a whole array has one value per contact
-    p = jg.params.resolve(setup, "eta[21]")
+    p = jg.model.params.resolve(setup, "eta[21]")
     assert p.unit == "1/(m s)" and p.entry.size == setup.n_contacts
-    again = jg.params.set_params(setup, {"eta[21]": 5e6})
-    assert float(jg.params.get(again, "eta[21]")) == 5e6 and float(jg.params.get(again, "eta[20]")) == 1e6
+    again = jg.model.params.set_params(setup, {"eta[21]": 5e6})
+    assert float(jg.model.params.get(again, "eta[21]")) == 5e6 and float(jg.model.params.get(again, "eta[20]")) == 1e6
     with pytest.raises(ValueError, match=r"must have shape \(\) or \(43,\)"):
-        jg.params.set_params(setup, {"eta": np.ones(3)})
+        jg.model.params.set_params(setup, {"eta": np.ones(3)})
     with pytest.raises(ValueError, match="one value or one per contact"):
         fig2_with(jg.Viscoelastic(np.ones(3)))
     with pytest.raises(ValueError, match="no value for"):
@@ -254,33 +254,33 @@ def test_per_contact_coefficients_by_group_and_index():
     u = one.u0 + 1e-6 * jnp.sin(jnp.arange(one.u0.size))
     v = 0.1 * jnp.cos(jnp.arange(one.u0.size))
     assert np.array_equal(np.asarray(one.force(u, v)), np.asarray(each.force(u, v)))
-    only = jg.dynamics(jg.params.set_params(fig2_with(jg.Viscoelastic(0.0)), {"eta[21]": 3e6}))
+    only = jg.dynamics(jg.model.params.set_params(fig2_with(jg.Viscoelastic(0.0)), {"eta[21]": 3e6}))
     q = np.asarray(only.contact_dissipative_force(u, v))
     assert q[21] != 0 and np.all(np.delete(q, 21) == 0)
     assert q[21] == np.asarray(one.contact_dissipative_force(u, v))[21]
 
 
 def test_scenario_round_trip():
-    text = jg.scenario.dumps(jg.presets.fig2())
+    text = jg.io.scenario.dumps(jg.presets.fig2())
     assert 'dissipation = "dashpot"\ndamping = 0.0' in text
     text = text.replace('dissipation = "dashpot"\ndamping = 0.0',
                         'dissipation = "viscoelastic"\nallow_pull = true\n'
                         'eta = {striker = 0.0, "magnet|steel" = 1e6, steel = 1e6, "steel|ptfe" = 2e6, ptfe = 3e6, '
                         'wall = 0.0}')
-    setup, _ = jg.scenario.loads(text)
+    setup, _ = jg.io.scenario.loads(text)
     assert isinstance(setup.dissipation, jg.Viscoelastic) and setup.dissipation.allow_pull
-    again, _ = jg.scenario.loads(jg.scenario.dumps(setup))
+    again, _ = jg.io.scenario.loads(jg.io.scenario.dumps(setup))
     assert isinstance(again.dissipation, jg.Viscoelastic) and again.dissipation.allow_pull
     np.testing.assert_array_equal(np.asarray(again.dissipation.eta), np.asarray(setup.dissipation.eta))
     assert jg.describe(again)["units"]["eta"] == "1/(m s)"
     for law, key in ((jg.HuntCrossley, "alpha"), (jg.LinearDashpot, "damping")):
-        s, _ = jg.scenario.loads(jg.scenario.dumps(fig2_with(law(0.25))))
+        s, _ = jg.io.scenario.loads(jg.io.scenario.dumps(fig2_with(law(0.25))))
         assert type(s.dissipation) is law and float(getattr(s.dissipation, key)) == 0.25
-        assert not s.dissipation.allow_pull and "allow_pull" not in jg.scenario.dumps(s)
-    with pytest.raises(jg.scenario.ScenarioError, match="chain.allow_pull must be bool"):
-        jg.scenario.loads(text.replace("allow_pull = true", "allow_pull = 1"))
-    with pytest.raises(jg.scenario.ScenarioError, match="chain.damping has no effect"):
-        jg.scenario.loads(text.replace("allow_pull = true", "damping = 0.1"))
+        assert not s.dissipation.allow_pull and "allow_pull" not in jg.io.scenario.dumps(s)
+    with pytest.raises(jg.io.scenario.ScenarioError, match="chain.allow_pull must be bool"):
+        jg.io.scenario.loads(text.replace("allow_pull = true", "allow_pull = 1"))
+    with pytest.raises(jg.io.scenario.ScenarioError, match="chain.damping has no effect"):
+        jg.io.scenario.loads(text.replace("allow_pull = true", "damping = 0.1"))
 
 
 def test_dissipated_share_derivative_matches_central_difference():
@@ -292,7 +292,7 @@ def test_dissipated_share_derivative_matches_central_difference():
                       damped=True)
 
     def share(eta):
-        s = jg.params.set_params(setup, {"eta": eta})
+        s = jg.model.params.set_params(setup, {"eta": eta})
         return solve_setup(s, cfg)[0]["dissipated"][-1] / (0.5 * s.striker.mass * s.striker.velocity**2)
 
     eta0, h = 3e6, 3e3
@@ -310,12 +310,12 @@ def test_sensitivity_with_respect_to_eta_at_zero():
     one-sided difference (Richardson: 2 D(h) - D(2h), error O(h^2); measured
     agreement 2e-9)."""
     setup = fig2_with(jg.Viscoelastic(0.0))
-    o = jg.observables.EnergyFraction("dissipated")
+    o = jg.observe.observables.EnergyFraction("dissipated")
     dt = jg.choose_dt(setup) / 4
     s = jg.sensitivity(setup, o, "eta", T, dt=dt, save_every=1e-5)
 
     def share(eta):
-        sol = jg.simulate(jg.params.set_params(setup, {"eta": eta}), T, save_every=1e-5, dt=dt,
+        sol = jg.simulate(jg.model.params.set_params(setup, {"eta": eta}), T, save_every=1e-5, dt=dt,
                           fields=("dissipated",))
         return float(o(sol))
 

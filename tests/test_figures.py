@@ -19,11 +19,11 @@ from matplotlib.lines import Line2D
 from matplotlib.text import Annotation, Text
 
 import jaxgran as jg
-from jaxgran import plots
+from jaxgran.plots import figures as plots
 from jaxgran.cli import main
-from jaxgran.reproduce import analyse_column
-from jaxgran.results import save_solution
-from jaxgran.sweeps import SweepResult
+from jaxgran.paper.reproduce import analyse_column
+from jaxgran.io.results import save_solution
+from jaxgran.workflows.sweep import SweepResult
 
 PNG = b"\x89PNG\r\n\x1a\n"
 #: What each mark on the gauge traces stands for, as a physicist would read it.
@@ -112,7 +112,7 @@ def _threshold_result():
     """What `reproduce.gap_threshold` returns (the keys `threshold_figure` reads),
     with a coarse pass and one refinement round; the static interface force is
     the fig2 column's, computed as `reproduce` does."""
-    from jaxgran.reproduce import _interface_force
+    from jaxgran.paper.reproduce import _interface_force
 
     vs = np.geomspace(0.003, 0.44, 8)
     fine = np.linspace(vs[4], vs[5], 6)[1:-1]
@@ -225,8 +225,8 @@ def saved(tmp_path_factory, fig2_run):
     saved single run (the fig2 run), in their own folder."""
     d = tmp_path_factory.mktemp("plot")
     setup = jg.presets.fig2()
-    units = {a: jg.params.resolve(setup, a).unit for a in ("magnetic_force", "velocity")}
-    units["reflected_fraction"] = jg.observables.REGISTRY["reflected_fraction"].unit
+    units = {a: jg.model.params.resolve(setup, a).unit for a in ("magnetic_force", "velocity")}
+    units["reflected_fraction"] = jg.observe.observables.REGISTRY["reflected_fraction"].unit
     F, v = np.array([0.0, 1.0, 2.38]), np.array([0.3, 0.44])
     res = SweepResult(axes=("magnetic_force", "velocity"), coords={"magnetic_force": F, "velocity": v},
                       mode="product", observables={"reflected_fraction": 0.1 + 0.2 * F[:, None] - 0.2 * v[None, :]},
@@ -327,7 +327,7 @@ def test_reversed_and_threshold_figures_of_reproduce(tmp_path, monkeypatch):
     `draw_all` returns to it): titles named "fig1_reversed: ..." before, and
     threshold.png had none; both read well; the reversed panels key their
     I/T/R marks."""
-    from jaxgran.reproduce import reproduce
+    from jaxgran.paper.reproduce import reproduce
 
     kept = {}
     original = plots.draw_all

@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 
 import jaxgran as jg
-from jaxgran import materials
-from jaxgran.fit import FitWarning, IdentifiabilityWarning, ModelComparison
-from jaxgran.solution import SolverError
+from jaxgran.model import materials
+from jaxgran.workflows.fit import FitWarning, IdentifiabilityWarning, ModelComparison
+from jaxgran.integrate.solution import SolverError
 
 PAPER_GAUGES = ("steel:8", "steel:4", "ptfe:4", "ptfe:8")
 NOISE = 0.05  # N, about what the paper's traces show on a ~15 N pulse
@@ -47,7 +47,7 @@ def measured(sol, spacing, seed, noise=NOISE, t0=TRUE_T0, gauges=PAPER_GAUGES):
     t = 0.37 * spacing + np.arange(0.0, T_END + t0 - spacing, spacing)
     cols = {"t": t}
     for g in gauges:
-        clean = np.interp(t - t0, np.asarray(sol.ts), np.asarray(sol.gauge_at(jg.traces.gauge_body(sol.setup, g))))
+        clean = np.interp(t - t0, np.asarray(sol.ts), np.asarray(sol.gauge_at(jg.io.traces.gauge_body(sol.setup, g))))
         cols[g] = clean + noise * rng.standard_normal(t.size)
     cols[gauges[1]][(t >= 100e-6) & (t < 120e-6)] = np.nan
     cols[gauges[-1]] = cols[gauges[-1]][: np.searchsorted(t, t[-1] - 10e-6)]
@@ -181,7 +181,7 @@ def _measured_on(setup, gauges, t_end, spacing=1e-6, seed=0, noise=NOISE):
     t = np.arange(0.0, t_end, spacing)
     cols = {"t": t}
     for g in gauges:
-        clean = np.interp(t, np.asarray(sol.ts), np.asarray(sol.gauge_at(jg.traces.gauge_body(setup, g))))
+        clean = np.interp(t, np.asarray(sol.ts), np.asarray(sol.gauge_at(jg.io.traces.gauge_body(setup, g))))
         cols[g] = clean + noise * rng.standard_normal(t.size)
     return cols
 
@@ -256,7 +256,7 @@ def test_failed_solves_are_reported_not_swallowed(monkeypatch):
     simulation returns NaN wherever the PTFE modulus is below 1.6 GPa. A start there raises
     SolverError; from a start above it, every LM step toward the truth (1.46 GPa) fails, is rejected,
     counted and reported (FitWarning), and the fit does not claim the truth."""
-    fitmod = importlib.import_module("jaxgran.fit")  # the module (jg.fit is the function)
+    fitmod = importlib.import_module("jaxgran.workflows.fit")
     real = fitmod._gauges
 
     def failing(setup, table, theta_s, cfg, bodies):
@@ -315,7 +315,7 @@ def test_cli_fit_prints_the_table_and_writes_json_and_png(truth_run, tmp_path, c
     the table of estimate +- standard error, the residual RMS per gauge and the solves; FIT.json with
     estimates, stderr, correlation, rms_residual, n_solves and converged; FIT.png."""
     path = tmp_path / "traces.csv"
-    jg.traces.write_traces(path, measured(truth_run, 1e-6, seed=11))
+    jg.io.traces.write_traces(path, measured(truth_run, 1e-6, seed=11))
     out, plot = tmp_path / "fit.json", tmp_path / "fit.png"
     rc = _cli("fit", "--preset", "fig2", "--data", str(path), "--param", "ptfe.E=0.5e9:3e9:1.9e9",
               "--param", "velocity=0.2:0.8:0.57", "--t0", str(TRUE_T0), "--noise", str(NOISE),

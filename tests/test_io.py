@@ -2,7 +2,7 @@
 
 import os
 
-from jaxgran.io import write_text
+from jaxgran.io.files import write_text
 
 
 def test_written_files_respect_the_umask_and_keep_their_mode(tmp_path):

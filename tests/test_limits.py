@@ -8,8 +8,11 @@ import numpy as np
 import pytest
 
 import jaxgran as jg
-from jaxgran import cli, estimate, results, scenario, sweeps
-from jaxgran.solve import make_config
+from jaxgran.cli import commands as cli
+from jaxgran.integrate import estimate
+from jaxgran.io import results, scenario
+from jaxgran.workflows import sweep as sweeps
+from jaxgran.integrate.solve import make_config
 
 from helpers import steel_chain
 
@@ -81,7 +84,7 @@ def test_t_end_one_second_prints_an_estimate_first(monkeypatch, tmp_path, capsys
     def no_run(*a, **k):
         raise Stop
 
-    monkeypatch.setattr(jg.solve, "simulate", no_run)
+    monkeypatch.setattr(jg.integrate.solve, "simulate", no_run)
     with pytest.raises(Stop):
         cli.main(["simulate", path, "--out", str(tmp_path / "r.npz")])
     err = capsys.readouterr().err
@@ -138,7 +141,7 @@ def test_a_failed_run_write_is_recovered(monkeypatch, tmp_path, capsys):
     assert not out.exists()
     recovered = calls[1]
     assert recovered == str(tmp_path / f"r.recovered-{__import__('os').getpid()}.npz")
-    arrays, meta = jg.io.read_npz(recovered)
+    arrays, meta = jg.io.files.read_npz(recovered)
     assert arrays["u"].shape == (51, 43) and meta["run"]["t_end"] == 5e-05
 
 

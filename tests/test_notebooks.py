@@ -9,7 +9,7 @@ from matplotlib.figure import Figure
 from notebook_runner import run_notebook
 
 import jaxgran as jg
-from jaxgran.solution import SUCCESS
+from jaxgran.integrate.solution import SUCCESS
 
 NOTEBOOKS = Path(__file__).parent.parent / "notebooks"
 FAST = {"JAXGRAN_NOTEBOOK_FAST": "1"}

@@ -1,4 +1,4 @@
-"""Observables as values (jaxgran.observables): each registry observable against
+"""Observables as values (jaxgran.observe.observables): each registry observable against
 an independent numpy computation from the raw saved arrays, names, value
 equality and compile reuse, t_required, the 'incident' -> 'near' rename."""
 
@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 import jaxgran as jg
-from jaxgran import observables as obs
-from jaxgran import signals
+from jaxgran.observe import observables as obs
+from jaxgran.observe import signals
 
 T_END = 6e-4
 W = (4e-4, 6e-4)
@@ -229,8 +229,8 @@ def test_t_required():
         pytest.approx(30.0 * tau, rel=1e-14)
     # a stacked set-up: the latest over the lanes (tau grows as v^(-1/5))
     v = np.array([0.2, 0.44, 1.0])
-    lanes = jg.params.stack(setup, {"velocity": v})
-    taus = [float(obs.natural_time(jg.params.set_params(setup, {"velocity": x}))) for x in v]
+    lanes = jg.model.params.stack(setup, {"velocity": v})
+    taus = [float(obs.natural_time(jg.model.params.set_params(setup, {"velocity": x}))) for x in v]
     got = obs.EnergyFraction("near", window=(1.0, 2.0), time_unit="natural").t_required(lanes)
     assert got == pytest.approx(2.0 * max(taus), rel=1e-14)
     assert obs.ArrivalCentroid(18, (1e-4, 5e-4)).t_required(setup) == 5e-4

@@ -9,10 +9,13 @@ import numpy as np
 import pytest
 
 import jaxgran as jg
-from jaxgran import cli, objectives, presets, scenario
-from jaxgran.chain import reversed_chain
-from jaxgran.objectives import Objective
-from jaxgran.optimise import TotalMass, optimise, prepare
+from jaxgran.cli import commands as cli
+from jaxgran.observe import objectives
+from jaxgran.model import presets
+from jaxgran.io import scenario
+from jaxgran.model.chain import reversed_chain
+from jaxgran.observe.objectives import Objective
+from jaxgran.workflows.optimise import TotalMass, optimise, prepare
 
 M = presets.STEEL_BEAD_MASS
 
@@ -39,11 +42,11 @@ def test_reversed_fig2_is_the_fig2_reversed_preset_and_reversing_twice_is_the_id
 def test_reversed_chain_flips_per_bead_arrays():
     s = small_protector()
     masses = M * np.array([0.5, 1.0, 1.5, 2.0])
-    s = jg.params.set_params(s, {"protector.mass": masses})
+    s = jg.model.params.set_params(s, {"protector.mass": masses})
     r = reversed_chain(s)
     assert [seg.name for seg in r.segments] == ["protector", "steel"]
     assert np.array_equal(np.asarray(r.segments[0].mass), masses[::-1])
-    assert np.array_equal(np.asarray(jg.chain.body_masses(r))[1:], np.asarray(jg.chain.body_masses(s))[1:][::-1])
+    assert np.array_equal(np.asarray(jg.model.chain.body_masses(r))[1:], np.asarray(jg.model.chain.body_masses(s))[1:][::-1])
 
 
 def test_reversed_chain_keeps_the_striker_and_wall_contacts_and_reverses_the_rest():
@@ -254,7 +257,7 @@ def test_a_large_optimisation_prints_its_estimate_first(capsys):
     """steps x starts solves, each with a forward-mode gradient (~2 solves for
     one parameter), at ~10^4 steps x 43 bodies per solve: the note comes
     before any solve and names each factor."""
-    from jaxgran.optimise import _check_size
+    from jaxgran.workflows.optimise import _check_size
 
     pb = prepare(presets.fig2(), "reflected_fraction", ["magnetic_force"], {"magnetic_force": (0.0, 5.0)})
     _check_size(pb, 3, 1, None, True)

@@ -6,7 +6,7 @@ with a message that names it.
 
 We run as root, which ignores file modes: a read-only directory is made to bind
 either by answering `os.access` as a non-root user would (jaxgran's check,
-`jaxgran.io.check_writable`, asks `os.access`) or, where `setpriv` can drop the
+`jaxgran.io.files.check_writable`, asks `os.access`) or, where `setpriv` can drop the
 capabilities that let root write anywhere, for real in a subprocess."""
 
 import json
@@ -23,7 +23,7 @@ import pytest
 
 import jaxgran as jg
 from jaxgran.cli import main
-from jaxgran.results import save_solution
+from jaxgran.io.results import save_solution
 
 T = 2e-4
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(jg.__file__)))  # the checkout under test
@@ -57,14 +57,14 @@ def run():
 
 def _no_work(monkeypatch):
     """Make the simulation and the sweep raise if they are ever called."""
-    import jaxgran.solve
-    import jaxgran.sweeps
+    import jaxgran.integrate.solve
+    import jaxgran.workflows.sweep
 
     def ran(*args, **kwargs):
         raise AssertionError("the work started before --out was checked")
 
-    monkeypatch.setattr(jaxgran.solve, "simulate", ran)
-    monkeypatch.setattr(jaxgran.sweeps, "sweep", ran)
+    monkeypatch.setattr(jaxgran.integrate.solve, "simulate", ran)
+    monkeypatch.setattr(jaxgran.workflows.sweep, "sweep", ran)
 
 
 def _refusal(argv) -> str:
@@ -121,10 +121,10 @@ try:  # the directory really is read-only for this process
     sys.exit(0)
 except PermissionError:
     pass
-import jaxgran, jaxgran.solve, jaxgran.sweeps
+import jaxgran, jaxgran.integrate.solve, jaxgran.workflows.sweep
 def ran(*args, **kwargs):
     raise AssertionError("the work started before --out was checked")
-jaxgran.solve.simulate = jaxgran.sweeps.sweep = ran
+jaxgran.integrate.solve.simulate = jaxgran.workflows.sweep.sweep = ran
 from jaxgran.cli import main
 out = {"binding": True, "file": jaxgran.__file__, "access": os.access(ro, os.W_OK)}
 for argv in json.loads(sys.argv[2]):
@@ -194,7 +194,7 @@ def test_output_files_respect_the_umask_and_keep_their_mode(tmp_path, grid, run)
     mode of the file replaced: a 0644 file stays 0644 even under umask 077, a
     0640 file stays 0640 under umask 022. Each overwrite is a new file (a new
     inode, by the atomic rename), so the mode is kept, not left alone."""
-    from jaxgran.plots import sweep_map
+    from jaxgran.plots.figures import sweep_map
 
     writers = {
         "sweep.nc": grid.save,
@@ -254,7 +254,7 @@ def test_sweep_dataset_carries_axes_observables_flags_and_provenance(grid):
     versions = json.loads(ds.attrs["versions"])
     assert versions == meta["versions"] and versions["jax"] == jax.__version__
     assert versions["diffrax"] == diffrax.__version__ and versions["numpy"] == np.__version__
-    assert meta == grid.metadata and meta["setup"] == jg.scenario.describe(jg.presets.fig2())
+    assert meta == grid.metadata and meta["setup"] == jg.io.scenario.describe(jg.presets.fig2())
     assert meta["t_end"] == T and meta["energy_tol"] == 1e-6
 
 

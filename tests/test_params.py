@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 
 import jaxgran as jg
-from jaxgran import params, scenario
+from jaxgran.model import params
+from jaxgran.io import scenario
 from helpers import steel_chain
 
 T = 2e-4  # s: enough for the impact to reach the first beads
@@ -72,11 +73,11 @@ def test_a_load_that_leaves_a_contact_in_tension_is_refused_at_the_weight_of_bea
     import jax.numpy as jnp
 
     setup = jg.presets.fig2()
-    m1 = float(np.asarray(jg.chain.body_masses(setup))[1])
+    m1 = float(np.asarray(jg.model.chain.body_masses(setup))[1])
     weight = m1 * float(setup.gravity)
     pull = lambda f: eqx.tree_at(lambda s: s.magnetic_force, setup, jnp.asarray(f))  # noqa: E731
     params.validate(pull(-0.99 * weight))
-    F0 = np.asarray(jg.chain.static_contact_forces(pull(-0.99 * weight)))
+    F0 = np.asarray(jg.model.chain.static_contact_forces(pull(-0.99 * weight)))
     assert F0[1] == pytest.approx(0.01 * weight, rel=1e-9) and np.all(F0 >= 0)
     with pytest.raises(ValueError, match=r"leave contact 1 \('magnet\|steel'\) in tension"):
         params.validate(pull(-1.01 * weight))

@@ -21,7 +21,7 @@ def test_a_simulation_with_a_bar_gives_the_same_bits(capsys):
 
 
 def test_reproduce_plans_one_bar_step_per_logged_run():
-    from jaxgran.reproduce import PARTS, _plan
+    from jaxgran.paper.reproduce import PARTS, _plan
 
     # fig1 and fig2 with their variants (3 + 6 full, 3 fast), two reversed, threshold, dissipation, fig3, figures
     assert _plan(PARTS, fast=False) == 9 + 2 + 1 + 1 + 1 + 1
@@ -48,7 +48,7 @@ def test_a_bar_on_a_terminal_without_a_size_is_drawn_80_columns_wide(monkeypatch
     import pty
     import sys
 
-    from jaxgran.io import is_terminal, terminal_bar
+    from jaxgran.io.files import is_terminal, terminal_bar
 
     master, slave = pty.openpty()
     stream = os.fdopen(slave, "w")

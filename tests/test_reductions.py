@@ -1,4 +1,4 @@
-"""Observables reduced inside the time loop (`jaxgran.solve.solve_reduced`)
+"""Observables reduced inside the time loop (`jaxgran.integrate.solve.solve_reduced`)
 give the values, result codes and forward derivatives of the saved-frames
 path to rounding, and a lane that reduces in the loop is counted smaller."""
 
@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 
 import jaxgran as jg
-from jaxgran import observables as obs
-from jaxgran import sweeps
-from jaxgran.estimate import estimate
-from jaxgran.solve import make_config
+from jaxgran.observe import observables as obs
+from jaxgran.workflows import sweep as sweeps
+from jaxgran.integrate.estimate import estimate
+from jaxgran.integrate.solve import make_config
 
 T_END = 6e-4
 DT = 1e-7
@@ -109,7 +109,7 @@ def test_forward_derivative_agrees():
 
         @jax.jit
         def f(v):
-            return jg.solve.observe(jg.params.set_params(setup, {"velocity": v}), cfg, pairs)
+            return jg.integrate.solve.observe(jg.model.params.set_params(setup, {"velocity": v}), cfg, pairs)
 
         return jax.jvp(f, (0.44,), (1.0,))
 

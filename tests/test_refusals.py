@@ -21,19 +21,19 @@ import numpy as np
 import pytest
 
 import jaxgran as jg
-from jaxgran import sweeps
+from jaxgran.workflows import sweep as sweeps
 from jaxgran.cli import main
-from jaxgran.io import read_npz
+from jaxgran.io.files import read_npz
 
 FIG2 = jg.presets.fig2()
 T = 2e-4  # s: short runs; `energy_error` is the observable such a run covers
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(jg.__file__)))
 
-fit_mod = importlib.import_module("jaxgran.fit")  # the module (jg.fit is the function)
-optimise_mod = importlib.import_module("jaxgran.optimise")
-refine_mod = importlib.import_module("jaxgran.refine")
-reproduce_mod = importlib.import_module("jaxgran.reproduce")
-solve_mod = importlib.import_module("jaxgran.solve")
+fit_mod = importlib.import_module("jaxgran.workflows.fit")
+optimise_mod = importlib.import_module("jaxgran.workflows.optimise")
+refine_mod = importlib.import_module("jaxgran.workflows.refine")
+reproduce_mod = importlib.import_module("jaxgran.paper.reproduce")
+solve_mod = importlib.import_module("jaxgran.integrate.solve")
 
 
 class Stop(Exception):
@@ -52,7 +52,7 @@ def no_chunks(monkeypatch):
 
 def _toml(tmp_path, run, name="s.toml"):
     path = tmp_path / name
-    path.write_text(jg.scenario.dumps(FIG2, run))
+    path.write_text(jg.io.scenario.dumps(FIG2, run))
     return path
 
 
@@ -92,7 +92,7 @@ def test_fit_refuses_a_t_end_that_does_not_cover_the_data_before_any_solve(monke
 def test_fit_cli_refuses_a_t_end_that_does_not_cover_the_data(monkeypatch, tmp_path):
     monkeypatch.setattr(fit_mod, "_run", _work_started)
     csv = tmp_path / "traces.csv"
-    jg.traces.write_traces(csv, _traces())
+    jg.io.traces.write_traces(csv, _traces())
     out = tmp_path / "fit.json"
     args = ["fit", "--preset", "fig2", "--data", str(csv), "--param", "velocity=0.3:0.6", "--out", str(out)]
     with pytest.raises(SystemExit, match=r"^error: t_end = 5e-06 s does not cover the data"):
@@ -192,7 +192,7 @@ def test_fit_takes_a_scenario_files_run_table_and_the_flags_override_it(monkeypa
 
     monkeypatch.setattr(fit_mod, "fit", spy)
     csv = tmp_path / "traces.csv"
-    jg.traces.write_traces(csv, _traces())
+    jg.io.traces.write_traces(csv, _traces())
     toml = _toml(tmp_path, {"t_end": 9e-5, "save_every": 2e-6, "solver": "verlet", "dt": 5e-8})
     args = ["fit", str(toml), "--data", str(csv), "--param", "velocity=0.3:0.6", "--out", str(tmp_path / "f.json")]
     pick = lambda: {k: calls[-1].get(k) for k in ("t_end", "save_every", "integrator", "dt")}  # noqa: E731
@@ -301,25 +301,25 @@ def test_find_threshold_refuses_a_non_finite_level_before_any_work(monkeypatch):
         jg.find_threshold(FIG2, level=0.5)
 
 
-# ---- 48, 49: jg.scenario, and loads of bytes ----------------------------------------------------
+# ---- 48, 49: jg.io.scenario, and loads of bytes ----------------------------------------------------
 
 
 def test_scenario_is_an_attribute_of_a_freshly_imported_package():
-    code = ("import jaxgran as jg; m = jg.scenario; "
-            "print(m.__name__, callable(m.loads), callable(m.dumps), 'scenario' in dir(jg))")
+    code = ("import jaxgran as jg; m = jg.io.scenario; "
+            "print(m.__name__, callable(m.loads), callable(m.dumps), 'io' in dir(jg), 'scenario' in dir(jg.io))")
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO, check=False,
                        env={**os.environ, "PYTHONPATH": REPO})
     assert p.returncode == 0, p.stderr
-    assert p.stdout.split() == ["jaxgran.scenario", "True", "True", "True"]
+    assert p.stdout.split() == ["jaxgran.io.scenario", "True", "True", "True", "True"]
 
 
 def test_scenario_loads_bytes_as_it_loads_text():
-    text = "# a comment in UTF-8: 0.44 m/s, 2.38 N, 1 µs\n" + jg.scenario.dumps(FIG2, {"t_end": T, "dt": 5e-8})
-    setup, run = jg.scenario.loads(text)
+    text = "# a comment in UTF-8: 0.44 m/s, 2.38 N, 1 µs\n" + jg.io.scenario.dumps(FIG2, {"t_end": T, "dt": 5e-8})
+    setup, run = jg.io.scenario.loads(text)
     for raw in (text.encode("utf-8"), bytearray(text.encode("utf-8"))):
-        got, got_run = jg.scenario.loads(raw)
+        got, got_run = jg.io.scenario.loads(raw)
         assert got_run == run == {"t_end": T, "dt": 5e-8}
-        assert jg.scenario.to_dict(got) == jg.scenario.to_dict(setup)
+        assert jg.io.scenario.to_dict(got) == jg.io.scenario.to_dict(setup)
         assert jax.tree_util.tree_structure(got) == jax.tree_util.tree_structure(setup)
         for a, b in zip(jax.tree_util.tree_leaves(got), jax.tree_util.tree_leaves(setup)):
             np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
@@ -439,7 +439,7 @@ def _drain_until_closed(fd) -> str:
 
 @pytest.mark.slow  # two processes of ~5 s
 def test_simulate_bar_in_a_real_process_on_a_terminal(tmp_path):
-    code = ("import sys; import jaxgran.solve as s; s.LARGE_SECONDS = -1.0; "
+    code = ("import sys; import jaxgran.integrate.solve as s; s.LARGE_SECONDS = -1.0; "
             "from jaxgran.cli import main; sys.exit(main())")
     args = ["-c", code, "simulate", "--preset", "fig2", "--t-end", str(T), "--out", str(tmp_path / "run.npz")]
     status, shown = _on_terminal(args, tmp_path)
@@ -496,12 +496,12 @@ def test_default_chunks_hold_about_two_seconds_of_cpu_work_per_device():
     """Whatever the device count, a default CPU chunk is at most ~2 s of estimated
     work per device (sweeps._CHUNK_WORK body-force evaluations), so the bar moves at
     least that often; on one device 1024 fig2 lanes of 1 ms take more than one chunk."""
-    from jaxgran.batch import choose_dt_batch
-    from jaxgran.observables import resolve_many
-    from jaxgran.params import lane, stack
-    from jaxgran.solution import FIELDS
-    from jaxgran.solve import make_config
-    from jaxgran.solvers import DEFAULT_SOLVER
+    from jaxgran.integrate.batch import choose_dt_batch
+    from jaxgran.observe.observables import resolve_many
+    from jaxgran.model.params import lane, stack
+    from jaxgran.integrate.solution import FIELDS
+    from jaxgran.integrate.solve import make_config
+    from jaxgran.integrate.solvers import DEFAULT_SOLVER
 
     # the configuration sweep() builds for these lanes
     stacked = stack(FIG2, {"magnetic_force": np.linspace(0.0, 5.0, 1024)})

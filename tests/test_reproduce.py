@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 
 import jaxgran as jg
-from jaxgran import materials, presets
-from jaxgran import signals as obs
-from jaxgran.reproduce import analyse_column
+from jaxgran.model import materials, presets
+from jaxgran.observe import signals as obs
+from jaxgran.paper.reproduce import analyse_column
 
 from helpers import png_size
 
@@ -229,10 +229,10 @@ def test_incident_pulse_picks_the_first_pulse():
 def test_plotting_is_lazy_and_leaves_the_backend_alone():
     """matplotlib is imported only to draw, and never through pyplot: the
     user's backend (a notebook's inline one) is left as it is."""
-    code = ("import sys, os, jaxgran, jaxgran.reproduce, jaxgran.cli; "
+    code = ("import sys, os, jaxgran, jaxgran.paper.reproduce, jaxgran.cli.commands; "
             "assert 'matplotlib' not in sys.modules, 'imported eagerly'; "
             "import matplotlib; raw = lambda: dict.__getitem__(matplotlib.rcParams, 'backend'); before = raw(); "
-            "import jaxgran.plots as p; fig = p.new_figure(); ax = fig.subplots(); ax.plot([0, 1], [0, 1]); "
+            "import jaxgran.plots.figures as p; fig = p.new_figure(); ax = fig.subplots(); ax.plot([0, 1], [0, 1]); "
             "fig.savefig(os.devnull, format='png'); "
             "assert 'matplotlib.pyplot' not in sys.modules, 'pyplot imported'; "
             "assert raw() == before")

@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 
 import jaxgran as jg
-from jaxgran import sweeps
+from jaxgran.workflows import sweep as sweeps
 from jaxgran.cli import main
 
 FIG2 = jg.presets.fig2()
@@ -149,7 +149,7 @@ def test_other_inputs_or_no_resume_are_refused_and_nothing_is_lost(tmp_path, mon
     changes = [
         (dict(t_end=3e-4), r"config\.t_end: 0\.0002 -> 0\.0003"),
         (dict(axes={"magnetic_force": np.linspace(0.0, 5.0, 11)}), r"axes\.magnetic_force"),
-        (dict(setup=jg.params.set_params(FIG2, {"velocity": 0.3})), r"setup\.striker\.velocity"),
+        (dict(setup=jg.model.params.set_params(FIG2, {"velocity": 0.3})), r"setup\.striker\.velocity"),
         (dict(observables=["energy_error", "peak_gauge_ptfe4"]), "observables"),
         (dict(chunk_size=4), "chunk_size: 2 -> 4"),
     ]

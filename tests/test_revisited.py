@@ -15,9 +15,9 @@ import numpy as np
 import pytest
 
 import jaxgran as jg
-from jaxgran import materials, presets
-from jaxgran import signals as obs
-from jaxgran.reproduce import LOSS_BEADS, LOSS_SHARES, LOSS_T_END, analyse_column
+from jaxgran.model import materials, presets
+from jaxgran.observe import signals as obs
+from jaxgran.paper.reproduce import LOSS_BEADS, LOSS_SHARES, LOSS_T_END, analyse_column
 
 from helpers import png_size
 

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 import jaxgran as jg
-from jaxgran import materials, presets
-from jaxgran.reproduce import analyse_fig3
+from jaxgran.model import materials, presets
+from jaxgran.paper.reproduce import analyse_fig3
 from notebook_runner import run_notebook
 
 pytestmark = pytest.mark.slow

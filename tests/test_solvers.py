@@ -52,7 +52,7 @@ def test_force_is_minus_gradient_and_matches_hertz():
 def test_identical_spheres_prefactor():
     """A = E sqrt(a) / (3 (1 - nu^2)) for identical spheres of diameter a (docs/physics.md, "Hertz law")."""
     s = jg.presets.fig3()
-    A = np.asarray(jg.chain.contact_prefactors(s))
+    A = np.asarray(jg.model.chain.contact_prefactors(s))
     a, E, nu = 4.76e-3, 193e9, 0.3
     assert A[5] == pytest.approx(E * np.sqrt(a) / (3 * (1 - nu**2)), rel=1e-14)
 
@@ -79,7 +79,7 @@ def test_undamped_fast_path_is_exact_and_damping_stays_differentiable():
     static choice); the state is the same as with it kept, a sweep over damping
     keeps it, and d/d damping at zero matches a one-sided finite difference
     (Richardson: 2 D(h) - D(2h), error O(h^2))."""
-    from jaxgran.solve import make_config, solve_setup
+    from jaxgran.integrate.solve import make_config, solve_setup
 
     setup = jg.presets.fig2()
     kw = dict(save_every=1e-5, fields=("u", "v"), energy_tol=None)
@@ -91,19 +91,19 @@ def test_undamped_fast_path_is_exact_and_damping_stays_differentiable():
     np.testing.assert_allclose(np.asarray(a["u"]), np.asarray(b["u"]), rtol=1e-13, atol=0)
     # a sweep with a damped lane keeps the dashpot for every lane
     # (energy_tol=None: the dashpot's loss shows up as energy_error)
-    early = jg.observables.EnergyFraction("near", window=(2e-4, 3e-4))  # within the 3e-4 s run
+    early = jg.observe.observables.EnergyFraction("near", window=(2e-4, 3e-4))  # within the 3e-4 s run
     r = jg.sweep(setup, {"damping": [0.0, 0.05]}, ["energy_error", early], 3e-4, progress=False,
                  energy_tol=None)
     assert r.metadata["solver"] == "pefrl"
-    damped = jg.simulate(jg.params.set_params(setup, {"damping": 0.05}), 3e-4, save_every=1e-6, energy_tol=None)
+    damped = jg.simulate(jg.model.params.set_params(setup, {"damping": 0.05}), 3e-4, save_every=1e-6, energy_tol=None)
     assert r.observables[early.name][1] == pytest.approx(float(early(damped)), rel=1e-10)
     # derivative with respect to damping at damping = 0
-    o = jg.observables.energy_fraction("near", window=(2e-4, 3e-4))
+    o = jg.observe.observables.energy_fraction("near", window=(2e-4, 3e-4))
     dt = jg.choose_dt(setup) / 4
     s = jg.sensitivity(setup, o, "damping", 3e-4, dt=dt)
 
     def R(g):
-        sol = jg.simulate(jg.params.set_params(setup, {"damping": g}), 3e-4, save_every=1e-6, dt=dt, energy_tol=None)
+        sol = jg.simulate(jg.model.params.set_params(setup, {"damping": g}), 3e-4, save_every=1e-6, dt=dt, energy_tol=None)
         return float(o(sol))
 
     h = 1e-3

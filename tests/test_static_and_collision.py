@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import jaxgran as jg
-from jaxgran import materials
+from jaxgran.model import materials
 
 
 @pytest.mark.parametrize("name", ["fig1", "fig2", "fig3", "fig2_reversed"])
@@ -27,7 +27,7 @@ def test_static_residual(name):
 def test_head_on_collision_exchanges_velocities():
     mat = materials.ss316()
     d = 4.76e-3
-    m = jg.chain.sphere_mass(d, mat.density)
+    m = jg.model.chain.sphere_mass(d, mat.density)
     setup = jg.Setup(jg.Striker(m, 0.3, mat, shape="sphere", diameter=d), [jg.Segment(mat, 1, d)], wall=None)
     sol = jg.simulate(setup, 3e-5, save_every=1e-6, fields=("v", "contact_force"))
     v = np.asarray(sol.v)

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import jaxgran as jg
-from jaxgran import observables as obs
+from jaxgran.observe import observables as obs
 
 HERE = Path(__file__).parent
 T_END = 6e-4
@@ -31,7 +31,7 @@ def test_sweep_matches_single_simulations(result):
     base = jg.presets.fig2()
     for i, F in enumerate(AXES["magnetic_force"]):
         for j, v in enumerate(AXES["velocity"]):
-            setup = jg.params.set_params(base, {"magnetic_force": F, "velocity": v})
+            setup = jg.model.params.set_params(base, {"magnetic_force": F, "velocity": v})
             sol = jg.simulate(setup, T_END, save_every=1e-6, dt=DT)
             for name in NAMES:
                 expect = float(obs.resolve(name)[1](sol))
@@ -76,7 +76,7 @@ def test_bad_lane_is_flagged_and_others_survive():
     assert r.failed.tolist() == [False, False, True]
     assert r.result[2] == int(jg.Result.energy_drift._value)
     assert r.failures()[0]["velocity"] == 5.0 and "energy_tol" in r.failures()[0]["message"]
-    sol = jg.simulate(jg.params.set_params(jg.presets.fig2(), {"velocity": 0.44}), T_END, save_every=2e-6, dt=2e-6)
+    sol = jg.simulate(jg.model.params.set_params(jg.presets.fig2(), {"velocity": 0.44}), T_END, save_every=2e-6, dt=2e-6)
     assert r.observables["reflected_fraction"][1] == pytest.approx(float(obs.resolve("reflected_fraction")[1](sol)),
                                                                    rel=1e-12)
 
@@ -117,7 +117,7 @@ def test_custom_observable():
     np.testing.assert_allclose(vf / v0, vf[1] / v0[1], rtol=1e-6)
     m_s, m_b = jg.presets.STRIKER_MASS, jg.presets.STEEL_BEAD_MASS
     assert np.all(-1 < vf / v0) and np.all(vf / v0 < (m_s - m_b) / (m_s + m_b))
-    lane = jg.params.set_params(jg.presets.fig2(), {k: a[0] for k, a in axes.items()})
+    lane = jg.model.params.set_params(jg.presets.fig2(), {k: a[0] for k, a in axes.items()})
     sol = jg.simulate(lane, t_end, save_every=1e-6, dt=DT)
     assert vf[0] == pytest.approx(float(mine(sol)), rel=1e-12)
 
@@ -132,7 +132,7 @@ def test_save_load_round_trip(result, tmp_path):
     for k in NAMES:
         assert back.observables[k].tobytes() == result.observables[k].tobytes()
     np.testing.assert_array_equal(back.result, result.result)
-    assert back.metadata["setup"]["load"]["magnetic_force"] == 2.38  # a scenario document (jaxgran.scenario)
+    assert back.metadata["setup"]["load"]["magnetic_force"] == 2.38  # a scenario document (jaxgran.io.scenario)
     with pytest.raises(ValueError, match=r"written as .nc .* or .npz"):
         result.save(tmp_path / "s.csv")
 

@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 
 import jaxgran as jg
-from jaxgran import observables as obs
-from jaxgran.params import set_params
-from jaxgran.refine import safeguarded_newton
-from jaxgran.solution import SUCCESS, result_code
+from jaxgran.observe import observables as obs
+from jaxgran.model.params import set_params
+from jaxgran.workflows.refine import safeguarded_newton
+from jaxgran.integrate.solution import SUCCESS, result_code
 
 NONFINITE = int(result_code(jg.Result.nonfinite))
 
@@ -49,8 +49,8 @@ def test_default_step_derivative_accuracy(converged_dt):
     ref = jg.sensitivity(setup, WINDOWED, "magnetic_force", T_END, dt=converged_dt)
     default = jg.sensitivity(setup, WINDOWED, "magnetic_force", T_END)
     # the fraction of choose_dt, rounded down so that it divides the save interval
-    fractions = importlib.import_module("jaxgran.sensitivity").DERIVATIVE_STEP_FRACTIONS
-    h = fractions[jg.solve.DEFAULT_SOLVER] * jg.choose_dt(setup)
+    fractions = importlib.import_module("jaxgran.workflows.sensitivity").DERIVATIVE_STEP_FRACTIONS
+    h = fractions[jg.integrate.solve.DEFAULT_SOLVER] * jg.choose_dt(setup)
     assert 0.9 * h < default.dt <= h
     rel = abs(float(default.gradient["magnetic_force"]) / float(ref.gradient["magnetic_force"]) - 1)
     assert rel < 1e-3, rel

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import jaxgran as jg
-from jaxgran.traces import Traces, gauge_bodies, gauge_body, read_traces, write_traces
+from jaxgran.io.traces import Traces, gauge_bodies, gauge_body, read_traces, write_traces
 
 
 def test_paper_gauges_are_counted_from_the_interface():

@@ -6,7 +6,7 @@ import equinox as eqx
 import pytest
 
 import jaxgran as jg
-from jaxgran import materials
+from jaxgran.model import materials
 
 D = 4.76e-3
 

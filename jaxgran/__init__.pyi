@@ -1,0 +1,29 @@
+from . import integrate, io, model, observe, paper, plots, workflows
+from ._version import __version__ as __version__
+from .integrate.accuracy import Accuracy as Accuracy, PilotReport as PilotReport
+from .integrate.devices import use_cpu_devices as use_cpu_devices
+from .integrate.solution import FIELDS as FIELDS, Result as Result, Solution as Solution, SolverError as SolverError
+from .integrate.solve import simulate as simulate, solve_setup as solve_setup
+from .integrate.solvers import PEFRL as PEFRL, SymplecticSplitting as SymplecticSplitting, VelocityVerlet as VelocityVerlet
+from .integrate.stepping import choose_dt as choose_dt
+from .io.scenario import describe as describe
+from .io.traces import Traces as Traces, read_traces as read_traces
+from .model import materials as materials, presets as presets
+from .model._fields import parameter as parameter
+from .model.chain import Segment as Segment, Setup as Setup, Striker as Striker, Wall as Wall
+from .model.chain import reversed_chain as reversed_chain, static_state as static_state
+from .model.contact import AbstractContact as AbstractContact, Hertz as Hertz, HuntCrossley as HuntCrossley
+from .model.contact import LinearDashpot as LinearDashpot, Viscoelastic as Viscoelastic
+from .model.contact import hertz_force as hertz_force, hertz_potential as hertz_potential
+from .model.contact import hertz_prefactor as hertz_prefactor
+from .model.dynamics import ChainDynamics as ChainDynamics, dynamics as dynamics
+from .model.materials import Material as Material
+from .model.params import validate as validate
+from .observe.objectives import OBJECTIVES as OBJECTIVES, Objective as Objective
+from .workflows.fit import FitResult as FitResult, ModelComparison as ModelComparison
+from .workflows.fit import compare_models as compare_models, fit as fit
+from .workflows.optimise import OptimiseResult as OptimiseResult, TotalMass as TotalMass, optimise as optimise
+from .workflows.sensitivity import Sensitivity as Sensitivity, sensitivity as sensitivity
+from .workflows.sweep import SweepResult as SweepResult, load_sweep as load_sweep, sweep as sweep
+from .workflows.threshold import SwitchingCurve as SwitchingCurve, Threshold as Threshold
+from .workflows.threshold import find_threshold as find_threshold, switching_curve as switching_curve

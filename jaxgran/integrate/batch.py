@@ -1,0 +1,63 @@
+"""Batches of simulations: `simulate_batch` runs many variants of one set-up
+as lanes of one compiled, vmapped program. Parameters are named as in
+`jaxgran.model.params` (the parameter table).
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..model.chain import Setup
+from ..model.params import lane, stack
+from .solution import SolverError, result_message
+from .solve import has_damping, make_config, solve_setup, wrap
+from .solvers import DEFAULT_SOLVER
+from .stepping import contact_frequencies, step_factor
+
+
+@eqx.filter_jit
+def lane_frequencies(stacked):
+    """The largest linearised contact frequency of each lane, rad/s."""
+    return jax.vmap(lambda s: jnp.max(contact_frequencies(s)))(stacked)
+
+
+def _max_frequency(stacked):
+    return jnp.max(lane_frequencies(stacked))
+
+
+def choose_dt_batch(stacked: Setup, factor: float | None = None, *, solver=DEFAULT_SOLVER) -> float:
+    """One step for all lanes: `factor / omega_max` over the batch, s
+    (`factor` defaults to the solver's step factor, as in `choose_dt`)."""
+    factor = step_factor(solver) if factor is None else factor
+    return factor / float(_max_frequency(stacked))
+
+
+@eqx.filter_jit
+def _solve_lanes(stacked, cfg):
+    return jax.vmap(solve_setup, in_axes=(0, None))(stacked, cfg)
+
+
+def simulate_batch(setup: Setup, values: dict, t_end, *, dt=None, throw: bool = False, **options):
+    """Run `setup` once per lane of the named parameter arrays (zipped), as one
+    vmapped program. Failed lanes are marked in `Solution.result`, the others
+    are kept; `throw=True` raises if any lane failed.
+
+    Args:
+        setup: the base set-up.
+        values: {parameter name: array of lane values} (`jaxgran.model.params`).
+        t_end, dt and options: as for `jaxgran.simulate`; the default dt is the
+            smallest that any lane needs.
+    """
+    stacked = stack(setup, values)
+    if dt is None:
+        dt = choose_dt_batch(stacked, solver=options.get("solver", DEFAULT_SOLVER))
+    cfg = make_config(lane(stacked, 0), t_end, dt=dt, damped=has_damping(stacked), **options)
+    sol = wrap(stacked, cfg, *_solve_lanes(stacked, cfg))
+    code = np.asarray(sol.result_code)
+    if throw and np.any(code != 0):
+        bad = np.flatnonzero(code != 0)
+        raise SolverError(f"{bad.size} lane(s) failed: {result_message(code)}; lanes {bad[:10].tolist()}")
+    return sol

@@ -1,0 +1,270 @@
+"""What a simulation returns: result codes, the registry of saved fields, and
+the `Solution` with its read-outs."""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+from collections.abc import Callable
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array
+
+from ..model import energy
+from .._checks import is_concrete
+from ..model.chain import Setup
+
+
+class Result(eqx.Enumeration):
+    """Outcome of a simulation (one per lane in a batch), with its message.
+
+    `int(code)` values in saved results and sweeps are the positions below
+    (success = 0); `result_message(code)` turns them back into messages.
+    """
+
+    success = "success"
+    max_steps = "the solver reached max_steps before t_end"
+    nonfinite = "the state became non-finite (NaN or inf): the step is too large or the input is bad"
+    solver_failed = "the diffrax solver failed (step size underflow or internal error)"
+    energy_drift = "|energy_error| exceeded energy_tol: the step is too large for this impact"
+
+
+def result_code(item) -> np.ndarray | Array:
+    """The integer code(s) of a `Result` item (an array for a batch)."""
+    return item._value
+
+
+def result_message(code) -> str:
+    """Messages of integer result code(s), '; '-joined over distinct codes."""
+    messages = Result._index_to_message
+    out = []
+    for c in np.unique(np.asarray(code)):
+        out.append(messages[int(c)] if 0 <= int(c) < len(messages) else f"unknown result code {int(c)}")
+    return "; ".join(out)
+
+
+SUCCESS = int(result_code(Result.success))
+
+
+class SolverError(RuntimeError):
+    """Raised by `simulate(..., throw=True)` when the integration failed."""
+
+
+# ---- the saved fields ---------------------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True)
+class SaveContext:
+    """What the field functions may use besides the state (built once per solve)."""
+
+    group_matrix: np.ndarray
+    H0: Array
+    E_in: Array
+
+
+@dataclasses.dataclass(frozen=True)
+class Field:
+    """A quantity saved at every save time.
+
+    Attributes:
+        name: its key in `Solution.fields` and its attribute on `Solution`.
+        unit: SI unit.
+        size: number of columns for a set-up (its shape per save is (size,),
+            or () when `size` returns None).
+        fn: `fn(dyn, u, v, w, ctx) -> array`, traceable; w is the dissipated
+            work of a damped run's state (u, v, W), summed over the bodies,
+            and None for an undamped run.
+        doc: one line.
+    """
+
+    name: str
+    unit: str
+    size: Callable[[Setup], int | None]
+    fn: Callable
+    doc: str
+
+
+def _segment_energy(dyn, u, v, w, ctx):
+    parts = jnp.concatenate([dyn.body_excess_energy(u, v), dyn.contact_excess_energy(u)])
+    return ctx.group_matrix @ parts
+
+
+def _energy_error(dyn, u, v, w, ctx):
+    scale = jnp.where(ctx.E_in > 0, ctx.E_in, 1.0)
+    change = dyn.hamiltonian(u, v) - ctx.H0
+    if w is not None:  # (an undamped run adds nothing, so its numbers stay as they were)
+        change = change + w
+    return change / scale
+
+
+def _dissipated(dyn, u, v, w, ctx):
+    return jnp.zeros_like(ctx.H0) if w is None else w
+
+
+_FIELDS = (
+    Field("u", "m", lambda s: s.n_bodies, lambda d, u, v, w, c: u, "displacement of each body"),
+    Field("v", "m/s", lambda s: s.n_bodies, lambda d, u, v, w, c: v, "velocity of each body"),
+    Field("contact_force", "N", lambda s: s.n_contacts, lambda d, u, v, w, c: d.contact_force(u),
+          "elastic force of each contact, compression positive"),
+    Field("gauge", "N", lambda s: s.n_beads, lambda d, u, v, w, c: d.gauge(u),
+          "gauge reading of each bead (mean of its two contact forces); read with Solution.gauge_at"),
+    Field("ke", "J", lambda s: s.n_bodies, lambda d, u, v, w, c: d.kinetic_energy(v),
+          "kinetic energy of each body"),
+    Field("contact_energy", "J", lambda s: s.n_contacts, lambda d, u, v, w, c: d.contact_excess_energy(u),
+          "excess energy e_c of each contact"),
+    Field("segment_energy", "J", lambda s: len(energy.energy_groups(s)[0]), _segment_energy,
+          "energy of each group (striker, segments, inter-segment contacts)"),
+    Field("energy_error", "1", lambda s: None, _energy_error, "(H(t) + W(t) - H(0)) / E_in, W = dissipated"),
+    Field("dissipated", "J", lambda s: None, _dissipated,
+          "work W(t) done by the dissipative forces so far (>= 0; 0 without dissipation)"),
+)
+
+FIELD_REGISTRY: dict[str, Field] = {f.name: f for f in _FIELDS}
+FIELDS = tuple(FIELD_REGISTRY)
+FIELD_UNITS = {"t": "s"} | {f.name: f.unit for f in _FIELDS}
+
+
+def check_fields(fields) -> tuple[str, ...]:
+    """Validate field names (in registry order, duplicates dropped)."""
+    fields = FIELDS if fields is None else ((fields,) if isinstance(fields, str) else tuple(fields))
+    unknown = [f for f in fields if f not in FIELD_REGISTRY]
+    if unknown or not fields:
+        raise ValueError(f"fields: unknown or empty {unknown or fields!r}; valid: {', '.join(FIELDS)}")
+    return tuple(f for f in FIELDS if f in fields)
+
+
+def floats_per_save(setup: Setup, fields) -> int:
+    """Number of floats one save of `fields` holds."""
+    return sum(FIELD_REGISTRY[f].size(setup) or 1 for f in fields)
+
+
+def save_fields(dyn, y, fields, ctx: SaveContext) -> dict:
+    """The saved fields of state y = (u, v), or (u, v, W) for a damped run."""
+    u, v = y[0], y[1]
+    w = dyn.dissipated_work(y[2]) if len(y) > 2 else None
+    return {name: FIELD_REGISTRY[name].fn(dyn, u, v, w, ctx) for name in fields}
+
+
+# ---- the solution ---------------------------------------------------------------------
+
+
+@functools.partial(
+    __import__("jax").tree_util.register_dataclass,
+    data_fields=["ts", "fields", "result", "n_steps", "input_energy", "setup"],
+    meta_fields=["dt", "groups", "pilot"],
+)
+@dataclasses.dataclass(frozen=True)
+class Solution:
+    """Outputs of `simulate` at the save times (an immutable pytree).
+
+    A registered frozen dataclass rather than an `eqx.Module`: building a
+    Module, or binding one of its methods, flattens the whole tree (the set-up
+    and every saved field), ~70 us each, which a 1 ms simulation would pay
+    several times over in its read-outs.
+
+    Bodies: 0 = striker, 1..N = beads from the impacted end; contact c joins
+    bodies c and c + 1 (the last is the wall contact, when there is a wall).
+    Every field of `FIELD_REGISTRY` is an attribute (`sol.u`, `sol.gauge`, ...);
+    units: `FIELD_UNITS`. Arrays carry a leading time axis (and, from a
+    sweep, leading batch axes before it).
+
+    Attributes:
+        ts: save times, s.
+        fields: dict of saved arrays, by name (see `FIELDS`).
+        result: `Result` item (batched over lanes).
+        n_steps: diffrax steps taken.
+        input_energy: E_in = striker kinetic energy, J.
+        setup: the simulated `Setup`.
+        dt: fixed step, s (for adaptive solvers, the initial step).
+        groups: names of the `segment_energy` columns (static).
+        pilot: the `jaxgran.integrate.accuracy.PilotReport` that chose `dt` when
+            `simulate` was given `accuracy=` (static), else None.
+    """
+
+    ts: Array
+    fields: dict
+    result: Result
+    n_steps: Array
+    input_energy: Array
+    setup: Setup
+    dt: float
+    groups: tuple[str, ...]
+    pilot: object = None
+
+    def __getattr__(self, name):
+        # the saved fields as attributes; only reached for names that are not attributes
+        if name in FIELD_REGISTRY:
+            return _field(self, name)
+        raise AttributeError(f"{type(self).__name__!r} has no attribute {name!r}")
+
+    @property
+    def t(self):
+        return self.ts
+
+    @property
+    def segment_energy(self) -> dict:
+        """Energy of each group (striker, segments, inter-segment contacts), J."""
+        e = _field(self, "segment_energy")
+        return {g: e[..., i] for i, g in enumerate(self.groups)}
+
+    def gauge_at(self, body: int):
+        """Gauge reading in bead `body` (a body index, 1..N) against time, N:
+        the mean of its two contact forces, static load included."""
+        n = self.setup.n_beads
+        if isinstance(body, bool) or not isinstance(body, (int, np.integer)) or not 1 <= body <= n:
+            raise ValueError(f"gauge_at: body must be a bead's body index in [1, {n}], got {body!r}")
+        return _field(self, "gauge")[..., body - 1]
+
+    def side_energy(self) -> dict:
+        """Energy on each side of the interface, J: 'striker', 'near' (the
+        impacted side, where the reflected energy ends up), 'interface' and
+        'transmitted', and, when the `dissipated` field was saved (it is by
+        default), the work 'dissipated' by the dissipative forces: together
+        they sum to E_in (1 + energy_error) (docs/physics.md, "Energy partition")."""
+        e = _field(self, "segment_energy")
+        out = {side: energy.side_sum(e, self.groups, self.setup, side) for side in energy.SIDES}
+        if "dissipated" in self.fields:
+            out["dissipated"] = self.fields["dissipated"]
+        return out
+
+    def energy_fraction(self, side: str = "near"):
+        """Share of E_in on `side` (see `side_energy`) against time; 'near' is
+        the reflected-energy fraction (exact partition), 'dissipated' the
+        share the dissipative forces have taken."""
+        side = energy.side_name(side, dissipated=True)
+        if side == "dissipated":
+            e = _field(self, "dissipated")
+        else:
+            e = energy.side_sum(_field(self, "segment_energy"), self.groups, self.setup, side)
+        xp = np if is_concrete(self.input_energy) else jnp
+        return e / xp.expand_dims(xp.asarray(self.input_energy), -1)
+
+    def to_xarray(self, run: dict | None = None):
+        """This run as an `xarray.Dataset` (dimensions time, body, bead,
+        contact and group; units in attrs; `jaxgran.io.datasets.solution_dataset`)."""
+        # imported here: datasets and results build on this module
+        from ..io.datasets import solution_dataset
+        from ..io.results import solution_metadata
+
+        return solution_dataset(self, solution_metadata(self, run))
+
+    @property
+    def result_code(self):
+        """Integer result code(s) (`Result`; 0 = success)."""
+        return result_code(self.result)
+
+    @property
+    def ok(self):
+        return self.result == Result.success
+
+    def message(self) -> str:
+        return result_message(np.asarray(self.result_code))
+
+
+def _field(sol: Solution, name: str):
+    fields = object.__getattribute__(sol, "fields")
+    if name not in fields:
+        raise KeyError(f"{name!r} was not saved; pass fields=(..., {name!r}) to simulate")
+    return fields[name]

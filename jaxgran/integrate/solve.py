@@ -1,0 +1,613 @@
+"""Integrating a set-up in time: `simulate`, its run options and the core.
+
+Three layers (as in dynamiqs): `simulate` checks and converts its inputs,
+`solve_setup` is the traceable core for one simulation (jit it, vmap it), and
+the batch and sweep modules vmap the core.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+import sys
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..observe import observables as obs_mod
+from .._checks import check_time, is_concrete
+from ..model._fields import param_specs
+from .accuracy import as_accuracy, choose_step, pilot_lanes, pilot_solver
+from .adjoint import with_discrete_adjoint
+from ..model.chain import Setup
+from ..model.dynamics import ChainDynamics
+from ..model.energy import energy_groups, group_matrix
+from .estimate import LARGE_SECONDS, check_limits, estimate
+from ..io.files import is_terminal, terminal_bar
+from ..observe.observables import MaxEnergyError
+from ..model.params import validate
+from .solution import (
+    FIELDS,
+    SUCCESS,
+    Result,
+    SaveContext,
+    Solution,
+    SolverError,
+    check_fields,
+    result_code,
+    result_message,
+    save_fields,
+)
+from .solvers import DEFAULT_SOLVER, FIXED_STEP, Folding, adaptive_solver, solver_name
+from .stepping import choose_dt
+
+# ---- configuration (static) ------------------------------------------------------
+
+
+def _n_intervals(t_end: float, every: float) -> int:
+    ratio = t_end / every
+    return max(1, round(ratio) if abs(ratio - round(ratio)) < 1e-9 * ratio else math.ceil(ratio))
+
+
+@dataclasses.dataclass(frozen=True)
+class SolveConfig:
+    """Static description of one integration (hashable: part of the compiled program).
+
+    `in_loop`: the observables are reduced as the run goes (`solve_reduced`,
+    fixed-step solvers only); `fields` are then computed at every save and
+    folded in, never saved. Otherwise (`solve_setup`) they are saved.
+    """
+
+    t_end: float
+    save_every: float
+    fields: tuple[str, ...] = FIELDS
+    solver: str = DEFAULT_SOLVER
+    substeps: int = 1
+    rtol: float = 1e-10
+    atol: float = 1e-16
+    dt0: float | None = None
+    max_steps: int = 100_000
+    adjoint: str = "reverse"
+    energy_tol: float | None = 1e-3
+    unroll: int = 2
+    damped: bool = True
+    in_loop: bool = False
+    progress: bool = False
+
+    @property
+    def n_saves(self) -> int:
+        return _n_intervals(self.t_end, self.save_every) + 1
+
+    def save_times(self):
+        """0, s, 2 s, ..., t_end (the last interval may be shorter)."""
+        ts = np.arange(self.n_saves, dtype=float) * self.save_every
+        ts[-1] = self.t_end
+        return ts
+
+    @property
+    def dt(self) -> float:
+        """The fixed step actually taken, s (for adaptive solvers, the initial step)."""
+        return self.save_every / self.substeps if self.solver in FIXED_STEP else float(self.dt0)
+
+
+def has_damping(setup: Setup) -> bool:
+    """False only when every parameter of the dissipative force is concrete
+    and zero in every lane (then the compiled force can leave it out)."""
+    diss = setup.dissipation
+    values = [getattr(diss, name) for name in param_specs(diss)]
+    return not all(is_concrete(x) and not np.any(np.asarray(x) != 0) for x in values)
+
+
+def make_config(
+    setup: Setup,
+    t_end,
+    *,
+    save_every=None,
+    fields=None,
+    dt=None,
+    solver=DEFAULT_SOLVER,
+    rtol: float = 1e-10,
+    atol: float = 1e-16,
+    max_steps: int | None = None,
+    adjoint: str = "reverse",
+    energy_tol: float | None = 1e-3,
+    damped: bool | None = None,
+    memory_limit: float | None = None,
+    in_loop: bool = False,
+) -> SolveConfig:
+    """Check the run options and turn them into a `SolveConfig`.
+
+    `damped` (static) keeps the dissipative force and the dissipated work in
+    the state; by default they are dropped only when every coefficient of
+    `setup.dissipation` is concrete and zero. Batched callers pass it for the
+    whole batch, and derivatives with respect to a dissipation coefficient
+    need True. `in_loop` (static): see `SolveConfig`; a fixed-step solver only.
+
+    Limits, checked here before anything is traced or compiled
+    (`jaxgran.integrate.estimate`): a fixed-step run of more than `max_steps` steps
+    (default `MAX_FIXED_STEPS`, 1e9) is refused, and one
+    whose saved fields would exceed `memory_limit` bytes (default
+    `MEMORY_LIMIT`, 4 GB) is refused; the message says what to change.
+    """
+    t_end = check_time("t_end", t_end)
+    save_every = t_end / 1000 if save_every is None else check_time("save_every", save_every)
+    if save_every > t_end * (1 + 1e-12):
+        raise ValueError(f"save_every must be <= t_end ({t_end!r} s), got {save_every!r}")
+    fields = check_fields(fields)
+    solver = solver_name(solver)
+    if in_loop and solver not in FIXED_STEP:
+        raise ValueError(f"in_loop needs a fixed-step solver ({', '.join(FIXED_STEP)}): the reductions fold in "
+                         f"the saves, which only fixed steps land on; got solver={solver!r}")
+    if adjoint not in ("reverse", "forward"):
+        raise ValueError(f"adjoint must be 'reverse' or 'forward', got {adjoint!r}")
+    if energy_tol is not None and not energy_tol > 0:
+        raise ValueError(f"energy_tol must be > 0 or None, got {energy_tol!r}")
+    if max_steps is not None and (isinstance(max_steps, bool) or not isinstance(max_steps, (int, np.integer))
+                                  or max_steps < 1):
+        raise ValueError(f"max_steps must be a positive integer, got {max_steps!r}")
+    h = choose_dt(setup, solver=solver) if dt is None else check_time("dt", dt)
+    damped = has_damping(setup) if damped is None else bool(damped)
+    n_saves = _n_intervals(t_end, save_every) + 1
+    if solver in FIXED_STEP:
+        if dt is not None and h > save_every * (1 + 1e-9):
+            # the step would be cut to save_every without a word: the run would not be the one asked
+            raise ValueError(f"dt = {h!r} s exceeds save_every = {save_every!r} s: a fixed step must fit in a save "
+                             "interval (the step is rounded down to divide it); lower dt or raise save_every")
+        substeps = max(1, int(math.ceil(save_every / h - 1e-9)))
+        # diffrax's steps are save intervals here; max_steps bounds the fixed steps (check_limits)
+        cfg = SolveConfig(
+            t_end, save_every, fields, solver, substeps, rtol, atol, None, n_saves + 1, adjoint, energy_tol,
+            damped=damped,
+        )
+    else:
+        if not (rtol > 0 and atol > 0):
+            raise ValueError(f"rtol and atol must be > 0, got rtol={rtol!r}, atol={atol!r}")
+        steps = 100_000 if max_steps is None else int(max_steps)
+        cfg = SolveConfig(t_end, save_every, fields, solver, 1, rtol, atol, h, steps, adjoint, energy_tol,
+                          damped=damped)
+    if in_loop:
+        cfg = dataclasses.replace(cfg, in_loop=True)
+    if memory_limit is not None and not (isinstance(memory_limit, (int, float)) and memory_limit > 0):
+        raise ValueError(f"memory_limit must be a positive number of bytes, got {memory_limit!r}")
+    check_limits(setup, cfg, max_steps=max_steps, memory_limit=memory_limit)
+    return cfg
+
+
+# ---- core -------------------------------------------------------------------------
+
+
+def _vector_field(t, y, dyn: ChainDynamics):
+    return dyn.vector_field(t, y)
+
+
+def _splitting_field(t, y, dyn: ChainDynamics):
+    return dyn.splitting_field(t, y)
+
+
+def _folding_field(t, state, dyn: ChainDynamics):
+    """The field of (chain state, carry) under `solvers.Folding`: the carry does not move."""
+    y, carry = state
+    return dyn.splitting_field(t, y), jax.tree_util.tree_map(jnp.zeros_like, carry)
+
+
+def solve_setup(setup: Setup, cfg: SolveConfig, substeps=None):
+    """Core: integrate one set-up. Traceable (jit, vmap, jvp, grad).
+
+    `substeps` (fixed-step solvers): a traced number of sub-steps per save
+    interval that overrides `cfg.substeps`, so that one compiled program runs
+    any step (forward mode only: the loop's trip count is then dynamic).
+
+    Returns (fields: dict of arrays with a leading time axis, `Result` item,
+    number of diffrax steps).
+    """
+    dyn = ChainDynamics.from_setup(setup, damped=cfg.damped)
+    # a damped run carries the dissipated work (per body and unit mass, see
+    # jaxgran.integrate.solvers) as a third state component; an undamped one keeps
+    # (u, v), so nothing new enters its computation
+    y0 = (dyn.u0, dyn.v0, jnp.zeros_like(dyn.v0)) if cfg.damped else (dyn.u0, dyn.v0)
+    extra = (dyn.hamiltonian(dyn.u0, dyn.v0), dyn.input_energy())
+    groups = group_matrix(setup)
+    run = functools.partial(_run_frames, cfg, groups, substeps)
+    if uses_discrete_adjoint(cfg, substeps):
+        solve = with_discrete_adjoint(
+            run, splitting=FIXED_STEP[cfg.solver], ts=cfg.save_times(), substeps=cfg.substeps,
+            acceleration=_kick_field, save=lambda d, y, e: save_fields(d, y, cfg.fields, SaveContext(groups, *e)),
+        )
+        out, result, n_steps = solve(dyn, y0, extra)
+    else:
+        out, result, n_steps, _ = run(dyn, y0, extra, False)
+    drift = None
+    if cfg.energy_tol is not None and "energy_error" in cfg.fields:
+        drift = jnp.max(jnp.abs(out["energy_error"])) > cfg.energy_tol
+    code = _result(result, _all_finite(out), drift)
+    return out, code, n_steps
+
+
+def uses_discrete_adjoint(cfg: SolveConfig, substeps=None) -> bool:
+    """Whether reverse-mode derivatives of `solve_setup` under `cfg` take the
+    splitting's discrete adjoint (`jaxgran.integrate.adjoint`): a splitting at a static
+    sub-step count, an undamped run, `adjoint="reverse"`. Otherwise diffrax's
+    `RecursiveCheckpointAdjoint` differentiates the run."""
+    return cfg.adjoint == "reverse" and cfg.solver in FIXED_STEP and not cfg.damped and substeps is None
+
+
+def _kick_field(dyn: ChainDynamics, u):
+    """The kicks' acceleration of an undamped state (autonomous: no t)."""
+    return dyn.splitting_field(0.0, (u, u))[1]
+
+
+def _run_frames(cfg: SolveConfig, groups, substeps, dyn: ChainDynamics, y0, extra, keep_states: bool):
+    """The diffrax run of `solve_setup`: (fields at the saves, diffrax result,
+    number of diffrax steps, the state (u, v) at every save when
+    `keep_states`, else None). `extra` = (H0, E_in) of the `SaveContext`."""
+    ctx = SaveContext(groups, *extra)
+    ts = jnp.asarray(cfg.save_times())
+
+    def save_fn(t, y, args):
+        if cfg.progress:
+            # one host call per save interval, not per step, and only when asked (`simulate(progress=)`)
+            jax.debug.callback(_progress_tick, t)
+        fields = save_fields(args, y, cfg.fields, ctx)
+        return (fields, (y[0], y[1])) if keep_states else fields
+
+    if cfg.solver in FIXED_STEP:
+        solver = FIXED_STEP[cfg.solver](substeps=cfg.substeps, unroll=cfg.unroll, traced_substeps=substeps)
+        controller = diffrax.StepTo(ts=ts)
+        dt0 = None
+        field = _splitting_field
+    else:
+        solver = adaptive_solver(cfg.solver)
+        controller = diffrax.PIDController(rtol=cfg.rtol, atol=cfg.atol)
+        dt0 = cfg.dt0
+        field = _vector_field
+    sol = diffrax.diffeqsolve(
+        diffrax.ODETerm(field),
+        solver,
+        t0=0.0,
+        t1=cfg.t_end,
+        dt0=dt0,
+        y0=y0,
+        args=dyn,
+        saveat=diffrax.SaveAt(ts=ts, fn=save_fn),
+        stepsize_controller=controller,
+        max_steps=cfg.max_steps,
+        adjoint=_adjoint(cfg),
+        throw=False,
+    )
+    fields, states = sol.ys if keep_states else (sol.ys, None)
+    return fields, sol.result, sol.stats["num_steps"], states
+
+
+#: The bar a `simulate(progress=True)` run moves (one run at a time: the CLI's and reproduce's).
+_BAR = [None]
+
+
+def _progress_tick(t) -> None:
+    bar = _BAR[0]
+    if bar is not None:
+        bar.update(float(t) - bar.n)
+
+
+def _show_progress(progress, est) -> bool:
+    """progress=None: a bar only for a run estimated to take longer than
+    `jaxgran.integrate.estimate.LARGE_SECONDS`, and only where stderr is a terminal."""
+    if progress is not None:
+        return bool(progress)
+    return est.seconds > LARGE_SECONDS and is_terminal(sys.stderr)
+
+
+def _adjoint(cfg: SolveConfig):
+    if cfg.adjoint == "forward":
+        return diffrax.ForwardMode()
+    # fixed steps (damped runs: undamped ones take jaxgran.integrate.adjoint): one
+    # checkpoint per save interval (max_steps = saves + 1, a few MB), each
+    # recomputed once; adaptive runs keep diffrax's logarithmic default
+    ckpt = cfg.max_steps if cfg.solver in FIXED_STEP else None
+    return diffrax.RecursiveCheckpointAdjoint(checkpoints=ckpt)
+
+
+def _all_finite(tree):
+    return jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in jax.tree_util.tree_leaves(tree)]))
+
+
+def _result(diffrax_result, finite, drift):
+    """The `Result` of a run: diffrax's outcome, then non-finite values, then
+    energy drift (`drift`: whether max |energy_error| > energy_tol, or None)."""
+    code = Result.where(
+        diffrax_result == diffrax.RESULTS.successful,
+        Result.success,
+        Result.where(diffrax_result == diffrax.RESULTS.max_steps_reached, Result.max_steps, Result.solver_failed),
+    )
+    code = Result.where((code == Result.success) & ~finite, Result.nonfinite, code)
+    if drift is not None:
+        code = Result.where((code == Result.success) & drift, Result.energy_drift, code)
+    return code
+
+
+def solve_reduced(setup: Setup, cfg: SolveConfig, observables):
+    """Core of the in-loop path: integrate one set-up and reduce `observables`
+    ((label, Observable) pairs, each `reducible`) as the run goes. Traceable
+    (jit, vmap, jvp with `cfg.adjoint="forward"`); a fixed-step `cfg`.
+
+    The state is (chain state, carry) under `solvers.Folding`: after each
+    `StepTo` step, which ends at a save time, the fields of `cfg.fields` are
+    computed (`save_fields`, as `solve_setup` saves them) and each
+    observable's `reduce_update` folds them into its carry; nothing else is
+    kept. The result codes are those of `solve_setup`: non-finite fields at
+    any save, or a non-finite final state or carry, flag the lane; with
+    `energy_tol`, a running max |energy_error| (`MaxEnergyError`) flags the drift.
+
+    Returns ({label: value}, `Result` item, number of diffrax steps).
+    """
+    if cfg.solver not in FIXED_STEP:
+        raise ValueError(f"solve_reduced needs a fixed-step solver ({', '.join(FIXED_STEP)}), got {cfg.solver!r}")
+    dyn = ChainDynamics.from_setup(setup, damped=cfg.damped)
+    y0 = (dyn.u0, dyn.v0, jnp.zeros_like(dyn.v0)) if cfg.damped else (dyn.u0, dyn.v0)
+    ctx = SaveContext(group_matrix(setup), dyn.hamiltonian(dyn.u0, dyn.v0), dyn.input_energy())
+    ts = cfg.save_times()
+    reducers = tuple(o for _, o in observables)
+    check_drift = cfg.energy_tol is not None and "energy_error" in cfg.fields
+    if check_drift:
+        reducers += (MaxEnergyError(),)
+
+    def sample_at(y, d):
+        sample = save_fields(d, y, cfg.fields, ctx)
+        return sample, _all_finite(sample).astype(float)
+
+    sample, finite = sample_at(y0, dyn)
+    carry0 = (finite, tuple(o.reduce_init(setup, ts[0], sample) for o in reducers))
+
+    def fold(carry, t, y, d):
+        sample, finite = sample_at(y, d)
+        return carry[0] * finite, tuple(o.reduce_update(setup, c, t, sample) for o, c in zip(reducers, carry[1]))
+
+    solver = FIXED_STEP[cfg.solver](substeps=cfg.substeps, unroll=cfg.unroll)
+    sol = diffrax.diffeqsolve(
+        diffrax.ODETerm(_folding_field),
+        Folding(solver, fold),
+        t0=0.0,
+        t1=cfg.t_end,
+        dt0=None,
+        y0=(y0, carry0),
+        args=dyn,
+        saveat=diffrax.SaveAt(t1=True),
+        stepsize_controller=diffrax.StepTo(ts=jnp.asarray(ts)),
+        max_steps=cfg.max_steps,
+        adjoint=_adjoint(cfg),
+        throw=False,
+    )
+    y1, (finite, carries) = jax.tree_util.tree_map(lambda x: x[0], sol.ys)
+    values = tuple(o.reduce_finish(setup, c) for o, c in zip(reducers, carries))
+    finite = (finite > 0) & _all_finite((y1, carries))
+    drift = values[-1] > cfg.energy_tol if check_drift else None
+    code = _result(sol.result, finite, drift)
+    return {label: v for (label, _), v in zip(observables, values)}, code, sol.stats["num_steps"]
+
+
+# jax.jit rather than eqx.filter_jit: every leaf of a Setup is an array and the
+# config is hashable, and jax.jit's C++ dispatch saves ~0.1 ms per call.
+_solve_jit = jax.jit(solve_setup, static_argnums=1)
+
+
+def wrap(setup: Setup, cfg: SolveConfig, fields, result, n_steps) -> Solution:
+    """The `Solution` of what `solve_setup` returned for `setup` (one lane or a
+    stacked batch) under `cfg`. E_in = m_s v^2 / 2 of the striker."""
+    m, v = setup.striker.mass, setup.striker.velocity
+    # numpy for concrete values: eager jax ops on scalars cost ~20 us each
+    xp = np if is_concrete(m) and is_concrete(v) else jnp
+    return Solution(
+        ts=xp.asarray(cfg.save_times()),
+        fields=fields,
+        result=result,
+        n_steps=n_steps,
+        input_energy=0.5 * xp.asarray(m) * xp.asarray(v) ** 2,
+        setup=setup,
+        dt=cfg.dt,
+        groups=energy_groups(setup)[0],
+    )
+
+
+def observe(setup: Setup, cfg: SolveConfig, observables: tuple, substeps=None):
+    """Core of a sweep's lane: solve one set-up and reduce it to observables
+    ((label, Observable) pairs) -> ({label: value}, integer result code), a
+    non-finite value marking the lane `Result.nonfinite`. The reductions run
+    in the time loop (`solve_reduced`) when `cfg.in_loop`, else on the saved
+    frames; `substeps` (frames only) as for `solve_setup`."""
+    if cfg.in_loop:
+        if substeps is not None:
+            raise ValueError("a traced sub-step count needs the frames path (cfg.in_loop=False)")
+        values, result, _ = solve_reduced(setup, cfg, observables)
+    else:
+        sol = wrap(setup, cfg, *solve_setup(setup, cfg, substeps))
+        values, result = {label: o(sol) for label, o in observables}, sol.result
+    code = result_code(result)
+    values = {label: jnp.asarray(v, dtype=float) for label, v in values.items()}
+    finite = jnp.all(jnp.stack([jnp.all(jnp.isfinite(v)) for v in values.values()]))
+    return values, jnp.where((code == SUCCESS) & ~finite, result_code(Result.nonfinite), code)
+
+
+def over_lanes(run, devices: tuple):
+    """`run` (arguments and results with a leading lane axis) compiled for
+    `devices`: sharded over them along the lanes when there are several (the
+    lane count a multiple of theirs), else with its arguments put on the one
+    device (without that the program runs on JAX's default device)."""
+    if len(devices) > 1:
+        from jax.sharding import Mesh
+        from jax.sharding import PartitionSpec as P
+
+        mesh = Mesh(np.asarray(devices), ("lanes",))
+        return eqx.filter_jit(jax.shard_map(run, mesh=mesh, in_specs=P("lanes"), out_specs=P("lanes"),
+                                            check_vma=False))
+    compiled = eqx.filter_jit(run)
+    return lambda *args: compiled(*jax.device_put(args, devices[0]))
+
+
+@functools.lru_cache(maxsize=8)
+def _observe_lanes(cfg, observables: tuple, devices: tuple):
+    """The pilot's program: lanes with their own traced sub-step counts,
+    vmapped, over `devices` (`over_lanes`)."""
+    def run(stacked, substeps):
+        return jax.vmap(lambda s, n: observe(s, cfg, observables, n))(stacked, substeps)
+
+    return over_lanes(run, devices)
+
+
+def value_pilot(stacked: Setup, observables: tuple, t_end, *, save_every, fields, solver, energy_tol, accuracy,
+                damped: bool, devices=None):
+    """The `jaxgran.integrate.accuracy` pilot for the values of `observables` over the
+    lanes of `stacked` (every leaf with a leading lane axis) -> PilotReport.
+    `devices`: local devices to shard the pilot's lanes over (default: this
+    process's first local device; in a multi-process run `jax.devices()[0]`
+    may belong to another process)."""
+    from .batch import choose_dt_batch, lane_frequencies
+    from ..model.params import lane
+
+    splitting = pilot_solver(solver)
+    name = splitting.name
+    idx = pilot_lanes(stacked, accuracy.lanes, extra=np.argmax(np.asarray(lane_frequencies(stacked))))
+    # numpy on the host: a dispatched JAX gather per leaf costs ~1 ms, ~50 ms for fig2's leaves
+    sub = jax.tree_util.tree_map(lambda x: np.asarray(x)[idx], stacked)
+    # the program's own step is irrelevant: each lane takes its traced sub-step count
+    cfg = make_config(lane(sub, 0), t_end, save_every=save_every, fields=fields, dt=save_every, solver=name,
+                      energy_tol=energy_tol, damped=damped)
+    devices = tuple(devices) if devices else (jax.local_devices()[0],)
+    fn = _observe_lanes(cfg, tuple(observables), devices)
+
+    def program(lanes, substeps):
+        m = len(substeps)
+        pad = -m % len(devices)  # repeats of the last lane, dropped from the outputs
+        if pad:
+            take = np.concatenate([np.arange(m), np.full(pad, m - 1)])
+            lanes = jax.tree_util.tree_map(lambda x: np.asarray(x)[take], lanes)
+            substeps = np.asarray(substeps)[take]
+        values, code = fn(lanes, substeps)
+        values = {k: np.asarray(v)[:m] for k, v in values.items()}
+        return values, np.asarray(code)[:m] == SUCCESS
+
+    return choose_step(program, sub, idx,
+                       save_every=save_every, largest=accuracy.coarsest * choose_dt_batch(sub, solver=name),
+                       accuracy=accuracy, order=splitting.splitting_order)
+
+
+def check_result(sol: Solution) -> Solution:
+    """Raise `SolverError` if a concrete solution failed; under a trace, attach
+    a runtime error instead."""
+    code = sol.result_code
+    if is_concrete(code):
+        if np.any(np.asarray(code) != 0):
+            raise SolverError(f"simulation failed: {result_message(code)} (result={np.asarray(code)})")
+        return sol
+    ys = eqx.error_if(sol.fields, code != 0, "jaxgran simulation failed (see Result codes)")
+    return eqx.tree_at(lambda s: s.fields, sol, ys)
+
+
+def simulate(
+    setup: Setup,
+    t_end,
+    *,
+    save_every=None,
+    fields=None,
+    dt=None,
+    solver=DEFAULT_SOLVER,
+    rtol: float = 1e-10,
+    atol: float = 1e-16,
+    max_steps: int | None = None,
+    adjoint: str = "reverse",
+    energy_tol: float | None = 1e-3,
+    throw: bool = True,
+    memory_limit: float | None = None,
+    accuracy=None,
+    accuracy_of=None,
+    progress: bool | None = False,
+) -> Solution:
+    """Integrate `setup` from t = 0 to `t_end` seconds.
+
+    Args:
+        setup: the column (`Setup`).
+        t_end: end time, s.
+        save_every: save interval, s (default t_end / 1000).
+        fields: names from `FIELDS` to save (default all).
+        dt: fixed step, s (default `choose_dt(setup, solver=solver)`; rounded
+            down so that it divides `save_every`). For adaptive solvers, the
+            initial step.
+        solver: a fixed-step symplectic splitting, "pefrl" (fourth order, the
+            default) or "verlet" (second order), or a diffrax adaptive solver
+            "tsit5", "dopri5", "dopri8" with a PID controller (rtol, atol); a
+            name, or an instance such as `jaxgran.PEFRL()`.
+        max_steps: diffrax step limit (adaptive solvers; default 100 000;
+            a run that reaches it fails with `Result.max_steps`). For
+            fixed-step solvers the step count is known before the run: one
+            that needs more than max_steps steps (default
+            `jaxgran.integrate.estimate.MAX_FIXED_STEPS`, 1e9) is refused before any
+            work; pass a larger max_steps to allow it.
+        adjoint: "reverse" (for `jax.grad`) or "forward" (for `jax.jvp`/`jacfwd`).
+        energy_tol: flag the run when |energy_error| exceeds it (None: never).
+        throw: raise `SolverError` on failure; with False, inspect `Solution.result`.
+        memory_limit: the most bytes the saved fields may take (default
+            `jaxgran.integrate.estimate.MEMORY_LIMIT`, 4 GB); a run beyond it is refused
+            before it starts. `jaxgran.integrate.estimate.estimate` says what a run costs.
+        accuracy: an absolute tolerance (or a `jaxgran.Accuracy`) on each
+            observable of `accuracy_of`: the step is then the largest that a
+            short pilot estimates to meet it (`jaxgran.integrate.accuracy`), and
+            `Solution.pilot` says what it measured. Not with `dt`; fixed-step
+            solvers only. None (default): `choose_dt`.
+        accuracy_of: the observables (names or `Observable`s) the tolerance
+            applies to; default: the final energy fractions on the near
+            (reflected) and transmitted sides.
+        progress: a tqdm bar on stderr in simulated time (us), moved once per
+            save interval by a host callback (so off by default: the callback
+            costs a little every save and is compiled into the run). None: a
+            bar only for a run estimated to take over
+            `jaxgran.integrate.estimate.LARGE_SECONDS` when stderr is a terminal (what
+            the CLI does).
+
+    Returns:
+        A `Solution`.
+    """
+    validate(setup)
+    acc = as_accuracy(accuracy, dt)
+    pilot = None
+    if acc is None and accuracy_of is not None:
+        raise ValueError("accuracy_of= names what accuracy= applies to; give accuracy= too")
+    if acc is not None:
+        t_end = check_time("t_end", t_end)
+        pairs = obs_mod.resolve_many(DEFAULT_ACCURACY_OF if accuracy_of is None else accuracy_of)
+        obs_mod.check_covered(pairs, setup, t_end)
+        every = t_end / 1000 if save_every is None else check_time("save_every", save_every)
+        needed = tuple(f for f in FIELDS if any(f in o.fields for _, o in pairs) or f == "energy_error")
+        one = jax.tree_util.tree_map(lambda x: jnp.asarray(x)[None], setup)
+        pilot = value_pilot(one, pairs, t_end, save_every=every, fields=needed, solver=solver,
+                            energy_tol=energy_tol, accuracy=acc, damped=has_damping(setup))
+        dt = pilot.dt
+    cfg = make_config(
+        setup, t_end, save_every=save_every, fields=fields, dt=dt, solver=solver, rtol=rtol, atol=atol,
+        max_steps=max_steps, adjoint=adjoint, energy_tol=energy_tol, memory_limit=memory_limit,
+    )
+    if progress is not False and _show_progress(progress, estimate(setup, cfg)):
+        cfg = dataclasses.replace(cfg, progress=True)
+        with terminal_bar(total=cfg.t_end, desc="simulate", unit="s", unit_scale=True,
+                          bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.3g}/{total:.3g} s [{elapsed}<{remaining}]") as bar:
+            _BAR[0] = bar
+            try:
+                sol = wrap(setup, cfg, *jax.block_until_ready(_solve_jit(setup, cfg)))
+                bar.update(cfg.t_end - bar.n)
+            finally:
+                _BAR[0] = None
+    else:
+        sol = wrap(setup, cfg, *_solve_jit(setup, cfg))
+    if pilot is not None:
+        sol = dataclasses.replace(sol, pilot=pilot)
+    return check_result(sol) if throw else sol
+
+
+#: What `simulate(accuracy=)` applies to unless told: the final shares of E_in
+#: on the near (reflected) and transmitted sides.
+DEFAULT_ACCURACY_OF = (obs_mod.EnergyFraction("near"), obs_mod.EnergyFraction("transmitted"))
+
+
+__all__ = ["DEFAULT_ACCURACY_OF", "SolveConfig", "SolverError", "check_result", "has_damping", "make_config",
+           "observe", "over_lanes", "simulate", "solve_reduced", "solve_setup", "value_pilot", "wrap"]

@@ -1,0 +1,82 @@
+"""Turning a `Solution` into files and summaries."""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from .._version import __version__, versions
+from .datasets import solution_dataset, write_netcdf
+from ..model.energy import sides
+from .files import write_npz
+from .scenario import describe
+from ..integrate.solution import FIELD_UNITS, Solution, result_message
+
+
+def solution_metadata(sol: Solution, run: dict | None = None) -> dict:
+    """Every parameter, the run options, the units and the version, as JSON."""
+    return {
+        "jaxgran_version": __version__, "versions": versions(),
+        "setup": describe(sol.setup),
+        "run": dict(run or {}),
+        "dt": sol.dt,
+        "n_steps": int(np.asarray(sol.n_steps)),
+        "result": int(np.asarray(sol.result_code)),
+        "result_message": result_message(sol.result_code),
+        "input_energy": float(np.asarray(sol.input_energy)),
+        "segment_energy_columns": list(sol.groups),
+        "sides": {k: list(v) for k, v in sides(sol.setup).items()},
+        "units": {k: FIELD_UNITS[k] for k in ("t", *sol.fields)} | {"input_energy": "J"},
+        "conventions": (
+            "bodies: 0 = striker, 1..N = beads from the impacted end; contact c joins bodies c and c+1, "
+            "the last is the wall; displacements from the touching zero-field configuration, positive "
+            "toward the wall; compression positive"
+        ),
+    }
+
+
+def save_solution(path, sol: Solution, run: dict | None = None) -> None:
+    """Write `sol` atomically: `.nc` as netCDF4 (an xarray Dataset with
+    dimensions time, body, bead, contact and group, compressed), `.npz` as
+    numpy arrays with a JSON `metadata` entry."""
+    path = str(path)
+    ext = os.path.splitext(path)[1].lower()
+    if ext == ".nc":
+        write_netcdf(path, solution_dataset(sol, solution_metadata(sol, run)))
+    elif ext == ".npz":
+        write_npz(path, {"t": sol.ts, **sol.fields}, solution_metadata(sol, run))
+    else:
+        raise ValueError(f"{path!r}: a run is written as .nc (netCDF4, labelled) or .npz (numpy + JSON); "
+                         f"got extension {ext or '(none)'!r}")
+
+
+def summary(sol: Solution) -> str:
+    """A one-screen text summary: peak gauge forces, energy fractions, energy error."""
+    lines = []
+    setup = sol.setup
+    t = np.asarray(sol.ts)
+    lines.append(
+        f"jaxgran {__version__}: {setup.n_beads} beads, t_end = {t[-1] * 1e6:.1f} us, dt = {sol.dt:.3g} s, "
+        f"{int(np.asarray(sol.n_steps))} diffrax steps, result: {result_message(sol.result_code)}"
+    )
+    lines.append(f"input energy E_in = {float(np.asarray(sol.input_energy)):.4e} J")
+    if "gauge" in sol.fields:
+        g = np.asarray(sol.gauge)
+        dyn = g - g[0]
+        lines.append("peak gauge force (dynamic part = reading - static reading), per segment:")
+        for name, bodies in setup.segment_bodies().items():
+            cols = np.asarray(list(bodies)) - 1
+            j = cols[np.argmax(dyn[:, cols].max(axis=0))]
+            k = np.argmax(dyn[:, j])
+            lines.append(
+                f"  {name:>14}: {dyn[k, j]:9.4f} N at bead {j + 1} ({k and t[k] * 1e6:.1f} us); "
+                f"static {g[0, j]:.4f} N"
+            )
+    if "segment_energy" in sol.fields:
+        lines.append("energy fractions at t_end (exact partition, docs/physics.md; share of E_in):")
+        for side, e in sol.side_energy().items():
+            lines.append(f"  {side:>14}: {float(np.asarray(e)[-1] / np.asarray(sol.input_energy)):9.5f}")
+    if "energy_error" in sol.fields:
+        lines.append(f"max |energy_error| = {np.max(np.abs(np.asarray(sol.energy_error))):.3e}")
+    return "\n".join(lines)

@@ -1,0 +1,307 @@
+"""Measured gauge traces: reading and checking them, and naming the gauges.
+
+File format (docs/physics.md, "Identification from gauge traces"):
+
+- CSV: a header row, then one row per sample. One column is `t`, the time in
+  s; every other column is one gauge, in N, named `SEGMENT:K` or `bead:I`
+  (below). Lines starting with `#` are comments. An empty cell, `nan` or
+  `NaN` is a missing sample (a gap); a column shorter than `t` has empty
+  cells at the end.
+- `.npz`: an array `t` (s) and one 1-D array per gauge (N), named as above.
+  A gauge array may be shorter than `t` (it then covers the first samples)
+  and may hold NaN gaps.
+
+Times must be finite and strictly increasing; they need not coincide with a
+simulation's save times (the model is interpolated, never the data).
+
+Gauge names:
+
+- `SEGMENT:K`: the K-th bead of segment SEGMENT (K = 1, 2, ...), counted from
+  the interface, as the paper counts its gauges: on the near (impacted) side
+  from the segment's end that faces the interface (`steel:1` is the
+  interfacial steel bead), on the transmitted side from its impacted end
+  (`ptfe:1` is the first PTFE bead). Needs a set-up with an interface.
+- `bead:I`: the I-th bead from the impacted end (I = 1..N), i.e. body I.
+
+A gauge reads the mean of the bead's two contact forces, static load
+included (`Solution.gauge_at`; docs/physics.md, "Gauges").
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import math
+import os
+import re
+import zipfile
+from collections.abc import Mapping
+
+import numpy as np
+
+from ..model.chain import Setup
+
+TIME = "t"
+BEAD = "bead"
+
+_GAUGE = re.compile(r"^(?P<seg>[^:\s]+)\s*:\s*(?P<k>[+-]?\d+)$")
+
+
+@dataclasses.dataclass(frozen=True)
+class Traces:
+    """Measured gauge readings.
+
+    Attributes:
+        t: sample times, s, strictly increasing, shape (n,).
+        columns: {gauge name: readings in N, shape (n,), NaN where missing}.
+        source: where they came from (a path), or None.
+    """
+
+    t: np.ndarray
+    columns: dict
+    source: str | None = None
+
+    @property
+    def gauges(self) -> tuple[str, ...]:
+        return tuple(self.columns)
+
+    def samples(self, gauge: str) -> tuple[np.ndarray, np.ndarray]:
+        """(t, reading) of the finite samples of `gauge`."""
+        y = self.columns[gauge]
+        ok = np.isfinite(y)
+        return self.t[ok], y[ok]
+
+    def n_samples(self, gauge: str) -> int:
+        return int(np.count_nonzero(np.isfinite(self.columns[gauge])))
+
+    def __repr__(self) -> str:
+        counts = ", ".join(f"{g}: {self.n_samples(g)}" for g in self.columns)
+        where = f" from {self.source}" if self.source else ""
+        return f"Traces({self.t.size} times in [{self.t[0]:.6g}, {self.t[-1]:.6g}] s{where}; samples {counts})"
+
+
+def _what(source) -> str:
+    return f"{source}: " if source else ""
+
+
+def _column(name) -> str:
+    if not isinstance(name, str):
+        raise ValueError(f"column names are strings (t, or gauges such as steel:8), got {name!r}")
+    return name.strip()
+
+
+def from_columns(columns: Mapping, source: str | None = None) -> Traces:
+    """Check and build `Traces` from {name: 1-D array}: a `t` column (s) and
+    gauge columns (N) no longer than it (padded with NaN at the end)."""
+    where = _what(source)
+    cols = {}
+    for name, values in columns.items():
+        key = _column(name)
+        if key in cols:
+            raise ValueError(f"{where}column {key!r} appears twice")
+        cols[key] = values
+    if TIME not in cols:
+        raise ValueError(f"{where}no time column {TIME!r} (s); columns: {list(cols) or 'none'}")
+    t = _as_1d(where, TIME, cols.pop(TIME))
+    if t.size == 0:
+        raise ValueError(f"{where}the time column {TIME!r} is empty")
+    bad = ~np.isfinite(t)
+    if np.any(bad):
+        i = int(np.argmax(bad))
+        raise ValueError(f"{where}time t must be finite at every sample, got {float(t[i])!r} at sample {i}")
+    steps = np.diff(t)
+    if np.any(steps <= 0):
+        i = int(np.argmax(steps <= 0))
+        raise ValueError(f"{where}times must increase strictly: t[{i}] = {float(t[i])!r} s is followed by "
+                         f"t[{i + 1}] = {float(t[i + 1])!r} s")
+    if not cols:
+        raise ValueError(f"{where}no gauge columns besides {TIME!r}; name them SEGMENT:K or bead:I (in N)")
+    out = {}
+    for name, values in cols.items():
+        parse_gauge_name(name, where)
+        y = _as_1d(where, name, values)
+        if y.size > t.size:
+            raise ValueError(f"{where}gauge column {name!r} has {y.size} values but {TIME!r} has {t.size}: every "
+                             "sample needs a time")
+        if np.any(np.isinf(y)):
+            i = int(np.argmax(np.isinf(y)))
+            raise ValueError(f"{where}gauge column {name!r} holds {float(y[i])!r} at sample {i}: readings must be "
+                             "finite (NaN marks a missing sample)")
+        y = np.concatenate([y, np.full(t.size - y.size, np.nan)])
+        if not np.any(np.isfinite(y)):
+            raise ValueError(f"{where}gauge column {name!r} holds no values")
+        out[name] = y
+    return Traces(t, out, source)
+
+
+def _as_1d(where, name, values) -> np.ndarray:
+    try:
+        a = np.asarray(values, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{where}column {name!r} must hold numbers") from None
+    if a.ndim != 1:
+        raise ValueError(f"{where}column {name!r} must be 1-D, got shape {a.shape}")
+    return a
+
+
+def read_csv(path) -> Traces:
+    """Traces from a CSV file (format in the module doc)."""
+    path = os.fspath(path)
+    try:
+        with open(path, newline="", encoding="utf-8") as f:
+            rows = [(i + 1, row) for i, row in enumerate(csv.reader(f))]
+    except (OSError, UnicodeDecodeError) as e:
+        raise ValueError(f"{path}: cannot read ({e})") from None
+    rows = [(n, r) for n, r in rows if r and any(c.strip() for c in r) and not r[0].lstrip().startswith("#")]
+    if not rows:
+        raise ValueError(f"{path}: no header row (expected t and gauge columns such as steel:8)")
+    (_, header), body = rows[0], rows[1:]
+    names = [_column(h) for h in header]
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        raise ValueError(f"{path}: column(s) {', '.join(map(repr, twice))} appear more than once in the header")
+    width = len(names)
+    values = np.full((len(body), width), np.nan)
+    for j, (line, row) in enumerate(body):
+        if len(row) > width:
+            raise ValueError(f"{path}, line {line}: {len(row)} cells but the header names {width} columns")
+        for k, cell in enumerate(row):
+            cell = cell.strip()
+            if not cell:
+                continue
+            try:
+                values[j, k] = float(cell)
+            except ValueError:
+                raise ValueError(f"{path}, line {line}, column {names[k]!r}: {cell!r} is not a number") from None
+    if TIME in names:
+        k = names.index(TIME)
+        missing = np.isnan(values[:, k])
+        # a ragged tail where t itself ends is no sample; a gap in t inside the data is an error
+        last = len(body) if not np.any(~missing) else int(np.flatnonzero(~missing)[-1]) + 1
+        if np.any(missing[:last]):
+            j = int(np.argmax(missing[:last]))
+            raise ValueError(f"{path}, line {body[j][0]}: no time in column {TIME!r}")
+        if last < len(body) and np.any(np.isfinite(values[last:])):
+            j = last + int(np.argmax(np.any(np.isfinite(values[last:]), axis=1)))
+            raise ValueError(f"{path}, line {body[j][0]}: readings without a time in column {TIME!r}")
+        values = values[:last]
+    return from_columns({n: values[:, k] for k, n in enumerate(names)}, path)
+
+
+def read_npz(path) -> Traces:
+    """Traces from an .npz file of 1-D arrays (format in the module doc)."""
+    path = os.fspath(path)
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            arrays = {k: data[k] for k in data.files}
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as e:
+        raise ValueError(f"{path}: not a readable .npz file ({e})") from None
+    return from_columns(arrays, path)
+
+
+def read_traces(source) -> Traces:
+    """Measured traces from a CSV or .npz path, a {name: array} mapping, or
+    `Traces` (returned as they are). ValueError saying what is wrong: no `t`
+    column, times that do not increase, a gauge column longer than `t`, a
+    malformed gauge name, a cell that is not a number."""
+    if isinstance(source, Traces):
+        return source
+    if isinstance(source, Mapping):
+        return from_columns(source)
+    if isinstance(source, (str, os.PathLike)):
+        ext = os.path.splitext(os.fspath(source))[1].lower()
+        if not os.path.isfile(source):
+            raise ValueError(f"{os.fspath(source)}: no such file")
+        if ext == ".csv":
+            return read_csv(source)
+        if ext == ".npz":
+            return read_npz(source)
+        raise ValueError(f"{os.fspath(source)}: measured traces are read from .csv or .npz files, not "
+                         f"{ext or 'a file without extension'}")
+    raise ValueError(f"data must be a .csv or .npz path, a {{name: array}} mapping or Traces, got "
+                     f"{type(source).__name__}")
+
+
+def write_traces(path, traces) -> None:
+    """Write traces (`Traces` or a {name: array} mapping with `t`) as CSV or
+    .npz, by the extension, atomically; missing samples as empty cells (CSV)
+    or NaN (.npz). Checked as `read_traces` checks them."""
+    tr = read_traces(traces) if not isinstance(traces, Traces) else traces
+    path = os.fspath(path)
+    ext = os.path.splitext(path)[1].lower()
+    if ext == ".npz":
+        from .files import atomic_path
+
+        with atomic_path(path, suffix=".npz") as tmp:
+            with open(tmp, "wb") as f:
+                np.savez(f, t=tr.t, **tr.columns)
+        return
+    if ext != ".csv":
+        raise ValueError(f"{path}: traces are written as .csv or .npz")
+    from .files import write_text
+
+    names = [TIME, *tr.columns]
+    cols = [tr.t, *tr.columns.values()]
+    lines = [",".join(names)]
+    for i in range(tr.t.size):
+        lines.append(",".join("" if not np.isfinite(c[i]) else repr(float(c[i])) for c in cols))
+    write_text(path, "\n".join(lines) + "\n")
+
+
+# ---- gauge names -------------------------------------------------------------------
+
+
+def parse_gauge_name(name: str, where: str = "") -> tuple[str, int]:
+    """(SEGMENT or 'bead', K) of a gauge name; ValueError if malformed."""
+    m = _GAUGE.match(name.strip()) if isinstance(name, str) else None
+    if m is None:
+        raise ValueError(f"{where}gauge name {name!r}: expected SEGMENT:K (the K-th bead of SEGMENT counted from the "
+                         "interface, e.g. steel:8) or bead:I (the I-th bead from the impacted end)")
+    return m["seg"], int(m["k"])
+
+
+def gauge_body(setup: Setup, name: str) -> int:
+    """Body index (1..N) of the bead that gauge `name` sits in (module doc)."""
+    seg, k = parse_gauge_name(name)
+    segments = [s.name for s in setup.segments]
+    if seg == BEAD:
+        if BEAD in segments:
+            raise ValueError(f"gauge {name!r}: a segment is named {BEAD!r}, so bead:I is ambiguous; rename it")
+        if not 1 <= k <= setup.n_beads:
+            raise ValueError(f"gauge {name!r}: I must be in [1, {setup.n_beads}] (beads from the impacted end)")
+        return k
+    if seg not in segments:
+        raise ValueError(f"gauge {name!r}: unknown segment {seg!r}; segments: {', '.join(segments)} "
+                         f"(or bead:I, the I-th bead from the impacted end)")
+    if setup.interface_contact() is None:
+        raise ValueError(f"gauge {name!r}: SEGMENT:K counts from the interface, and this set-up has none; "
+                         "name it bead:I (the I-th bead from the impacted end)")
+    i = segments.index(seg)
+    count = setup.segments[i].count
+    if not 1 <= k <= count:
+        raise ValueError(f"gauge {name!r}: K must be in [1, {count}] for segment {seg!r} (counted from the interface)")
+    # near side: count from the end facing the interface; transmitted side: from the impacted end
+    return setup.bead(seg, k, from_end=i < setup.interface)
+
+
+def gauge_bodies(setup: Setup, names) -> tuple[int, ...]:
+    """Body indices of gauges `names`; refuses two names for one bead."""
+    bodies = {}
+    for name in names:
+        b = gauge_body(setup, name)
+        if b in bodies:
+            raise ValueError(f"gauges {bodies[b]!r} and {name!r} are the same bead (body {b}); give each gauge once")
+        bodies[b] = name
+    return tuple(bodies)
+
+
+def robust_noise(y: np.ndarray) -> float:
+    """A robust estimate of the noise level of a finely sampled reading, N:
+    1.4826 MAD(y_{i+1} - y_i) / sqrt(2). The differences of a smooth signal
+    sampled finely are small, so the median absolute deviation of the
+    differences measures the noise; pulses, a minority of samples, barely move
+    it. Used only to put the fit's tolerances in units of the noise."""
+    if y.size < 3:
+        return math.nan
+    d = np.diff(y)
+    return float(1.4826 * np.median(np.abs(d - np.median(d))) / math.sqrt(2.0))

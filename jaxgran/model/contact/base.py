@@ -1,0 +1,109 @@
+"""The contact-law interface.
+
+A contact law maps the overlap delta of a contact (m, compression positive) to
+its elastic energy and force. A law is *bound* to the contacts of one chain:
+its array leaves hold one coefficient per contact, computed from the pair's
+geometry and materials (`ContactPairs`), so every method is elementwise over
+contacts and differentiable in those coefficients.
+
+To add a law, subclass `AbstractContact` with a `name` (its name in scenario
+files, `[chain] contact = "NAME"`), implement `from_pairs`, `potential`,
+`force`, `stiffness` and `static_overlap`, and, where the generic defaults
+below do not fit, `peak_force` and `impact_time`. Subclasses register
+themselves in `LAWS`. The step choice
+(`jaxgran.integrate.stepping`), the static state, the energy partition and the natural
+time unit (`jaxgran.observe.observables.natural_time`) ask the law; nothing else knows
+its formula. See docs/physics.md, "Contact law".
+"""
+
+from __future__ import annotations
+
+import abc
+from typing import ClassVar, NamedTuple
+
+import equinox as eqx
+import jax.numpy as jnp
+from jaxtyping import Array, Float
+
+
+class ContactPairs(NamedTuple):
+    """What a law may use about the two bodies of each contact (arrays over contacts).
+
+    Attributes:
+        E_star: effective modulus 1 / ((1 - nu1^2)/E1 + (1 - nu2^2)/E2), Pa.
+        R_star: effective radius R1 R2 / (R1 + R2), m (R for a sphere on a flat).
+        m_eff: effective mass m1 m2 / (m1 + m2), kg (the bead's mass at the wall).
+    """
+
+    E_star: Float[Array, " C"]
+    R_star: Float[Array, " C"]
+    m_eff: Float[Array, " C"]
+
+
+LAWS: dict[str, type] = {}
+"""Contact laws by name (every named subclass of `AbstractContact`)."""
+
+
+def register(registry: dict, cls: type, what: str) -> None:
+    """Add `cls` to `registry` under its own `name` (set in its class body),
+    refusing a name another class holds. Called from `__init_subclass__`."""
+    name = cls.__dict__.get("name")
+    if name is None:
+        return
+    if name in registry and registry[name] is not cls:
+        raise ValueError(f"a {what} named {name!r} exists already ({registry[name].__qualname__})")
+    registry[name] = cls
+
+
+class AbstractContact(eqx.Module):
+    """An elastic contact law with zero tensile strength, bound to a chain's contacts.
+
+    Class attribute `name`: the law's name in scenario files and metadata.
+    """
+
+    name: ClassVar[str | None] = None
+
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        register(LAWS, cls, "contact law")
+
+    @classmethod
+    @abc.abstractmethod
+    def from_pairs(cls, pairs: ContactPairs) -> "AbstractContact":
+        """Bind the law to contacts described by `pairs`."""
+
+    @abc.abstractmethod
+    def potential(self, delta):
+        """Elastic energy U(delta) of each contact, J (0 for delta <= 0)."""
+
+    @abc.abstractmethod
+    def force(self, delta):
+        """Contact force F = dU/d delta, N (compression positive, 0 when apart)."""
+
+    @abc.abstractmethod
+    def stiffness(self, delta):
+        """dF/d delta, N/m (the step choice linearises the chain with it)."""
+
+    @abc.abstractmethod
+    def static_overlap(self, force):
+        """The overlap carrying a static compressive `force`, m (0 for force <= 0)."""
+
+    def stiffness_at_force(self, force):
+        """dF/d delta at the overlap that carries `force`, N/m."""
+        return self.stiffness(self.static_overlap(force))
+
+    def peak_force(self, reduced_mass, velocity):
+        """Peak force of a head-on two-body impact at `velocity` (reduced mass
+        `reduced_mass`), N, from energy conservation: U(delta_max) = mu v^2 / 2.
+        Laws without a closed form may override this with a bracketed solve."""
+        raise NotImplementedError(f"{type(self).__name__} does not implement peak_force")
+
+    def impact_time(self, mass, velocity):
+        """The duration scale of an impact of `mass` at `velocity` on this law, s."""
+        raise NotImplementedError(f"{type(self).__name__} does not implement impact_time")
+
+    def __getitem__(self, index):
+        """The law restricted to some contacts (e.g. `law[0]`, the striker contact)."""
+        import jax
+
+        return jax.tree_util.tree_map(lambda x: jnp.asarray(x)[index], self)

@@ -1,0 +1,792 @@
+"""Reduced observables of a solution: energy shares, gauge peaks, arrival times, gaps.
+
+An `Observable` maps the `Solution` of one lane to a scalar, inside a compiled
+sweep or sensitivity, so that only reduced numbers leave it. Observables are
+values: each is an equinox Module whose fields are all static, so two
+observables built from the same arguments compare and hash equal, and a
+compiled program keyed on one (`jax.jit` with it static, `eqx.filter_jit`) is
+reused for the other instead of being traced again. No cache of observables is
+needed, and none is kept.
+
+Types (all take gauges and bodies as a body index int, or as a
+(segment, k, from_end) tuple resolved by `Setup.bead`):
+
+    EnergyFraction(side, window=None, at=None, kinetic=False, time_unit="s")
+    PeakGauge(gauge, dynamic=True)
+    SmoothPeakGauge(gauge, temperature, window=None)
+    ArrivalTime(gauge)
+    ArrivalCentroid(gauge, window, power=2.0)
+    ReflectedPulseRatio(gauge, threshold=0.1)
+    GapOpened(upper, lower)
+    MaxEnergyError()
+    Custom(name, fields, fn, unit="1", reads_until=None)  # a user function
+
+Every observable has `name` (derived from its type and fields, so two
+different observables never share one; a `Custom` carries the name it is
+given), `fields` (the saved fields it reads), `unit` (SI) and
+`t_required(setup)` (the latest time it reads, s, or None when it reads the
+whole run). `Observable(name, fields, fn, unit)` still works: calling the
+abstract base builds a `Custom`.
+
+In-loop form. An observable with `reducible = True` can also be reduced as
+the integration runs, at the same save times, without keeping the frames
+(`jaxgran.integrate.solve.solve_reduced`; a sweep does so by default when it can):
+`reduce_init(setup, t, sample)` gives a carry (a small pytree) at the first
+save, `reduce_update(setup, carry, t, sample)` folds in each later save, and
+`reduce_finish(setup, carry)` gives the value, equal to `__call__` on the
+frames of those saves up to rounding (tests/test_reductions.py: 1e-12). A
+sample is the dict of fields `jaxgran.integrate.solution.save_fields` gives at one save.
+The running forms are in `jaxgran.observe.reductions`. Reducible: EnergyFraction,
+MaxEnergyError, PeakGauge, SmoothPeakGauge, ArrivalCentroid, GapOpened. Not:
+ArrivalTime and ReflectedPulseRatio (which peak counts depends on the largest
+reading, known only at the end) and Custom.
+
+`REGISTRY` holds the named observables the CLI offers; `resolve` and
+`resolve_many` turn registry names or observables into (label, observable)
+pairs, the label being the key of the value in results.
+
+The pure array functions these are built on are in `jaxgran.observe.signals`.
+Times in s, forces in N.
+"""
+
+from __future__ import annotations
+
+import abc
+import math
+import sys
+from collections.abc import Callable, Iterable
+from typing import TYPE_CHECKING, ClassVar
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+
+from . import signals as sig
+from ..model.chain import contact_law
+from ..model.energy import energy_groups, side_bodies, side_name, side_sum
+from .reductions import Interp, LogSumExp, WindowMean
+from .signals import smooth_max, window_mean
+
+__all__ = [
+    "ArrivalCentroid", "ArrivalTime", "Custom", "EnergyFraction", "GapOpened", "MaxEnergyError", "Observable",
+    "PeakGauge", "REGISTRY", "ReflectedPulseRatio", "SmoothPeakGauge", "arrival_centroid", "arrival_time",
+    "energy_fraction", "gap_opened_between", "max_energy_error", "natural_time", "peak_gauge",
+    "reflected_pulse_ratio", "resolve", "resolve_many", "smooth_max", "smooth_peak_gauge", "window_mean",
+]
+
+TIME_UNITS = ("s", "natural")
+
+
+# ---- natural time ------------------------------------------------------------------------
+
+
+def natural_time(setup):
+    """The impact's natural time unit, s: the duration scale of the striker's
+    impact on bead 1, as the striker contact's law states it
+    (`AbstractContact.impact_time`). For Hertz, tau = (m_s / A_0)^(2/5) v^(-1/5)
+    (striker mass m_s, velocity v, striker-contact prefactor A_0); under the
+    self-similarity of pure Hertz chains without gravity (velocity x mu, static
+    forces x mu^(6/5)), time scales as tau. Source: Nesterenko (2001), sec. 1.1;
+    docs/physics.md, "Self-similar scaling"."""
+    law = contact_law(setup)[0]
+    return law.impact_time(setup.striker.mass, setup.striker.velocity)
+
+
+def _latest_natural_time(setup) -> float:
+    """natural_time of a set-up, or the largest over the lanes of a stacked one
+    (`jaxgran.model.params.stack`: every array leaf has a leading lane axis), s."""
+    if jnp.ndim(setup.striker.velocity) == 0:
+        return float(natural_time(setup))
+    return float(jnp.max(eqx.filter_vmap(natural_time)(setup)))
+
+
+# ---- argument normalisation (everything static, hashable, compared by value) -------------
+
+
+def _float(x, what: str) -> float:
+    try:
+        v = float(x)
+    except (TypeError, ValueError):
+        raise TypeError(f"{what} must be a concrete number, got {x!r}") from None
+    if not math.isfinite(v):
+        raise ValueError(f"{what} must be finite, got {x!r}")
+    return v + 0.0  # -0.0 -> 0.0: equal values, one name
+
+
+def _window(window, what: str = "window") -> tuple[float, float]:
+    try:
+        t0, t1 = window
+    except (TypeError, ValueError):
+        raise TypeError(f"{what} must be a pair (t0, t1), got {window!r}") from None
+    t0, t1 = _float(t0, what), _float(t1, what)
+    if not t1 > t0 >= 0:
+        raise ValueError(f"{what} must satisfy 0 <= t0 < t1, got {window!r}")
+    return t0, t1
+
+
+def _body(b, what: str, lowest: int):
+    """A body as an int (>= lowest) or (segment, k, from_end); (segment, k)
+    means from_end=False."""
+    if isinstance(b, (bool, np.bool_)):
+        raise TypeError(f"{what} must be a body index or (segment, k, from_end), got {b!r}")
+    if isinstance(b, (int, np.integer)):
+        if b < lowest:
+            raise ValueError(f"{what} must be a body index >= {lowest}, got {b}")
+        return int(b)
+    if isinstance(b, (tuple, list)) and len(b) in (2, 3) and isinstance(b[0], str):
+        k = b[1]
+        if isinstance(k, (bool, np.bool_)) or not isinstance(k, (int, np.integer)) or k < 1:
+            raise ValueError(f"{what}: k must be an int >= 1, got {k!r}")
+        return (b[0], int(k), bool(b[2]) if len(b) == 3 else False)
+    raise TypeError(f"{what} must be a body index or (segment, k, from_end), got {b!r}")
+
+
+def _gauge(g):
+    return _body(g, "gauge", 1)  # gauges sit in beads 1..N
+
+
+def _body_index(setup, b) -> int:
+    if isinstance(b, int):
+        return b
+    seg, k, from_end = b
+    return setup.bead(seg, k, from_end=from_end)
+
+
+def _label(b) -> str:
+    """'body12' for a body index; 'steel[4]' for the 4th steel bead from the
+    impacted end, 'steel[-4]' for the 4th from the far end."""
+    if isinstance(b, int):
+        return f"body{b}"
+    seg, k, from_end = b
+    return f"{seg}[-{k}]" if from_end else f"{seg}[{k}]"
+
+
+def _num(x: float) -> str:
+    """Shortest exact form of a float: distinct values give distinct names."""
+    return repr(float(x))
+
+
+def _input_energy(setup):
+    """E_in = m_s v^2 / 2, J, as `Solution.input_energy` holds it (`jaxgran.integrate.solve.wrap`)."""
+    return 0.5 * setup.striker.mass * setup.striker.velocity**2
+
+
+def _sample_gauge(setup, sample, gauge):
+    """The reading of `gauge` in one save, as `Solution.gauge_at` reads it at every save."""
+    body = _body_index(setup, gauge)
+    if not 1 <= body <= setup.n_beads:
+        raise ValueError(f"gauge: body must be a bead's body index in [1, {setup.n_beads}], got {body!r}")
+    return sample["gauge"][body - 1]
+
+
+def _warn_stacklevel() -> int:
+    """Stack level of the first frame outside this module and equinox (the
+    user's call), so that a DeprecationWarning is attributed to it."""
+    frame, level = sys._getframe(1), 1
+    here = __file__
+    while frame is not None and (frame.f_code.co_filename == here or "equinox" in frame.f_code.co_filename):
+        frame, level = frame.f_back, level + 1
+    return level
+
+
+# ---- the base type -----------------------------------------------------------------------
+
+
+class _ObservableMeta(type(eqx.Module)):
+    def __call__(cls, *args, **kwargs):
+        # `Observable(name, fields, fn, unit)`, the constructor of earlier
+        # releases, builds a `Custom` (as `pathlib.Path(...)` builds a PosixPath)
+        if cls is Observable:
+            return Custom(*args, **kwargs)
+        return super().__call__(*args, **kwargs)
+
+
+class Observable(eqx.Module, metaclass=_ObservableMeta):
+    """Abstract base: a scalar function of one lane's `Solution`.
+
+    Subclasses are equinox Modules with static fields only (value equality and
+    hashing). Each provides:
+
+        name: label in results, derived from the type and its fields.
+        fields: the saved fields it needs (`jaxgran.FIELDS`).
+        unit: SI unit of the value.
+        t_required(setup): the latest time it reads, s, or None when it reads
+            the whole run (a sweep should refuse t_end < t_required).
+        __call__(sol): the value (traceable).
+
+    Reducible ones (`reducible = True`) also give their in-loop form
+    (`reduce_init`, `reduce_update`, `reduce_finish`; module doc).
+
+    Calling `Observable(name, fields, fn, unit)` itself builds a `Custom`.
+    """
+
+    #: whether `reduce_init`, `reduce_update` and `reduce_finish` are provided
+    reducible: ClassVar[bool] = False
+
+    if TYPE_CHECKING:  # provided by each subclass (a field, a property or a ClassVar)
+        name: str
+        fields: tuple[str, ...]
+        unit: str
+
+    @abc.abstractmethod
+    def __call__(self, sol):
+        """The value for `sol` (one lane)."""
+
+    @abc.abstractmethod
+    def t_required(self, setup) -> float | None:
+        """The latest time read, s, for `setup` (the largest over the lanes of
+        a stacked set-up), or None when the whole run is read."""
+
+    def reduce_init(self, setup, t, sample):
+        """The carry after the first save, at time `t` (in-loop form; traceable)."""
+        raise NotImplementedError(f"{type(self).__name__} has no in-loop form: it reads the whole trace")
+
+    def reduce_update(self, setup, carry, t, sample):
+        """The carry after one more save, at time `t` (after the carry's saves)."""
+        raise NotImplementedError(f"{type(self).__name__} has no in-loop form: it reads the whole trace")
+
+    def reduce_finish(self, setup, carry):
+        """The value from the carry after the last save."""
+        raise NotImplementedError(f"{type(self).__name__} has no in-loop form: it reads the whole trace")
+
+
+class Custom(Observable):
+    """A user function `fn(sol) -> scalar` (traceable) as an observable.
+
+    Attributes:
+        name: label in results (the caller's to keep unique).
+        fields: saved fields `fn` reads.
+        fn: the function (compared by identity: define it once, reuse it).
+        unit: SI unit of the value.
+        reads_until: the latest time `fn` reads, s (None: the whole run).
+    """
+
+    name: str = eqx.field(static=True)
+    fields: tuple[str, ...] = eqx.field(static=True)
+    fn: Callable = eqx.field(static=True)
+    unit: str = eqx.field(static=True)
+    reads_until: float | None = eqx.field(static=True)
+
+    def __init__(self, name: str, fields, fn: Callable, unit: str = "1", reads_until: float | None = None):
+        if not isinstance(name, str) or not name:
+            raise TypeError(f"name must be a non-empty string, got {name!r}")
+        if not callable(fn):
+            raise TypeError(f"fn must be callable, got {fn!r}")
+        self.name = name
+        self.fields = (fields,) if isinstance(fields, str) else tuple(fields)
+        self.fn = fn
+        self.unit = str(unit)
+        self.reads_until = None if reads_until is None else _float(reads_until, "reads_until")
+
+    def __call__(self, sol):
+        return self.fn(sol)
+
+    def t_required(self, setup) -> float | None:
+        return self.reads_until
+
+
+# ---- energy ------------------------------------------------------------------------------
+
+
+class EnergyFraction(Observable):
+    """Share of E_in on `side` ('near' = reflected, 'transmitted', 'interface',
+    'striker', or 'dissipated': the work of the dissipative forces), at time `at`, averaged over `window` (`window_mean`), or, with
+    neither, at the last save. Times are in seconds, or with
+    `time_unit="natural"` in units of `natural_time`. With `kinetic=True`, only
+    the kinetic energy of that side's beads counts.
+
+    Averaging over a window smooths the wiggles that gap opening and closing
+    put into an instantaneous reading as the preload varies, at the cost of
+    blurring features shorter than the window: a wider window gives smoother
+    derivatives and a less sharp switch.
+
+    side="incident" is the former name of "near": accepted, with a
+    DeprecationWarning, and gives an observable equal to the "near" one.
+    """
+
+    side: str = eqx.field(static=True)
+    window: tuple[float, float] | None = eqx.field(static=True)
+    at: float | None = eqx.field(static=True)
+    kinetic: bool = eqx.field(static=True)
+    time_unit: str = eqx.field(static=True)
+
+    unit: ClassVar[str] = "1"
+
+    def __init__(self, side: str = "near", window=None, at=None, kinetic: bool = False, time_unit: str = "s"):
+        side = side_name(side, stacklevel=_warn_stacklevel(), dissipated=True)
+        if time_unit not in TIME_UNITS:
+            raise ValueError(f"time_unit must be 's' or 'natural', got {time_unit!r}")
+        if window is not None and at is not None:
+            raise ValueError("give at most one of window= and at=")
+        if kinetic and side in ("interface", "dissipated"):
+            raise ValueError("kinetic fractions exist for 'near', 'transmitted' and 'striker'")
+        self.side = side
+        self.window = None if window is None else _window(window)
+        if at is not None:
+            at = _float(at, "at")
+            if at < 0:
+                raise ValueError(f"at must be >= 0, got {at!r}")
+        self.at = at
+        self.kinetic = bool(kinetic)
+        self.time_unit = time_unit
+
+    @property
+    def name(self) -> str:
+        u = "s" if self.time_unit == "s" else "tau"
+        if self.at is not None:
+            when = f"at_{_num(self.at)}{u}"
+        elif self.window is not None:
+            when = f"mean_{_num(self.window[0])}_{_num(self.window[1])}{u}"
+        else:
+            when = "final"
+        return f"{'kinetic' if self.kinetic else 'energy'}_fraction_{self.side}_{when}"
+
+    @property
+    def fields(self) -> tuple[str, ...]:
+        if self.side == "dissipated":
+            return ("dissipated",)
+        return ("ke",) if self.kinetic else ("segment_energy",)
+
+    def t_required(self, setup) -> float | None:
+        t = self.at if self.at is not None else (self.window[1] if self.window is not None else None)
+        if t is None or self.time_unit == "s":
+            return t
+        return t * _latest_natural_time(setup)
+
+    def __call__(self, sol):
+        if self.kinetic:
+            idx = jnp.asarray(side_bodies(sol.setup, self.side))
+            series = sol.ke[:, idx].sum(axis=1) / sol.input_energy
+        else:
+            series = sol.energy_fraction(self.side)
+        if self.at is None and self.window is None:
+            return series[-1]
+        scale = natural_time(sol.setup) if self.time_unit == "natural" else 1.0
+        if self.at is not None:
+            return jnp.interp(self.at * scale, sol.ts, series)
+        return window_mean(sol.ts, series, self.window[0] * scale, self.window[1] * scale)
+
+    # in-loop: the same series, one save at a time; the carry is its last value
+    # (final), an `Interp` (at) or a `WindowMean` (window)
+    reducible: ClassVar[bool] = True
+
+    def _share(self, setup, sample):
+        """The series `__call__` reads, at one save."""
+        e_in = _input_energy(setup)
+        if self.kinetic:
+            return sample["ke"][jnp.asarray(side_bodies(setup, self.side))].sum() / e_in
+        if self.side == "dissipated":
+            return sample["dissipated"] / e_in
+        return side_sum(sample["segment_energy"], energy_groups(setup)[0], setup, self.side) / e_in
+
+    def reduce_init(self, setup, t, sample):
+        y = self._share(setup, sample)
+        scale = natural_time(setup) if self.time_unit == "natural" else 1.0
+        if self.at is not None:
+            return Interp.start(self.at * scale, t, y)
+        if self.window is not None:
+            return WindowMean.start(self.window[0] * scale, self.window[1] * scale, t, y)
+        return y
+
+    def reduce_update(self, setup, carry, t, sample):
+        y = self._share(setup, sample)
+        return y if self.at is None and self.window is None else carry.add(t, y)
+
+    def reduce_finish(self, setup, carry):
+        return carry if self.at is None and self.window is None else carry.result()
+
+
+class MaxEnergyError(Observable):
+    """max |energy_error| over the run (relative energy error; docs/physics.md, "Energy error")."""
+
+    name: ClassVar[str] = "max_energy_error"
+    fields: ClassVar[tuple[str, ...]] = ("energy_error",)
+    unit: ClassVar[str] = "1"
+
+    def t_required(self, setup) -> float | None:
+        return None
+
+    def __call__(self, sol):
+        return jnp.max(jnp.abs(sol.energy_error))
+
+    reducible: ClassVar[bool] = True  # a running max
+
+    def reduce_init(self, setup, t, sample):
+        return jnp.abs(sample["energy_error"])
+
+    def reduce_update(self, setup, carry, t, sample):
+        return jnp.maximum(carry, jnp.abs(sample["energy_error"]))
+
+    def reduce_finish(self, setup, carry):
+        return carry
+
+
+# ---- gauges ------------------------------------------------------------------------------
+
+
+class PeakGauge(Observable):
+    """Largest gauge reading in a bead, N: of its dynamic part (reading(t) -
+    reading(0), what a piezo gauge reads) by default, of the whole reading with
+    `dynamic=False`."""
+
+    gauge: int | tuple = eqx.field(static=True)
+    dynamic: bool = eqx.field(static=True)
+
+    fields: ClassVar[tuple[str, ...]] = ("gauge",)
+    unit: ClassVar[str] = "N"
+
+    def __init__(self, gauge, dynamic: bool = True):
+        self.gauge = _gauge(gauge)
+        self.dynamic = bool(dynamic)
+
+    @property
+    def name(self) -> str:
+        return f"peak_gauge_{_label(self.gauge)}{'' if self.dynamic else '_raw'}"
+
+    def t_required(self, setup) -> float | None:
+        return None
+
+    def __call__(self, sol):
+        g = sol.gauge_at(_body_index(sol.setup, self.gauge))
+        return jnp.max(sig.dynamic(g) if self.dynamic else g)
+
+    reducible: ClassVar[bool] = True  # carry: (reading at t = 0, running max)
+
+    def _value(self, g0, g):
+        return g - g0 if self.dynamic else g
+
+    def reduce_init(self, setup, t, sample):
+        g0 = _sample_gauge(setup, sample, self.gauge)
+        return g0, self._value(g0, g0)
+
+    def reduce_update(self, setup, carry, t, sample):
+        g0, top = carry
+        return g0, jnp.maximum(top, self._value(g0, _sample_gauge(setup, sample, self.gauge)))
+
+    def reduce_finish(self, setup, carry):
+        return carry[1]
+
+
+class SmoothPeakGauge(Observable):
+    """`smooth_max` of the dynamic gauge reading in a bead, N, over the whole
+    run or a time `window` (s). `temperature` is in N."""
+
+    gauge: int | tuple = eqx.field(static=True)
+    temperature: float = eqx.field(static=True)
+    window: tuple[float, float] | None = eqx.field(static=True)
+
+    fields: ClassVar[tuple[str, ...]] = ("gauge",)
+    unit: ClassVar[str] = "N"
+
+    def __init__(self, gauge, temperature: float = 0.05, window=None):
+        self.gauge = _gauge(gauge)
+        self.temperature = _float(temperature, "temperature")
+        if not self.temperature > 0:
+            raise ValueError(f"temperature must be > 0, got {temperature!r}")
+        self.window = None if window is None else _window(window)
+
+    @property
+    def name(self) -> str:
+        w = "" if self.window is None else f"_in_{_num(self.window[0])}_{_num(self.window[1])}s"
+        return f"smooth_peak_gauge_{_label(self.gauge)}_T{_num(self.temperature)}{w}"
+
+    def t_required(self, setup) -> float | None:
+        return None if self.window is None else self.window[1]
+
+    def __call__(self, sol):
+        g = sig.dynamic(sol.gauge_at(_body_index(sol.setup, self.gauge)))
+        if self.window is not None:
+            inside = (sol.ts >= self.window[0]) & (sol.ts <= self.window[1])
+            g = jnp.where(inside, g, -1e3 * self.temperature + jnp.min(g))
+        return smooth_max(g, self.temperature)
+
+    # in-loop: a running log-sum-exp of g / T over the saves inside the window;
+    # the saves outside add exp(<= -1000) = 0 to the frames' sum, so they are
+    # left out, but they count in n. The running min gives the frames' value
+    # when no save falls inside. Carry: (g(0), LogSumExp, min g, n).
+    reducible: ClassVar[bool] = True
+
+    def _fold(self, g0, lse, low, n, t, g):
+        x = g - g0
+        inside = True if self.window is None else (t >= self.window[0]) & (t <= self.window[1])
+        return g0, lse.add(x / self.temperature, inside), jnp.minimum(low, x), n + 1
+
+    def reduce_init(self, setup, t, sample):
+        g0 = _sample_gauge(setup, sample, self.gauge)
+        zero = g0 - g0
+        return self._fold(g0, LogSumExp.empty(zero), zero, zero, t, g0)
+
+    def reduce_update(self, setup, carry, t, sample):
+        return self._fold(*carry, t, _sample_gauge(setup, sample, self.gauge))
+
+    def reduce_finish(self, setup, carry):
+        _, lse, low, n = carry
+        T = self.temperature
+        return jnp.where(lse.s > 0, T * (lse.result() - jnp.log(n)), -1e3 * T + low)
+
+
+class ArrivalTime(Observable):
+    """Arrival time of the incident pulse at a gauge (its refined peak,
+    `signals.incident_pulse`), s."""
+
+    gauge: int | tuple = eqx.field(static=True)
+
+    fields: ClassVar[tuple[str, ...]] = ("gauge",)
+    unit: ClassVar[str] = "s"
+
+    def __init__(self, gauge):
+        self.gauge = _gauge(gauge)
+
+    @property
+    def name(self) -> str:
+        return f"arrival_time_{_label(self.gauge)}"
+
+    def t_required(self, setup) -> float | None:
+        return None
+
+    def __call__(self, sol):
+        return sig.incident_pulse(sol.ts, sol.gauge_at(_body_index(sol.setup, self.gauge)))[0]
+
+
+class ArrivalCentroid(Observable):
+    """Arrival time as the centroid sum t w / sum w of the positive dynamic
+    reading within `window` (s), with weights w = max(reading, 0)^power:
+    smooth, unlike the time of a sampled maximum. Higher powers weigh the peak
+    more."""
+
+    gauge: int | tuple = eqx.field(static=True)
+    window: tuple[float, float] = eqx.field(static=True)
+    power: float = eqx.field(static=True)
+
+    fields: ClassVar[tuple[str, ...]] = ("gauge",)
+    unit: ClassVar[str] = "s"
+
+    def __init__(self, gauge, window, power: float = 2.0):
+        self.gauge = _gauge(gauge)
+        self.window = _window(window)
+        self.power = _float(power, "power")
+        if not self.power > 0:
+            raise ValueError(f"power must be > 0, got {power!r}")
+
+    @property
+    def name(self) -> str:
+        w0, w1 = self.window
+        return f"arrival_centroid_{_label(self.gauge)}_{_num(w0)}_{_num(w1)}s_p{_num(self.power)}"
+
+    def t_required(self, setup) -> float | None:
+        return self.window[1]
+
+    def __call__(self, sol):
+        g = sig.dynamic(sol.gauge_at(_body_index(sol.setup, self.gauge)))
+        inside = (sol.ts >= self.window[0]) & (sol.ts <= self.window[1])
+        w = jnp.where(inside, jnp.maximum(g, 0.0), 0.0) ** self.power
+        return jnp.sum(w * sol.ts) / jnp.maximum(jnp.sum(w), 1e-300)
+
+    reducible: ClassVar[bool] = True  # carry: (reading at t = 0, sum w, sum w t)
+
+    def _fold(self, g0, sw, swt, t, g):
+        inside = (t >= self.window[0]) & (t <= self.window[1])
+        w = jnp.where(inside, jnp.maximum(g - g0, 0.0), 0.0) ** self.power
+        return g0, sw + w, swt + w * t
+
+    def reduce_init(self, setup, t, sample):
+        g0 = _sample_gauge(setup, sample, self.gauge)
+        zero = g0 - g0
+        return self._fold(g0, zero, zero, t, g0)
+
+    def reduce_update(self, setup, carry, t, sample):
+        return self._fold(*carry, t, _sample_gauge(setup, sample, self.gauge))
+
+    def reduce_finish(self, setup, carry):
+        _, sw, swt = carry
+        return swt / jnp.maximum(sw, 1e-300)
+
+
+class ReflectedPulseRatio(Observable):
+    """Leading reflected compression pulse at a gauge over the incident
+    amplitude there (`signals.reflected_pulse` with `threshold`); 0 where there
+    is none."""
+
+    gauge: int | tuple = eqx.field(static=True)
+    threshold: float = eqx.field(static=True)
+
+    fields: ClassVar[tuple[str, ...]] = ("gauge",)
+    unit: ClassVar[str] = "1"
+
+    def __init__(self, gauge, threshold: float = 0.1):
+        self.gauge = _gauge(gauge)
+        self.threshold = _float(threshold, "threshold")
+
+    @property
+    def name(self) -> str:
+        return f"reflected_pulse_ratio_{_label(self.gauge)}_above{_num(self.threshold)}"
+
+    def t_required(self, setup) -> float | None:
+        return None
+
+    def __call__(self, sol):
+        g = sol.gauge_at(_body_index(sol.setup, self.gauge))
+        ratio, _, _ = sig.reflected_pulse(sol.ts, g, threshold=self.threshold)
+        return jnp.where(jnp.isnan(ratio), 0.0, ratio)
+
+
+# ---- gaps --------------------------------------------------------------------------------
+
+
+class GapOpened(Observable):
+    """1.0 if bodies `upper` and `lower` (body indices, 0 = striker, or
+    (segment, k, from_end)) ever separate (overlap < 0), else 0.0."""
+
+    upper: int | tuple = eqx.field(static=True)
+    lower: int | tuple = eqx.field(static=True)
+
+    fields: ClassVar[tuple[str, ...]] = ("u",)
+    unit: ClassVar[str] = "1"
+
+    def __init__(self, upper, lower):
+        self.upper = _body(upper, "upper", 0)
+        self.lower = _body(lower, "lower", 0)
+
+    @property
+    def name(self) -> str:
+        return f"gap_opened_{_label(self.upper)}_{_label(self.lower)}"
+
+    def t_required(self, setup) -> float | None:
+        return None
+
+    def __call__(self, sol):
+        i, j = _body_index(sol.setup, self.upper), _body_index(sol.setup, self.lower)
+        return sig.gap_opened(sol.u, i, j)[0].astype(float)
+
+    reducible: ClassVar[bool] = True  # carry: the running min of the overlap
+
+    def _overlap(self, setup, sample):
+        return sample["u"][_body_index(setup, self.upper)] - sample["u"][_body_index(setup, self.lower)]
+
+    def reduce_init(self, setup, t, sample):
+        return self._overlap(setup, sample)
+
+    def reduce_update(self, setup, carry, t, sample):
+        return jnp.minimum(carry, self._overlap(setup, sample))
+
+    def reduce_finish(self, setup, carry):
+        return (carry < 0).astype(float)
+
+
+# ---- constructor functions (the API of earlier releases) ---------------------------------
+
+
+def energy_fraction(side: str = "near", *, at=None, window=(4e-4, 6e-4), kinetic: bool = False,
+                    time_unit: str = "s") -> EnergyFraction:
+    """`EnergyFraction` at time `at`, or else averaged over `window` (default
+    400-600 us, around the paper's 500 us)."""
+    return EnergyFraction(side, window=None if at is not None else window, at=at, kinetic=kinetic,
+                          time_unit=time_unit)
+
+
+def peak_gauge(gauge, *, dynamic_part: bool = True) -> PeakGauge:
+    """`PeakGauge(gauge, dynamic=dynamic_part)`."""
+    return PeakGauge(gauge, dynamic=dynamic_part)
+
+
+def smooth_peak_gauge(gauge, temperature: float = 0.05, *, window=None) -> SmoothPeakGauge:
+    """`SmoothPeakGauge(gauge, temperature, window)`."""
+    return SmoothPeakGauge(gauge, temperature, window)
+
+
+def arrival_centroid(gauge, window, power: float = 2.0) -> ArrivalCentroid:
+    """`ArrivalCentroid(gauge, window, power)`."""
+    return ArrivalCentroid(gauge, window, power)
+
+
+def arrival_time(gauge) -> ArrivalTime:
+    """`ArrivalTime(gauge)`."""
+    return ArrivalTime(gauge)
+
+
+def reflected_pulse_ratio(gauge=("steel", 4, True), threshold: float = 0.1) -> ReflectedPulseRatio:
+    """`ReflectedPulseRatio(gauge, threshold)`."""
+    return ReflectedPulseRatio(gauge, threshold)
+
+
+def gap_opened_between(upper, lower) -> GapOpened:
+    """`GapOpened(upper, lower)`."""
+    return GapOpened(upper, lower)
+
+
+def max_energy_error() -> MaxEnergyError:
+    """`MaxEnergyError()`."""
+    return MaxEnergyError()
+
+
+# ---- registry ----------------------------------------------------------------------------
+
+_W = (4e-4, 6e-4)
+
+#: {registry name: observable}. The CLI offers these by name; a result keeps
+#: the registry name as the label of the value (see `resolve`).
+REGISTRY: dict[str, Observable] = {
+    "reflected_fraction": EnergyFraction("near", window=_W),
+    "transmitted_fraction": EnergyFraction("transmitted", window=_W),
+    "reflected_fraction_500us": EnergyFraction("near", at=5e-4),
+    "reflected_kinetic_fraction": EnergyFraction("near", window=_W, kinetic=True),
+    "transmitted_kinetic_fraction": EnergyFraction("transmitted", window=_W, kinetic=True),
+    "peak_gauge_steel8": PeakGauge(("steel", 8, True)),
+    "peak_gauge_ptfe4": PeakGauge(("ptfe", 4, False)),
+    "reflected_pulse_ratio": ReflectedPulseRatio(("steel", 4, True), 0.1),
+    "arrival_steel4": ArrivalTime(("steel", 4, True)),
+    "arrival_ptfe4": ArrivalTime(("ptfe", 4, False)),
+    "gap_opened_interface": GapOpened(("steel", 2, True), ("steel", 1, True)),
+    "energy_error": MaxEnergyError(),
+    "smooth_peak_gauge_steel4": SmoothPeakGauge(("steel", 4, True), 0.05),
+    "arrival_centroid_ptfe4": ArrivalCentroid(("ptfe", 4, False), (1e-4, 5e-4), 2.0),
+}
+
+
+def resolve(observable) -> tuple[str, Observable]:
+    """(label, observable) for a registry name or an `Observable`.
+
+    A registry name keeps its name as the label (`sweep(..., ["reflected_fraction"])`
+    gives `res.observables["reflected_fraction"]`); an `Observable` is
+    labelled by its `name`. Unknown names raise ValueError listing the valid
+    ones; anything else raises TypeError.
+    """
+    if isinstance(observable, str):
+        try:
+            return observable, REGISTRY[observable]
+        except KeyError:
+            raise ValueError(f"unknown observable {observable!r}; valid: {', '.join(REGISTRY)}") from None
+    if isinstance(observable, Observable):
+        return observable.name, observable
+    raise TypeError(f"observables must be Observable objects or registry names, got {observable!r}")
+
+
+def resolve_many(observables) -> tuple[tuple[str, Observable], ...]:
+    """`resolve` each of `observables` (a sequence, or a single name or
+    observable) -> ((label, observable), ...). Raises ValueError when there
+    are none or two share a label."""
+    if isinstance(observables, (str, Observable)):
+        observables = (observables,)
+    elif not isinstance(observables, Iterable):
+        raise TypeError(f"observables must be registry names or Observable objects, got {observables!r}")
+    pairs = tuple(resolve(o) for o in observables)
+    if not pairs:
+        raise ValueError("observables must not be empty")
+    labels = [label for label, _ in pairs]
+    if len(set(labels)) != len(labels):
+        raise ValueError(f"observable names must be unique, got {labels}")
+    return pairs
+
+
+def check_covered(observables, setup, t_end: float) -> None:
+    """Refuse, before any work, observables ((label, Observable) pairs) that
+    read past `t_end` s: a window or time beyond the end of the run would be
+    read from the last save and give a wrong value without a word. `setup`
+    may be stacked (the latest time over its lanes counts)."""
+    for label, o in observables:
+        t = o.t_required(setup)
+        if t is not None and t > t_end * (1 + 1e-9):
+            raise ValueError(
+                f"observable {label!r} reads the run up to t = {t:.6g} s, but t_end = {t_end:.6g} s: raise "
+                f"t_end to at least {t:.6g} s or choose an earlier window"
+            )

@@ -1,0 +1,3 @@
+"""The reproductions of the papers and the documented design problems."""
+
+from . import design, reproduce

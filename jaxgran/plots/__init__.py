@@ -1,0 +1,3 @@
+"""Figures (matplotlib's Figure API only; no pyplot state)."""
+
+from . import figures, fits

@@ -1,0 +1,1148 @@
+"""Identifying parameters from measured gauge traces: `fit` and `compare_models`.
+
+Least squares on the gauge residuals (docs/physics.md, "Identification from
+gauge traces"). For data points i, of gauge g(i) at time t_i (the data's
+clock) with reading d_i (N),
+
+    r_i(theta) = w_i (m_g(t_i - t0) - d_i),    minimise  sum_i r_i^2,
+
+where m_g is the simulated reading of gauge g (mean of the bead's two contact
+forces, static load included), linearly interpolated between the
+simulation's saves (the model is interpolated, never the data), and t0 is the
+time of the impact on the data's clock (given, or fitted as the parameter
+`t0`). Before the impact (t_i < t0) the chain is at rest and m_g is its static
+reading. w_i = 1 / sigma_g when the noise is given, else the relative weight of
+the gauge over a noise scale s taken from the data (`traces.robust_noise`), so
+that the tolerances below are in units of the noise.
+
+Three layers, as in `jaxgran.integrate.solve`: `fit` and `compare_models` check and
+convert their inputs (`_prepare`); `_evaluate` is the traceable core (one
+simulation with its Jacobian); `_fit_core` runs optimistix's
+Levenberg-Marquardt on it, jitted, and vmapped over candidate set-ups whose
+structures agree.
+
+- Parameters: any scalar entry of the parameter table (`jaxgran.model.params`) and
+  the time offset `t0`. Bounds are a reparametrisation: theta = lo + (hi - lo)
+  sigmoid(z) between two bounds; theta = a + b exp(z) with one bound or for
+  a positive parameter without bounds; theta = theta_start + |theta_start| z
+  otherwise. z starts at 0 (or at the logit of the start), so every z is of
+  order one and LM is well conditioned.
+- Jacobians: forward mode (`jax.jacfwd` through the solve, diffrax
+  `ForwardMode`): one solve carries the primal and one tangent per set-up
+  parameter; t0 enters only through the interpolation and gets its column
+  analytically. Reverse mode (`jac="bwd"`) pays one backward pass per
+  residual, so for least squares, where the residuals outnumber the
+  parameters, forward mode is the cheaper one at every size and `jac="auto"`
+  takes it.
+- Solves are counted honestly: each LM step evaluates the residuals and the
+  Jacobian at one point, in one forward-mode simulation; `n_solves` is the
+  number of those (optimistix's `num_steps`). The estimate is the last
+  accepted point, already evaluated, so its residuals and Jacobian are reused.
+- Step: the derivative-accuracy rule of `jaxgran.sensitivity`,
+  `derivative_step_fraction(integrator) x choose_dt`, taken at the start and at
+  each bound of each set-up parameter (the smallest), since the stiffest
+  contact moves with the parameters.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import math
+import warnings
+from collections.abc import Mapping, Sequence
+from typing import NamedTuple
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optimistix as optx
+
+from ..io import traces as traces_mod
+from .._checks import check_nonnegative, check_positive, check_time, finite_float
+from ..model._fields import param_specs
+from ..integrate.accuracy import PilotReport, as_accuracy, choose_step, pilot_solver
+from ..model.chain import Setup
+from ..model.params import check_distinct, set_params, validate
+from ..model.params import get as get_param
+from ..integrate.solution import Result, SolverError, result_code, result_message
+from ..integrate.solve import SolveConfig, has_damping, make_config, solve_setup
+from ..integrate.solvers import DEFAULT_SOLVER
+from ..integrate.stepping import choose_dt, derivative_step_fraction
+
+T0 = "t0"
+
+#: LM tolerances (optimistix's Cauchy test, both must hold between accepted
+#: steps): no residual moved by more than ATOL + RTOL |r_i| (residuals are in
+#: units of the noise, so by 1e-3 of the noise: far less than one standard
+#: error's worth, which moves a point by about noise / sqrt(points)), and no
+#: reparametrised parameter by more than ATOL + RTOL |z|.
+RTOL = 1e-3
+ATOL = 1e-3
+
+#: A direction of parameter space is not identifiable when the data fix it to
+#: no better than 100 % (relative standard error along it > 1).
+IDENTIFIABLE_RELATIVE_ERROR = 1.0
+
+#: Default save interval of the simulation the model is interpolated on, s. A
+#: gauge pulse of the paper's set-up is ~20 us wide; linear interpolation at
+#: 1 us errs by ~(1/20)^2 / 8 ~ 3e-4 of its height.
+SAVE_EVERY = 1e-6
+
+
+class FitWarning(UserWarning):
+    """A fit finished, but part of its answer needs care (failed trial solves,
+    an estimate at a bound)."""
+
+
+class IdentifiabilityWarning(FitWarning):
+    """A parameter is not identifiable from the gauges used."""
+
+
+# ---- results ---------------------------------------------------------------------
+
+
+@dataclasses.dataclass
+class FitResult:
+    """The outcome of `fit`. Units: SI, each parameter in its table unit
+    (`jaxgran.model.params`), t0 in s, gauge readings in N.
+
+    Attributes:
+        names: the fitted parameters, in order.
+        estimates: {name: estimate}.
+        stderr: {name: standard error} from the Gauss-Newton covariance
+            (inf for a parameter the data do not determine at all).
+        covariance: (p, p) covariance of the estimates,
+            s2 (J^T J)^-1 with J = dr/dtheta at the estimate; s2 is the
+            residual variance sum r^2 / (n - p) unless the noise is given (then 1).
+        correlation: (p, p) correlation matrix.
+        singular_values: of the scaled Jacobian J diag(c) / s (largest
+            first; c: `scales`, s: the noise level), so that 1 / singular
+            value is the relative standard error along its direction.
+        directions: (p, p) right singular vectors, one per column.
+        scales: {name: c_j}, the unit each parameter is measured in for the
+            singular values: |estimate| (or the bound width, or 1, if it is
+            0); for t0 the median data spacing.
+        identifiable: {name: relative standard error (stderr / scale) <= 1}.
+        rms_residual: {gauge: RMS of model - data, N}.
+        noise: {gauge: noise level, N}: given, or estimated from the residuals.
+        noise_given: whether `noise` was given.
+        n_points: {gauge: data points fitted}.
+        ssr: the weighted sum of squares sum_i (w_g (m_i - d_i))^2: chi^2
+            when the noise is given (w_g = 1 / sigma_g), else in N^2 with the
+            relative weights w_g (default 1).
+        dof: points - parameters.
+        aic, bic: information criteria (docs/physics.md): with the noise
+            given, ssr + 2 p and ssr + p ln n; estimated, n ln(ssr / n) +
+            2 (p + 1) and n ln(ssr / n) + (p + 1) ln n (the noise level counts
+            as a parameter). Constants common to all models are left out.
+        n_solves: simulations run (one forward-mode solve per LM step,
+            carrying the primal and one tangent per set-up parameter).
+        n_failed_solves: trial solves that failed (result code or
+            non-finite); LM rejected those steps.
+        converged: whether LM met its tolerances with a successful solve at
+            the estimate.
+        message: why it stopped.
+        warnings: the warnings raised (identifiability, bounds, failures).
+        start, bounds: what the fit started from and was confined to.
+        traces: {gauge: {"t": data times (s), "data": readings, "fitted":
+            model at those times (N)}}.
+        model_t: the simulation's save times on the data's clock (save + t0), s.
+        model: {gauge: simulated reading at `model_t`, N}.
+        setup: the set-up with the estimates set.
+        t0: the impact time on the data's clock (estimate or given), s.
+        dt, save_every, t_end: the simulation's step, save interval and end, s.
+        jac: "fwd" or "bwd".
+        pilot: with `accuracy`, the pilot's report (`jaxgran.integrate.accuracy`), as a dict.
+    """
+
+    names: tuple
+    estimates: dict
+    stderr: dict
+    covariance: np.ndarray
+    correlation: np.ndarray
+    singular_values: np.ndarray
+    directions: np.ndarray
+    scales: dict
+    identifiable: dict
+    rms_residual: dict
+    noise: dict
+    noise_given: bool
+    n_points: dict
+    ssr: float
+    dof: int
+    aic: float
+    bic: float
+    n_solves: int
+    n_failed_solves: int
+    converged: bool
+    message: str
+    warnings: list
+    start: dict
+    bounds: dict
+    traces: dict
+    model_t: np.ndarray
+    model: dict
+    setup: Setup
+    t0: float
+    dt: float
+    save_every: float
+    t_end: float
+    jac: str
+    units: dict = dataclasses.field(default_factory=dict)
+    pilot: dict | None = None
+
+    @property
+    def total_points(self) -> int:
+        return int(sum(self.n_points.values()))
+
+    def to_dict(self) -> dict:
+        """JSON-ready: estimates, stderr, correlation ({names, matrix}),
+        rms_residual, n_solves, converged, and the diagnostics."""
+        f = _json_float
+        return {
+            "estimates": {k: f(v) for k, v in self.estimates.items()},
+            "stderr": {k: f(v) for k, v in self.stderr.items()},
+            "units": dict(self.units),
+            "correlation": {"names": list(self.names), "matrix": [[f(x) for x in row] for row in self.correlation]},
+            "rms_residual": {k: f(v) for k, v in self.rms_residual.items()},
+            "noise": {k: f(v) for k, v in self.noise.items()},
+            "noise_given": self.noise_given,
+            "n_points": dict(self.n_points),
+            "n_solves": int(self.n_solves),
+            "n_failed_solves": int(self.n_failed_solves),
+            "converged": bool(self.converged),
+            "message": self.message,
+            "singular_values": [f(x) for x in self.singular_values],
+            "identifiable": dict(self.identifiable),
+            "ssr": f(self.ssr), "dof": int(self.dof), "aic": f(self.aic), "bic": f(self.bic),
+            "t0": f(self.t0), "dt": f(self.dt), "save_every": f(self.save_every), "t_end": f(self.t_end),
+            "jac": self.jac,
+            "start": {k: f(v) for k, v in self.start.items()},
+            "bounds": {k: [None if b is None else f(b) for b in v] for k, v in self.bounds.items()},
+            "warnings": list(self.warnings),
+            "pilot": self.pilot,
+        }
+
+    def summary(self) -> str:
+        """The table `jaxgran fit` prints: estimate +- standard error per
+        parameter, the correlations, the residual RMS per gauge and the solves."""
+        w = max(len(n) for n in self.names)
+        lines = [f"{'parameter':<{w}}  {'estimate':>12}    {'std. error':>10}  {'rel.':>8}  unit"]
+        for n in self.names:
+            est, se = self.estimates[n], self.stderr[n]
+            rel = abs(se / est) if est != 0 else math.inf
+            lines.append(f"{n:<{w}}  {est:>12.6g} +- {se:>10.3g}  {rel:>8.2e}  {self.units.get(n, '')}")
+        if len(self.names) > 1:
+            lines.append("correlation:")
+            for i, n in enumerate(self.names):
+                lines.append(f"  {n:<{w}}  " + "  ".join(f"{self.correlation[i, j]:+.3f}" for j in range(i + 1)))
+        g = max(len(k) for k in self.rms_residual)
+        lines.append(f"{'gauge':<{g}}  {'points':>6}  {'RMS residual (N)':>16}  {'noise (N)':>9}")
+        for k, v in self.rms_residual.items():
+            lines.append(f"{k:<{g}}  {self.n_points[k]:>6}  {v:>16.4g}  {self.noise[k]:>9.4g}")
+        if self.noise_given:
+            fit_line = f"noise given; chi2 = {self.ssr:.6g} for {self.dof} degrees of freedom"
+        else:
+            fit_line = f"noise estimated from the residuals ({self.dof} degrees of freedom)"
+        lines.append(f"{fit_line}; AIC {self.aic:.6g}, BIC {self.bic:.6g}")
+        lines.append("singular values of the scaled Jacobian: " + ", ".join(f"{s:.3g}" for s in self.singular_values))
+        lines.append(f"solves: {self.n_solves} ({self.jac} mode"
+                     + (f", {self.n_failed_solves} failed and rejected" if self.n_failed_solves else "")
+                     + f"); converged: {'yes' if self.converged else 'no'} ({self.message})")
+        lines += [f"warning: {m}" for m in self.warnings]
+        return "\n".join(lines)
+
+    def __repr__(self) -> str:
+        est = ", ".join(f"{n}={self.estimates[n]:.6g}+-{self.stderr[n]:.2g}" for n in self.names)
+        return f"FitResult({est}; {self.n_solves} solves, converged={self.converged})"
+
+
+def _json_float(x):
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+# ---- the traceable core -------------------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True)
+class _Spec:
+    """Static description of one fit (hashable: part of the compiled program)."""
+
+    names: tuple[str, ...]       # every fitted parameter, t0 included
+    table: tuple[str, ...]       # the set-up parameters among them (canonical names)
+    table_pos: tuple[int, ...]   # their positions in `names`
+    t0_pos: int | None           # position of t0, or None when it is given
+    kinds: tuple[str, ...]       # "sigmoid", "exp" or "linear" per parameter
+    cfg: SolveConfig
+    jac: str                     # "fwd" or "bwd"
+    max_steps: int
+
+
+class _Args(NamedTuple):
+    """The arrays of one fit (a lane of a batch for the per-candidate ones)."""
+
+    setup: Setup
+    a: jax.Array          # (p,) reparametrisation: theta = a + b f(z)
+    b: jax.Array          # (p,)
+    bodies: jax.Array     # (n_g,) body index of each gauge
+    t0: jax.Array         # () the given offset (unused when t0 is fitted)
+    lane: jax.Array       # () lane number, for the solve records
+    t: jax.Array          # (n,) data times, s
+    col: jax.Array        # (n,) gauge column of each point
+    d: jax.Array          # (n,) readings, N
+    w: jax.Array          # (n,) weights, 1/N
+    run: jax.Array        # () which fit the records belong to
+
+
+#: vmap axes of `_Args` for a batch of candidates that share the data
+_LANE_AXES = _Args(setup=0, a=0, b=0, bodies=0, t0=0, lane=0, t=None, col=None, d=None, w=None, run=None)
+
+
+def _theta(z, a, b, kinds):
+    """theta(z) and dtheta/dz of the reparametrisation (module doc)."""
+    th, dth = [], []
+    for i, kind in enumerate(kinds):
+        if kind == "sigmoid":
+            s = jax.nn.sigmoid(z[i])
+            th.append(a[i] + b[i] * s)
+            dth.append(b[i] * s * (1 - s))
+        elif kind == "exp":
+            e = jnp.exp(z[i])
+            th.append(a[i] + b[i] * e)
+            dth.append(b[i] * e)
+        else:
+            th.append(a[i] + b[i] * z[i])
+            dth.append(b[i])
+    return jnp.stack(th), jnp.stack(dth)
+
+
+def _gauges(setup, table, theta_s, cfg, bodies, substeps=None):
+    """Simulated readings of the gauges (n_saves, n_g), N, and the result code
+    (`substeps`: a traced sub-step count, `solve_setup`)."""
+    s = set_params(setup, dict(zip(table, [theta_s[i] for i in range(len(table))])))
+    fields, code, _ = solve_setup(s, cfg, substeps)
+    return fields["gauge"][:, bodies - 1], result_code(code)
+
+
+def _locate(ts, tq):
+    """Save interval k of each query time and the fraction u in it (clamped:
+    before the first save the chain is at rest; queries never pass t_end)."""
+    k = jnp.clip(jnp.searchsorted(ts, tq, side="right") - 1, 0, ts.size - 2)
+    h = ts[k + 1] - ts[k]
+    u = (tq - ts[k]) / h
+    inside = (u >= 0) & (u <= 1)
+    return k, jnp.clip(u, 0.0, 1.0), h, inside
+
+
+def _interp(X, k, u, col):
+    """Linear interpolation of X[save, gauge, ...] at (k, u) for each point's gauge."""
+    x0, x1 = X[k, col], X[k + 1, col]
+    uu = u.reshape(u.shape + (1,) * (x0.ndim - 1))
+    return x0 + uu * (x1 - x0)
+
+
+def _evaluate(z, args: _Args, spec: _Spec):
+    """Core: residuals r (n,), dr/dz (n, p), dr/dtheta (n, p), the gauge
+    traces (n_saves, n_g) and the result code at z. One simulation: forward
+    mode carries the primal with one tangent per set-up parameter."""
+    theta, dth = _theta(z, args.a, args.b, spec.kinds)
+    theta_s = theta[jnp.asarray(spec.table_pos, dtype=int)] if spec.table else jnp.zeros(0)
+    t0 = args.t0 if spec.t0_pos is None else theta[spec.t0_pos]
+    ts = jnp.asarray(spec.cfg.save_times())
+    k, u, h, inside = _locate(ts, args.t - t0)
+
+    def traces(th):
+        G, code = _gauges(args.setup, spec.table, th, spec.cfg, args.bodies)
+        return G, (G, code)
+
+    if not spec.table:
+        G, code = traces(theta_s)[1]
+        J_s = jnp.zeros((args.t.size, 0))
+    elif spec.jac == "fwd":
+        dG, (G, code) = jax.jacfwd(traces, has_aux=True)(theta_s)
+        J_s = _interp(dG, k, u, args.col)
+    else:
+        def at_points(th):
+            G, code = _gauges(args.setup, spec.table, th, spec.cfg, args.bodies)
+            return _interp(G, k, u, args.col), (G, code)
+
+        J_s, (G, code) = jax.jacrev(at_points, has_aux=True)(theta_s)
+    m = _interp(G, k, u, args.col)
+    r = args.w * (m - args.d)
+    p = len(spec.names)
+    J = jnp.zeros((args.t.size, p))
+    if spec.table:
+        J = J.at[:, jnp.asarray(spec.table_pos, dtype=int)].set(args.w[:, None] * J_s)
+    if spec.t0_pos is not None:
+        slope = (G[k + 1, args.col] - G[k, args.col]) / h
+        J = J.at[:, spec.t0_pos].set(-args.w * jnp.where(inside, slope, 0.0))
+    ok = (code == 0) & jnp.all(jnp.isfinite(r)) & jnp.all(jnp.isfinite(J))
+    # a failed solve gives NaN residuals: LM's trust region rejects the step (counted, reported)
+    r = jnp.where(ok, r, jnp.nan)
+    J = jnp.where(ok, J, 0.0)
+    code = jnp.where((code == 0) & ~ok, result_code(Result.nonfinite), code)
+    return r, J * dth[None, :], J, G, code
+
+
+# The result code of every residual evaluation, by fit and lane: the host side of
+# the failure count (only small values cross: the arrays stay on the device).
+_RECORDS: dict[int, dict[int, list]] = {}
+_RUNS = itertools.count()
+
+
+def _record(run, lane, code):
+    _RECORDS.setdefault(int(run), {}).setdefault(int(lane), []).append(int(code))
+
+
+def _residual_fn(spec: _Spec):
+    """The residual function optimistix sees, z -> (r, aux = (dr/dtheta,
+    traces, result code)), with a custom JVP: LM linearises it once per step,
+    and the rule computes the Jacobian in one forward-mode simulation (the
+    primal rides along), then applies it as a matrix. Without it, linearising
+    the solve's while loop would rerun the simulation for every
+    Jacobian-vector product."""
+
+    @jax.custom_jvp
+    def residual(z, args):
+        r, _, J, G, code = _evaluate(z, args, spec)
+        return r, J, G, code
+
+    @residual.defjvp
+    def residual_jvp(primals, tangents):
+        z, args = primals
+        r, Jz, J, G, code = _evaluate(z, args, spec)
+        jax.debug.callback(_record, args.run, args.lane, code)
+        # the aux outputs are not differentiated: zero tangents
+        zero = (jnp.zeros_like(J), jnp.zeros_like(G), np.zeros(jnp.shape(code), dtype=jax.dtypes.float0))
+        return (r, J, G, code), (Jz @ tangents[0], *zero)
+
+    def fn(z, args):
+        r, *aux = residual(z, args)
+        return r, tuple(aux)
+
+    return fn
+
+
+def _fit_core(z0, args: _Args, spec: _Spec, solver):
+    """Core: LM from z0. Returns (z, optimistix result code, LM steps, and at
+    z: the residuals, dr/dtheta, the traces and the result code). The state
+    optimistix ends in holds the last accepted point's residuals and aux,
+    which is the point it returns, already evaluated."""
+    sol = optx.least_squares(_residual_fn(spec), solver, z0, args=args, has_aux=True, max_steps=spec.max_steps,
+                             throw=False)
+    J, G, code = sol.state.aux
+    return sol.value, sol.result._value, sol.stats["num_steps"], sol.state.f_info.residual, J, G, code
+
+
+_fit_one = eqx.filter_jit(_fit_core)
+
+
+@eqx.filter_jit
+def _fit_lanes(z0, args, spec, solver):
+    return jax.vmap(lambda z, a: _fit_core(z, a, spec, solver), in_axes=(0, _LANE_AXES))(z0, args)
+
+
+# ---- checking and converting the inputs ----------------------------------------------
+
+
+@dataclasses.dataclass
+class _Problem:
+    """One candidate, checked: everything `_run` needs but the step."""
+
+    setup: Setup
+    names: tuple
+    table: tuple
+    units: dict
+    start: dict
+    bounds: dict
+    kinds: tuple
+    a: np.ndarray
+    b: np.ndarray
+    z0: np.ndarray
+    gauges: tuple
+    bodies: tuple
+    t0_given: float
+    t_end: float
+    save_every: float
+    dt_rule: float
+    integrator: str
+    damped: bool
+    jac: str
+    max_steps: int
+    data: dict            # t, col, d, w (numpy), weights per gauge, noise per gauge or None, scale
+    traces: traces_mod.Traces
+    label: object = None  # the candidate's label in compare_models
+
+
+def _names_and_starts(setup, params, t0):
+    """[(name as given, resolved `Param` or None for t0, start)]."""
+    if isinstance(params, str):
+        params = [params]
+    if isinstance(params, Mapping):
+        items = list(params.items())
+    elif isinstance(params, Sequence) and all(isinstance(n, str) for n in params):
+        items = [(n, None) for n in params]
+    else:
+        raise ValueError(f"params must be parameter names or a {{name: start}} dict, got {params!r}")
+    if not items:
+        raise ValueError("params must name at least one parameter to fit")
+    for name, _ in items:
+        if not isinstance(name, str):
+            raise ValueError(f"params: parameter names are strings, got {name!r}")
+    given = [n.strip() for n, _ in items]
+    if given.count(T0) > 1:
+        raise ValueError(f"params: {T0!r} given twice")
+    resolved = check_distinct(setup, [n for n in given if n != T0])
+    out, it = [], iter(resolved)
+    for (raw, start), name in zip(items, given):
+        if name == T0:
+            out.append((T0, None, float(t0) if start is None else finite_float(f"params[{T0!r}]", start)))
+            continue
+        p = next(it)  # the name stays as the caller spelled it (velocity, not striker.velocity)
+        current = np.asarray(get_param(setup, p.name))
+        if current.ndim:
+            raise ValueError(f"parameter {raw!r} holds one value per bead ({current.size}); fit its entries one "
+                             f"by one ({p.name}[0], {p.name}[1], ...)")
+        if start is None:
+            start = float(current)
+        else:
+            start = finite_float(f"params[{raw!r}]", start)
+            p.entry.spec.check(f"params[{raw!r}] (start)", start)
+        out.append((name, p, start))
+    return out
+
+
+def _bounds_of(bounds, setup, parsed):
+    """{fitted name: (lo, hi)}, None for an open side."""
+    if bounds is None:
+        bounds = {}
+    if not isinstance(bounds, Mapping):
+        raise ValueError(f"bounds must be a {{name: (lo, hi)}} dict, got {type(bounds).__name__}")
+    canon = {}
+    # a bound may spell the name either way (velocity or striker.velocity)
+    known = {(T0 if p is None else p.name): name for name, p, _ in parsed}
+    for key, pair in bounds.items():
+        if not isinstance(key, str):
+            raise ValueError(f"bounds: names are strings, got {key!r}")
+        if key.strip() == T0:
+            name = known.get(T0)
+        else:
+            name = known.get(check_distinct(setup, [key])[0].name)
+        if name is None:
+            raise ValueError(f"bounds[{key!r}]: not among the fitted parameters {list(known.values())}")
+        if name in canon:
+            raise ValueError(f"bounds: {name} is given twice")
+        if not (isinstance(pair, Sequence) and len(pair) == 2):
+            raise ValueError(f"bounds[{key!r}] must be a pair (lo, hi) (None for an open side), got {pair!r}")
+        lo, hi = (None if x is None else finite_float(f"bounds[{key!r}]", x) for x in pair)
+        if lo is not None and hi is not None and not lo < hi:
+            raise ValueError(f"bounds[{key!r}]: lo must be < hi, got ({lo!r}, {hi!r})")
+        canon[name] = (lo, hi)
+    return canon
+
+
+def _reparametrise(name, p, start, lo, hi):
+    """(kind, a, b, z0) of theta = a + b f(z) (module doc)."""
+    if p is not None:
+        for side, x in (("lo", lo), ("hi", hi)):
+            if x is not None:
+                try:
+                    p.entry.spec.check(f"bounds[{name!r}] {side}", x)
+                except ValueError as e:
+                    # a positive parameter may be bounded below by 0: the sigmoid never reaches it
+                    if not (side == "lo" and x == 0 and p.entry.spec.check is check_positive):
+                        raise ValueError(str(e)) from None
+    if (lo is not None and start <= lo) or (hi is not None and start >= hi):
+        raise ValueError(f"the start of {name!r} ({start!r}) must lie strictly inside its bounds ({lo!r}, {hi!r}); "
+                         f"give a start with params={{{name!r}: START}}")
+    if lo is not None and hi is not None:
+        x = (start - lo) / (hi - lo)
+        return "sigmoid", lo, hi - lo, math.log(x / (1 - x))
+    if lo is not None:
+        return "exp", lo, start - lo, 0.0
+    if hi is not None:
+        return "exp", hi, start - hi, 0.0
+    if name == T0:
+        raise ValueError(f"fitting {T0!r} needs bounds (lo, hi) in s: the simulation must run to the last data time "
+                         "minus the smallest t0 allowed")
+    positive = p.entry.spec.check in (check_positive, check_nonnegative)
+    if start == 0:
+        raise ValueError(f"parameter {name!r} starts at 0 and has no bounds, so it has no scale; give bounds "
+                         f"(lo, hi) or a non-zero start")
+    if positive:  # stays positive without bounds
+        return "exp", 0.0, start, 0.0
+    return "linear", start, abs(start), 0.0
+
+
+def _per_gauge(what, value, gauges, *, default=None):
+    """{gauge: positive number} from a number or a dict over `gauges`."""
+    if value is None:
+        return None if default is None else {g: default for g in gauges}
+    if isinstance(value, Mapping):
+        unknown = [k for k in value if k not in gauges]
+        if unknown:
+            raise ValueError(f"{what}: unknown gauge(s) {unknown}; fitted gauges: {list(gauges)}")
+        out = {}
+        for g in gauges:
+            if g not in value and default is None:
+                raise ValueError(f"{what}: no value for gauge {g!r}; give one per fitted gauge or one number")
+            out[g] = default if g not in value else finite_float(f"{what}[{g!r}]", value[g])
+    else:
+        out = {g: finite_float(what, value) for g in gauges}
+    for g, v in out.items():
+        if not v > 0:
+            raise ValueError(f"{what}[{g!r}] must be > 0, got {v!r}")
+    return out
+
+
+def _solver_of(solver):
+    if solver is None or solver in ("lm", "levenberg-marquardt"):
+        return optx.LevenbergMarquardt(rtol=RTOL, atol=ATOL)
+    if solver in ("gn", "gauss-newton"):
+        return optx.GaussNewton(rtol=RTOL, atol=ATOL)
+    if isinstance(solver, optx.AbstractLeastSquaresSolver):
+        return solver
+    raise ValueError(f"solver must be None, 'lm', 'gauss-newton' or an optimistix least-squares solver, got "
+                     f"{solver!r}")
+
+
+def _prepare(setup, data, params, bounds, *, gauges, weights, noise, max_solves, t_end, t0, save_every, integrator,
+             jac) -> _Problem:
+    validate(setup)
+    tr = traces_mod.read_traces(data)
+    parsed = _names_and_starts(setup, params, 0.0 if t0 is None else t0)
+    t0_given = finite_float("t0", 0.0 if t0 is None else t0)
+    if t0 is not None and any(n == T0 for n, _, _ in parsed):
+        raise ValueError(f"t0 is both given (t0={t0!r}) and fitted (in params); give it one way")
+    bnds = _bounds_of(bounds, setup, parsed)
+    names = tuple(n for n, _, _ in parsed)
+    table = tuple(p.name for _, p, _ in parsed if p is not None)
+    kinds, a, b, z0 = [], [], [], []
+    for name, p, start in parsed:
+        lo, hi = bnds.get(name, (None, None))
+        kind, ai, bi, zi = _reparametrise(name, p, start, lo, hi)
+        kinds.append(kind), a.append(ai), b.append(bi), z0.append(zi)
+    if isinstance(max_solves, bool) or not isinstance(max_solves, (int, np.integer)) or max_solves < 1:
+        raise ValueError(f"max_solves must be a positive integer, got {max_solves!r}")
+    if jac not in ("auto", "fwd", "bwd"):
+        raise ValueError(f"jac must be 'auto', 'fwd' or 'bwd', got {jac!r}")
+    save_every = check_time("save_every", save_every)
+
+    # gauges and data points
+    if gauges is None:
+        gauges = tr.gauges
+    elif isinstance(gauges, str):
+        gauges = [g.strip() for g in gauges.split(",") if g.strip()]
+    gauges = tuple(gauges)
+    if not gauges:
+        raise ValueError("gauges must name at least one gauge")
+    missing = [g for g in gauges if g not in tr.columns]
+    if missing:
+        raise ValueError(f"gauge(s) {missing} have no column in the data; columns: {list(tr.gauges)}")
+    bodies = traces_mod.gauge_bodies(setup, gauges)
+    if weights is not None and noise is not None:
+        raise ValueError("give weights (relative, the noise estimated from the residuals) or noise (absolute), "
+                         "not both")
+    noise_g = _per_gauge("noise", noise, gauges)
+    weights_g = _per_gauge("weights", weights, gauges, default=1.0)
+
+    t0_lo = t0_given
+    if T0 in names:
+        t0_lo = bnds[T0][0]
+    t_last = max(float(tr.samples(g)[0][-1]) for g in gauges)
+    if t_end is None:
+        span = t_last - t0_lo
+        if not span > 0:
+            raise ValueError(f"the data end (t = {t_last:.6g} s) before the impact (t0 >= {t0_lo:.6g} s): nothing "
+                             "to fit")
+        t_end = math.ceil(span / save_every * (1 - 1e-12)) * save_every
+    t_end = check_time("t_end", t_end)
+    if save_every > t_end:
+        raise ValueError(f"save_every ({save_every!r} s) must be <= t_end ({t_end!r} s)")
+    t_cut = t_end + t0_lo  # later points could fall beyond the simulation: not fitted
+    ts, cols, ds, counts = [], [], [], {}
+    for j, g in enumerate(gauges):
+        tg, dg = tr.samples(g)
+        keep = tg <= t_cut * (1 + 1e-12) + 1e-15
+        counts[g] = int(np.count_nonzero(keep))
+        ts.append(tg[keep]), ds.append(dg[keep]), cols.append(np.full(counts[g], j))
+    n = sum(counts.values())
+    p = len(names)
+    # an explicit t_end short of the data: a gauge it leaves without a point is refused (every
+    # gauge asked for is fitted, or said not to be); one that still leaves too few points says so
+    empty = [g for g, c in counts.items() if c == 0]
+    if empty:
+        first = ", ".join(f"{g} at t = {float(tr.samples(g)[0][0]):.6g} s" for g in empty)
+        raise ValueError(f"t_end = {t_end:.6g} s does not cover the data: gauge(s) {empty} have no data points "
+                         f"before t_end + t0 = {t_cut:.6g} s (the first: {first}); raise t_end, or leave it out "
+                         "(it defaults to the data's end)")
+    if n < p or (noise is None and n <= p):
+        need = "more" if noise is None else "at least as many"
+        cut = sum(tr.samples(g)[0].size for g in gauges) - n
+        raise ValueError(f"fewer data points ({n}) than parameters ({p}): a fit needs {need} points than "
+                         "parameters" + (" (the noise level is estimated from the residuals)" if noise is None else "")
+                         + (f"; t_end = {t_end:.6g} s leaves out the {cut} points after t_end + t0 = {t_cut:.6g} s"
+                            if cut else ""))
+    if noise_g is not None:
+        w_g = {g: 1.0 / noise_g[g] for g in gauges}
+        scale = 1.0
+    else:
+        # tolerances in units of the noise: a robust estimate from the data, floored for noise-free data
+        levels = [weights_g[g] * traces_mod.robust_noise(tr.samples(g)[1]) for g in gauges]
+        levels = [x for x in levels if math.isfinite(x) and x > 0]
+        spread = max(weights_g[g] * float(np.ptp(tr.samples(g)[1])) for g in gauges)
+        floor = 1e-9 * spread if spread > 0 else 1.0
+        scale = max(float(np.median(levels)) if levels else floor, floor)
+        w_g = {g: weights_g[g] / scale for g in gauges}
+    w = np.concatenate([np.full(counts[g], w_g[g]) for g in gauges])
+    fitted_diss = [nm for nm, pp, _ in parsed if pp is not None and pp.entry.get is not None
+                   and pp.base in param_specs(type(setup.dissipation))]
+    return _Problem(
+        setup=setup, names=names, table=table,
+        units={n: ("s" if pp is None else pp.unit) for n, pp, _ in parsed},
+        start={n: s for n, _, s in parsed}, bounds={n: bnds.get(n, (None, None)) for n in names},
+        kinds=tuple(kinds), a=np.array(a, float), b=np.array(b, float), z0=np.array(z0, float),
+        gauges=gauges, bodies=bodies, t0_given=t0_given, t_end=t_end, save_every=save_every,
+        dt_rule=derivative_step_fraction(integrator), integrator=integrator,
+        # a dissipation parameter being fitted needs the dissipative force compiled in
+        damped=has_damping(setup) or bool(fitted_diss),
+        jac="fwd" if jac == "auto" else jac, max_steps=int(max_solves),
+        data={"t": np.concatenate(ts), "col": np.concatenate(cols), "d": np.concatenate(ds), "w": w,
+              "weights": weights_g, "noise": noise_g, "scale": scale},
+        traces=tr,
+    )
+
+
+def _table_names(prob: _Problem) -> list[str]:
+    """The set-up parameters as the caller named them, in the order of `prob.table`."""
+    return [n for n in prob.names if n != T0]
+
+
+@eqx.filter_jit
+def _pilot_model(Z, substeps, args: _Args, spec: _Spec):
+    """At rows of Z, each with its own traced sub-step count: the model
+    readings at the data points (N) and their derivatives times |theta| (N)."""
+    def one(z, n):
+        theta, _ = _theta(z, args.a, args.b, spec.kinds)
+        theta_s = theta[jnp.asarray(spec.table_pos, dtype=int)]
+        t0 = args.t0 if spec.t0_pos is None else theta[spec.t0_pos]
+        k, u, _, _ = _locate(jnp.asarray(spec.cfg.save_times()), args.t - t0)
+
+        def at_points(th):
+            G, code = _gauges(args.setup, spec.table, th, spec.cfg, args.bodies, n)
+            m = _interp(G, k, u, args.col)
+            return m, (m, code)
+
+        J, (m, code) = jax.jacfwd(at_points, has_aux=True)(theta_s)
+        scale = jnp.where(theta_s != 0, jnp.abs(theta_s), 1.0)
+        return m, J * scale[None, :], code
+
+    return jax.vmap(one)(Z, substeps)
+
+
+def _pilot_dt(prob: _Problem, acc) -> PilotReport:
+    """The `jaxgran.integrate.accuracy` pilot for the fit: the model readings at the data
+    points (N) and their derivatives with respect to the set-up parameters
+    times |theta| (N), at the start and at z0 -/+ 1 in the reparametrised
+    variables (a sizeable move within the bounds)."""
+    splitting = pilot_solver(prob.integrator, "integrator")
+    if not _table_names(prob):
+        raise ValueError("accuracy= needs a set-up parameter among those fitted (t0 alone moves no step)")
+    P = np.stack([prob.z0, prob.z0 - 1.0, prob.z0 + 1.0])
+    spec = _spec(dataclasses.replace(prob, jac="fwd"), prob.save_every)
+    args = _args(prob, 0, -1)
+
+    def program(rows, substeps):  # rows: the points P, repeated once per step asked
+        m, J, code = _pilot_model(jnp.asarray(rows), jnp.asarray(substeps), args, spec)
+        out = {"model": np.asarray(m), "d/dtheta x |theta|": np.asarray(J)}
+        ok = (np.asarray(code) == 0) & np.all(np.isfinite(out["model"]), axis=1) \
+            & np.all(np.isfinite(out["d/dtheta x |theta|"]), axis=(1, 2))
+        return out, ok
+
+    largest = acc.coarsest * _default_dt(prob)
+    return choose_step(program, P, np.arange(P.shape[0]), save_every=prob.save_every, largest=largest,
+                       accuracy=acc, order=splitting.splitting_order, derivative=True)
+
+
+def _default_dt(prob: _Problem) -> float:
+    """The derivative step at the start and at each bound of each set-up
+    parameter, the smallest: the stiffest contact moves with the parameters."""
+    points = [prob.setup]
+    for name, canonical in zip(_table_names(prob), prob.table):
+        for x in prob.bounds[name]:
+            if x is not None and x != 0:
+                points.append(set_params(prob.setup, {canonical: x}))
+    steps = []
+    for s in points:
+        try:
+            steps.append(choose_dt(s, solver=prob.integrator))
+        except ValueError:
+            continue  # a bound with nothing loaded or impacted (v = 0, no preload) sets no step
+    return prob.dt_rule * min(steps)
+
+
+def _spec(prob: _Problem, dt: float) -> _Spec:
+    cfg = make_config(prob.setup, prob.t_end, save_every=prob.save_every, fields=("gauge",), dt=dt,
+                      solver=prob.integrator, adjoint="forward" if prob.jac == "fwd" else "reverse",
+                      energy_tol=None, damped=prob.damped)
+    return _Spec(names=prob.names, table=prob.table,
+                 table_pos=tuple(i for i, n in enumerate(prob.names) if n != T0),
+                 t0_pos=prob.names.index(T0) if T0 in prob.names else None,
+                 kinds=prob.kinds, cfg=cfg, jac=prob.jac, max_steps=prob.max_steps)
+
+
+# ---- running and reading out ---------------------------------------------------------
+
+
+def _args(prob: _Problem, lane: int, run: int) -> _Args:
+    d = prob.data
+    return _Args(setup=prob.setup, a=jnp.asarray(prob.a), b=jnp.asarray(prob.b),
+                 bodies=jnp.asarray(prob.bodies, dtype=int), t0=jnp.asarray(prob.t0_given), lane=jnp.asarray(lane),
+                 t=jnp.asarray(d["t"]), col=jnp.asarray(d["col"]), d=jnp.asarray(d["d"]), w=jnp.asarray(d["w"]),
+                 run=jnp.asarray(run))
+
+
+def _stack(trees):
+    return jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *trees)
+
+
+def _run(problems: list[_Problem], solver, dt=None, accuracy=None) -> list[FitResult]:
+    """Fit `problems` (one, or several sharing structure and data, vmapped)."""
+    acc = as_accuracy(accuracy, dt)
+    pilot = None
+    if acc is not None:
+        reports = [_pilot_dt(p, acc) for p in problems]
+        pilot = min(reports, key=lambda r: r.dt)
+        dt = pilot.dt
+    if dt is None:
+        dt = min(_default_dt(p) for p in problems)
+    dt = check_time("dt", dt)
+    spec = _spec(problems[0], dt)
+    run = next(_RUNS)
+    try:
+        if len(problems) == 1:
+            args = _args(problems[0], 0, run)
+            out = [tuple(np.asarray(x) for x in _fit_one(jnp.asarray(problems[0].z0), args, spec, solver))]
+        else:
+            lanes = [_args(p, i, run) for i, p in enumerate(problems)]
+            shared = lanes[0]
+            args = _Args(*(_stack([getattr(x, f) for x in lanes]) if getattr(_LANE_AXES, f) == 0
+                           else getattr(shared, f) for f in _Args._fields))
+            batch = [np.asarray(x) for x in
+                     _fit_lanes(jnp.asarray(np.stack([p.z0 for p in problems])), args, spec, solver)]
+            out = [tuple(x[i] for x in batch) for i in range(len(problems))]
+        records = _RECORDS.get(run, {})
+        results = []
+        for i, (p, o) in enumerate(zip(problems, out)):  # a loop, not a comprehension: warnings' stacklevel
+            results.append(_result(p, spec, o, records.get(i, [])))
+            if pilot is not None:
+                results[-1].pilot = pilot.as_dict()
+        return results
+    finally:
+        _RECORDS.pop(run, None)
+
+
+def _result(prob: _Problem, spec: _Spec, out, codes) -> FitResult:
+    z, code, steps, r, J, G, scode = out
+    code, steps, scode = int(code), int(steps), int(scode)
+    # a lane of a batch keeps running (masked) after it has finished: its own
+    # evaluations are the first `steps` records
+    codes = codes[:steps]
+    notes = []
+    who = "" if prob.label is None else f"candidate {prob.label!r}: "
+    if codes and codes[0] != 0:
+        raise SolverError(f"{who}the simulation at the start failed: {result_message(codes[0])}; check the "
+                          f"start values {prob.start}")
+    failed = sum(1 for c in codes if c != 0)
+    n_solves = steps
+    if scode != 0:
+        raise SolverError(f"{who}the simulation at the estimate failed: {result_message(scode)}")
+    theta, _ = (np.asarray(x) for x in _theta(jnp.asarray(z), prob.a, prob.b, prob.kinds))
+    names = prob.names
+    est = {n: float(v) for n, v in zip(names, theta)}
+    t0 = est.get(T0, prob.t0_given)
+    p, n = len(names), r.size
+    noise_given = prob.data["noise"] is not None
+    chi2 = float(np.sum(r**2))  # in units of the noise scale s
+    dof = n - p
+    s2 = 1.0 if noise_given else chi2 / dof
+
+    # scales for the identifiability diagnostics: relative errors, t0 in data spacings
+    t_data = prob.traces.t
+    scales = {}
+    for nm in names:
+        if nm == T0:
+            scales[nm] = float(np.median(np.diff(t_data))) if t_data.size > 1 else prob.save_every
+        elif est[nm] != 0:
+            scales[nm] = abs(est[nm])
+        else:
+            lo, hi = prob.bounds[nm]
+            scales[nm] = (hi - lo) if lo is not None and hi is not None else 1.0
+    c = np.array([scales[nm] for nm in names])
+    Js = J * c[None, :] / math.sqrt(s2)
+    _, S, Vt = np.linalg.svd(Js, full_matrices=False)
+    null = S <= (S[0] if S.size else 0.0) * 1e-12
+    inv = np.where(null, 0.0, 1.0 / np.where(null, 1.0, S) ** 2)
+    cov_s = (Vt.T * inv) @ Vt
+    undetermined = np.any((np.abs(Vt.T) > 1e-8) & null[None, :], axis=1)
+    cov = cov_s * np.outer(c, c)
+    cov[undetermined, :] = np.nan
+    cov[:, undetermined] = np.nan
+    se = np.sqrt(np.abs(np.diag(cov)))
+    se[undetermined] = np.inf
+    with np.errstate(invalid="ignore", divide="ignore"):
+        corr = cov / np.outer(se, se)
+    np.fill_diagonal(corr, 1.0)
+    rel = se / c
+    identifiable = {nm: bool(rel[i] <= IDENTIFIABLE_RELATIVE_ERROR) for i, nm in enumerate(names)}
+    for i, nm in enumerate(names):
+        if not identifiable[nm]:
+            what = "at all" if undetermined[i] else f"(relative standard error {rel[i]:.3g} > 1)"
+            notes.append((IdentifiabilityWarning,
+                          f"parameter {nm!r} is not identifiable from gauges {', '.join(prob.gauges)} {what}; "
+                          f"singular values of the scaled Jacobian: {', '.join(f'{x:.3g}' for x in S)}"))
+    for i, nm in enumerate(names):
+        if prob.kinds[i] == "sigmoid" and abs(z[i]) > 15:
+            side = "lower" if z[i] < 0 else "upper"
+            notes.append((FitWarning, f"{nm!r} = {est[nm]:.6g} sits at its {side} bound: the standard error assumes "
+                                      "an interior minimum and means little here; widen the bounds"))
+    if failed:
+        notes.append((FitWarning, f"{failed} of {steps} trial solves failed (non-finite or flagged); LM rejected "
+                                  "those steps"))
+    ok = code == int(optx.RESULTS.successful._value)
+    message = "tolerances met" if ok else optx.RESULTS._index_to_message[code].split(". ")[0]
+    if code == int(optx.RESULTS.nonlinear_max_steps_reached._value):
+        message = f"reached max_solves = {prob.max_steps} before the tolerances were met"
+    for cls, msg in notes:
+        warnings.warn(msg, cls, stacklevel=4)  # the caller of fit or compare_models
+
+    # readings, per gauge, at the data times and on the save grid
+    d, col = prob.data["d"], prob.data["col"]
+    m = r / prob.data["w"] + d
+    tr_out, rms, npts, noise_out = {}, {}, {}, {}
+    for j, g in enumerate(prob.gauges):
+        sel = col == j
+        tr_out[g] = {"t": prob.data["t"][sel], "data": d[sel], "fitted": m[sel]}
+        rms[g] = float(np.sqrt(np.mean((m[sel] - d[sel]) ** 2)))
+        npts[g] = int(np.count_nonzero(sel))
+        noise_out[g] = prob.data["noise"][g] if noise_given else math.sqrt(s2) / prob.data["w"][sel][0]
+    ssr = chi2 * prob.data["scale"] ** 2
+    if noise_given:
+        aic, bic = ssr + 2 * p, ssr + p * math.log(n)
+    else:
+        base = n * math.log(ssr / n) if ssr > 0 else -math.inf
+        aic, bic = base + 2 * (p + 1), base + (p + 1) * math.log(n)
+    fitted_setup = set_params(prob.setup, {canon: est[nm] for nm, canon in zip(_table_names(prob), prob.table)})
+    ts = spec.cfg.save_times()
+    return FitResult(
+        names=names, estimates=est, stderr={nm: float(se[i]) for i, nm in enumerate(names)},
+        covariance=cov, correlation=corr, singular_values=S, directions=Vt.T, scales=scales,
+        identifiable=identifiable, rms_residual=rms, noise=noise_out, noise_given=noise_given, n_points=npts,
+        ssr=ssr, dof=dof, aic=aic, bic=bic, n_solves=n_solves, n_failed_solves=failed, converged=ok,
+        message=message, warnings=[msg for _, msg in notes], start=dict(prob.start), bounds=dict(prob.bounds),
+        traces=tr_out, model_t=ts + t0, model={g: G[:, j] for j, g in enumerate(prob.gauges)}, setup=fitted_setup,
+        t0=float(t0), dt=spec.cfg.dt, save_every=prob.save_every, t_end=prob.t_end, jac=prob.jac, units=prob.units,
+    )
+
+
+# ---- the public entry points ----------------------------------------------------------
+
+
+def fit(
+    setup: Setup,
+    data,
+    params,
+    bounds: dict | None = None,
+    *,
+    gauges=None,
+    weights=None,
+    noise=None,
+    solver=None,
+    max_solves: int = 50,
+    t_end: float | None = None,
+    t0: float | None = None,
+    save_every: float = SAVE_EVERY,
+    dt: float | None = None,
+    integrator=DEFAULT_SOLVER,
+    jac: str = "auto",
+    accuracy=None,
+) -> FitResult:
+    """Fit set-up parameters (and the impact time t0) to measured gauge traces
+    by least squares (module doc; docs/physics.md, "Identification from gauge
+    traces").
+
+    Args:
+        setup: the set-up; parameters not fitted keep its values.
+        data: a .csv or .npz path, a {name: array} mapping or `Traces`
+            (`jaxgran.io.traces`): a time column `t` (s) and gauge columns (N)
+            named `SEGMENT:K` (counted from the interface) or `bead:I`.
+        params: names to fit (starting from the set-up's values; t0 from
+            `t0`, default 0), or {name: start}. Any scalar entry of the
+            parameter table (`ptfe.E`, `velocity`, `magnetic_force`,
+            `striker.mass`, `steel.mass[3]`, `damping`, ...) and `t0`.
+        bounds: {name: (lo, hi)}, None for an open side; `t0` needs both.
+        gauges: the gauges to fit (a list, or "steel:8,ptfe:4"); default all
+            columns.
+        weights: relative weight of each gauge ({gauge: w} or one number);
+            the noise level is then estimated from the residuals.
+        noise: the noise standard deviation, N (one number or {gauge:
+            sigma}); then the covariance takes it as known.
+        solver: the optimistix least-squares solver: None or "lm"
+            (Levenberg-Marquardt, tolerances `RTOL`, `ATOL`), "gauss-newton", or
+            an optimistix solver instance.
+        max_solves: LM steps at most (one simulation each).
+        t_end: simulate to this time, s (default: the last data time minus
+            the smallest t0); later points are left out, and a t_end that
+            leaves a fitted gauge without any point is refused.
+        t0: the impact time on the data's clock, s, when it is not fitted.
+        save_every: save interval of the simulation the model is interpolated
+            on, s.
+        dt: fixed step, s (default: the derivative rule of `jaxgran.sensitivity`).
+        integrator: the time integrator, "pefrl" (default) or "verlet".
+        jac: "auto" (forward mode), "fwd" or "bwd".
+        accuracy: an absolute tolerance, N (or a `jaxgran.Accuracy`), on the
+            modelled readings at the data points and on their derivatives
+            times |parameter|: the step is the largest that a pilot at the
+            start and at two points around it estimates to meet it
+            (`jaxgran.integrate.accuracy`; `FitResult.pilot`). Not with `dt`.
+
+    Returns:
+        A `FitResult`. Warnings (`IdentifiabilityWarning`, `FitWarning`) are
+        issued and kept in `FitResult.warnings`. Raises ValueError for bad
+        inputs (naming the argument) before any simulation, and `SolverError`
+        if the simulation fails at the start.
+    """
+    prob = _prepare(setup, data, params, bounds, gauges=gauges, weights=weights, noise=noise, max_solves=max_solves,
+                    t_end=t_end, t0=t0, save_every=save_every, integrator=integrator, jac=jac)
+    return _run([prob], _solver_of(solver), dt, accuracy)[0]
+
+
+@dataclasses.dataclass
+class ModelComparison:
+    """Candidate set-ups fitted to the same data, ranked by an information
+    criterion (lower is better).
+
+    Attributes:
+        labels: candidate labels, in the order given.
+        results: {label: FitResult}.
+        criterion: "aic" or "bic".
+        scores: {label: criterion value}.
+        delta: {label: score - best score}.
+        weights: {label: exp(-delta / 2) / sum}, the Akaike (or Schwarz) weights.
+        ranking: labels, best first.
+        groups: the candidates fitted together as one vmapped program. Each
+            result's `n_solves` counts that candidate's own LM steps; a group
+            runs as many steps as its slowest lane (the finished lanes idle).
+    """
+
+    labels: tuple
+    results: dict
+    criterion: str
+    scores: dict
+    delta: dict
+    weights: dict
+    ranking: tuple
+    groups: list
+
+    @property
+    def best(self) -> str:
+        return self.ranking[0]
+
+    def summary(self) -> str:
+        w = max(max(len(str(x)) for x in self.labels), 9)
+        names = self.results[self.labels[0]].names
+        head = f"{'candidate':<{w}}  {self.criterion.upper():>12}  {'delta':>10}  {'weight':>7}  {'RMS (N)':>8}  " \
+               + "  ".join(f"{n:>12}" for n in names) + "  solves"
+        lines = [head]
+        for lab in self.ranking:
+            r = self.results[lab]
+            rms = math.sqrt(sum(v**2 * r.n_points[g] for g, v in r.rms_residual.items()) / r.total_points)
+            lines.append(f"{str(lab):<{w}}  {self.scores[lab]:>12.6g}  {self.delta[lab]:>10.4g}  "
+                         f"{self.weights[lab]:>7.3f}  {rms:>8.4g}  "
+                         + "  ".join(f"{r.estimates[n]:>12.5g}" for n in names) + f"  {r.n_solves:>6}")
+        return "\n".join(lines)
+
+    def to_dict(self) -> dict:
+        return {"criterion": self.criterion, "ranking": [str(x) for x in self.ranking],
+                "scores": {str(k): _json_float(v) for k, v in self.scores.items()},
+                "weights": {str(k): _json_float(v) for k, v in self.weights.items()},
+                "results": {str(k): v.to_dict() for k, v in self.results.items()}}
+
+
+def _structure_key(prob: _Problem):
+    leaves, treedef = jax.tree_util.tree_flatten(prob.setup)
+    shapes = tuple((np.shape(x), np.asarray(x).dtype.str) for x in leaves)
+    return (treedef, shapes, prob.names, prob.table, prob.kinds, len(prob.bodies), prob.t_end, prob.damped)
+
+
+def compare_models(candidates, data, params, bounds: dict | None = None, *, criterion: str = "aic",
+                   **options) -> ModelComparison:
+    """Fit each candidate set-up to the same data and rank them by `criterion`.
+
+    For example the interface after 18, 19, 20, 21 or 22 steel beads: with
+    gauges named `bead:I` (fixed beads of the column) or `SEGMENT:K` (fixed
+    distances from each candidate's interface). Candidates whose structures
+    agree (same segments, counts and static fields; only parameter values
+    differ) are fitted together as lanes of one vmapped program, one step for
+    all (the smallest any needs); the others one by one.
+
+    Args:
+        candidates: {label: Setup} or a sequence of set-ups (labels 0, 1, ...).
+        data, params, bounds: as for `fit` (the same for every candidate).
+        criterion: "aic" or "bic" (`FitResult.aic`, `.bic`).
+        options: the keyword options of `fit`.
+    """
+    if isinstance(candidates, Mapping):
+        items = list(candidates.items())
+    elif isinstance(candidates, Sequence) and not isinstance(candidates, (str, bytes)):
+        items = list(enumerate(candidates))
+    else:
+        raise ValueError(f"candidates must be {{label: Setup}} or a sequence of set-ups, got "
+                         f"{type(candidates).__name__}")
+    if not items:
+        raise ValueError("candidates is empty: give at least one set-up")
+    if criterion not in ("aic", "bic"):
+        raise ValueError(f"criterion must be 'aic' or 'bic', got {criterion!r}")
+    solver = _solver_of(options.pop("solver", None))
+    dt = options.pop("dt", None)
+    defaults = dict(gauges=None, weights=None, noise=None, max_solves=50, t_end=None, t0=None,
+                    save_every=SAVE_EVERY, integrator=DEFAULT_SOLVER, jac="auto")
+    unknown = sorted(set(options) - set(defaults))
+    if unknown:
+        raise ValueError(f"compare_models: unknown option(s) {unknown}; options: {sorted(defaults)} and solver, dt")
+    defaults.update(options)
+    tr = traces_mod.read_traces(data)
+    probs = []
+    for label, setup in items:
+        if not isinstance(setup, Setup):
+            raise ValueError(f"candidate {label!r} must be a jaxgran Setup, got {type(setup).__name__}")
+        try:
+            probs.append(dataclasses.replace(_prepare(setup, tr, params, bounds, **defaults), label=label))
+        except ValueError as e:
+            raise ValueError(f"candidate {label!r}: {e}") from None
+    groups: dict = {}
+    for i, prob in enumerate(probs):
+        groups.setdefault(_structure_key(prob), []).append(i)
+    results = {}
+    for members in groups.values():
+        for i, res in zip(members, _run([probs[i] for i in members], solver, dt)):
+            results[items[i][0]] = res
+    labels = tuple(lab for lab, _ in items)
+    scores = {lab: float(getattr(results[lab], criterion)) for lab in labels}
+    best = min(scores.values())
+    delta = {lab: scores[lab] - best for lab in labels}
+    raw = {lab: math.exp(-0.5 * delta[lab]) for lab in labels}
+    total = sum(raw.values())
+    return ModelComparison(
+        labels=labels, results={lab: results[lab] for lab in labels}, criterion=criterion, scores=scores,
+        delta=delta, weights={lab: raw[lab] / total for lab in labels},
+        ranking=tuple(sorted(labels, key=lambda lab: scores[lab])),
+        groups=[[items[i][0] for i in m] for m in groups.values()],
+    )
+
+
+__all__ = ["ATOL", "FitResult", "FitWarning", "IdentifiabilityWarning", "ModelComparison", "RTOL", "T0",
+           "compare_models", "fit"]

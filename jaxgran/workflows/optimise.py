@@ -1,0 +1,787 @@
+"""Design by gradient: `optimise` a set-up's parameters for an objective.
+
+Three layers. `optimise` checks and converts (parameters from the table,
+bounds, constraints, the objective's window against t_end, the step); a
+jit+vmap driver evaluates the objective and its gradient for all starting
+points in one compiled call per step; the core (`_evaluate`) is one
+evaluation: parameters -> set-ups -> solves -> objective.
+
+Bounds hold by construction: each parameter x in [lo, hi] is the image of an
+unbounded variable z under x = lo + (hi - lo) sigmoid(z), and the optax
+optimiser steps on z. A fixed total (`TotalMass`) is kept exactly by a shift
+lambda common to the block, x_i = lo_i + (hi_i - lo_i) sigmoid(z_i + lambda),
+with lambda solved so that sum_i x_i equals the total (sum x is increasing in
+lambda); its derivative follows from the implicit-function theorem by one
+Newton step taken with the gradient on. Both maps are smooth, so the iterate
+never leaves its bounds and no projection is needed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import sys
+import time
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from ..observe import objectives as obj_mod
+from ..observe import observables as obs_mod
+from .._checks import check_count, check_time
+from ..model._fields import param_specs
+from ..integrate.accuracy import as_accuracy, choose_step, pilot_solver
+from ..integrate.batch import choose_dt_batch
+from ..integrate.estimate import LARGE_SECONDS, MEMORY_LIMIT, _bytes, _seconds, check_lanes, estimate
+from ..io.files import is_terminal, terminal_bar
+from ..model.chain import Setup
+from ..observe.objectives import Objective
+from ..model.params import as_names, check_distinct, set_params, stack, validate
+from ..model.params import get as get_param
+from ..integrate.solution import SUCCESS, Result, result_code
+from ..integrate.solve import has_damping, make_config, solve_setup, wrap
+from ..integrate.solvers import DEFAULT_SOLVER
+from ..integrate.stepping import derivative_step_fraction
+
+__all__ = ["DesignProblem", "OptimiseResult", "Reparam", "TotalMass", "default_optimiser", "optimise", "prepare"]
+
+#: Scalar parameters up to which gradients use forward mode (one solve
+#: carries the tangents, ~1 + n/2 solves of work); above it reverse mode
+#: (~3-4 solves of work whatever n; docs/physics.md, "Design by gradient").
+FORWARD_MAX_PARAMS = 3
+
+#: Default learning rate on the reparametrised variables z (a sigmoid's
+#: argument: 0.1 moves x by at most 2.5 % of its range per step), decayed by a
+#: cosine schedule to 1 % of it over the steps.
+LEARNING_RATE = 0.1
+
+
+@dataclasses.dataclass(frozen=True)
+class TotalMass:
+    """Keep the total mass of a segment's beads fixed: sum_k SEGMENT.mass[k] =
+    `value` kg (default: the set-up's own total). Needs `SEGMENT.mass` (the
+    whole per-bead array) among the optimised parameters."""
+
+    segment: str
+    value: float | None = None
+
+    @property
+    def param(self) -> str:
+        return f"{self.segment}.mass"
+
+
+def default_optimiser(steps: int, learning_rate: float = LEARNING_RATE) -> optax.GradientTransformation:
+    """Adam (Kingma and Ba 2015) on the reparametrised variables with a cosine
+    decay of the learning rate to 1 % over `steps`: large early steps, and
+    steps small enough at the end to settle within the bounds' resolution."""
+    return optax.adam(optax.cosine_decay_schedule(learning_rate, max(int(steps), 1), alpha=0.01))
+
+
+# ---- the reparametrisation ---------------------------------------------------------------
+
+
+class Reparam(eqx.Module):
+    """z (one flat vector) <-> {parameter: value} within bounds, with fixed totals.
+
+    Each block maps u = sigmoid(z + shift) in (0, 1) to x = lo + (hi - lo) u
+    ("linear") or x = lo (hi / lo)^u ("log", for positive ranges of a decade
+    or more, such as moduli: equal steps in z are equal ratios in x). The
+    shift is 0, or for a block with a fixed total the lambda of `_shift`.
+    """
+
+    names: tuple[str, ...] = eqx.field(static=True)
+    shapes: tuple[tuple[int, ...], ...] = eqx.field(static=True)
+    totals: tuple[float | None, ...] = eqx.field(static=True)
+    scales: tuple[str, ...] = eqx.field(static=True)
+    lo: tuple
+    hi: tuple
+
+    @property
+    def sizes(self) -> tuple[int, ...]:
+        return tuple(math.prod(s) for s in self.shapes)
+
+    @property
+    def n(self) -> int:
+        return sum(self.sizes)
+
+    def split(self, z):
+        out, i = [], 0
+        for size, shape in zip(self.sizes, self.shapes):
+            out.append(jnp.reshape(z[i:i + size], shape))
+            i += size
+        return out
+
+    def params(self, z) -> dict:
+        """{name: value} of the flat variable z (traceable)."""
+        values = {}
+        for name, zb, lo, hi, total, scale in zip(self.names, self.split(z), self.lo, self.hi, self.totals,
+                                                  self.scales):
+            def x_of(u, lo=lo, hi=hi, scale=scale):
+                return lo + (hi - lo) * u if scale == "linear" else lo * (hi / lo) ** u
+
+            shift = 0.0 if total is None else _shift(zb, x_of, total)
+            values[name] = x_of(jax.nn.sigmoid(zb + shift))
+        return values
+
+    def variables(self, values: dict) -> np.ndarray:
+        """The z that maps to `values` (each strictly inside its bounds)."""
+        parts = []
+        for name, lo, hi, scale in zip(self.names, self.lo, self.hi, self.scales):
+            x, lo, hi = np.asarray(values[name], dtype=float), np.asarray(lo), np.asarray(hi)
+            u = (x - lo) / (hi - lo) if scale == "linear" else np.log(x / lo) / np.log(hi / lo)
+            with np.errstate(divide="ignore"):  # a point on a bound is z = -inf or +inf, which maps back onto it
+                parts.append(np.ravel(np.log(u) - np.log1p(-u)))
+        return np.concatenate(parts)
+
+
+def _shift(z, x_of, total):
+    """lambda with sum x_of(sigmoid(z + lambda)) = total. Bisection (the sum is
+    increasing in lambda) and Newton without gradients, then one Newton step
+    with them: at the root it leaves the value unchanged and gives
+    d lambda / dz = -(dg/dz) / (dg/dlambda), the implicit-function derivative."""
+
+    def g(lam, zz):
+        return jnp.sum(x_of(jax.nn.sigmoid(zz + lam))) - total
+
+    dg = jax.grad(g)
+    zs = jax.lax.stop_gradient(z)
+    span = jnp.max(jnp.abs(zs)) + 40.0
+
+    def bisect(_, ab):
+        a, b = ab
+        m = 0.5 * (a + b)
+        neg = g(m, zs) < 0
+        return jnp.where(neg, m, a), jnp.where(neg, b, m)
+
+    a, b = jax.lax.fori_loop(0, 80, bisect, (-span, span))
+    lam = 0.5 * (a + b)
+    for _ in range(3):
+        lam = lam - g(lam, zs) / dg(lam, zs)
+    lam = jax.lax.stop_gradient(lam)
+    return lam - g(lam, z) / dg(lam, z)
+
+
+# ---- core and driver ---------------------------------------------------------------------
+
+
+def _evaluate(setup: Setup, z, reparam: Reparam, objective: Objective, cfg, sign: float, substeps=None):
+    """Core: sign x objective of the set-up with parameters reparam.params(z),
+    and the worst result code of its solves. Traceable and differentiable in z.
+    `substeps`: a traced sub-step count (`solve_setup`; forward mode only)."""
+    s = set_params(setup, reparam.params(z))
+    sols = tuple(wrap(si, cfg, *solve_setup(si, cfg, substeps)) for si in objective.setups(s))
+    codes = jnp.stack([result_code(sol.result) for sol in sols])
+    return sign * objective(sols), jnp.max(codes)
+
+
+def _value_and_grad(setup, z, reparam, objective, cfg, sign, mode):
+    def f(zz):
+        return _evaluate(setup, zz, reparam, objective, cfg, sign)
+
+    if mode == "reverse":
+        (value, code), grad = jax.value_and_grad(f, has_aux=True)(z)
+        return value, grad, code
+
+    def with_value(zz):
+        value, code = f(zz)
+        return value, (value, code)
+
+    grad, (value, code) = jax.jacfwd(with_value, has_aux=True)(z)  # one solve carries every tangent
+    return value, grad, code
+
+
+@eqx.filter_jit
+def _step_values(setup, Z, reparam, objective, cfg, sign, mode):
+    return jax.vmap(lambda z: _value_and_grad(setup, z, reparam, objective, cfg, sign, mode))(Z)
+
+
+@eqx.filter_jit
+def _pilot_values(setup, Z, substeps, reparam, objective, cfg):
+    """Objective and d/dz (forward mode) at rows of Z, each with its own traced
+    sub-step count (the accuracy pilot)."""
+    def one(z, n):
+        def with_value(zz):
+            value, code = _evaluate(setup, zz, reparam, objective, cfg, 1.0, n)
+            return value, (value, code)
+
+        grad, (value, code) = jax.jacfwd(with_value, has_aux=True)(z)
+        return value, grad, code
+
+    return jax.vmap(one)(Z, substeps)
+
+
+def _step_pilot(setup, reparam, Z, objective, cfg, acc, solver, seed, lanes_for_dt):
+    """The `jaxgran.integrate.accuracy` pilot for the objective and its derivatives with
+    respect to the design variables z (dimensionless: a unit change of z moves
+    a parameter by a sizeable part of its bounds), at the starts and, up to
+    `acc.lanes` points, further points spread within the bounds (seeded)."""
+    splitting = pilot_solver(solver)
+    rng = np.random.default_rng(seed + 1)
+    extra = max(0, min(acc.lanes, Z.shape[0] + 2) - Z.shape[0])
+    u = rng.uniform(0.05, 0.95, size=(extra, Z.shape[1]))
+    P = np.concatenate([Z, np.log(u) - np.log1p(-u)])
+    k = P.shape[0]
+
+    def program(rows, substeps):  # rows: the points P, repeated once per step asked
+        value, grad, code = _pilot_values(setup, jnp.asarray(rows), jnp.asarray(substeps), reparam, objective, cfg)
+        grad = np.asarray(grad)
+        out = {"objective": np.asarray(value), **{f"d/dz[{i}]": grad[:, i] for i in range(grad.shape[1])}}
+        ok = (np.asarray(code) == SUCCESS) & np.all([np.isfinite(v) for v in out.values()], axis=0)
+        return out, ok
+
+    h = min(choose_dt_batch(lanes, solver=splitting.name) for lanes in lanes_for_dt)
+    largest = acc.coarsest * splitting.derivative_step_fraction * h
+    return choose_step(program, P, np.arange(k), save_every=cfg.save_every, largest=largest, accuracy=acc,
+                       order=splitting.splitting_order, derivative=True)
+
+
+@eqx.filter_jit
+def _values_only(setup, Z, reparam, objective, cfg, sign):
+    return jax.vmap(lambda z: _evaluate(setup, z, reparam, objective, cfg, sign))(Z)
+
+
+@dataclasses.dataclass(frozen=True)
+class DesignProblem:
+    """A checked design problem: the objective of `setup` as a function of
+    the reparametrised variables z (one row per point), ready to evaluate.
+    Built by `prepare`; `optimise` runs on it, and so can any other search
+    (a gradient-free baseline gets the same bounds and constraints by
+    searching over z).
+
+    Attributes:
+        setup, objective, reparam, cfg (the `SolveConfig` of every solve),
+        sign (-1 when maximising), mode ("forward"/"reverse"), n_sims
+        (simulations per evaluation), z0 (starting points, (starts, n)),
+        maximise, pilot (the `jaxgran.integrate.accuracy.PilotReport` when `accuracy`
+        chose the step, else None).
+    """
+
+    setup: Setup
+    objective: Objective
+    reparam: Reparam
+    cfg: object
+    sign: float
+    mode: str
+    n_sims: int
+    z0: np.ndarray
+    maximise: bool = False
+    pilot: object = None
+
+    def params(self, z) -> dict:
+        """{name: value} of one point z (SI)."""
+        return {n: _plain(v) for n, v in _params_jit(self.reparam, jnp.asarray(z, dtype=float)).items()}
+
+    def values(self, Z):
+        """(objective in the user's sense, result codes) at the rows of Z, one
+        vmapped call (no derivatives)."""
+        f, code = _values_only(self.setup, jnp.asarray(Z, dtype=float), self.reparam, self.objective, self.cfg,
+                               self.sign)
+        return self.sign * np.asarray(f), np.asarray(code)
+
+    def values_and_grads(self, Z):
+        """(sign x objective, d/dz of it, result codes) at the rows of Z."""
+        f, g, code = _step_values(self.setup, jnp.asarray(Z, dtype=float), self.reparam, self.objective, self.cfg,
+                                  self.sign, self.mode)
+        return np.asarray(f), np.asarray(g), np.asarray(code)
+
+
+# ---- result --------------------------------------------------------------------------
+
+
+@dataclasses.dataclass
+class OptimiseResult:
+    """Outcome of `optimise`.
+
+    Attributes:
+        params: the best parameters, {name: float or array (per-bead)}, SI.
+        setup: the set-up with them.
+        objective: the objective at the best point (in the user's sense: the
+            largest value with maximise=True).
+        initial: the objective at the starting point of start 0 (the set-up's
+            own parameters).
+        objective_name, unit: which objective, and its SI unit.
+        maximise: whether it was maximised.
+        history: per step (rows) and start (columns): "objective" (NaN where
+            the solve failed), "grad_norm" (|d objective / dz| on the
+            reparametrised variables), "accepted" (the step was taken),
+            "result" (`Result` codes), "params" {name: (steps, starts, ...)}.
+        starts: per start: "initial", "best" values and "params" {name: best}.
+        best_start, best_step: where the best point was found.
+        n_solves: simulations run (a forward-mode solve with its tangents, or a
+            solve with its reverse pass, counts as one; the diode runs two per
+            evaluation); n_evaluations: objective evaluations.
+        wall_time: s; stopped: why it stopped; mode: "forward" or "reverse".
+        dt: the fixed step of every solve, s; t_end, save_every: s.
+        pilot: with `accuracy`, the pilot's report (`jaxgran.integrate.accuracy`), as a dict.
+    """
+
+    params: dict
+    setup: Setup
+    objective: float
+    initial: float
+    objective_name: str
+    unit: str
+    maximise: bool
+    history: dict
+    starts: dict
+    best_start: int
+    best_step: int
+    n_solves: int
+    n_evaluations: int
+    wall_time: float
+    stopped: str
+    mode: str
+    dt: float
+    t_end: float
+    save_every: float
+    solver: str = DEFAULT_SOLVER
+    pilot: dict | None = None
+
+    def run_options(self) -> dict:
+        """The run options that reproduce `objective` with `simulate`."""
+        return {"t_end": self.t_end, "save_every": self.save_every, "dt": self.dt, "solver": self.solver}
+
+    def to_dict(self) -> dict:
+        """JSON-ready summary: objective, initial, params, n_solves, history, stopped, ..."""
+        def plain(x):
+            a = np.asarray(x)
+            return float(a) if a.ndim == 0 else a.tolist()
+
+        hist = {k: np.asarray(v).tolist() for k, v in self.history.items() if k != "params"}
+        hist["params"] = {k: np.asarray(v).tolist() for k, v in self.history["params"].items()}
+        return {
+            "objective": self.objective, "initial": self.initial, "objective_name": self.objective_name,
+            "unit": self.unit, "maximise": self.maximise, "params": {k: plain(v) for k, v in self.params.items()},
+            "n_solves": self.n_solves, "n_evaluations": self.n_evaluations, "wall_time": self.wall_time,
+            "stopped": self.stopped, "mode": self.mode, "best_start": self.best_start, "best_step": self.best_step,
+            "run": self.run_options(), "history": hist,
+            "starts": {"initial": list(map(float, self.starts["initial"])),
+                       "best": list(map(float, self.starts["best"])),
+                       "params": {k: np.asarray(v).tolist() for k, v in self.starts["params"].items()}},
+            "pilot": self.pilot,
+        }
+
+
+# ---- check and convert -------------------------------------------------------------------
+
+
+def _bounds_array(name, which, x, shape):
+    try:
+        a = np.asarray(x, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"bounds[{name!r}]: {which} must be a number or one per element, got {x!r}") from None
+    if a.shape not in ((), shape):
+        raise ValueError(f"bounds[{name!r}]: {which} must be one value or shape {shape}, got shape {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"bounds[{name!r}]: {which} must be finite, got {x!r}")
+    return np.broadcast_to(a, shape).astype(float)
+
+
+def _reparam(setup, names, resolved, bounds, constraints, scales=None):
+    scales = {} if scales is None else {check_distinct(setup, [k])[0].name: v for k, v in scales.items()}
+    unknown = sorted(set(scales) - {p.name for p in resolved})
+    if unknown:
+        raise ValueError(f"scales given for {unknown}, which are not among the optimised params {list(names)}")
+    for k, v in scales.items():
+        if v not in ("linear", "log"):
+            raise ValueError(f"scales[{k!r}] must be 'linear' or 'log', got {v!r}")
+    if not isinstance(bounds, dict):
+        raise ValueError(f"bounds must be a dict {{parameter: (lo, hi)}}, got {type(bounds).__name__}")
+    canonical = {}
+    for key in bounds:
+        (p,) = check_distinct(setup, [key])
+        canonical[p.name] = key
+    wanted = {p.name for p in resolved}
+    extra = sorted(set(canonical) - wanted)
+    if extra:
+        raise ValueError(f"bounds given for {extra}, which are not among the optimised params {list(names)}")
+    missing = [n for n, p in zip(names, resolved) if p.name not in canonical]
+    if missing:
+        raise ValueError(f"bounds missing for {missing}: give bounds={{name: (lo, hi)}} for every parameter")
+    totals = {}
+    for c in constraints:
+        if not isinstance(c, TotalMass):
+            raise ValueError(f"constraints must be TotalMass objects, got {c!r}")
+        match = [p for p in resolved if p.base == c.param]
+        if not match or match[0].index is not None:
+            raise ValueError(f"TotalMass({c.segment!r}) needs the whole array {c.param!r} among the params")
+        if match[0].name in totals:
+            raise ValueError(f"TotalMass({c.segment!r}) given twice")
+        totals[match[0].name] = c.value
+    los, his, shapes, tots, scale_of, start = [], [], [], [], [], {}
+    for name, p in zip(names, resolved):
+        # the leaf's own shape: a segment holding one value is designed as one value,
+        # one holding a value per bead is designed bead by bead
+        x = np.asarray(get_param(setup, name), dtype=float)
+        shape = x.shape
+        pair = bounds[canonical[p.name]]
+        try:
+            lo, hi = pair
+        except (TypeError, ValueError):
+            raise ValueError(f"bounds[{name!r}] must be a pair (lo, hi), got {pair!r}") from None
+        lo, hi = _bounds_array(name, "lo", lo, shape), _bounds_array(name, "hi", hi, shape)
+        if not np.all(hi > lo):
+            raise ValueError(f"bounds[{name!r}]: need lo < hi for every element, got lo={lo}, hi={hi}")
+        for which, a in (("lo", lo), ("hi", hi)):
+            try:
+                p.entry.spec.check(f"bounds[{name!r}] {which}", a)
+            except ValueError as e:
+                raise ValueError(f"{e} ({name} is in {p.unit})") from None
+        if np.any(x < lo) or np.any(x > hi):
+            raise ValueError(f"the set-up's {name} = {x} lies outside bounds [{lo}, {hi}]; start inside them")
+        eps = 1e-6 * (hi - lo)  # a value on a bound maps to z = -inf/+inf: start just inside
+        x = np.clip(x, lo + eps, hi - eps)
+        total = None
+        if p.name in totals:
+            total = float(np.sum(x)) if totals[p.name] is None else float(totals[p.name])
+            if not (np.sum(lo) < total < np.sum(hi)):
+                raise ValueError(f"TotalMass: total {total!r} kg must lie strictly between the sums of the "
+                                 f"bounds of {name}, {np.sum(lo)!r} and {np.sum(hi)!r} kg")
+        scale = scales.get(p.name) or ("log" if np.all(lo > 0) and np.all(hi >= 10 * lo) else "linear")
+        if scale == "log" and not np.all(lo > 0):
+            raise ValueError(f"scales[{name!r}] = 'log' needs lo > 0, got lo={lo}")
+        scale_of.append(scale)
+        los.append(jnp.asarray(lo))
+        his.append(jnp.asarray(hi))
+        shapes.append(shape)
+        tots.append(total)
+        start[name] = x
+    return Reparam(tuple(names), tuple(shapes), tuple(tots), tuple(scale_of), tuple(los), tuple(his)), start
+
+
+def _starting_points(reparam: Reparam, start: dict, starts: int, seed: int) -> np.ndarray:
+    """Start 0 at the set-up's own values; the others uniform within the bounds
+    (seeded), kept away from the bounds' saturated ends."""
+    z0 = reparam.variables(start)
+    rng = np.random.default_rng(seed)
+    rows = [z0]
+    for _ in range(starts - 1):
+        u = rng.uniform(0.05, 0.95, size=z0.shape)
+        rows.append(np.log(u) - np.log1p(-u))
+    return np.stack(rows)
+
+
+def _dt_lanes(setup, reparam: Reparam, Z: np.ndarray, objective: Objective) -> list:
+    """Stacked set-ups spanning the design, one per simulation of the objective
+    (the diode's reversed chain too): every start, and the two corners of the
+    bounds (the corners may break a fixed total: only the step uses them)."""
+    rows = {n: [] for n in reparam.names}
+    for n, v in _params_rows(reparam, Z).items():
+        rows[n].extend(v)
+    for side in (reparam.lo, reparam.hi):
+        for n, v in zip(reparam.names, side):
+            rows[n].append(np.asarray(v))
+    lanes = stack(setup, {n: np.stack(v) for n, v in rows.items()})
+    n_sims = len(objective.setups(setup))
+    return [eqx.filter_vmap(lambda s, k=k: objective.setups(s)[k])(lanes) for k in range(n_sims)]
+
+
+def prepare(
+    setup: Setup,
+    objective,
+    params,
+    bounds: dict,
+    *,
+    starts: int = 1,
+    constraints=(),
+    t_end: float | None = None,
+    seed: int = 0,
+    maximise: bool = False,
+    mode: str = "auto",
+    dt: float | None = None,
+    solver=DEFAULT_SOLVER,
+    save_every: float = 1e-6,
+    energy_tol: float | None = 1e-3,
+    scales: dict | None = None,
+    accuracy=None,
+) -> DesignProblem:
+    """Check and convert the arguments of `optimise` (see there) into a
+    `DesignProblem`, before any solve."""
+    validate(setup)
+    objective = obj_mod.resolve(objective)
+    names = as_names(params)
+    resolved = check_distinct(setup, names)
+    check_count("starts", starts)
+    check_lanes("starts", starts, setup)  # each start stacks a set-up
+    if mode not in ("auto", "forward", "reverse"):
+        raise ValueError(f"mode must be 'auto', 'forward' or 'reverse', got {mode!r}")
+    if objective.requires_wall() and setup.wall is None:
+        raise ValueError(f"objective {objective.name!r} reads the wall's contact force, but the set-up has no wall")
+    save_every = check_time("save_every", save_every)
+    if t_end is None:
+        t_req = objective.t_required(setup)
+        t_end = 1e-3 if t_req is None else t_req + 2 * save_every
+    t_end = check_time("t_end", t_end)
+    obs_mod.check_covered([(objective.name, objective)], setup, t_end)  # an objective states t_required too
+    reparam, start = _reparam(setup, names, resolved, bounds, tuple(constraints), scales)
+    if mode == "auto":
+        mode = "forward" if reparam.n <= FORWARD_MAX_PARAMS else "reverse"
+    Z = _starting_points(reparam, start, int(starts), int(seed))
+    fields = tuple(dict.fromkeys((*objective.fields, "energy_error")))
+    damped = has_damping(setup) or any(p.base in param_specs(setup.dissipation) for p in resolved)
+    acc = as_accuracy(accuracy, dt)
+    pilot = None
+    if acc is not None:
+        pcfg = make_config(setup, t_end, save_every=save_every, fields=fields, dt=save_every, solver=solver,
+                           adjoint="forward", energy_tol=energy_tol, damped=damped)
+        pilot = _step_pilot(setup, reparam, Z, objective, pcfg, acc, solver, int(seed),
+                            _dt_lanes(setup, reparam, Z, objective))
+        dt = pilot.dt
+    if dt is None:
+        h = min(choose_dt_batch(lanes, solver=solver) for lanes in _dt_lanes(setup, reparam, Z, objective))
+        dt = derivative_step_fraction(solver) * h
+    cfg = make_config(setup, t_end, save_every=save_every, fields=fields, dt=dt, solver=solver,
+                      adjoint="forward" if mode == "forward" else "reverse", energy_tol=energy_tol,
+                      damped=damped)
+    return DesignProblem(setup, objective, reparam, cfg, -1.0 if maximise else 1.0, mode,
+                         len(objective.setups(setup)), Z, bool(maximise), pilot)
+
+
+def optimise(
+    setup: Setup,
+    objective,
+    params,
+    bounds: dict,
+    *,
+    optimiser: optax.GradientTransformation | None = None,
+    steps: int = 100,
+    starts: int = 1,
+    constraints=(),
+    t_end: float | None = None,
+    max_solves: int | None = None,
+    seed: int = 0,
+    progress: bool = True,
+    maximise: bool = False,
+    mode: str = "auto",
+    dt: float | None = None,
+    solver=DEFAULT_SOLVER,
+    save_every: float = 1e-6,
+    energy_tol: float | None = 1e-3,
+    scales: dict | None = None,
+    accuracy=None,
+) -> OptimiseResult:
+    """Minimise (or with `maximise=True` maximise) `objective` over `params`.
+
+    Args:
+        setup: the starting set-up (start 0 begins at its own values).
+        objective: an `Objective`, an `Observable`, or a registry name
+            (`objectives.OBJECTIVES`, `observables.REGISTRY`).
+        params: names from the parameter table (`jaxgran.model.params`), including
+            whole per-bead arrays (`protector.mass`) and bead entries
+            (`protector.mass[3]`). A parameter keeps the shape the set-up
+            gives it: a segment with one modulus is designed as one value,
+            one with a modulus per bead (as `presets.protector`) bead by bead.
+        bounds: {name: (lo, hi)} in the parameter's SI unit; lo and hi are
+            one value or one per element of a per-bead array. The iterate
+            never leaves them (a sigmoid reparametrisation; see the module).
+        optimiser: an optax `GradientTransformation` acting on the
+            reparametrised variables (default `default_optimiser(steps)`:
+            Adam, learning rate 0.1 with a cosine decay to 1 %).
+        steps: gradient evaluations per start at most.
+        starts: K starting points, run as one vmapped batch.
+        constraints: `TotalMass(segment, value)` objects, kept exactly.
+        t_end: end time of every simulation, s (default: the objective's
+            window end plus two saves, or 1 ms when it reads the whole run).
+        max_solves: stop before the simulations run would exceed it.
+        seed: seeds the starting points 1..K-1.
+        progress: a tqdm bar on stderr with the best objective.
+        mode: "auto" (forward mode for up to `FORWARD_MAX_PARAMS` scalar
+            parameters, reverse mode above), "forward" or "reverse".
+        dt: fixed step, s (default: the solver's `derivative_step_fraction`
+            of the smallest `choose_dt` over the starts and the corners of the
+            bounds, the rule `sensitivity` uses).
+        solver, save_every: as for `simulate` (save_every in s).
+        energy_tol: a solve whose |energy_error| exceeds it fails.
+        scales: {name: "linear" or "log"}: how z maps onto [lo, hi] (default:
+            "log" for positive bounds spanning a decade or more, else "linear").
+        accuracy: an absolute tolerance (or `jaxgran.Accuracy`) on the
+            objective (in its unit) and on each derivative with respect to the
+            reparametrised variables z: the step is the largest that a pilot
+            at the starts and a few points spread within the bounds estimates
+            to meet it (`jaxgran.integrate.accuracy`; `OptimiseResult.pilot`). Not with `dt`.
+
+    The optimiser is given the gradient of f / |f(start)| (each start's own
+    value at step 0), so that its steps do not depend on the objective's unit.
+    A failed solve (non-finite, energy drift, ...) is recorded in the history
+    and its step rejected: that start backs off halfway to its last good point
+    and keeps its optimiser state. Returns an `OptimiseResult`.
+    """
+    check_count("steps", steps)
+    if max_solves is not None:
+        check_count("max_solves", max_solves)
+    if optimiser is not None and not isinstance(optimiser, optax.GradientTransformation):
+        raise ValueError(f"optimiser must be an optax GradientTransformation, got {optimiser!r}")
+    problem = prepare(setup, objective, params, bounds, starts=starts, constraints=constraints, t_end=t_end,
+                      seed=seed, maximise=maximise, mode=mode, dt=dt, solver=solver, save_every=save_every,
+                      energy_tol=energy_tol, scales=scales, accuracy=accuracy)
+    if max_solves is not None and max_solves < starts * problem.n_sims:
+        raise ValueError(f"max_solves = {max_solves} is fewer than one evaluation of every start "
+                         f"({starts} starts x {problem.n_sims} simulation(s))")
+    _check_size(problem, int(steps), starts, max_solves, progress)
+    opt = default_optimiser(steps) if optimiser is None else optimiser
+    return _run(problem, opt, int(steps), max_solves, progress)
+
+
+def _check_size(problem: DesignProblem, steps: int, starts: int, max_solves: int | None, progress) -> None:
+    """Before any solve: refuse a history that would not fit in memory (one
+    row of 4 + n floats per step and start), and print the estimate of a
+    large run on stderr (a gradient costs about (1 + n) solves in forward
+    mode, 3 in reverse: jvp and vjp rules of thumb)."""
+    K, n = int(starts), problem.reparam.n
+    evals = steps if max_solves is None else min(steps, max_solves // (K * problem.n_sims))
+    hist = float(evals) * K * 8 * (4 + n)
+    if hist > MEMORY_LIMIT:
+        raise ValueError(f"steps = {steps:,} with starts = {K:,} would keep {_bytes(hist)} of history (objective, "
+                         f"gradient norm, result and {n} parameter(s) per step and start), more than the limit of "
+                         f"{_bytes(MEMORY_LIMIT)} (jaxgran.integrate.estimate.MEMORY_LIMIT): ask for fewer steps or set "
+                         "max_solves")
+    one = estimate(problem.setup, problem.cfg)
+    solves = evals * K * problem.n_sims
+    cost = (1 + n) if problem.mode == "forward" else 3
+    seconds = solves * cost * one.seconds
+    if seconds > LARGE_SECONDS and progress is not False:
+        print(f"jaxgran.optimise: large optimisation: estimate: up to {solves:,} solves with their gradients "
+              f"({evals:,} steps x {K:,} starts x {problem.n_sims} simulation(s), {problem.mode} mode, ~{cost}x a "
+              f"solve each; one solve: {one.steps:,} steps x {one.n_bodies} bodies), ~{_seconds(seconds)}",
+              file=sys.stderr)
+
+
+def _run(problem: DesignProblem, opt, steps, max_solves, progress):
+    """The driver: one vmapped evaluation of every start per step, then one
+    optax update per start (vmapped, so per-start transformations such as
+    gradient clipping never mix the starts)."""
+    t0 = time.perf_counter()
+    setup, objective, reparam, cfg, sign = problem.setup, problem.objective, problem.reparam, problem.cfg, problem.sign
+    n_sims, maximise, mode, Z = problem.n_sims, problem.maximise, problem.mode, problem.z0
+    K = Z.shape[0]
+    Z = jnp.asarray(Z)
+    state = jax.vmap(opt.init)(Z)
+    good_Z, good_state = Z, state
+    best_f = np.full(K, np.inf)
+    best_z = np.asarray(Z).copy()
+    best_step = np.zeros(K, dtype=int)
+    initial = np.full(K, np.nan)
+    alive = np.ones(K, dtype=bool)
+    hist = {"objective": [], "grad_norm": [], "accepted": [], "result": []}
+    hist_params = {n: [] for n in reparam.names}
+    n_solves = n_evals = 0
+    stopped = f"steps: ran the {steps} steps asked"
+    bar = _progress_bar(steps, progress, objective.name)
+    update = jax.vmap(opt.update)
+    for step in range(steps):
+        if max_solves is not None and n_solves + K * n_sims > max_solves:
+            stopped = f"max_solves: another step would exceed max_solves = {max_solves}"
+            break
+        f, g, code = problem.values_and_grads(Z)
+        n_solves += K * n_sims
+        n_evals += K
+        ok = (code == SUCCESS) & np.isfinite(f) & np.all(np.isfinite(g), axis=1) & alive
+        code = np.where((code == SUCCESS) & ~ok & alive, int(result_code(Result.nonfinite)), code)
+        if step == 0:
+            initial = np.where(ok, sign * f, np.nan)
+            # the optimiser sees f / |f(start)|: Adam's eps (1e-8) is absolute, and an
+            # objective in s^2 (~1e-10) would otherwise take steps 100x too small
+            scale = np.where(ok & (np.abs(f) > 0), np.abs(f), 1.0)
+        better = ok & (f < best_f)
+        best_f = np.where(better, f, best_f)
+        best_z[better] = np.asarray(Z)[better]
+        best_step[better] = step
+        hist["objective"].append(np.where(ok, sign * f, np.nan))
+        hist["grad_norm"].append(np.where(ok, np.linalg.norm(np.where(np.isfinite(g), g, 0.0), axis=1), np.nan))
+        hist["accepted"].append(ok)
+        hist["result"].append(code)
+        for n, v in _params_rows(reparam, Z).items():
+            hist_params[n].append(v)
+        # a failed lane backs off halfway to its last good point; a start that fails there is dropped
+        dead = ~ok & alive & np.all(np.asarray(Z) == np.asarray(good_Z), axis=1)
+        alive &= ~dead
+        gz = jnp.where(jnp.asarray(ok)[:, None], jnp.asarray(np.where(np.isfinite(g), g, 0.0) / scale[:, None]), 0.0)
+        upd, new_state = update(gz, state, Z)
+        stepped = optax.apply_updates(Z, upd)
+        okj = jnp.asarray(ok)
+        good_Z = jnp.where(okj[:, None], Z, good_Z)
+        good_state = _select(okj, state, good_state)
+        backed = 0.5 * (Z + good_Z)
+        Z = jnp.where(okj[:, None], stepped, backed)
+        state = _select(okj, new_state, good_state)
+        _bar_update(bar, step, best_f, sign, ok)
+        if not alive.any():
+            stopped = "failed: every start failed at its last good point (see history['result'])"
+            break
+    if bar is not None and not isinstance(bar, str):
+        bar.close()
+    if not np.isfinite(best_f).any():
+        raise RuntimeError(f"optimise: no evaluation succeeded ({stopped}); result codes "
+                           f"{sorted(set(np.concatenate(hist['result']).tolist()))} (see jaxgran.Result)")
+    k = int(np.argmin(best_f))
+    best_params = problem.params(best_z[k])
+    per_start = _params_rows(reparam, jnp.asarray(best_z))
+    history = {key: np.stack(v) for key, v in hist.items()}
+    history["params"] = {n: np.stack(v) for n, v in hist_params.items()}
+    best_setup = set_params(setup, {n: jnp.asarray(v) for n, v in best_params.items()})
+    validate(best_setup)
+    return OptimiseResult(
+        params=best_params, setup=best_setup, objective=float(sign * best_f[k]), initial=float(initial[0]),
+        objective_name=objective.name, unit=objective.unit, maximise=bool(maximise), history=history,
+        starts={"initial": initial, "best": sign * best_f, "params": per_start}, best_start=k,
+        best_step=int(best_step[k]), n_solves=n_solves, n_evaluations=n_evals,
+        wall_time=time.perf_counter() - t0, stopped=stopped, mode=mode, dt=cfg.dt, t_end=cfg.t_end,
+        save_every=cfg.save_every, solver=cfg.solver,
+        pilot=None if problem.pilot is None else problem.pilot.as_dict(),
+    )
+
+
+def _select(mask, a, b):
+    """Per start (leading axis of every vmapped optimiser-state leaf): a where mask, else b."""
+    def pick(x, y):
+        return jnp.where(jnp.reshape(mask, mask.shape + (1,) * (jnp.ndim(x) - 1)), x, y)
+
+    return jax.tree_util.tree_map(pick, a, b)
+
+
+@eqx.filter_jit
+def _params_jit(reparam: Reparam, z):
+    return reparam.params(z)
+
+
+@eqx.filter_jit
+def _params_lanes(reparam: Reparam, Z):
+    return jax.vmap(reparam.params)(Z)
+
+
+def _params_rows(reparam: Reparam, Z) -> dict:
+    return {n: np.asarray(v) for n, v in _params_lanes(reparam, jnp.asarray(Z)).items()}
+
+
+def _plain(v):
+    a = np.asarray(v)
+    return float(a) if a.ndim == 0 else a
+
+
+def _progress_bar(steps, progress, name):
+    """A tqdm bar on stderr when it is a terminal (or a notebook), else one
+    line per step (a log file keeps every step's objective); None when off."""
+    if not progress:
+        return None
+    if "ipykernel" in sys.modules:
+        from tqdm.auto import tqdm
+
+        return tqdm(total=steps, desc=f"optimise {name}", file=sys.stderr, leave=True)
+    if not is_terminal(sys.stderr):
+        return "lines"
+    return terminal_bar(total=steps, desc=f"optimise {name}", leave=True)
+
+
+def _bar_update(bar, step, best_f, sign, ok):
+    if bar is None:
+        return
+    best = sign * np.min(best_f) if np.isfinite(best_f).any() else float("nan")
+    note = "" if ok.all() else f" ({int((~ok).sum())} of {ok.size} rejected)"
+    if isinstance(bar, str):
+        print(f"step {step + 1}: best {best:.6g}{note}", file=sys.stderr, flush=True)
+        return
+    bar.set_postfix_str(f"best {best:.6g}{note}")
+    bar.update(1)

@@ -1,0 +1,805 @@
+"""Parameter sweeps: many lanes of one set-up in one compiled, vmapped program,
+reduced to named observables inside it, chunked to a per-chunk memory bound, sharded
+over local devices and over processes (`jax.distributed`).
+
+Three layers: `sweep` checks and converts (axes, observables, options); the
+chunk driver runs jit(shard_map(vmap(core))) over lanes; the core (`_lane`)
+solves one lane and reduces it.
+
+A sweep can keep its finished chunks in a checkpoint directory (the "sidecar",
+`OUT.jaxgran-chunks` for the command line) and resume from them after a crash,
+a kill or a Ctrl-C: see `sweep(checkpoint=..., resume=...)`.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import functools
+import hashlib
+import json
+import math
+import os
+import sys
+import time
+import warnings
+
+import jax
+import numpy as np
+
+from .._version import __version__, versions
+from ..observe import observables as obs_mod
+from .._checks import as_floats, check_time
+from ..integrate.accuracy import as_accuracy
+from ..integrate.batch import choose_dt_batch
+from ..model.chain import Setup
+from ..integrate.estimate import MEMORY_LIMIT, estimate, lane_bytes
+from ..io.datasets import check_sweep_entries, read_netcdf, sweep_dataset, sweep_fields, write_netcdf
+from ..io.files import LockedError, lock_file, read_npz, terminal_bar, wants_bar, write_json, write_npz
+from ..model.params import check_distinct, lane, stack, validate
+from ..io.scenario import describe, to_dict
+from ..integrate.solution import FIELDS, SUCCESS, floats_per_save, result_message
+from ..integrate.solve import has_damping, make_config, observe, over_lanes, value_pilot
+from ..integrate.solvers import DEFAULT_SOLVER, FIXED_STEP, solver_name
+
+
+# ---- result ----------------------------------------------------------------------
+
+
+@dataclasses.dataclass
+class SweepResult:
+    """Reduced observables over a grid of parameters.
+
+    Attributes:
+        axes: axis names, in order.
+        coords: {axis: values}; for mode "product" the grid is their outer
+            product (arrays shaped by the axes' lengths), for "zip" one axis of lanes.
+        mode: "product" or "zip".
+        observables: {name: array on the grid}.
+        result: integer `Result` code of each lane (0 = success); `failed` = result != 0.
+        units: {name: SI unit} for axes and observables.
+        timings: seconds spent (compile and run, per chunk; `chunks_resumed`:
+            how many chunks were read back from a checkpoint instead of run).
+        metadata: the base set-up, run options and version.
+        checkpoint: the checkpoint directory that holds this result's chunks,
+            or None; `save` removes it once the file is written.
+    """
+
+    axes: tuple[str, ...]
+    coords: dict
+    mode: str
+    observables: dict
+    result: np.ndarray
+    units: dict
+    timings: dict
+    metadata: dict
+    checkpoint: str | None = dataclasses.field(default=None, repr=False, compare=False)
+
+    @property
+    def failed(self) -> np.ndarray:
+        return self.result != SUCCESS
+
+    @property
+    def shape(self) -> tuple[int, ...]:
+        return self.result.shape
+
+    def lane_parameters(self) -> dict:
+        """{axis: value of each lane on the grid} (arrays of `shape`)."""
+        values, _ = _lane_values({a: np.asarray(self.coords[a]) for a in self.axes}, self.mode)
+        return {a: v.reshape(self.shape + v.shape[1:]) for a, v in values.items()}
+
+    def failures(self) -> list[dict]:
+        """Parameters and result message of every failed lane."""
+        params = self.lane_parameters()
+        out = []
+        for idx in zip(*np.nonzero(self.failed)):
+            out.append({**{a: np.asarray(params[a][idx]).tolist() for a in self.axes},
+                        "result": int(self.result[idx]), "message": result_message(self.result[idx])})
+        return out
+
+    def summary(self) -> str:
+        n = self.result.size
+        bad = int(self.failed.sum())
+        lines = [f"sweep over {' x '.join(f'{a}[{len(self.coords[a])}]' for a in self.axes)} ({self.mode}): "
+                 f"{n} lanes, {bad} failed, {self.timings.get('total_s', 0):.1f} s"]
+        for name, v in self.observables.items():
+            ok = np.asarray(v)[~self.failed]
+            if ok.size:
+                lines.append(f"  {name} [{self.units.get(name, '?')}]: min {ok.min():.4g}, max {ok.max():.4g}")
+        for f in self.failures()[:10]:
+            lines.append(f"  failed lane: {f}")
+        return "\n".join(lines)
+
+    def to_xarray(self):
+        """The result as an `xarray.Dataset` (`jaxgran.io.datasets.sweep_dataset`)."""
+        return sweep_dataset(self)
+
+    def save(self, path) -> None:
+        """Write the result atomically: `.nc` as netCDF4 (an xarray Dataset,
+        compressed; opens with plain `xarray.open_dataset`), `.npz` as numpy
+        arrays with a JSON `metadata` entry. Then remove the checkpoint
+        directory of the sweep, if any: the file now holds all it held."""
+        self._write(str(path))
+        if self.checkpoint is not None:
+            remove_checkpoint(self.checkpoint)
+            self.checkpoint = None
+
+    def _write(self, path: str) -> None:
+        kind = _file_kind(path)
+        if kind == "nc":
+            write_netcdf(path, self.to_xarray())
+            return
+        arrays = {f"coord:{a}": np.asarray(self.coords[a]) for a in self.axes}
+        arrays |= {f"obs:{k}": np.asarray(v) for k, v in self.observables.items()}
+        arrays["result"] = np.asarray(self.result)
+        meta = {"format": "jaxgran-sweep-1", "axes": list(self.axes), "mode": self.mode, "units": self.units,
+                "timings": self.timings, "metadata": self.metadata, "observables": list(self.observables)}
+        write_npz(path, arrays, meta)
+
+
+def _file_kind(path: str) -> str:
+    ext = os.path.splitext(path)[1].lower()
+    if ext not in (".nc", ".npz"):
+        raise ValueError(f"{path!r}: sweep results are written as .nc (netCDF4, labelled) or .npz (numpy + JSON); "
+                         f"got extension {ext or '(none)'!r}")
+    return ext[1:]
+
+
+def load_sweep(path) -> SweepResult:
+    """Read a file written by `SweepResult.save` (.nc or .npz), exactly."""
+    path = str(path)
+    if _file_kind(path) == "nc":
+        return sweep_from_dataset(read_netcdf(path), path)
+    return sweep_from_npz(*read_npz(path), path)
+
+
+def sweep_from_dataset(ds, path="dataset") -> SweepResult:
+    """The `SweepResult` of a Dataset read from a jaxgran .nc file."""
+    return SweepResult(**sweep_fields(ds, path))
+
+
+def sweep_from_npz(arrays: dict, meta: dict, path="arrays") -> SweepResult:
+    """The `SweepResult` of the arrays and metadata read from a jaxgran .npz file."""
+    if meta.get("format") != "jaxgran-sweep-1":
+        raise ValueError(f"{path}: not a jaxgran sweep file")
+    meta = check_sweep_entries(meta, str(path))
+    axes = tuple(meta["axes"])
+    try:
+        return SweepResult(
+            axes=axes,
+            coords={a: arrays[f"coord:{a}"] for a in axes},
+            mode=meta["mode"],
+            observables={k: arrays[f"obs:{k}"] for k in meta["observables"]},
+            result=arrays["result"],
+            units=meta["units"],
+            timings=meta["timings"],
+            metadata=meta["metadata"],
+        )
+    except KeyError as e:
+        raise ValueError(f"{path}: a jaxgran sweep file with missing or damaged entries (array {e} is missing)") \
+            from None
+
+
+# ---- core: one lane -------------------------------------------------------------------
+
+
+def _axis_values(param, values) -> np.ndarray:
+    """An axis as a float array of shape (n,) or (n, count) for a whole per-bead array."""
+    try:
+        v = np.asarray(as_floats(f"axis {param.name!r}: values", values))
+    except (TypeError, ValueError):
+        raise ValueError(f"axis {param.name!r}: values must be numbers (SI units), got {values!r}") from None
+    v = np.atleast_1d(v)
+    size = param.entry.size if param.index is None and param.entry.spec.shape != "scalar" else None
+    ok = v.ndim == 1 or (v.ndim == 2 and size is not None and v.shape[1] == size)
+    if not ok or v.shape[0] == 0:
+        want = "a non-empty 1-D array" + (f", or 2-D of shape (n, {size})" if size else "")
+        raise ValueError(f"axis {param.name!r} must be {want}, got shape {v.shape}")
+    return v
+
+
+# ---- driver: chunks over devices --------------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True)
+class _Plan:
+    cfg: object
+    observables: tuple
+    n_devices: int
+
+
+@functools.lru_cache(maxsize=32)
+def _compiled(plan: _Plan, devices: tuple):
+    """The compiled chunk program of a plan (bounded cache: a notebook that
+    sweeps many observables does not keep every program alive)."""
+
+    def run(stacked):
+        return jax.vmap(lambda s: observe(s, plan.cfg, plan.observables))(stacked)
+
+    return over_lanes(run, devices)
+
+
+def _bytes_per_lane(setup: Setup, cfg) -> int:
+    # reduced in the loop, a lane holds one save's fields (the sample being
+    # folded in) instead of all of them
+    saves = 1 if cfg.in_loop else cfg.n_saves
+    floats = saves * floats_per_save(setup, cfg.fields) + 20 * setup.n_bodies
+    return 8 * floats * 3  # outputs, the observables' temporaries, and slack
+
+
+# Work of one default chunk on one device, in body-force evaluations (lanes x
+# steps x force evaluations per step x bodies). On a CPU core one costs ~5 ns
+# (fig2, PEFRL, measured), so a chunk takes ~1 s and the progress bar moves that
+# often (a 1024-lane, 1 ms fig2 sweep on 2 devices: 3 chunks, where 4e8 gave one
+# and the bar jumped from 0 to done; 342-lane chunks ran as fast as 1024-lane
+# ones, 2.36-2.60 s against 2.54-2.75 s); GPUs and TPUs need wide batches to be
+# busy, so they get far more.
+_CHUNK_WORK = {"cpu": 1.5e8}
+_CHUNK_WORK_ACCELERATOR = 2e10
+
+#: Bytes one chunk of a sweep may use by default (`sweep(chunk_memory=)`, `--chunk-memory`).
+CHUNK_MEMORY = 2e9
+_FORCE_EVALS = {"verlet": 1, "pefrl": 4, "tsit5": 6, "dopri5": 6, "dopri8": 12}
+
+
+def _default_chunk(setup: Setup, cfg, n_lanes: int, n_dev: int, chunk_memory: float, platform: str) -> int:
+    """Lanes per chunk when `chunk_size` is not given: at most `chunk_memory`
+    bytes and about one second of work per device (see `_CHUNK_WORK`), then
+    evened out over the chunks so that the last one is not mostly padding.
+    A function of the inputs alone (never of timings or free memory), so a
+    resumed sweep cuts its lanes into the same chunks."""
+    by_memory = max(1, int(chunk_memory // _bytes_per_lane(setup, cfg)))
+    steps = max(1, math.ceil(cfg.t_end / cfg.dt * (1 - 1e-9)))
+    per_lane = steps * _FORCE_EVALS.get(cfg.solver, 6) * setup.n_bodies
+    by_work = n_dev * max(1, int(_CHUNK_WORK.get(platform, _CHUNK_WORK_ACCELERATOR) // per_lane))
+    cap = min(by_memory, by_work)
+    n = max(n_lanes, 1)
+    return math.ceil(n / math.ceil(n / cap))
+
+
+def _progress_desc(devices) -> str:
+    """The bar's label, short enough for an 80-column bar: the devices the lanes
+    are sharded over ('sweep on 2 cpus'), and the cores when one CPU device
+    leaves some idle ('sweep on 1 of 2 cpus': see `jaxgran.use_cpu_devices`)."""
+    from ..integrate.devices import usable_cores
+
+    n, kind = len(devices), devices[0].platform
+    cores = usable_cores() if kind == "cpu" and n == 1 else 1
+    return f"sweep on {n}{f' of {cores}' if cores > 1 else ''} {kind}{'s' * (max(n, cores) > 1)}"
+
+
+# ---- checkpoints: finished chunks on disk ------------------------------------------------
+#
+# A checkpoint directory holds
+#   manifest.json                the inputs' fingerprint and digest, written before the first chunk
+#   lanes-START-STOP.npz         one per finished chunk (global lanes START..STOP-1): its observables,
+#                                result codes and run time, exactly as the in-memory run holds them
+#   lock                         flock'ed while a sweep uses the directory
+# Every file is written atomically (jaxgran.io.files), so a kill -9 loses at most the chunk in flight.
+
+CHECKPOINT_SUFFIX = ".jaxgran-chunks"
+_MANIFEST = "manifest.json"
+_LOCK = "lock"
+_MANIFEST_FORMAT = "jaxgran-sweep-checkpoint-1"
+_CHUNK_FORMAT = "jaxgran-sweep-chunk-1"
+
+
+def default_checkpoint(out) -> str:
+    """The checkpoint directory of a sweep written to `out`: `OUT.jaxgran-chunks`, beside it."""
+    return os.fspath(out) + CHECKPOINT_SUFFIX
+
+
+def _chunk_name(start: int, stop: int) -> str:
+    return f"lanes-{start:09d}-{stop:09d}.npz"
+
+
+def _is_chunk(name: str) -> bool:
+    return name.startswith("lanes-") and name.endswith(".npz")
+
+
+def _is_ours(name: str) -> bool:
+    """A file a checkpoint directory may hold: ours, or a temporary of ours."""
+    return (name in (_MANIFEST, _LOCK) or name.startswith(_LOCK + "-") or _is_chunk(name)
+            or (name.startswith(".") and ".jaxgran-tmp-" in name))
+
+
+def checkpoint_chunks(directory) -> int:
+    """The number of finished chunks in a checkpoint directory (0 if there is none)."""
+    try:
+        return sum(_is_chunk(n) for n in os.listdir(directory))
+    except OSError:
+        return 0
+
+
+def remove_checkpoint(directory) -> None:
+    """Remove a checkpoint directory: its chunks first and its manifest last (a
+    kill half-way leaves a directory that still explains itself), then the
+    directory if jaxgran created it and nothing else is in it. Files that are
+    not a checkpoint's are never touched."""
+    directory = os.fspath(directory)
+    try:
+        names = os.listdir(directory)
+    except FileNotFoundError:
+        return
+    try:
+        with open(os.path.join(directory, _MANIFEST), encoding="utf-8") as f:
+            created = bool(json.load(f).get("created_directory", False))
+    except (OSError, ValueError, AttributeError):
+        created = False
+    last = [_MANIFEST, _LOCK]
+    for name in sorted(n for n in names if _is_ours(n) and n not in last) + last:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(os.path.join(directory, name))
+    if created:
+        with contextlib.suppress(OSError):  # not empty: someone put files there; leave them
+            os.rmdir(directory)
+
+
+def _fingerprint(setup, axes: dict, mode: str, labels, cfg, chunk: int, n_dev: int, n_proc: int,
+                 platform: str) -> dict:
+    """Everything that decides the bits of a sweep's result. Custom observables
+    enter by name only: changing one's function without renaming it is not seen."""
+    axes_fp = {}
+    for name, v in axes.items():
+        v = np.ascontiguousarray(v, dtype=float)
+        axes_fp[name] = {"shape": list(v.shape), "sha256": hashlib.sha256(v.tobytes()).hexdigest()}
+    return {
+        "jaxgran_version": __version__, "jax_version": jax.__version__, "platform": platform,
+        "devices": n_dev, "processes": n_proc, "setup": to_dict(setup), "axes": axes_fp, "mode": mode,
+        "observables": list(labels), "config": json.loads(json.dumps(dataclasses.asdict(cfg))),
+        "dt": cfg.dt, "chunk_size": chunk,
+    }
+
+
+def _digest(fingerprint: dict) -> str:
+    return hashlib.sha256(json.dumps(fingerprint, sort_keys=True).encode()).hexdigest()
+
+
+def _flat(d, prefix=""):
+    if isinstance(d, dict):
+        out = {}
+        for k, v in d.items():
+            out |= _flat(v, f"{prefix}{k}.")
+        return out
+    if isinstance(d, list) and d and all(isinstance(x, dict) for x in d):  # e.g. the segments
+        out = {}
+        for i, v in enumerate(d):
+            out |= _flat(v, f"{prefix}{i}.")
+        return out
+    return {prefix[:-1]: d}
+
+
+def _differences(old: dict, new: dict, most: int = 6) -> str:
+    a, b = _flat(old), _flat(new)
+    keys = [k for k in sorted(a.keys() | b.keys()) if a.get(k, "(absent)") != b.get(k, "(absent)")]
+    text = ", ".join(f"{k}: {a.get(k, '(absent)')!r} -> {b.get(k, '(absent)')!r}"
+                     if len(repr(a.get(k))) + len(repr(b.get(k))) < 80 else k for k in keys[:most])
+    return text + (f" and {len(keys) - most} more" if len(keys) > most else "") if keys else "(unknown)"
+
+
+class _Checkpoint:
+    """The checkpoint directory of one sweep in this process (see the section comment)."""
+
+    def __init__(self, directory, fingerprint: dict, resume: bool, proc: int, n_proc: int):
+        self.dir = os.path.abspath(os.fspath(directory))
+        self.shown = os.fspath(directory)
+        self.fingerprint = fingerprint
+        self.digest = _digest(fingerprint)
+        self.resume = resume
+        self.proc, self.n_proc = proc, n_proc
+        self._lock = None
+        self.opened = False  # True once this sweep has checked, locked and taken the directory
+        self.failed = False  # a chunk could not be written: no more checkpoints this run
+
+    def _refuse(self, why: str):
+        raise ValueError(f"checkpoint {self.shown!r}: {why}")
+
+    def open(self) -> None:
+        """Check the directory against this sweep and take it: refuse another
+        sweep's chunks, and this sweep's chunks without `resume` (both are
+        someone's finished work); then lock it and write the manifest."""
+        d = self.dir
+        if os.path.exists(d) and not os.path.isdir(d):
+            self._refuse("exists and is not a directory")
+        created = not os.path.exists(d)
+        names = [] if created else os.listdir(d)
+        foreign = sorted(n for n in names if not _is_ours(n))
+        if foreign:
+            self._refuse(f"the directory holds files that are not a jaxgran checkpoint's ({', '.join(foreign[:3])}); "
+                         "give an empty or new directory")
+        chunks = [n for n in names if _is_chunk(n)]
+        manifest = None
+        if _MANIFEST in names:
+            try:
+                with open(os.path.join(d, _MANIFEST), encoding="utf-8") as f:
+                    manifest = json.load(f)
+                if manifest.get("format") != _MANIFEST_FORMAT:
+                    raise ValueError(f"format {manifest.get('format')!r}")
+            except (OSError, ValueError, AttributeError) as e:
+                self._refuse(f"its {_MANIFEST} is unreadable ({e}); remove the directory to start over")
+            created = bool(manifest.get("created_directory", False))
+        if chunks and manifest is None:
+            self._refuse(f"holds {len(chunks)} chunk files but no {_MANIFEST}: cannot tell what they are; "
+                         "remove the directory to start over")
+        if chunks:  # finished work: never discard it silently
+            n_total = manifest.get("n_chunks", "?")
+            if manifest.get("digest") != self.digest:
+                self._refuse(f"holds {len(chunks)} finished chunks of a different sweep (it differs in "
+                             f"{_differences(manifest.get('fingerprint', {}), self.fingerprint)}). To finish that "
+                             "sweep, rerun its own command with --resume (resume=True); to run this one, remove "
+                             "the directory or give another --checkpoint")
+            if not self.resume:
+                self._refuse(f"holds {len(chunks)} of {n_total} finished chunks of this same sweep: rerun with "
+                             "--resume (resume=True) to skip them, or remove the directory to start over")
+        # No chunks: nothing to lose. A manifest without chunks (a run stopped before its
+        # first chunk finished) is simply replaced.
+        self.created = created
+        self._had_chunks = bool(chunks)
+        try:
+            os.makedirs(d, exist_ok=True)
+            lock = lock_file(os.path.join(d, _LOCK if self.n_proc == 1 else f"{_LOCK}-{self.proc}"))
+            lock.__enter__()
+        except LockedError:
+            self._refuse("another running sweep is using it; wait for it to end or give another --checkpoint")
+        except OSError as e:
+            self._refuse(f"cannot create or write it ({e.strerror or e})")
+        self._lock, self.opened = lock, True  # last: an interrupt before here leaves nothing held
+
+    def write_manifest(self, n_chunks: int, n_lanes: int) -> None:
+        if self._had_chunks:
+            return  # the manifest there is this sweep's already
+        try:
+            write_json(os.path.join(self.dir, _MANIFEST), {
+                "format": _MANIFEST_FORMAT,
+                "about": "finished chunks of a jaxgran sweep: rerun the same command with --resume to skip them, "
+                         "or remove this directory to start over",
+                "digest": self.digest, "fingerprint": self.fingerprint, "n_chunks": n_chunks, "n_lanes": n_lanes,
+                "created_directory": self.created, "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+            })
+        except OSError as e:  # before any compiling: refuse (the caller removes what it made)
+            self._refuse(f"cannot write its {_MANIFEST} ({e.strerror or e}); free space there or give another "
+                         "--checkpoint (checkpoint=)")
+
+    def load(self, start: int, stop: int, labels) -> tuple[dict, np.ndarray, float] | None:
+        """A finished chunk's (observables, result codes, seconds), or None if it
+        is not there; a damaged or foreign chunk file is run again (and said so)."""
+        path = os.path.join(self.dir, _chunk_name(start, stop))
+        if not os.path.exists(path):
+            return None
+        try:
+            arrays, meta = read_npz(path)
+            if meta.get("format") != _CHUNK_FORMAT or meta.get("digest") != self.digest:
+                raise ValueError("written by another sweep")
+            vals = {k: arrays[f"obs:{k}"] for k in labels}
+            code = arrays["result"]
+            n = stop - start
+            if code.shape != (n,) or code.dtype != np.int64 or any(v.shape != (n,) or v.dtype != np.float64
+                                                                   for v in vals.values()):
+                raise ValueError("arrays of the wrong shape or type")
+            return vals, code, float(meta.get("seconds", 0.0))
+        except (ValueError, KeyError) as e:
+            print(f"jaxgran.sweep: {path}: {e}; running that chunk again", file=sys.stderr)
+            return None
+
+    def save(self, start: int, stop: int, vals: dict, code: np.ndarray, seconds: float) -> None:
+        """Write a finished chunk. If that fails (a full disk), say so once and
+        go on without checkpoints: the results are still in memory, and the
+        final write has its own recovery."""
+        if self.failed:
+            return
+        arrays = {f"obs:{k}": v for k, v in vals.items()} | {"result": code}
+        try:
+            write_npz(os.path.join(self.dir, _chunk_name(start, stop)), arrays,
+                      {"format": _CHUNK_FORMAT, "digest": self.digest, "start": start, "stop": stop,
+                       "seconds": seconds})
+        except OSError as e:
+            self.failed = True
+            print(f"jaxgran.sweep: warning: checkpoint {self.shown!r}: cannot write a chunk ({e.strerror or e}); "
+                  "going on without checkpoints (a --resume would rerun the chunks from here on)", file=sys.stderr)
+
+    def close(self) -> None:
+        if self._lock is not None:
+            self._lock.__exit__(None, None, None)
+            self._lock = None
+
+
+def _in_loop(in_loop, observables, solver) -> bool:
+    """`sweep(in_loop=...)` resolved against the observables and the solver."""
+    if in_loop is not None and not isinstance(in_loop, (bool, np.bool_)):
+        raise TypeError(f"in_loop must be True, False or None, got {in_loop!r}")
+    frames = [label for label, o in observables if not o.reducible]
+    fixed = solver_name(solver) in FIXED_STEP
+    if in_loop and (frames or not fixed):
+        why = (f"the observables {frames} read the whole trace" if frames else
+               f"solver {solver_name(solver)!r} is adaptive (the reductions need fixed steps)")
+        raise ValueError(f"in_loop=True: {why}; use in_loop=None or False to reduce on saved frames")
+    return bool(in_loop) if in_loop is not None else not frames and fixed
+
+
+def _lane_values(axes: dict, mode: str) -> tuple[dict, tuple[int, ...]]:
+    """{axis: value of each lane (lanes first)} and the grid shape. An axis is
+    (n,) or, for a whole per-bead array, (n, count)."""
+    if mode == "product":
+        grids = np.meshgrid(*[np.arange(len(v)) for v in axes.values()], indexing="ij")
+        shape = grids[0].shape
+        return {a: np.asarray(v)[g.ravel()] for (a, v), g in zip(axes.items(), grids)}, shape
+    if mode == "zip":
+        sizes = {len(v) for v in axes.values()}
+        if len(sizes) != 1:
+            raise ValueError(f"mode='zip' needs axes of one length, got {[len(v) for v in axes.values()]}")
+        return dict(axes), (sizes.pop(),)
+    raise ValueError(f"mode must be 'product' or 'zip', got {mode!r}")
+
+
+def sweep(
+    setup: Setup,
+    axes: dict,
+    observables=("reflected_fraction",),
+    t_end: float = 1e-3,
+    *,
+    mode: str = "product",
+    save_every: float = 1e-6,
+    dt: float | None = None,
+    solver=DEFAULT_SOLVER,
+    chunk_size: int | None = None,
+    chunk_memory: float = CHUNK_MEMORY,
+    devices=None,
+    progress: bool | None = None,
+    energy_tol: float | None = 1e-3,
+    in_loop: bool | None = None,
+    checkpoint=None,
+    resume: bool = False,
+    accuracy=None,
+    memory_budget: float | None = None,
+) -> SweepResult:
+    """Sweep `setup` over parameter axes and reduce each lane to observables.
+
+    Args:
+        setup: the base set-up.
+        axes: {parameter name: values} (names and units: `jaxgran.model.params`): 1-D,
+            or 2-D (values, count) for a whole per-bead array such as `steel.mass`.
+        observables: `Observable`s or registry names (`jaxgran.observe.observables.REGISTRY`).
+        t_end: end time, s.
+        mode: "product" (outer product of the axes) or "zip" (lane i takes value i
+            of every axis).
+        save_every: save interval inside each lane, s (observables see these saves).
+        dt: fixed step, s (default: the smallest any lane needs, or the pilot's
+            with `accuracy`).
+        solver: "pefrl" (default) or "verlet" (see `jaxgran.simulate`).
+        accuracy: an absolute tolerance on every observable (in its unit), or
+            a `jaxgran.Accuracy`: the step is the largest that a short pilot on
+            a few lanes spanning the sweep (the extremes of each axis, the
+            stiffest lane, evenly spaced ones) estimates to meet it
+            (`jaxgran.integrate.accuracy`); the pilot's report is in
+            `metadata["accuracy"]`. Not with `dt`. None (default): the
+            solver's default step (|energy_error| ~ 1e-6).
+        chunk_size: lanes per compiled call. Default: at most `chunk_memory`
+            bytes and about 2 s of work per device on a CPU (much more on GPUs),
+            evened out over the chunks; a function of the inputs only, never of
+            timings, so the same inputs always give the same chunks (and bits).
+        chunk_memory: bytes of ONE CHUNK's working memory (its lanes' saved
+            fields, the observables' temporaries and slack), which sets the
+            default chunk size; not the memory of the whole sweep. Besides the
+            chunk in flight, the sweep holds the stacked set-up of every lane
+            for its whole run (8 bytes per parameter value per lane: 544 B a
+            lane for fig2; refused beyond `jaxgran.integrate.estimate.MEMORY_LIMIT`, 4 GB),
+            the lanes' axis values and the results (8 bytes per observable per
+            lane), and the temporaries of building and checking the stack
+            (a few times its size, briefly). A large sweep prints its estimate
+            first. (Called `memory_budget` before; that name still works, with
+            a DeprecationWarning: it was never a budget for the process.)
+        devices: local devices to shard lanes over (default: all local devices).
+        progress: a tqdm bar on stderr, in lanes, that moves once per chunk
+            (hence the ~2 s default chunks: a bar that moved within a chunk
+            would need a host callback inside the compiled time loop, which
+            costs every step). None (default): only where stderr is a terminal
+            (so not in pipes, logs or notebooks); False also silences the
+            failed-lanes warning.
+        energy_tol: lanes whose |energy_error| exceeds it are flagged.
+        in_loop: reduce the observables as the integration runs, at the same
+            save times, instead of saving every field at every save and
+            reducing the frames after (`jaxgran.integrate.solve.solve_reduced`): a lane
+            then holds no frames, so the default chunks can be larger. The
+            values agree with the frames' to rounding (1e-12). None (default):
+            in the loop when every observable is reducible
+            (`Observable.reducible`) and the solver is a fixed-step one, else
+            on frames (a sweep with one observable that needs the whole trace
+            runs all of them on frames); True: in the loop, refused otherwise;
+            False: on frames. `metadata["reduction"]` says which ran.
+        checkpoint: a directory that keeps every finished chunk (written
+            atomically: a crash, a kill -9 or a Ctrl-C loses at most the chunk
+            in flight), with a manifest holding a fingerprint of the inputs (the
+            set-up, the axes' values, the observables' names, the run options,
+            the chunking, the devices and the versions). It is kept when `sweep`
+            returns and removed by `SweepResult.save` once the file is written
+            (or by `remove_checkpoint`). None (default): no checkpoint.
+        resume: with `checkpoint`, skip the chunks it holds; the result is then
+            bit-identical to an uninterrupted run (only `timings` differ). A
+            checkpoint of different inputs is refused, naming what differs, and
+            so is one of the same inputs without `resume=True`: either holds
+            finished work, which is never silently discarded or reused.
+            `resume=True` with no checkpoint yet runs the whole sweep.
+
+    Returns:
+        A `SweepResult`; failed lanes are flagged in `result`, never dropped.
+        Under `jax.distributed` every process computes a share of the lanes and
+        returns the whole result (with a checkpoint, each process writes the
+        chunks of its share, named by their global lanes, and process 0 the
+        manifest; save the result from process 0).
+    """
+    t_start = time.time()
+    validate(setup)
+    t_end = check_time("t_end", t_end)
+    if not axes:
+        raise ValueError("axes must name at least one parameter")
+    params = check_distinct(setup, list(axes))
+    axes = {name: _axis_values(p, v) for p, (name, v) in zip(params, axes.items())}
+    obs = obs_mod.resolve_many(observables)
+    labels = [label for label, _ in obs]
+    if len(set(labels)) != len(labels):
+        raise ValueError(f"observable names must be unique, got {labels}")
+    fields = tuple(f for f in FIELDS if any(f in o.fields for _, o in obs) or f == "energy_error")
+    in_loop = _in_loop(in_loop, obs, solver)
+    # the lanes' values and the stacked set-up of every lane are built here and
+    # held for the whole sweep (chunk_memory bounds one chunk, not this):
+    # refuse them beyond the limit, before building either
+    n_lanes = math.prod(len(v) for v in axes.values()) if mode == "product" else len(next(iter(axes.values())))
+    setup_bytes = n_lanes * lane_bytes(setup)
+    held = setup_bytes + n_lanes * 8 * sum(int(np.prod(v.shape[1:])) for v in axes.values())
+    if held > MEMORY_LIMIT:
+        raise ValueError(f"the stacked set-up of {n_lanes:,} lanes would take {held / 1e9:.3g} GB, more than "
+                         f"the limit of {MEMORY_LIMIT / 1e9:.3g} GB (jaxgran.integrate.estimate.MEMORY_LIMIT): use fewer "
+                         "lanes per sweep (split the axes) or raise the limit to go beyond")
+    values, shape = _lane_values(axes, mode)
+    n_lanes = int(np.prod(shape))
+    stacked_all = stack(setup, values)
+    obs_mod.check_covered(obs, stacked_all, t_end)
+    acc = as_accuracy(accuracy, dt)
+    devices = list(jax.local_devices() if devices is None else devices)
+    if not devices:
+        raise ValueError("devices must name at least one device (default: all local devices)")
+    pilot = None
+    if acc is not None:
+        pilot = value_pilot(stacked_all, obs, t_end, save_every=save_every, fields=fields, solver=solver,
+                            energy_tol=energy_tol, accuracy=acc, damped=has_damping(stacked_all), devices=devices)
+        dt = pilot.dt
+    if dt is None:
+        dt = choose_dt_batch(stacked_all, solver=solver)
+    cfg = make_config(lane(stacked_all, 0), t_end, save_every=save_every, fields=fields, dt=dt, solver=solver,
+                      energy_tol=energy_tol, damped=has_damping(stacked_all), in_loop=in_loop)
+    est = estimate(lane(stacked_all, 0), cfg, n_lanes, outputs_per_lane=len(labels) + 1)
+    if est.large and progress is not False and jax.process_index() == 0:
+        print(f"jaxgran.sweep: large sweep: {est}; the stacked set-up holds {setup_bytes / 1e6:.3g} MB",
+              file=sys.stderr)
+    if memory_budget is not None:
+        warnings.warn("sweep(memory_budget=) is now chunk_memory=: it bounds one chunk's working memory, not the "
+                      "whole process (see the docstring)", DeprecationWarning, stacklevel=2)
+        chunk_memory = memory_budget
+    if chunk_size is None and not (isinstance(chunk_memory, (int, float)) and math.isfinite(chunk_memory)
+                                   and chunk_memory > 0):
+        raise ValueError(f"chunk_memory must be a positive number of bytes, got {chunk_memory!r}")
+    if chunk_size is not None and (isinstance(chunk_size, bool) or not isinstance(chunk_size, (int, np.integer))
+                                   or chunk_size < 1):
+        raise ValueError(f"chunk_size must be a positive integer, got {chunk_size!r}")
+    if resume and checkpoint is None:
+        raise ValueError("resume=True needs checkpoint= (the directory of the finished chunks)")
+    n_dev = len(devices)
+    platform = devices[0].platform
+    n_proc, proc = jax.process_count(), jax.process_index()
+    # this process's contiguous share of the lanes
+    share = math.ceil(n_lanes / n_proc)
+    mine = np.arange(proc * share, min((proc + 1) * share, n_lanes))
+    # the chunking follows from the share, not from this process's lanes, so that
+    # every process (and every resume) cuts the same chunks and has the same fingerprint
+    if chunk_size is None:
+        chunk_size = _default_chunk(setup, cfg, share, n_dev, chunk_memory, platform)
+    chunk = min(chunk_size, max(share, 1))
+    chunk = n_dev * math.ceil(chunk / n_dev)
+    n_chunks = math.ceil(len(mine) / chunk)
+    bounds = [(int(mine[c * chunk]), int(mine[min((c + 1) * chunk, len(mine)) - 1]) + 1) for c in range(n_chunks)]
+
+    ckpt = None
+    try:
+        if checkpoint is not None:
+            fp = _fingerprint(setup, axes, mode, labels, cfg, chunk, n_dev, n_proc, platform)
+            ckpt = _Checkpoint(checkpoint, fp, bool(resume), proc, n_proc)
+            ckpt.open()  # refusals come here, before any compiling
+        if ckpt is not None and n_proc > 1:
+            from jax.experimental import multihost_utils
+
+            # every process has checked the directory before process 0 writes to it
+            multihost_utils.sync_global_devices("jaxgran.sweep checkpoint")
+        if ckpt is not None and proc == 0:
+            ckpt.write_manifest(sum(math.ceil(min(share, n_lanes - p * share) / chunk)
+                                    for p in range(n_proc) if p * share < n_lanes), n_lanes)
+
+        local_vals = {label: np.empty(len(mine)) for label in labels}
+        local_code = np.empty(len(mine), dtype=np.int64)
+        chunk_times = [0.0] * n_chunks
+        todo = []
+        for c, (start, stop) in enumerate(bounds):
+            got = None if ckpt is None or not resume else ckpt.load(start, stop, labels)
+            if got is None:
+                todo.append(c)
+                continue
+            sl = slice(c * chunk, c * chunk + stop - start)
+            for k in labels:
+                local_vals[k][sl] = got[0][k]
+            local_code[sl] = got[1]
+            chunk_times[c] = got[2]
+        n_resumed = n_chunks - len(todo)
+
+        show = proc == 0 and wants_bar(progress, sys.stderr)
+        with terminal_bar(total=len(mine), initial=len(mine) - sum(bounds[c][1] - bounds[c][0] for c in todo),
+                          unit="lane", desc=_progress_desc(devices), disable=not show) as bar:
+            if todo:
+                fn = _compiled(_Plan(cfg, tuple(obs), n_dev), tuple(devices))
+                # the lanes on the host, so that cutting a chunk is a numpy copy, not one
+                # dispatched JAX gather per leaf (~30 ms a chunk for fig2, serial to the devices)
+                host = jax.tree_util.tree_map(np.asarray, stacked_all)
+                bar.set_postfix_str("compiling", refresh=True)  # the first chunk waits for XLA
+            for i, c in enumerate(todo):
+                t0 = time.time()
+                start, stop = bounds[c]
+                idx = mine[c * chunk : c * chunk + stop - start]
+                padded = np.concatenate([idx, np.full(chunk - idx.size, idx[-1])])
+                part = jax.tree_util.tree_map(lambda x: x[padded], host)
+                vals, code = fn(part)
+                # the types of the result's arrays, so that a chunk read back is the same bits
+                code = np.asarray(code, dtype=np.int64)[: idx.size]
+                vals = {k: np.asarray(vals[k], dtype=np.float64)[: idx.size] for k in labels}
+                sl = slice(c * chunk, c * chunk + idx.size)
+                for k in labels:
+                    local_vals[k][sl] = vals[k]
+                local_code[sl] = code
+                chunk_times[c] = time.time() - t0
+                if ckpt is not None:
+                    ckpt.save(start, stop, vals, code, chunk_times[c])
+                bar.set_postfix_str(f"chunk {n_resumed + i + 1}/{n_chunks}", refresh=False)
+                bar.update(idx.size)
+    except BaseException:
+        if ckpt is not None and ckpt.opened and n_proc == 1 and checkpoint_chunks(ckpt.dir) == 0:
+            ckpt.close()  # stopped before any chunk finished: nothing to keep
+            remove_checkpoint(ckpt.dir)
+            if ckpt.created:
+                with contextlib.suppress(OSError):
+                    os.rmdir(ckpt.dir)
+        raise
+    finally:
+        if ckpt is not None:
+            ckpt.close()
+
+    if n_proc > 1:
+        from jax.experimental import multihost_utils
+
+        pad = share - len(mine)
+        gathered = multihost_utils.process_allgather(
+            {"code": np.pad(local_code, (0, pad)), **{k: np.pad(v, (0, pad)) for k, v in local_vals.items()}}
+        )
+        code_all = np.asarray(gathered["code"]).reshape(-1)[:n_lanes]
+        vals_all = {k: np.asarray(gathered[k]).reshape(-1)[:n_lanes] for k in local_vals}
+    else:
+        code_all, vals_all = local_code, local_vals
+
+    units = {name: p.unit for p, name in zip(params, axes)} | {label: o.unit for label, o in obs}
+    metadata = {
+        "jaxgran_version": __version__, "versions": versions(),
+        "setup": describe(setup),
+        "t_end": t_end, "save_every": save_every, "dt": cfg.dt, "solver": solver_name(cfg.solver), "energy_tol": energy_tol,
+        "fields": list(fields), "chunk_size": chunk, "devices": n_dev, "processes": n_proc,
+        "reduction": "in-loop" if cfg.in_loop else "frames",
+    }
+    if pilot is not None:
+        metadata["accuracy"] = pilot.as_dict()
+    timings = {"total_s": time.time() - t_start, "chunks_s": chunk_times,
+               "first_chunk_s": chunk_times[0] if chunk_times else 0.0, "chunks_resumed": n_resumed}
+    result = SweepResult(
+        axes=tuple(axes), coords={a: v for a, v in axes.items()}, mode=mode,
+        observables={k: v.reshape(shape) for k, v in vals_all.items()},
+        result=code_all.reshape(shape), units=units, timings=timings, metadata=metadata,
+        checkpoint=None if ckpt is None else ckpt.dir,
+    )
+    if progress is not False and proc == 0 and result.failed.any():
+        print(f"jaxgran.sweep: {int(result.failed.sum())} of {n_lanes} lanes failed; see SweepResult.failures()",
+              file=sys.stderr)
+    return result
