@@ -91,7 +91,7 @@ def measure(quick: bool) -> dict:
     o = jg.observe.observables.EnergyFraction("near", at=T_END)
     axes = {"magnetic_force": F}
     stacked = jg.model.params.stack(setup, axes)
-    ref = jg.sweep(setup, axes, [o], T_END, dt=jg.choose_dt(setup) / 4, save_every=T_END / 10, progress=False,
+    ref = jg.sweep(setup, axes, [o], T_END, dt=jg.choose_dt(setup) / 4, save_every=T_END / 10, progress_meter=jg.NoProgressMeter(),
                    energy_tol=None).observables[o.name]
 
     dyn = jax.vmap(jg.dynamics)(stacked)
@@ -102,7 +102,7 @@ def measure(quick: bool) -> dict:
     fns, errors, notes = {}, {}, {}
 
     def jg_run(**kw):
-        return jg.sweep(setup, axes, [o], T_END, progress=False, **kw)
+        return jg.sweep(setup, axes, [o], T_END, progress_meter=jg.NoProgressMeter(), **kw)
 
     # the observable reads t_end only, as numba's final state does: saves every t_end / 10
     # (a user's default sweep saves every 1 us; that row is kept to show what it costs)

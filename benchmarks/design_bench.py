@@ -47,7 +47,7 @@ def gradient_step_cost(repeats: int) -> dict:
     Zall = jnp.asarray(pb.z0)
     fns = {"forward solve": lambda: pb.values(Z), "gradient (reverse mode)": lambda: pb.values_and_grads(Z),
            "forward solve, all starts": lambda: pb.values(Zall),
-           "optimisation step": lambda: spec.optimise(steps=1, progress=False)}
+           "optimisation step": lambda: spec.optimise(steps=1, progress_meter=jg.NoProgressMeter())}
     res = interleaved(fns, repeats)
     args = (pb.setup, Z, pb.reparam, pb.objective, pb.cfg, pb.sign)
     mem_f = _peak_bytes(jax.jit(opt_mod._values_only.__wrapped__, static_argnums=(3, 4, 5)), *args)
@@ -63,8 +63,8 @@ def protector_comparison() -> dict:
     """The protector designed four ways on the documented problem (single runs
     after a first call that compiles)."""
     spec = design.protector_problem()
-    spec.optimise(steps=1, starts=spec.options["starts"], progress=False)  # compile the step
-    r = spec.optimise(progress=False)
+    spec.optimise(steps=1, starts=spec.options["starts"], progress_meter=jg.NoProgressMeter())  # compile the step
+    r = spec.optimise(progress_meter=jg.NoProgressMeter())
     budget = r.n_solves
     pb = spec.prepare()
     design.cma_es(pb, pb.z0.shape[0] * 2)  # compile the vmapped values
@@ -97,8 +97,8 @@ def problem_rows() -> dict:
     only)."""
     out = {}
     spec = design.reflection_target(0.30)
-    spec.optimise(steps=1, progress=False)  # compiles the step
-    r = spec.optimise(steps=100, progress=False)
+    spec.optimise(steps=1, progress_meter=jg.NoProgressMeter())  # compiles the step
+    r = spec.optimise(steps=100, progress_meter=jg.NoProgressMeter())
     jg.find_threshold(spec.setup, level=0.30)  # compiles
     t = time.perf_counter()
     th = jg.find_threshold(spec.setup, level=0.30)
@@ -106,8 +106,8 @@ def problem_rows() -> dict:
                                 "threshold_F": th.value, "threshold_s": time.perf_counter() - t,
                                 "threshold_solves": th.n_solves}
     spec = design.diode_problem()
-    spec.optimise(steps=1, progress=False)
-    r = spec.optimise(progress=False)
+    spec.optimise(steps=1, progress_meter=jg.NoProgressMeter())
+    r = spec.optimise(progress_meter=jg.NoProgressMeter())
     axes = (np.linspace(0, 5, 21), np.geomspace(0.5e9, 5e9, 16))
     design.diode_map(spec, *axes)  # compiles
     grid = design.diode_map(spec, *axes)
@@ -115,8 +115,8 @@ def problem_rows() -> dict:
                     "params": r.params, "grid_best": grid["best"], "grid_params": grid["best_params"],
                     "grid_s": grid["wall_time"], "grid_solves": grid["n_solves"]}
     spec = design.delay_problem(20e-6)
-    spec.optimise(steps=1, progress=False)
-    r = spec.optimise(steps=40, progress=False)
+    spec.optimise(steps=1, progress_meter=jg.NoProgressMeter())
+    r = spec.optimise(steps=40, progress_meter=jg.NoProgressMeter())
     t_new = design.reflected_arrival(r.setup, dt=r.dt)
     out["delay"] = {"optimise_s": r.wall_time, "n_solves": r.n_solves, "F": r.params["magnetic_force"],
                     "delay_us": (t_new - spec.reference["t_ref"]) * 1e6}

@@ -139,7 +139,7 @@ def fig2_sweep_case(lanes_F, lanes_v, t_end, steps):
 def jg_sweep_fn(case, devices):
     c = case
     return lambda: jg.sweep(c["setup"], c["axes"], [c["o"]], c["t_end"], dt=c["dt_p"], save_every=c["t_end"] / 10,
-                            progress=False, energy_tol=None, devices=devices)
+                            progress_meter=jg.NoProgressMeter(), energy_tol=None, devices=devices)
 
 
 def numba_sweep_fns(case) -> dict:
@@ -289,7 +289,7 @@ class Bench:
         idx = np.unique(np.linspace(0, FF.size - 1, 8).round().astype(int))
         ref = jg.sweep(setup, {"magnetic_force": FF.ravel()[idx], "velocity": VV.ravel()[idx]}, [o], t_end,
                        mode="zip", dt=jg.choose_dt(setup, solver="verlet"), save_every=t_end / 10,
-                       progress=False, energy_tol=None, devices=[cpu()]).observables[o.name]
+                       progress_meter=jg.NoProgressMeter(), energy_tol=None, devices=[cpu()]).observables[o.name]
         sw = res["jaxgran sweep (pefrl)"]["value"].observables[o.name].ravel()[idx]
         errors = {"jaxgran sweep (pefrl)": np.max(np.abs(sw / ref - 1))}
         for k in ("numba prange", "numba prange fastmath", "numba prange pefrl"):
@@ -372,7 +372,7 @@ class Bench:
         def sweep_fn(L):
             F = np.linspace(0, 5, L)
             return lambda: jg.sweep(setup, {"magnetic_force": F}, ["energy_error"], T, dt=dt, save_every=T / 2,
-                                    progress=False, energy_tol=None, devices=[cpu()])
+                                    progress_meter=jg.NoProgressMeter(), energy_tol=None, devices=[cpu()])
 
         res = interleaved({L: sweep_fn(L) for L in lanes}, self.repeats)
         for L in lanes:
@@ -438,7 +438,7 @@ class Bench:
 
         def dense_fn(n):
             F = np.linspace(0, 5, n)
-            return lambda: jg.sweep(setup, {"magnetic_force": F}, [o], t_end, dt=dt, progress=False,
+            return lambda: jg.sweep(setup, {"magnetic_force": F}, [o], t_end, dt=dt, progress_meter=jg.NoProgressMeter(),
                                     devices=[cpu()]).observables[o.name]
 
         def crossing_error(n, r):

@@ -2,6 +2,9 @@ from . import integrate, io, model, observe, paper, plots, workflows
 from ._version import __version__ as __version__
 from .integrate.accuracy import Accuracy as Accuracy, PilotReport as PilotReport
 from .integrate.devices import use_cpu_devices as use_cpu_devices
+from .integrate.progress import AbstractProgressMeter as AbstractProgressMeter, AutoProgressMeter as AutoProgressMeter
+from .integrate.progress import NoProgressMeter as NoProgressMeter, TextProgressMeter as TextProgressMeter
+from .integrate.progress import TqdmProgressMeter as TqdmProgressMeter
 from .integrate.solution import FIELDS as FIELDS, Result as Result, Solution as Solution, SolverError as SolverError
 from .integrate.solve import simulate as simulate, solve_setup as solve_setup
 from .integrate.solvers import PEFRL as PEFRL, SymplecticSplitting as SymplecticSplitting, VelocityVerlet as VelocityVerlet

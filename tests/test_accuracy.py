@@ -138,7 +138,7 @@ def test_accuracy_with_dt_or_an_adaptive_solver_is_refused_before_any_work():
 
 
 def _reference(setup, axes, obs, mode="product"):
-    return jg.sweep(setup, axes, obs, T, mode=mode, dt=jg.choose_dt(setup) / 4, progress=False).observables
+    return jg.sweep(setup, axes, obs, T, mode=mode, dt=jg.choose_dt(setup) / 4, progress_meter=jg.NoProgressMeter()).observables
 
 
 @pytest.mark.slow  # three compiles (reference, pilot, sweep): ~12 s on 2 cores
@@ -148,7 +148,7 @@ def test_every_lane_of_a_sweep_meets_the_accuracy_asked():
     obs = ["reflected_fraction", "transmitted_fraction"]
     ref = _reference(s, axes, obs)
     for a in (1e-3,):
-        res = jg.sweep(s, axes, obs, T, accuracy=a, progress=False)
+        res = jg.sweep(s, axes, obs, T, accuracy=a, progress_meter=jg.NoProgressMeter())
         pilot = res.metadata["accuracy"]
         assert pilot["dt"] == res.metadata["dt"] and pilot["tolerance"] == a
         assert len(pilot["lanes"]) < res.result.size  # most lanes were never in the pilot
@@ -175,7 +175,7 @@ def test_every_lane_of_a_large_sweep_meets_the_accuracy_far_from_the_pilot():
     obs = ["reflected_fraction", "transmitted_fraction", "reflected_fraction_500us", "peak_gauge_ptfe4"]
     ref = _reference(s, axes, obs)
     for a in (1e-3, 1e-4, 1e-5):
-        res = jg.sweep(s, axes, obs, T, accuracy=a, progress=False)
+        res = jg.sweep(s, axes, obs, T, accuracy=a, progress_meter=jg.NoProgressMeter())
         for k in obs[:3]:
             assert np.abs(res.observables[k] - ref[k]).max() <= a
         # a force in N is held to the same absolute tolerance in N
@@ -184,9 +184,9 @@ def test_every_lane_of_a_large_sweep_meets_the_accuracy_far_from_the_pilot():
     # are open to the pilot: the steepest case (a lane at 1.40 N was off 3x the pilot's estimate at 5.2e-7 s)
     at_end = jg.observe.observables.EnergyFraction("near", at=T)
     F = {"magnetic_force": np.linspace(0, 5, 1024)}
-    ref = jg.sweep(s, F, [at_end], T, save_every=T / 10, dt=jg.choose_dt(s) / 4, progress=False).observables
+    ref = jg.sweep(s, F, [at_end], T, save_every=T / 10, dt=jg.choose_dt(s) / 4, progress_meter=jg.NoProgressMeter()).observables
     for a in (1e-3, 1e-4):
-        res = jg.sweep(s, F, [at_end], T, save_every=T / 10, accuracy=a, progress=False)
+        res = jg.sweep(s, F, [at_end], T, save_every=T / 10, accuracy=a, progress_meter=jg.NoProgressMeter())
         assert np.abs(res.observables[at_end.name] - ref[at_end.name]).max() <= a
 
 
@@ -280,12 +280,12 @@ def test_optimise_accuracy_holds_for_the_objective_at_the_result():
     s = jg.presets.fig2()
     obj = Target(jg.observe.observables.REGISTRY["reflected_fraction"], 0.3)
     a = 1e-4
-    res = jg.optimise(s, obj, "magnetic_force", {"magnetic_force": (0.0, 3.0)}, steps=5, accuracy=a, progress=False,
+    res = jg.optimise(s, obj, "magnetic_force", {"magnetic_force": (0.0, 3.0)}, steps=5, accuracy=a, progress_meter=jg.NoProgressMeter(),
                       t_end=T)
     assert res.pilot is not None and res.pilot["dt"] == res.dt and res.pilot["derivative"]
     # the objective at the best point: at the chosen step against dt / 8
     o = jg.observe.observables.REGISTRY["reflected_fraction"]
-    r1 = jg.sweep(res.setup, {"velocity": [0.44]}, [o], T, dt=res.dt, progress=False).observables[o.name][0]
-    r2 = jg.sweep(res.setup, {"velocity": [0.44]}, [o], T, dt=res.dt / 8, progress=False).observables[o.name][0]
+    r1 = jg.sweep(res.setup, {"velocity": [0.44]}, [o], T, dt=res.dt, progress_meter=jg.NoProgressMeter()).observables[o.name][0]
+    r2 = jg.sweep(res.setup, {"velocity": [0.44]}, [o], T, dt=res.dt / 8, progress_meter=jg.NoProgressMeter()).observables[o.name][0]
     assert abs((r1 - 0.3) ** 2 - (r2 - 0.3) ** 2) <= a
     assert abs(res.objective - (r1 - 0.3) ** 2) <= 1e-12

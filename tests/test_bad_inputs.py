@@ -19,12 +19,12 @@ T = 2e-4
 ])
 def test_sweep_options(kwargs, match):
     with pytest.raises(ValueError, match=match):
-        jg.sweep(FIG2, {"magnetic_force": [1.0]}, ["energy_error"], T, progress=False, **kwargs)
+        jg.sweep(FIG2, {"magnetic_force": [1.0]}, ["energy_error"], T, progress_meter=jg.NoProgressMeter(), **kwargs)
 
 
 def test_axis_values_must_be_numbers():
     with pytest.raises(ValueError, match="axis 'magnetic_force': values must be numbers"):
-        jg.sweep(FIG2, {"magnetic_force": ["a", "b"]}, ["energy_error"], T, progress=False)
+        jg.sweep(FIG2, {"magnetic_force": ["a", "b"]}, ["energy_error"], T, progress_meter=jg.NoProgressMeter())
 
 
 @pytest.mark.parametrize("spec", ["magnetic_force=0:1:2.5", "magnetic_force=0:x:3", "magnetic_force=0:1",
@@ -37,7 +37,7 @@ def test_a_malformed_cli_axis_names_the_flag_and_its_form(spec, tmp_path):
 
 
 def test_a_single_observable_name_is_accepted():
-    r = jg.sweep(FIG2, {"magnetic_force": [1.0]}, "energy_error", T, progress=False)
+    r = jg.sweep(FIG2, {"magnetic_force": [1.0]}, "energy_error", T, progress_meter=jg.NoProgressMeter())
     assert list(r.observables) == ["energy_error"]
 
 

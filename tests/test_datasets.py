@@ -15,7 +15,7 @@ T = 2e-4
 @pytest.fixture(scope="module")
 def grid():
     return jg.sweep(jg.presets.fig2(), {"magnetic_force": [0.0, 1.0, 2.38], "velocity": [0.3, 0.44]},
-                    ["peak_gauge_ptfe4", "energy_error"], T, progress=False)
+                    ["peak_gauge_ptfe4", "energy_error"], T, progress_meter=jg.NoProgressMeter())
 
 
 def test_sweep_as_dataset(grid):
@@ -37,7 +37,7 @@ def test_sweep_as_dataset(grid):
 ])
 def test_netcdf_round_trip_is_exact(tmp_path, grid, axes, mode):
     res = grid if mode == "product" and "velocity" in axes else jg.sweep(
-        jg.presets.fig2(), axes, ["peak_gauge_ptfe4", "energy_error"], T, mode=mode, progress=False)
+        jg.presets.fig2(), axes, ["peak_gauge_ptfe4", "energy_error"], T, mode=mode, progress_meter=jg.NoProgressMeter())
     path = tmp_path / "s.nc"
     res.save(path)
     back = jg.load_sweep(path)
@@ -52,7 +52,7 @@ def test_netcdf_round_trip_is_exact(tmp_path, grid, axes, mode):
 
 def test_run_as_dataset_and_file(tmp_path):
     sol = jg.simulate(jg.presets.fig2(), T, save_every=1e-6)
-    ds = sol.to_xarray()
+    ds = jg.io.to_xarray(sol)
     assert ds["u"].dims == ("time", "body") and ds["gauge"].dims == ("time", "bead")
     assert ds["contact_force"].dims == ("time", "contact") and ds["u"].attrs["units"] == "m"
     assert str(ds["body_label"].values[1]) == "magnet:1" and str(ds["contact_label"].values[-1]).endswith("|wall")

@@ -14,7 +14,7 @@ pytestmark = pytest.mark.slow  # each problem runs tens of solves
 
 def test_target_reflection_agrees_with_find_threshold():
     spec = design.reflection_target(0.30)
-    r = spec.optimise(steps=100, progress=False)
+    r = spec.optimise(steps=100, progress_meter=jg.NoProgressMeter())
     th = jg.find_threshold(spec.setup, level=0.30)
     assert th.found
     assert abs(r.params["magnetic_force"] - th.value) < 1e-3, (r.params, th.value)
@@ -23,7 +23,7 @@ def test_target_reflection_agrees_with_find_threshold():
 
 def test_protector_improves_on_the_uniform_start_and_cma_runs_on_the_same_budget():
     spec = design.protector_problem(n_chain=5, n_protector=6, t_end=1e-3, starts=2, steps=15)
-    r = spec.optimise(progress=False)
+    r = spec.optimise(progress_meter=jg.NoProgressMeter())
     m = presets.STEEL_BEAD_MASS
     assert r.objective < 0.8 * r.initial
     masses = r.history["params"]["protector.mass"]
@@ -43,7 +43,7 @@ def test_protector_improves_on_the_uniform_start_and_cma_runs_on_the_same_budget
 
 def test_diode_asymmetry_rises_and_matches_the_grid():
     spec = design.diode_problem(steps=8, starts=2)
-    r = spec.optimise(progress=False)
+    r = spec.optimise(progress_meter=jg.NoProgressMeter())
     assert r.mode == "forward" and r.maximise
     assert r.objective > r.initial
     # the reported value is the grid's value at the same point (an independent vmapped evaluation)
@@ -53,7 +53,7 @@ def test_diode_asymmetry_rises_and_matches_the_grid():
 
 def test_delay_line_reaches_its_target_delay():
     spec = design.delay_problem(20e-6)
-    r = spec.optimise(steps=40, progress=False)
+    r = spec.optimise(steps=40, progress_meter=jg.NoProgressMeter())
     t_ref = spec.reference["t_ref"]
     assert r.objective < r.initial
     # an independent check: simulate the design and read the arrival from the gauge

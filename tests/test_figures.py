@@ -1,7 +1,7 @@
 """Figures as a physicist reads them (issue 13, section 6) and the files
 `jaxgran plot` writes (section 5), on the real drawing code paths.
 
-The column figures come from `plots.draw_all`, the function `reproduce`
+The column figures come from `paper_figures.draw_all`, the function `reproduce`
 calls, on the 1 ms Fig. 1 and Fig. 2 runs of conftest.py (shared with the
 rest of the suite, so they cost one compile there), analysed by
 `reproduce.analyse_column` as `reproduce` does. Every figure is rendered
@@ -19,9 +19,10 @@ from matplotlib.lines import Line2D
 from matplotlib.text import Annotation, Text
 
 import jaxgran as jg
+from jaxgran.paper import figures as paper_figures
 from jaxgran.plots import figures as plots
 from jaxgran.cli import main
-from jaxgran.paper.reproduce import analyse_column
+from jaxgran.paper.analysis import analyse_column
 from jaxgran.io.results import save_solution
 from jaxgran.workflows.sweep import SweepResult
 
@@ -112,7 +113,7 @@ def _threshold_result():
     """What `reproduce.gap_threshold` returns (the keys `threshold_figure` reads),
     with a coarse pass and one refinement round; the static interface force is
     the fig2 column's, computed as `reproduce` does."""
-    from jaxgran.paper.reproduce import _interface_force
+    from jaxgran.paper.analysis import _interface_force
 
     vs = np.geomspace(0.003, 0.44, 8)
     fine = np.linspace(vs[4], vs[5], 6)[1:-1]
@@ -132,7 +133,7 @@ def columns(fig1_run, fig2_run):
 def drawn(columns, tmp_path_factory):
     """{figure name: Figure} as `draw_all` draws them for `reproduce`."""
     out = tmp_path_factory.mktemp("figs")
-    names, figures = plots.draw_all({**columns, "threshold": _threshold_result()}, str(out), return_figures=True)
+    names, figures = paper_figures.draw_all({**columns, "threshold": _threshold_result()}, str(out), return_figures=True)
     assert set(names) == {"fig1.png", "fig2.png", "energy.png", "threshold.png"}
     return figures
 
@@ -172,9 +173,9 @@ def test_gap_text_never_shows_a_signed_zero():
     """fig2(d) showed "-0.00 µm" for a contact a hair open: a value that rounds
     to zero reads without a sign, whichever side of zero it is."""
     for gap_um in (-0.004, -0.0, 0.0, 0.004):
-        s = plots._gap_text(gap_um)
+        s = paper_figures._gap_text(gap_um)
         assert s in ("gap 0.00 µm", "overlap 0.00 µm"), s
-    assert plots._gap_text(0.35) == "gap 0.35 µm" and plots._gap_text(-1.03) == "overlap 1.03 µm"
+    assert paper_figures._gap_text(0.35) == "gap 0.35 µm" and paper_figures._gap_text(-1.03) == "overlap 1.03 µm"
 
 
 def _marks_and_key(ax):
@@ -330,15 +331,15 @@ def test_reversed_and_threshold_figures_of_reproduce(tmp_path, monkeypatch):
     from jaxgran.paper.reproduce import reproduce
 
     kept = {}
-    original = plots.draw_all
+    original = paper_figures.draw_all
 
     def keep(res, out, pdf=False):
         names, figures = original(res, out, pdf, return_figures=True)
         kept.update(figures)
         return names
 
-    monkeypatch.setattr(plots, "draw_all", keep)
-    reproduce(str(tmp_path), only=("reverse", "threshold"), fast=True, progress=False)
+    monkeypatch.setattr(paper_figures, "draw_all", keep)
+    reproduce(str(tmp_path), only=("reverse", "threshold"), fast=True, progress_meter=jg.NoProgressMeter())
     assert set(kept) == {"reverse", "threshold"}
     for name, fig in kept.items():
         check_readable(name, fig)

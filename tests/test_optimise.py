@@ -175,7 +175,7 @@ def test_protector_improves_within_bounds_at_a_fixed_total_mass():
     s = small_protector()
     total = 4 * M
     r = optimise(s, "peak_wall_force", list(PROTECTOR_BOUNDS), PROTECTOR_BOUNDS, constraints=[TotalMass("protector")],
-                 t_end=2.5e-4, steps=12, starts=2, progress=False)
+                 t_end=2.5e-4, steps=12, starts=2, progress_meter=jg.NoProgressMeter())
     assert r.mode == "reverse"  # 8 scalar parameters
     assert r.objective < r.initial
     assert r.history["objective"].shape == (12, 2)
@@ -205,7 +205,7 @@ class _NaNBeyond(Objective):
 def test_a_failed_evaluation_is_recorded_and_its_step_rejected():
     s = presets.fig2()
     r = optimise(s, _NaNBeyond(), ["magnetic_force"], {"magnetic_force": (0.0, 5.0)}, t_end=2e-5, steps=25,
-                 progress=False, optimiser=__import__("optax").sgd(0.5))
+                 progress_meter=jg.NoProgressMeter(), optimiser=__import__("optax").sgd(0.5))
     acc = r.history["accepted"][:, 0]
     assert not acc.all()  # it stepped into F > 3 ...
     assert np.all(np.isnan(r.history["objective"][~acc, 0]))  # ... recorded as failed
@@ -219,14 +219,14 @@ def test_every_solve_failing_is_an_error_not_a_nan():
     s = presets.fig2()
     with pytest.raises(RuntimeError, match="no evaluation succeeded"):
         optimise(s, "reflected_fraction", ["magnetic_force"], {"magnetic_force": (0.0, 5.0)}, steps=3,
-                 progress=False, energy_tol=1e-14)
+                 progress_meter=jg.NoProgressMeter(), energy_tol=1e-14)
 
 
 @pytest.mark.slow
 def test_max_solves_stops_the_run():
     s = small_protector()
     r = optimise(s, "peak_wall_force", ["velocity"], {"velocity": (0.1, 1.0)}, t_end=2e-4, steps=50, starts=2,
-                 max_solves=7, progress=False)
+                 max_solves=7, progress_meter=jg.NoProgressMeter())
     assert r.n_solves == 6 and r.stopped.startswith("max_solves")
 
 
@@ -249,7 +249,7 @@ def test_bad_arguments_are_refused_before_any_solve(kwargs, match):
     args = {"objective": "reflected_fraction", "params": ["magnetic_force"],
             "bounds": {"magnetic_force": (0.0, 5.0)}} | kwargs
     with pytest.raises((ValueError, TypeError), match=match):
-        optimise(presets.fig2(), args.pop("objective"), args.pop("params"), args.pop("bounds"), progress=False,
+        optimise(presets.fig2(), args.pop("objective"), args.pop("params"), args.pop("bounds"), progress_meter=jg.NoProgressMeter(),
                  **args)
 
 
@@ -260,13 +260,13 @@ def test_a_large_optimisation_prints_its_estimate_first(capsys):
     from jaxgran.workflows.optimise import _check_size
 
     pb = prepare(presets.fig2(), "reflected_fraction", ["magnetic_force"], {"magnetic_force": (0.0, 5.0)})
-    _check_size(pb, 3, 1, None, True)
+    _check_size(pb, 3, 1, None)
     assert capsys.readouterr().err == ""
-    _check_size(pb, 100_000, 4, None, True)
+    _check_size(pb, 100_000, 4, None)
     err = capsys.readouterr().err
     assert "large optimisation: estimate: up to 400,000 solves" in err
     assert "100,000 steps x 4 starts x 1 simulation(s), forward mode, ~2x" in err
-    _check_size(pb, 100_000, 4, 8, True)  # max_solves caps the steps: 2 per start
+    _check_size(pb, 100_000, 4, 8)  # max_solves caps the steps: 2 per start
     assert capsys.readouterr().err == ""
 
 

@@ -38,7 +38,7 @@ def grid():
     |energy_error| (1.37e-6, 1.55e-6) exceeds energy_tol, those at 0.1 m/s
     (6.5e-7, 6.6e-7) do not."""
     return jg.sweep(jg.presets.fig2(), {"magnetic_force": [0.0, 2.38], "velocity": [0.1, 0.44]},
-                    ["peak_gauge_ptfe4", "energy_error"], T, energy_tol=1e-6, progress=False)
+                    ["peak_gauge_ptfe4", "energy_error"], T, energy_tol=1e-6, progress_meter=jg.NoProgressMeter())
 
 
 @pytest.fixture(scope="module")

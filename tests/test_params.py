@@ -51,7 +51,7 @@ def test_per_bead_setup_round_trips_through_metadata_and_toml():
 
 def test_sweep_metadata_loads_back_as_the_setup():
     setup = jg.presets.fig2()
-    res = jg.sweep(setup, {"magnetic_force": [1.0, 2.0]}, ["energy_error"], T, progress=False)
+    res = jg.sweep(setup, {"magnetic_force": [1.0, 2.0]}, ["energy_error"], T, progress_meter=jg.NoProgressMeter())
     assert _leaves_equal(setup, scenario.from_dict(res.metadata["setup"])[0])
 
 
@@ -60,7 +60,7 @@ def test_free_chain_under_load_refused_alone_and_in_a_sweep():
     with pytest.raises(ValueError, match="free chain under a load"):
         jg.Setup(free.striker, free.segments, None, gravity=9.81)
     with pytest.raises(ValueError, match="'gravity' has no effect: Setup.wall is None: a free chain under a load"):
-        jg.sweep(free, {"gravity": [0.0, 9.81]}, ["energy_error"], T, progress=False)
+        jg.sweep(free, {"gravity": [0.0, 9.81]}, ["energy_error"], T, progress_meter=jg.NoProgressMeter())
     with pytest.raises(ValueError, match="free chain under a load"):  # and no derivative at such a point
         jg.sensitivity(free, "energy_error", "gravity", T)
 
@@ -84,7 +84,7 @@ def test_a_load_that_leaves_a_contact_in_tension_is_refused_at_the_weight_of_bea
     with pytest.raises(ValueError, match=r"magnetic_force = -1.0 N.*in tension"):
         jg.simulate(pull(-1.0), T)
     with pytest.raises(ValueError, match=r"in tension in lane \[2\] of the batch"):
-        jg.sweep(setup, {"magnetic_force": [0.0, 1.0, -1.0]}, ["energy_error"], T, progress=False)
+        jg.sweep(setup, {"magnetic_force": [0.0, 1.0, -1.0]}, ["energy_error"], T, progress_meter=jg.NoProgressMeter())
 
 
 @pytest.mark.parametrize("v", [0.0, -0.44])
@@ -94,7 +94,7 @@ def test_a_striker_that_does_not_strike_is_refused(v):
     with pytest.raises(ValueError, match=r"Striker.velocity must be > 0.*never strikes"):
         jg.Striker(s.striker.mass, v, s.striker.material)
     with pytest.raises(ValueError, match=r"striker.velocity must be > 0.*index \[1\].*never strikes"):
-        jg.sweep(s, {"velocity": [0.44, v]}, ["energy_error"], T, progress=False)
+        jg.sweep(s, {"velocity": [0.44, v]}, ["energy_error"], T, progress_meter=jg.NoProgressMeter())
 
 
 @pytest.mark.parametrize("name, why", [
@@ -105,7 +105,7 @@ def test_a_striker_that_does_not_strike_is_refused(v):
 ])
 def test_parameters_without_effect_are_refused(name, why):
     with pytest.raises(ValueError, match=why):
-        jg.sweep(jg.presets.fig2(), {name: [1.0, 2.0]}, ["energy_error"], T, progress=False)
+        jg.sweep(jg.presets.fig2(), {name: [1.0, 2.0]}, ["energy_error"], T, progress_meter=jg.NoProgressMeter())
     with pytest.raises(ValueError, match=why):
         jg.sensitivity(jg.presets.fig2(), "energy_error", name, T)
 
@@ -121,7 +121,7 @@ def test_wall_parameter_without_wall_is_refused():
 ])
 def test_two_axes_on_one_leaf_are_refused(axes):
     with pytest.raises(ValueError, match="address"):
-        jg.sweep(jg.presets.fig2(), axes, ["energy_error"], T, progress=False)
+        jg.sweep(jg.presets.fig2(), axes, ["energy_error"], T, progress_meter=jg.NoProgressMeter())
 
 
 def test_unknown_and_out_of_range_names():
@@ -136,7 +136,7 @@ def test_unknown_and_out_of_range_names():
 
 def test_invalid_lane_value_is_named_with_its_lane():
     with pytest.raises(ValueError, match=r"steel\.E must be > 0"):
-        jg.sweep(jg.presets.fig2(), {"steel.E": [193e9, -1.0]}, ["energy_error"], T, progress=False)
+        jg.sweep(jg.presets.fig2(), {"steel.E": [193e9, -1.0]}, ["energy_error"], T, progress_meter=jg.NoProgressMeter())
 
 
 @pytest.mark.slow  # moved with the default suite at 4 min 45 s; .ci/run still runs it
@@ -150,7 +150,7 @@ def test_one_bead_axis_equals_a_set_up_with_that_bead_changed():
                        name="steel"), setup.segments[2]), setup.wall, gravity=9.81, magnetic_force=2.38,
                        interface=2)
     res = jg.sweep(setup, {"steel.mass[3]": [0.6e-3]}, ["peak_gauge_ptfe4", "reflected_fraction"], 6e-4,
-                   progress=False)
+                   progress_meter=jg.NoProgressMeter())
     sol = jg.simulate(by_hand, 6e-4, save_every=1e-6, dt=res.metadata["dt"])
     g = np.asarray(sol.gauge_at(by_hand.bead("ptfe", 4)))
     assert abs(res.observables["peak_gauge_ptfe4"][0] - (g - g[0]).max()) < 1e-12
@@ -161,7 +161,7 @@ def test_whole_array_axis_is_two_dimensional():
     chain with that mass array (the same as a set-up built with it)."""
     setup = jg.presets.fig2()
     masses = np.stack([np.full(20, 0.45e-3), np.linspace(0.5e-3, 0.4e-3, 20)])
-    res = jg.sweep(setup, {"steel.mass": masses}, ["peak_gauge_ptfe4"], 4e-4, progress=False)
+    res = jg.sweep(setup, {"steel.mass": masses}, ["peak_gauge_ptfe4"], 4e-4, progress_meter=jg.NoProgressMeter())
     assert res.shape == (2,) and res.coords["steel.mass"].shape == (2, 20)
     graded = params.set_params(setup, {"steel.mass": masses[1]})
     sol = jg.simulate(graded, 4e-4, save_every=1e-6, dt=res.metadata["dt"])
@@ -169,7 +169,7 @@ def test_whole_array_axis_is_two_dimensional():
     assert abs(res.observables["peak_gauge_ptfe4"][1] - (g - g[0]).max()) < 1e-12
     assert res.observables["peak_gauge_ptfe4"][0] != res.observables["peak_gauge_ptfe4"][1]
     with pytest.raises(ValueError, match=r"shape \(n, 20\)"):
-        jg.sweep(setup, {"steel.mass": np.full((2, 19), 4.5e-4)}, ["energy_error"], T, progress=False)
+        jg.sweep(setup, {"steel.mass": np.full((2, 19), 4.5e-4)}, ["energy_error"], T, progress_meter=jg.NoProgressMeter())
 
 
 def test_cli_refuses_an_axis_given_twice():
@@ -185,13 +185,13 @@ def test_observable_window_past_t_end_is_refused_before_work():
     fig2 = jg.presets.fig2()
     msg = r"'reflected_fraction' reads the run up to t = 0.0006 s, but t_end = 0.0002 s"
     with pytest.raises(ValueError, match=msg):
-        jg.sweep(fig2, {"magnetic_force": [0.0, 1.0]}, ["reflected_fraction"], 2e-4, progress=False)
+        jg.sweep(fig2, {"magnetic_force": [0.0, 1.0]}, ["reflected_fraction"], 2e-4, progress_meter=jg.NoProgressMeter())
     with pytest.raises(ValueError, match=msg):
         jg.sensitivity(fig2, "reflected_fraction", "magnetic_force", 2e-4)
     with pytest.raises(ValueError, match="reads the run up to t = 0.0006 s"):
         jg.find_threshold(fig2, t_end=2e-4)
     with pytest.raises(ValueError, match="reads the run up to t = 0.0005 s"):
-        jg.sweep(fig2, {"magnetic_force": [1.0]}, ["reflected_fraction_500us"], 2e-4, progress=False)
+        jg.sweep(fig2, {"magnetic_force": [1.0]}, ["reflected_fraction_500us"], 2e-4, progress_meter=jg.NoProgressMeter())
     from jaxgran.cli import main
 
     with pytest.raises(SystemExit, match="reads the run up to"):

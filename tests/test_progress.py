@@ -11,12 +11,12 @@ import jaxgran as jg
 def test_a_simulation_with_a_bar_gives_the_same_bits(capsys):
     s = jg.presets.fig2()
     quiet = jg.simulate(s, 1e-4, fields=("u", "energy_error"))
-    shown = jg.simulate(s, 1e-4, fields=("u", "energy_error"), progress=True)
+    shown = jg.simulate(s, 1e-4, fields=("u", "energy_error"), progress_meter=jg.TqdmProgressMeter())
     err = capsys.readouterr().err
     assert "simulate: 100%" in err
     np.testing.assert_array_equal(np.asarray(quiet.u), np.asarray(shown.u))
-    # progress=None: no terminal here (pytest captures stderr), so no bar
-    jg.simulate(s, 1e-4, fields=("u",), progress=None)
+    # progress_meter=None: no terminal here (pytest captures stderr), so no bar
+    jg.simulate(s, 1e-4, fields=("u",), progress_meter=None)
     assert "simulate:" not in capsys.readouterr().err
 
 
@@ -48,7 +48,7 @@ def test_a_bar_on_a_terminal_without_a_size_is_drawn_80_columns_wide(monkeypatch
     import pty
     import sys
 
-    from jaxgran.io.files import is_terminal, terminal_bar
+    from jaxgran.integrate.progress import is_terminal, terminal_bar
 
     master, slave = pty.openpty()
     stream = os.fdopen(slave, "w")

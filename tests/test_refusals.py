@@ -474,18 +474,24 @@ def test_a_1024_lane_cpu_sweep_moves_its_bar_before_the_end(monkeypatch):
         return run
 
     moves = []
-    real_bar = sweeps.terminal_bar
 
-    def bar(**kwargs):
-        b = real_bar(**kwargs)
-        update = b.update
-        b.update = lambda n=1: (moves.append(n), update(n))[1]
-        return b
+    class Recording(jg.AbstractProgressMeter):
+        """Records how far each step moves the meter."""
+
+        def init(self, total, desc, unit="it", done=0.0):
+            return [done]
+
+        def step(self, state, done, note=None):
+            if done != state[0]:
+                moves.append(done - state[0])
+            state[0] = done
+
+        def close(self, state):
+            pass
 
     monkeypatch.setattr(sweeps, "_compiled", compiled)
-    monkeypatch.setattr(sweeps, "terminal_bar", bar)
     res = jg.sweep(FIG2, {"magnetic_force": np.linspace(0.0, 5.0, 1024)}, "reflected_fraction", 1e-3,
-                   progress=True, devices=jax.devices("cpu")[:1])
+                   progress_meter=Recording(), devices=jax.devices("cpu")[:1])
     assert res.shape == (1024,) and res.metadata["chunk_size"] < 1024
     assert len(chunks) >= 2 and moves == [min(res.metadata["chunk_size"], 1024 - i * res.metadata["chunk_size"])
                                           for i in range(len(chunks))]
@@ -496,7 +502,7 @@ def test_default_chunks_hold_about_two_seconds_of_cpu_work_per_device():
     """Whatever the device count, a default CPU chunk is at most ~2 s of estimated
     work per device (sweeps._CHUNK_WORK body-force evaluations), so the bar moves at
     least that often; on one device 1024 fig2 lanes of 1 ms take more than one chunk."""
-    from jaxgran.integrate.batch import choose_dt_batch
+    from jaxgran.integrate.stepping import choose_dt_batch
     from jaxgran.observe.observables import resolve_many
     from jaxgran.model.params import lane, stack
     from jaxgran.integrate.solution import FIELDS

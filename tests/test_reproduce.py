@@ -15,7 +15,7 @@ import pytest
 import jaxgran as jg
 from jaxgran.model import materials, presets
 from jaxgran.observe import signals as obs
-from jaxgran.paper.reproduce import analyse_column
+from jaxgran.paper.analysis import analyse_column
 
 from helpers import png_size
 

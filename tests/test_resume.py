@@ -27,7 +27,7 @@ FIG2 = jg.presets.fig2()
 T = 2e-4
 AXES = {"magnetic_force": np.linspace(0.0, 5.0, 10)}
 OBS = ["energy_error"]
-KW = dict(chunk_size=2, progress=False)
+KW = dict(chunk_size=2, progress_meter=jg.NoProgressMeter())
 N_CHUNKS = 5
 CLI = ["sweep", "--preset", "fig2", "--axis", "magnetic_force=0:5:10", "--chunk-size", "2",
        "--observable", "energy_error", "--t-end", str(T)]
@@ -220,8 +220,8 @@ def test_progress_bar_only_on_a_terminal_and_not_with_quiet(monkeypatch, tmp_pat
     assert re.search(r"sweep on \d+( of \d+)? cpus?: 100%", bar)  # the label says the devices
     assert "10/10" in bar and "lane/s" in bar and "chunk 5/5" in bar
     assert stderr_of(run(), io.StringIO()) == ""  # not a terminal (a pipe, a log, a notebook)
-    assert stderr_of(run(progress=False), Terminal()) == ""
-    assert "10/10" in stderr_of(run(progress=True), io.StringIO())
+    assert stderr_of(run(progress_meter=jg.NoProgressMeter()), Terminal()) == ""
+    assert "10/10" in stderr_of(run(progress_meter=jg.TqdmProgressMeter()), io.StringIO())
     out = str(tmp_path / "q.npz")
     assert stderr_of(lambda: main(CLI + ["--out", out, "--quiet"]), Terminal()) == ""
     assert re.search(r"sweep on .*: 100%", stderr_of(lambda: main(CLI + ["--out", out]), Terminal()))

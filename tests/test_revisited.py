@@ -17,7 +17,8 @@ import pytest
 import jaxgran as jg
 from jaxgran.model import materials, presets
 from jaxgran.observe import signals as obs
-from jaxgran.paper.reproduce import LOSS_BEADS, LOSS_SHARES, LOSS_T_END, analyse_column
+from jaxgran.paper.analysis import analyse_column
+from jaxgran.paper.dissipation import LOSS_BEADS, LOSS_SHARES, LOSS_T_END
 
 from helpers import png_size
 

@@ -10,7 +10,7 @@ import pytest
 
 import jaxgran as jg
 from jaxgran.model import materials, presets
-from jaxgran.paper.reproduce import analyse_fig3
+from jaxgran.paper.analysis import analyse_fig3
 from notebook_runner import run_notebook
 
 pytestmark = pytest.mark.slow

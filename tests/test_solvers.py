@@ -92,7 +92,7 @@ def test_undamped_fast_path_is_exact_and_damping_stays_differentiable():
     # a sweep with a damped lane keeps the dashpot for every lane
     # (energy_tol=None: the dashpot's loss shows up as energy_error)
     early = jg.observe.observables.EnergyFraction("near", window=(2e-4, 3e-4))  # within the 3e-4 s run
-    r = jg.sweep(setup, {"damping": [0.0, 0.05]}, ["energy_error", early], 3e-4, progress=False,
+    r = jg.sweep(setup, {"damping": [0.0, 0.05]}, ["energy_error", early], 3e-4, progress_meter=jg.NoProgressMeter(),
                  energy_tol=None)
     assert r.metadata["solver"] == "pefrl"
     damped = jg.simulate(jg.model.params.set_params(setup, {"damping": 0.05}), 3e-4, save_every=1e-6, energy_tol=None)

@@ -23,7 +23,7 @@ NAMES = ["reflected_fraction", "reflected_kinetic_fraction", "peak_gauge_steel8"
 
 @pytest.fixture(scope="module")
 def result():
-    return jg.sweep(jg.presets.fig2(), AXES, NAMES, T_END, dt=DT, progress=False)
+    return jg.sweep(jg.presets.fig2(), AXES, NAMES, T_END, dt=DT, progress_meter=jg.NoProgressMeter())
 
 
 def test_sweep_matches_single_simulations(result):
@@ -44,11 +44,11 @@ ULP = dict(rtol=1e-14, atol=1e-18)
 
 
 def test_chunked_equals_unchunked(result):
-    again = jg.sweep(jg.presets.fig2(), AXES, NAMES, T_END, dt=DT, chunk_size=4, progress=False)
+    again = jg.sweep(jg.presets.fig2(), AXES, NAMES, T_END, dt=DT, chunk_size=4, progress_meter=jg.NoProgressMeter())
     assert again.metadata["chunk_size"] == 4
     for k in NAMES:
         np.testing.assert_allclose(again.observables[k], result.observables[k], **ULP)
-    rerun = jg.sweep(jg.presets.fig2(), AXES, NAMES, T_END, dt=DT, chunk_size=4, progress=False)
+    rerun = jg.sweep(jg.presets.fig2(), AXES, NAMES, T_END, dt=DT, chunk_size=4, progress_meter=jg.NoProgressMeter())
     for k in NAMES:  # the same inputs and chunks give the same bits
         np.testing.assert_array_equal(rerun.observables[k], again.observables[k])
 
@@ -56,7 +56,7 @@ def test_chunked_equals_unchunked(result):
 def test_zip_mode_and_errors():
     early = obs.EnergyFraction("near", window=(2e-4, 3e-4))
     r = jg.sweep(jg.presets.fig2(), {"magnetic_force": [0.0, 2.38], "velocity": [0.3, 0.44]},
-                 [early], 3e-4, mode="zip", dt=DT, progress=False)
+                 [early], 3e-4, mode="zip", dt=DT, progress_meter=jg.NoProgressMeter())
     assert r.shape == (2,)
     with pytest.raises(ValueError, match="unknown parameter 'preload'"):
         jg.sweep(jg.presets.fig2(), {"preload": [1.0]}, ["reflected_fraction"], 3e-4)
@@ -72,7 +72,7 @@ def test_bad_lane_is_flagged_and_others_survive():
     # one step for all lanes, too large for the hardest impact only
     # (max |energy_error| 3.9e-5, 4.7e-4 and 3.2e-3 with PEFRL at 2 us)
     r = jg.sweep(jg.presets.fig2(), {"velocity": [0.01, 0.44, 5.0]}, ["reflected_fraction", "energy_error"],
-                 T_END, dt=2e-6, save_every=2e-6, progress=False)
+                 T_END, dt=2e-6, save_every=2e-6, progress_meter=jg.NoProgressMeter())
     assert r.failed.tolist() == [False, False, True]
     assert r.result[2] == int(jg.Result.energy_drift._value)
     assert r.failures()[0]["velocity"] == 5.0 and "energy_tol" in r.failures()[0]["message"]
@@ -108,7 +108,7 @@ def test_custom_observable():
     axes = {"velocity": v0, "magnetic_force": jg.presets.MAGNETIC_FORCE * mu ** 1.2, "gravity": np.zeros(2)}
     t_end = 2e-4
     r = jg.sweep(jg.presets.fig2(), axes, [mine, half, "energy_error"], t_end, mode="zip", dt=DT,
-                 progress=False)
+                 progress_meter=jg.NoProgressMeter())
     assert not r.failed.any()
     vf = r.observables["striker_final_velocity"]
     # free flight (g = 0, no contact) from t_end / 2 on: the velocity does not change
@@ -143,7 +143,7 @@ jax.config.update("jax_enable_x64", True)
 import jaxgran as jg
 assert len(jax.devices()) == 2, jax.devices()
 kw = dict(axes={"magnetic_force": np.linspace(0, 4, 6)}, observables=["peak_gauge_ptfe4", "energy_error"],
-          t_end=3e-4, save_every=1e-5, dt=4e-8, progress=False)
+          t_end=3e-4, save_every=1e-5, dt=4e-8, progress_meter=jg.NoProgressMeter())
 a = jg.sweep(jg.presets.fig2(), **kw)
 b = jg.sweep(jg.presets.fig2(), devices=jax.devices()[:1], **kw)
 assert a.metadata["devices"] == 2 and b.metadata["devices"] == 1
@@ -180,7 +180,7 @@ def test_two_processes_on_loopback_equal_one(tmp_path):
     dist = jg.load_sweep(out)
     assert dist.metadata["processes"] == 2
     single = jg.sweep(jg.presets.fig2(), {"magnetic_force": np.linspace(0.0, 4.0, 5)},
-                      ["peak_gauge_ptfe4", "energy_error"], 3e-4, save_every=1e-5, dt=4e-8, progress=False)
+                      ["peak_gauge_ptfe4", "energy_error"], 3e-4, save_every=1e-5, dt=4e-8, progress_meter=jg.NoProgressMeter())
     for k in single.observables:
         np.testing.assert_allclose(dist.observables[k], single.observables[k], **ULP)
 
@@ -192,7 +192,7 @@ import jaxgran as jg
 assert jg.use_cpu_devices(2) == 2
 import jax
 assert len(jax.devices()) == 2
-r = jg.sweep(jg.presets.fig2(), {"velocity": [0.3, 0.44, 0.5]}, ["energy_error"], 2e-4, progress=False)
+r = jg.sweep(jg.presets.fig2(), {"velocity": [0.3, 0.44, 0.5]}, ["energy_error"], 2e-4, progress_meter=jg.NoProgressMeter())
 assert r.metadata["devices"] == 2
 try:
     jg.use_cpu_devices(3)

@@ -95,7 +95,7 @@ def test_find_threshold_agrees_with_dense_sweep(fig2_threshold):
     assert abs(r - th.level) < abs(th.derivative) * th.tolerance + 1e-9
     # a dense sweep brackets the same crossing
     F = np.linspace(th.value - 0.05, th.value + 0.05, 11)
-    dense = jg.sweep(setup, {"magnetic_force": F}, [WINDOWED], T_END, dt=dt, progress=False)
+    dense = jg.sweep(setup, {"magnetic_force": F}, [WINDOWED], T_END, dt=dt, progress_meter=jg.NoProgressMeter())
     R = dense.observables[WINDOWED.name]
     k = np.flatnonzero(np.diff(np.sign(R - th.level)))[0]
     assert F[k] <= th.value <= F[k + 1]
@@ -177,7 +177,7 @@ def test_bracket_is_valid_and_holds_up_independently(fig2_threshold):
     assert th.found and np.isfinite(th.dt)
     assert_valid_bracket(th.value, th.bracket, th.bracket_values, th.level)
     ends = jg.sweep(jg.presets.fig2(), {"magnetic_force": np.asarray(th.bracket)}, [WINDOWED], T_END, mode="zip",
-                    dt=th.dt, progress=False)
+                    dt=th.dt, progress_meter=jg.NoProgressMeter())
     assert not ends.failed.any()
     r = ends.observables[WINDOWED.name]
     assert (r[0] - th.level) * (r[1] - th.level) <= 0

@@ -88,6 +88,13 @@ def _accuracy(args, run: dict):
     return acc
 
 
+def _meter(args):
+    """--quiet: no meter; else the default (a bar where stderr is a terminal)."""
+    from ..integrate.progress import AutoProgressMeter, NoProgressMeter
+
+    return NoProgressMeter() if getattr(args, "quiet", False) else AutoProgressMeter()
+
+
 def _note(est) -> None:
     """The estimate on stderr, one line, before a large run."""
     if est.large:
@@ -125,7 +132,7 @@ def cmd_simulate(args) -> int:
         # refusals (jaxgran.integrate.estimate) come here; with --accuracy, at the default step
         # first, and again at the pilot's (simulate checks its own configuration)
         _note(estimate(setup, make_config(setup, **run)))
-        sol = simulate(setup, **run, throw=False, accuracy=acc, progress=False if args.quiet else None)
+        sol = simulate(setup, **run, throw=False, accuracy=acc, progress_meter=_meter(args))
     except ValueError as e:
         raise SystemExit(f"error: {e}") from None
     if sol.pilot is not None:
@@ -162,7 +169,7 @@ def cmd_reproduce(args) -> int:
         raise SystemExit(f"error: --out {args.out!r} is a file; reproduce writes a directory of figures and reports")
     _check_out(os.path.join(args.out, "report.json"))  # refused before any work, as the other commands do
     try:
-        reproduce(out=args.out, only=only, fast=args.fast, pdf=args.pdf, progress=False if args.quiet else None)
+        reproduce(out=args.out, only=only, fast=args.fast, pdf=args.pdf, progress_meter=_meter(args))
     except ValueError as e:
         raise SystemExit(f"error: {e}") from None
     return 0
@@ -231,7 +238,7 @@ def cmd_sweep(args) -> int:
     try:
         res = sweep(setup, axes, args.observable or ["reflected_fraction"], run.pop("t_end"), mode=args.mode,
                     chunk_size=args.chunk_size, chunk_memory=chunk_memory, checkpoint=ckpt,
-                    resume=args.resume, progress=False if args.quiet else None, accuracy=acc, **run)
+                    resume=args.resume, progress_meter=_meter(args), accuracy=acc, **run)
     except ValueError as e:
         raise SystemExit(f"error: {e}") from None
     except KeyboardInterrupt:
@@ -309,7 +316,7 @@ def cmd_optimise(args) -> int:
             objective = Target(objective, args.target)
         res = optimise(setup, objective, list(bounds), bounds, steps=args.steps, starts=args.starts,
                        constraints=constraints, t_end=t_end, max_solves=args.max_solves, seed=args.seed,
-                       progress=not args.quiet, maximise=args.maximise, accuracy=acc, **options)
+                       progress_meter=_meter(args), maximise=args.maximise, accuracy=acc, **options)
     except (ValueError, TypeError) as e:
         raise SystemExit(f"error: {e}") from None
     except RuntimeError as e:
@@ -365,11 +372,11 @@ def _read_result(path):
 
 
 def cmd_plot(args) -> int:
-    from ..plots.figures import _format_of, run_traces, sweep_map
+    from ..plots.figures import format_of, run_traces, sweep_map
 
     out = args.out or str(args.file).rsplit(".", 1)[0] + ".png"
     try:
-        _format_of(out)  # by its extension, as sweep and simulate refuse theirs: before reading anything
+        format_of(out)  # by its extension, as sweep and simulate refuse theirs: before reading anything
     except ValueError as e:
         raise SystemExit(f"error: --out: {e}") from None
     _check_out(out)
@@ -459,7 +466,7 @@ def _threshold_inputs(args):
     from ..model import params
     from .._checks import check_time
     from ..io.files import check_writable
-    from ..plots.figures import _format_of
+    from ..plots.figures import format_of
     from ..integrate.solvers import DEFAULT_SOLVER
     from ..workflows.threshold import find_threshold
 
@@ -568,7 +575,7 @@ def _threshold_inputs(args):
     if several:
         plot = args.plot or str(out)[: -len(".json")] + ".png"
         try:
-            _format_of(plot)
+            format_of(plot)
             check_writable(plot)
         except ValueError as e:
             refuse("--plot", e)
@@ -694,7 +701,7 @@ def cmd_fit(args) -> int:
     from ..model import params as params_mod
     from ..workflows.fit import T0, fit
     from ..io.files import write_json
-    from ..plots.figures import _format_of
+    from ..plots.figures import format_of
     from ..integrate.solution import SolverError
     from ..integrate.solvers import DEFAULT_SOLVER
     from ..io.traces import read_traces
@@ -707,7 +714,7 @@ def cmd_fit(args) -> int:
     _check_out(args.out)
     if args.plot is not None:
         try:
-            _format_of(args.plot)
+            format_of(args.plot)
         except ValueError as e:
             raise SystemExit(f"error: --plot: {e}") from None
         _check_out(args.plot, "--plot")

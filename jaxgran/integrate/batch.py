@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import equinox as eqx
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from ..model.chain import Setup
@@ -15,24 +14,7 @@ from ..model.params import lane, stack
 from .solution import SolverError, result_message
 from .solve import has_damping, make_config, solve_setup, wrap
 from .solvers import DEFAULT_SOLVER
-from .stepping import contact_frequencies, step_factor
-
-
-@eqx.filter_jit
-def lane_frequencies(stacked):
-    """The largest linearised contact frequency of each lane, rad/s."""
-    return jax.vmap(lambda s: jnp.max(contact_frequencies(s)))(stacked)
-
-
-def _max_frequency(stacked):
-    return jnp.max(lane_frequencies(stacked))
-
-
-def choose_dt_batch(stacked: Setup, factor: float | None = None, *, solver=DEFAULT_SOLVER) -> float:
-    """One step for all lanes: `factor / omega_max` over the batch, s
-    (`factor` defaults to the solver's step factor, as in `choose_dt`)."""
-    factor = step_factor(solver) if factor is None else factor
-    return factor / float(_max_frequency(stacked))
+from .stepping import choose_dt_batch
 
 
 @eqx.filter_jit

@@ -241,15 +241,6 @@ class Solution:
         xp = np if is_concrete(self.input_energy) else jnp
         return e / xp.expand_dims(xp.asarray(self.input_energy), -1)
 
-    def to_xarray(self, run: dict | None = None):
-        """This run as an `xarray.Dataset` (dimensions time, body, bead,
-        contact and group; units in attrs; `jaxgran.io.datasets.solution_dataset`)."""
-        # imported here: datasets and results build on this module
-        from ..io.datasets import solution_dataset
-        from ..io.results import solution_metadata
-
-        return solution_dataset(self, solution_metadata(self, run))
-
     @property
     def result_code(self):
         """Integer result code(s) (`Result`; 0 = success)."""

@@ -10,7 +10,6 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-import sys
 
 import diffrax
 import equinox as eqx
@@ -27,7 +26,7 @@ from ..model.chain import Setup
 from ..model.dynamics import ChainDynamics
 from ..model.energy import energy_groups, group_matrix
 from .estimate import LARGE_SECONDS, check_limits, estimate
-from ..io.files import is_terminal, terminal_bar
+from .progress import AutoProgressMeter, as_meter, metering, tick, ticking
 from ..observe.observables import MaxEnergyError
 from ..model.params import validate
 from .solution import (
@@ -43,7 +42,7 @@ from .solution import (
     save_fields,
 )
 from .solvers import DEFAULT_SOLVER, FIXED_STEP, Folding, adaptive_solver, solver_name
-from .stepping import choose_dt
+from .stepping import choose_dt, choose_dt_batch, lane_frequencies
 
 # ---- configuration (static) ------------------------------------------------------
 
@@ -249,8 +248,8 @@ def _run_frames(cfg: SolveConfig, groups, substeps, dyn: ChainDynamics, y0, extr
 
     def save_fn(t, y, args):
         if cfg.progress:
-            # one host call per save interval, not per step, and only when asked (`simulate(progress=)`)
-            jax.debug.callback(_progress_tick, t)
+            # one host call per save interval, not per step, and only for a metered run
+            jax.debug.callback(tick, t)
         fields = save_fields(args, y, cfg.fields, ctx)
         return (fields, (y[0], y[1])) if keep_states else fields
 
@@ -280,24 +279,6 @@ def _run_frames(cfg: SolveConfig, groups, substeps, dyn: ChainDynamics, y0, extr
     )
     fields, states = sol.ys if keep_states else (sol.ys, None)
     return fields, sol.result, sol.stats["num_steps"], states
-
-
-#: The bar a `simulate(progress=True)` run moves (one run at a time: the CLI's and reproduce's).
-_BAR = [None]
-
-
-def _progress_tick(t) -> None:
-    bar = _BAR[0]
-    if bar is not None:
-        bar.update(float(t) - bar.n)
-
-
-def _show_progress(progress, est) -> bool:
-    """progress=None: a bar only for a run estimated to take longer than
-    `jaxgran.integrate.estimate.LARGE_SECONDS`, and only where stderr is a terminal."""
-    if progress is not None:
-        return bool(progress)
-    return est.seconds > LARGE_SECONDS and is_terminal(sys.stderr)
 
 
 def _adjoint(cfg: SolveConfig):
@@ -463,7 +444,6 @@ def value_pilot(stacked: Setup, observables: tuple, t_end, *, save_every, fields
     `devices`: local devices to shard the pilot's lanes over (default: this
     process's first local device; in a multi-process run `jax.devices()[0]`
     may belong to another process)."""
-    from .batch import choose_dt_batch, lane_frequencies
     from ..model.params import lane
 
     splitting = pilot_solver(solver)
@@ -522,7 +502,7 @@ def simulate(
     memory_limit: float | None = None,
     accuracy=None,
     accuracy_of=None,
-    progress: bool | None = False,
+    progress_meter=None,
 ) -> Solution:
     """Integrate `setup` from t = 0 to `t_end` seconds.
 
@@ -558,12 +538,12 @@ def simulate(
         accuracy_of: the observables (names or `Observable`s) the tolerance
             applies to; default: the final energy fractions on the near
             (reflected) and transmitted sides.
-        progress: a tqdm bar on stderr in simulated time (us), moved once per
-            save interval by a host callback (so off by default: the callback
-            costs a little every save and is compiled into the run). None: a
-            bar only for a run estimated to take over
-            `jaxgran.integrate.estimate.LARGE_SECONDS` when stderr is a terminal (what
-            the CLI does).
+        progress_meter: a `jaxgran.integrate.progress` meter in simulated time
+            (s), moved once per save interval by a host callback compiled into
+            the run (it costs a little at every save). Default
+            (`AutoProgressMeter`): a bar on a terminal's stderr, and only for a
+            run estimated to take over `jaxgran.integrate.estimate.LARGE_SECONDS`;
+            an explicit `TqdmProgressMeter()` meters any run, `NoProgressMeter()` none.
 
     Returns:
         A `Solution`.
@@ -587,16 +567,13 @@ def simulate(
         setup, t_end, save_every=save_every, fields=fields, dt=dt, solver=solver, rtol=rtol, atol=atol,
         max_steps=max_steps, adjoint=adjoint, energy_tol=energy_tol, memory_limit=memory_limit,
     )
-    if progress is not False and _show_progress(progress, estimate(setup, cfg)):
+    auto = progress_meter is None or isinstance(progress_meter, AutoProgressMeter)
+    meter = as_meter(progress_meter)
+    if meter.shows and (not auto or estimate(setup, cfg).seconds > LARGE_SECONDS):
         cfg = dataclasses.replace(cfg, progress=True)
-        with terminal_bar(total=cfg.t_end, desc="simulate", unit="s", unit_scale=True,
-                          bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.3g}/{total:.3g} s [{elapsed}<{remaining}]") as bar:
-            _BAR[0] = bar
-            try:
-                sol = wrap(setup, cfg, *jax.block_until_ready(_solve_jit(setup, cfg)))
-                bar.update(cfg.t_end - bar.n)
-            finally:
-                _BAR[0] = None
+        with metering(meter, cfg.t_end, "simulate", "s") as progress, ticking(progress):
+            sol = wrap(setup, cfg, *jax.block_until_ready(_solve_jit(setup, cfg)))
+            progress.step(cfg.t_end)
     else:
         sol = wrap(setup, cfg, *_solve_jit(setup, cfg))
     if pilot is not None:

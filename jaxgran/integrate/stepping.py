@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 
@@ -74,3 +75,20 @@ def choose_dt(setup: Setup, factor: float | None = None, *, solver=None) -> floa
     if not math.isfinite(omega) or omega <= 0:
         raise ValueError("cannot choose a step: the chain has no loaded or impacted contact; pass dt=")
     return factor / omega
+
+
+@eqx.filter_jit
+def lane_frequencies(stacked):
+    """The largest linearised contact frequency of each lane, rad/s."""
+    return jax.vmap(lambda s: jnp.max(contact_frequencies(s)))(stacked)
+
+
+def _max_frequency(stacked):
+    return jnp.max(lane_frequencies(stacked))
+
+
+def choose_dt_batch(stacked: Setup, factor: float | None = None, *, solver=DEFAULT_SOLVER) -> float:
+    """One step for all lanes: `factor / omega_max` over the batch, s
+    (`factor` defaults to the solver's step factor, as in `choose_dt`)."""
+    factor = step_factor(solver) if factor is None else factor
+    return factor / float(_max_frequency(stacked))

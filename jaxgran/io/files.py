@@ -1,49 +1,17 @@
 """Writing results safely: every file is written to a temporary file in the
 target directory, flushed, and renamed over the destination (atomic on POSIX).
 The file gets the mode a plain `open` would give it (0666 less the umask), or
-keeps the mode of the file it replaces. Also: whether an output stream is a
-terminal (where progress bars go)."""
+keeps the mode of the file it replaces."""
 
 from __future__ import annotations
 
 import contextlib
 import json
 import os
-import sys
 import tempfile
 import zipfile
 
 import numpy as np
-
-
-def is_terminal(stream) -> bool:
-    """Whether `stream` is a terminal (a log, a pipe or a notebook's stderr is
-    not); False for a stream without isatty or a closed one."""
-    try:
-        return bool(stream.isatty())
-    except (AttributeError, ValueError):
-        return False
-
-
-def wants_bar(progress, stream) -> bool:
-    """progress=None: a bar only where `stream` is a terminal (not in logs,
-    pipes or notebooks, whose stderr is no terminal); else as asked."""
-    return bool(progress) if progress is not None else is_terminal(stream)
-
-
-def terminal_bar(**kwargs):
-    """A tqdm bar on stderr, sized to the terminal when it says its size. A
-    pseudo-terminal without one says 0 x 0, where tqdm would draw nothing at
-    all, so the bar is then 80 columns wide. One place for every bar."""
-    from tqdm import tqdm
-
-    try:
-        size = os.get_terminal_size(sys.stderr.fileno())
-        sized = size.columns > 0 and size.lines > 0
-    except (AttributeError, ValueError, OSError):
-        sized = False
-    size_kw = {"dynamic_ncols": True} if sized else {"ncols": 80, "nrows": 24}
-    return tqdm(file=sys.stderr, **size_kw, **kwargs)
 
 
 def check_writable(path) -> None:

@@ -7,7 +7,7 @@ import os
 import numpy as np
 
 from .._version import __version__, versions
-from .datasets import solution_dataset, write_netcdf
+from .datasets import solution_dataset, sweep_dataset, write_netcdf
 from ..model.energy import sides
 from .files import write_npz
 from .scenario import describe
@@ -34,6 +34,18 @@ def solution_metadata(sol: Solution, run: dict | None = None) -> dict:
             "toward the wall; compression positive"
         ),
     }
+
+
+def to_xarray(result, run: dict | None = None):
+    """A run (`Solution`) or a sweep (`SweepResult`) as an `xarray.Dataset`:
+    a run's dimensions are time, body, bead, contact and group, with units in
+    attrs and `run` (its options) in the metadata; a sweep's are its axes
+    (`jaxgran.io.datasets`)."""
+    if isinstance(result, Solution):
+        return solution_dataset(result, solution_metadata(result, run))
+    if run is not None:
+        raise ValueError("run= describes a single run's options; a sweep's are in its own metadata")
+    return sweep_dataset(result)
 
 
 def save_solution(path, sol: Solution, run: dict | None = None) -> None:

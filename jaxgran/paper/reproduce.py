@@ -2,53 +2,53 @@
 
 `reproduce()` runs the presets, measures every quantity the paper states,
 writes `report.json` and `report.md`, and draws the figures (through
-`jaxgran.plots.figures`, imported only when figures are drawn). Nothing here is tuned to
+`jaxgran.paper.figures`, imported only when figures are drawn). Nothing here is tuned to
 the paper: each row gives the paper's value, ours, and the definition we used.
 """
 
 from __future__ import annotations
 
 import os
-import sys
 import time
 
 import equinox as eqx
-import jax
 import numpy as np
 
 from ..model import materials, presets
-from ..observe import signals as obs
 from .._version import __version__
-from ..integrate.batch import simulate_batch
-from ..model.chain import Segment, Setup, Striker
-from ..model.contact import Viscoelastic
-from ..model.energy import side_bodies
-from ..io.files import terminal_bar, wants_bar, write_json, write_text
-from ..model.params import lane
+from ..model.chain import Setup, Striker
+from ..integrate.progress import NoProgressMeter, as_meter, metering
+from ..io.files import write_json, write_text
 from ..io.scenario import describe
-from ..integrate.solution import Solution
 from ..integrate.solve import simulate
+from .analysis import analyse_column, analyse_fig3, gap_threshold
+from .dissipation import (
+    LOSS_T_END,
+    PAPER_REFLECTED,
+    calibration_chain,
+    dissipation_table,
+    dissipation_verdict,
+    revisit_dissipation,
+)
 
 PARTS = ("fig1", "fig2", "fig3", "reverse", "threshold", "dissipation")
 
 
-#: The bar of the reproduction in progress (None: none shown).
-_BAR = [None]
+#: The meter of the reproduction in progress, and the steps it has opened ([Progress, count]; None: none).
+_PROGRESS = [None]
 
 
 def _log(msg: str) -> None:
-    """A timestamped line on stdout; with a bar, it also moves the bar by one
-    step (each line opens a step) and prints above it."""
+    """A timestamped line on stdout; with a meter, it also moves the meter by
+    one step (each line opens a step) and prints above it."""
     line = f"[jaxgran reproduce {time.strftime('%H:%M:%S')}] {msg}"
-    bar = _BAR[0]
-    if bar is None:
+    if _PROGRESS[0] is None:
         print(line, flush=True)
         return
-    if bar.n < bar.total and getattr(bar, "_opened", False):
-        bar.update(1)
-    bar._opened = True
-    bar.write(line, file=sys.stdout)
-    bar.set_postfix_str(msg.split(":")[0], refresh=True)
+    progress, opened = _PROGRESS[0]
+    progress.write(line)
+    progress.step(opened, msg.split(":")[0])
+    _PROGRESS[0] = [progress, opened + 1]
 
 
 def _plan(parts, fast: bool) -> int:
@@ -58,489 +58,6 @@ def _plan(parts, fast: bool) -> int:
         n += 3 + (0 if fast else 6)
     n += 2 * ("reverse" in parts) + ("threshold" in parts) + ("dissipation" in parts) + ("fig3" in parts)
     return n + 1  # drawing the figures
-
-
-def _np(x):
-    return np.asarray(x)
-
-
-def _f(x):
-    x = float(np.asarray(x))
-    return None if not np.isfinite(x) else x
-
-
-# ---- analysis of one column run (fig1/fig2 and their variants) -------------------
-
-
-def gauges(setup: Setup, incident: str, transmitted: str) -> dict:
-    """Body indices of the paper's gauges: 8th and 4th beads above the interface
-    (the interfacial bead is the 1st) and 4th and 8th below it."""
-    return {
-        "incident_8": setup.bead(incident, 8, from_end=True),
-        "incident_4": setup.bead(incident, 4, from_end=True),
-        "transmitted_4": setup.bead(transmitted, 4),
-        "transmitted_8": setup.bead(transmitted, 8),
-    }
-
-
-def analyse_column(sol: Solution, incident: str, transmitted: str) -> dict:
-    """Everything the report needs from one run of a two-chain column."""
-    s = sol.setup
-    t = _np(sol.ts)
-    u = _np(sol.u)
-    v = _np(sol.v)
-    E_in = float(sol.input_energy)
-    gi = gauges(s, incident, transmitted)
-    read = {k: _np(sol.gauge_at(i)) for k, i in gi.items()}
-    out = {"gauges": gi}
-    inc = {k: obs.incident_pulse(t, read[k]) for k in read}
-    out["incident"] = {k: {"time": _f(a), "amplitude": _f(b)} for k, (a, b) in inc.items()}
-    refl = {}
-    for k in ("incident_4", "incident_8"):
-        ratio, tr, largest = obs.reflected_pulse(t, read[k])
-        refl[k] = {"ratio_same_gauge": _f(ratio), "time": _f(tr), "largest_after_incident": _f(largest),
-                   "ratio_to_incident_8": None if not np.isfinite(ratio) else _f(ratio * inc[k][1] / inc["incident_8"][1])}
-    # gauge-model variant: a gauge reading the single contact below the bead
-    F = _np(sol.contact_force)
-    r_c, _, big_c = obs.reflected_pulse(t, F[:, gi["incident_4"]])
-    refl["incident_4_contact_model"] = {"ratio_same_gauge": _f(r_c), "largest_after_incident": _f(big_c)}
-    out["reflected"] = refl
-    out["reflection_delay"] = _f(obs.reflection_delay(t, read["incident_4"], read["incident_8"]))
-    # gaps between the steel beads next to the interface (contacts 1-2 ... 5-6)
-    first = s.bead(incident, 1, from_end=True)
-    gaps = []
-    for k in range(5):
-        opened, width = obs.gap_opened(u, first - k - 1, first - k)
-        gaps.append({"contact": f"{k + 2}-{k + 1}", "opened": bool(opened), "widest_gap_m": _f(width)})
-    out["gaps"] = gaps
-    # energy shares
-    sides = {k: _np(e) / E_in for k, e in sol.side_energy().items()}
-    ke = _np(sol.ke)
-    inc_bodies = side_bodies(s, "near")
-    tr_bodies = side_bodies(s, "transmitted")
-    ke_inc = ke[:, inc_bodies].sum(axis=1) / E_in
-    ke_tr = ke[:, tr_bodies].sum(axis=1) / E_in
-    k500 = int(np.argmin(np.abs(t - 5e-4)))
-    # the paper's accounting: striker KE + work of the magnet over the first 25 us
-    k25 = int(np.argmin(np.abs(t - 25e-6)))
-    W_mag = float(s.magnetic_force) * (u[k25, 1] - u[0, 1])
-    tr = sides["transmitted"]
-    k_c = int(np.argmax(tr >= 0.98 * tr.max()))  # transmission "practically complete"
-    ke_back = (ke[:, inc_bodies] * (v[:, inc_bodies] < 0)).sum(axis=1) / E_in
-    # first interaction: from the first transmission (> 1 % of E_in) over the next 400 us,
-    # before echoes from the wall or the striker come back to the interface
-    k1 = int(np.argmax(tr > 0.01)) if np.any(tr > 0.01) else len(t) - 1
-    win = np.flatnonzero((t >= t[k1]) & (t <= t[k1] + 4e-4))
-    k_pk = int(win[np.argmax(tr[win])])
-    i2 = s.bead(incident, 2, from_end=True)
-    back = np.flatnonzero(v[:, i2] < 0)
-    out["energy"] = {
-        "t_500us": _f(t[k500]),
-        "transmitted_exact_500us": _f(tr[k500]),
-        "reflected_exact_500us": _f(sides["near"][k500]),
-        "interface_exact_500us": _f(sides["interface"][k500]),
-        "striker_exact_500us": _f(sides["striker"][k500]),
-        "transmitted_kinetic_500us": _f(ke_tr[k500]),
-        "reflected_kinetic_500us": _f(ke_inc[k500]),
-        "magnet_work_25us_J": _f(W_mag),
-        "transmitted_paper_accounting_500us": _f(tr[k500] * E_in / (E_in + W_mag)),
-        "t_transmission_complete": _f(t[k_c]),
-        "reflected_kinetic_at_completion": _f(ke_inc[k_c]),
-        "reflected_backward_kinetic_at_completion": _f(ke_back[k_c]),
-        "t_first_transmission": _f(t[k1]),
-        "t_transmitted_peak": _f(t[k_pk]),
-        "transmitted_peak_first_interaction": _f(tr[k_pk]),
-        "reflected_at_transmitted_peak": _f(sides["near"][k_pk]),
-        "max_abs_energy_error": _f(np.abs(_np(sol.energy_error)).max()),
-    }
-    out["second_bead"] = {
-        "velocity_at_completion": _f(v[k_c, i2]),
-        "first_backward_time": _f(t[back[0]]) if back.size else None,
-        "most_backward_velocity": _f(v[:, i2].min()),
-        "most_backward_time": _f(t[np.argmin(v[:, i2])]),
-    }
-    out["series"] = {
-        "kinetic_incident": ke_inc, "kinetic_transmitted": ke_tr, **{f"exact_{k}": x for k, x in sides.items()}
-    }
-    return out
-
-
-# ---- threshold of gap opening ---------------------------------------------------
-
-
-def gap_threshold(base: Setup, velocities, t_end: float, refine: int, lanes: int, incident="steel", transmitted="ptfe"):
-    """Smallest incident amplitude (8th steel gauge) at which the gap between the
-    interfacial and the 2nd steel bead opens, by varying the striker velocity:
-    a vmapped coarse pass, then `refine` vmapped bisection rounds of `lanes` lanes."""
-    first = base.bead(incident, 1, from_end=True)
-    gi = gauges(base, incident, transmitted)
-    fields = ("u", "gauge")
-
-    def run(vs):
-        sol = simulate_batch(base, {"velocity": np.asarray(vs, dtype=float)}, t_end, save_every=1e-6, fields=fields)
-        u, t = _np(sol.u), _np(sol.ts)
-        g8 = _np(sol.gauge_at(gi["incident_8"]))
-        opened = np.array([bool(obs.gap_opened(u[i], first - 1, first)[0]) for i in range(len(vs))])
-        amp = np.array([float(obs.incident_pulse(t, g8[i])[1]) for i in range(len(vs))])
-        return opened, amp, sol
-
-    vs = np.asarray(velocities, dtype=float)
-    opened, amp, _ = run(vs)
-    history = [{"velocity": vs.tolist(), "opened": opened.tolist(), "amplitude": amp.tolist()}]
-    if opened.all() or not opened.any():
-        return {"found": False, "history": history}
-    j = int(np.argmax(opened))
-    lo, hi = vs[j - 1], vs[j]
-    for _ in range(refine):
-        grid = np.linspace(lo, hi, lanes + 2)[1:-1]
-        o, a, _ = run(grid)
-        history.append({"velocity": grid.tolist(), "opened": o.tolist(), "amplitude": a.tolist()})
-        if o.any():
-            k = int(np.argmax(o))
-            hi = grid[k]
-            lo = grid[k - 1] if k > 0 else lo
-        else:
-            lo = grid[-1]
-    opened, amp, sol = run(np.array([lo, hi]))
-    one = lane_solution(sol, 1, base)
-    t = _np(one.ts)
-    r4 = _np(one.gauge_at(gi["incident_4"]))
-    delay = obs.reflection_delay(t, r4, _np(one.gauge_at(gi["incident_8"])))
-    ratio, t_ref, _ = obs.reflected_pulse(t, r4)
-    return {
-        "found": True,
-        "velocity_bracket": [float(lo), float(hi)],
-        "amplitude_bracket": [float(amp[0]), float(amp[1])],
-        "amplitude": float(amp[1]),
-        "opened_at_bracket": opened.tolist(),
-        "reflection_delay": _f(delay),
-        "reflected_ratio_4th": _f(ratio),
-        "interface_static_force": _interface_force(base),
-        "history": history,
-    }
-
-
-def lane_solution(sol: Solution, i: int, setup: Setup | None = None) -> Solution:
-    """Lane i of a batched solution (`simulate_batch`), as a one-run `Solution`
-    whose set-up is lane i of the stacked one (or `setup`)."""
-    return Solution(sol.ts, {k: x[i] for k, x in sol.fields.items()}, jax.tree_util.tree_map(lambda x: x[i], sol.result),
-                    sol.n_steps[i], sol.input_energy[i], lane(sol.setup, i) if setup is None else setup, sol.dt,
-                    sol.groups)
-
-
-def _interface_force(setup: Setup) -> float:
-    from ..model.chain import static_contact_forces
-
-    return float(_np(static_contact_forces(setup))[setup.interface_contact()])
-
-
-# ---- Fig. 3 ------------------------------------------------------------------------
-
-
-def analyse_fig3(sol: Solution, threshold: float = 0.05) -> dict:
-    """Snapshots and the overtaking distance of the long chain.
-
-    In the steel, with f = contact force - static force and distances counted in
-    beads from the interface: after the incident peak has reached the interface
-    (`t_hit`), the reflected compression front is the farthest contact with
-    f > threshold x incident amplitude, and the rarefaction front the farthest
-    with f < -threshold x incident amplitude. The compression pulse overtakes
-    the rarefaction where its front first lies beyond the rarefaction front
-    and stays beyond it for 100 us (both at least 10 beads out). The trough-based variant compares the
-    positions of the largest compression and the deepest rarefaction instead.
-    """
-    s = sol.setup
-    t = _np(sol.ts)
-    F = _np(sol.contact_force)
-    iface = s.interface_contact()
-    f = F - F[0]
-    fs = f[:, 1:iface][:, ::-1]  # column j: the steel contact j + 1 beads from the interface
-    dist = np.arange(1, iface)
-    peak_pos = dist[np.argmax(fs, axis=1)]
-    amp = fs.max(axis=1)
-    incident_amp = float(amp.max())
-    strong = amp > 0.5 * incident_amp
-    idx = np.arange(len(t))
-    approach = np.flatnonzero(strong & (peak_pos <= 20))
-    k_app = int(approach[0]) if approach.size else len(t) - 1
-    hits = np.flatnonzero(strong & (peak_pos <= 2) & (idx >= k_app))
-    k_hit = int(hits[0]) if hits.size else len(t) - 1
-    thr = threshold * incident_amp
-    pos_front = np.max(np.where(fs > thr, dist[None, :], 0), axis=1)
-    neg_front = np.max(np.where(fs < -thr, dist[None, :], 0), axis=1)
-    after = idx > k_hit
-    reach = np.flatnonzero(after & (np.maximum(pos_front, neg_front) >= 200))
-    k_200 = int(reach[0]) if reach.size else len(t) - 1
-    ahead = after & (neg_front >= 10) & (pos_front >= 10) & (pos_front > neg_front)
-    # overtaken for good: ahead at this save and the next `hold` saves (100 us)
-    hold = max(1, int(round(1e-4 / (t[1] - t[0]))))
-    stays = np.array([ahead[k : k + hold].all() and k + hold <= len(t) for k in range(len(t))])
-    over = np.flatnonzero(stays)
-    comp = dist[np.argmax(fs, axis=1)]
-    rare = dist[np.argmin(fs, axis=1)]
-    over_trough = np.flatnonzero(after & (comp >= 10) & (rare >= 10) & (comp > rare))
-    return {
-        "t_approach": _f(t[k_app]),
-        "k_approach": k_app,
-        "t_hit": _f(t[k_hit]),
-        "t_reflected_at_200": _f(t[k_200]),
-        "k_200": k_200,
-        "incident_amplitude": incident_amp,
-        "overtake_distance_beads": int(pos_front[over[0]]) if over.size else None,
-        "overtake_time": _f(t[over[0]]) if over.size else None,
-        "overtake_distance_trough_beads": int(comp[over_trough[0]]) if over_trough.size else None,
-        "track": {"t": t, "compression_front": pos_front, "rarefaction_front": neg_front,
-                  "compression_peak": comp, "rarefaction_trough": rare},
-        "max_abs_energy_error": _f(np.abs(_np(sol.energy_error)).max()) if "energy_error" in sol.fields else None,
-    }
-
-
-# ---- the paper revisited: viscoelastic dissipation (issue 12) -----------------------
-
-#: Shares of its amplitude that the incident pulse loses over 20 steel beads at
-#: the two coefficients the dissipation part calibrates: a modest one and a
-#: strong one, where its sweep stops. Stated choices, not fitted to anything.
-#: (Not 30 %: past eta ~ 1e9 1/(m s) the loss over beads 20-40 levels off near
-#: 27 %, as the pulse has lost most of its amplitude before bead 20.)
-LOSS_SHARES = (0.10, 0.20)
-#: Steel beads (counted from the top of the steel segment) of the calibration
-#: chain between which the loss is measured: bead 20 is where fig2's incident
-#: pulse meets the PTFE, bead 40 lies 20 beads further on.
-LOSS_BEADS = (20, 40)
-#: Root-find tolerance on the measured loss (absolute share of the amplitude).
-LOSS_TOL = 1e-3
-#: Run time of the calibration chain, s: the incident peak has passed bead 40
-#: (~320 us at the strongest damping) and no echo from the wall is back.
-LOSS_T_END = 4.5e-4
-
-
-def with_dissipation(setup: Setup, dissipation) -> Setup:
-    """`setup` with another dissipation law (everything else as it is)."""
-    return Setup(setup.striker, setup.segments, setup.wall, gravity=setup.gravity,
-                 magnetic_force=setup.magnetic_force, forces=setup.forces, interface=setup.interface,
-                 contact=setup.contact, dissipation=dissipation)
-
-
-def calibration_chain(n_steel: int = 60) -> Setup:
-    """Fig. 2's column with its PTFE replaced by steel: the same striker,
-    magnetic bead, magnet, gravity and wall over `n_steel` stainless beads, with
-    a Viscoelastic(0) law so that `eta` is a sweepable parameter. The pulse
-    travels through uniform steel past the place of fig2's interface."""
-    s = presets.fig2()
-    magnet, steel = s.segments[0], s.segments[1]
-    longer = Segment(steel.material, n_steel, steel.diameter, steel.mass, name=steel.name)
-    return Setup(s.striker, (magnet, longer), s.wall, gravity=s.gravity, magnetic_force=s.magnetic_force,
-                 dissipation=Viscoelastic(0.0))
-
-
-def amplitude_loss(t, gauge, setup: Setup, beads=LOSS_BEADS) -> float:
-    """1 - P(k + 20) / P(k): the share of its amplitude the incident pulse loses
-    between steel beads k and k + 20 (`beads`), P the peak of the dynamic gauge
-    reading (`signals.incident_pulse`). `gauge`: (saves, beads) readings."""
-    p = [float(obs.incident_pulse(t, gauge[:, setup.bead("steel", k) - 1])[1]) for k in beads]
-    return 1.0 - p[1] / p[0]
-
-
-def calibrate_eta(shares=LOSS_SHARES, tol: float = LOSS_TOL, max_rounds: int = 8, t_end: float = LOSS_T_END) -> dict:
-    """The viscoelastic coefficients eta (1/(m s), the same on every contact) at
-    which the incident pulse loses each share of `shares` of its amplitude over
-    20 steel beads of `calibration_chain` (`amplitude_loss`), by a vmapped root
-    find on the measured loss, which grows with eta.
-
-    Each round runs 2 lanes per share (one compiled program for all rounds): a
-    decade grid 0, 1e7, 1e8, 1e9 (it must bracket every share), then
-    for each share two points around the interpolate (linear in log eta) of its
-    bracket, closer each round. The answer is the evaluated eta whose measured
-    loss is nearest the share, within `tol` unless `converged` is False.
-    """
-    setup = calibration_chain()
-    n = 2 * len(shares)
-    grid = np.concatenate([[0.0], np.geomspace(1e7, 1e9, n - 1)])
-    etas, losses = [], []
-
-    def run(lanes):
-        sol = simulate_batch(setup, {"eta": np.asarray(lanes, dtype=float)}, t_end, save_every=1e-6,
-                             fields=("gauge",), throw=True)
-        t, g = _np(sol.ts), _np(sol.gauge)
-        for i, e in enumerate(lanes):
-            etas.append(float(e))
-            losses.append(amplitude_loss(t, g[i], setup))
-
-    run(grid)
-    if max(losses) < max(shares):  # no widening: near 1e10 the explicit damping half-steps turn unstable
-        raise ValueError(f"calibrate_eta: a loss of {max(shares):.0%} is beyond the grid (at eta = {grid[-1]:.0e} "
-                         f"1/(m s) the loss is {max(losses):.1%})")
-    rounds, d = 1, 0.05
-    while True:
-        e, L = np.asarray(etas), np.asarray(losses)
-        best = [int(np.argmin(np.abs(L - s))) for s in shares]
-        if all(abs(L[b] - s) <= tol for b, s in zip(best, shares)) or rounds >= max_rounds:
-            break
-        lanes = []
-        for s in shares:
-            below, above = e[L < s], e[L >= s]
-            lo, hi = below.max(), above.min()
-            if lo > hi:
-                raise RuntimeError(f"calibrate_eta: the loss does not grow with eta near {s:.0%}")
-            L_lo, L_hi = L[e == lo][0], L[e == hi][0]
-            x = (s - L_lo) / (L_hi - L_lo)
-            mid = lo + x * (hi - lo) if lo == 0 else lo * (hi / lo) ** x
-            lanes += [max(mid * (1 - d), lo), min(mid * (1 + d), hi)]
-        run(lanes)
-        rounds, d = rounds + 1, d / 10
-    order = np.argsort(etas)
-    return {
-        "shares": list(shares),
-        "eta": [float(etas[b]) for b in best],
-        "loss": [float(losses[b]) for b in best],
-        "loss_elastic": float(np.asarray(losses)[np.asarray(etas) == 0][0]),
-        "tolerance": tol,
-        "converged": bool(all(abs(losses[b] - s) <= tol for b, s in zip(best, shares))),
-        "rounds": rounds,
-        "beads": list(LOSS_BEADS),
-        "evaluated": {"eta": np.asarray(etas)[order].tolist(), "loss": np.asarray(losses)[order].tolist()},
-    }
-
-
-def dissipation_sweep(etas, t_end: float = 1e-3) -> list:
-    """Fig. 2 with a Viscoelastic(eta) law on every contact, one vmapped lane
-    per eta: [(eta, Solution, analysis)] with the analysis of `analyse_column`
-    (the rows' own definitions) plus the dissipated share W / E_in at 500 us."""
-    setup = with_dissipation(presets.fig2(), Viscoelastic(0.0))
-    sol = simulate_batch(setup, {"eta": np.asarray(etas, dtype=float)}, t_end, save_every=1e-6, throw=True)
-    out = []
-    for i, eta in enumerate(etas):
-        one = lane_solution(sol, i)
-        an = analyse_column(one, "steel", "ptfe")
-        t = _np(one.ts)
-        k500 = int(np.argmin(np.abs(t - 5e-4)))
-        an["energy"]["dissipated_500us"] = _f(_np(one.dissipated)[k500] / float(one.input_energy))
-        an["energy"]["dissipated_end"] = _f(_np(one.dissipated)[-1] / float(one.input_energy))
-        out.append((float(eta), one, an))
-    return out
-
-
-def measure_losses(etas, t_end: float = LOSS_T_END, lanes: int = 2 * len(LOSS_SHARES)) -> list:
-    """`amplitude_loss` of `calibration_chain` at each eta, in vmapped batches of
-    `lanes` lanes (the root find's, so its compiled program is reused)."""
-    setup = calibration_chain()
-    etas = [float(e) for e in etas]
-    out = []
-    for i in range(0, len(etas), lanes):
-        chunk = etas[i : i + lanes]
-        padded = np.asarray(chunk + [chunk[-1]] * (lanes - len(chunk)))
-        sol = simulate_batch(setup, {"eta": padded}, t_end, save_every=1e-6, fields=("gauge",), throw=True)
-        t, g = _np(sol.ts), _np(sol.gauge)
-        out += [amplitude_loss(t, g[j], setup) for j in range(len(chunk))]
-    return out
-
-
-def damping_ratio_ptfe_over_steel(setup: Setup) -> float:
-    """How much more one eta damps a PTFE-PTFE contact than a steel-steel one,
-    per period of its own oscillation, at the same force F: the damping rate
-    F_d / (m_eff r) = eta sqrt(R* delta) over the contact's frequency
-    sqrt(k / m_eff), k = (3/2) A^(2/3) F^(1/3), delta = (F / A)^(2/3), is
-    eta sqrt(R* m_eff / 1.5) F^(1/6) A^(-2/3): the ratio of two contacts does
-    not depend on F."""
-    from ..model.chain import contact_pairs, contact_prefactors
-
-    pairs, A = contact_pairs(setup), _np(contact_prefactors(setup))
-    iface = setup.interface_contact()
-    s, p = iface - 1, iface + 1  # the steel contact above the interface, the PTFE one below
-
-    def zeta(c):
-        return np.sqrt(float(pairs.R_star[c]) * float(pairs.m_eff[c])) * A[c] ** (-2 / 3)
-
-    return float(zeta(p) / zeta(s))
-
-
-def revisit_dissipation(fast: bool = False) -> dict:
-    """The dissipation part: how fig2's reflected pulse and energy split change
-    with viscoelastic damping on every contact, of Kuwabara-Kono form,
-
-        F_d = eta m_eff sqrt(R* delta) d(delta)/dt,   eta in 1/(m s)
-
-    (G. Kuwabara, K. Kono, Jpn. J. Appl. Phys. 26, 1230 (1987); N. V.
-    Brilliantov et al., Phys. Rev. E 53, 5382 (1996); `jaxgran.Viscoelastic`).
-    Calibrates eta by the incident pulse's loss over 20 beads
-    (`calibrate_eta`), then sweeps fig2 from eta = 0 to the strongest level
-    (`dissipation_sweep`): 6 lanes, 3 in `fast`. The loss of every swept eta
-    is measured too. Defaults stay elastic."""
-    cal = calibrate_eta()
-    e_lo, e_hi = cal["eta"][0], cal["eta"][-1]
-    etas = [0.0, e_lo, e_hi] if fast else [0.0, e_lo / 4, e_lo / 2, e_lo, float(np.sqrt(e_lo * e_hi)), e_hi]
-    known = {0.0: cal["loss_elastic"], **dict(zip(cal["eta"], cal["loss"]))}
-    others = [e for e in etas if e not in known]
-    known.update(zip(others, measure_losses(others)) if others else {})
-    lanes = dissipation_sweep(etas)
-    return {"calibration": cal, "lanes": lanes, "loss": [known[e] for e in etas],
-            "ptfe_over_steel_damping": damping_ratio_ptfe_over_steel(lanes[0][1].setup)}
-
-
-def dissipation_table(dis: dict) -> list:
-    """One dict per swept eta: its loss over 20 beads and fig2's numbers by the
-    definitions of rows 1 and 4."""
-    table = []
-    for (eta, _, an), loss in zip(dis["lanes"], dis["loss"]):
-        e, r = an["energy"], an["reflected"]
-        table.append({
-            "eta_per_m_s": eta, "loss_over_20_beads": loss,
-            "ratio_4th_gauge": r["incident_4"]["ratio_same_gauge"],
-            "ratio_8th_gauge": r["incident_8"]["ratio_same_gauge"],
-            "largest_after_incident_4th": r["incident_4"]["largest_after_incident"],
-            "delay_s": an["reflection_delay"],
-            "incident_amplitude_8th_N": an["incident"]["incident_8"]["amplitude"],
-            "near_500us": e["reflected_exact_500us"], "interface_500us": e["interface_exact_500us"],
-            "transmitted_500us": e["transmitted_exact_500us"],
-            "transmitted_paper_accounting_500us": e["transmitted_paper_accounting_500us"],
-            "striker_500us": e["striker_exact_500us"], "dissipated_500us": e["dissipated_500us"],
-        })
-    return table
-
-
-PAPER_REFLECTED = 0.5  # the paper's reflected pulse, in units of the incident one ("about half")
-
-
-def dissipation_verdict(dis: dict) -> str:
-    """The answer to issue 12, written from the numbers of `dissipation_table`."""
-    tab = dissipation_table(dis)
-    el = tab[0]
-    found = [t for t in tab[1:] if t["ratio_4th_gauge"] is not None]
-    best = max(found, key=lambda t: t["ratio_4th_gauge"]) if found else None
-    top = tab[-1]
-    gap0 = abs(el["ratio_4th_gauge"] - PAPER_REFLECTED)
-    lines = []
-    if best is None or abs(best["ratio_4th_gauge"] - PAPER_REFLECTED) >= gap0:
-        lines.append(f"No dissipation level swept brings the leading reflected pulse at the 4th steel gauge closer "
-                     f"to the paper's ≈ {PAPER_REFLECTED} than the elastic {el['ratio_4th_gauge']:.2f}.")
-    else:
-        reach = "reaches" if abs(best["ratio_4th_gauge"] - PAPER_REFLECTED) < 0.05 else "stays below"
-        lines.append(
-            f"Some dissipation brings the leading reflected pulse at the 4th steel gauge closer to the paper's "
-            f"≈ {PAPER_REFLECTED}, but it {reach} it: from {el['ratio_4th_gauge']:.2f} (elastic) to at most "
-            f"{best['ratio_4th_gauge']:.2f}, at eta = {best['eta_per_m_s']:.3g} 1/(m s) (incident pulse losing "
-            f"{best['loss_over_20_beads']:.1%} over 20 steel beads; 8th gauge: {el['ratio_8th_gauge']:.2f} → "
-            f"{best['ratio_8th_gauge']:.2f}). At the strongest level "
-            f"({top['loss_over_20_beads']:.1%} loss) it falls back to {top['ratio_4th_gauge']:.2f} (largest later "
-            f"reading {top['largest_after_incident_4th']:.2f}).")
-    ref = best or top
-    lines.append(
-        f"The cost, at eta = {ref['eta_per_m_s']:.3g} 1/(m s): by 500 µs {ref['dissipated_500us']:.0%} of E_in has "
-        f"been dissipated; the PTFE side's share falls from {el['transmitted_500us']:.2f} to "
-        f"{ref['transmitted_500us']:.2f} (paper's accounting {el['transmitted_paper_accounting_500us']:.2f} → "
-        f"{ref['transmitted_paper_accounting_500us']:.2f}, against the paper's ≈ 0.86), the steel side's from "
-        f"{el['near_500us']:.2f} to {ref['near_500us']:.2f}, and the incident pulse at the 8th steel gauge from "
-        f"{el['incident_amplitude_8th_N']:.2f} N to {ref['incident_amplitude_8th_N']:.2f} N.")
-    lines.append(
-        f"One eta damps a PTFE contact {dis['ptfe_over_steel_damping']:.0f} times more per period of its "
-        f"oscillation than a steel one at the same force (a softer contact: a wider contact radius, a slower "
-        f"oscillation), so a level that costs the steel pulse a modest loss damps the transmitted pulse far more.")
-    if ref["transmitted_500us"] < el["transmitted_500us"]:
-        lines.append("So viscoelastic damping of this form, one coefficient for both media, does not give the "
-                     "paper's reflected amplitude, and what it gains moves the energy split further from the "
-                     "paper's.")
-    lines.append("The defaults stay elastic.")
-    return " ".join(lines)
 
 
 # ---- the driver --------------------------------------------------------------------
@@ -565,7 +82,7 @@ def _variant(setup: Setup, kind: str) -> Setup:
 
 
 def reproduce(out: str = "jaxgran-out", only=None, fast: bool = False, pdf: bool = False,
-              progress: bool | None = None) -> dict:
+              progress_meter=None) -> dict:
     """Run the reproduction, write figures and `report.{json,md}` into `out`.
 
     Args:
@@ -575,26 +92,27 @@ def reproduce(out: str = "jaxgran-out", only=None, fast: bool = False, pdf: bool
         fast: reduced sizes (Fig. 3 on a 5x shorter chain, a coarse threshold
             search, no sensitivity reruns, 3 dissipation lanes instead of 6).
         pdf: also write PDF figures.
-        progress: a tqdm bar on stderr over the runs (and one in simulated
-            time inside the long Fig. 3 run); None (default): only where
-            stderr is a terminal.
+        progress_meter: a `jaxgran.integrate.progress` meter over the runs
+            (and the same kind in simulated time inside the long Fig. 3 run);
+            default: a bar where stderr is a terminal.
     """
     parts = PARTS if only is None else tuple(only)
     unknown = [p for p in parts if p not in PARTS]
     if unknown:
         raise ValueError(f"--only: unknown part(s) {unknown}; valid: {', '.join(PARTS)}")
-    show = wants_bar(progress, sys.stderr)
-    with terminal_bar(total=_plan(parts, fast), desc="reproduce", unit="run", disable=not show) as bar:
-        _BAR[0] = None if not show else bar
+    meter = as_meter(progress_meter)
+    total = _plan(parts, fast)
+    with metering(meter, total, "reproduce", "run") as progress:
+        _PROGRESS[0] = [progress, 0] if meter.shows else None
         try:
-            report = _reproduce(out, parts, fast, pdf, show)
-            bar.update(bar.total - bar.n)
+            report = _reproduce(out, parts, fast, pdf, meter if meter.shows else NoProgressMeter())
+            progress.step(total)
         finally:
-            _BAR[0] = None
+            _PROGRESS[0] = None
     return report
 
 
-def _reproduce(out, parts, fast: bool, pdf: bool, show: bool) -> dict:
+def _reproduce(out, parts, fast: bool, pdf: bool, meter) -> dict:
     os.makedirs(out, exist_ok=True)
     t0 = time.time()
     report = {"jaxgran_version": __version__, "fast": fast, "parts": list(parts), "runs": {}, "rows": []}
@@ -641,16 +159,16 @@ def _reproduce(out, parts, fast: bool, pdf: bool, show: bool) -> dict:
             t3 = 4e-3
         _log(f"fig3: {s3.n_beads} beads, {t3 * 1e3:g} ms")
         sol3 = simulate(s3, t3, save_every=5e-6, fields=("u", "contact_force", "segment_energy", "energy_error"),
-                        progress=None if show else False)
+                        progress_meter=None if meter.shows else NoProgressMeter())
         report["runs"]["fig3"] = {"setup": describe(s3), "t_end": t3, "dt": sol3.dt}
         res["fig3"] = (sol3, analyse_fig3(sol3))
 
     report["rows"] = build_rows(res, fast)
     report["elapsed_s"] = time.time() - t0
     _log("drawing figures")
-    from ..plots import figures as plots
+    from . import figures as paper_figures
 
-    figures = plots.draw_all(res, out, pdf=pdf)
+    figures = paper_figures.draw_all(res, out, pdf=pdf)
     report["figures"] = figures
     write_json(os.path.join(out, "report.json"), _jsonable(report))
     write_text(os.path.join(out, "report.md"), render_markdown(report))

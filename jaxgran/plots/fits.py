@@ -14,12 +14,12 @@ import numpy as np
 from matplotlib.patches import Ellipse
 
 from ..io.files import atomic_path
-from .figures import PNG_DPI, _format_of, new_figure
+from .figures import PNG_DPI, format_of, new_figure
 
 
 def _write(fig, out):
     if out is not None:
-        fmt = _format_of(out)
+        fmt = format_of(out)
         with atomic_path(out) as tmp:
             fig.savefig(tmp, format=fmt, **({"dpi": PNG_DPI} if fmt == "png" else {}))
     return fig
@@ -30,7 +30,7 @@ def fit_traces(result, out=None, title: str = ""):
     gauge, one panel per gauge, with the residual RMS. Writes `out` by its
     extension (.png, .pdf, .svg; None: nothing). Returns the Figure."""
     if out is not None:
-        _format_of(out)  # a bad extension is refused before drawing
+        format_of(out)  # a bad extension is refused before drawing
     gauges = list(result.traces)
     fig = new_figure(figsize=(7.5, 1.9 * len(gauges) + 0.8))
     axes = np.atleast_1d(fig.subplots(len(gauges), 1, sharex=True))

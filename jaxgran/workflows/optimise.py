@@ -34,9 +34,9 @@ from ..observe import observables as obs_mod
 from .._checks import check_count, check_time
 from ..model._fields import param_specs
 from ..integrate.accuracy import as_accuracy, choose_step, pilot_solver
-from ..integrate.batch import choose_dt_batch
+from ..integrate.stepping import choose_dt_batch
 from ..integrate.estimate import LARGE_SECONDS, MEMORY_LIMIT, _bytes, _seconds, check_lanes, estimate
-from ..io.files import is_terminal, terminal_bar
+from ..integrate.progress import as_meter, metering
 from ..model.chain import Setup
 from ..observe.objectives import Objective
 from ..model.params import as_names, check_distinct, set_params, stack, validate
@@ -553,7 +553,7 @@ def optimise(
     t_end: float | None = None,
     max_solves: int | None = None,
     seed: int = 0,
-    progress: bool = True,
+    progress_meter=None,
     maximise: bool = False,
     mode: str = "auto",
     dt: float | None = None,
@@ -587,7 +587,8 @@ def optimise(
             window end plus two saves, or 1 ms when it reads the whole run).
         max_solves: stop before the simulations run would exceed it.
         seed: seeds the starting points 1..K-1.
-        progress: a tqdm bar on stderr with the best objective.
+        progress_meter: a `jaxgran.integrate.progress` meter in steps, with the
+            best objective (default: a bar on a terminal or in a notebook).
         mode: "auto" (forward mode for up to `FORWARD_MAX_PARAMS` scalar
             parameters, reverse mode above), "forward" or "reverse".
         dt: fixed step, s (default: the solver's `derivative_step_fraction`
@@ -620,12 +621,12 @@ def optimise(
     if max_solves is not None and max_solves < starts * problem.n_sims:
         raise ValueError(f"max_solves = {max_solves} is fewer than one evaluation of every start "
                          f"({starts} starts x {problem.n_sims} simulation(s))")
-    _check_size(problem, int(steps), starts, max_solves, progress)
+    _check_size(problem, int(steps), starts, max_solves)
     opt = default_optimiser(steps) if optimiser is None else optimiser
-    return _run(problem, opt, int(steps), max_solves, progress)
+    return _run(problem, opt, int(steps), max_solves, as_meter(progress_meter))
 
 
-def _check_size(problem: DesignProblem, steps: int, starts: int, max_solves: int | None, progress) -> None:
+def _check_size(problem: DesignProblem, steps: int, starts: int, max_solves: int | None) -> None:
     """Before any solve: refuse a history that would not fit in memory (one
     row of 4 + n floats per step and start), and print the estimate of a
     large run on stderr (a gradient costs about (1 + n) solves in forward
@@ -642,14 +643,14 @@ def _check_size(problem: DesignProblem, steps: int, starts: int, max_solves: int
     solves = evals * K * problem.n_sims
     cost = (1 + n) if problem.mode == "forward" else 3
     seconds = solves * cost * one.seconds
-    if seconds > LARGE_SECONDS and progress is not False:
+    if seconds > LARGE_SECONDS:
         print(f"jaxgran.optimise: large optimisation: estimate: up to {solves:,} solves with their gradients "
               f"({evals:,} steps x {K:,} starts x {problem.n_sims} simulation(s), {problem.mode} mode, ~{cost}x a "
               f"solve each; one solve: {one.steps:,} steps x {one.n_bodies} bodies), ~{_seconds(seconds)}",
               file=sys.stderr)
 
 
-def _run(problem: DesignProblem, opt, steps, max_solves, progress):
+def _run(problem: DesignProblem, opt, steps, max_solves, meter):
     """The driver: one vmapped evaluation of every start per step, then one
     optax update per start (vmapped, so per-start transformations such as
     gradient clipping never mix the starts)."""
@@ -669,50 +670,50 @@ def _run(problem: DesignProblem, opt, steps, max_solves, progress):
     hist_params = {n: [] for n in reparam.names}
     n_solves = n_evals = 0
     stopped = f"steps: ran the {steps} steps asked"
-    bar = _progress_bar(steps, progress, objective.name)
     update = jax.vmap(opt.update)
-    for step in range(steps):
-        if max_solves is not None and n_solves + K * n_sims > max_solves:
-            stopped = f"max_solves: another step would exceed max_solves = {max_solves}"
-            break
-        f, g, code = problem.values_and_grads(Z)
-        n_solves += K * n_sims
-        n_evals += K
-        ok = (code == SUCCESS) & np.isfinite(f) & np.all(np.isfinite(g), axis=1) & alive
-        code = np.where((code == SUCCESS) & ~ok & alive, int(result_code(Result.nonfinite)), code)
-        if step == 0:
-            initial = np.where(ok, sign * f, np.nan)
-            # the optimiser sees f / |f(start)|: Adam's eps (1e-8) is absolute, and an
-            # objective in s^2 (~1e-10) would otherwise take steps 100x too small
-            scale = np.where(ok & (np.abs(f) > 0), np.abs(f), 1.0)
-        better = ok & (f < best_f)
-        best_f = np.where(better, f, best_f)
-        best_z[better] = np.asarray(Z)[better]
-        best_step[better] = step
-        hist["objective"].append(np.where(ok, sign * f, np.nan))
-        hist["grad_norm"].append(np.where(ok, np.linalg.norm(np.where(np.isfinite(g), g, 0.0), axis=1), np.nan))
-        hist["accepted"].append(ok)
-        hist["result"].append(code)
-        for n, v in _params_rows(reparam, Z).items():
-            hist_params[n].append(v)
-        # a failed lane backs off halfway to its last good point; a start that fails there is dropped
-        dead = ~ok & alive & np.all(np.asarray(Z) == np.asarray(good_Z), axis=1)
-        alive &= ~dead
-        gz = jnp.where(jnp.asarray(ok)[:, None], jnp.asarray(np.where(np.isfinite(g), g, 0.0) / scale[:, None]), 0.0)
-        upd, new_state = update(gz, state, Z)
-        stepped = optax.apply_updates(Z, upd)
-        okj = jnp.asarray(ok)
-        good_Z = jnp.where(okj[:, None], Z, good_Z)
-        good_state = _select(okj, state, good_state)
-        backed = 0.5 * (Z + good_Z)
-        Z = jnp.where(okj[:, None], stepped, backed)
-        state = _select(okj, new_state, good_state)
-        _bar_update(bar, step, best_f, sign, ok)
-        if not alive.any():
-            stopped = "failed: every start failed at its last good point (see history['result'])"
-            break
-    if bar is not None and not isinstance(bar, str):
-        bar.close()
+    with metering(meter, steps, f"optimise {objective.name}", "step") as progress:
+        for step in range(steps):
+            if max_solves is not None and n_solves + K * n_sims > max_solves:
+                stopped = f"max_solves: another step would exceed max_solves = {max_solves}"
+                break
+            f, g, code = problem.values_and_grads(Z)
+            n_solves += K * n_sims
+            n_evals += K
+            ok = (code == SUCCESS) & np.isfinite(f) & np.all(np.isfinite(g), axis=1) & alive
+            code = np.where((code == SUCCESS) & ~ok & alive, int(result_code(Result.nonfinite)), code)
+            if step == 0:
+                initial = np.where(ok, sign * f, np.nan)
+                # the optimiser sees f / |f(start)|: Adam's eps (1e-8) is absolute, and an
+                # objective in s^2 (~1e-10) would otherwise take steps 100x too small
+                scale = np.where(ok & (np.abs(f) > 0), np.abs(f), 1.0)
+            better = ok & (f < best_f)
+            best_f = np.where(better, f, best_f)
+            best_z[better] = np.asarray(Z)[better]
+            best_step[better] = step
+            hist["objective"].append(np.where(ok, sign * f, np.nan))
+            hist["grad_norm"].append(np.where(ok, np.linalg.norm(np.where(np.isfinite(g), g, 0.0), axis=1), np.nan))
+            hist["accepted"].append(ok)
+            hist["result"].append(code)
+            for n, v in _params_rows(reparam, Z).items():
+                hist_params[n].append(v)
+            # a failed lane backs off halfway to its last good point; a start that fails there is dropped
+            dead = ~ok & alive & np.all(np.asarray(Z) == np.asarray(good_Z), axis=1)
+            alive &= ~dead
+            gz = jnp.where(jnp.asarray(ok)[:, None], jnp.asarray(np.where(np.isfinite(g), g, 0.0) / scale[:, None]), 0.0)
+            upd, new_state = update(gz, state, Z)
+            stepped = optax.apply_updates(Z, upd)
+            okj = jnp.asarray(ok)
+            good_Z = jnp.where(okj[:, None], Z, good_Z)
+            good_state = _select(okj, state, good_state)
+            backed = 0.5 * (Z + good_Z)
+            Z = jnp.where(okj[:, None], stepped, backed)
+            state = _select(okj, new_state, good_state)
+            best = sign * np.min(best_f) if np.isfinite(best_f).any() else float("nan")
+            note = "" if ok.all() else f" ({int((~ok).sum())} of {ok.size} rejected)"
+            progress.step(step + 1, f"best {best:.6g}{note}")
+            if not alive.any():
+                stopped = "failed: every start failed at its last good point (see history['result'])"
+                break
     if not np.isfinite(best_f).any():
         raise RuntimeError(f"optimise: no evaluation succeeded ({stopped}); result codes "
                            f"{sorted(set(np.concatenate(hist['result']).tolist()))} (see jaxgran.Result)")
@@ -759,29 +760,3 @@ def _params_rows(reparam: Reparam, Z) -> dict:
 def _plain(v):
     a = np.asarray(v)
     return float(a) if a.ndim == 0 else a
-
-
-def _progress_bar(steps, progress, name):
-    """A tqdm bar on stderr when it is a terminal (or a notebook), else one
-    line per step (a log file keeps every step's objective); None when off."""
-    if not progress:
-        return None
-    if "ipykernel" in sys.modules:
-        from tqdm.auto import tqdm
-
-        return tqdm(total=steps, desc=f"optimise {name}", file=sys.stderr, leave=True)
-    if not is_terminal(sys.stderr):
-        return "lines"
-    return terminal_bar(total=steps, desc=f"optimise {name}", leave=True)
-
-
-def _bar_update(bar, step, best_f, sign, ok):
-    if bar is None:
-        return
-    best = sign * np.min(best_f) if np.isfinite(best_f).any() else float("nan")
-    note = "" if ok.all() else f" ({int((~ok).sum())} of {ok.size} rejected)"
-    if isinstance(bar, str):
-        print(f"step {step + 1}: best {best:.6g}{note}", file=sys.stderr, flush=True)
-        return
-    bar.set_postfix_str(f"best {best:.6g}{note}")
-    bar.update(1)

@@ -51,6 +51,7 @@ import numpy as np
 
 from ..observe import observables as obs_mod
 from ..integrate.accuracy import as_accuracy
+from ..integrate.progress import NoProgressMeter
 from ..integrate.estimate import check_lanes
 from ..observe.observables import Observable
 from .sensitivity import sensitivity
@@ -272,7 +273,7 @@ def refine_crossings(
     xs = np.linspace(lo, hi, n_coarse)
     axes = {param: np.tile(xs, k), **{name: np.repeat(v, n_coarse) for name, v in lanes.items()}}
     as_accuracy(accuracy, dt)  # refused together, before the coarse pass
-    coarse = sweep(setup, axes, [obs], t_end, mode="zip", dt=dt, save_every=save_every, progress=False,
+    coarse = sweep(setup, axes, [obs], t_end, mode="zip", dt=dt, save_every=save_every, progress_meter=NoProgressMeter(),
                    accuracy=accuracy)
     pilot = coarse.metadata.get("accuracy")
     if pilot is not None:

@@ -23,7 +23,7 @@ from ..observe import observables as obs_mod
 from .._checks import check_time
 from ..model._fields import param_specs
 from ..integrate.accuracy import as_accuracy, choose_step, pilot_lanes, pilot_solver
-from ..integrate.batch import choose_dt_batch, lane_frequencies
+from ..integrate.stepping import choose_dt_batch, lane_frequencies
 from ..model.chain import Setup
 from ..model.params import as_beads, as_names, check_distinct, get as get_param, lane, set_params, stack, validate
 from ..integrate.solution import FIELDS, SUCCESS, Result, result_code

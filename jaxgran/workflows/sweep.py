@@ -31,11 +31,12 @@ from .._version import __version__, versions
 from ..observe import observables as obs_mod
 from .._checks import as_floats, check_time
 from ..integrate.accuracy import as_accuracy
-from ..integrate.batch import choose_dt_batch
+from ..integrate.stepping import choose_dt_batch
 from ..model.chain import Setup
 from ..integrate.estimate import MEMORY_LIMIT, estimate, lane_bytes
 from ..io.datasets import check_sweep_entries, read_netcdf, sweep_dataset, sweep_fields, write_netcdf
-from ..io.files import LockedError, lock_file, read_npz, terminal_bar, wants_bar, write_json, write_npz
+from ..integrate.progress import NoProgressMeter, as_meter, metering
+from ..io.files import LockedError, lock_file, read_npz, write_json, write_npz
 from ..model.params import check_distinct, lane, stack, validate
 from ..io.scenario import describe, to_dict
 from ..integrate.solution import FIELDS, SUCCESS, floats_per_save, result_message
@@ -544,7 +545,7 @@ def sweep(
     chunk_size: int | None = None,
     chunk_memory: float = CHUNK_MEMORY,
     devices=None,
-    progress: bool | None = None,
+    progress_meter=None,
     energy_tol: float | None = 1e-3,
     in_loop: bool | None = None,
     checkpoint=None,
@@ -589,12 +590,11 @@ def sweep(
             first. (Called `memory_budget` before; that name still works, with
             a DeprecationWarning: it was never a budget for the process.)
         devices: local devices to shard lanes over (default: all local devices).
-        progress: a tqdm bar on stderr, in lanes, that moves once per chunk
-            (hence the ~2 s default chunks: a bar that moved within a chunk
-            would need a host callback inside the compiled time loop, which
-            costs every step). None (default): only where stderr is a terminal
-            (so not in pipes, logs or notebooks); False also silences the
-            failed-lanes warning.
+        progress_meter: a `jaxgran.integrate.progress` meter in lanes, moved
+            once per chunk (hence the ~1 s default chunks: a meter that moved
+            within a chunk would need a host callback inside the compiled time
+            loop, which costs every step). Default (`AutoProgressMeter`): a bar
+            where stderr is a terminal or in a notebook, nothing in pipes and logs.
         energy_tol: lanes whose |energy_error| exceeds it are flagged.
         in_loop: reduce the observables as the integration runs, at the same
             save times, instead of saving every field at every save and
@@ -668,7 +668,7 @@ def sweep(
     cfg = make_config(lane(stacked_all, 0), t_end, save_every=save_every, fields=fields, dt=dt, solver=solver,
                       energy_tol=energy_tol, damped=has_damping(stacked_all), in_loop=in_loop)
     est = estimate(lane(stacked_all, 0), cfg, n_lanes, outputs_per_lane=len(labels) + 1)
-    if est.large and progress is not False and jax.process_index() == 0:
+    if est.large and jax.process_index() == 0:
         print(f"jaxgran.sweep: large sweep: {est}; the stacked set-up holds {setup_bytes / 1e6:.3g} MB",
               file=sys.stderr)
     if memory_budget is not None:
@@ -729,15 +729,15 @@ def sweep(
             chunk_times[c] = got[2]
         n_resumed = n_chunks - len(todo)
 
-        show = proc == 0 and wants_bar(progress, sys.stderr)
-        with terminal_bar(total=len(mine), initial=len(mine) - sum(bounds[c][1] - bounds[c][0] for c in todo),
-                          unit="lane", desc=_progress_desc(devices), disable=not show) as bar:
+        meter = as_meter(progress_meter) if proc == 0 else as_meter(NoProgressMeter())
+        done = len(mine) - sum(bounds[c][1] - bounds[c][0] for c in todo)
+        with metering(meter, len(mine), _progress_desc(devices), "lane", done) as progress:
             if todo:
                 fn = _compiled(_Plan(cfg, tuple(obs), n_dev), tuple(devices))
                 # the lanes on the host, so that cutting a chunk is a numpy copy, not one
                 # dispatched JAX gather per leaf (~30 ms a chunk for fig2, serial to the devices)
                 host = jax.tree_util.tree_map(np.asarray, stacked_all)
-                bar.set_postfix_str("compiling", refresh=True)  # the first chunk waits for XLA
+                progress.step(done, "compiling")  # the first chunk waits for XLA
             for i, c in enumerate(todo):
                 t0 = time.time()
                 start, stop = bounds[c]
@@ -755,8 +755,8 @@ def sweep(
                 chunk_times[c] = time.time() - t0
                 if ckpt is not None:
                     ckpt.save(start, stop, vals, code, chunk_times[c])
-                bar.set_postfix_str(f"chunk {n_resumed + i + 1}/{n_chunks}", refresh=False)
-                bar.update(idx.size)
+                done += idx.size
+                progress.step(done, f"chunk {n_resumed + i + 1}/{n_chunks}")
     except BaseException:
         if ckpt is not None and ckpt.opened and n_proc == 1 and checkpoint_chunks(ckpt.dir) == 0:
             ckpt.close()  # stopped before any chunk finished: nothing to keep
@@ -799,7 +799,7 @@ def sweep(
         result=code_all.reshape(shape), units=units, timings=timings, metadata=metadata,
         checkpoint=None if ckpt is None else ckpt.dir,
     )
-    if progress is not False and proc == 0 and result.failed.any():
+    if proc == 0 and result.failed.any():
         print(f"jaxgran.sweep: {int(result.failed.sum())} of {n_lanes} lanes failed; see SweepResult.failures()",
               file=sys.stderr)
     return result
