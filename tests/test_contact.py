@@ -32,12 +32,11 @@ def test_hertz_law_is_consistent_with_its_potential():
 class LinearSpring(AbstractContact):
     """A toy law, F = k max(delta, 0) with k = E* R* (N/m): one class, nothing else."""
 
-    k: jax.Array
+    k: jax.Array | None = None
     name = "test_linear_spring"
 
-    @classmethod
-    def from_pairs(cls, pairs: ContactPairs):
-        return cls(pairs.E_star * pairs.R_star)
+    def bind(self, pairs: ContactPairs):
+        return LinearSpring(pairs.E_star * pairs.R_star)
 
     def potential(self, delta):
         return 0.5 * self.k * jnp.maximum(delta, 0.0) ** 2
@@ -61,7 +60,7 @@ def test_a_new_contact_law_is_one_class():
     mat = ss316()
     m = 4.5e-4
     striker = jg.Striker(m, 0.1, mat, shape="sphere", diameter=4.76e-3)
-    setup = jg.Setup(striker, [jg.Segment(mat, 1, 4.76e-3, m)], None, contact=LinearSpring)
+    setup = jg.Setup(striker, [jg.Segment(mat, 1, 4.76e-3, m)], None, contact=LinearSpring())
     law = jg.model.chain.contact_law(setup)
     k = float(law.k[0])
     assert np.isclose(k, float(jg.model.contact.effective_modulus(193e9, 0.3, 193e9, 0.3)) * 4.76e-3 / 4, rtol=1e-14)
@@ -76,7 +75,7 @@ def test_a_new_contact_law_is_one_class():
     assert np.max(np.abs(np.asarray(sol.energy_error))) < 1e-5
     # the law registered itself: scenario files and saved metadata name it
     again, _ = jg.io.scenario.from_dict(jg.describe(setup))
-    assert again.contact is LinearSpring
+    assert isinstance(again.contact, LinearSpring)
 
 
 class QuadraticDrag(jg.model.contact.AbstractDissipation):

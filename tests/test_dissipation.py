@@ -172,7 +172,8 @@ def _pairs(n):
 
 def _bound(law, n=4):
     """`law` bound to n contacts (`_pairs`)."""
-    return law.bind(_pairs(n))
+    pairs = _pairs(n)
+    return law.bind(pairs, jg.Hertz().bind(pairs))
 
 
 @pytest.mark.parametrize("law", [jg.LinearDashpot(0.3), jg.Viscoelastic(2e6), jg.HuntCrossley(0.4)])
@@ -205,7 +206,7 @@ def test_allow_pull_changes_the_force_only_where_the_sum_would_pull(law, coeffic
     # total A delta^(3/2) (1 + alpha rate) pulls wherever alpha rate < -1
     delta = jnp.asarray([1e-6, 1e-6, 1e-10, 1e-10, 0.0, -1e-7])
     rate = jnp.asarray([0.5, -0.5, 0.5, -0.5, -0.5, -0.5])
-    F_e = jg.Hertz.from_pairs(_pairs(6)).force(delta)
+    F_e = jg.Hertz().bind(_pairs(6)).force(delta)
     total_clipped = np.asarray(F_e + clipped.contact_force(delta, rate, F_e))
     total_pulling = np.asarray(F_e + pulling.contact_force(delta, rate, F_e))
     pulls = total_pulling < 0

@@ -100,11 +100,17 @@ _REQUIRED = {
 _TABLES = ("striker", "segment", "wall", "load", "chain", "run", "materials", "units")
 
 
+#: [chain] keys of a contact law's parameters: `contact_FIELD` (`contact.FIELD` in the parameter table)
+CONTACT_PREFIX = "contact_"
+
+
 def _params(kind: str) -> dict:
     """The parameter keys of a table; for [chain], those of every registered
-    dissipative piece (`[chain] dissipation = NAME` picks one)."""
+    dissipative piece (`[chain] dissipation = NAME` picks one) and, prefixed
+    `contact_`, of every registered contact law (`[chain] contact = NAME`)."""
     if kind == "chain":
-        return {k: v for cls in DISSIPATIONS.values() for k, v in param_specs(cls).items()}
+        out = {k: v for cls in DISSIPATIONS.values() for k, v in param_specs(cls).items()}
+        return out | {CONTACT_PREFIX + k: v for cls in LAWS.values() for k, v in param_specs(cls).items()}
     return _PARAMS[kind]
 
 
@@ -205,10 +211,18 @@ def from_dict(doc: dict) -> tuple[Setup, dict]:
     if kind not in DISSIPATIONS:
         raise ScenarioError(f"chain.dissipation: unknown dissipation {kind!r}; valid: {', '.join(DISSIPATIONS)}")
     own = param_specs(DISSIPATIONS[kind])
-    stray = [k for k in chain if k in _params("chain") and k not in own]
+    own_contact = {CONTACT_PREFIX + k for k in param_specs(LAWS[law])}
+    stray = [k for k in chain if k in _params("chain") and k not in own and k not in own_contact]
     if stray:
+        if stray[0].startswith(CONTACT_PREFIX):
+            raise ScenarioError(f"chain.{stray[0]} has no effect with contact = {law!r} (its parameters: "
+                                f"{', '.join(sorted(own_contact)) or 'none'})")
         raise ScenarioError(f"chain.{stray[0]} has no effect with dissipation = {kind!r} (its parameters: "
                             f"{', '.join(own) or 'none'})")
+    try:
+        contact = LAWS[law](**{k[len(CONTACT_PREFIX):]: chain[k] for k in own_contact if k in chain})
+    except (TypeError, ValueError) as e:
+        raise ScenarioError(f"chain: contact law {law!r}: {e}") from None
     options = {k: chain[k] for k in own if k in chain}
     if "allow_pull" in chain:
         options["allow_pull"] = chain["allow_pull"]
@@ -223,7 +237,7 @@ def from_dict(doc: dict) -> tuple[Setup, dict]:
             magnetic_force=load.get("magnetic_force", 0.0),
             forces=load.get("forces"),
             interface=chain.get("interface"),
-            contact=LAWS[law],
+            contact=contact,
             dissipation=dissipation,
         )
     except ValueError as e:
@@ -312,15 +326,17 @@ def to_dict(setup: Setup, run: dict | None = None) -> dict:
         load.pop("forces")
     doc["load"] = load
     law = setup.contact.name
-    if LAWS.get(law) is not setup.contact:
-        raise ValueError(f"contact law {setup.contact.__name__} has no registered name; give the class a `name`")
+    if LAWS.get(law) is not type(setup.contact):
+        raise ValueError(f"contact law {type(setup.contact).__name__} has no registered name; give the class a "
+                         "`name`")
+    own_contact = {CONTACT_PREFIX + k: _value(getattr(setup.contact, k)) for k in param_specs(setup.contact)}
     diss = setup.dissipation
     if DISSIPATIONS.get(diss.name) is not type(diss):
         raise ValueError(f"dissipation {type(diss).__name__} has no registered name; give the class a `name`")
     own = {k: _value(getattr(diss, k)) for k in param_specs(diss)}
     if diss.allow_pull:
         own["allow_pull"] = True
-    doc["chain"] = {"dissipation": diss.name, **own, "interface": setup.interface, "contact": law}
+    doc["chain"] = {"dissipation": diss.name, **own, "interface": setup.interface, "contact": law, **own_contact}
     if run:
         doc["run"] = {k: v for k, v in run.items() if v is not None}
     doc["materials"] = mats

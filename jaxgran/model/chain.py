@@ -175,8 +175,10 @@ class Setup(eqx.Module):
             value, one per contact, or a dict by contact group (`contact_labels`:
             "striker", a segment's name, "upper|lower", "wall"), spread over
             the contacts here.
-        contact: the elastic contact law, an `AbstractContact` subclass
-            (static; default `Hertz`).
+        contact: the elastic contact law, an `AbstractContact` instance
+            (default `Hertz()`); its own parameters (a `PowerLaw`'s k and n)
+            may be one value, one per contact, or a dict by contact group, as
+            the dissipation's.
         interface: number of segments on the near (impacted) side (static); the
             contact between segment `interface - 1` and `interface` is "the
             interface". Defaults to the last segment boundary.
@@ -190,7 +192,7 @@ class Setup(eqx.Module):
     forces: Float[Array, " N"] = parameter("N", check_finite, "constant force on each bead toward the wall",
                                            shape="chain")
     dissipation: AbstractDissipation
-    contact: type = eqx.field(static=True)
+    contact: AbstractContact
     interface: int = eqx.field(static=True)
 
     def __init__(
@@ -204,7 +206,7 @@ class Setup(eqx.Module):
         damping=0.0,
         interface: int | None = None,
         *,
-        contact: type = Hertz,
+        contact: AbstractContact | None = None,
         dissipation: AbstractDissipation | None = None,
     ):
         segments = tuple(segments)
@@ -219,8 +221,12 @@ class Setup(eqx.Module):
         reserved = {"striker", "wall"} & set(seg_names)
         if reserved:
             raise ValueError(f"segment names {sorted(reserved)} are reserved for the striker and the wall")
-        if not (isinstance(contact, type) and issubclass(contact, AbstractContact)):
-            raise ValueError(f"Setup.contact must be an AbstractContact subclass (e.g. Hertz), got {contact!r}")
+        contact = Hertz() if contact is None else contact
+        if isinstance(contact, type):
+            raise ValueError(f"Setup.contact takes a contact law instance, not the class {contact.__name__}: give "
+                             f"{contact.__name__}(...) (e.g. Hertz(), PowerLaw(k, n))")
+        if not isinstance(contact, AbstractContact):
+            raise ValueError(f"Setup.contact must be a contact law (e.g. Hertz()), got {contact!r}")
         if dissipation is not None and np.any(np.asarray(damping) != 0):
             raise ValueError("give either damping= or dissipation=, not both")
         n = sum(s.count for s in segments)
@@ -243,18 +249,14 @@ class Setup(eqx.Module):
             raise ValueError(f"Setup.dissipation must be an AbstractDissipation (e.g. LinearDashpot), got "
                              f"{dissipation!r}")
         labels = _contact_labels(tuple((s.name, s.count) for s in segments), wall is not None)
-        for f in param_specs(dissipation):
-            value = getattr(dissipation, f)
-            if isinstance(value, dict):
-                dissipation = eqx.tree_at(lambda d: getattr(d, f), dissipation,
-                                          _spread(f"Setup.dissipation {f}", labels, value))
-        self.dissipation = dissipation
-        self.contact = contact
+        self.dissipation = _spread_fields("Setup.dissipation", dissipation, labels)
+        self.contact = _spread_fields("Setup.contact", contact, labels)
         self.interface = int(interface)
 
     def __check_init__(self):
         check_params(self, "Setup")
         check_params(self.dissipation, "Setup")
+        check_params(self.contact, "Setup contact:")
         check_chain_shapes(self)
         check_loads(self)
 
@@ -332,6 +334,23 @@ def _spread(where: str, labels: tuple[str, ...], values: dict):
     return jnp.stack([jnp.asarray(values[g], dtype=float) for g in labels])
 
 
+def _spread_fields(where: str, module, labels):
+    """`module` with every parameter given as a dict by contact group spread
+    into one value per contact (`_spread`)."""
+    for f in param_specs(module):
+        value = getattr(module, f)
+        if isinstance(value, dict):
+            module = eqx.tree_at(lambda m, f=f: getattr(m, f), module, _spread(f"{where} {f}", labels, value))
+    return module
+
+
+def contact_modules(setup: "Setup") -> tuple[tuple[str, eqx.Module], ...]:
+    """The modules whose parameters act on the contacts, with the prefix of
+    their names in the parameter table: the elastic law ("contact.") and the
+    dissipation ("")."""
+    return (("contact.", setup.contact), ("", setup.dissipation))
+
+
 def per_contact(setup: "Setup", values: dict):
     """An array with one value per contact of `setup` from a dict by contact
     group (`Setup.contact_labels`), e.g. {"striker": 0, "steel": 1e6,
@@ -350,11 +369,12 @@ def check_chain_shapes(setup: Setup, batch_ndim: int = 0) -> None:
     for s in setup.segments:
         for field, value in (("diameter", s.diameter), ("mass", s.mass), ("E", s.material.E)):
             _check_bead_shape(f"{s.name}.{field}", value, s.count, batch_ndim)
-    for field, spec in param_specs(setup.dissipation).items():
-        shape = tuple(np.shape(getattr(setup.dissipation, field)))[batch_ndim:]
-        if spec.shape == "contact" and shape not in ((), (setup.n_contacts,)):
-            raise ValueError(f"{field} must be one value or one per contact, shape ({setup.n_contacts},), "
-                             f"got shape {shape}")
+    for prefix, module in contact_modules(setup):
+        for field, spec in param_specs(module).items():
+            shape = tuple(np.shape(getattr(module, field)))[batch_ndim:]
+            if spec.shape == "contact" and shape not in ((), (setup.n_contacts,)):
+                raise ValueError(f"{prefix}{field} must be one value or one per contact, shape "
+                                 f"({setup.n_contacts},), got shape {shape}")
     # one value each: the striker and the wall, and a segment's nu and density
     owners = [("striker", setup.striker.material)] + [(s.name, s.material) for s in setup.segments]
     if setup.wall is not None:
@@ -473,7 +493,7 @@ def contact_pairs(setup: Setup) -> ContactPairs:
 
 def contact_law(setup: Setup) -> AbstractContact:
     """The set-up's contact law bound to its contacts."""
-    return setup.contact.from_pairs(contact_pairs(setup))
+    return setup.contact.bind(contact_pairs(setup))
 
 
 def contact_prefactors(setup: Setup):
@@ -544,15 +564,17 @@ def reversed_chain(setup: Setup) -> Setup:
         segments.append(Segment(material, s.count, _flip(s.diameter), _flip(s.mass), name=s.name))
     # a coefficient per contact: the striker's and the wall's keep their places,
     # the bead-bead contacts between them reverse
-    diss = setup.dissipation
-    for name, spec in param_specs(type(diss)).items():
-        x = getattr(diss, name)
-        if spec.shape == "contact" and jnp.ndim(x) >= 1:
-            end = x.shape[-1] - (1 if setup.wall is not None else 0)
-            x = jnp.concatenate([x[..., :1], jnp.flip(x[..., 1:end], -1), x[..., end:]], axis=-1)
-            diss = eqx.tree_at(lambda d, name=name: getattr(d, name), diss, x)
+    def flip_contacts(module):
+        for name, spec in param_specs(type(module)).items():
+            x = getattr(module, name)
+            if spec.shape == "contact" and jnp.ndim(x) >= 1:
+                end = x.shape[-1] - (1 if setup.wall is not None else 0)
+                x = jnp.concatenate([x[..., :1], jnp.flip(x[..., 1:end], -1), x[..., end:]], axis=-1)
+                module = eqx.tree_at(lambda m, name=name: getattr(m, name), module, x)
+        return module
+
     return Setup(
         setup.striker, tuple(segments), setup.wall, gravity=setup.gravity, magnetic_force=setup.magnetic_force,
-        forces=_flip(setup.forces), interface=len(segments) - setup.interface, contact=setup.contact,
-        dissipation=diss,
+        forces=_flip(setup.forces), interface=len(segments) - setup.interface, contact=flip_contacts(setup.contact),
+        dissipation=flip_contacts(setup.dissipation),
     )

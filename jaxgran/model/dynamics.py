@@ -55,7 +55,7 @@ class ChainDynamics(eqx.Module):
         only for set-ups whose dissipation coefficients are known to be zero
         and are not differentiated."""
         pairs = contact_pairs(setup)
-        law = setup.contact.from_pairs(pairs)
+        law = setup.contact.bind(pairs)
         F0, delta0, u0 = static_state(setup, law)
         v0 = jnp.zeros(setup.n_bodies).at[0].set(setup.striker.velocity)
         mass = body_masses(setup)
@@ -63,7 +63,7 @@ class ChainDynamics(eqx.Module):
             mass=mass,
             inv_mass=1.0 / mass,
             law=law,
-            dissipation=setup.dissipation.bind(pairs),
+            dissipation=setup.dissipation.bind(pairs, law),
             f_ext=external_forces(setup),
             F0=F0,
             delta0=delta0,

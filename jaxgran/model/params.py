@@ -9,6 +9,8 @@ Names (SI units; SEGMENT is a segment's name):
     gravity, magnetic_force, forces (one per bead of the chain),
     the coefficient of the set-up's dissipation law: damping (`LinearDashpot`),
     eta (`Viscoelastic`) or alpha (`HuntCrossley`),
+    the parameters of the set-up's contact law as contact.FIELD (none for
+    `Hertz`; contact.k and contact.n for `PowerLaw`),
     striker.mass, striker.velocity (alias: velocity), striker.E, striker.nu,
     striker.diameter (spherical strikers), wall.E, wall.nu,
     SEGMENT.mass, SEGMENT.diameter, SEGMENT.E, SEGMENT.nu, SEGMENT.density.
@@ -16,7 +18,7 @@ Names (SI units; SEGMENT is a segment's name):
 segment or one per bead; `SEGMENT.mass[k]` addresses bead k alone (0-based,
 from the segment's impacted end), and so does `forces[k]` (bead k + 1 of the
 chain). A dissipation coefficient holds one value for every contact or one
-per contact; `eta[c]` addresses contact c alone (0 = striker contact, the last
+per contact (so does a contact law's, `contact.k`); `eta[c]` addresses contact c alone (0 = striker contact, the last
 the wall contact; `Setup.contact_labels` names them). A parameter that cannot
 act on a given set-up (a density where the masses are given, a wall modulus
 without a wall, a flat striker's diameter) is refused with the reason.
@@ -36,8 +38,8 @@ import numpy as np
 
 from .._checks import is_concrete, require_x64
 from ._fields import ParamSpec, param_specs
-from .contact import DISSIPATIONS
-from .chain import Setup, Striker, Segment, check_chain_shapes, check_loads
+from .contact import DISSIPATIONS, LAWS
+from .chain import Setup, Striker, Segment, check_chain_shapes, check_loads, contact_modules
 from .materials import Material
 
 ALIASES = {"velocity": "striker.velocity"}
@@ -86,8 +88,10 @@ def entries(setup: Setup) -> dict[str, Entry]:
         free = None if setup.wall is not None else (
             "Setup.wall is None: a free chain under a load has no static equilibrium; add a Wall")
         add(f, spec, (f,), setup.n_beads if spec.shape == "chain" else None, inactive=free)
-    for f, spec in param_specs(type(setup.dissipation)).items():
-        add(f, spec, ("dissipation", f), setup.n_contacts if spec.shape == "contact" else None)
+    for prefix, module in contact_modules(setup):
+        field = "contact" if prefix else "dissipation"
+        for f, spec in param_specs(type(module)).items():
+            add(f"{prefix}{f}", spec, (field, f), setup.n_contacts if spec.shape == "contact" else None)
     st = setup.striker
     for f, spec in param_specs(Striker).items():
         flat = f == "diameter" and st.shape == "flat"
@@ -167,6 +171,12 @@ def resolve(setup: Setup, name: str) -> Param:
                 f"parameter {name!r} belongs to the {owners[0].__name__} dissipation, but this set-up's is "
                 f"{type(setup.dissipation).__name__}, whose coefficients are "
                 f"{', '.join(param_specs(setup.dissipation)) or 'none'}")
+        field = base.removeprefix("contact.")
+        laws = [cls for cls in LAWS.values() if base.startswith("contact.") and field in param_specs(cls)]
+        if laws:
+            own = ", ".join(f"contact.{f}" for f in param_specs(setup.contact)) or "none"
+            raise ValueError(f"parameter {name!r} belongs to the {laws[0].__name__} contact law, but this set-up's is "
+                             f"{type(setup.contact).__name__}, whose parameters are {own}")
         raise ValueError(f"unknown parameter {name!r}; valid: {valid} (per-bead entries as SEGMENT.mass[k])")
     entry = table[base]
     if entry.inactive is not None:

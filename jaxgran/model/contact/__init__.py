@@ -1,6 +1,6 @@
 """Contact laws: the interface (`AbstractContact`), Hertz, and dissipation.
 
-See `jaxgran.contact.base` for how to add a law.
+See `jaxgran.model.contact.base` for how to add a law.
 """
 
 from .base import LAWS, AbstractContact, ContactPairs

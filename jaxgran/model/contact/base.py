@@ -1,16 +1,22 @@
 """The contact-law interface.
 
 A contact law maps the overlap delta of a contact (m, compression positive) to
-its elastic energy and force. A law is *bound* to the contacts of one chain:
-its array leaves hold one coefficient per contact, computed from the pair's
-geometry and materials (`ContactPairs`), so every method is elementwise over
-contacts and differentiable in those coefficients.
+its elastic energy and force. `Setup(contact=...)` holds a law *instance*: its
+own parameters are `jaxgran.model._fields.parameter` fields (one value for
+every contact, or one per contact), so they are leaves of the set-up and
+entries of the parameter table (`contact.NAME`), sweepable, differentiable and
+fittable like any other. `bind(pairs)` gives the law bound to the contacts of
+one chain: every coefficient then holds one value per contact, computed from
+its own parameters and the pair's geometry and materials (`ContactPairs`), so
+every method is elementwise over contacts and differentiable in them.
 
 To add a law, subclass `AbstractContact` with a `name` (its name in scenario
-files, `[chain] contact = "NAME"`), implement `from_pairs`, `potential`,
-`force`, `stiffness` and `static_overlap`, and, where the generic defaults
-below do not fit, `peak_force` and `impact_time`. Subclasses register
-themselves in `LAWS`. The step choice
+files, `[chain] contact = "NAME"`, its parameters beside it as
+`contact_FIELD = value`), declare its parameters with `parameter(...,
+shape="contact")`, implement `bind`, `potential`, `force`, `stiffness` and
+`static_overlap`, and `peak_force` and `impact_time`. Subclasses register
+themselves in `LAWS`. `jaxgran.model.contact.power_law` is such a law, in one
+module. The step choice
 (`jaxgran.integrate.stepping`), the static state, the energy partition and the natural
 time unit (`jaxgran.observe.observables.natural_time`) ask the law; nothing else knows
 its formula. See docs/physics.md, "Contact law".
@@ -56,7 +62,8 @@ def register(registry: dict, cls: type, what: str) -> None:
 
 
 class AbstractContact(eqx.Module):
-    """An elastic contact law with zero tensile strength, bound to a chain's contacts.
+    """An elastic contact law with zero tensile strength: as given to a `Setup`
+    (its parameters), or bound to a chain's contacts (`bind`).
 
     Class attribute `name`: the law's name in scenario files and metadata.
     """
@@ -67,10 +74,9 @@ class AbstractContact(eqx.Module):
         super().__init_subclass__(**kwargs)
         register(LAWS, cls, "contact law")
 
-    @classmethod
     @abc.abstractmethod
-    def from_pairs(cls, pairs: ContactPairs) -> "AbstractContact":
-        """Bind the law to contacts described by `pairs`."""
+    def bind(self, pairs: ContactPairs) -> "AbstractContact":
+        """The law bound to the contacts described by `pairs` (traceable)."""
 
     @abc.abstractmethod
     def potential(self, delta):

@@ -30,8 +30,8 @@ see docs/physics.md, "Dissipation"):
 - `LinearDashpot` (`damping` = c, N s/m): F_d = c r.
 - `Viscoelastic` (`eta`, 1/(m s)), of Kuwabara-Kono form: F_d = eta m_eff a r,
   a = sqrt(R* delta) the Hertz contact radius, m_eff the pair's reduced mass.
-- `HuntCrossley` (`alpha`, s/m): F_d = alpha A delta^(3/2) r, A Hertz's
-  prefactor (4/3) E* sqrt(R*).
+- `HuntCrossley` (`alpha`, s/m): F_d = alpha F_e(delta) r, F_e the elastic
+  law's own force (A delta^(3/2) for Hertz).
 """
 
 from __future__ import annotations
@@ -46,7 +46,6 @@ from jaxtyping import Array, Float
 from ..._checks import check_nonnegative
 from .._fields import parameter
 from .base import register
-from .hertz import hertz_prefactor, pow32
 
 DISSIPATIONS: dict[str, type] = {}
 """Dissipation laws by name (every named subclass of `AbstractDissipation`)."""
@@ -73,7 +72,7 @@ class AbstractDissipation(eqx.Module):
 
     Class attribute `name`: its name in scenario files. Its constructor takes
     its parameters as keyword arguments. A law that needs the pairs' geometry
-    or masses overrides `bind`. Subclasses implement `force`, and
+    or masses, or the elastic law, overrides `bind`. Subclasses implement `force`, and
     `dissipation_function` where the law has one.
 
     Attributes:
@@ -88,10 +87,11 @@ class AbstractDissipation(eqx.Module):
         super().__init_subclass__(**kwargs)
         register(DISSIPATIONS, cls, "dissipation")
 
-    def bind(self, pairs) -> "AbstractDissipation":
-        """The law bound to a chain's contacts (`jaxgran.model.contact.ContactPairs`);
-        by default it needs nothing from them."""
-        del pairs
+    def bind(self, pairs, law) -> "AbstractDissipation":
+        """The law bound to a chain's contacts (`jaxgran.model.contact.ContactPairs`)
+        and to their elastic law, already bound (`AbstractContact.bind`); by
+        default it needs nothing from them."""
+        del pairs, law
         return self
 
     @abc.abstractmethod
@@ -176,7 +176,7 @@ class Viscoelastic(AbstractDissipation):
         self.allow_pull = bool(allow_pull)
         self.scale = scale
 
-    def bind(self, pairs) -> "Viscoelastic":
+    def bind(self, pairs, law) -> "Viscoelastic":
         return Viscoelastic(self.eta, allow_pull=self.allow_pull, scale=pairs.m_eff * jnp.sqrt(pairs.R_star))
 
     def _viscosity(self, delta):
@@ -196,37 +196,37 @@ class Viscoelastic(AbstractDissipation):
 
 
 class HuntCrossley(AbstractDissipation):
-    """Hunt-Crossley damping, proportional to the Hertz force:
+    """Hunt-Crossley damping, proportional to the elastic force:
 
-        F_d = alpha A delta^(3/2) d(delta)/dt,   R = (1/2) alpha A delta^(3/2) (d(delta)/dt)^2,
+        F_d = alpha F_e(delta) d(delta)/dt,   R = (1/2) alpha F_e(delta) (d(delta)/dt)^2,
 
-    A = (4/3) E* sqrt(R*) Hertz's prefactor. The total force A delta^(3/2)
-    (1 + alpha d(delta)/dt) vanishes at delta = 0, so the plain sum only turns
-    tensile when d(delta)/dt < -1/alpha.
+    F_e the elastic law's force (A delta^(3/2) for Hertz, A = (4/3) E* sqrt(R*)).
+    The total force F_e (1 + alpha d(delta)/dt) vanishes at delta = 0, so the
+    plain sum only turns tensile when d(delta)/dt < -1/alpha.
 
     Attributes:
         alpha: alpha, s/m, >= 0: one value, or one per contact.
 
-    For a two-body impact at speed v, 1 - e = (2/3) alpha v to first order.
-    Source: K. H. Hunt, F. R. E. Crossley, J. Appl. Mech. 42, 440 (1975).
+    For a two-body Hertz impact at speed v, 1 - e = (2/3) alpha v to first
+    order. Source: K. H. Hunt, F. R. E. Crossley, J. Appl. Mech. 42, 440 (1975).
     """
 
     alpha: Float[Array, "*contacts"] = parameter("s/m", check_nonnegative, "Hunt-Crossley damping coefficient",
                                                  shape="contact")
-    A: Float[Array, " C"] | None = None  # Hertz prefactor of each contact, N/m^(3/2), once bound
+    elastic: object = None  # the elastic law, bound to the chain's contacts, once bound
     name: ClassVar[str] = "hunt_crossley"
 
-    def __init__(self, alpha=0.0, *, allow_pull: bool = False, A=None):
+    def __init__(self, alpha=0.0, *, allow_pull: bool = False, elastic=None):
         self.alpha = coefficient(alpha)
         self.allow_pull = bool(allow_pull)
-        self.A = A
+        self.elastic = elastic
 
-    def bind(self, pairs) -> "HuntCrossley":
-        return HuntCrossley(self.alpha, allow_pull=self.allow_pull, A=hertz_prefactor(pairs.E_star, pairs.R_star))
+    def bind(self, pairs, law) -> "HuntCrossley":
+        return HuntCrossley(self.alpha, allow_pull=self.allow_pull, elastic=law)
 
     def _viscosity(self, delta):
-        # alpha A max(delta, 0)^(3/2), N s/m
-        return self.alpha * self.A * pow32(jnp.maximum(delta, 0.0))
+        # alpha F_e(delta), N s/m
+        return self.alpha * self.elastic.force(delta)
 
     def force(self, delta, rate):
         return self._viscosity(delta) * rate

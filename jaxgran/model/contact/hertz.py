@@ -99,19 +99,19 @@ def static_overlap(force, A):
 
 
 class Hertz(AbstractContact):
-    """Hertz's law bound to a chain's contacts: F = A max(delta, 0)^(3/2),
-    U = (2/5) A max(delta, 0)^(5/2), A = (4/3) E* sqrt(R*).
+    """Hertz's law: F = A max(delta, 0)^(3/2), U = (2/5) A max(delta, 0)^(5/2),
+    A = (4/3) E* sqrt(R*). It has no parameters of its own: `Hertz()` in a
+    `Setup`, bound to the chain's contacts by `bind`.
 
     Attributes:
-        A: prefactor of each contact, N/m^(3/2).
+        A: prefactor of each contact, N/m^(3/2) (None until bound).
     """
 
-    A: Float[Array, " C"]
+    A: Float[Array, " C"] | None = None
     name: ClassVar[str] = "hertz"
 
-    @classmethod
-    def from_pairs(cls, pairs: ContactPairs) -> "Hertz":
-        return cls(hertz_prefactor(pairs.E_star, pairs.R_star))
+    def bind(self, pairs: ContactPairs) -> "Hertz":
+        return Hertz(hertz_prefactor(pairs.E_star, pairs.R_star))
 
     def potential(self, delta):
         return hertz_potential(delta, self.A)
