@@ -66,8 +66,9 @@ def _specs(cls) -> tuple:
 def check_params(module, where: str) -> None:
     """Run every parameter check of `module` on its concrete values; names in
     messages are `where.field` (`where field` when `where` ends with ':').
-    Fields that are None are skipped."""
+    Fields that are None are skipped, and so are values by contact group (a
+    dict, checked once `Setup` has spread it over the contacts)."""
     for name, spec in param_specs(module).items():
         value = getattr(module, name)
-        if value is not None:
+        if value is not None and not isinstance(value, dict):
             spec.check(f"{where} {name}" if where.endswith(":") else f"{where}.{name}", value)
