@@ -16,7 +16,7 @@ from .model._fields import parameter as parameter
 from .model.chain import Segment as Segment, Setup as Setup, Striker as Striker, Wall as Wall
 from .model.chain import reversed_chain as reversed_chain, static_state as static_state
 from .model.contact import AbstractContact as AbstractContact, Hertz as Hertz, HuntCrossley as HuntCrossley
-from .model.contact import LinearDashpot as LinearDashpot, Viscoelastic as Viscoelastic
+from .model.contact import LinearDashpot as LinearDashpot, PowerLaw as PowerLaw, Viscoelastic as Viscoelastic
 from .model.contact import hertz_force as hertz_force, hertz_potential as hertz_potential
 from .model.contact import hertz_prefactor as hertz_prefactor
 from .model.dynamics import ChainDynamics as ChainDynamics, dynamics as dynamics
