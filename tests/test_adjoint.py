@@ -42,12 +42,16 @@ def _values(setup):
 
 
 def test_splitting_ops_follow_the_class_sequences():
-    assert splitting_ops(jg.VelocityVerlet) == (("kick", 0.5), ("drift", 1.0), ("kick", 0.5))
+    assert splitting_ops(jg.VelocityVerlet) == (("kick", 0.5, 0.0), ("drift", 1.0, 0.0), ("kick", 0.5, 1.0))
     ops = splitting_ops(jg.PEFRL)
-    assert [op for op, _ in ops] == ["drift", "kick"] * 4 + ["drift"]
-    assert [c for op, c in ops if op == "kick"] == list(jg.PEFRL.kicks)
-    assert [c for op, c in ops if op == "drift"] == list(jg.PEFRL.drifts)
-    assert sum(c for op, c in ops if op == "drift") == pytest.approx(1.0, abs=1e-15)
+    assert [op for op, _, _ in ops] == ["drift", "kick"] * 4 + ["drift"]
+    assert [c for op, c, _ in ops if op == "kick"] == list(jg.PEFRL.kicks)
+    assert [c for op, c, _ in ops if op == "drift"] == list(jg.PEFRL.drifts)
+    assert sum(c for op, c, _ in ops if op == "drift") == pytest.approx(1.0, abs=1e-15)
+    # each kick reads the force at the time the solver's kicks do (the drifts before it)
+    kicks = [at for op, _, at in ops if op == "kick"]
+    assert kicks == pytest.approx(jg.PEFRL()._kick_times(), abs=1e-15)
+    assert [at for op, _, at in splitting_ops(jg.VelocityVerlet) if op == "kick"] == jg.VelocityVerlet()._kick_times()
 
 
 # ~23 s a case (diffrax's reverse mode compiles slowly): all in the slow pass. By default

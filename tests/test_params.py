@@ -89,11 +89,13 @@ def test_a_load_that_leaves_a_contact_in_tension_is_refused_at_the_weight_of_bea
 
 @pytest.mark.parametrize("v", [0.0, -0.44])
 def test_a_striker_that_does_not_strike_is_refused(v):
-    """E_in = m v^2 / 2 is the denominator of every share: v = 0 would give 0/0."""
+    """E_in = m v^2 / 2 is the denominator of every share: v = 0 would give 0/0.
+    A striker moving away is refused as it is built; one at rest by the set-up
+    (a drive may move a striker at rest)."""
     s = jg.presets.fig2()
-    with pytest.raises(ValueError, match=r"Striker.velocity must be > 0.*never strikes"):
-        jg.Striker(s.striker.mass, v, s.striker.material)
-    with pytest.raises(ValueError, match=r"striker.velocity must be > 0.*index \[1\].*never strikes"):
+    with pytest.raises(ValueError, match=r"triker.velocity must be .*never strikes"):
+        jg.Setup(jg.Striker(s.striker.mass, v, s.striker.material), s.segments, s.wall)
+    with pytest.raises(ValueError, match=r"striker.velocity must be (> 0|>= 0).*index \[1\].*never strikes"):
         jg.sweep(s, {"velocity": [0.44, v]}, ["energy_error"], T, progress_meter=jg.NoProgressMeter())
 
 

@@ -69,7 +69,7 @@ def test_hot_path_force_equals_autodiff_of_the_energy():
         u = dyn.u0 + 2e-6 * jnp.sin(1.7 * k)  # some contacts open, some pressed
         v = 0.1 * jnp.cos(0.9 * k)
         assert bool(jnp.any(dyn.overlaps(u) < 0)) and bool(jnp.any(dyn.overlaps(u) > 0))
-        expect = dyn.conservative_force(u) + dyn.dashpot_force(u, v)
+        expect = dyn.conservative_force(u) + dyn.dissipative_force(u, v)
         np.testing.assert_allclose(np.asarray(dyn.force(u, v)), np.asarray(expect), rtol=1e-12, atol=1e-12)
 
 

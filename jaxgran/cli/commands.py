@@ -496,9 +496,9 @@ def _threshold_inputs(args):
             refuse("--bracket", f"{args.bracket!r}: need finite LO < HI ({unit})")
     if args.velocity and param.base == "striker.velocity":
         refuse("--velocity", f"the searched parameter --param {args.param} is the velocity; give no --velocity")
-    for end in (lo, hi):  # the bracket ends must be values the parameter may take
+    for end in (lo, hi):  # the bracket ends must be values the parameter may take, in this set-up
         try:
-            param.entry.spec.check(param.name, np.asarray(float(end)))
+            params.validate(params.set_params(setup, {param.name: float(end)}))
         except ValueError as e:
             if args.bracket is None:
                 refuse("--bracket", f"the default bracket {lo:g}:{hi:g} does not suit --param {args.param} ({e}); "

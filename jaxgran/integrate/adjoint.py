@@ -42,18 +42,23 @@ import numpy as np
 from .solvers import SymplecticSplitting
 
 
-def splitting_ops(splitting: type[SymplecticSplitting]) -> tuple[tuple[str, float], ...]:
-    """One splitting step as ("drift", c) and ("kick", b) in the order applied,
-    from the class's `kicks`, `drifts` and `kick_first` (a kick-first
-    sequence's first kick reads a(u) at the step's start, which is the force
-    the forward run carries over)."""
+def splitting_ops(splitting: type[SymplecticSplitting]) -> tuple[tuple[str, float, float], ...]:
+    """One splitting step as ("drift", c, s) and ("kick", b, s) in the order
+    applied, from the class's `kicks`, `drifts` and `kick_first`; s is the
+    fraction of the step the drifts before it have reached, the time (in
+    units of h after the step's start) at which a kick reads a(t, u) (a
+    kick-first sequence's first kick reads it at the step's start, which is
+    the force the forward run carries over)."""
     ops = []
     k, d = list(splitting.kicks), list(splitting.drifts)
     first, second = (("kick", k), ("drift", d)) if splitting.kick_first else (("drift", d), ("kick", k))
+    at = 0.0
     for i in range(max(len(k), len(d))):
         for name, seq in (first, second):
             if i < len(seq):
-                ops.append((name, seq[i]))
+                ops.append((name, seq[i], at))
+                if name == "drift":
+                    at += seq[i]
     return tuple(ops)
 
 
@@ -69,7 +74,7 @@ def with_discrete_adjoint(run: Callable, *, splitting: type[SymplecticSplitting]
         splitting: the splitting class the run steps with.
         ts: the save times, s (the run steps from each to the next).
         substeps: splitting steps per save interval.
-        acceleration: `acceleration(dyn, u) -> a` (the kicks' field).
+        acceleration: `acceleration(dyn, t, u) -> a` (the kicks' field at time t).
         save: `save(dyn, (u, v), extra) -> fields` at one save.
 
     Returns `solve(dyn, y0, extra) -> (fields, result, n_steps)`, differentiable
@@ -94,31 +99,33 @@ def with_discrete_adjoint(run: Callable, *, splitting: type[SymplecticSplitting]
         gy, gd, ge = vjp(jax.tree_util.tree_map(lambda c: c[k], ct_fields))
         return _add(lam, gy), _add(g_dyn, gd), _add(g_extra, ge)
 
-    def interval_adjoint(dyn, u, v, h, lam, g_dyn):
-        """From the state (u, v) and the cotangents at the end of a save
-        interval, those at its start: each sub-step is undone in reverse order
-        (drift: u -= c h v; kick: v -= b h a(u)), which recovers the position
-        every kick saw to rounding, and the kick's `jax.vjp` gives a(u) and the
-        pull-back together."""
-        def back(carry, _):
+    def interval_adjoint(dyn, u, v, t0, h, lam, g_dyn):
+        """From the state (u, v) and the cotangents at the end of the save
+        interval that starts at t0, those at its start: each sub-step is undone
+        in reverse order (drift: u -= c h v; kick: v -= b h a(t, u), at the
+        time the kick read it), which recovers the position every kick saw to
+        rounding, and the kick's `jax.vjp` gives a(t, u) and the pull-back together."""
+        def back(carry, j):
             (u, v), (lu, lv), g = carry
-            for op, c in reversed(ops):
+            start = t0 + j * h
+            for op, c, at in reversed(ops):
                 if op == "drift":
                     lv = lv + (c * h) * lu
                     u = u - (c * h) * v
                 else:
-                    a, vjp = jax.vjp(acceleration, dyn, u)
+                    a, vjp = jax.vjp(lambda d, x, t=start + at * h: acceleration(d, t, x), dyn, u)
                     gd, gu = vjp((c * h) * lv)
                     v = v - (c * h) * a
                     lu, g = lu + gu, _add(g, gd)
             return ((u, v), (lu, lv), g), None
 
-        return jax.lax.scan(back, ((u, v), lam, g_dyn), None, length=substeps)[0][1:]
+        return jax.lax.scan(back, ((u, v), lam, g_dyn), jnp.arange(substeps - 1, -1, -1))[0][1:]
 
     def solve_bwd(res, ct):
         dyn, extra, states = res
         ct_fields = ct[0]
         hs = jnp.asarray(steps)
+        t0s = jnp.asarray(ts[:-1])
         zeros = (jnp.zeros_like(states[0][0]), jnp.zeros_like(states[1][0]))
         lam, g_dyn, g_extra = pull_save(n_saves - 1, zeros, _zeros(dyn), _zeros(extra), dyn, extra, states,
                                         ct_fields)
@@ -126,7 +133,7 @@ def with_discrete_adjoint(run: Callable, *, splitting: type[SymplecticSplitting]
         def body(i, carry):
             k = n_saves - 2 - i
             lam, g_dyn, g_extra = carry
-            lam, g_dyn = interval_adjoint(dyn, states[0][k + 1], states[1][k + 1], hs[k], lam, g_dyn)
+            lam, g_dyn = interval_adjoint(dyn, states[0][k + 1], states[1][k + 1], t0s[k], hs[k], lam, g_dyn)
             return pull_save(k, lam, g_dyn, g_extra, dyn, extra, states, ct_fields)
 
         lam, g_dyn, g_extra = jax.lax.fori_loop(0, n_saves - 1, body, (lam, g_dyn, g_extra))

@@ -6,6 +6,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 from collections.abc import Callable
+from typing import NamedTuple
 
 import equinox as eqx
 import jax.numpy as jnp
@@ -15,6 +16,7 @@ from jaxtyping import Array
 from ..model import energy
 from .._checks import is_concrete
 from ..model.chain import Setup
+from ..model.dynamics import ChainState
 
 
 class Result(eqx.Enumeration):
@@ -64,6 +66,18 @@ class SaveContext:
     E_in: Array
 
 
+class Saved(NamedTuple):
+    """What the field functions read of the state at a save: displacements u
+    (m) and velocities v (m/s) of bodies 0..N, the work W (J) the dissipative
+    forces have taken so far (None for an undamped run) and the work the
+    drives have done (J; None for an undriven run)."""
+
+    u: Array
+    v: Array
+    dissipated: Array | None
+    drive_work: Array | None
+
+
 @dataclasses.dataclass(frozen=True)
 class Field:
     """A quantity saved at every save time.
@@ -73,9 +87,7 @@ class Field:
         unit: SI unit.
         size: number of columns for a set-up (its shape per save is (size,),
             or () when `size` returns None).
-        fn: `fn(dyn, u, v, w, ctx) -> array`, traceable; w is the dissipated
-            work of a damped run's state (u, v, W), summed over the bodies,
-            and None for an undamped run.
+        fn: `fn(dyn, s, ctx) -> array`, traceable; s the `Saved` state.
         doc: one line.
     """
 
@@ -86,39 +98,47 @@ class Field:
     doc: str
 
 
-def _segment_energy(dyn, u, v, w, ctx):
-    parts = jnp.concatenate([dyn.body_excess_energy(u, v), dyn.contact_excess_energy(u)])
+def _segment_energy(dyn, s, ctx):
+    parts = jnp.concatenate([dyn.body_excess_energy(s.u, s.v), dyn.contact_excess_energy(s.u)])
     return ctx.group_matrix @ parts
 
 
-def _energy_error(dyn, u, v, w, ctx):
-    scale = jnp.where(ctx.E_in > 0, ctx.E_in, 1.0)
-    change = dyn.hamiltonian(u, v) - ctx.H0
-    if w is not None:  # (an undamped run adds nothing, so its numbers stay as they were)
-        change = change + w
-    return change / scale
+def _energy_error(dyn, s, ctx):
+    """(H(t) + W(t) - W_drive(t) - H(0)) / scale, the scale E_in, or, with
+    drives, E_in + |W_drive(t)| (the energy put in so far)."""
+    change = dyn.hamiltonian(s.u, s.v) - ctx.H0
+    if s.dissipated is not None:  # (an undamped run adds nothing, so its numbers stay as they were)
+        change = change + s.dissipated
+    if s.drive_work is None:
+        scale = jnp.where(ctx.E_in > 0, ctx.E_in, 1.0)
+        return change / scale
+    scale = ctx.E_in + jnp.abs(s.drive_work)
+    return (change - s.drive_work) / jnp.where(scale > 0, scale, 1.0)
 
 
-def _dissipated(dyn, u, v, w, ctx):
-    return jnp.zeros_like(ctx.H0) if w is None else w
+def _zero_or(x, ctx):
+    return jnp.zeros_like(ctx.H0) if x is None else x
 
 
 _FIELDS = (
-    Field("u", "m", lambda s: s.n_bodies, lambda d, u, v, w, c: u, "displacement of each body"),
-    Field("v", "m/s", lambda s: s.n_bodies, lambda d, u, v, w, c: v, "velocity of each body"),
-    Field("contact_force", "N", lambda s: s.n_contacts, lambda d, u, v, w, c: d.contact_force(u),
+    Field("u", "m", lambda s: s.n_bodies, lambda d, s, c: s.u, "displacement of each body"),
+    Field("v", "m/s", lambda s: s.n_bodies, lambda d, s, c: s.v, "velocity of each body"),
+    Field("contact_force", "N", lambda s: s.n_contacts, lambda d, s, c: d.contact_force(s.u),
           "elastic force of each contact, compression positive"),
-    Field("gauge", "N", lambda s: s.n_beads, lambda d, u, v, w, c: d.gauge(u),
+    Field("gauge", "N", lambda s: s.n_beads, lambda d, s, c: d.gauge(s.u),
           "gauge reading of each bead (mean of its two contact forces); read with Solution.gauge_at"),
-    Field("ke", "J", lambda s: s.n_bodies, lambda d, u, v, w, c: d.kinetic_energy(v),
+    Field("ke", "J", lambda s: s.n_bodies, lambda d, s, c: d.kinetic_energy(s.v),
           "kinetic energy of each body"),
-    Field("contact_energy", "J", lambda s: s.n_contacts, lambda d, u, v, w, c: d.contact_excess_energy(u),
+    Field("contact_energy", "J", lambda s: s.n_contacts, lambda d, s, c: d.contact_excess_energy(s.u),
           "excess energy e_c of each contact"),
     Field("segment_energy", "J", lambda s: len(energy.energy_groups(s)[0]), _segment_energy,
           "energy of each group (striker, segments, inter-segment contacts)"),
-    Field("energy_error", "1", lambda s: None, _energy_error, "(H(t) + W(t) - H(0)) / E_in, W = dissipated"),
-    Field("dissipated", "J", lambda s: None, _dissipated,
+    Field("energy_error", "1", lambda s: None, _energy_error,
+          "(H(t) + W(t) - W_drive(t) - H(0)) / E_in, W = dissipated (E_in + |W_drive| with drives)"),
+    Field("dissipated", "J", lambda s: None, lambda d, s, c: _zero_or(s.dissipated, c),
           "work W(t) done by the dissipative forces so far (>= 0; 0 without dissipation)"),
+    Field("drive_work", "J", lambda s: None, lambda d, s, c: _zero_or(s.drive_work, c),
+          "work W_drive(t) the drives have done on the chain so far (0 without drives)"),
 )
 
 FIELD_REGISTRY: dict[str, Field] = {f.name: f for f in _FIELDS}
@@ -126,9 +146,17 @@ FIELDS = tuple(FIELD_REGISTRY)
 FIELD_UNITS = {"t": "s"} | {f.name: f.unit for f in _FIELDS}
 
 
-def check_fields(fields) -> tuple[str, ...]:
-    """Validate field names (in registry order, duplicates dropped)."""
-    fields = FIELDS if fields is None else ((fields,) if isinstance(fields, str) else tuple(fields))
+#: Fields saved by default only where they can be non-zero: the drives' work in driven runs.
+_DRIVEN_ONLY = ("drive_work",)
+
+
+def check_fields(fields, setup=None) -> tuple[str, ...]:
+    """Validate field names (in registry order, duplicates dropped). None:
+    every field that applies to `setup` (`drive_work` only with drives)."""
+    if fields is None:
+        driven = setup is not None and bool(setup.drives)
+        return tuple(f for f in FIELDS if driven or f not in _DRIVEN_ONLY)
+    fields = (fields,) if isinstance(fields, str) else tuple(fields)
     unknown = [f for f in fields if f not in FIELD_REGISTRY]
     if unknown or not fields:
         raise ValueError(f"fields: unknown or empty {unknown or fields!r}; valid: {', '.join(FIELDS)}")
@@ -141,10 +169,13 @@ def floats_per_save(setup: Setup, fields) -> int:
 
 
 def save_fields(dyn, y, fields, ctx: SaveContext) -> dict:
-    """The saved fields of state y = (u, v), or (u, v, W) for a damped run."""
-    u, v = y[0], y[1]
-    w = dyn.dissipated_work(y[2]) if len(y) > 2 else None
-    return {name: FIELD_REGISTRY[name].fn(dyn, u, v, w, ctx) for name in fields}
+    """The saved fields of a state: a `ChainState`, or a pair (u, v)."""
+    if isinstance(y, ChainState):
+        work = lambda x: None if x is None else dyn.dissipated_work(x)  # noqa: E731
+        s = Saved(y.u, y.v, work(y.w), work(y.e))
+    else:
+        s = Saved(y[0], y[1], None, None)
+    return {name: FIELD_REGISTRY[name].fn(dyn, s, ctx) for name in fields}
 
 
 # ---- the solution ---------------------------------------------------------------------

@@ -23,7 +23,7 @@ from ..model._fields import param_specs
 from .accuracy import as_accuracy, choose_step, pilot_lanes, pilot_solver
 from .adjoint import with_discrete_adjoint
 from ..model.chain import Setup
-from ..model.dynamics import ChainDynamics
+from ..model.dynamics import ChainDynamics, ChainState
 from ..model.energy import energy_groups, group_matrix
 from .estimate import LARGE_SECONDS, check_limits, estimate
 from .progress import AutoProgressMeter, as_meter, metering, tick, ticking
@@ -136,7 +136,7 @@ def make_config(
     save_every = t_end / 1000 if save_every is None else check_time("save_every", save_every)
     if save_every > t_end * (1 + 1e-12):
         raise ValueError(f"save_every must be <= t_end ({t_end!r} s), got {save_every!r}")
-    fields = check_fields(fields)
+    fields = check_fields(fields, setup)
     solver = solver_name(solver)
     if in_loop and solver not in FIXED_STEP:
         raise ValueError(f"in_loop needs a fixed-step solver ({', '.join(FIXED_STEP)}): the reductions fold in "
@@ -203,15 +203,12 @@ def solve_setup(setup: Setup, cfg: SolveConfig, substeps=None):
     Returns (fields: dict of arrays with a leading time axis, `Result` item,
     number of diffrax steps).
     """
-    dyn = ChainDynamics.from_setup(setup, damped=cfg.damped)
-    # a damped run carries the dissipated work (per body and unit mass, see
-    # jaxgran.integrate.solvers) as a third state component; an undamped one keeps
-    # (u, v), so nothing new enters its computation
-    y0 = (dyn.u0, dyn.v0, jnp.zeros_like(dyn.v0)) if cfg.damped else (dyn.u0, dyn.v0)
+    dyn = _dynamics(setup, cfg)
+    y0 = _initial_state(dyn)
     extra = (dyn.hamiltonian(dyn.u0, dyn.v0), dyn.input_energy())
     groups = group_matrix(setup)
     run = functools.partial(_run_frames, cfg, groups, substeps)
-    if uses_discrete_adjoint(cfg, substeps):
+    if uses_discrete_adjoint(cfg, substeps) and not isinstance(y0, ChainState):
         solve = with_discrete_adjoint(
             run, splitting=FIXED_STEP[cfg.solver], ts=cfg.save_times(), substeps=cfg.substeps,
             acceleration=_kick_field, save=lambda d, y, e: save_fields(d, y, cfg.fields, SaveContext(groups, *e)),
@@ -226,17 +223,34 @@ def solve_setup(setup: Setup, cfg: SolveConfig, substeps=None):
     return out, code, n_steps
 
 
+def _dynamics(setup: Setup, cfg: SolveConfig) -> ChainDynamics:
+    """The dynamics of a run: the drives' work in the state only where the
+    energy balance is saved."""
+    return ChainDynamics.from_setup(setup, damped=cfg.damped,
+                                    drive_work=any(f in cfg.fields for f in ("energy_error", "drive_work")))
+
+
+def _initial_state(dyn: ChainDynamics):
+    """The state at t = 0: a damped run carries the dissipated work, a driven
+    one the drives' work (per body and unit mass, see
+    jaxgran.integrate.solvers); an undamped, undriven one keeps the pair (u, v),
+    so nothing new enters its computation (and the discrete adjoint takes it)."""
+    y0 = dyn.initial_state()
+    return (y0.u, y0.v) if y0.w is None and y0.e is None else y0
+
+
 def uses_discrete_adjoint(cfg: SolveConfig, substeps=None) -> bool:
     """Whether reverse-mode derivatives of `solve_setup` under `cfg` take the
     splitting's discrete adjoint (`jaxgran.integrate.adjoint`): a splitting at a static
-    sub-step count, an undamped run, `adjoint="reverse"`. Otherwise diffrax's
-    `RecursiveCheckpointAdjoint` differentiates the run."""
+    sub-step count, an undamped run, `adjoint="reverse"` (and, with drives, no
+    saved energy balance, whose drive work the state would carry). Otherwise
+    diffrax's `RecursiveCheckpointAdjoint` differentiates the run."""
     return cfg.adjoint == "reverse" and cfg.solver in FIXED_STEP and not cfg.damped and substeps is None
 
 
-def _kick_field(dyn: ChainDynamics, u):
-    """The kicks' acceleration of an undamped state (autonomous: no t)."""
-    return dyn.splitting_field(0.0, (u, u))[1]
+def _kick_field(dyn: ChainDynamics, t, u):
+    """The kicks' acceleration at time t of an undamped state."""
+    return dyn.splitting_field(t, (u, u))[1]
 
 
 def _run_frames(cfg: SolveConfig, groups, substeps, dyn: ChainDynamics, y0, extra, keep_states: bool):
@@ -326,8 +340,8 @@ def solve_reduced(setup: Setup, cfg: SolveConfig, observables):
     """
     if cfg.solver not in FIXED_STEP:
         raise ValueError(f"solve_reduced needs a fixed-step solver ({', '.join(FIXED_STEP)}), got {cfg.solver!r}")
-    dyn = ChainDynamics.from_setup(setup, damped=cfg.damped)
-    y0 = (dyn.u0, dyn.v0, jnp.zeros_like(dyn.v0)) if cfg.damped else (dyn.u0, dyn.v0)
+    dyn = _dynamics(setup, cfg)
+    y0 = _initial_state(dyn)
     ctx = SaveContext(group_matrix(setup), dyn.hamiltonian(dyn.u0, dyn.v0), dyn.input_energy())
     ts = cfg.save_times()
     reducers = tuple(o for _, o in observables)

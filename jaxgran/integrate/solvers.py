@@ -27,6 +27,14 @@ reached (t0 + h sum of the drift fractions so far), so time-dependent loads are
 integrated to the splitting's order. The step length comes from the term's
 control, as diffrax's term interface asks.
 
+Drives (`jaxgran.model.drives`) enter the kicks: a kick of b h at time t
+takes a_c(t, u), the accelerations of the conservative forces with the drives
+acting, and a driven state carries e_i, the drives' work through body i per
+unit of its mass (J/kg), to which the kick adds (b h) a_e (v + v') / 2, a_e
+the drives' part of a_c: the kinetic energy per unit mass their impulse gives,
+so H + W - W_drive, W_drive = sum m_i e_i, changes only through the
+splitting's own error.
+
 Dissipation is split off (Strang): a damped state (u, v, w) carries w_i, the
 work dissipated through body i per unit of its mass (J/kg), and the term maps
 it to (v, a_c, a_d): a_c(u) the acceleration of the conservative forces,
@@ -52,6 +60,8 @@ from typing import ClassVar
 import diffrax
 import equinox as eqx
 import jax
+
+from ..model.dynamics import ChainState
 
 
 class SymplecticSplitting(diffrax.AbstractSolver):
@@ -106,30 +116,35 @@ class SymplecticSplitting(diffrax.AbstractSolver):
         return self.splitting_order
 
     def _forces(self, terms, t, y, args):
-        """What a kick takes from the field: (a,), the conservative a_c for a
-        damped state (the dissipative part is then not computed: XLA drops
-        unused outputs)."""
-        return (terms.vf(t, y, args)[1],)
+        """What a kick takes from the field: (a_c,), and a_e for a driven state
+        (the dissipative part is then not computed: XLA drops unused outputs)."""
+        f = terms.vf(t, y, args)
+        if _driven(y):
+            return (f[1], f[3])
+        return (f[1],)
 
     @staticmethod
     def _kick(b, y, f):
-        """v += b a."""
-        return (y[0], y[1] + b * f[0], *y[2:])
+        """v += b a (and, driven, e += b a_e (v + v') / 2)."""
+        v = y[1] + b * f[0]
+        if not _driven(y):
+            return _replace(y, v=v)
+        return _replace(y, v=v, e=y.e + b * f[1] * (0.5 * (y[1] + v)))
 
     @staticmethod
     def _drift(c, y):
         """u += c v."""
-        return (y[0] + c * y[1], *y[1:])
+        return _replace(y, u=y[0] + c * y[1])
 
     @staticmethod
     def _dissipate(terms, t, tau, y, args):
         """D(tau) on a damped state (module doc): explicit midpoint at fixed u,
         w taking exactly the kinetic energy per unit mass that v loses."""
-        u, v, w = y
+        u, v, w = y[0], y[1], _work(y)
         v_mid = v + (0.5 * tau) * terms.vf(t, y, args)[2]
-        a_d = terms.vf(t, (u, v_mid, w), args)[2]
+        a_d = terms.vf(t, _replace(y, v=v_mid), args)[2]
         v_new = v + tau * a_d
-        return u, v_new, w - (0.5 * tau) * a_d * (v + v_new)
+        return _replace(y, v=v_new, w=w - (0.5 * tau) * a_d * (v + v_new))
 
     def init(self, terms, t0, t1, y0, args):
         return self._forces(terms, t0, y0, args) if self.kick_first else None
@@ -173,8 +188,7 @@ class SymplecticSplitting(diffrax.AbstractSolver):
         kh = [b * h for b in self.kicks]
         dh = [c * h for c in self.drifts]
         offsets = [f * tau for f in self._kick_times()]
-        y0 = tuple(y0)
-        damped = len(y0) == 3
+        damped = _work(y0) is not None
 
         def conservative(start, y, f):
             ts = [start + o for o in offsets]
@@ -197,6 +211,29 @@ class SymplecticSplitting(diffrax.AbstractSolver):
 
     def func(self, terms, t0, y0, args):
         return terms.vf(t0, y0, args)
+
+
+def _work(y):
+    """The dissipated work of a damped state: `ChainState.w`, or the third of a
+    plain tuple (u, v, w); None for an undamped one."""
+    if isinstance(y, ChainState):
+        return y.w
+    return y[2] if len(y) > 2 else None
+
+
+def _driven(y) -> bool:
+    return isinstance(y, ChainState) and y.e is not None
+
+
+def _replace(y, **parts):
+    """`y` with some of u, v, w, e replaced (a `ChainState`, or a plain tuple
+    (u, v[, w]) kept a tuple)."""
+    if isinstance(y, ChainState):
+        return y._replace(**parts)
+    out = list(y)
+    for name, value in parts.items():
+        out[("u", "v", "w").index(name)] = value
+    return tuple(out)
 
 
 class VelocityVerlet(SymplecticSplitting):

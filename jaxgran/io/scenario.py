@@ -68,6 +68,7 @@ from ..model import materials as _materials
 from ..model._fields import param_specs
 from ..model.chain import Segment, Setup, Striker, Wall
 from ..model.contact import DISSIPATIONS, LAWS, LinearDashpot
+from ..model.drives import DRIVES
 from ..model.materials import Material
 from ..model.params import entries, resolve, validate
 
@@ -97,7 +98,7 @@ _REQUIRED = {
     "wall": ("material",),
     "materials": ("E", "nu", "density"),
 }
-_TABLES = ("striker", "segment", "wall", "load", "chain", "run", "materials", "units")
+_TABLES = ("striker", "segment", "wall", "load", "chain", "drive", "run", "materials", "units")
 
 
 #: [chain] keys of a contact law's parameters: `contact_FIELD` (`contact.FIELD` in the parameter table)
@@ -230,6 +231,7 @@ def from_dict(doc: dict) -> tuple[Setup, dict]:
         dissipation = DISSIPATIONS[kind](**options)
     except TypeError as e:
         raise ScenarioError(f"chain: dissipation {kind!r} does not take these keys ({e})") from None
+    drives = _drives(doc.get("drive", []))
     try:
         setup = Setup(
             striker, segments, wall,
@@ -239,6 +241,7 @@ def from_dict(doc: dict) -> tuple[Setup, dict]:
             interface=chain.get("interface"),
             contact=contact,
             dissipation=dissipation,
+            drives=drives,
         )
     except ValueError as e:
         raise ScenarioError(str(e)) from None
@@ -258,6 +261,38 @@ def from_dict(doc: dict) -> tuple[Setup, dict]:
             raise ScenarioError(f"units.{name} = {u!r}, but jaxgran reads {name} in {p.unit!r} "
                                 "(scenario values are SI)")
     return setup, dict(run)
+
+
+def _drives(doc) -> tuple:
+    """The drives of a `[drive]` table (one drive) or `[[drive]]` tables: each
+    names its `kind` (`jaxgran.model.drives.DRIVES`), optionally a `label`,
+    and its parameters (SI)."""
+    tables = [doc] if isinstance(doc, dict) else doc
+    if not isinstance(tables, list):
+        raise ScenarioError(f"[drive] must be a table or an array of tables, got {type(doc).__name__}")
+    out = []
+    for i, t in enumerate(tables):
+        where = "drive" if isinstance(doc, dict) else f"drive[{i}]"
+        if not isinstance(t, dict):
+            raise ScenarioError(f"{where} must be a table, got {type(t).__name__}")
+        kind = t.get("kind")
+        if kind not in DRIVES:
+            raise ScenarioError(f"{where}.kind: unknown drive {kind!r}; valid: {', '.join(DRIVES) or 'none'}")
+        own = param_specs(DRIVES[kind])
+        for key, value in t.items():
+            if key in ("kind", "label"):
+                if not isinstance(value, str):
+                    raise ScenarioError(f"{where}.{key} must be a string, got {value!r}")
+            elif key not in own:
+                raise ScenarioError(f"{where}.{key} is not a parameter of drive {kind!r} (its parameters: "
+                                    f"{', '.join(own) or 'none'})")
+            elif not _is_number(value):
+                raise ScenarioError(f"{where}.{key} must be a number ({own[key].unit}), got {value!r}")
+        try:
+            out.append(DRIVES[kind](**{k: t[k] for k in own if k in t}, label=t.get("label")))
+        except (TypeError, ValueError) as e:
+            raise ScenarioError(f"{where}: {e}") from None
+    return tuple(out)
 
 
 def loads(text) -> tuple[Setup, dict]:
@@ -337,6 +372,9 @@ def to_dict(setup: Setup, run: dict | None = None) -> dict:
     if diss.allow_pull:
         own["allow_pull"] = True
     doc["chain"] = {"dissipation": diss.name, **own, "interface": setup.interface, "contact": law, **own_contact}
+    if setup.drives:
+        doc["drive"] = [{"kind": d.kind, **({"label": d.label} if d.label is not None else {}),
+                         **{k: _value(getattr(d, k)) for k in param_specs(d)}} for d in setup.drives]
     if run:
         doc["run"] = {k: v for k, v in run.items() if v is not None}
     doc["materials"] = mats

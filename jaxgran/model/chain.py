@@ -25,7 +25,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from .._checks import as_floats, check_count, check_finite, check_positive, is_concrete
+from .._checks import as_floats, check_count, check_finite, check_nonnegative, check_positive, is_concrete
 from ._fields import check_params, param_specs, parameter
 from .contact import (
     AbstractContact,
@@ -36,6 +36,7 @@ from .contact import (
     effective_modulus,
     effective_radius,
 )
+from .drives import AbstractDrive
 from .materials import Material
 
 
@@ -99,12 +100,22 @@ class Segment(eqx.Module):
 
 def _check_impact_velocity(name: str, x) -> None:
     """v > 0: a striker at rest or moving away never strikes, and the energy
-    shares and the energy error are fractions of E_in = m v^2 / 2."""
+    shares and the energy error are fractions of E_in = m v^2 / 2. (Zero is
+    the velocity of a striker that a drive moves, checked by the set-up.)"""
     try:
         check_positive(name, x)
     except ValueError as err:
         raise ValueError(f"{err}: a striker at rest or moving away never strikes the chain, and every energy "
                          "share is a fraction of its kinetic energy m v^2 / 2") from None
+
+
+def _check_striker_velocity(name: str, x) -> None:
+    """v >= 0 for the Striker alone: one moving away never strikes. Whether
+    v = 0 can act depends on the set-up (`check_striker`: a drive may move it)."""
+    try:
+        check_nonnegative(name, x)
+    except ValueError as err:
+        raise ValueError(f"{err}: a striker moving away never strikes the chain") from None
 
 
 class Striker(eqx.Module):
@@ -121,7 +132,7 @@ class Striker(eqx.Module):
     """
 
     mass: Float[Array, ""] = parameter("kg", check_positive, "striker mass")
-    velocity: Float[Array, ""] = parameter("m/s", _check_impact_velocity, "impact velocity toward the wall")
+    velocity: Float[Array, ""] = parameter("m/s", _check_striker_velocity, "impact velocity toward the wall")
     material: Material
     diameter: Float[Array, ""] | None = parameter("m", check_positive, "striker diameter (sphere only)")
     shape: Literal["flat", "sphere"] = eqx.field(static=True)
@@ -179,6 +190,9 @@ class Setup(eqx.Module):
             (default `Hertz()`); its own parameters (a `PowerLaw`'s k and n)
             may be one value, one per contact, or a dict by contact group, as
             the dissipation's.
+        drives: forces and motions prescribed in time (`jaxgran.model.drives`),
+            a tuple of `AbstractDrive`; their parameters are NAME.FIELD in the
+            parameter table.
         interface: number of segments on the near (impacted) side (static); the
             contact between segment `interface - 1` and `interface` is "the
             interface". Defaults to the last segment boundary.
@@ -193,6 +207,7 @@ class Setup(eqx.Module):
                                            shape="chain")
     dissipation: AbstractDissipation
     contact: AbstractContact
+    drives: tuple
     interface: int = eqx.field(static=True)
 
     def __init__(
@@ -208,6 +223,7 @@ class Setup(eqx.Module):
         *,
         contact: AbstractContact | None = None,
         dissipation: AbstractDissipation | None = None,
+        drives=(),
     ):
         segments = tuple(segments)
         if len(segments) == 0:
@@ -251,14 +267,20 @@ class Setup(eqx.Module):
         labels = _contact_labels(tuple((s.name, s.count) for s in segments), wall is not None)
         self.dissipation = _spread_fields("Setup.dissipation", dissipation, labels)
         self.contact = _spread_fields("Setup.contact", contact, labels)
+        self.drives = _check_drives(drives, seg_names)
         self.interface = int(interface)
 
     def __check_init__(self):
         check_params(self, "Setup")
         check_params(self.dissipation, "Setup")
         check_params(self.contact, "Setup contact:")
+        for d in self.drives:
+            check_params(d, f"Setup drive {d.name!r}:")
         check_chain_shapes(self)
         check_loads(self)
+        check_striker(self)
+        for d in self.drives:
+            d.check(self)
 
     @property
     def damping(self):
@@ -311,6 +333,23 @@ class Setup(eqx.Module):
         if not 0 < self.interface < len(self.segments):
             return None
         return sum(s.count for s in self.segments[: self.interface])
+
+
+def _check_drives(drives, segment_names) -> tuple:
+    """The drives as a tuple of `AbstractDrive`, their names distinct and none
+    a segment's name or a reserved one (they name parameters: NAME.FIELD)."""
+    drives = (drives,) if isinstance(drives, AbstractDrive) else tuple(drives)
+    for d in drives:
+        if not isinstance(d, AbstractDrive):
+            raise ValueError(f"Setup.drives must hold drives (AbstractDrive instances), got {d!r}")
+    names = [d.name for d in drives]
+    if len(set(names)) != len(names):
+        raise ValueError(f"Setup.drives need distinct names, got {names}; pass label= to tell them apart")
+    clash = sorted(set(names) & (set(segment_names) | {"striker", "wall", "contact"}))
+    if clash:
+        raise ValueError(f"drive name(s) {clash} are taken by a segment or reserved (striker, wall, contact): they "
+                         "would name the same parameters; pass label=")
+    return drives
 
 
 def _contact_labels(segments: tuple[tuple[str, int], ...], has_wall: bool) -> tuple[str, ...]:
@@ -387,6 +426,27 @@ def check_chain_shapes(setup: Setup, batch_ndim: int = 0) -> None:
             if shape != ():
                 raise ValueError(f"{owner}.{field} must be one value (material {m.name!r}), got shape {shape}"
                                  + ("; only a segment's E may hold one value per bead" if field == "E" else ""))
+
+
+def striker_is_driven(setup: Setup) -> bool:
+    """Whether a drive prescribes the striker's motion."""
+    return any(d.moves_striker() for d in setup.drives)
+
+
+def check_striker(setup: Setup) -> None:
+    """The striker strikes (velocity > 0), unless a drive prescribes its
+    motion: its own velocity then has no effect, and must be 0 (every lane
+    of a batch)."""
+    v = setup.striker.velocity
+    if not is_concrete(v):
+        return
+    if not striker_is_driven(setup):
+        _check_impact_velocity("striker.velocity", v)
+        return
+    if np.any(np.asarray(v) != 0):
+        mover = next(d.name for d in setup.drives if d.moves_striker())
+        raise ValueError(f"striker.velocity has no effect: drive {mover!r} prescribes the striker's motion from "
+                         "rest; give the striker velocity 0")
 
 
 def check_loads(setup: Setup, batch_ndim: int = 0) -> None:
@@ -554,10 +614,14 @@ def reversed_chain(setup: Setup) -> Setup:
     static force when the segments' weights are small (the convention of the
     `fig2_reversed` preset: docs/physics.md, "The experiment and the presets").
 
+    Undriven set-ups only (a drive acts on the end it names).
     Traceable: the reversed set-up is built from the same leaves, so a
     derivative taken through both directions covers both (the diode objective).
     Unbatched set-ups only.
     """
+    if setup.drives:
+        raise ValueError(f"reversed_chain: the set-up has drives ({', '.join(d.name for d in setup.drives)}), which "
+                         "act on the end they name; reverse the chain without them and add them again")
     segments = []
     for s in reversed(setup.segments):
         material = eqx.tree_at(lambda m: m.E, s.material, _flip(s.material.E))

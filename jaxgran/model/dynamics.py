@@ -12,7 +12,12 @@ Hamiltonian H = sum m v^2 / 2 + V is conserved without dissipation; with it,
 H + W is, W the work the dissipative forces have taken out
 (dW/dt = sum_c F_d,c d(delta_c)/dt = -sum_i f_d,i v_i >= 0), carried as a third
 state component w_i = (work through body i) / m_i when the run is damped
-(W = sum_i m_i w_i; docs/physics.md, "Dissipation").
+(W = sum_i m_i w_i; docs/physics.md, "Dissipation"). Drives
+(`jaxgran.model.drives`) make the field depend on time: at time t each drive
+maps the accelerations of the contact forces and constant loads to those it
+prescribes, and the difference is the drive's own work, carried like W as a
+fourth component e_i (W_drive = sum_i m_i e_i, de_i/dt = a_e,i v_i), so that
+H + W - W_drive is conserved.
 Source: Nesterenko, *Dynamics of Heterogeneous Materials* (2001), eq. (1.1);
 docs/physics.md, "Conventions" and "Contact law".
 """
@@ -22,11 +27,25 @@ from __future__ import annotations
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+from typing import NamedTuple
+
 from jaxtyping import Array, Float
 
 from . import energy
 from .chain import Setup, body_masses, contact_pairs, external_forces, static_state
 from .contact import AbstractContact, AbstractDissipation
+
+
+class ChainState(NamedTuple):
+    """The state of a chain: displacements u (m) and velocities v (m/s) of
+    bodies 0..N; in a damped run the work dissipated through each body per
+    unit of its mass w (J/kg), in a driven run the drives' work e (J/kg) the
+    same way; None where the run has none (a pytree: None holds no array)."""
+
+    u: Array
+    v: Array
+    w: Array | None = None
+    e: Array | None = None
 
 
 class ChainDynamics(eqx.Module):
@@ -46,18 +65,24 @@ class ChainDynamics(eqx.Module):
     U0: Float[Array, " C"]
     u0: Float[Array, " B"]
     v0: Float[Array, " B"]
-    has_wall: bool = eqx.field(static=True)
+    drives: tuple = ()
+    has_wall: bool = eqx.field(static=True, default=True)
     damped: bool = eqx.field(static=True, default=True)
+    drive_work: bool = eqx.field(static=True, default=True)
 
     @classmethod
-    def from_setup(cls, setup: Setup, damped: bool = True) -> "ChainDynamics":
+    def from_setup(cls, setup: Setup, damped: bool = True, drive_work: bool = True) -> "ChainDynamics":
         """`damped=False` drops the dissipative force from `force` (static):
         only for set-ups whose dissipation coefficients are known to be zero
-        and are not differentiated."""
+        and are not differentiated. `drive_work=False` leaves the drives' work
+        out of the state (static; nothing reads it unless the energy balance
+        is saved)."""
         pairs = contact_pairs(setup)
         law = setup.contact.bind(pairs)
         F0, delta0, u0 = static_state(setup, law)
         v0 = jnp.zeros(setup.n_bodies).at[0].set(setup.striker.velocity)
+        for d in setup.drives:
+            v0 = d.initial_velocities(v0)
         mass = body_masses(setup)
         return cls(
             mass=mass,
@@ -70,8 +95,10 @@ class ChainDynamics(eqx.Module):
             U0=law.potential(delta0),
             u0=u0,
             v0=v0,
+            drives=tuple(setup.drives),
             has_wall=setup.wall is not None,
             damped=damped,
+            drive_work=drive_work,
         )
 
     # ---- geometry ---------------------------------------------------------
@@ -121,14 +148,24 @@ class ChainDynamics(eqx.Module):
         """The dissipative force on each body, N."""
         return self._contacts_to_bodies(self.contact_dissipative_force(u, v))
 
-    dashpot_force = dissipative_force  # the name of earlier releases
+    @property
+    def driven(self) -> bool:
+        """Whether drives act (static: the state then carries their work)."""
+        return bool(self.drives)
+
+    def initial_state(self) -> ChainState:
+        """The state at t = 0: the loaded static state, the striker's (or the
+        drives') velocities, and zero work where the run carries it."""
+        zero = jnp.zeros_like(self.v0)
+        tracked = self.driven and self.drive_work
+        return ChainState(self.u0, self.v0, zero if self.damped else None, zero if tracked else None)
 
     def force(self, u, v):
         """Total force on each body, N: f_ext plus, per contact, the elastic
         force dU/d delta and the dissipative force, assembled onto the bodies
         once. This is the analytic -dV/du + dissipation (tests check it against
         `conservative_force`); the hot loop uses it because it costs one pass
-        over the contacts."""
+        over the contacts. Drives are not in it (`acceleration`)."""
         d = self.overlaps(u)
         q = self.law.force(d)
         if self.damped:
@@ -144,39 +181,62 @@ class ChainDynamics(eqx.Module):
         q_d = self.dissipation.contact_force(d, rate, q)
         return self.f_ext + self._contacts_to_bodies(q + q_d), self._contacts_to_bodies(q_d)
 
-    def acceleration(self, u, v):
-        """dv/dt, m/s^2 (times 1/m, computed once: a division per bead per
-        force evaluation is measurably slower)."""
-        return self.force(u, v) * self.inv_mass
+    def drive(self, t, a):
+        """(accelerations with the drives acting at time t, their part a_e) from
+        the accelerations `a` of the forces (m/s^2)."""
+        driven = a
+        for d in self.drives:
+            driven = d.accelerations(t, driven, self.inv_mass)
+        return driven, driven - a
+
+    def acceleration(self, t, u, v):
+        """dv/dt at time t, m/s^2 (times 1/m, computed once: a division per bead
+        per force evaluation is measurably slower), the drives acting."""
+        a = self.force(u, v) * self.inv_mass
+        return self.drive(t, a)[0] if self.driven else a
 
     def vector_field(self, t, y, args=None):
-        """The diffrax vector field: d(u, v)/dt = (v, a(u, v)), or, for the
-        state (u, v, w) of a damped run (w_i the work dissipated through body
-        i per unit of its mass, J/kg), d(u, v, w)/dt = (v, a, -a_d v), a_d the
-        dissipative part of a."""
-        if len(y) == 2:
-            u, v = y
-            return v, self.acceleration(u, v)
-        u, v, _ = y
-        total, dissipative = self.forces(u, v)
-        return v, total * self.inv_mass, -dissipative * self.inv_mass * v
+        """The diffrax vector field of a `ChainState` (or a pair (u, v)):
+        d(u, v)/dt = (v, a); with dissipation dw/dt = -a_d v (a_d the
+        dissipative part of a), with drives de/dt = a_e v (a_e theirs)."""
+        u, v, w, e = _state(y)
+        if w is None and e is None:
+            a = self.acceleration(t, u, v)
+            return ChainState(v, a) if isinstance(y, ChainState) else (v, a)
+        if w is None:
+            a = self.force(u, v) * self.inv_mass
+            dw = None
+        else:
+            total, dissipative = self.forces(u, v)
+            a = total * self.inv_mass
+            dw = -dissipative * self.inv_mass * v
+        a, a_e = self.drive(t, a) if self.driven else (a, None)
+        return ChainState(v, a, dw, None if e is None else a_e * v)
 
     def splitting_field(self, t, y, args=None):
-        """The field the splittings take (`jaxgran.integrate.solvers`): `vector_field`
-        for (u, v); for a damped state (u, v, w), (v, a_c, a_d): the
-        acceleration of the conservative forces (the kicks) and that of the
-        dissipative ones (the dissipation sub-steps, at fixed u)."""
-        if len(y) == 2:
-            return self.vector_field(t, y)
-        u, v, _ = y
+        """The field the splittings take at time t (`jaxgran.integrate.solvers`):
+        for an undamped, undriven state `vector_field`; else, in the state's
+        own shape (diffrax's term checks it), `ChainState(v, a_c, a_d, a_e)`:
+        v, the kicks' acceleration a_c of the conservative forces and the
+        drives, a_d of the dissipative forces (the dissipation sub-steps, at
+        fixed u) and a_e, the drives' part of a_c, where the state carries
+        their work."""
+        u, v, w, e = _state(y)
+        if w is None and e is None:
+            return (v, self.acceleration(t, u, v))
         d = self.overlaps(u)
         q = self.law.force(d)
-        q_d = self.dissipation.contact_force(d, self.overlap_rates(v), q)
-        return (v, (self.f_ext + self._contacts_to_bodies(q)) * self.inv_mass,
-                self._contacts_to_bodies(q_d) * self.inv_mass)
+        a_c = (self.f_ext + self._contacts_to_bodies(q)) * self.inv_mass
+        a_d = None
+        if w is not None:
+            q_d = self.dissipation.contact_force(d, self.overlap_rates(v), q)
+            a_d = self._contacts_to_bodies(q_d) * self.inv_mass
+        a_c, a_e = self.drive(t, a_c) if self.driven else (a_c, None)
+        return ChainState(v, a_c, a_d, None if e is None else a_e)
 
     def dissipated_work(self, w):
-        """W = sum_i m_i w_i, J, from the per-unit-mass work of a damped state."""
+        """W = sum_i m_i w_i, J, from the per-unit-mass work of a damped state
+        (the drives' work from theirs, the same way)."""
         return jnp.dot(self.mass, w)
 
     # ---- energy --------------------------------------------------------------
@@ -208,6 +268,13 @@ class ChainDynamics(eqx.Module):
         n = self.mass.shape[0] - 1
         below = F[1 : n + 1] if self.has_wall else jnp.concatenate([F[1:n], jnp.zeros(1)])
         return 0.5 * (F[:n] + below)
+
+
+def _state(y):
+    """(u, v, w, e) of a `ChainState` or of a pair (u, v) (w, e None)."""
+    if isinstance(y, ChainState):
+        return y
+    return (y[0], y[1], None, None)
 
 
 def dynamics(setup: Setup) -> ChainDynamics:

@@ -11,6 +11,7 @@ Names (SI units; SEGMENT is a segment's name):
     eta (`Viscoelastic`) or alpha (`HuntCrossley`),
     the parameters of the set-up's contact law as contact.FIELD (none for
     `Hertz`; contact.k and contact.n for `PowerLaw`),
+    the parameters of each drive as NAME.FIELD (NAME the drive's name),
     striker.mass, striker.velocity (alias: velocity), striker.E, striker.nu,
     striker.diameter (spherical strikers), wall.E, wall.nu,
     SEGMENT.mass, SEGMENT.diameter, SEGMENT.E, SEGMENT.nu, SEGMENT.density.
@@ -39,7 +40,7 @@ import numpy as np
 from .._checks import is_concrete, require_x64
 from ._fields import ParamSpec, param_specs
 from .contact import DISSIPATIONS, LAWS
-from .chain import Setup, Striker, Segment, check_chain_shapes, check_loads, contact_modules
+from .chain import Setup, Striker, Segment, check_chain_shapes, check_loads, check_striker, contact_modules, striker_is_driven
 from .materials import Material
 
 ALIASES = {"velocity": "striker.velocity"}
@@ -92,11 +93,17 @@ def entries(setup: Setup) -> dict[str, Entry]:
         field = "contact" if prefix else "dissipation"
         for f, spec in param_specs(type(module)).items():
             add(f"{prefix}{f}", spec, (field, f), setup.n_contacts if spec.shape == "contact" else None)
+    for i, d in enumerate(setup.drives):
+        for f, spec in param_specs(type(d)).items():
+            add(f"{d.name}.{f}", spec, ("drives", i, f))
     st = setup.striker
+    driven = striker_is_driven(setup)
     for f, spec in param_specs(Striker).items():
         flat = f == "diameter" and st.shape == "flat"
-        add(f"striker.{f}", spec, ("striker", f), present=getattr(st, f) is not None,
-            inactive="the striker is flat (shape='flat'), so it has no diameter" if flat else None)
+        reason = "the striker is flat (shape='flat'), so it has no diameter" if flat else None
+        if f == "velocity" and driven:
+            reason = "a drive prescribes the striker's motion"
+        add(f"striker.{f}", spec, ("striker", f), present=getattr(st, f) is not None, inactive=reason)
     for f, spec in param_specs(Material).items():
         add(f"striker.{f}", dataclasses.replace(spec, shape="scalar"), ("striker", "material", f),
             inactive="the striker's mass is given (striker.mass), so its density has no effect"
@@ -347,6 +354,7 @@ def validate(setup: Setup, *, batch_ndim: int = 0) -> None:
             raise
     check_chain_shapes(setup, batch_ndim)
     check_loads(setup, batch_ndim)
+    check_striker(setup)
     if batch_ndim == 0:
         leaves = jax.tree_util.tree_leaves(setup)
         if all(isinstance(x, jax.Array) and is_concrete(x) for x in leaves):

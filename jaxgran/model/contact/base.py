@@ -50,10 +50,11 @@ LAWS: dict[str, type] = {}
 """Contact laws by name (every named subclass of `AbstractContact`)."""
 
 
-def register(registry: dict, cls: type, what: str) -> None:
-    """Add `cls` to `registry` under its own `name` (set in its class body),
-    refusing a name another class holds. Called from `__init_subclass__`."""
-    name = cls.__dict__.get("name")
+def register(registry: dict, cls: type, what: str, key: str = "name") -> None:
+    """Add `cls` to `registry` under its own `key` attribute (set in its class
+    body; default `name`), refusing a name another class holds. Called from
+    `__init_subclass__`."""
+    name = cls.__dict__.get(key)
     if name is None:
         return
     if name in registry and registry[name] is not cls:

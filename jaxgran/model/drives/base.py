@@ -1,0 +1,76 @@
+"""The drive interface: what is prescribed in time.
+
+A drive acts on a chain through time: a force on some bodies, or a
+prescribed motion of one of them. `Setup(drives=...)` holds drive instances;
+their parameters are `jaxgran.model._fields.parameter` fields, so they are
+leaves of the set-up and entries of the parameter table (`NAME.FIELD`, NAME
+the drive's `name`, e.g. `piston.velocity`), sweepable, differentiable and
+fittable like any other.
+
+The equations of motion (`jaxgran.model.dynamics`) ask each drive, at the time
+t a force is evaluated, for the accelerations of bodies 0..N given those of
+the contact forces and the constant loads (`accelerations(t, a, inv_mass)`):
+a force F_i(t) on body i adds F_i(t) / m_i; a prescribed motion x_b(t) of
+body b replaces a_b with x_b''(t). Whatever a drive changes is its own work:
+the splittings carry it per body (`jaxgran.integrate.solvers`), so the energy
+balance H(t) + W_dissipated(t) - W_drive(t) = H(0) holds to the integrator's
+order with no extra code in a drive.
+
+To add a drive, subclass `AbstractDrive` with a `kind` (its name in scenario
+files, `[drive] kind = "KIND"`), declare its parameters, and implement
+`accelerations`, and `initial_velocities` and `check` where needed. Subclasses
+register themselves in `DRIVES`.
+"""
+
+from __future__ import annotations
+
+import abc
+from typing import ClassVar
+
+import equinox as eqx
+
+from ..contact.base import register
+
+DRIVES: dict[str, type] = {}
+"""Drives by kind (every subclass of `AbstractDrive` with a `kind`)."""
+
+
+class AbstractDrive(eqx.Module):
+    """Something prescribed in time that acts on the chain (module doc).
+
+    Class attribute `kind`: its name in scenario files.
+
+    Attributes:
+        label: its name in the parameter table (`NAME.FIELD`) and in messages
+            (static; None: the kind); `name` reads it. Two drives of one
+            set-up need two names.
+    """
+
+    label: str | None = eqx.field(static=True, kw_only=True, default=None)
+    kind: ClassVar[str | None] = None
+
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        register(DRIVES, cls, "drive", key="kind")
+
+    @property
+    def name(self) -> str:
+        return self.kind if self.label is None else self.label
+
+    @abc.abstractmethod
+    def accelerations(self, t, a, inv_mass):
+        """The accelerations of bodies 0..N at time t (s), m/s^2, given `a`,
+        those of the contact forces and constant loads (`inv_mass`: 1/m of
+        each body, 1/kg). Traceable."""
+
+    def initial_velocities(self, v0):
+        """The bodies' velocities at t = 0, m/s, given those without the drive."""
+        return v0
+
+    def moves_striker(self) -> bool:
+        """Whether the drive prescribes the striker's (body 0's) motion: its own
+        impact velocity then has no effect."""
+        return False
+
+    def check(self, setup) -> None:
+        """Refuse (ValueError) a set-up on which the drive cannot act."""
