@@ -39,12 +39,18 @@ def derivative_step_fraction(solver) -> float:
 
 def peak_force_estimate(setup: Setup, dyn: ChainDynamics | None = None):
     """Upper estimate of the largest contact force, N: the law's two-body
-    collision of the striker with bead 1 (reduced mass mu), plus the largest
-    static force."""
+    collision of the striker with bead 1 (reduced mass mu), or the largest of
+    the drives' equivalent impacts (`AbstractDrive.equivalent_impact`), plus
+    the largest static force."""
     dyn = ChainDynamics.from_setup(setup) if dyn is None else dyn
     m_s, m_1 = dyn.mass[0], dyn.mass[1]
     mu = m_s * m_1 / (m_s + m_1)
-    return dyn.law[0].peak_force(mu, setup.striker.velocity) + jnp.max(dyn.F0)
+    peak = dyn.law[0].peak_force(mu, setup.striker.velocity)
+    for d in setup.drives:
+        impact = d.equivalent_impact(dyn.mass)
+        if impact is not None:
+            peak = jnp.maximum(peak, dyn.law[0].peak_force(*impact))
+    return peak + jnp.max(dyn.F0)
 
 
 def contact_frequencies(setup: Setup, force=None):

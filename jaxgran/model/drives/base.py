@@ -67,6 +67,13 @@ class AbstractDrive(eqx.Module):
         """The bodies' velocities at t = 0, m/s, given those without the drive."""
         return v0
 
+    def equivalent_impact(self, masses):
+        """(reduced mass, kg; velocity, m/s) of the two-body impact on the
+        striker contact whose peak force bounds the drive's (the step choice
+        linearises the chain there; `masses` of bodies 0..N), or None for a
+        drive that adds no force of its own there."""
+        return None
+
     def moves_striker(self) -> bool:
         """Whether the drive prescribes the striker's (body 0's) motion: its own
         impact velocity then has no effect."""
