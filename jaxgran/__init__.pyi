@@ -19,6 +19,7 @@ from .model.contact import AbstractContact as AbstractContact, Hertz as Hertz, H
 from .model.contact import LinearDashpot as LinearDashpot, PowerLaw as PowerLaw, Viscoelastic as Viscoelastic
 from .model.contact import hertz_force as hertz_force, hertz_potential as hertz_potential
 from .model.contact import hertz_prefactor as hertz_prefactor
+from .model.drives import AbstractDrive as AbstractDrive, Piston as Piston
 from .model.dynamics import ChainDynamics as ChainDynamics, dynamics as dynamics
 from .model.materials import Material as Material
 from .model.params import validate as validate

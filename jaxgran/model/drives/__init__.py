@@ -1,5 +1,6 @@
 """Drives: forces and motions prescribed in time (`AbstractDrive`)."""
 
 from .base import DRIVES, AbstractDrive
+from .piston import Piston
 
-__all__ = ["DRIVES", "AbstractDrive"]
+__all__ = ["DRIVES", "AbstractDrive", "Piston"]

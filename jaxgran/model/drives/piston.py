@@ -1,0 +1,78 @@
+"""A piston: the striker's motion prescribed, at constant velocity after a
+smooth ramp from rest.
+
+The striker (body 0) becomes the piston's head: its mass and material set the
+striker contact, its motion is prescribed,
+
+    v_p(t) = V s(t / tau),   s(x) = 10 x^3 - 15 x^4 + 6 x^5   (0 <= x <= 1),
+    v_p(t) = V                                              (t >= tau),
+    x_p(t) = V tau S(t / tau),  S(x) = (5/2) x^4 - 3 x^5 + x^6,
+    x_p(t) = V (t - tau / 2)                                (t >= tau),
+
+s the quintic "smootherstep": the velocity rises from 0 to V with zero
+acceleration at both ends (s' = 30 x^2 (1 - x)^2), so the acceleration is
+continuous and the splittings keep their order through the ramp. The head
+starts at rest, touching bead 1 with zero overlap, so its own impact velocity
+has no effect (it must be 0). A piston pushing a granular chain at constant
+velocity makes a shock (E. B. Herbold and V. F. Nesterenko, Phys. Rev. E 75,
+021304 (2007)).
+
+Parameters (`piston.velocity`, `piston.ramp` in the parameter table): V in
+m/s (> 0, toward the wall), tau in s (> 0).
+"""
+
+from __future__ import annotations
+
+from typing import ClassVar
+
+import jax.numpy as jnp
+from jaxtyping import Array, Float
+
+from ..._checks import as_floats, check_positive
+from .._fields import parameter
+from .base import AbstractDrive
+
+
+class Piston(AbstractDrive):
+    """The striker moved at `velocity` after a smooth `ramp` from rest (module doc).
+
+    Attributes:
+        velocity: V, m/s, toward the wall.
+        ramp: tau, s: the time the piston takes to reach V.
+    """
+
+    velocity: Float[Array, ""] = parameter("m/s", check_positive, "piston velocity toward the wall")
+    ramp: Float[Array, ""] = parameter("s", check_positive, "time the piston takes from rest to its velocity")
+    kind: ClassVar[str] = "piston"
+
+    def __init__(self, velocity, ramp, *, label: str | None = None):
+        self.velocity = as_floats("Piston.velocity", velocity)
+        self.ramp = as_floats("Piston.ramp", ramp)
+        self.label = label
+
+    def _x(self, t):
+        return jnp.clip(t / self.ramp, 0.0, 1.0)
+
+    def motion(self, t):
+        """(x_p, v_p, a_p) at time t: the head's displacement (m), velocity
+        (m/s) and acceleration (m/s^2)."""
+        x = self._x(t)
+        V, tau = self.velocity, self.ramp
+        during = V * tau * x**4 * (2.5 - 3.0 * x + x**2)
+        position = jnp.where(t < tau, during, V * (t - 0.5 * tau))
+        speed = V * x**3 * (10.0 - 15.0 * x + 6.0 * x**2)
+        return position, speed, (V / tau) * 30.0 * x**2 * (1.0 - x) ** 2
+
+    def accelerations(self, t, a, inv_mass):
+        head = jnp.arange(a.shape[0]) == 0  # elementwise, so it fuses with the forces
+        return jnp.where(head, self.motion(t)[2], a)
+
+    def initial_velocities(self, v0):
+        return v0.at[0].set(0.0)
+
+    def moves_striker(self) -> bool:
+        return True
+
+    def equivalent_impact(self, masses):
+        # an infinitely heavy head at V on bead 1: the reduced mass is bead 1's
+        return masses[1], self.velocity
