@@ -42,7 +42,7 @@ def gradient_step_cost(repeats: int) -> dict:
     interleaved, every repeat kept, and the compiled peak memory of the
     one-start forward solve and gradient."""
     spec = design.protector_problem()
-    pb = spec.prepare()
+    pb = spec.problem()
     Z = jnp.asarray(pb.z0[:1])
     Zall = jnp.asarray(pb.z0)
     fns = {"forward solve": lambda: pb.values(Z), "gradient (reverse mode)": lambda: pb.values_and_grads(Z),
@@ -66,7 +66,7 @@ def protector_comparison() -> dict:
     spec.optimise(steps=1, starts=spec.options["starts"], progress_meter=jg.NoProgressMeter())  # compile the step
     r = spec.optimise(progress_meter=jg.NoProgressMeter())
     budget = r.n_solves
-    pb = spec.prepare()
+    pb = spec.problem()
     design.cma_es(pb, pb.z0.shape[0] * 2)  # compile the vmapped values
     design.tapered_scan(spec)  # compiles its batch
     taper = design.tapered_scan(spec)

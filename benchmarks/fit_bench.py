@@ -55,9 +55,12 @@ def _scipy_problem(setup, data, start):
     import importlib
 
     F = importlib.import_module("jaxgran.workflows.fit")
-    prob = F._prepare(setup, data, start, None, gauges=None, weights=None, noise=None, max_solves=50, t_end=None,
-                      t0=None, save_every=F.SAVE_EVERY, integrator=jg.integrate.solvers.DEFAULT_SOLVER, jac="auto")
-    spec = F._spec(prob, F._default_dt(prob))
+    prob = F._problem(setup, data, start, None, gauges=None, weights=None, noise=None, max_solves=50, t_end=None,
+                      t0=None, save_every=F.SAVE_EVERY, solver=jg.integrate.solvers.DEFAULT_SOLVER, mode="auto")
+    prep = jg.integrate.prepare.prepare(
+        prob.setup, params=prob.resolved, fields=("gauge",), lanes=F._step_lanes(prob), derivatives=True,
+        options=jg.RunOptions(t_end=prob.t_end, save_every=prob.save_every, energy_tol=None), mode=prob.mode)
+    spec = F._spec(prob, prep.cfg)
     args = F._args(prob, 0, -1)
     ts = jax.numpy.asarray(spec.cfg.save_times())
 

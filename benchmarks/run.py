@@ -288,7 +288,7 @@ class Bench:
         # accuracy on 8 lanes spread over the sweep, against a converged reference
         idx = np.unique(np.linspace(0, FF.size - 1, 8).round().astype(int))
         ref = jg.sweep(setup, {"magnetic_force": FF.ravel()[idx], "velocity": VV.ravel()[idx]}, [o], t_end,
-                       mode="zip", dt=jg.choose_dt(setup, solver="verlet"), save_every=t_end / 10,
+                       grid="zip", dt=jg.choose_dt(setup, solver="verlet"), save_every=t_end / 10,
                        progress_meter=jg.NoProgressMeter(), energy_tol=None, devices=[cpu()]).observables[o.name]
         sw = res["jaxgran sweep (pefrl)"]["value"].observables[o.name].ravel()[idx]
         errors = {"jaxgran sweep (pefrl)": np.max(np.abs(sw / ref - 1))}

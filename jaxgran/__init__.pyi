@@ -6,7 +6,9 @@ from .integrate.progress import AbstractProgressMeter as AbstractProgressMeter, 
 from .integrate.progress import NoProgressMeter as NoProgressMeter, TextProgressMeter as TextProgressMeter
 from .integrate.progress import TqdmProgressMeter as TqdmProgressMeter
 from .integrate.solution import FIELDS as FIELDS, Result as Result, Solution as Solution, SolverError as SolverError
-from .integrate.solve import simulate as simulate, solve_setup as solve_setup
+from .integrate.options import RunOptions as RunOptions
+from .integrate.simulate import simulate as simulate
+from .integrate.solve import solve_setup as solve_setup
 from .integrate.solvers import PEFRL as PEFRL, SymplecticSplitting as SymplecticSplitting, VelocityVerlet as VelocityVerlet
 from .integrate.stepping import choose_dt as choose_dt
 from .io.scenario import describe as describe

@@ -13,6 +13,15 @@ import jax
 import numpy as np
 
 
+class OptionError(ValueError):
+    """An argument or run option that cannot act; `option` is its name (the
+    command line names the flag that gave it instead)."""
+
+    def __init__(self, option: str, message: str):
+        super().__init__(message)
+        self.option = option
+
+
 def is_concrete(x) -> bool:
     """True when `x` holds a value we can inspect (not a tracer)."""
     return not isinstance(x, jax.core.Tracer)

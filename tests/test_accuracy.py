@@ -137,8 +137,8 @@ def test_accuracy_with_dt_or_an_adaptive_solver_is_refused_before_any_work():
         jg.find_threshold(s, dt=1e-7, accuracy=1e-4, t_end=T)
 
 
-def _reference(setup, axes, obs, mode="product"):
-    return jg.sweep(setup, axes, obs, T, mode=mode, dt=jg.choose_dt(setup) / 4, progress_meter=jg.NoProgressMeter()).observables
+def _reference(setup, axes, obs, grid="product"):
+    return jg.sweep(setup, axes, obs, T, grid=mode, dt=jg.choose_dt(setup) / 4, progress_meter=jg.NoProgressMeter()).observables
 
 
 @pytest.mark.slow  # three compiles (reference, pilot, sweep): ~12 s on 2 cores
@@ -215,7 +215,7 @@ def test_threshold_with_accuracy_is_within_accuracy_over_the_slope():
 
 @pytest.mark.parametrize("argv, message", [
     (["sweep", "--preset", "fig2", "--axis", "magnetic_force=0:5:4", "--accuracy", "1e-4", "--dt", "1e-7"],
-     "--dt and --accuracy: give one"),
+     "--dt: give dt= or accuracy=, not both"),
     (["sweep", "--preset", "fig2", "--axis", "magnetic_force=0:5:4", "--accuracy", "-1"], "--accuracy"),
     (["simulate", "--preset", "fig2", "--accuracy", "nan"], "--accuracy"),
     (["fit", "--preset", "fig2", "--data", "x.csv", "--param", "ptfe.E=1e9:2e9", "--accuracy", "0"], "--accuracy"),

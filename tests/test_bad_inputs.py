@@ -227,11 +227,14 @@ def test_whitespace_inside_a_parameter_name_is_ignored():
     assert jg.model.params.resolve(s, " steel.mass [3] ").name == "steel.mass[3]"
 
 
-def test_memory_budget_is_the_former_name_of_chunk_memory():
+def test_a_keyword_that_is_no_option_is_refused_naming_it():
+    """memory_budget, chunk_memory's name before 0.1.0, is gone: it is refused by
+    name (not swallowed), as is any keyword that is no run option."""
     s = jg.presets.fig2()
-    with pytest.warns(DeprecationWarning, match="chunk_memory"), \
-            pytest.raises(ValueError, match="chunk_memory must be a positive number of bytes"):
-        jg.sweep(s, {"magnetic_force": [1.0]}, ["reflected_fraction"], 6.2e-4, memory_budget=float("nan"))
+    with pytest.raises(TypeError, match=r"unknown run option\(s\) \['memory_budget'\]"):
+        jg.sweep(s, {"magnetic_force": [1.0]}, ["reflected_fraction"], 6.2e-4, memory_budget=1e9)
+    with pytest.raises(ValueError, match="chunk_memory must be a positive number of bytes"):
+        jg.sweep(s, {"magnetic_force": [1.0]}, ["reflected_fraction"], 6.2e-4, chunk_memory=float("nan"))
 
 
 @pytest.mark.parametrize("argv, flag", [

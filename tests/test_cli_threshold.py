@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 import jaxgran as jg
-from jaxgran.cli import commands as cli
+from jaxgran import cli
 from jaxgran.model import params
 from jaxgran.workflows import refine as refine_mod
 from jaxgran.workflows import threshold as threshold_mod
@@ -26,7 +26,7 @@ FAST = ("--level", str(LEVEL), "--tol", str(TOL), "--n-coarse", str(N_COARSE), "
 #: The curve's options: 2 velocities x 3 coarse lanes = the 6 lanes of one velocity's coarse pass.
 CURVE = ("--level", str(LEVEL), "--tol", str(TOL), "--n-coarse", "3", "--dt", str(DT), "--bracket", "0:2")
 
-#: The one-velocity line: value, derivative and solves (see cli.THRESHOLD_EPILOG).
+#: The one-velocity line: value, derivative and solves (see cli.threshold.THRESHOLD_EPILOG).
 LINE = re.compile(r"^threshold (?P<param>\S+) = (?P<value>\S+) (?P<unit>\S+)  d\((?P<obs>\S+)\)/d\((?P=param)\) = "
                   r"(?P<derivative>\S+) (?P<dunit>\S+)  solves (?P<solves>\d+)  level (?P<level>\S+)"
                   r"  velocity (?P<velocity>\S+) m/s$")
@@ -202,8 +202,8 @@ def test_comma_list_is_the_repeated_flag(capsys, tmp_path, curve_run):
 
 
 def test_scenario_run_table_is_honoured(monkeypatch, tmp_path, capsys):
-    """dt and save_every of the [run] table reach the search (flags override);
-    a solver the search cannot run is said, not silently dropped."""
+    """dt, save_every and the solver of the [run] table reach the search (flags
+    override); its t_end, a simulation's length, does not."""
     calls = []
 
     class Stop(Exception):
@@ -223,16 +223,17 @@ def test_scenario_run_table_is_honoured(monkeypatch, tmp_path, capsys):
     toml.write_text(text)
     with pytest.raises(Stop):
         cli.main(["threshold", str(toml)])
-    assert calls[-1]["save_every"] == 2e-6 and calls[-1]["dt"] == 5e-8
-    assert calls[-1]["t_end"] == 6.5e-4  # the [run] t_end is a simulation's length, not the search's
-    assert "solver = 'verlet' is not used" in capsys.readouterr().err
+    opts = calls[-1]["options"]
+    assert opts.save_every == 2e-6 and opts.dt == 5e-8 and opts.solver == "verlet"
+    assert opts.t_end == 6.5e-4  # the [run] t_end is a simulation's length, not the search's
     with pytest.raises(Stop):
         cli.main(["threshold", str(toml), "--save-every", "1e-6", "--dt", "4e-8", "--t-end", "7e-4"])
-    assert calls[-1]["save_every"] == 1e-6 and calls[-1]["dt"] == 4e-8 and calls[-1]["t_end"] == 7e-4
+    opts = calls[-1]["options"]
+    assert opts.save_every == 1e-6 and opts.dt == 4e-8 and opts.t_end == 7e-4
 
 
 @pytest.mark.parametrize("args,flag,words", [
-    (("--bracket", "5:1"), "--bracket", "LO < HI"),
+    (("--bracket", "5:1"), "--bracket", "lo < hi"),
     (("--bracket", "1"), "--bracket", "expected LO:HI"),
     (("--bracket", "a:b"), "--bracket", "expected LO:HI"),
     (("--bracket", "0:inf"), "--bracket", "finite"),
@@ -248,12 +249,12 @@ def test_scenario_run_table_is_honoured(monkeypatch, tmp_path, capsys):
     (("--velocity", "0.3,0.3", "--level", "0.3"), "--velocity", "more than once"),
     (("--velocity", "0.3", "--velocity", "0.44"), "--level", "one level for all velocities"),
     (("--param", "velocity", "--velocity", "1"), "--velocity", "is the velocity"),
-    (("--param", "velocity"), "--bracket", "the default bracket 0:5 does not suit --param velocity"),
+    (("--param", "velocity"), "--bracket", "bracket (0, 5): striker.velocity = 0 cannot be searched"),
     (("--param", "velocity", "--bracket", "0:2"), "--bracket", "striker.velocity must be > 0"),
     (("--observable", "nope"), "--observable", "unknown observable 'nope'"),
     (("--t-end", "5e-4"), "--t-end", "reads the run up to t = 0.0006 s"),
     (("--t-end", "-1"), "--t-end", "must be > 0"),
-    (("--save-every", "1e-3"), "--save-every", "exceeds"),
+    (("--save-every", "1e-3"), "--save-every", "must be <= t_end"),
     (("--dt", "0"), "--dt", "must be > 0"),
     (("--tol", "0"), "--tol", "> 0"),
     (("--n-coarse", "1"), "--n-coarse", ">= 2"),
@@ -285,13 +286,15 @@ def test_out_and_set_up_refusals(monkeypatch, capsys, tmp_path):
 
 def test_help_states_the_library_defaults(capsys):
     """The defaults written in --help (which must not import jax to be
-    printed) are find_threshold's."""
+    printed) are find_threshold's (its signature's, and its run options',
+    T_END and SAVE_EVERY)."""
     import inspect
 
     with pytest.raises(SystemExit):
         cli.main(["threshold", "--help"])
     text = " ".join(capsys.readouterr().out.split())
     d = {k: v.default for k, v in inspect.signature(jg.find_threshold).parameters.items()}
+    d |= {"t_end": threshold_mod.T_END, "save_every": threshold_mod.SAVE_EVERY}
 
     def stated(flag):
         return re.search(rf"{flag} \S+ [^(]*\(default:? (?:\[run\] or )?([^)]+)\)", text)[1]
@@ -306,7 +309,7 @@ def test_help_states_the_library_defaults(capsys):
 @pytest.mark.parametrize("num,den,want", [("1", "N", "1/N"), ("N", "N", "1"), ("1", "m/s", "1/(m/s)"),
                                           ("s", "N s/m", "s/(N s/m)"), ("N", "1", "N"), ("1", "1", "1")])
 def test_derivative_units(num, den, want):
-    assert cli._per_unit(num, den) == want
+    assert cli.threshold._per_unit(num, den) == want
 
 
 def test_switching_curve_figure_marks_missing_thresholds(tmp_path):

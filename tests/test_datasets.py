@@ -37,11 +37,11 @@ def test_sweep_as_dataset(grid):
 ])
 def test_netcdf_round_trip_is_exact(tmp_path, grid, axes, mode):
     res = grid if mode == "product" and "velocity" in axes else jg.sweep(
-        jg.presets.fig2(), axes, ["peak_gauge_ptfe4", "energy_error"], T, mode=mode, progress_meter=jg.NoProgressMeter())
+        jg.presets.fig2(), axes, ["peak_gauge_ptfe4", "energy_error"], T, grid=mode, progress_meter=jg.NoProgressMeter())
     path = tmp_path / "s.nc"
     res.save(path)
     back = jg.load_sweep(path)
-    assert back.axes == res.axes and back.mode == res.mode and back.units == res.units
+    assert back.axes == res.axes and back.grid == res.grid and back.units == res.units
     assert back.metadata == res.metadata and back.timings == res.timings
     for a in res.axes:
         assert np.asarray(back.coords[a]).tobytes() == np.asarray(res.coords[a]).tobytes()

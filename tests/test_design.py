@@ -36,7 +36,7 @@ def test_protector_improves_on_the_uniform_start_and_cma_runs_on_the_same_budget
     assert lo < 0 < hi and abs(start["best"] - r.initial) < 1e-3 * r.initial
     with pytest.raises(ValueError, match="taper ratios must lie"):
         design.tapered_scan(spec, [hi + 0.01])
-    c = design.cma_es(spec.prepare(), r.n_solves)
+    c = design.cma_es(spec.problem(), r.n_solves)
     assert c["n_solves"] == r.n_solves
     assert np.isfinite(c["best"])
 

@@ -230,7 +230,7 @@ def saved(tmp_path_factory, fig2_run):
     units["reflected_fraction"] = jg.observe.observables.REGISTRY["reflected_fraction"].unit
     F, v = np.array([0.0, 1.0, 2.38]), np.array([0.3, 0.44])
     res = SweepResult(axes=("magnetic_force", "velocity"), coords={"magnetic_force": F, "velocity": v},
-                      mode="product", observables={"reflected_fraction": 0.1 + 0.2 * F[:, None] - 0.2 * v[None, :]},
+                      grid="product", observables={"reflected_fraction": 0.1 + 0.2 * F[:, None] - 0.2 * v[None, :]},
                       result=np.zeros((3, 2), dtype=int), units=units, timings={}, metadata={})
     res.save(d / "sweep.npz")
     save_solution(d / "run.npz", fig2_run)

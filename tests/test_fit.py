@@ -133,7 +133,7 @@ def test_wrong_inputs_are_refused_before_any_simulation(tmp_path):
     refused("give weights .* or noise .*, not both", data, ["velocity"], weights=1.0, noise=0.05)
     refused(r"noise\['steel:8'\] must be > 0", data, ["velocity"], noise={"steel:8": -1.0, "ptfe:4": 1.0})
     refused("max_solves must be a positive integer", data, ["velocity"], max_solves=0)
-    refused("jac must be", data, ["velocity"], jac="central")
+    refused("mode must be", data, ["velocity"], mode="central")
     refused("the data end .* before the impact", data, {"t0": 2e-4, "velocity": 0.44}, {"t0": (1.5e-4, 3e-4)})
     with pytest.raises(ValueError, match="gauge 'steel:8': SEGMENT:K counts from the interface"):
         jg.fit(jg.Setup(jg.presets._alumina_striker(), [jg.presets._steel(9)], jg.Wall(materials.ss316())),
@@ -243,8 +243,8 @@ def test_identifiability_warning_and_reverse_mode():
     assert abs(res.estimates["velocity"] - 0.44) < 3 * res.stderr["velocity"]
 
     fwd = jg.fit(setup, data, {"ptfe.E": 1.2e9, "velocity": 0.5}, max_solves=20)
-    bwd = jg.fit(setup, data, {"ptfe.E": 1.2e9, "velocity": 0.5}, max_solves=20, jac="bwd")
-    assert bwd.jac == "bwd" and bwd.n_solves == fwd.n_solves
+    bwd = jg.fit(setup, data, {"ptfe.E": 1.2e9, "velocity": 0.5}, max_solves=20, mode="reverse")
+    assert bwd.mode == "reverse" and bwd.n_solves == fwd.n_solves
     for n in fwd.names:
         assert math.isclose(bwd.estimates[n], fwd.estimates[n], rel_tol=1e-8)
         assert math.isclose(bwd.stderr[n], fwd.stderr[n], rel_tol=1e-6)

@@ -15,7 +15,7 @@ T_END = 4e-4  # past the interface: gaps have opened and closed
 
 def reflected_fraction(force, adjoint="reverse"):
     setup = eqx.tree_at(lambda s: s.magnetic_force, jg.presets.fig2(), force)
-    sol = jg.simulate(setup, T_END, save_every=2e-5, dt=DT, fields=("segment_energy",), adjoint=adjoint)
+    sol = jg.simulate(setup, T_END, save_every=2e-5, dt=DT, fields=("segment_energy",), mode=adjoint)
     return sol.energy_fraction("near")[-1]
 
 

@@ -8,9 +8,10 @@ import numpy as np
 import pytest
 
 import jaxgran as jg
-from jaxgran.cli import commands as cli
+from jaxgran import cli
 from jaxgran.integrate import estimate
 from jaxgran.io import results, scenario
+from jaxgran.workflows import checkpoint as checkpoint_mod
 from jaxgran.workflows import sweep as sweeps
 from jaxgran.integrate.solve import make_config
 
@@ -84,7 +85,7 @@ def test_t_end_one_second_prints_an_estimate_first(monkeypatch, tmp_path, capsys
     def no_run(*a, **k):
         raise Stop
 
-    monkeypatch.setattr(jg.integrate.solve, "simulate", no_run)
+    monkeypatch.setattr(jg.integrate.simulate, "simulate", no_run)
     with pytest.raises(Stop):
         cli.main(["simulate", path, "--out", str(tmp_path / "r.npz")])
     err = capsys.readouterr().err
@@ -158,18 +159,18 @@ def test_a_failed_sweep_write_is_recovered_and_the_chunks_kept(monkeypatch, tmp_
         return real(self, p)
 
     monkeypatch.setattr(sweeps.SweepResult, "_write", flaky)
-    ckpt = sweeps.default_checkpoint(out)
+    ckpt = checkpoint_mod.default_checkpoint(out)
     with pytest.raises(SystemExit) as e:
         cli.main(["sweep", path, "--axis", "striker.velocity=0.2,0.4", "--out", str(out), "--quiet"])
     msg = str(e.value)
     assert msg.startswith(f"error: cannot write {out} (No space left on device); the results are in {calls[1]}")
     assert f"the finished chunks are kept in {ckpt}: rerun the same command with --resume" in msg
     res = sweeps.load_sweep(calls[1])
-    assert res.shape == (2,) and sweeps.checkpoint_chunks(ckpt) >= 1
+    assert res.shape == (2,) and checkpoint_mod.checkpoint_chunks(ckpt) >= 1
     # the resume rebuilds the result from the chunks and then removes them
     monkeypatch.setattr(sweeps.SweepResult, "_write", real)
     assert cli.main(["sweep", path, "--axis", "striker.velocity=0.2,0.4", "--out", str(out), "--quiet",
                      "--resume"]) == 0
     np.testing.assert_array_equal(sweeps.load_sweep(out).observables["reflected_fraction"],
                                   res.observables["reflected_fraction"])
-    assert sweeps.checkpoint_chunks(ckpt) == 0
+    assert checkpoint_mod.checkpoint_chunks(ckpt) == 0

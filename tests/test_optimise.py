@@ -9,13 +9,13 @@ import numpy as np
 import pytest
 
 import jaxgran as jg
-from jaxgran.cli import commands as cli
+from jaxgran import cli
 from jaxgran.observe import objectives
 from jaxgran.model import presets
 from jaxgran.io import scenario
 from jaxgran.model.chain import reversed_chain
 from jaxgran.observe.objectives import Objective
-from jaxgran.workflows.optimise import TotalMass, optimise, prepare
+from jaxgran.workflows.optimise import TotalMass, design_problem, optimise
 
 M = presets.STEEL_BEAD_MASS
 
@@ -65,7 +65,7 @@ def test_reversed_chain_keeps_the_striker_and_wall_contacts_and_reverses_the_res
 
 def test_reparametrisation_keeps_bounds_and_the_total_mass_for_any_z():
     s = small_protector()
-    pb = prepare(s, "peak_wall_force", list(PROTECTOR_BOUNDS), PROTECTOR_BOUNDS, constraints=[TotalMass("protector")],
+    pb = design_problem(s, "peak_wall_force", list(PROTECTOR_BOUNDS), PROTECTOR_BOUNDS, constraints=[TotalMass("protector")],
                  t_end=2e-4)
     total = 4 * M
     rng = np.random.default_rng(1)
@@ -82,7 +82,7 @@ def test_the_shift_of_a_fixed_total_has_the_implicit_function_derivative():
     # the map z -> masses keeps sum = M, so its Jacobian's columns each sum to 0,
     # and it matches central differences
     s = small_protector()
-    pb = prepare(s, "peak_wall_force", ["protector.mass"], {"protector.mass": (0.2 * M, 3 * M)},
+    pb = design_problem(s, "peak_wall_force", ["protector.mass"], {"protector.mass": (0.2 * M, 3 * M)},
                  constraints=[TotalMass("protector")], t_end=2e-4)
     z = np.array([0.3, -1.2, 2.0, 0.5])
     J = np.asarray(jax.jacfwd(lambda zz: pb.reparam.params(zz)["protector.mass"])(jnp.asarray(z)))
@@ -97,7 +97,7 @@ def test_the_shift_of_a_fixed_total_has_the_implicit_function_derivative():
 
 def test_start_zero_is_the_setup_itself():
     s = presets.fig2()
-    pb = prepare(s, "reflected_fraction", ["magnetic_force"], {"magnetic_force": (0.0, 5.0)})
+    pb = design_problem(s, "reflected_fraction", ["magnetic_force"], {"magnetic_force": (0.0, 5.0)})
     assert abs(pb.params(pb.z0[0])["magnetic_force"] - 2.38) < 1e-12
 
 
@@ -105,7 +105,7 @@ def test_start_zero_is_the_setup_itself():
 
 
 def _check_gradient(setup, objective, names, bounds, t_end, z=None, rtol=2e-3):
-    pb = prepare(setup, objective, names, bounds, t_end=t_end, mode="forward")
+    pb = design_problem(setup, objective, names, bounds, t_end=t_end, mode="forward")
     z = pb.z0 if z is None else np.atleast_2d(z)
     f, g, code = pb.values_and_grads(z)
     assert code[0] == 0
@@ -157,7 +157,7 @@ def test_peak_wall_force_is_the_smooth_maximum_of_the_simulated_wall_force():
     # an independent evaluation from simulate's saved contact forces
     s = small_protector()
     T = 0.05
-    pb = prepare(s, objectives.PeakWallForce(T), ["velocity"], {"velocity": (0.1, 1.0)}, t_end=2e-4)
+    pb = design_problem(s, objectives.PeakWallForce(T), ["velocity"], {"velocity": (0.1, 1.0)}, t_end=2e-4)
     f, _ = pb.values(pb.z0)
     sol = jg.simulate(s, 2e-4, save_every=1e-6, dt=pb.cfg.dt)
     F = np.asarray(sol.contact_force[:, -1])
@@ -185,7 +185,7 @@ def test_protector_improves_within_bounds_at_a_fixed_total_mass():
         assert np.all(hist >= lo) and np.all(hist <= hi)
     assert np.max(np.abs(r.history["params"]["protector.mass"].sum(axis=-1) - total)) <= 1e-12 * total
     # the reported best is what the set-up it returns gives
-    pb = prepare(r.setup, "peak_wall_force", ["velocity"], {"velocity": (0.1, 1.0)}, t_end=2.5e-4, dt=r.dt)
+    pb = design_problem(r.setup, "peak_wall_force", ["velocity"], {"velocity": (0.1, 1.0)}, t_end=2.5e-4, dt=r.dt)
     assert abs(pb.values(pb.z0)[0][0] - r.objective) < 1e-9 * r.objective
 
 
@@ -259,7 +259,7 @@ def test_a_large_optimisation_prints_its_estimate_first(capsys):
     before any solve and names each factor."""
     from jaxgran.workflows.optimise import _check_size
 
-    pb = prepare(presets.fig2(), "reflected_fraction", ["magnetic_force"], {"magnetic_force": (0.0, 5.0)})
+    pb = design_problem(presets.fig2(), "reflected_fraction", ["magnetic_force"], {"magnetic_force": (0.0, 5.0)})
     _check_size(pb, 3, 1, None)
     assert capsys.readouterr().err == ""
     _check_size(pb, 100_000, 4, None)
@@ -272,7 +272,7 @@ def test_a_large_optimisation_prints_its_estimate_first(capsys):
 
 def test_total_mass_out_of_reach_of_the_bounds_is_refused():
     with pytest.raises(ValueError, match="strictly between"):
-        prepare(small_protector(), "peak_wall_force", ["protector.mass"], {"protector.mass": (0.5 * M, 2 * M)},
+        design_problem(small_protector(), "peak_wall_force", ["protector.mass"], {"protector.mass": (0.5 * M, 2 * M)},
                 constraints=[TotalMass("protector", 10 * M)], t_end=2e-4)
 
 
@@ -280,7 +280,7 @@ def test_wall_objective_without_a_wall_is_refused():
     s = presets.protector(3, 3)
     free = jg.Setup(s.striker, s.segments, None, interface=1)
     with pytest.raises(ValueError, match="no wall"):
-        prepare(free, "peak_wall_force", ["velocity"], {"velocity": (0.1, 1.0)}, t_end=2e-4)
+        design_problem(free, "peak_wall_force", ["velocity"], {"velocity": (0.1, 1.0)}, t_end=2e-4)
 
 
 # ---- the command line --------------------------------------------------------------------

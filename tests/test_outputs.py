@@ -57,13 +57,13 @@ def run():
 
 def _no_work(monkeypatch):
     """Make the simulation and the sweep raise if they are ever called."""
-    import jaxgran.integrate.solve
+    import jaxgran.integrate.simulate
     import jaxgran.workflows.sweep
 
     def ran(*args, **kwargs):
         raise AssertionError("the work started before --out was checked")
 
-    monkeypatch.setattr(jaxgran.integrate.solve, "simulate", ran)
+    monkeypatch.setattr(jaxgran.integrate.simulate, "simulate", ran)
     monkeypatch.setattr(jaxgran.workflows.sweep, "sweep", ran)
 
 
@@ -121,10 +121,10 @@ try:  # the directory really is read-only for this process
     sys.exit(0)
 except PermissionError:
     pass
-import jaxgran, jaxgran.integrate.solve, jaxgran.workflows.sweep
+import jaxgran, jaxgran.integrate.simulate, jaxgran.workflows.sweep
 def ran(*args, **kwargs):
     raise AssertionError("the work started before --out was checked")
-jaxgran.integrate.solve.simulate = jaxgran.workflows.sweep.sweep = ran
+jaxgran.integrate.simulate.simulate = jaxgran.workflows.sweep.sweep = ran
 from jaxgran.cli import main
 out = {"binding": True, "file": jaxgran.__file__, "access": os.access(ro, os.W_OK)}
 for argv in json.loads(sys.argv[2]):
@@ -352,7 +352,7 @@ def _assert_clear(path, match):
     ("axes", None, "attribute 'axes' is missing"),
     ("observables", '["nope"]', "nope"),
     ("units", "[1]", "entry 'units' should be an object"),
-    ("mode", "sideways", "entry 'mode' should be 'product' or 'zip'"),
+    ("grid", "sideways", "entry 'grid' should be 'product' or 'zip'"),
     ("metadata", 5, "attribute 'metadata' is not valid JSON"),
 ])
 def test_load_sweep_on_damaged_metadata_is_a_clear_error(tmp_path, grid_nc, attr, value, match):
@@ -378,8 +378,8 @@ def test_load_sweep_on_a_foreign_or_broken_netcdf_is_a_clear_error(tmp_path, gri
     import xarray as xr
 
     back = jg.load_sweep(grid_nc)
-    assert (back.axes, back.mode, back.units, back.timings, back.metadata) == (
-        grid.axes, grid.mode, grid.units, grid.timings, grid.metadata)
+    assert (back.axes, back.grid, back.units, back.timings, back.metadata) == (
+        grid.axes, grid.grid, grid.units, grid.timings, grid.metadata)
     assert all(back.observables[k].tobytes() == v.tobytes() for k, v in grid.observables.items())
     assert back.result.tobytes() == grid.result.tobytes()
 

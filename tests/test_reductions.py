@@ -49,7 +49,7 @@ def both():
     """A lane without and one with damping (eta, as in tests/test_dissipation.py),
     both on the damped path, in the loop and on frames."""
     kw = {"axes": {"eta": [0.0, 3e6], "velocity": [0.3, 0.44]}, "observables": REDUCIBLE + EXTRA, "t_end": T_END,
-          "mode": "zip", "dt": DT, "progress": False}
+          "grid": "zip", "dt": DT, "progress": False}
     return jg.sweep(damped_fig2(), **kw), jg.sweep(damped_fig2(), in_loop=False, **kw)
 
 

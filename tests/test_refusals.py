@@ -33,7 +33,7 @@ fit_mod = importlib.import_module("jaxgran.workflows.fit")
 optimise_mod = importlib.import_module("jaxgran.workflows.optimise")
 refine_mod = importlib.import_module("jaxgran.workflows.refine")
 reproduce_mod = importlib.import_module("jaxgran.paper.reproduce")
-solve_mod = importlib.import_module("jaxgran.integrate.solve")
+solve_mod = importlib.import_module("jaxgran.integrate.simulate")
 
 
 class Stop(Exception):
@@ -145,7 +145,7 @@ def test_simulate_uses_the_run_table_and_flags_override_it(monkeypatch, tmp_path
     calls = []
 
     def spy(setup, **kwargs):
-        calls.append(kwargs)
+        calls.append({k: getattr(kwargs["options"], k) for k in RUN})
         raise Stop
 
     monkeypatch.setattr(solve_mod, "simulate", spy)
@@ -160,7 +160,7 @@ def test_simulate_uses_the_run_table_and_flags_override_it(monkeypatch, tmp_path
 
 
 def test_optimise_takes_the_run_table_and_t_end_flag_overrides_it(monkeypatch, tmp_path):
-    """(optimise has no --dt or --save-every flags; tests/test_cli_threshold.py covers threshold.)"""
+    """(tests/test_cli_threshold.py covers threshold.)"""
     calls = []
 
     def spy(*args, **kwargs):
@@ -173,12 +173,12 @@ def test_optimise_takes_the_run_table_and_t_end_flag_overrides_it(monkeypatch, t
             "--steps", "1", "--quiet", "--out", str(tmp_path / "o.json")]
     with pytest.raises(Stop):
         main(args)
-    got = {k: calls[-1][k] for k in ("t_end", "save_every", "solver", "dt")}
+    got = {k: getattr(calls[-1]["options"], k) for k in ("t_end", "save_every", "solver", "dt")}
     assert got == {"t_end": 3e-4, "save_every": 2e-6, "solver": "verlet", "dt": 5e-8}
     with pytest.raises(Stop):
-        main([*args, "--t-end", "4e-4"])
-    got = {k: calls[-1][k] for k in ("t_end", "save_every", "solver", "dt")}
-    assert got == {"t_end": 4e-4, "save_every": 2e-6, "solver": "verlet", "dt": 5e-8}
+        main([*args, "--t-end", "4e-4", "--dt", "4e-8"])
+    got = {k: getattr(calls[-1]["options"], k) for k in ("t_end", "save_every", "solver", "dt")}
+    assert got == {"t_end": 4e-4, "save_every": 2e-6, "solver": "verlet", "dt": 4e-8}
 
 
 def test_fit_takes_a_scenario_files_run_table_and_the_flags_override_it(monkeypatch, tmp_path):
@@ -195,20 +195,19 @@ def test_fit_takes_a_scenario_files_run_table_and_the_flags_override_it(monkeypa
     jg.io.traces.write_traces(csv, _traces())
     toml = _toml(tmp_path, {"t_end": 9e-5, "save_every": 2e-6, "solver": "verlet", "dt": 5e-8})
     args = ["fit", str(toml), "--data", str(csv), "--param", "velocity=0.3:0.6", "--out", str(tmp_path / "f.json")]
-    pick = lambda: {k: calls[-1].get(k) for k in ("t_end", "save_every", "integrator", "dt")}  # noqa: E731
+    pick = lambda: {k: getattr(calls[-1]["options"], k) for k in ("t_end", "save_every", "solver", "dt")}  # noqa: E731
     with pytest.raises(Stop):
         main(args)
-    assert pick() == {"t_end": 9e-5, "save_every": 2e-6, "integrator": "verlet", "dt": 5e-8}
+    assert pick() == {"t_end": 9e-5, "save_every": 2e-6, "solver": "verlet", "dt": 5e-8}
     with pytest.raises(Stop):
         main([*args, "--t-end", "8e-5", "--save-every", "1e-6"])
-    assert pick() == {"t_end": 8e-5, "save_every": 1e-6, "integrator": "verlet", "dt": 5e-8}
+    assert pick() == {"t_end": 8e-5, "save_every": 1e-6, "solver": "verlet", "dt": 5e-8}
     with pytest.raises(Stop):
         main([*args, "--accuracy", "1e-3"])  # accuracy chooses the step: the table's dt yields
-    assert pick()["dt"] is None and calls[-1]["accuracy"] is not None
+    assert pick()["dt"] is None and calls[-1]["options"].accuracy is not None
     with pytest.raises(Stop):  # a preset: the data decide t_end, the default save interval stays
         main(["fit", "--preset", "fig2", *args[2:]])
-    assert {k: calls[-1].get(k) for k in ("t_end", "save_every", "dt")} == {"t_end": None, "save_every": None,
-                                                                          "dt": None}
+    assert {k: pick()[k] for k in ("t_end", "save_every", "dt")} == {"t_end": None, "save_every": None, "dt": None}
 
 
 # ---- 11: dt = 1e-15 is refused by sweep at once ----------------------------------------------
@@ -254,10 +253,10 @@ def test_a_large_sweep_prints_its_estimate_before_compiling(monkeypatch, tmp_pat
     assert list(tmp_path.iterdir()) == []  # no file, and the empty checkpoint removed
 
 
-# ---- 36: --memory-budget / --chunk-memory nan -------------------------------------------------
+# ---- 36: --chunk-memory nan -------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("flag", ["--memory-budget", "--chunk-memory"])
+@pytest.mark.parametrize("flag", ["--chunk-memory"])
 @pytest.mark.parametrize("value", ["nan", "inf", "0", "-1"])
 def test_sweep_cli_refuses_a_bad_chunk_memory_naming_the_flag(tmp_path, no_chunks, flag, value):
     out = tmp_path / "s.nc"
@@ -267,7 +266,7 @@ def test_sweep_cli_refuses_a_bad_chunk_memory_naming_the_flag(tmp_path, no_chunk
     assert list(tmp_path.iterdir()) == []
 
 
-def test_sweep_cli_memory_budget_is_the_former_name_of_chunk_memory(monkeypatch, tmp_path):
+def test_sweep_cli_passes_chunk_memory_and_the_former_flag_is_gone(monkeypatch, tmp_path, capsys):
     calls = []
 
     @functools.wraps(sweeps.sweep)
@@ -277,12 +276,13 @@ def test_sweep_cli_memory_budget_is_the_former_name_of_chunk_memory(monkeypatch,
 
     monkeypatch.setattr(sweeps, "sweep", spy)
     out = tmp_path / "s.nc"
-    for extra, expect in ((("--memory-budget", "1e8"), 1e8), (("--chunk-memory", "5e7"), 5e7), ((), 2e9)):
+    for extra, expect in ((("--chunk-memory", "5e7"), 5e7), ((), 2e9)):
         with pytest.raises(Stop):
             main(_sweep_args(*extra, out=out))
         assert calls[-1]["chunk_memory"] == expect, extra
-    with pytest.raises(SystemExit, match="--chunk-memory and --memory-budget: give one"):
-        main(_sweep_args("--chunk-memory", "1e8", "--memory-budget", "1e8", out=out))
+    with pytest.raises(SystemExit):  # --memory-budget, its name before 0.1.0: argparse's usage error
+        main(_sweep_args("--memory-budget", "1e8", out=out))
+    assert "unrecognized arguments: --memory-budget" in capsys.readouterr().err
 
 
 # ---- 41: find_threshold(level=nan) -------------------------------------------------------------
@@ -439,7 +439,7 @@ def _drain_until_closed(fd) -> str:
 
 @pytest.mark.slow  # two processes of ~5 s
 def test_simulate_bar_in_a_real_process_on_a_terminal(tmp_path):
-    code = ("import sys; import jaxgran.integrate.solve as s; s.LARGE_SECONDS = -1.0; "
+    code = ("import sys; import jaxgran.integrate.simulate as s; s.LARGE_SECONDS = -1.0; "
             "from jaxgran.cli import main; sys.exit(main())")
     args = ["-c", code, "simulate", "--preset", "fig2", "--t-end", str(T), "--out", str(tmp_path / "run.npz")]
     status, shown = _on_terminal(args, tmp_path)

@@ -229,7 +229,7 @@ def test_incident_pulse_picks_the_first_pulse():
 def test_plotting_is_lazy_and_leaves_the_backend_alone():
     """matplotlib is imported only to draw, and never through pyplot: the
     user's backend (a notebook's inline one) is left as it is."""
-    code = ("import sys, os, jaxgran, jaxgran.paper.reproduce, jaxgran.cli.commands; "
+    code = ("import sys, os, jaxgran, jaxgran.paper.reproduce, jaxgran.cli; "
             "assert 'matplotlib' not in sys.modules, 'imported eagerly'; "
             "import matplotlib; raw = lambda: dict.__getitem__(matplotlib.rcParams, 'backend'); before = raw(); "
             "import jaxgran.plots.figures as p; fig = p.new_figure(); ax = fig.subplots(); ax.plot([0, 1], [0, 1]); "

@@ -58,7 +58,7 @@ def interrupt_at(monkeypatch, call):
 
 def assert_same_bits(a, b):
     """Every array bit for bit, with its type; metadata equal; timings may differ."""
-    assert (a.axes, a.mode, a.units, a.metadata) == (b.axes, b.mode, b.units, b.metadata)
+    assert (a.axes, a.grid, a.units, a.metadata) == (b.axes, b.grid, b.units, b.metadata)
     pairs = [(a.coords[k], b.coords[k]) for k in a.axes] + [(a.result, b.result)]
     assert list(a.observables) == list(b.observables)
     pairs += [(a.observables[k], b.observables[k]) for k in a.observables]
@@ -104,10 +104,12 @@ def test_interrupted_then_resumed_is_bit_identical(uninterrupted, tmp_path, monk
 
 
 def _full_disk(monkeypatch, name, after=0):
-    """Make sweeps.`name` (a writer) fail with ENOSPC from its `after`-th call on."""
+    """Make the checkpoint's `name` (a writer) fail with ENOSPC from its `after`-th call on."""
     import errno
 
-    real, calls = getattr(sweeps, name), []
+    from jaxgran.workflows import checkpoint as checkpoint_mod
+
+    real, calls = getattr(checkpoint_mod, name), []
 
     def write(*a, **k):
         calls.append(1)
@@ -115,7 +117,7 @@ def _full_disk(monkeypatch, name, after=0):
             raise OSError(errno.ENOSPC, "No space left on device")
         return real(*a, **k)
 
-    monkeypatch.setattr(sweeps, name, write)
+    monkeypatch.setattr(checkpoint_mod, name, write)
 
 
 def test_a_checkpoint_that_cannot_be_written_is_refused_before_the_work(tmp_path, monkeypatch):

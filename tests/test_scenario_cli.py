@@ -95,7 +95,7 @@ def run_cli(*args, cwd=None):
 def test_entry_point_runs_and_help_does_not_import_jax():
     p = subprocess.run([sys.executable, "-m", "jaxgran", "--version"], capture_output=True, text=True)
     assert p.returncode == 0 and p.stdout.strip() == f"jaxgran {jg.__version__}"
-    code = ("import sys, contextlib, io; import jaxgran.cli.commands as c\n"
+    code = ("import sys, contextlib, io; import jaxgran.cli.app as c\n"
             "with contextlib.suppress(SystemExit), contextlib.redirect_stdout(io.StringIO()): c.main(['--help'])\n"
             "assert 'jax' not in sys.modules, 'jax imported for --help'")
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)

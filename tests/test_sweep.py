@@ -56,7 +56,7 @@ def test_chunked_equals_unchunked(result):
 def test_zip_mode_and_errors():
     early = obs.EnergyFraction("near", window=(2e-4, 3e-4))
     r = jg.sweep(jg.presets.fig2(), {"magnetic_force": [0.0, 2.38], "velocity": [0.3, 0.44]},
-                 [early], 3e-4, mode="zip", dt=DT, progress_meter=jg.NoProgressMeter())
+                 [early], 3e-4, grid="zip", dt=DT, progress_meter=jg.NoProgressMeter())
     assert r.shape == (2,)
     with pytest.raises(ValueError, match="unknown parameter 'preload'"):
         jg.sweep(jg.presets.fig2(), {"preload": [1.0]}, ["reflected_fraction"], 3e-4)
@@ -64,8 +64,8 @@ def test_zip_mode_and_errors():
         jg.sweep(jg.presets.fig2(), {"velocity": [1.0]}, ["colour"], 3e-4)
     with pytest.raises(ValueError, match="ptfe.E must be > 0"):
         jg.sweep(jg.presets.fig2(), {"ptfe.E": [1e9, -1.0]}, ["reflected_fraction"], 3e-4)
-    with pytest.raises(ValueError, match="mode='zip' needs axes of one length"):
-        jg.sweep(jg.presets.fig2(), {"velocity": [1.0], "gravity": [0.0, 9.81]}, ["energy_error"], 3e-4, mode="zip")
+    with pytest.raises(ValueError, match="grid='zip' needs axes of one length"):
+        jg.sweep(jg.presets.fig2(), {"velocity": [1.0], "gravity": [0.0, 9.81]}, ["energy_error"], 3e-4, grid="zip")
 
 
 def test_bad_lane_is_flagged_and_others_survive():
@@ -107,7 +107,7 @@ def test_custom_observable():
     mu = v0 / v0[1]
     axes = {"velocity": v0, "magnetic_force": jg.presets.MAGNETIC_FORCE * mu ** 1.2, "gravity": np.zeros(2)}
     t_end = 2e-4
-    r = jg.sweep(jg.presets.fig2(), axes, [mine, half, "energy_error"], t_end, mode="zip", dt=DT,
+    r = jg.sweep(jg.presets.fig2(), axes, [mine, half, "energy_error"], t_end, grid="zip", dt=DT,
                  progress_meter=jg.NoProgressMeter())
     assert not r.failed.any()
     vf = r.observables["striker_final_velocity"]
@@ -126,7 +126,7 @@ def test_save_load_round_trip(result, tmp_path):
     path = tmp_path / "s.npz"
     result.save(path)
     back = jg.load_sweep(path)
-    assert back.axes == result.axes and back.mode == result.mode and back.units == result.units
+    assert back.axes == result.axes and back.grid == result.grid and back.units == result.units
     for a in result.axes:
         np.testing.assert_array_equal(back.coords[a], result.coords[a])
     for k in NAMES:

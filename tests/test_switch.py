@@ -176,7 +176,7 @@ def test_bracket_is_valid_and_holds_up_independently(fig2_threshold):
     th = fig2_threshold
     assert th.found and np.isfinite(th.dt)
     assert_valid_bracket(th.value, th.bracket, th.bracket_values, th.level)
-    ends = jg.sweep(jg.presets.fig2(), {"magnetic_force": np.asarray(th.bracket)}, [WINDOWED], T_END, mode="zip",
+    ends = jg.sweep(jg.presets.fig2(), {"magnetic_force": np.asarray(th.bracket)}, [WINDOWED], T_END, grid="zip",
                     dt=th.dt, progress_meter=jg.NoProgressMeter())
     assert not ends.failed.any()
     r = ends.observables[WINDOWED.name]

@@ -1,5 +1,6 @@
-"""The `jaxgran` command line (imports JAX only once a command runs)."""
+"""The `jaxgran` command line: one module per command, their shared option
+groups in `common`. Imports JAX only once a command runs."""
 
-from .commands import build_parser, main
+from .app import build_parser, main
 
 __all__ = ["build_parser", "main"]

@@ -1,8 +1,12 @@
-"""Integrating a set-up in time: `simulate`, its run options and the core.
+"""The core of a run: its static configuration (`SolveConfig`, `make_config`),
+the traceable solve of one set-up (`solve_setup`; reduced in the loop,
+`solve_reduced`; to observables, `observe`), its `Solution` (`wrap`), the
+lane programs over devices and the value pilot.
 
-Three layers (as in dynamiqs): `simulate` checks and converts its inputs,
-`solve_setup` is the traceable core for one simulation (jit it, vmap it), and
-the batch and sweep modules vmap the core.
+The entry points build on it in three layers (as in dynamiqs): they check and
+convert their inputs, go through the front door (`jaxgran.integrate.prepare`),
+and run the core jitted and vmapped (`jaxgran.integrate.simulate`, and the
+workflows).
 """
 
 from __future__ import annotations
@@ -17,18 +21,17 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..observe import observables as obs_mod
-from .._checks import check_time, is_concrete
+from .._checks import is_concrete
 from ..model._fields import param_specs
-from .accuracy import as_accuracy, choose_step, pilot_lanes, pilot_solver
+from .accuracy import choose_step, pilot_lanes, pilot_solver
 from .adjoint import with_discrete_adjoint
 from ..model.chain import Setup
 from ..model.dynamics import ChainDynamics, ChainState
 from ..model.energy import energy_groups, group_matrix
-from .estimate import LARGE_SECONDS, check_limits, estimate
-from .progress import AutoProgressMeter, as_meter, metering, tick, ticking
+from .estimate import check_limits
+from .options import OptionError, RunOptions
+from .progress import tick
 from ..observe.observables import MaxEnergyError
-from ..model.params import validate
 from .solution import (
     FIELDS,
     SUCCESS,
@@ -41,7 +44,7 @@ from .solution import (
     result_message,
     save_fields,
 )
-from .solvers import DEFAULT_SOLVER, FIXED_STEP, Folding, adaptive_solver, solver_name
+from .solvers import DEFAULT_SOLVER, FIXED_STEP, Folding, adaptive_solver
 from .stepping import choose_dt, choose_dt_batch, lane_frequencies
 
 # ---- configuration (static) ------------------------------------------------------
@@ -103,28 +106,28 @@ def has_damping(setup: Setup) -> bool:
 
 def make_config(
     setup: Setup,
-    t_end,
+    t_end=None,
     *,
-    save_every=None,
+    options: RunOptions | None = None,
     fields=None,
-    dt=None,
-    solver=DEFAULT_SOLVER,
-    rtol: float = 1e-10,
-    atol: float = 1e-16,
-    max_steps: int | None = None,
     adjoint: str = "reverse",
-    energy_tol: float | None = 1e-3,
     damped: bool | None = None,
-    memory_limit: float | None = None,
     in_loop: bool = False,
+    default_dt: float | None = None,
+    **run,
 ) -> SolveConfig:
-    """Check the run options and turn them into a `SolveConfig`.
+    """The `SolveConfig` of one run of `setup` under the run options
+    (`options` and/or keywords, `RunOptions.of`; `t_end` required).
 
     `damped` (static) keeps the dissipative force and the dissipated work in
     the state; by default they are dropped only when every coefficient of
     `setup.dissipation` is concrete and zero. Batched callers pass it for the
     whole batch, and derivatives with respect to a dissipation coefficient
     need True. `in_loop` (static): see `SolveConfig`; a fixed-step solver only.
+    The step is `dt`, else `default_dt` (a step the caller chose: the front
+    door's, over every lane), else `choose_dt(setup)`; a step above
+    `save_every` is cut to it unless it is the `dt` asked. `save_every`
+    defaults to t_end / 1000.
 
     Limits, checked here before anything is traced or compiled
     (`jaxgran.integrate.estimate`): a fixed-step run of more than `max_steps` steps
@@ -132,47 +135,42 @@ def make_config(
     whose saved fields would exceed `memory_limit` bytes (default
     `MEMORY_LIMIT`, 4 GB) is refused; the message says what to change.
     """
-    t_end = check_time("t_end", t_end)
-    save_every = t_end / 1000 if save_every is None else check_time("save_every", save_every)
+    opts = RunOptions.of(options, **run, **({} if t_end is None else {"t_end": t_end}))
+    if opts.t_end is None:
+        raise OptionError("t_end", "t_end (the end time, s) is required")
+    t_end = opts.t_end
+    save_every = t_end / 1000 if opts.save_every is None else opts.save_every
     if save_every > t_end * (1 + 1e-12):
-        raise ValueError(f"save_every must be <= t_end ({t_end!r} s), got {save_every!r}")
+        raise OptionError("save_every", f"save_every must be <= t_end ({t_end!r} s), got {save_every!r}")
     fields = check_fields(fields, setup)
-    solver = solver_name(solver)
+    solver, dt = opts.solver, opts.dt
     if in_loop and solver not in FIXED_STEP:
         raise ValueError(f"in_loop needs a fixed-step solver ({', '.join(FIXED_STEP)}): the reductions fold in "
                          f"the saves, which only fixed steps land on; got solver={solver!r}")
     if adjoint not in ("reverse", "forward"):
-        raise ValueError(f"adjoint must be 'reverse' or 'forward', got {adjoint!r}")
-    if energy_tol is not None and not energy_tol > 0:
-        raise ValueError(f"energy_tol must be > 0 or None, got {energy_tol!r}")
-    if max_steps is not None and (isinstance(max_steps, bool) or not isinstance(max_steps, (int, np.integer))
-                                  or max_steps < 1):
-        raise ValueError(f"max_steps must be a positive integer, got {max_steps!r}")
-    h = choose_dt(setup, solver=solver) if dt is None else check_time("dt", dt)
+        raise ValueError(f"mode must be 'reverse' or 'forward', got {adjoint!r}")
+    h = dt if dt is not None else (choose_dt(setup, solver=solver) if default_dt is None else default_dt)
     damped = has_damping(setup) if damped is None else bool(damped)
     n_saves = _n_intervals(t_end, save_every) + 1
     if solver in FIXED_STEP:
         if dt is not None and h > save_every * (1 + 1e-9):
             # the step would be cut to save_every without a word: the run would not be the one asked
-            raise ValueError(f"dt = {h!r} s exceeds save_every = {save_every!r} s: a fixed step must fit in a save "
-                             "interval (the step is rounded down to divide it); lower dt or raise save_every")
+            raise OptionError("dt", f"dt = {h!r} s exceeds save_every = {save_every!r} s: a fixed step must fit in "
+                                    "a save interval (the step is rounded down to divide it); lower dt or raise "
+                                    "save_every")
         substeps = max(1, int(math.ceil(save_every / h - 1e-9)))
         # diffrax's steps are save intervals here; max_steps bounds the fixed steps (check_limits)
         cfg = SolveConfig(
-            t_end, save_every, fields, solver, substeps, rtol, atol, None, n_saves + 1, adjoint, energy_tol,
-            damped=damped,
+            t_end, save_every, fields, solver, substeps, opts.rtol, opts.atol, None, n_saves + 1, adjoint,
+            opts.energy_tol, damped=damped,
         )
     else:
-        if not (rtol > 0 and atol > 0):
-            raise ValueError(f"rtol and atol must be > 0, got rtol={rtol!r}, atol={atol!r}")
-        steps = 100_000 if max_steps is None else int(max_steps)
-        cfg = SolveConfig(t_end, save_every, fields, solver, 1, rtol, atol, h, steps, adjoint, energy_tol,
-                          damped=damped)
+        steps = 100_000 if opts.max_steps is None else int(opts.max_steps)
+        cfg = SolveConfig(t_end, save_every, fields, solver, 1, opts.rtol, opts.atol, h, steps, adjoint,
+                          opts.energy_tol, damped=damped)
     if in_loop:
         cfg = dataclasses.replace(cfg, in_loop=True)
-    if memory_limit is not None and not (isinstance(memory_limit, (int, float)) and memory_limit > 0):
-        raise ValueError(f"memory_limit must be a positive number of bytes, got {memory_limit!r}")
-    check_limits(setup, cfg, max_steps=max_steps, memory_limit=memory_limit)
+    check_limits(setup, cfg, max_steps=opts.max_steps, memory_limit=opts.memory_limit)
     return cfg
 
 
@@ -383,11 +381,6 @@ def solve_reduced(setup: Setup, cfg: SolveConfig, observables):
     return {label: v for (label, _), v in zip(observables, values)}, code, sol.stats["num_steps"]
 
 
-# jax.jit rather than eqx.filter_jit: every leaf of a Setup is an array and the
-# config is hashable, and jax.jit's C++ dispatch saves ~0.1 ms per call.
-_solve_jit = jax.jit(solve_setup, static_argnums=1)
-
-
 def wrap(setup: Setup, cfg: SolveConfig, fields, result, n_steps) -> Solution:
     """The `Solution` of what `solve_setup` returned for `setup` (one lane or a
     stacked batch) under `cfg`. E_in = m_s v^2 / 2 of the striker."""
@@ -451,23 +444,20 @@ def _observe_lanes(cfg, observables: tuple, devices: tuple):
     return over_lanes(run, devices)
 
 
-def value_pilot(stacked: Setup, observables: tuple, t_end, *, save_every, fields, solver, energy_tol, accuracy,
-                damped: bool, devices=None):
+def value_pilot(stacked: Setup, observables: tuple, cfg: SolveConfig, accuracy, devices=None):
     """The `jaxgran.integrate.accuracy` pilot for the values of `observables` over the
     lanes of `stacked` (every leaf with a leading lane axis) -> PilotReport.
-    `devices`: local devices to shard the pilot's lanes over (default: this
-    process's first local device; in a multi-process run `jax.devices()[0]`
-    may belong to another process)."""
-    from ..model.params import lane
-
-    splitting = pilot_solver(solver)
+    `cfg`: the configuration the pilot's program runs at (its own step is
+    irrelevant: each lane takes its traced sub-step count). `devices`: local
+    devices to shard the pilot's lanes over (default: this process's first
+    local device; in a multi-process run `jax.devices()[0]` may belong to
+    another process)."""
+    splitting = pilot_solver(cfg.solver)
     name = splitting.name
+    save_every = cfg.save_every
     idx = pilot_lanes(stacked, accuracy.lanes, extra=np.argmax(np.asarray(lane_frequencies(stacked))))
     # numpy on the host: a dispatched JAX gather per leaf costs ~1 ms, ~50 ms for fig2's leaves
     sub = jax.tree_util.tree_map(lambda x: np.asarray(x)[idx], stacked)
-    # the program's own step is irrelevant: each lane takes its traced sub-step count
-    cfg = make_config(lane(sub, 0), t_end, save_every=save_every, fields=fields, dt=save_every, solver=name,
-                      energy_tol=energy_tol, damped=damped)
     devices = tuple(devices) if devices else (jax.local_devices()[0],)
     fn = _observe_lanes(cfg, tuple(observables), devices)
 
@@ -499,106 +489,5 @@ def check_result(sol: Solution) -> Solution:
     return eqx.tree_at(lambda s: s.fields, sol, ys)
 
 
-def simulate(
-    setup: Setup,
-    t_end,
-    *,
-    save_every=None,
-    fields=None,
-    dt=None,
-    solver=DEFAULT_SOLVER,
-    rtol: float = 1e-10,
-    atol: float = 1e-16,
-    max_steps: int | None = None,
-    adjoint: str = "reverse",
-    energy_tol: float | None = 1e-3,
-    throw: bool = True,
-    memory_limit: float | None = None,
-    accuracy=None,
-    accuracy_of=None,
-    progress_meter=None,
-) -> Solution:
-    """Integrate `setup` from t = 0 to `t_end` seconds.
-
-    Args:
-        setup: the column (`Setup`).
-        t_end: end time, s.
-        save_every: save interval, s (default t_end / 1000).
-        fields: names from `FIELDS` to save (default all).
-        dt: fixed step, s (default `choose_dt(setup, solver=solver)`; rounded
-            down so that it divides `save_every`). For adaptive solvers, the
-            initial step.
-        solver: a fixed-step symplectic splitting, "pefrl" (fourth order, the
-            default) or "verlet" (second order), or a diffrax adaptive solver
-            "tsit5", "dopri5", "dopri8" with a PID controller (rtol, atol); a
-            name, or an instance such as `jaxgran.PEFRL()`.
-        max_steps: diffrax step limit (adaptive solvers; default 100 000;
-            a run that reaches it fails with `Result.max_steps`). For
-            fixed-step solvers the step count is known before the run: one
-            that needs more than max_steps steps (default
-            `jaxgran.integrate.estimate.MAX_FIXED_STEPS`, 1e9) is refused before any
-            work; pass a larger max_steps to allow it.
-        adjoint: "reverse" (for `jax.grad`) or "forward" (for `jax.jvp`/`jacfwd`).
-        energy_tol: flag the run when |energy_error| exceeds it (None: never).
-        throw: raise `SolverError` on failure; with False, inspect `Solution.result`.
-        memory_limit: the most bytes the saved fields may take (default
-            `jaxgran.integrate.estimate.MEMORY_LIMIT`, 4 GB); a run beyond it is refused
-            before it starts. `jaxgran.integrate.estimate.estimate` says what a run costs.
-        accuracy: an absolute tolerance (or a `jaxgran.Accuracy`) on each
-            observable of `accuracy_of`: the step is then the largest that a
-            short pilot estimates to meet it (`jaxgran.integrate.accuracy`), and
-            `Solution.pilot` says what it measured. Not with `dt`; fixed-step
-            solvers only. None (default): `choose_dt`.
-        accuracy_of: the observables (names or `Observable`s) the tolerance
-            applies to; default: the final energy fractions on the near
-            (reflected) and transmitted sides.
-        progress_meter: a `jaxgran.integrate.progress` meter in simulated time
-            (s), moved once per save interval by a host callback compiled into
-            the run (it costs a little at every save). Default
-            (`AutoProgressMeter`): a bar on a terminal's stderr, and only for a
-            run estimated to take over `jaxgran.integrate.estimate.LARGE_SECONDS`;
-            an explicit `TqdmProgressMeter()` meters any run, `NoProgressMeter()` none.
-
-    Returns:
-        A `Solution`.
-    """
-    validate(setup)
-    acc = as_accuracy(accuracy, dt)
-    pilot = None
-    if acc is None and accuracy_of is not None:
-        raise ValueError("accuracy_of= names what accuracy= applies to; give accuracy= too")
-    if acc is not None:
-        t_end = check_time("t_end", t_end)
-        pairs = obs_mod.resolve_many(DEFAULT_ACCURACY_OF if accuracy_of is None else accuracy_of)
-        obs_mod.check_covered(pairs, setup, t_end)
-        every = t_end / 1000 if save_every is None else check_time("save_every", save_every)
-        needed = tuple(f for f in FIELDS if any(f in o.fields for _, o in pairs) or f == "energy_error")
-        one = jax.tree_util.tree_map(lambda x: jnp.asarray(x)[None], setup)
-        pilot = value_pilot(one, pairs, t_end, save_every=every, fields=needed, solver=solver,
-                            energy_tol=energy_tol, accuracy=acc, damped=has_damping(setup))
-        dt = pilot.dt
-    cfg = make_config(
-        setup, t_end, save_every=save_every, fields=fields, dt=dt, solver=solver, rtol=rtol, atol=atol,
-        max_steps=max_steps, adjoint=adjoint, energy_tol=energy_tol, memory_limit=memory_limit,
-    )
-    auto = progress_meter is None or isinstance(progress_meter, AutoProgressMeter)
-    meter = as_meter(progress_meter)
-    if meter.shows and (not auto or estimate(setup, cfg).seconds > LARGE_SECONDS):
-        cfg = dataclasses.replace(cfg, progress=True)
-        with metering(meter, cfg.t_end, "simulate", "s") as progress, ticking(progress):
-            sol = wrap(setup, cfg, *jax.block_until_ready(_solve_jit(setup, cfg)))
-            progress.step(cfg.t_end)
-    else:
-        sol = wrap(setup, cfg, *_solve_jit(setup, cfg))
-    if pilot is not None:
-        sol = dataclasses.replace(sol, pilot=pilot)
-    return check_result(sol) if throw else sol
-
-
-#: What `simulate(accuracy=)` applies to unless told: the final shares of E_in
-#: on the near (reflected) and transmitted sides.
-DEFAULT_ACCURACY_OF = (obs_mod.EnergyFraction("near"), obs_mod.EnergyFraction("transmitted"))
-
-
-__all__ = ["DEFAULT_ACCURACY_OF", "SolveConfig", "SolverError", "check_result", "has_damping", "make_config",
-           "observe", "over_lanes", "simulate", "solve_reduced", "solve_setup", "value_pilot", "wrap"]
+__all__ = ["SolveConfig", "SolverError", "check_result", "has_damping", "make_config", "observe", "over_lanes",
+           "solve_reduced", "solve_setup", "value_pilot", "wrap"]

@@ -48,11 +48,11 @@ def sweep_dataset(res):
     the axes as coordinates along it. A whole per-bead axis (values, count)
     gets a second dimension `AXIS_bead`."""
     xr = _xr()
-    dims = tuple(res.axes) if res.mode == "product" else ("lane",)
+    dims = tuple(res.axes) if res.grid == "product" else ("lane",)
     coords = {}
     for a in res.axes:
         v = np.asarray(res.coords[a])
-        first = a if res.mode == "product" else "lane"
+        first = a if res.grid == "product" else "lane"
         cdims = (first,) if v.ndim == 1 else (first, f"{a}_bead")
         coords[a] = xr.Variable(cdims, v, attrs={"units": res.units.get(a, "?")})
     data = {name: xr.Variable(dims, np.asarray(v), attrs={"units": res.units.get(name, "1")})
@@ -61,19 +61,19 @@ def sweep_dataset(res):
     data["failed"] = xr.Variable(dims, np.asarray(res.failed, dtype=np.int8),
                                  attrs={"long_name": "lane failed (1) or succeeded (0)", "units": "1"})
     attrs = {
-        "format": FORMAT_SWEEP, "mode": res.mode, "axes": json.dumps(list(res.axes)),
+        "format": FORMAT_SWEEP, "grid": res.grid, "axes": json.dumps(list(res.axes)),
         "observables": json.dumps(list(res.observables)), "units": json.dumps(res.units),
         "timings": json.dumps(res.timings), "metadata": json.dumps(res.metadata, sort_keys=True),
         "jaxgran_version": str(res.metadata.get("jaxgran_version", "")),
         "versions": json.dumps(res.metadata.get("versions", {}), sort_keys=True),
-        "title": f"jaxgran sweep over {', '.join(res.axes)} ({res.mode})",
+        "title": f"jaxgran sweep over {', '.join(res.axes)} ({res.grid})",
     }
     return xr.Dataset(data, coords=coords, attrs=attrs)
 
 
 def check_sweep_entries(entries: dict, where: str) -> dict:
     """The parsed entries of a saved sweep (axes, observables, units, timings,
-    metadata, mode), as the .nc attributes and the .npz metadata hold them,
+    metadata, grid), as the .nc attributes and the .npz metadata hold them,
     or a ValueError naming `where` and the entry that is missing or of the
     wrong kind. One check for both formats."""
     damaged = f"{where}: a jaxgran sweep file with missing or damaged entries"
@@ -91,9 +91,9 @@ def check_sweep_entries(entries: dict, where: str) -> dict:
             raise ValueError(f"{damaged} (entry {key!r} is missing)")
         if not ok(entries[key]):
             raise ValueError(f"{damaged} (entry {key!r} should be {what}, got {entries[key]!r})")
-    mode = entries.get("mode")
-    if not (isinstance(mode, str) and mode in ("product", "zip")):
-        raise ValueError(f"{damaged} (entry 'mode' should be 'product' or 'zip', got {mode!r})")
+    grid = entries.get("grid")
+    if not (isinstance(grid, str) and grid in ("product", "zip")):
+        raise ValueError(f"{damaged} (entry 'grid' should be 'product' or 'zip', got {grid!r})")
     return entries
 
 
@@ -104,7 +104,7 @@ def sweep_fields(ds, where: str = "dataset") -> dict:
     if ds.attrs.get("format") != FORMAT_SWEEP:
         raise ValueError(f"{where}: not a jaxgran sweep (format {ds.attrs.get('format')!r}, expected {FORMAT_SWEEP!r})")
     damaged = f"{where}: a jaxgran sweep file with missing or damaged entries"
-    entries = {"mode": ds.attrs.get("mode")}
+    entries = {"grid": ds.attrs.get("grid")}
     for key in ("axes", "observables", "units", "timings", "metadata"):
         if key not in ds.attrs:
             raise ValueError(f"{damaged} (attribute {key!r} is missing)")
@@ -118,7 +118,7 @@ def sweep_fields(ds, where: str = "dataset") -> dict:
         return {
             "axes": axes,
             "coords": {a: np.asarray(ds[a].values) for a in axes},
-            "mode": str(entries["mode"]),
+            "grid": str(entries["grid"]),
             "observables": {k: np.asarray(ds[k].values) for k in entries["observables"]},
             "result": np.asarray(ds["result"].values, dtype=np.int64),
             "units": entries["units"],

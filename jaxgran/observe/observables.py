@@ -61,6 +61,7 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
+from .._checks import OptionError
 from . import signals as sig
 from ..model.chain import contact_law
 from ..model.energy import energy_groups, side_bodies, side_name, side_sum
@@ -786,7 +787,7 @@ def check_covered(observables, setup, t_end: float) -> None:
     for label, o in observables:
         t = o.t_required(setup)
         if t is not None and t > t_end * (1 + 1e-9):
-            raise ValueError(
-                f"observable {label!r} reads the run up to t = {t:.6g} s, but t_end = {t_end:.6g} s: raise "
+            raise OptionError(
+                "t_end", f"observable {label!r} reads the run up to t = {t:.6g} s, but t_end = {t_end:.6g} s: raise "
                 f"t_end to at least {t:.6g} s or choose an earlier window"
             )

@@ -28,7 +28,7 @@ import numpy as np
 from ..observe import objectives as obj_mod
 from ..model import presets
 from ..observe.observables import ArrivalCentroid
-from ..workflows.optimise import DesignProblem, TotalMass, default_optimiser, prepare
+from ..workflows.optimise import DesignProblem, TotalMass, default_optimiser, design_problem
 from ..model.params import set_params
 
 __all__ = [
@@ -54,11 +54,11 @@ class DesignSpec:
 
         return optimise(self.setup, self.objective, list(self.params), self.bounds, **(self.options | extra))
 
-    def prepare(self, **extra) -> DesignProblem:
+    def problem(self, **extra) -> DesignProblem:
         """The checked `DesignProblem` (for baselines that search its variables)."""
-        skip = ("steps", "max_solves", "progress", "optimiser")
+        skip = ("steps", "max_solves", "progress_meter", "optimiser")
         opts = {k: v for k, v in (self.options | extra).items() if k not in skip}
-        return prepare(self.setup, self.objective, list(self.params), self.bounds, **opts)
+        return design_problem(self.setup, self.objective, list(self.params), self.bounds, **opts)
 
 
 # ---- 1. the preload for a target reflection ------------------------------------------------
@@ -212,7 +212,7 @@ def diode_map(spec: DesignSpec, forces, moduli) -> dict:
     """The diode asymmetry on the dense grid forces x moduli (N, Pa), all
     lanes in one vmapped call. Returns {"forces", "moduli", "asymmetry"
     (len(forces), len(moduli)), "result", "best", "best_params", "wall_time"}."""
-    pb = spec.prepare()
+    pb = spec.problem()
     F, E = np.meshgrid(np.asarray(forces, float), np.asarray(moduli, float), indexing="ij")
     Z = _rows(pb, {"magnetic_force": F.ravel(), "ptfe.E": E.ravel()})
     t0 = time.perf_counter()
@@ -235,7 +235,7 @@ DELAY_POWER = 4.0
 def reflected_arrival(setup, dt: float | None = None) -> float:
     """Arrival centroid of the reflected pulse at the 4th steel gauge, s (the
     `Delay` objective's definition, evaluated with `simulate`)."""
-    from ..integrate.solve import simulate
+    from ..integrate.simulate import simulate
 
     sol = simulate(setup, DELAY_WINDOW[1] + 2e-6, save_every=1e-6, dt=dt, fields=("gauge", "energy_error"))
     return float(ArrivalCentroid(DELAY_GAUGE, DELAY_WINDOW, DELAY_POWER)(sol))

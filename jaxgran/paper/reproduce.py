@@ -20,7 +20,7 @@ from ..model.chain import Setup, Striker
 from ..integrate.progress import NoProgressMeter, as_meter, metering
 from ..io.files import write_json, write_text
 from ..io.scenario import describe
-from ..integrate.solve import simulate
+from ..integrate.simulate import simulate
 from .analysis import analyse_column, analyse_fig3, gap_threshold
 from .dissipation import (
     LOSS_T_END,

@@ -207,7 +207,7 @@ def sweep_map(res, out, observable=None):
 
     fig = new_figure(figsize=(6.6, 5.0))
     ax = fig.subplots()
-    if res.mode == "zip" or len(res.axes) == 1:
+    if res.grid == "zip" or len(res.axes) == 1:
         a = res.axes[0]
         x = coord(a)
         ax.plot(x, z if z.ndim == 1 else z.ravel(), "o-")
@@ -242,7 +242,7 @@ def sweep_map(res, out, observable=None):
             ax.legend(fontsize=7)
     else:
         raise ValueError(f"can draw 1-D or 2-D sweeps, this one has {len(res.axes)} axes")
-    kind = {"product": "grid", "zip": "paired"}.get(res.mode, res.mode)
+    kind = {"product": "grid", "zip": "paired"}.get(res.grid, res.grid)
     ax.set_title(f"{_wrap(quantity_name(name), 60)}\n{kind} sweep of {res.result.size} simulations", fontsize=9)
     if fmt is not None:
         with atomic_path(out) as tmp:

@@ -16,7 +16,7 @@ the gauge over a noise scale s taken from the data (`traces.robust_noise`), so
 that the tolerances below are in units of the noise.
 
 Three layers, as in `jaxgran.integrate.solve`: `fit` and `compare_models` check and
-convert their inputs (`_prepare`); `_evaluate` is the traceable core (one
+convert their inputs (`_problem`); `_evaluate` is the traceable core (one
 simulation with its Jacobian); `_fit_core` runs optimistix's
 Levenberg-Marquardt on it, jitted, and vmapped over candidate set-ups whose
 structures agree.
@@ -30,21 +30,23 @@ structures agree.
 - Jacobians: forward mode (`jax.jacfwd` through the solve, diffrax
   `ForwardMode`): one solve carries the primal and one tangent per set-up
   parameter; t0 enters only through the interpolation and gets its column
-  analytically. Reverse mode (`jac="bwd"`) pays one backward pass per
+  analytically. Reverse mode (`mode="reverse"`) pays one backward pass per
   residual, so for least squares, where the residuals outnumber the
-  parameters, forward mode is the cheaper one at every size and `jac="auto"`
+  parameters, forward mode is the cheaper one at every size and `mode="auto"`
   takes it.
 - Solves are counted honestly: each LM step evaluates the residuals and the
   Jacobian at one point, in one forward-mode simulation; `n_solves` is the
   number of those (optimistix's `num_steps`). The estimate is the last
   accepted point, already evaluated, so its residuals and Jacobian are reused.
 - Step: the derivative-accuracy rule of `jaxgran.sensitivity`,
-  `derivative_step_fraction(integrator) x choose_dt`, taken at the start and at
+  `derivative_step_fraction(solver) x choose_dt`, taken at the start and at
   each bound of each set-up parameter (the smallest), since the stiffest
   contact moves with the parameters.
 """
 
 from __future__ import annotations
+
+from typing import Unpack
 
 import dataclasses
 import itertools
@@ -62,14 +64,15 @@ import optimistix as optx
 from ..io import traces as traces_mod
 from .._checks import check_nonnegative, check_positive, check_time, finite_float
 from ..model._fields import param_specs
-from ..integrate.accuracy import PilotReport, as_accuracy, choose_step, pilot_solver
+from ..integrate.accuracy import PilotReport, choose_step, pilot_solver
 from ..model.chain import Setup
 from ..model.params import check_distinct, set_params, validate
 from ..model.params import get as get_param
 from ..integrate.solution import Result, SolverError, result_code, result_message
-from ..integrate.solve import SolveConfig, has_damping, make_config, solve_setup
-from ..integrate.solvers import DEFAULT_SOLVER
-from ..integrate.stepping import choose_dt, derivative_step_fraction
+from ..integrate.options import FIELDS as RUN_FIELDS
+from ..integrate.options import OptionError, RunKeywords, RunOptions
+from ..integrate.prepare import default_step, prepare
+from ..integrate.solve import SolveConfig, has_damping, solve_setup
 
 T0 = "t0"
 
@@ -153,7 +156,7 @@ class FitResult:
         setup: the set-up with the estimates set.
         t0: the impact time on the data's clock (estimate or given), s.
         dt, save_every, t_end: the simulation's step, save interval and end, s.
-        jac: "fwd" or "bwd".
+        mode: "forward" or "reverse" (how the Jacobian is taken).
         pilot: with `accuracy`, the pilot's report (`jaxgran.integrate.accuracy`), as a dict.
     """
 
@@ -189,7 +192,7 @@ class FitResult:
     dt: float
     save_every: float
     t_end: float
-    jac: str
+    mode: str
     units: dict = dataclasses.field(default_factory=dict)
     pilot: dict | None = None
 
@@ -218,7 +221,7 @@ class FitResult:
             "identifiable": dict(self.identifiable),
             "ssr": f(self.ssr), "dof": int(self.dof), "aic": f(self.aic), "bic": f(self.bic),
             "t0": f(self.t0), "dt": f(self.dt), "save_every": f(self.save_every), "t_end": f(self.t_end),
-            "jac": self.jac,
+            "mode": self.mode,
             "start": {k: f(v) for k, v in self.start.items()},
             "bounds": {k: [None if b is None else f(b) for b in v] for k, v in self.bounds.items()},
             "warnings": list(self.warnings),
@@ -248,7 +251,7 @@ class FitResult:
             fit_line = f"noise estimated from the residuals ({self.dof} degrees of freedom)"
         lines.append(f"{fit_line}; AIC {self.aic:.6g}, BIC {self.bic:.6g}")
         lines.append("singular values of the scaled Jacobian: " + ", ".join(f"{s:.3g}" for s in self.singular_values))
-        lines.append(f"solves: {self.n_solves} ({self.jac} mode"
+        lines.append(f"solves: {self.n_solves} ({self.mode} mode"
                      + (f", {self.n_failed_solves} failed and rejected" if self.n_failed_solves else "")
                      + f"); converged: {'yes' if self.converged else 'no'} ({self.message})")
         lines += [f"warning: {m}" for m in self.warnings]
@@ -277,7 +280,7 @@ class _Spec:
     t0_pos: int | None           # position of t0, or None when it is given
     kinds: tuple[str, ...]       # "sigmoid", "exp" or "linear" per parameter
     cfg: SolveConfig
-    jac: str                     # "fwd" or "bwd"
+    mode: str                    # "forward" or "reverse"
     max_steps: int
 
 
@@ -361,7 +364,7 @@ def _evaluate(z, args: _Args, spec: _Spec):
     if not spec.table:
         G, code = traces(theta_s)[1]
         J_s = jnp.zeros((args.t.size, 0))
-    elif spec.jac == "fwd":
+    elif spec.mode == "forward":
         dG, (G, code) = jax.jacfwd(traces, has_aux=True)(theta_s)
         J_s = _interp(dG, k, u, args.col)
     else:
@@ -455,6 +458,7 @@ class _Problem:
     setup: Setup
     names: tuple
     table: tuple
+    resolved: tuple       # the set-up parameters fitted (`jaxgran.model.params.Param`)
     units: dict
     start: dict
     bounds: dict
@@ -467,10 +471,9 @@ class _Problem:
     t0_given: float
     t_end: float
     save_every: float
-    dt_rule: float
-    integrator: str
+    solver: str
     damped: bool
-    jac: str
+    mode: str
     max_steps: int
     data: dict            # t, col, d, w (numpy), weights per gauge, noise per gauge or None, scale
     traces: traces_mod.Traces
@@ -598,19 +601,19 @@ def _per_gauge(what, value, gauges, *, default=None):
     return out
 
 
-def _solver_of(solver):
-    if solver is None or solver in ("lm", "levenberg-marquardt"):
+def _least_squares_of(least_squares):
+    if least_squares is None or least_squares in ("lm", "levenberg-marquardt"):
         return optx.LevenbergMarquardt(rtol=RTOL, atol=ATOL)
-    if solver in ("gn", "gauss-newton"):
+    if least_squares in ("gn", "gauss-newton"):
         return optx.GaussNewton(rtol=RTOL, atol=ATOL)
-    if isinstance(solver, optx.AbstractLeastSquaresSolver):
-        return solver
-    raise ValueError(f"solver must be None, 'lm', 'gauss-newton' or an optimistix least-squares solver, got "
-                     f"{solver!r}")
+    if isinstance(least_squares, optx.AbstractLeastSquaresSolver):
+        return least_squares
+    raise ValueError(f"least_squares must be None, 'lm', 'gauss-newton' or an optimistix least-squares solver, "
+                     f"got {least_squares!r}")
 
 
-def _prepare(setup, data, params, bounds, *, gauges, weights, noise, max_solves, t_end, t0, save_every, integrator,
-             jac) -> _Problem:
+def _problem(setup, data, params, bounds, *, gauges, weights, noise, max_solves, t_end, t0, save_every, solver,
+             mode) -> _Problem:
     validate(setup)
     tr = traces_mod.read_traces(data)
     parsed = _names_and_starts(setup, params, 0.0 if t0 is None else t0)
@@ -627,8 +630,8 @@ def _prepare(setup, data, params, bounds, *, gauges, weights, noise, max_solves,
         kinds.append(kind), a.append(ai), b.append(bi), z0.append(zi)
     if isinstance(max_solves, bool) or not isinstance(max_solves, (int, np.integer)) or max_solves < 1:
         raise ValueError(f"max_solves must be a positive integer, got {max_solves!r}")
-    if jac not in ("auto", "fwd", "bwd"):
-        raise ValueError(f"jac must be 'auto', 'fwd' or 'bwd', got {jac!r}")
+    if mode not in ("auto", "forward", "reverse"):
+        raise ValueError(f"mode must be 'auto', 'forward' or 'reverse', got {mode!r}")
     save_every = check_time("save_every", save_every)
 
     # gauges and data points
@@ -701,15 +704,15 @@ def _prepare(setup, data, params, bounds, *, gauges, weights, noise, max_solves,
     fitted_diss = [nm for nm, pp, _ in parsed if pp is not None and pp.entry.get is not None
                    and pp.base in param_specs(type(setup.dissipation))]
     return _Problem(
-        setup=setup, names=names, table=table,
+        setup=setup, names=names, table=table, resolved=tuple(pp for _, pp, _ in parsed if pp is not None),
         units={n: ("s" if pp is None else pp.unit) for n, pp, _ in parsed},
         start={n: s for n, _, s in parsed}, bounds={n: bnds.get(n, (None, None)) for n in names},
         kinds=tuple(kinds), a=np.array(a, float), b=np.array(b, float), z0=np.array(z0, float),
         gauges=gauges, bodies=bodies, t0_given=t0_given, t_end=t_end, save_every=save_every,
-        dt_rule=derivative_step_fraction(integrator), integrator=integrator,
+        solver=solver,
         # a dissipation parameter being fitted needs the dissipative force compiled in
         damped=has_damping(setup) or bool(fitted_diss),
-        jac="fwd" if jac == "auto" else jac, max_steps=int(max_solves),
+        mode="forward" if mode == "auto" else mode, max_steps=int(max_solves),
         data={"t": np.concatenate(ts), "col": np.concatenate(cols), "d": np.concatenate(ds), "w": w,
               "weights": weights_g, "noise": noise_g, "scale": scale},
         traces=tr,
@@ -743,16 +746,16 @@ def _pilot_model(Z, substeps, args: _Args, spec: _Spec):
     return jax.vmap(one)(Z, substeps)
 
 
-def _pilot_dt(prob: _Problem, acc) -> PilotReport:
+def _pilot_dt(prob: _Problem, cfg, acc) -> PilotReport:
     """The `jaxgran.integrate.accuracy` pilot for the fit: the model readings at the data
     points (N) and their derivatives with respect to the set-up parameters
     times |theta| (N), at the start and at z0 -/+ 1 in the reparametrised
     variables (a sizeable move within the bounds)."""
-    splitting = pilot_solver(prob.integrator, "integrator")
+    splitting = pilot_solver(prob.solver)
     if not _table_names(prob):
         raise ValueError("accuracy= needs a set-up parameter among those fitted (t0 alone moves no step)")
     P = np.stack([prob.z0, prob.z0 - 1.0, prob.z0 + 1.0])
-    spec = _spec(dataclasses.replace(prob, jac="fwd"), prob.save_every)
+    spec = _spec(dataclasses.replace(prob, mode="forward"), cfg)
     args = _args(prob, 0, -1)
 
     def program(rows, substeps):  # rows: the points P, repeated once per step asked
@@ -762,36 +765,28 @@ def _pilot_dt(prob: _Problem, acc) -> PilotReport:
             & np.all(np.isfinite(out["d/dtheta x |theta|"]), axis=(1, 2))
         return out, ok
 
-    largest = acc.coarsest * _default_dt(prob)
+    largest = acc.coarsest * default_step(_step_lanes(prob), prob.solver, derivatives=True)
     return choose_step(program, P, np.arange(P.shape[0]), save_every=prob.save_every, largest=largest,
                        accuracy=acc, order=splitting.splitting_order, derivative=True)
 
 
-def _default_dt(prob: _Problem) -> float:
-    """The derivative step at the start and at each bound of each set-up
-    parameter, the smallest: the stiffest contact moves with the parameters."""
+def _step_lanes(prob: _Problem) -> list:
+    """The start and each bound of each set-up parameter: the stiffest contact
+    moves with the parameters, so the step is the smallest over them."""
     points = [prob.setup]
     for name, canonical in zip(_table_names(prob), prob.table):
         for x in prob.bounds[name]:
             if x is not None and x != 0:
                 points.append(set_params(prob.setup, {canonical: x}))
-    steps = []
-    for s in points:
-        try:
-            steps.append(choose_dt(s, solver=prob.integrator))
-        except ValueError:
-            continue  # a bound with nothing loaded or impacted (v = 0, no preload) sets no step
-    return prob.dt_rule * min(steps)
+    return points
 
 
-def _spec(prob: _Problem, dt: float) -> _Spec:
-    cfg = make_config(prob.setup, prob.t_end, save_every=prob.save_every, fields=("gauge",), dt=dt,
-                      solver=prob.integrator, adjoint="forward" if prob.jac == "fwd" else "reverse",
-                      energy_tol=None, damped=prob.damped)
+def _spec(prob: _Problem, cfg) -> _Spec:
     return _Spec(names=prob.names, table=prob.table,
                  table_pos=tuple(i for i, n in enumerate(prob.names) if n != T0),
                  t0_pos=prob.names.index(T0) if T0 in prob.names else None,
-                 kinds=prob.kinds, cfg=cfg, jac=prob.jac, max_steps=prob.max_steps)
+                 kinds=prob.kinds, cfg=dataclasses.replace(cfg, adjoint="forward" if prob.mode == "forward" else "reverse"),
+                 mode=prob.mode, max_steps=prob.max_steps)
 
 
 # ---- running and reading out ---------------------------------------------------------
@@ -809,30 +804,33 @@ def _stack(trees):
     return jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *trees)
 
 
-def _run(problems: list[_Problem], solver, dt=None, accuracy=None) -> list[FitResult]:
-    """Fit `problems` (one, or several sharing structure and data, vmapped)."""
-    acc = as_accuracy(accuracy, dt)
-    pilot = None
-    if acc is not None:
-        reports = [_pilot_dt(p, acc) for p in problems]
-        pilot = min(reports, key=lambda r: r.dt)
-        dt = pilot.dt
-    if dt is None:
-        dt = min(_default_dt(p) for p in problems)
-    dt = check_time("dt", dt)
-    spec = _spec(problems[0], dt)
+def _run(problems: list[_Problem], least_squares, options: RunOptions) -> list[FitResult]:
+    """Fit `problems` (one, or several sharing structure and data, vmapped):
+    one step for all (the front door over every problem's start and bounds)."""
+    first = problems[0]
+    lanes = [s for p in problems for s in _step_lanes(p)]
+    params = [entry for p in problems for entry in p.resolved]
+    opts = options.replace(t_end=first.t_end, save_every=first.save_every, energy_tol=None)
+
+    def pilot(pcfg):
+        return min((_pilot_dt(p, pcfg, opts.accuracy) for p in problems), key=lambda r: r.dt)
+
+    prep = prepare(first.setup, params=params, options=opts, fields=("gauge",), lanes=lanes, derivatives=True,
+                   mode=first.mode, pilot=pilot)
+    pilot = prep.pilot
+    spec = _spec(first, prep.cfg)
     run = next(_RUNS)
     try:
         if len(problems) == 1:
             args = _args(problems[0], 0, run)
-            out = [tuple(np.asarray(x) for x in _fit_one(jnp.asarray(problems[0].z0), args, spec, solver))]
+            out = [tuple(np.asarray(x) for x in _fit_one(jnp.asarray(problems[0].z0), args, spec, least_squares))]
         else:
             lanes = [_args(p, i, run) for i, p in enumerate(problems)]
             shared = lanes[0]
             args = _Args(*(_stack([getattr(x, f) for x in lanes]) if getattr(_LANE_AXES, f) == 0
                            else getattr(shared, f) for f in _Args._fields))
             batch = [np.asarray(x) for x in
-                     _fit_lanes(jnp.asarray(np.stack([p.z0 for p in problems])), args, spec, solver)]
+                     _fit_lanes(jnp.asarray(np.stack([p.z0 for p in problems])), args, spec, least_squares)]
             out = [tuple(x[i] for x in batch) for i in range(len(problems))]
         records = _RECORDS.get(run, {})
         results = []
@@ -944,7 +942,7 @@ def _result(prob: _Problem, spec: _Spec, out, codes) -> FitResult:
         ssr=ssr, dof=dof, aic=aic, bic=bic, n_solves=n_solves, n_failed_solves=failed, converged=ok,
         message=message, warnings=[msg for _, msg in notes], start=dict(prob.start), bounds=dict(prob.bounds),
         traces=tr_out, model_t=ts + t0, model={g: G[:, j] for j, g in enumerate(prob.gauges)}, setup=fitted_setup,
-        t0=float(t0), dt=spec.cfg.dt, save_every=prob.save_every, t_end=prob.t_end, jac=prob.jac, units=prob.units,
+        t0=float(t0), dt=spec.cfg.dt, save_every=prob.save_every, t_end=prob.t_end, mode=prob.mode, units=prob.units,
     )
 
 
@@ -960,15 +958,13 @@ def fit(
     gauges=None,
     weights=None,
     noise=None,
-    solver=None,
+    least_squares=None,
     max_solves: int = 50,
     t_end: float | None = None,
     t0: float | None = None,
-    save_every: float = SAVE_EVERY,
-    dt: float | None = None,
-    integrator=DEFAULT_SOLVER,
-    jac: str = "auto",
-    accuracy=None,
+    mode: str = "auto",
+    options: RunOptions | None = None,
+    **run: Unpack[RunKeywords],
 ) -> FitResult:
     """Fit set-up parameters (and the impact time t0) to measured gauge traces
     by least squares (module doc; docs/physics.md, "Identification from gauge
@@ -990,7 +986,7 @@ def fit(
             the noise level is then estimated from the residuals.
         noise: the noise standard deviation, N (one number or {gauge:
             sigma}); then the covariance takes it as known.
-        solver: the optimistix least-squares solver: None or "lm"
+        least_squares: the optimistix least-squares solver: None or "lm"
             (Levenberg-Marquardt, tolerances `RTOL`, `ATOL`), "gauss-newton", or
             an optimistix solver instance.
         max_solves: LM steps at most (one simulation each).
@@ -998,16 +994,20 @@ def fit(
             the smallest t0); later points are left out, and a t_end that
             leaves a fitted gauge without any point is refused.
         t0: the impact time on the data's clock, s, when it is not fitted.
-        save_every: save interval of the simulation the model is interpolated
-            on, s.
-        dt: fixed step, s (default: the derivative rule of `jaxgran.sensitivity`).
-        integrator: the time integrator, "pefrl" (default) or "verlet".
-        jac: "auto" (forward mode), "fwd" or "bwd".
-        accuracy: an absolute tolerance, N (or a `jaxgran.Accuracy`), on the
-            modelled readings at the data points and on their derivatives
-            times |parameter|: the step is the largest that a pilot at the
-            start and at two points around it estimates to meet it
-            (`jaxgran.integrate.accuracy`; `FitResult.pilot`). Not with `dt`.
+        mode: how the Jacobian is taken: "auto" (forward mode), "forward" or
+            "reverse".
+        options, run: the run options (`jaxgran.RunOptions`), as one object or
+            as keywords: save_every (of the simulation the model is
+            interpolated on, s; default `SAVE_EVERY`), dt (default: the
+            derivative rule of `jaxgran.sensitivity` at the start and the
+            bounds), solver (the time integrator, "pefrl", the default, or
+            "verlet"), accuracy (an absolute tolerance, N, or a
+            `jaxgran.Accuracy`, on the modelled readings at the data points and
+            on their derivatives times |parameter|: the step is the largest
+            that a pilot at the start and at two points around it estimates to
+            meet it (`jaxgran.integrate.accuracy`; `FitResult.pilot`); not with
+            `dt`). A fit flags no energy drift (its residuals judge the model),
+            so energy_tol is refused.
 
     Returns:
         A `FitResult`. Warnings (`IdentifiabilityWarning`, `FitWarning`) are
@@ -1015,9 +1015,20 @@ def fit(
         inputs (naming the argument) before any simulation, and `SolverError`
         if the simulation fails at the start.
     """
-    prob = _prepare(setup, data, params, bounds, gauges=gauges, weights=weights, noise=noise, max_solves=max_solves,
-                    t_end=t_end, t0=t0, save_every=save_every, integrator=integrator, jac=jac)
-    return _run([prob], _solver_of(solver), dt, accuracy)[0]
+    opts = _fit_options(options, run, t_end)
+    prob = _problem(setup, data, params, bounds, gauges=gauges, weights=weights, noise=noise, max_solves=max_solves,
+                    t_end=opts.t_end, t0=t0, save_every=opts.save_every, solver=opts.solver, mode=mode)
+    return _run([prob], _least_squares_of(least_squares), opts)[0]
+
+
+def _fit_options(options, run: dict, t_end) -> RunOptions:
+    """The run options of a fit: energy_tol refused (a fit flags no drift),
+    save_every defaulting to `SAVE_EVERY`, t_end left to the data when not given."""
+    if "energy_tol" in run or (options is not None and options.energy_tol != RunOptions().energy_tol):
+        raise OptionError("energy_tol", "a fit flags no energy drift (its residuals judge the model): energy_tol "
+                                        "has no effect; leave it out")
+    opts = RunOptions.of(options, **run, **({} if t_end is None else {"t_end": t_end}))
+    return opts.with_defaults(save_every=SAVE_EVERY)
 
 
 @dataclasses.dataclass
@@ -1106,21 +1117,24 @@ def compare_models(candidates, data, params, bounds: dict | None = None, *, crit
         raise ValueError("candidates is empty: give at least one set-up")
     if criterion not in ("aic", "bic"):
         raise ValueError(f"criterion must be 'aic' or 'bic', got {criterion!r}")
-    solver = _solver_of(options.pop("solver", None))
-    dt = options.pop("dt", None)
-    defaults = dict(gauges=None, weights=None, noise=None, max_solves=50, t_end=None, t0=None,
-                    save_every=SAVE_EVERY, integrator=DEFAULT_SOLVER, jac="auto")
-    unknown = sorted(set(options) - set(defaults))
+    least_squares = _least_squares_of(options.pop("least_squares", None))
+    run_options = options.pop("options", None)
+    defaults = dict(gauges=None, weights=None, noise=None, max_solves=50, t0=None, mode="auto")
+    run = {k: options.pop(k) for k in list(options) if k in RUN_FIELDS}
+    unknown = sorted(set(options) - set(defaults) - {"t_end"})
     if unknown:
-        raise ValueError(f"compare_models: unknown option(s) {unknown}; options: {sorted(defaults)} and solver, dt")
+        raise ValueError(f"compare_models: unknown option(s) {unknown}; options: {sorted(defaults)}, least_squares "
+                         f"and the run options ({', '.join(RUN_FIELDS)})")
+    opts = _fit_options(run_options, run, options.pop("t_end", None))
     defaults.update(options)
+    defaults.update(t_end=opts.t_end, save_every=opts.save_every, solver=opts.solver)
     tr = traces_mod.read_traces(data)
     probs = []
     for label, setup in items:
         if not isinstance(setup, Setup):
             raise ValueError(f"candidate {label!r} must be a jaxgran Setup, got {type(setup).__name__}")
         try:
-            probs.append(dataclasses.replace(_prepare(setup, tr, params, bounds, **defaults), label=label))
+            probs.append(dataclasses.replace(_problem(setup, tr, params, bounds, **defaults), label=label))
         except ValueError as e:
             raise ValueError(f"candidate {label!r}: {e}") from None
     groups: dict = {}
@@ -1128,7 +1142,7 @@ def compare_models(candidates, data, params, bounds: dict | None = None, *, crit
         groups.setdefault(_structure_key(prob), []).append(i)
     results = {}
     for members in groups.values():
-        for i, res in zip(members, _run([probs[i] for i in members], solver, dt)):
+        for i, res in zip(members, _run([probs[i] for i in members], least_squares, opts)):
             results[items[i][0]] = res
     labels = tuple(lab for lab, _ in items)
     scores = {lab: float(getattr(results[lab], criterion)) for lab in labels}

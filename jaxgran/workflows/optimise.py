@@ -18,6 +18,8 @@ never leaves its bounds and no projection is needed.
 
 from __future__ import annotations
 
+from typing import Unpack
+
 import dataclasses
 import math
 import sys
@@ -31,9 +33,8 @@ import optax
 
 from ..observe import objectives as obj_mod
 from ..observe import observables as obs_mod
-from .._checks import check_count, check_time
-from ..model._fields import param_specs
-from ..integrate.accuracy import as_accuracy, choose_step, pilot_solver
+from .._checks import check_count
+from ..integrate.accuracy import choose_step, pilot_solver
 from ..integrate.stepping import choose_dt_batch
 from ..integrate.estimate import LARGE_SECONDS, MEMORY_LIMIT, _bytes, _seconds, check_lanes, estimate
 from ..integrate.progress import as_meter, metering
@@ -42,11 +43,12 @@ from ..observe.objectives import Objective
 from ..model.params import as_names, check_distinct, set_params, stack, validate
 from ..model.params import get as get_param
 from ..integrate.solution import SUCCESS, Result, result_code
-from ..integrate.solve import has_damping, make_config, solve_setup, wrap
+from ..integrate.options import RunKeywords, RunOptions
+from ..integrate.prepare import prepare
+from ..integrate.solve import solve_setup, wrap
 from ..integrate.solvers import DEFAULT_SOLVER
-from ..integrate.stepping import derivative_step_fraction
 
-__all__ = ["DesignProblem", "OptimiseResult", "Reparam", "TotalMass", "default_optimiser", "optimise", "prepare"]
+__all__ = ["DesignProblem", "OptimiseResult", "Reparam", "TotalMass", "default_optimiser", "design_problem", "optimise"]
 
 #: Scalar parameters up to which gradients use forward mode (one solve
 #: carries the tangents, ~1 + n/2 solves of work); above it reverse mode
@@ -213,12 +215,12 @@ def _pilot_values(setup, Z, substeps, reparam, objective, cfg):
     return jax.vmap(one)(Z, substeps)
 
 
-def _step_pilot(setup, reparam, Z, objective, cfg, acc, solver, seed, lanes_for_dt):
+def _step_pilot(setup, reparam, Z, objective, cfg, acc, seed, lanes_for_dt):
     """The `jaxgran.integrate.accuracy` pilot for the objective and its derivatives with
     respect to the design variables z (dimensionless: a unit change of z moves
     a parameter by a sizeable part of its bounds), at the starts and, up to
     `acc.lanes` points, further points spread within the bounds (seeded)."""
-    splitting = pilot_solver(solver)
+    splitting = pilot_solver(cfg.solver)
     rng = np.random.default_rng(seed + 1)
     extra = max(0, min(acc.lanes, Z.shape[0] + 2) - Z.shape[0])
     u = rng.uniform(0.05, 0.95, size=(extra, Z.shape[1]))
@@ -479,7 +481,7 @@ def _dt_lanes(setup, reparam: Reparam, Z: np.ndarray, objective: Objective) -> l
     return [eqx.filter_vmap(lambda s, k=k: objective.setups(s)[k])(lanes) for k in range(n_sims)]
 
 
-def prepare(
+def design_problem(
     setup: Setup,
     objective,
     params,
@@ -491,16 +493,15 @@ def prepare(
     seed: int = 0,
     maximise: bool = False,
     mode: str = "auto",
-    dt: float | None = None,
-    solver=DEFAULT_SOLVER,
-    save_every: float = 1e-6,
-    energy_tol: float | None = 1e-3,
     scales: dict | None = None,
-    accuracy=None,
+    options: RunOptions | None = None,
+    **run: Unpack[RunKeywords],
 ) -> DesignProblem:
     """Check and convert the arguments of `optimise` (see there) into a
     `DesignProblem`, before any solve."""
     validate(setup)
+    opts = RunOptions.of(options, **run, **({} if t_end is None else {"t_end": t_end}))
+    opts = opts.with_defaults(save_every=1e-6)
     objective = obj_mod.resolve(objective)
     names = as_names(params)
     resolved = check_distinct(setup, names)
@@ -510,34 +511,19 @@ def prepare(
         raise ValueError(f"mode must be 'auto', 'forward' or 'reverse', got {mode!r}")
     if objective.requires_wall() and setup.wall is None:
         raise ValueError(f"objective {objective.name!r} reads the wall's contact force, but the set-up has no wall")
-    save_every = check_time("save_every", save_every)
-    if t_end is None:
+    if opts.t_end is None:
         t_req = objective.t_required(setup)
-        t_end = 1e-3 if t_req is None else t_req + 2 * save_every
-    t_end = check_time("t_end", t_end)
-    obs_mod.check_covered([(objective.name, objective)], setup, t_end)  # an objective states t_required too
+        opts = opts.replace(t_end=1e-3 if t_req is None else t_req + 2 * opts.save_every)
+    obs_mod.check_covered([(objective.name, objective)], setup, opts.t_end)  # an objective states t_required too
     reparam, start = _reparam(setup, names, resolved, bounds, tuple(constraints), scales)
     if mode == "auto":
         mode = "forward" if reparam.n <= FORWARD_MAX_PARAMS else "reverse"
     Z = _starting_points(reparam, start, int(starts), int(seed))
-    fields = tuple(dict.fromkeys((*objective.fields, "energy_error")))
-    damped = has_damping(setup) or any(p.base in param_specs(setup.dissipation) for p in resolved)
-    acc = as_accuracy(accuracy, dt)
-    pilot = None
-    if acc is not None:
-        pcfg = make_config(setup, t_end, save_every=save_every, fields=fields, dt=save_every, solver=solver,
-                           adjoint="forward", energy_tol=energy_tol, damped=damped)
-        pilot = _step_pilot(setup, reparam, Z, objective, pcfg, acc, solver, int(seed),
-                            _dt_lanes(setup, reparam, Z, objective))
-        dt = pilot.dt
-    if dt is None:
-        h = min(choose_dt_batch(lanes, solver=solver) for lanes in _dt_lanes(setup, reparam, Z, objective))
-        dt = derivative_step_fraction(solver) * h
-    cfg = make_config(setup, t_end, save_every=save_every, fields=fields, dt=dt, solver=solver,
-                      adjoint="forward" if mode == "forward" else "reverse", energy_tol=energy_tol,
-                      damped=damped)
-    return DesignProblem(setup, objective, reparam, cfg, -1.0 if maximise else 1.0, mode,
-                         len(objective.setups(setup)), Z, bool(maximise), pilot)
+    lanes = _dt_lanes(setup, reparam, Z, objective)
+    prep = prepare(setup, [objective], resolved, opts, lanes=lanes, derivatives=True, mode=mode,
+                   pilot=lambda pcfg: _step_pilot(setup, reparam, Z, objective, pcfg, opts.accuracy, int(seed), lanes))
+    return DesignProblem(setup, objective, reparam, prep.cfg, -1.0 if maximise else 1.0, mode,
+                         len(objective.setups(setup)), Z, bool(maximise), prep.pilot)
 
 
 def optimise(
@@ -556,12 +542,9 @@ def optimise(
     progress_meter=None,
     maximise: bool = False,
     mode: str = "auto",
-    dt: float | None = None,
-    solver=DEFAULT_SOLVER,
-    save_every: float = 1e-6,
-    energy_tol: float | None = 1e-3,
     scales: dict | None = None,
-    accuracy=None,
+    options: RunOptions | None = None,
+    **run: Unpack[RunKeywords],
 ) -> OptimiseResult:
     """Minimise (or with `maximise=True` maximise) `objective` over `params`.
 
@@ -591,18 +574,19 @@ def optimise(
             best objective (default: a bar on a terminal or in a notebook).
         mode: "auto" (forward mode for up to `FORWARD_MAX_PARAMS` scalar
             parameters, reverse mode above), "forward" or "reverse".
-        dt: fixed step, s (default: the solver's `derivative_step_fraction`
-            of the smallest `choose_dt` over the starts and the corners of the
-            bounds, the rule `sensitivity` uses).
-        solver, save_every: as for `simulate` (save_every in s).
-        energy_tol: a solve whose |energy_error| exceeds it fails.
         scales: {name: "linear" or "log"}: how z maps onto [lo, hi] (default:
             "log" for positive bounds spanning a decade or more, else "linear").
-        accuracy: an absolute tolerance (or `jaxgran.Accuracy`) on the
-            objective (in its unit) and on each derivative with respect to the
-            reparametrised variables z: the step is the largest that a pilot
-            at the starts and a few points spread within the bounds estimates
-            to meet it (`jaxgran.integrate.accuracy`; `OptimiseResult.pilot`). Not with `dt`.
+        options, run: the run options (`jaxgran.RunOptions`), as one object or
+            as keywords: dt (default: the solver's `derivative_step_fraction`
+            of the smallest `choose_dt` over the starts and the corners of the
+            bounds, the rule `sensitivity` uses), solver and save_every (as for
+            `simulate`; save_every default 1 us), energy_tol (a solve whose
+            |energy_error| exceeds it fails), accuracy (an absolute tolerance,
+            or `jaxgran.Accuracy`, on the objective, in its unit, and on each
+            derivative with respect to the reparametrised variables z: the step
+            is the largest that a pilot at the starts and a few points spread
+            within the bounds estimates to meet it (`jaxgran.integrate.accuracy`;
+            `OptimiseResult.pilot`); not with `dt`).
 
     The optimiser is given the gradient of f / |f(start)| (each start's own
     value at step 0), so that its steps do not depend on the objective's unit.
@@ -615,9 +599,8 @@ def optimise(
         check_count("max_solves", max_solves)
     if optimiser is not None and not isinstance(optimiser, optax.GradientTransformation):
         raise ValueError(f"optimiser must be an optax GradientTransformation, got {optimiser!r}")
-    problem = prepare(setup, objective, params, bounds, starts=starts, constraints=constraints, t_end=t_end,
-                      seed=seed, maximise=maximise, mode=mode, dt=dt, solver=solver, save_every=save_every,
-                      energy_tol=energy_tol, scales=scales, accuracy=accuracy)
+    problem = design_problem(setup, objective, params, bounds, starts=starts, constraints=constraints, t_end=t_end,
+                             seed=seed, maximise=maximise, mode=mode, scales=scales, options=options, **run)
     if max_solves is not None and max_solves < starts * problem.n_sims:
         raise ValueError(f"max_solves = {max_solves} is fewer than one evaluation of every start "
                          f"({starts} starts x {problem.n_sims} simulation(s))")

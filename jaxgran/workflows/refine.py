@@ -50,7 +50,8 @@ import math
 import numpy as np
 
 from ..observe import observables as obs_mod
-from ..integrate.accuracy import as_accuracy
+from ..integrate.options import OptionError, RunOptions
+from ..model.params import set_params, validate
 from ..integrate.progress import NoProgressMeter
 from ..integrate.estimate import check_lanes
 from ..observe.observables import Observable
@@ -209,13 +210,10 @@ def refine_crossings(
     level=None,
     *,
     lanes: dict | None = None,
-    t_end: float,
     n_coarse: int = 16,
     tol: float = 1e-4,
     max_iter: int = 20,
-    dt: float | None = None,
-    save_every: float = 1e-6,
-    accuracy=None,
+    options: RunOptions,
 ) -> Crossings:
     """The smallest `param` in `bracket` at which `observable` crosses `level`,
     for each of K lanes.
@@ -229,13 +227,14 @@ def refine_crossings(
             observable at the two ends of the range).
         lanes: {other parameter: (K,) values} (zipped): lane k sets each of
             them to its k-th value (default: one lane, `setup` as is).
-        t_end, dt, save_every: as for `sweep` / `sensitivity` (dt: both the
-            coarse pass and the refinement; default: each chooses its own, and
-            the refinement keeps the step of its first solve).
+        options: the run options (`jaxgran.RunOptions`, t_end required), as
+            for `sweep` and `sensitivity` (dt: both the coarse pass and the
+            refinement; default: each chooses its own, and the refinement
+            keeps the step of its first solve).
         n_coarse: coarse values of `param` per lane (>= 2).
         tol: stop when the step or the bracket is below `tol` (param units).
         max_iter: refinement solves per lane at most.
-        accuracy: an absolute tolerance on the observable (or a
+        options.accuracy: an absolute tolerance on the observable (or a
             `jaxgran.Accuracy`): the coarse sweep's pilot (over its lanes, so
             over the whole range and every lane) chooses the step, and the
             refinement keeps it. The crossing is then off by about
@@ -246,18 +245,26 @@ def refine_crossings(
     try:
         lo, hi = map(float, bracket)
     except (TypeError, ValueError):
-        raise ValueError(f"bracket must be two numbers (lo, hi) in {param} units, got {bracket!r}") from None
+        raise OptionError("bracket", f"bracket must be two numbers (lo, hi) in {param} units, got {bracket!r}") \
+            from None
     if not (math.isfinite(lo) and math.isfinite(hi) and hi > lo):
-        raise ValueError(f"bracket must be finite with lo < hi, got {bracket!r}")
+        raise OptionError("bracket", f"bracket must be finite with lo < hi, got {bracket!r}")
     if level is not None and not np.all(np.isfinite(np.asarray(level, dtype=float))):
-        raise ValueError(f"level must be finite, got {level!r}")
-    if n_coarse < 2:
-        raise ValueError(f"n_coarse must be >= 2, got {n_coarse}")
-    if not tol > 0:
-        raise ValueError(f"tol must be > 0, got {tol}")
-    if max_iter < 1:
-        raise ValueError(f"max_iter must be >= 1, got {max_iter}")
+        raise OptionError("level", f"level must be finite, got {level!r}")
+    if isinstance(n_coarse, bool) or not isinstance(n_coarse, (int, np.integer)) or n_coarse < 2:
+        raise OptionError("n_coarse", f"n_coarse must be an integer >= 2, got {n_coarse!r}")
+    if not (isinstance(tol, (int, float, np.floating)) and math.isfinite(tol) and tol > 0):
+        raise OptionError("tol", f"tol must be finite and > 0 ({param} units), got {tol!r}")
+    if isinstance(max_iter, bool) or not isinstance(max_iter, (int, np.integer)) or max_iter < 1:
+        raise OptionError("max_iter", f"max_iter must be an integer >= 1, got {max_iter!r}")
+    for end in (lo, hi):  # both ends must be values the parameter may take in this set-up
+        try:
+            validate(set_params(setup, {param: end}))
+        except ValueError as e:
+            raise OptionError("bracket", f"bracket ({lo:g}, {hi:g}): {param} = {end:g} cannot be searched: {e}") \
+                from None
     obs = resolve_observable(observable)
+    obs_mod.check_covered([(obs.name, obs)], setup, options.t_end)  # before the coarse pass
     lanes = {name: np.atleast_1d(np.asarray(v, dtype=float)) for name, v in (lanes or {}).items()}
     if param in lanes:
         raise ValueError(f"{param!r} is the searched parameter; it cannot also be a lane axis")
@@ -272,12 +279,9 @@ def refine_crossings(
     check_lanes("n_coarse x lanes", n_coarse * k, setup, 8)  # each lane's set-up and parameter value
     xs = np.linspace(lo, hi, n_coarse)
     axes = {param: np.tile(xs, k), **{name: np.repeat(v, n_coarse) for name, v in lanes.items()}}
-    as_accuracy(accuracy, dt)  # refused together, before the coarse pass
-    coarse = sweep(setup, axes, [obs], t_end, mode="zip", dt=dt, save_every=save_every, progress_meter=NoProgressMeter(),
-                   accuracy=accuracy)
+    coarse = sweep(setup, axes, [obs], grid="zip", progress_meter=NoProgressMeter(), options=options)
     pilot = coarse.metadata.get("accuracy")
-    if pilot is not None:
-        dt = pilot["dt"]
+    dt = options.dt if pilot is None else pilot["dt"]
     R = np.asarray(coarse.observables[obs.name], dtype=float).reshape(k, n_coarse)
     codes = np.asarray(coarse.result).reshape(k, n_coarse)
     n_solves = R.size
@@ -312,7 +316,7 @@ def refine_crossings(
 
     def evaluate(idx, x):
         at = {param: x, **{name: v[idx] for name, v in lanes.items()}}
-        s = sensitivity(setup, obs, param, t_end, at=at, dt=step_dt[0], save_every=save_every)
+        s = sensitivity(setup, obs, param, at=at, options=options.replace(dt=step_dt[0], accuracy=None))
         step_dt[0] = s.dt  # one step for the whole refinement, whichever lanes remain
         return s.value, s.gradient[param], s.result
 

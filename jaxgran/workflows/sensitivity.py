@@ -12,6 +12,8 @@ of `choose_dt`.
 
 from __future__ import annotations
 
+from typing import Unpack
+
 import dataclasses
 
 import equinox as eqx
@@ -20,16 +22,15 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..observe import observables as obs_mod
-from .._checks import check_time
-from ..model._fields import param_specs
-from ..integrate.accuracy import as_accuracy, choose_step, pilot_lanes, pilot_solver
+from ..integrate.accuracy import choose_step, pilot_lanes, pilot_solver
 from ..integrate.stepping import choose_dt_batch, lane_frequencies
 from ..model.chain import Setup
-from ..model.params import as_beads, as_names, check_distinct, get as get_param, lane, set_params, stack, validate
-from ..integrate.solution import FIELDS, SUCCESS, Result, result_code
-from ..integrate.solve import has_damping, make_config, solve_setup, wrap
-from ..integrate.solvers import DEFAULT_SOLVER, FIXED_STEP
-from ..integrate.stepping import derivative_step_fraction
+from ..model.params import as_beads, as_names, check_distinct, get as get_param, set_params, stack, validate
+from ..integrate.solution import SUCCESS, Result, result_code
+from ..integrate.options import OptionError, RunKeywords, RunOptions
+from ..integrate.prepare import prepare
+from ..integrate.solve import solve_setup, wrap
+from ..integrate.solvers import FIXED_STEP
 
 #: Default step for derivatives, as a fraction of `choose_dt(setup, solver=)`;
 #: each solver class states its own and how it was chosen (`jaxgran.integrate.solvers`).
@@ -114,18 +115,17 @@ def _start(s, n, p, nb):
     return x
 
 
-def derivative_pilot(lanes: Setup, observable, names, resolved, t_end, *, accuracy, solver, save_every, fields,
-                     energy_tol, damped):
+def derivative_pilot(lanes: Setup, observable, names, resolved, cfg, accuracy):
     """The `jaxgran.integrate.accuracy` pilot for `observable` and its derivatives with
-    respect to `names` over the lanes of `lanes` (stacked) -> PilotReport.
+    respect to `names` over the lanes of `lanes` (stacked) -> PilotReport, its
+    program at `cfg` (forward mode; each lane takes its own traced sub-step count).
     Quantities: the value and each derivative times |theta| (1 where theta = 0)."""
-    splitting = pilot_solver(solver)
+    splitting = pilot_solver(cfg.solver)
+    save_every = cfg.save_every
     idx = pilot_lanes(lanes, accuracy.lanes, extra=np.argmax(np.asarray(lane_frequencies(lanes))))
     sub = jax.tree_util.tree_map(lambda x: jnp.asarray(x)[idx], lanes)
     theta0 = {n: _start(sub, n, p, 1) for n, p in zip(names, resolved)}
     scale = {n: np.where(np.asarray(x) != 0, np.abs(np.asarray(x)), 1.0) for n, x in theta0.items()}
-    cfg = make_config(lane(sub, 0), t_end, save_every=save_every, fields=fields, dt=save_every,
-                      solver=splitting.name, adjoint="forward", energy_tol=energy_tol, damped=damped)
 
     def program(rows, substeps):
         stacked, theta, scales = rows  # the pilot lanes, repeated once per step asked
@@ -147,15 +147,12 @@ def sensitivity(
     setup: Setup,
     observable,
     params,
-    t_end: float,
+    t_end: float | None = None,
     *,
     mode: str = "forward",
     at: dict | None = None,
-    dt: float | None = None,
-    solver=DEFAULT_SOLVER,
-    save_every: float = 1e-6,
-    energy_tol: float | None = 1e-3,
-    accuracy=None,
+    options: RunOptions | None = None,
+    **run: Unpack[RunKeywords],
 ) -> Sensitivity:
     """Value and derivatives of `observable` with respect to `params`.
 
@@ -165,23 +162,27 @@ def sensitivity(
         params: a parameter name or a sequence of them (`jaxgran.model.params`).
             Array-valued parameters (`forces`, per-bead `SEGMENT.mass`) give
             one derivative per element; reverse mode suits them best.
-        t_end: end time, s.
+        t_end: end time, s (or `options.t_end`).
         mode: "forward" (default, few parameters) or "reverse" (many).
         at: optional {parameter: 1-D values}: evaluate at each lane (zipped)
             in one vmapped program; derivatives are taken with respect to
             `params` at each lane's values.
-        dt: fixed step, s (default: the solver's `derivative_step_fraction` x `choose_dt`).
-        solver: "pefrl" (default) or "verlet".
-        save_every: save interval, s.
-        accuracy: an absolute tolerance (or `jaxgran.Accuracy`) on the value
-            and on each derivative times |parameter| (1 where the parameter is
-            0): the step is the largest that a pilot on a few lanes of `at`
-            (the extremes of each, evenly spaced ones) estimates to meet it
-            for every one of them (`jaxgran.integrate.accuracy`); its report is
-            `Sensitivity.pilot`. Not with `dt`.
+        options, run: the run options (`jaxgran.RunOptions`), as one object or
+            as keywords: dt (default: the solver's `derivative_step_fraction`
+            of `choose_dt`), solver ("pefrl", the default, or "verlet"),
+            save_every (default 1 us), energy_tol, accuracy (an absolute
+            tolerance, or `jaxgran.Accuracy`, on the value and on each
+            derivative times |parameter| (1 where the parameter is 0): the
+            step is the largest that a pilot on a few lanes of `at` (the
+            extremes of each, evenly spaced ones) estimates to meet it for
+            every one of them (`jaxgran.integrate.accuracy`); its report is
+            `Sensitivity.pilot`; not with `dt`).
     """
     validate(setup)
-    t_end = check_time("t_end", t_end)
+    opts = RunOptions.of(options, **run, **({} if t_end is None else {"t_end": t_end}))
+    if opts.t_end is None:
+        raise OptionError("t_end", "sensitivity needs t_end (the end time, s)")
+    opts = opts.with_defaults(save_every=1e-6)
     names = as_names(params)
     resolved = check_distinct(setup, names)
     if at is not None and not isinstance(at, dict):
@@ -192,8 +193,6 @@ def sensitivity(
     if len(pairs) != 1:
         raise ValueError(f"sensitivity takes one observable, got {len(pairs)}")
     (_, observable), = pairs
-    fields = tuple(f for f in FIELDS if f in observable.fields or f == "energy_error")
-    adjoint = "forward" if mode == "forward" else "reverse"
     values = {} if at is None else {k: np.atleast_1d(np.asarray(v, dtype=float)) for k, v in at.items()}
     for k, v in values.items():
         if v.shape[0] == 0:
@@ -201,20 +200,10 @@ def sensitivity(
     # a single set-up's lane in numpy: its config and checks read it, and a dispatched JAX op
     # per leaf (twice, with `lane` below) cost ~6 ms of a ~20 ms fig2 sensitivity
     lanes = stack(setup, values) if values else jax.tree_util.tree_map(lambda x: np.asarray(x)[None], setup)
-    obs_mod.check_covered(pairs, lanes, t_end)
-    # d/d(a dissipation coefficient) at zero needs the dissipative force
-    damped = has_damping(lanes) or any(p.base in param_specs(setup.dissipation) for p in resolved)
-    acc = as_accuracy(accuracy, dt)
-    pilot = None
-    if acc is not None:
-        pilot = derivative_pilot(lanes, observable, names, resolved, t_end, accuracy=acc, solver=solver,
-                                 save_every=check_time("save_every", save_every), fields=fields,
-                                 energy_tol=energy_tol, damped=damped)
-        dt = pilot.dt
-    if dt is None:
-        dt = derivative_step_fraction(solver) * choose_dt_batch(lanes, solver=solver)
-    cfg = make_config(lane(lanes, 0), t_end, save_every=save_every, fields=fields, dt=dt, solver=solver,
-                      adjoint=adjoint, energy_tol=energy_tol, damped=damped)
+    obs_mod.check_covered(pairs, lanes, opts.t_end)
+    prep = prepare(lanes, [observable], resolved, opts, derivatives=True, mode=mode,
+                   pilot=lambda pcfg: derivative_pilot(lanes, observable, names, resolved, pcfg, opts.accuracy))
+    cfg, pilot = prep.cfg, prep.pilot
     if not values:
         theta = {n: _start(setup, n, p, 0) for n, p in zip(names, resolved)}
         value, jac, code = _vd_jit(setup, theta, observable, cfg, mode)

@@ -6,42 +6,42 @@ Three layers: `sweep` checks and converts (axes, observables, options); the
 chunk driver runs jit(shard_map(vmap(core))) over lanes; the core (`_lane`)
 solves one lane and reduces it.
 
-A sweep can keep its finished chunks in a checkpoint directory (the "sidecar",
-`OUT.jaxgran-chunks` for the command line) and resume from them after a crash,
-a kill or a Ctrl-C: see `sweep(checkpoint=..., resume=...)`.
+A sweep can keep its finished chunks in a checkpoint directory and resume from
+them after a crash, a kill or a Ctrl-C (`jaxgran.workflows.checkpoint`; see
+`sweep(checkpoint=..., resume=...)`).
 """
 
 from __future__ import annotations
 
+from typing import Unpack
+
 import contextlib
 import dataclasses
 import functools
-import hashlib
-import json
 import math
 import os
 import sys
 import time
-import warnings
 
 import jax
 import numpy as np
 
 from .._version import __version__, versions
 from ..observe import observables as obs_mod
-from .._checks import as_floats, check_time
-from ..integrate.accuracy import as_accuracy
-from ..integrate.stepping import choose_dt_batch
+from .._checks import as_floats
 from ..model.chain import Setup
 from ..integrate.estimate import MEMORY_LIMIT, estimate, lane_bytes
 from ..io.datasets import check_sweep_entries, read_netcdf, sweep_dataset, sweep_fields, write_netcdf
 from ..integrate.progress import NoProgressMeter, as_meter, metering
-from ..io.files import LockedError, lock_file, read_npz, write_json, write_npz
+from ..io.files import read_npz, write_npz
 from ..model.params import check_distinct, lane, stack, validate
-from ..io.scenario import describe, to_dict
-from ..integrate.solution import FIELDS, SUCCESS, floats_per_save, result_message
-from ..integrate.solve import has_damping, make_config, observe, over_lanes, value_pilot
-from ..integrate.solvers import DEFAULT_SOLVER, FIXED_STEP, solver_name
+from ..io.scenario import describe
+from ..integrate.options import RunKeywords, RunOptions
+from ..integrate.prepare import prepare
+from ..integrate.solution import SUCCESS, floats_per_save, result_message
+from ..integrate.solve import observe, over_lanes, value_pilot
+from ..integrate.solvers import FIXED_STEP, solver_name
+from .checkpoint import Checkpoint, checkpoint_chunks, fingerprint, remove_checkpoint
 
 
 # ---- result ----------------------------------------------------------------------
@@ -53,9 +53,9 @@ class SweepResult:
 
     Attributes:
         axes: axis names, in order.
-        coords: {axis: values}; for mode "product" the grid is their outer
+        coords: {axis: values}; for grid "product" the grid is their outer
             product (arrays shaped by the axes' lengths), for "zip" one axis of lanes.
-        mode: "product" or "zip".
+        grid: "product" or "zip".
         observables: {name: array on the grid}.
         result: integer `Result` code of each lane (0 = success); `failed` = result != 0.
         units: {name: SI unit} for axes and observables.
@@ -68,7 +68,7 @@ class SweepResult:
 
     axes: tuple[str, ...]
     coords: dict
-    mode: str
+    grid: str
     observables: dict
     result: np.ndarray
     units: dict
@@ -86,7 +86,7 @@ class SweepResult:
 
     def lane_parameters(self) -> dict:
         """{axis: value of each lane on the grid} (arrays of `shape`)."""
-        values, _ = _lane_values({a: np.asarray(self.coords[a]) for a in self.axes}, self.mode)
+        values, _ = _lane_values({a: np.asarray(self.coords[a]) for a in self.axes}, self.grid)
         return {a: v.reshape(self.shape + v.shape[1:]) for a, v in values.items()}
 
     def failures(self) -> list[dict]:
@@ -101,7 +101,7 @@ class SweepResult:
     def summary(self) -> str:
         n = self.result.size
         bad = int(self.failed.sum())
-        lines = [f"sweep over {' x '.join(f'{a}[{len(self.coords[a])}]' for a in self.axes)} ({self.mode}): "
+        lines = [f"sweep over {' x '.join(f'{a}[{len(self.coords[a])}]' for a in self.axes)} ({self.grid}): "
                  f"{n} lanes, {bad} failed, {self.timings.get('total_s', 0):.1f} s"]
         for name, v in self.observables.items():
             ok = np.asarray(v)[~self.failed]
@@ -133,7 +133,7 @@ class SweepResult:
         arrays = {f"coord:{a}": np.asarray(self.coords[a]) for a in self.axes}
         arrays |= {f"obs:{k}": np.asarray(v) for k, v in self.observables.items()}
         arrays["result"] = np.asarray(self.result)
-        meta = {"format": "jaxgran-sweep-1", "axes": list(self.axes), "mode": self.mode, "units": self.units,
+        meta = {"format": "jaxgran-sweep-1", "axes": list(self.axes), "grid": self.grid, "units": self.units,
                 "timings": self.timings, "metadata": self.metadata, "observables": list(self.observables)}
         write_npz(path, arrays, meta)
 
@@ -169,7 +169,7 @@ def sweep_from_npz(arrays: dict, meta: dict, path="arrays") -> SweepResult:
         return SweepResult(
             axes=axes,
             coords={a: arrays[f"coord:{a}"] for a in axes},
-            mode=meta["mode"],
+            grid=meta["grid"],
             observables={k: arrays[f"obs:{k}"] for k in meta["observables"]},
             result=arrays["result"],
             units=meta["units"],
@@ -269,241 +269,6 @@ def _progress_desc(devices) -> str:
     return f"sweep on {n}{f' of {cores}' if cores > 1 else ''} {kind}{'s' * (max(n, cores) > 1)}"
 
 
-# ---- checkpoints: finished chunks on disk ------------------------------------------------
-#
-# A checkpoint directory holds
-#   manifest.json                the inputs' fingerprint and digest, written before the first chunk
-#   lanes-START-STOP.npz         one per finished chunk (global lanes START..STOP-1): its observables,
-#                                result codes and run time, exactly as the in-memory run holds them
-#   lock                         flock'ed while a sweep uses the directory
-# Every file is written atomically (jaxgran.io.files), so a kill -9 loses at most the chunk in flight.
-
-CHECKPOINT_SUFFIX = ".jaxgran-chunks"
-_MANIFEST = "manifest.json"
-_LOCK = "lock"
-_MANIFEST_FORMAT = "jaxgran-sweep-checkpoint-1"
-_CHUNK_FORMAT = "jaxgran-sweep-chunk-1"
-
-
-def default_checkpoint(out) -> str:
-    """The checkpoint directory of a sweep written to `out`: `OUT.jaxgran-chunks`, beside it."""
-    return os.fspath(out) + CHECKPOINT_SUFFIX
-
-
-def _chunk_name(start: int, stop: int) -> str:
-    return f"lanes-{start:09d}-{stop:09d}.npz"
-
-
-def _is_chunk(name: str) -> bool:
-    return name.startswith("lanes-") and name.endswith(".npz")
-
-
-def _is_ours(name: str) -> bool:
-    """A file a checkpoint directory may hold: ours, or a temporary of ours."""
-    return (name in (_MANIFEST, _LOCK) or name.startswith(_LOCK + "-") or _is_chunk(name)
-            or (name.startswith(".") and ".jaxgran-tmp-" in name))
-
-
-def checkpoint_chunks(directory) -> int:
-    """The number of finished chunks in a checkpoint directory (0 if there is none)."""
-    try:
-        return sum(_is_chunk(n) for n in os.listdir(directory))
-    except OSError:
-        return 0
-
-
-def remove_checkpoint(directory) -> None:
-    """Remove a checkpoint directory: its chunks first and its manifest last (a
-    kill half-way leaves a directory that still explains itself), then the
-    directory if jaxgran created it and nothing else is in it. Files that are
-    not a checkpoint's are never touched."""
-    directory = os.fspath(directory)
-    try:
-        names = os.listdir(directory)
-    except FileNotFoundError:
-        return
-    try:
-        with open(os.path.join(directory, _MANIFEST), encoding="utf-8") as f:
-            created = bool(json.load(f).get("created_directory", False))
-    except (OSError, ValueError, AttributeError):
-        created = False
-    last = [_MANIFEST, _LOCK]
-    for name in sorted(n for n in names if _is_ours(n) and n not in last) + last:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(os.path.join(directory, name))
-    if created:
-        with contextlib.suppress(OSError):  # not empty: someone put files there; leave them
-            os.rmdir(directory)
-
-
-def _fingerprint(setup, axes: dict, mode: str, labels, cfg, chunk: int, n_dev: int, n_proc: int,
-                 platform: str) -> dict:
-    """Everything that decides the bits of a sweep's result. Custom observables
-    enter by name only: changing one's function without renaming it is not seen."""
-    axes_fp = {}
-    for name, v in axes.items():
-        v = np.ascontiguousarray(v, dtype=float)
-        axes_fp[name] = {"shape": list(v.shape), "sha256": hashlib.sha256(v.tobytes()).hexdigest()}
-    return {
-        "jaxgran_version": __version__, "jax_version": jax.__version__, "platform": platform,
-        "devices": n_dev, "processes": n_proc, "setup": to_dict(setup), "axes": axes_fp, "mode": mode,
-        "observables": list(labels), "config": json.loads(json.dumps(dataclasses.asdict(cfg))),
-        "dt": cfg.dt, "chunk_size": chunk,
-    }
-
-
-def _digest(fingerprint: dict) -> str:
-    return hashlib.sha256(json.dumps(fingerprint, sort_keys=True).encode()).hexdigest()
-
-
-def _flat(d, prefix=""):
-    if isinstance(d, dict):
-        out = {}
-        for k, v in d.items():
-            out |= _flat(v, f"{prefix}{k}.")
-        return out
-    if isinstance(d, list) and d and all(isinstance(x, dict) for x in d):  # e.g. the segments
-        out = {}
-        for i, v in enumerate(d):
-            out |= _flat(v, f"{prefix}{i}.")
-        return out
-    return {prefix[:-1]: d}
-
-
-def _differences(old: dict, new: dict, most: int = 6) -> str:
-    a, b = _flat(old), _flat(new)
-    keys = [k for k in sorted(a.keys() | b.keys()) if a.get(k, "(absent)") != b.get(k, "(absent)")]
-    text = ", ".join(f"{k}: {a.get(k, '(absent)')!r} -> {b.get(k, '(absent)')!r}"
-                     if len(repr(a.get(k))) + len(repr(b.get(k))) < 80 else k for k in keys[:most])
-    return text + (f" and {len(keys) - most} more" if len(keys) > most else "") if keys else "(unknown)"
-
-
-class _Checkpoint:
-    """The checkpoint directory of one sweep in this process (see the section comment)."""
-
-    def __init__(self, directory, fingerprint: dict, resume: bool, proc: int, n_proc: int):
-        self.dir = os.path.abspath(os.fspath(directory))
-        self.shown = os.fspath(directory)
-        self.fingerprint = fingerprint
-        self.digest = _digest(fingerprint)
-        self.resume = resume
-        self.proc, self.n_proc = proc, n_proc
-        self._lock = None
-        self.opened = False  # True once this sweep has checked, locked and taken the directory
-        self.failed = False  # a chunk could not be written: no more checkpoints this run
-
-    def _refuse(self, why: str):
-        raise ValueError(f"checkpoint {self.shown!r}: {why}")
-
-    def open(self) -> None:
-        """Check the directory against this sweep and take it: refuse another
-        sweep's chunks, and this sweep's chunks without `resume` (both are
-        someone's finished work); then lock it and write the manifest."""
-        d = self.dir
-        if os.path.exists(d) and not os.path.isdir(d):
-            self._refuse("exists and is not a directory")
-        created = not os.path.exists(d)
-        names = [] if created else os.listdir(d)
-        foreign = sorted(n for n in names if not _is_ours(n))
-        if foreign:
-            self._refuse(f"the directory holds files that are not a jaxgran checkpoint's ({', '.join(foreign[:3])}); "
-                         "give an empty or new directory")
-        chunks = [n for n in names if _is_chunk(n)]
-        manifest = None
-        if _MANIFEST in names:
-            try:
-                with open(os.path.join(d, _MANIFEST), encoding="utf-8") as f:
-                    manifest = json.load(f)
-                if manifest.get("format") != _MANIFEST_FORMAT:
-                    raise ValueError(f"format {manifest.get('format')!r}")
-            except (OSError, ValueError, AttributeError) as e:
-                self._refuse(f"its {_MANIFEST} is unreadable ({e}); remove the directory to start over")
-            created = bool(manifest.get("created_directory", False))
-        if chunks and manifest is None:
-            self._refuse(f"holds {len(chunks)} chunk files but no {_MANIFEST}: cannot tell what they are; "
-                         "remove the directory to start over")
-        if chunks:  # finished work: never discard it silently
-            n_total = manifest.get("n_chunks", "?")
-            if manifest.get("digest") != self.digest:
-                self._refuse(f"holds {len(chunks)} finished chunks of a different sweep (it differs in "
-                             f"{_differences(manifest.get('fingerprint', {}), self.fingerprint)}). To finish that "
-                             "sweep, rerun its own command with --resume (resume=True); to run this one, remove "
-                             "the directory or give another --checkpoint")
-            if not self.resume:
-                self._refuse(f"holds {len(chunks)} of {n_total} finished chunks of this same sweep: rerun with "
-                             "--resume (resume=True) to skip them, or remove the directory to start over")
-        # No chunks: nothing to lose. A manifest without chunks (a run stopped before its
-        # first chunk finished) is simply replaced.
-        self.created = created
-        self._had_chunks = bool(chunks)
-        try:
-            os.makedirs(d, exist_ok=True)
-            lock = lock_file(os.path.join(d, _LOCK if self.n_proc == 1 else f"{_LOCK}-{self.proc}"))
-            lock.__enter__()
-        except LockedError:
-            self._refuse("another running sweep is using it; wait for it to end or give another --checkpoint")
-        except OSError as e:
-            self._refuse(f"cannot create or write it ({e.strerror or e})")
-        self._lock, self.opened = lock, True  # last: an interrupt before here leaves nothing held
-
-    def write_manifest(self, n_chunks: int, n_lanes: int) -> None:
-        if self._had_chunks:
-            return  # the manifest there is this sweep's already
-        try:
-            write_json(os.path.join(self.dir, _MANIFEST), {
-                "format": _MANIFEST_FORMAT,
-                "about": "finished chunks of a jaxgran sweep: rerun the same command with --resume to skip them, "
-                         "or remove this directory to start over",
-                "digest": self.digest, "fingerprint": self.fingerprint, "n_chunks": n_chunks, "n_lanes": n_lanes,
-                "created_directory": self.created, "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-            })
-        except OSError as e:  # before any compiling: refuse (the caller removes what it made)
-            self._refuse(f"cannot write its {_MANIFEST} ({e.strerror or e}); free space there or give another "
-                         "--checkpoint (checkpoint=)")
-
-    def load(self, start: int, stop: int, labels) -> tuple[dict, np.ndarray, float] | None:
-        """A finished chunk's (observables, result codes, seconds), or None if it
-        is not there; a damaged or foreign chunk file is run again (and said so)."""
-        path = os.path.join(self.dir, _chunk_name(start, stop))
-        if not os.path.exists(path):
-            return None
-        try:
-            arrays, meta = read_npz(path)
-            if meta.get("format") != _CHUNK_FORMAT or meta.get("digest") != self.digest:
-                raise ValueError("written by another sweep")
-            vals = {k: arrays[f"obs:{k}"] for k in labels}
-            code = arrays["result"]
-            n = stop - start
-            if code.shape != (n,) or code.dtype != np.int64 or any(v.shape != (n,) or v.dtype != np.float64
-                                                                   for v in vals.values()):
-                raise ValueError("arrays of the wrong shape or type")
-            return vals, code, float(meta.get("seconds", 0.0))
-        except (ValueError, KeyError) as e:
-            print(f"jaxgran.sweep: {path}: {e}; running that chunk again", file=sys.stderr)
-            return None
-
-    def save(self, start: int, stop: int, vals: dict, code: np.ndarray, seconds: float) -> None:
-        """Write a finished chunk. If that fails (a full disk), say so once and
-        go on without checkpoints: the results are still in memory, and the
-        final write has its own recovery."""
-        if self.failed:
-            return
-        arrays = {f"obs:{k}": v for k, v in vals.items()} | {"result": code}
-        try:
-            write_npz(os.path.join(self.dir, _chunk_name(start, stop)), arrays,
-                      {"format": _CHUNK_FORMAT, "digest": self.digest, "start": start, "stop": stop,
-                       "seconds": seconds})
-        except OSError as e:
-            self.failed = True
-            print(f"jaxgran.sweep: warning: checkpoint {self.shown!r}: cannot write a chunk ({e.strerror or e}); "
-                  "going on without checkpoints (a --resume would rerun the chunks from here on)", file=sys.stderr)
-
-    def close(self) -> None:
-        if self._lock is not None:
-            self._lock.__exit__(None, None, None)
-            self._lock = None
-
-
 def _in_loop(in_loop, observables, solver) -> bool:
     """`sweep(in_loop=...)` resolved against the observables and the solver."""
     if in_loop is not None and not isinstance(in_loop, (bool, np.bool_)):
@@ -517,41 +282,37 @@ def _in_loop(in_loop, observables, solver) -> bool:
     return bool(in_loop) if in_loop is not None else not frames and fixed
 
 
-def _lane_values(axes: dict, mode: str) -> tuple[dict, tuple[int, ...]]:
+def _lane_values(axes: dict, grid: str) -> tuple[dict, tuple[int, ...]]:
     """{axis: value of each lane (lanes first)} and the grid shape. An axis is
     (n,) or, for a whole per-bead array, (n, count)."""
-    if mode == "product":
+    if grid == "product":
         grids = np.meshgrid(*[np.arange(len(v)) for v in axes.values()], indexing="ij")
         shape = grids[0].shape
         return {a: np.asarray(v)[g.ravel()] for (a, v), g in zip(axes.items(), grids)}, shape
-    if mode == "zip":
+    if grid == "zip":
         sizes = {len(v) for v in axes.values()}
         if len(sizes) != 1:
-            raise ValueError(f"mode='zip' needs axes of one length, got {[len(v) for v in axes.values()]}")
+            raise ValueError(f"grid='zip' needs axes of one length, got {[len(v) for v in axes.values()]}")
         return dict(axes), (sizes.pop(),)
-    raise ValueError(f"mode must be 'product' or 'zip', got {mode!r}")
+    raise ValueError(f"grid must be 'product' or 'zip', got {grid!r}")
 
 
 def sweep(
     setup: Setup,
     axes: dict,
     observables=("reflected_fraction",),
-    t_end: float = 1e-3,
+    t_end: float | None = None,
     *,
-    mode: str = "product",
-    save_every: float = 1e-6,
-    dt: float | None = None,
-    solver=DEFAULT_SOLVER,
+    grid: str = "product",
     chunk_size: int | None = None,
     chunk_memory: float = CHUNK_MEMORY,
     devices=None,
     progress_meter=None,
-    energy_tol: float | None = 1e-3,
     in_loop: bool | None = None,
     checkpoint=None,
     resume: bool = False,
-    accuracy=None,
-    memory_budget: float | None = None,
+    options: RunOptions | None = None,
+    **run: Unpack[RunKeywords],
 ) -> SweepResult:
     """Sweep `setup` over parameter axes and reduce each lane to observables.
 
@@ -560,20 +321,20 @@ def sweep(
         axes: {parameter name: values} (names and units: `jaxgran.model.params`): 1-D,
             or 2-D (values, count) for a whole per-bead array such as `steel.mass`.
         observables: `Observable`s or registry names (`jaxgran.observe.observables.REGISTRY`).
-        t_end: end time, s.
-        mode: "product" (outer product of the axes) or "zip" (lane i takes value i
+        t_end: end time, s (default 1 ms; or `options.t_end`).
+        grid: "product" (outer product of the axes) or "zip" (lane i takes value i
             of every axis).
-        save_every: save interval inside each lane, s (observables see these saves).
-        dt: fixed step, s (default: the smallest any lane needs, or the pilot's
-            with `accuracy`).
-        solver: "pefrl" (default) or "verlet" (see `jaxgran.simulate`).
-        accuracy: an absolute tolerance on every observable (in its unit), or
-            a `jaxgran.Accuracy`: the step is the largest that a short pilot on
-            a few lanes spanning the sweep (the extremes of each axis, the
-            stiffest lane, evenly spaced ones) estimates to meet it
-            (`jaxgran.integrate.accuracy`); the pilot's report is in
-            `metadata["accuracy"]`. Not with `dt`. None (default): the
-            solver's default step (|energy_error| ~ 1e-6).
+        options, run: the run options (`jaxgran.RunOptions`), as one object or
+            as keywords: save_every (inside each lane, s; the observables see
+            these saves; default 1 us), dt (default: the smallest any lane
+            needs, or the pilot's with `accuracy`), solver ("pefrl", the
+            default, or "verlet"; see `jaxgran.simulate`), energy_tol (lanes
+            whose |energy_error| exceeds it are flagged), accuracy (an absolute
+            tolerance on every observable, in its unit, or a `jaxgran.Accuracy`:
+            the step is the largest that a short pilot on a few lanes spanning
+            the sweep, the extremes of each axis, the stiffest lane and evenly
+            spaced ones, estimates to meet it (`jaxgran.integrate.accuracy`);
+            the pilot's report is in `metadata["accuracy"]`; not with `dt`).
         chunk_size: lanes per compiled call. Default: at most `chunk_memory`
             bytes and about 2 s of work per device on a CPU (much more on GPUs),
             evened out over the chunks; a function of the inputs only, never of
@@ -587,15 +348,13 @@ def sweep(
             the lanes' axis values and the results (8 bytes per observable per
             lane), and the temporaries of building and checking the stack
             (a few times its size, briefly). A large sweep prints its estimate
-            first. (Called `memory_budget` before; that name still works, with
-            a DeprecationWarning: it was never a budget for the process.)
+            first.
         devices: local devices to shard lanes over (default: all local devices).
         progress_meter: a `jaxgran.integrate.progress` meter in lanes, moved
             once per chunk (hence the ~1 s default chunks: a meter that moved
             within a chunk would need a host callback inside the compiled time
             loop, which costs every step). Default (`AutoProgressMeter`): a bar
             where stderr is a terminal or in a notebook, nothing in pipes and logs.
-        energy_tol: lanes whose |energy_error| exceeds it are flagged.
         in_loop: reduce the observables as the integration runs, at the same
             save times, instead of saving every field at every save and
             reducing the frames after (`jaxgran.integrate.solve.solve_reduced`): a lane
@@ -629,52 +388,15 @@ def sweep(
     """
     t_start = time.time()
     validate(setup)
-    t_end = check_time("t_end", t_end)
+    opts = RunOptions.of(options, **run, **({} if t_end is None else {"t_end": t_end}))
+    opts = opts.with_defaults(t_end=1e-3, save_every=1e-6)
     if not axes:
         raise ValueError("axes must name at least one parameter")
     params = check_distinct(setup, list(axes))
     axes = {name: _axis_values(p, v) for p, (name, v) in zip(params, axes.items())}
     obs = obs_mod.resolve_many(observables)
     labels = [label for label, _ in obs]
-    if len(set(labels)) != len(labels):
-        raise ValueError(f"observable names must be unique, got {labels}")
-    fields = tuple(f for f in FIELDS if any(f in o.fields for _, o in obs) or f == "energy_error")
-    in_loop = _in_loop(in_loop, obs, solver)
-    # the lanes' values and the stacked set-up of every lane are built here and
-    # held for the whole sweep (chunk_memory bounds one chunk, not this):
-    # refuse them beyond the limit, before building either
-    n_lanes = math.prod(len(v) for v in axes.values()) if mode == "product" else len(next(iter(axes.values())))
-    setup_bytes = n_lanes * lane_bytes(setup)
-    held = setup_bytes + n_lanes * 8 * sum(int(np.prod(v.shape[1:])) for v in axes.values())
-    if held > MEMORY_LIMIT:
-        raise ValueError(f"the stacked set-up of {n_lanes:,} lanes would take {held / 1e9:.3g} GB, more than "
-                         f"the limit of {MEMORY_LIMIT / 1e9:.3g} GB (jaxgran.integrate.estimate.MEMORY_LIMIT): use fewer "
-                         "lanes per sweep (split the axes) or raise the limit to go beyond")
-    values, shape = _lane_values(axes, mode)
-    n_lanes = int(np.prod(shape))
-    stacked_all = stack(setup, values)
-    obs_mod.check_covered(obs, stacked_all, t_end)
-    acc = as_accuracy(accuracy, dt)
-    devices = list(jax.local_devices() if devices is None else devices)
-    if not devices:
-        raise ValueError("devices must name at least one device (default: all local devices)")
-    pilot = None
-    if acc is not None:
-        pilot = value_pilot(stacked_all, obs, t_end, save_every=save_every, fields=fields, solver=solver,
-                            energy_tol=energy_tol, accuracy=acc, damped=has_damping(stacked_all), devices=devices)
-        dt = pilot.dt
-    if dt is None:
-        dt = choose_dt_batch(stacked_all, solver=solver)
-    cfg = make_config(lane(stacked_all, 0), t_end, save_every=save_every, fields=fields, dt=dt, solver=solver,
-                      energy_tol=energy_tol, damped=has_damping(stacked_all), in_loop=in_loop)
-    est = estimate(lane(stacked_all, 0), cfg, n_lanes, outputs_per_lane=len(labels) + 1)
-    if est.large and jax.process_index() == 0:
-        print(f"jaxgran.sweep: large sweep: {est}; the stacked set-up holds {setup_bytes / 1e6:.3g} MB",
-              file=sys.stderr)
-    if memory_budget is not None:
-        warnings.warn("sweep(memory_budget=) is now chunk_memory=: it bounds one chunk's working memory, not the "
-                      "whole process (see the docstring)", DeprecationWarning, stacklevel=2)
-        chunk_memory = memory_budget
+    in_loop = _in_loop(in_loop, obs, opts.solver)
     if chunk_size is None and not (isinstance(chunk_memory, (int, float)) and math.isfinite(chunk_memory)
                                    and chunk_memory > 0):
         raise ValueError(f"chunk_memory must be a positive number of bytes, got {chunk_memory!r}")
@@ -683,6 +405,31 @@ def sweep(
         raise ValueError(f"chunk_size must be a positive integer, got {chunk_size!r}")
     if resume and checkpoint is None:
         raise ValueError("resume=True needs checkpoint= (the directory of the finished chunks)")
+    devices = list(jax.local_devices() if devices is None else devices)
+    if not devices:
+        raise ValueError("devices must name at least one device (default: all local devices)")
+    # the lanes' values and the stacked set-up of every lane are built here and
+    # held for the whole sweep (chunk_memory bounds one chunk, not this):
+    # refuse them beyond the limit, before building either
+    n_lanes = math.prod(len(v) for v in axes.values()) if grid == "product" else len(next(iter(axes.values())))
+    setup_bytes = n_lanes * lane_bytes(setup)
+    held = setup_bytes + n_lanes * 8 * sum(int(np.prod(v.shape[1:])) for v in axes.values())
+    if held > MEMORY_LIMIT:
+        raise ValueError(f"the stacked set-up of {n_lanes:,} lanes would take {held / 1e9:.3g} GB, more than "
+                         f"the limit of {MEMORY_LIMIT / 1e9:.3g} GB (jaxgran.integrate.estimate.MEMORY_LIMIT): use fewer "
+                         "lanes per sweep (split the axes) or raise the limit to go beyond")
+    values, shape = _lane_values(axes, grid)
+    n_lanes = int(np.prod(shape))
+    stacked_all = stack(setup, values)
+    obs_mod.check_covered(obs, stacked_all, opts.t_end)
+    quantities = [o for _, o in obs]
+    prep = prepare(stacked_all, quantities, options=opts, in_loop=in_loop,
+                   pilot=lambda pcfg: value_pilot(stacked_all, obs, pcfg, opts.accuracy, devices=devices))
+    cfg, pilot = prep.cfg, prep.pilot
+    est = estimate(lane(stacked_all, 0), cfg, n_lanes, outputs_per_lane=len(labels) + 1)
+    if est.large and jax.process_index() == 0:
+        print(f"jaxgran.sweep: large sweep: {est}; the stacked set-up holds {setup_bytes / 1e6:.3g} MB",
+              file=sys.stderr)
     n_dev = len(devices)
     platform = devices[0].platform
     n_proc, proc = jax.process_count(), jax.process_index()
@@ -701,8 +448,8 @@ def sweep(
     ckpt = None
     try:
         if checkpoint is not None:
-            fp = _fingerprint(setup, axes, mode, labels, cfg, chunk, n_dev, n_proc, platform)
-            ckpt = _Checkpoint(checkpoint, fp, bool(resume), proc, n_proc)
+            fp = fingerprint(setup, axes, grid, labels, cfg, chunk, n_dev, n_proc, platform)
+            ckpt = Checkpoint(checkpoint, fp, bool(resume), proc, n_proc)
             ckpt.open()  # refusals come here, before any compiling
         if ckpt is not None and n_proc > 1:
             from jax.experimental import multihost_utils
@@ -785,8 +532,8 @@ def sweep(
     metadata = {
         "jaxgran_version": __version__, "versions": versions(),
         "setup": describe(setup),
-        "t_end": t_end, "save_every": save_every, "dt": cfg.dt, "solver": solver_name(cfg.solver), "energy_tol": energy_tol,
-        "fields": list(fields), "chunk_size": chunk, "devices": n_dev, "processes": n_proc,
+        "t_end": cfg.t_end, "save_every": cfg.save_every, "dt": cfg.dt, "solver": cfg.solver,
+        "energy_tol": cfg.energy_tol, "fields": list(cfg.fields), "chunk_size": chunk, "devices": n_dev, "processes": n_proc,
         "reduction": "in-loop" if cfg.in_loop else "frames",
     }
     if pilot is not None:
@@ -794,7 +541,7 @@ def sweep(
     timings = {"total_s": time.time() - t_start, "chunks_s": chunk_times,
                "first_chunk_s": chunk_times[0] if chunk_times else 0.0, "chunks_resumed": n_resumed}
     result = SweepResult(
-        axes=tuple(axes), coords={a: v for a, v in axes.items()}, mode=mode,
+        axes=tuple(axes), coords={a: v for a, v in axes.items()}, grid=grid,
         observables={k: v.reshape(shape) for k, v in vals_all.items()},
         result=code_all.reshape(shape), units=units, timings=timings, metadata=metadata,
         checkpoint=None if ckpt is None else ckpt.dir,

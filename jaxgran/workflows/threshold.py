@@ -12,10 +12,13 @@ one-lane case.
 
 from __future__ import annotations
 
+from typing import Unpack
+
 import dataclasses
 
 import numpy as np
 
+from ..integrate.options import RunKeywords, RunOptions
 from ..observe.observables import Observable, energy_fraction, natural_time
 from ..model.params import set_params
 from .refine import refine_crossings, resolve_observable
@@ -62,6 +65,13 @@ class Threshold:
     pilot: dict | None = None
 
 
+#: Default end time of each run of a threshold search, s: past the default
+#: observable's 400-600 us window.
+T_END = 6.5e-4
+#: Default save interval of a threshold search (and a switching curve), s.
+SAVE_EVERY = 1e-6
+
+
 def default_observable() -> Observable:
     """The windowed steel-side (reflected) energy fraction, 400-600 us."""
     return energy_fraction("near", window=(4e-4, 6e-4))
@@ -74,13 +84,12 @@ def find_threshold(
     param: str = "magnetic_force",
     bracket=(0.0, 5.0),
     *,
-    t_end: float = 6.5e-4,
+    t_end: float | None = None,
     n_coarse: int = 16,
     tol: float = 1e-4,
     max_iter: int = 20,
-    dt: float | None = None,
-    save_every: float = 1e-6,
-    accuracy=None,
+    options: RunOptions | None = None,
+    **run: Unpack[RunKeywords],
 ) -> Threshold:
     """Smallest `param` in `bracket` at which `observable` crosses `level`.
 
@@ -92,20 +101,24 @@ def find_threshold(
             ends of the bracket).
         param: the parameter searched (SI units).
         bracket: (lo, hi) in `param` units.
-        t_end: end time of each simulation, s (must cover the observable's window).
+        t_end: end time of each simulation, s (default 650 us; must cover the
+            observable's window).
         n_coarse: lanes of the coarse vmapped pass.
         tol: stop when the step or the bracket is below `tol` (param units).
         max_iter: Newton iterations at most.
-        dt: fixed step, s (default: the sweep's for the coarse pass, the
-            sensitivity's for the refinement).
-        accuracy: an absolute tolerance on the observable (or a
-            `jaxgran.Accuracy`): the step of both passes from a pilot
-            (`refine.refine_crossings`); the threshold is then off by about
-            accuracy / |derivative|. Not with `dt`.
+        options, run: the run options (`jaxgran.RunOptions`), as one object or
+            as keywords: dt (default: the sweep's for the coarse pass, the
+            sensitivity's for the refinement), save_every (default 1 us),
+            accuracy (an absolute tolerance on the observable, or a
+            `jaxgran.Accuracy`: the step of both passes from a pilot,
+            `refine.refine_crossings`; the threshold is then off by about
+            accuracy / |derivative|; not with `dt`), solver, energy_tol.
     """
     obs = default_observable() if observable is None else resolve_observable(observable)
-    c = refine_crossings(setup, obs, param, bracket, level, t_end=t_end, n_coarse=n_coarse, tol=tol,
-                         max_iter=max_iter, dt=dt, save_every=save_every, accuracy=accuracy)
+    opts = RunOptions.of(options, **run, **({} if t_end is None else {"t_end": t_end}))
+    opts = opts.with_defaults(t_end=T_END, save_every=SAVE_EVERY)
+    c = refine_crossings(setup, obs, param, bracket, level, n_coarse=n_coarse, tol=tol, max_iter=max_iter,
+                         options=opts)
     return Threshold(
         found=bool(c.found[0]), value=float(c.value[0]), observable=float(c.observable[0]),
         derivative=float(c.derivative[0]), level=float(c.level[0]), bracket=tuple(map(float, c.bracket[0])),
@@ -166,9 +179,8 @@ def switching_curve(
     n_coarse: int = 16,
     tol: float = 1e-4,
     max_iter: int = 20,
-    dt: float | None = None,
-    save_every: float = 1e-6,
-    accuracy=None,
+    options: RunOptions | None = None,
+    **run: Unpack[RunKeywords],
 ) -> SwitchingCurve:
     """The threshold F*(v) at which `observable` first crosses `level`, for each
     striker velocity (m/s), all velocities batched.
@@ -180,21 +192,23 @@ def switching_curve(
     time units, pure Hertz contacts make the problem self-similar and
     F*(v) = C v^(6/5) (docs/physics.md, "Self-similar scaling"). `t_end` defaults to 5 % past
     the end of `window` (at the slowest velocity when in natural units); pass
-    it explicitly for an `observable` that reads later times. `accuracy`: as
-    for `find_threshold`.
+    it explicitly for an `observable` that reads later times. `options`,
+    `run`: the run options, as for `find_threshold` (save_every default 1 us).
     """
     v = np.asarray(velocities, dtype=float)
     if v.ndim != 1 or v.size < 1 or not np.all(v > 0):
         raise ValueError(f"velocities must be a 1-D array of positive m/s values, got {velocities!r}")
     obs = (energy_fraction("near", window=window, time_unit=time_unit) if observable is None
            else resolve_observable(observable))
-    if t_end is None:
+    opts = RunOptions.of(options, **run, **({} if t_end is None else {"t_end": t_end}))
+    opts = opts.with_defaults(save_every=SAVE_EVERY)
+    if opts.t_end is None:
         scale = 1.0
         if time_unit == "natural":
             scale = float(natural_time(set_params(setup, {"velocity": float(v.min())})))
-        t_end = window[1] * scale * 1.05 + 2 * save_every
-    c = refine_crossings(setup, obs, param, bracket, level, lanes={"velocity": v}, t_end=t_end, n_coarse=n_coarse,
-                         tol=tol, max_iter=max_iter, dt=dt, save_every=save_every, accuracy=accuracy)
+        opts = opts.replace(t_end=window[1] * scale * 1.05 + 2 * opts.save_every)
+    c = refine_crossings(setup, obs, param, bracket, level, lanes={"velocity": v}, n_coarse=n_coarse, tol=tol,
+                         max_iter=max_iter, options=opts)
     thresholds = c.value
     ok = c.found & (thresholds > 0)
     if ok.sum() >= 2:

@@ -1,0 +1,96 @@
+"""`jaxgran optimise`: design by gradient."""
+
+from __future__ import annotations
+
+import sys
+
+from .common import check_out, given_once, load_setup, meter, parse_param_range, quiet_parent, refusals, \
+    run_options, run_parent, scenario_parent
+
+
+def cmd_optimise(args) -> int:
+    import json
+    import math
+
+    from ..io import scenario
+    from ..io.files import write_json, write_text
+    from ..observe.objectives import Target, resolve
+    from ..workflows.optimise import TotalMass, optimise
+
+    setup, table = load_setup(args)
+    if not args.param:
+        raise SystemExit("error: give at least one --param NAME=LO:HI")
+    bounds = {}
+    for text in args.param:
+        usage = f"error: --param {text!r}: expected NAME=LO:HI with finite LO < HI (SI units)"
+        name, lo, hi, _ = parse_param_range(text, usage)
+        if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+            raise SystemExit(usage)
+        given_once("--param", [*bounds, name], "parameter")
+        bounds[name] = (lo, hi)
+    if not str(args.out).endswith(".json"):
+        raise SystemExit(f"error: --out {args.out!r}: the result is written as .json")
+    if args.scenario_out is not None and not str(args.scenario_out).endswith(".toml"):
+        raise SystemExit(f"error: --scenario-out {args.scenario_out!r}: the set-up is written as .toml")
+    check_out(args.out)
+    if args.scenario_out is not None:
+        check_out(args.scenario_out, "--scenario-out")
+    constraints = []
+    for text in args.fix_total or ():
+        seg, _, value = text.partition("=")
+        if not seg.endswith(".mass"):
+            raise SystemExit(f"error: --fix-total {text!r}: expected SEGMENT.mass or SEGMENT.mass=KG")
+        try:
+            constraints.append(TotalMass(seg[: -len(".mass")], float(value) if value else None))
+        except ValueError:
+            raise SystemExit(f"error: --fix-total {text!r}: {value!r} is not a mass in kg") from None
+    # the scenario's [run] table (t_end, dt, solver, save_every), the flags overriding it
+    opts, source = run_options(args, table)
+    try:
+        objective = resolve(args.objective)
+        if args.target is not None:
+            objective = Target(objective, args.target)
+        with refusals(source):
+            res = optimise(setup, objective, list(bounds), bounds, steps=args.steps, starts=args.starts,
+                           constraints=constraints, max_solves=args.max_solves, seed=args.seed,
+                           progress_meter=meter(args), maximise=args.maximise, options=opts)
+    except (ValueError, TypeError) as e:
+        raise SystemExit(f"error: {e}") from None
+    except RuntimeError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 1
+    write_json(args.out, res.to_dict())
+    if args.scenario_out is not None:
+        write_text(args.scenario_out, scenario.dumps(res.setup, res.run_options()))
+    sense = "max" if res.maximise else "min"
+    print(f"optimise {res.objective_name} ({sense}): {res.initial:.6g} -> {res.objective:.6g} {res.unit}  "
+          f"solves {res.n_solves}  {res.mode} mode  {res.wall_time:.1f} s  stopped: {res.stopped}")
+    for name, value in res.params.items():
+        print(f"  {name} = {json.dumps(res.to_dict()['params'][name])}")
+    print(f"wrote {args.out}" + (f" and {args.scenario_out}" if args.scenario_out else ""))
+    return 0
+
+
+def add_parser(sub) -> None:
+    s = sub.add_parser(
+        "optimise", help="design by gradient: optimise parameters for an objective (writes .json)",
+        parents=[scenario_parent(), run_parent(
+            t_end="end time of each simulation, s (default: the [run] table's, else the objective's window)",
+            accuracy="absolute tolerance on the objective and its derivatives: the step from a pilot"),
+            quiet_parent()])
+    s.add_argument("--objective", required=True,
+                   help="peak_wall_force, transmitted_impulse, transmitted_energy, reflected_fraction, "
+                        "diode_asymmetry, or any observable of the registry")
+    s.add_argument("--target", type=float, help="minimise (objective - TARGET)^2 instead")
+    s.add_argument("--maximise", action="store_true", help="maximise instead of minimise")
+    s.add_argument("--param", action="append", help="NAME=LO:HI, SI units (repeatable; per-bead arrays: "
+                   "LO and HI apply to every bead)")
+    s.add_argument("--fix-total", dest="fix_total", action="append",
+                   help="SEGMENT.mass[=KG]: keep the segment's total mass (default: as in the set-up)")
+    s.add_argument("--starts", type=int, default=1, help="starting points, run as one vmapped batch")
+    s.add_argument("--steps", type=int, default=100, help="gradient steps per start (default 100)")
+    s.add_argument("--max-solves", dest="max_solves", type=int, help="stop before exceeding this many solves")
+    s.add_argument("--seed", type=int, default=0, help="seed of the starting points after the first")
+    s.add_argument("--out", required=True, help="result .json (objective, initial, params, n_solves, history)")
+    s.add_argument("--scenario-out", dest="scenario_out", help="the optimised set-up as a scenario .toml")
+    s.set_defaults(func=cmd_optimise)

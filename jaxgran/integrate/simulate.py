@@ -1,0 +1,117 @@
+"""`simulate`: one run of a set-up, its entry point.
+
+Three layers (as in dynamiqs): `simulate` checks and converts its inputs, the
+front door (`jaxgran.integrate.prepare`) decides the fields, the step and the
+configuration, and the traceable core (`jaxgran.integrate.solve.solve_setup`)
+runs jitted.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Unpack
+
+import jax
+import numpy as np
+
+from ..model.chain import Setup
+from ..model.params import validate
+from ..observe import observables as obs_mod
+from .estimate import LARGE_SECONDS, estimate
+from .options import OptionError, RunKeywords, RunOptions
+from .prepare import fields_read, prepare
+from .progress import AutoProgressMeter, as_meter, metering, ticking
+from .solution import Solution, check_fields
+from .solve import check_result, solve_setup, value_pilot, wrap
+
+__all__ = ["DEFAULT_ACCURACY_OF", "simulate"]
+
+
+# jax.jit rather than eqx.filter_jit: every leaf of a Setup is an array and the
+# config is hashable, and jax.jit's C++ dispatch saves ~0.1 ms per call.
+_solve_jit = jax.jit(solve_setup, static_argnums=1)
+
+
+def simulate(
+    setup: Setup,
+    t_end=None,
+    *,
+    fields=None,
+    mode: str = "reverse",
+    throw: bool = True,
+    accuracy_of=None,
+    progress_meter=None,
+    options: RunOptions | None = None,
+    **run: Unpack[RunKeywords],
+) -> Solution:
+    """Integrate `setup` from t = 0 to `t_end` seconds.
+
+    Args:
+        setup: the column (`Setup`).
+        t_end: end time, s (or `options.t_end`).
+        fields: names from `FIELDS` to save (default: every field that applies).
+        mode: "reverse" (for `jax.grad`) or "forward" (for `jax.jvp`/`jacfwd`).
+        throw: raise `SolverError` on failure; with False, inspect `Solution.result`.
+        options, run: the run options (`jaxgran.RunOptions`: t_end, save_every
+            (default t_end / 1000), dt (default `choose_dt(setup, solver=solver)`,
+            rounded down so that it divides `save_every`; for adaptive solvers
+            the initial step), solver ("pefrl", the default, or "verlet"; or
+            "tsit5", "dopri5", "dopri8" with a PID controller on rtol, atol),
+            energy_tol (flag the run when |energy_error| exceeds it; None:
+            never), accuracy, rtol, atol, max_steps (adaptive solvers: their
+            step limit, default 100 000; fixed-step ones: a run of more steps
+            than it, default `jaxgran.integrate.estimate.MAX_FIXED_STEPS`, 1e9,
+            is refused before any work), memory_limit (the most bytes the saved
+            fields may take, default 4 GB)), as one object or as keywords.
+            `accuracy`: an absolute tolerance (or a `jaxgran.Accuracy`) on each
+            observable of `accuracy_of`: the step is then the largest that a
+            short pilot estimates to meet it (`jaxgran.integrate.accuracy`), and
+            `Solution.pilot` says what it measured. Not with `dt`.
+        accuracy_of: the observables (names or `Observable`s) the tolerance
+            applies to; default: the final energy fractions on the near
+            (reflected) and transmitted sides.
+        progress_meter: a `jaxgran.integrate.progress` meter in simulated time
+            (s), moved once per save interval by a host callback compiled into
+            the run (it costs a little at every save). Default
+            (`AutoProgressMeter`): a bar on a terminal's stderr, and only for a
+            run estimated to take over `jaxgran.integrate.estimate.LARGE_SECONDS`;
+            an explicit `TqdmProgressMeter()` meters any run, `NoProgressMeter()` none.
+
+    Returns:
+        A `Solution`.
+    """
+    validate(setup)
+    opts = RunOptions.of(options, **run, **({} if t_end is None else {"t_end": t_end}))
+    if opts.t_end is None:
+        raise OptionError("t_end", "simulate needs t_end (the end time, s)")
+    opts = opts.with_defaults(save_every=opts.t_end / 1000)
+    if mode not in ("reverse", "forward"):
+        raise ValueError(f"mode must be 'reverse' or 'forward', got {mode!r}")
+    if opts.accuracy is None and accuracy_of is not None:
+        raise ValueError("accuracy_of= names what accuracy= applies to; give accuracy= too")
+    pilot = None
+    if opts.accuracy is not None:
+        pairs = obs_mod.resolve_many(DEFAULT_ACCURACY_OF if accuracy_of is None else accuracy_of)
+        obs_mod.check_covered(pairs, setup, opts.t_end)
+        one = jax.tree_util.tree_map(lambda x: np.asarray(x)[None], setup)
+        read = fields_read(o for _, o in pairs)
+        pilot = lambda pcfg: value_pilot(one, pairs, dataclasses.replace(pcfg, fields=read), opts.accuracy)  # noqa: E731
+    prep = prepare(setup, options=opts, fields=check_fields(fields, setup), mode=mode, pilot=pilot)
+    cfg = prep.cfg
+    auto = progress_meter is None or isinstance(progress_meter, AutoProgressMeter)
+    meter = as_meter(progress_meter)
+    if meter.shows and (not auto or estimate(setup, cfg).seconds > LARGE_SECONDS):
+        cfg = dataclasses.replace(cfg, progress=True)
+        with metering(meter, cfg.t_end, "simulate", "s") as progress, ticking(progress):
+            sol = wrap(setup, cfg, *jax.block_until_ready(_solve_jit(setup, cfg)))
+            progress.step(cfg.t_end)
+    else:
+        sol = wrap(setup, cfg, *_solve_jit(setup, cfg))
+    if prep.pilot is not None:
+        sol = dataclasses.replace(sol, pilot=prep.pilot)
+    return check_result(sol) if throw else sol
+
+
+#: What `simulate(accuracy=)` applies to unless told: the final shares of E_in
+#: on the near (reflected) and transmitted sides.
+DEFAULT_ACCURACY_OF = (obs_mod.EnergyFraction("near"), obs_mod.EnergyFraction("transmitted"))
