@@ -209,7 +209,7 @@ def test_threshold_with_accuracy_is_within_accuracy_over_the_slope():
     ref = jg.find_threshold(s, level=0.3, tol=1e-7, t_end=T)
     for a in (1e-3, 1e-4):
         th = jg.find_threshold(s, level=0.3, tol=1e-7, t_end=T, accuracy=a)
-        assert th.found and th.pilot["tolerance"] == a
+        assert th.found and th.pilot.tolerance == a
         assert abs(th.value - ref.value) <= a / abs(ref.derivative)
 
 
@@ -259,7 +259,7 @@ def test_fit_accuracy_holds_for_the_model_at_the_data_points():
     start = {"ptfe.E": 1.3 * 1.46e9, "velocity": 1.3 * 0.44}
     a = 0.02  # N: below the 0.05 N noise
     res = jg.fit(setup, data, start, save_every=SAVE_EVERY, t0=20e-6, accuracy=a)
-    assert res.pilot is not None and res.pilot["dt"] == res.dt and res.converged
+    assert res.pilot is not None and res.pilot.dt == res.dt and res.converged
     # the fitted model at the chosen step against the same model at dt / 8, at every data point
     fine = jg.simulate(res.setup, res.t_end, save_every=SAVE_EVERY, fields=("gauge",), dt=res.dt / 8)
     coarse = jg.simulate(res.setup, res.t_end, save_every=SAVE_EVERY, fields=("gauge",), dt=res.dt)
@@ -282,7 +282,7 @@ def test_optimise_accuracy_holds_for_the_objective_at_the_result():
     a = 1e-4
     res = jg.optimise(s, obj, "magnetic_force", {"magnetic_force": (0.0, 3.0)}, steps=5, accuracy=a, progress_meter=jg.NoProgressMeter(),
                       t_end=T)
-    assert res.pilot is not None and res.pilot["dt"] == res.dt and res.pilot["derivative"]
+    assert res.pilot is not None and res.pilot.dt == res.dt and res.pilot.derivative
     # the objective at the best point: at the chosen step against dt / 8
     o = jg.observe.observables.REGISTRY["reflected_fraction"]
     r1 = jg.sweep(res.setup, {"velocity": [0.44]}, [o], T, dt=res.dt, progress_meter=jg.NoProgressMeter()).observables[o.name][0]

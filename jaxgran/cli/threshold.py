@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
+from .._json import json_float
 from .._version import __version__
 from .common import check_out, load_setup, refusals, run_options, run_parent, scenario_parent
 
@@ -59,14 +60,6 @@ def _digits(x: float, tol: float) -> str:
         return f"{x:.6g}"
     d = math.ceil(math.log10(abs(x) / tol)) + 1
     return f"{x:.{min(max(d, 6), 17)}g}"
-
-
-def _json_number(x):
-    """A float for JSON, None for NaN/inf (JSON has no NaN)."""
-    import math
-
-    x = float(x)
-    return x if math.isfinite(x) else None
 
 
 def _threshold_inputs(args):
@@ -216,11 +209,11 @@ def cmd_threshold(args) -> int:
             print(f"error: {th.message}", file=sys.stderr)
         if a.out is not None:
             record.update(
-                format="jaxgran-threshold-1", found=th.found, value=_json_number(th.value),
-                derivative=_json_number(th.derivative), derivative_unit=d_unit, level=_json_number(th.level),
-                observable_at_value=_json_number(th.observable), final_bracket=[_json_number(x) for x in th.bracket],
-                bracket_values=[_json_number(x) for x in th.bracket_values], n_solves=th.n_solves,
-                iterations=th.iterations, message=th.message, dt=_json_number(th.dt), pilot=th.pilot,
+                format="jaxgran-threshold-1", found=th.found, value=json_float(th.value),
+                derivative=json_float(th.derivative), derivative_unit=d_unit, level=json_float(th.level),
+                observable_at_value=json_float(th.observable), final_bracket=[json_float(x) for x in th.bracket],
+                bracket_values=[json_float(x) for x in th.bracket_values], n_solves=th.n_solves,
+                iterations=th.iterations, message=th.message, dt=json_float(th.dt), pilot=th.pilot,
                 velocity=float(a.setup.striker.velocity), setup=scenario.to_dict(a.setup),
                 units={"value": u, "derivative": d_unit, "level": a.obs.unit, "bracket": u, "tolerance": u,
                        "velocity": "m/s", "t_end": "s", "save_every": "s", "dt": "s"})
@@ -244,12 +237,12 @@ def cmd_threshold(args) -> int:
           f"solves {curve.n_solves}  level {curve.level:.6g}{_unit_suffix(a.obs.unit)}")
     record.update(
         format="jaxgran-switching-curve-1", level=curve.level, velocities=curve.velocities.tolist(),
-        thresholds=[_json_number(x) for x in curve.thresholds], found=curve.found.tolist(),
-        derivative=[_json_number(x) for x in curve.derivative], derivative_unit=d_unit,
-        power_law={"C": _json_number(C), "exponent": _json_number(expo),
+        thresholds=[json_float(x) for x in curve.thresholds], found=curve.found.tolist(),
+        derivative=[json_float(x) for x in curve.derivative], derivative_unit=d_unit,
+        power_law={"C": json_float(C), "exponent": json_float(expo),
                    "formula": f"{p} = C * (velocity / (1 m/s))^exponent, over the found thresholds"},
-        final_bracket=[[_json_number(x) for x in b] for b in curve.bracket], messages=list(curve.messages),
-        n_solves=curve.n_solves, iterations=curve.iterations, dt=_json_number(curve.dt), pilot=curve.pilot,
+        final_bracket=[[json_float(x) for x in b] for b in curve.bracket], messages=list(curve.messages),
+        n_solves=curve.n_solves, iterations=curve.iterations, dt=json_float(curve.dt), pilot=curve.pilot,
         plot=a.plot,
         setup=scenario.to_dict(a.setup), setup_note=f"the set-up searched; its own {p} and velocity are not used",
         units={"velocities": "m/s", "thresholds": u, "derivative": d_unit, "level": a.obs.unit,

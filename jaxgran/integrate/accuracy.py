@@ -187,6 +187,16 @@ class PilotReport:
                 "orders": dict(self.orders), "lanes": list(self.lanes), "solves": self.solves,
                 "seconds": self.seconds, "derivative": self.derivative}
 
+    @classmethod
+    def from_dict(cls, d: dict) -> "PilotReport":
+        """The report of its `as_dict()` (a saved result's metadata)."""
+        est = d.get("estimate", {})
+        return cls(tolerance=d["tolerance"], safety=d["safety"], dt=d["dt"], steps=tuple(d["steps"]),
+                   errors=tuple((k, tuple(float(x) if x is not None else float("inf") for x in v))
+                                for k, v in d["errors"].items()),
+                   orders=tuple(d["orders"].items()), lanes=tuple(d["lanes"]), solves=d["solves"],
+                   seconds=d["seconds"], derivative=d["derivative"], estimates=tuple(est.items()))
+
     def __str__(self) -> str:
         return describe(self.as_dict())
 

@@ -11,7 +11,7 @@ import numpy as np
 
 from ..model.chain import Setup
 from ..model.params import lane, stack
-from .solution import SolverError, result_message
+from .solution import SolverError, is_successful, result_message
 from .solve import has_damping, make_config, solve_setup, wrap
 from .solvers import DEFAULT_SOLVER
 from .stepping import choose_dt_batch
@@ -39,7 +39,7 @@ def simulate_batch(setup: Setup, values: dict, t_end, *, dt=None, throw: bool = 
     cfg = make_config(lane(stacked, 0), t_end, dt=dt, damped=has_damping(stacked), **options)
     sol = wrap(stacked, cfg, *_solve_lanes(stacked, cfg))
     code = np.asarray(sol.result_code)
-    if throw and np.any(code != 0):
-        bad = np.flatnonzero(code != 0)
+    if throw and not np.all(is_successful(code)):
+        bad = np.flatnonzero(~is_successful(code))
         raise SolverError(f"{bad.size} lane(s) failed: {result_message(code)}; lanes {bad[:10].tolist()}")
     return sol

@@ -47,14 +47,14 @@ FORCE_EVAL_S = 5e-9
 SAVED_FLOAT_S = 50e-9
 
 
-def _bytes(n: float) -> str:
+def format_bytes(n: float) -> str:
     for unit, size in (("GB", 1e9), ("MB", 1e6), ("kB", 1e3)):
         if n >= size:
             return f"{n / size:.3g} {unit}"
     return f"{int(n)} B"
 
 
-def _seconds(s: float) -> str:
+def format_seconds(s: float) -> str:
     if s >= 3600:
         return f"{s / 3600:.3g} h"
     if s >= 60:
@@ -104,8 +104,8 @@ class Estimate:
         steps = f"{'<= ' if self.adaptive else ''}{self.steps:,} steps x {self.n_bodies:,} bodies"
         lanes = f" x {self.lanes:,} lanes" if self.lanes != 1 else ""
         per = " per lane" if self.lanes != 1 else " per run"
-        return (f"estimate: {steps}{lanes}, saves {_bytes(self.saved_bytes)}{per}, "
-                f"writes ~{_bytes(self.output_bytes)}, ~{_seconds(self.seconds)}")
+        return (f"estimate: {steps}{lanes}, saves {format_bytes(self.saved_bytes)}{per}, "
+                f"writes ~{format_bytes(self.output_bytes)}, ~{format_seconds(self.seconds)}")
 
 
 def fixed_steps(cfg) -> int:
@@ -145,13 +145,13 @@ def check_limits(setup, cfg, *, max_steps: int | None = None, memory_limit: floa
                  else f"max_steps = {int(max_steps):,}")
         raise ValueError(
             f"this run needs {est.steps:.3g} fixed steps (t_end {cfg.t_end:.3g} s / dt {cfg.dt:.3g} s), more than "
-            f"{limit} (~{_seconds(est.seconds)}): raise dt, lower t_end, or pass max_steps >= {est.steps:.3g} "
+            f"{limit} (~{format_seconds(est.seconds)}): raise dt, lower t_end, or pass max_steps >= {est.steps:.3g} "
             "to allow it")
     limit = MEMORY_LIMIT if memory_limit is None else float(memory_limit)
     if est.saved_bytes > limit:
         raise ValueError(
-            f"this run would save {_bytes(est.saved_bytes)} ({est.n_saves:,} saves x "
-            f"{est.saved_bytes // (8 * est.n_saves):,} floats), more than the memory limit of {_bytes(limit)}: "
+            f"this run would save {format_bytes(est.saved_bytes)} ({est.n_saves:,} saves x "
+            f"{est.saved_bytes // (8 * est.n_saves):,} floats), more than the memory limit of {format_bytes(limit)}: "
             "raise save_every, lower t_end, save fewer fields, shorten the chain, or pass memory_limit "
             "(bytes) explicitly to go beyond")
 
@@ -168,8 +168,8 @@ def check_lanes(what: str, n_lanes, setup, extra_bytes: int = 0) -> None:
     `extra_bytes` more per lane, would take more than `MEMORY_LIMIT` bytes."""
     need = float(n_lanes) * float(lane_bytes(setup) + extra_bytes)
     if need > MEMORY_LIMIT:
-        raise ValueError(f"{what} = {int(n_lanes):,} would need {_bytes(need)} for its lanes alone, more than the "
-                         f"limit of {_bytes(MEMORY_LIMIT)} (jaxgran.integrate.estimate.MEMORY_LIMIT): ask for fewer")
+        raise ValueError(f"{what} = {int(n_lanes):,} would need {format_bytes(need)} for its lanes alone, more than the "
+                         f"limit of {format_bytes(MEMORY_LIMIT)} (jaxgran.integrate.estimate.MEMORY_LIMIT): ask for fewer")
 
 
 __all__ = ["Estimate", "FORCE_EVAL_S", "MAX_FIXED_STEPS", "MEMORY_LIMIT", "check_lanes", "check_limits", "estimate",

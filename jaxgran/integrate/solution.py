@@ -9,6 +9,7 @@ from collections.abc import Callable
 from typing import NamedTuple
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array
@@ -19,35 +20,58 @@ from ..model.chain import Setup
 from ..model.dynamics import ChainState
 
 
+#: The outcomes of a simulation, in code order (success = 0): (name, message).
+#: The one table the integer codes of saved results and sweeps index.
+OUTCOMES = (
+    ("success", "success"),
+    ("max_steps", "the solver reached max_steps before t_end"),
+    ("nonfinite", "the state became non-finite (NaN or inf): the step is too large or the input is bad"),
+    ("solver_failed", "the diffrax solver failed (step size underflow or internal error)"),
+    ("energy_drift", "|energy_error| exceeded energy_tol: the step is too large for this impact"),
+)
+
 class Result(eqx.Enumeration):
-    """Outcome of a simulation (one per lane in a batch), with its message.
+    """Outcome of a simulation (one per lane in a batch), with its message
+    (`OUTCOMES`). `int(code)` values in saved results and sweeps are the
+    positions there (success = 0); `result_message(code)` turns them back into
+    messages, `is_successful(code)` tests them."""
 
-    `int(code)` values in saved results and sweeps are the positions below
-    (success = 0); `result_message(code)` turns them back into messages.
-    """
-
-    success = "success"
-    max_steps = "the solver reached max_steps before t_end"
-    nonfinite = "the state became non-finite (NaN or inf): the step is too large or the input is bad"
-    solver_failed = "the diffrax solver failed (step size underflow or internal error)"
-    energy_drift = "|energy_error| exceeded energy_tol: the step is too large for this impact"
+    success = OUTCOMES[0][1]
+    max_steps = OUTCOMES[1][1]
+    nonfinite = OUTCOMES[2][1]
+    solver_failed = OUTCOMES[3][1]
+    energy_drift = OUTCOMES[4][1]
 
 
 def result_code(item) -> np.ndarray | Array:
-    """The integer code(s) of a `Result` item (an array for a batch)."""
-    return item._value
+    """The integer code(s) of a `Result` item (an array for a batch): its one
+    leaf (an enumeration item is a pytree)."""
+    return jax.tree_util.tree_leaves(item)[0]
 
 
 def result_message(code) -> str:
     """Messages of integer result code(s), '; '-joined over distinct codes."""
-    messages = Result._index_to_message
     out = []
     for c in np.unique(np.asarray(code)):
-        out.append(messages[int(c)] if 0 <= int(c) < len(messages) else f"unknown result code {int(c)}")
+        out.append(OUTCOMES[int(c)][1] if 0 <= int(c) < len(OUTCOMES) else f"unknown result code {int(c)}")
     return "; ".join(out)
 
 
-SUCCESS = int(result_code(Result.success))
+_NAMES = [name for name, _ in OUTCOMES]
+SUCCESS = _NAMES.index("success")
+NONFINITE = _NAMES.index("nonfinite")
+
+
+def is_successful(code):
+    """Which integer result codes mean success (numpy or jax arrays)."""
+    return code == SUCCESS
+
+
+def flag_nonfinite(code, finite):
+    """`code` with the successful lanes whose values are not `finite` marked
+    `nonfinite` (the one place a solve's success is withdrawn for NaN or inf)."""
+    xp = np if isinstance(code, np.ndarray) or np.isscalar(code) else jnp
+    return xp.where(is_successful(code) & ~finite, NONFINITE, code)
 
 
 class SolverError(RuntimeError):

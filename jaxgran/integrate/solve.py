@@ -34,12 +34,13 @@ from .progress import tick
 from ..observe.observables import MaxEnergyError
 from .solution import (
     FIELDS,
-    SUCCESS,
     Result,
     SaveContext,
     Solution,
     SolverError,
     check_fields,
+    flag_nonfinite,
+    is_successful,
     result_code,
     result_message,
     save_fields,
@@ -415,7 +416,7 @@ def observe(setup: Setup, cfg: SolveConfig, observables: tuple, substeps=None):
     code = result_code(result)
     values = {label: jnp.asarray(v, dtype=float) for label, v in values.items()}
     finite = jnp.all(jnp.stack([jnp.all(jnp.isfinite(v)) for v in values.values()]))
-    return values, jnp.where((code == SUCCESS) & ~finite, result_code(Result.nonfinite), code)
+    return values, flag_nonfinite(code, finite)
 
 
 def over_lanes(run, devices: tuple):
@@ -470,7 +471,7 @@ def value_pilot(stacked: Setup, observables: tuple, cfg: SolveConfig, accuracy, 
             substeps = np.asarray(substeps)[take]
         values, code = fn(lanes, substeps)
         values = {k: np.asarray(v)[:m] for k, v in values.items()}
-        return values, np.asarray(code)[:m] == SUCCESS
+        return values, is_successful(np.asarray(code)[:m])
 
     return choose_step(program, sub, idx,
                        save_every=save_every, largest=accuracy.coarsest * choose_dt_batch(sub, solver=name),
@@ -482,10 +483,10 @@ def check_result(sol: Solution) -> Solution:
     a runtime error instead."""
     code = sol.result_code
     if is_concrete(code):
-        if np.any(np.asarray(code) != 0):
+        if not np.all(is_successful(np.asarray(code))):
             raise SolverError(f"simulation failed: {result_message(code)} (result={np.asarray(code)})")
         return sol
-    ys = eqx.error_if(sol.fields, code != 0, "jaxgran simulation failed (see Result codes)")
+    ys = eqx.error_if(sol.fields, ~is_successful(code), "jaxgran simulation failed (see Result codes)")
     return eqx.tree_at(lambda s: s.fields, sol, ys)
 
 

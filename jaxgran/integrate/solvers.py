@@ -140,7 +140,7 @@ class SymplecticSplitting(diffrax.AbstractSolver):
     def _dissipate(terms, t, tau, y, args):
         """D(tau) on a damped state (module doc): explicit midpoint at fixed u,
         w taking exactly the kinetic energy per unit mass that v loses."""
-        u, v, w = y[0], y[1], _work(y)
+        v, w = y[1], _work(y)
         v_mid = v + (0.5 * tau) * terms.vf(t, y, args)[2]
         a_d = terms.vf(t, _replace(y, v=v_mid), args)[2]
         v_new = v + tau * a_d

@@ -17,12 +17,12 @@ import os
 import numpy as np
 
 from .files import atomic_path
-from ..integrate.solution import FIELD_UNITS, Result, result_message
+from ..integrate.solution import FIELD_UNITS, OUTCOMES, result_message
 
 FORMAT_SWEEP = "jaxgran-sweep-1"
 FORMAT_RUN = "jaxgran-run-1"
 _COMPRESSION = {"zlib": True, "complevel": 4, "shuffle": True}  # shuffle: 8 % smaller on a 1 ms fig2 run
-_RESULT_MEANINGS = " ".join(Result._name_to_item)  # flag_meanings, in code order (0 = success)
+_RESULT_MEANINGS = " ".join(name for name, _ in OUTCOMES)  # flag_meanings, in code order (0 = success)
 
 
 def _xr():
@@ -34,7 +34,7 @@ def _xr():
 
 
 def _result_attrs() -> dict:
-    codes = np.arange(len(Result._index_to_message), dtype=np.int64)
+    codes = np.arange(len(OUTCOMES), dtype=np.int64)
     return {"flag_values": codes, "flag_meanings": _RESULT_MEANINGS,
             "long_name": "jaxgran result code (0 = success)"}
 

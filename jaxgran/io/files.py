@@ -13,6 +13,8 @@ import zipfile
 
 import numpy as np
 
+from .._json import to_json
+
 
 def check_writable(path) -> None:
     """Refuse, before any work, an output path that cannot be written: an
@@ -99,7 +101,9 @@ def write_text(path, text: str) -> None:
 
 
 def write_json(path, obj) -> None:
-    write_text(path, json.dumps(obj, indent=2, sort_keys=True) + "\n")
+    """Write `obj` as JSON atomically, through the one JSON protocol
+    (`jaxgran._json.to_json`: numpy values, reports and NaN handled)."""
+    write_text(path, json.dumps(to_json(obj), indent=2, sort_keys=True) + "\n")
 
 
 def write_npz(path, arrays: dict, metadata: dict) -> None:

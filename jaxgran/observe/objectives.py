@@ -112,7 +112,7 @@ class PeakWallForce(Objective):
 
     @property
     def name(self) -> str:
-        return f"peak_wall_force_T{obs_mod._num(self.temperature)}"
+        return f"peak_wall_force_T{obs_mod.number_name(self.temperature)}"
 
     def requires_wall(self) -> bool:
         return True
@@ -155,7 +155,7 @@ class TransmittedEnergy(Objective):
 
     @property
     def name(self) -> str:
-        return f"transmitted_energy_T{obs_mod._num(self.temperature)}"
+        return f"transmitted_energy_T{obs_mod.number_name(self.temperature)}"
 
     def requires_wall(self) -> bool:
         return True
@@ -203,11 +203,11 @@ class Target(Objective):
 
     def __init__(self, objective, value: float):
         self.objective = resolve(objective)
-        self.value = obs_mod._float(value, "target value")
+        self.value = obs_mod.static_float(value, "target value")
 
     @property
     def name(self) -> str:
-        return f"target_{self.objective.name}_{obs_mod._num(self.value)}"
+        return f"target_{self.objective.name}_{obs_mod.number_name(self.value)}"
 
     @property
     def unit(self) -> str:
@@ -272,13 +272,13 @@ class DiodeAsymmetry(Objective):
     fields: ClassVar[tuple[str, ...]] = ("segment_energy",)
 
     def __init__(self, window=(4e-4, 6e-4), far_first: bool = False):
-        self.window = obs_mod._window(window)
+        self.window = obs_mod.time_window(window)
         self.far_first = bool(far_first)
 
     @property
     def name(self) -> str:
         order = "_far_first" if self.far_first else ""
-        return f"diode_asymmetry{order}_{obs_mod._num(self.window[0])}_{obs_mod._num(self.window[1])}s"
+        return f"diode_asymmetry{order}_{obs_mod.number_name(self.window[0])}_{obs_mod.number_name(self.window[1])}s"
 
     def setups(self, setup):
         return (setup, reversed_chain(setup))
@@ -293,7 +293,7 @@ class DiodeAsymmetry(Objective):
 
 
 def _positive(x, what: str) -> float:
-    v = obs_mod._float(x, what)
+    v = obs_mod.static_float(x, what)
     if not v > 0:
         raise ValueError(f"{what} must be > 0, got {x!r}")
     return v

@@ -104,7 +104,7 @@ def _latest_natural_time(setup) -> float:
 # ---- argument normalisation (everything static, hashable, compared by value) -------------
 
 
-def _float(x, what: str) -> float:
+def static_float(x, what: str) -> float:
     try:
         v = float(x)
     except (TypeError, ValueError):
@@ -114,12 +114,12 @@ def _float(x, what: str) -> float:
     return v + 0.0  # -0.0 -> 0.0: equal values, one name
 
 
-def _window(window, what: str = "window") -> tuple[float, float]:
+def time_window(window, what: str = "window") -> tuple[float, float]:
     try:
         t0, t1 = window
     except (TypeError, ValueError):
         raise TypeError(f"{what} must be a pair (t0, t1), got {window!r}") from None
-    t0, t1 = _float(t0, what), _float(t1, what)
+    t0, t1 = static_float(t0, what), static_float(t1, what)
     if not t1 > t0 >= 0:
         raise ValueError(f"{what} must satisfy 0 <= t0 < t1, got {window!r}")
     return t0, t1
@@ -162,7 +162,7 @@ def _label(b) -> str:
     return f"{seg}[-{k}]" if from_end else f"{seg}[{k}]"
 
 
-def _num(x: float) -> str:
+def number_name(x: float) -> str:
     """Shortest exact form of a float: distinct values give distinct names."""
     return repr(float(x))
 
@@ -277,7 +277,7 @@ class Custom(Observable):
         self.fields = (fields,) if isinstance(fields, str) else tuple(fields)
         self.fn = fn
         self.unit = str(unit)
-        self.reads_until = None if reads_until is None else _float(reads_until, "reads_until")
+        self.reads_until = None if reads_until is None else static_float(reads_until, "reads_until")
 
     def __call__(self, sol):
         return self.fn(sol)
@@ -322,9 +322,9 @@ class EnergyFraction(Observable):
         if kinetic and side in ("interface", "dissipated"):
             raise ValueError("kinetic fractions exist for 'near', 'transmitted' and 'striker'")
         self.side = side
-        self.window = None if window is None else _window(window)
+        self.window = None if window is None else time_window(window)
         if at is not None:
-            at = _float(at, "at")
+            at = static_float(at, "at")
             if at < 0:
                 raise ValueError(f"at must be >= 0, got {at!r}")
         self.at = at
@@ -335,9 +335,9 @@ class EnergyFraction(Observable):
     def name(self) -> str:
         u = "s" if self.time_unit == "s" else "tau"
         if self.at is not None:
-            when = f"at_{_num(self.at)}{u}"
+            when = f"at_{number_name(self.at)}{u}"
         elif self.window is not None:
-            when = f"mean_{_num(self.window[0])}_{_num(self.window[1])}{u}"
+            when = f"mean_{number_name(self.window[0])}_{number_name(self.window[1])}{u}"
         else:
             when = "final"
         return f"{'kinetic' if self.kinetic else 'energy'}_fraction_{self.side}_{when}"
@@ -481,15 +481,15 @@ class SmoothPeakGauge(Observable):
 
     def __init__(self, gauge, temperature: float = 0.05, window=None):
         self.gauge = _gauge(gauge)
-        self.temperature = _float(temperature, "temperature")
+        self.temperature = static_float(temperature, "temperature")
         if not self.temperature > 0:
             raise ValueError(f"temperature must be > 0, got {temperature!r}")
-        self.window = None if window is None else _window(window)
+        self.window = None if window is None else time_window(window)
 
     @property
     def name(self) -> str:
-        w = "" if self.window is None else f"_in_{_num(self.window[0])}_{_num(self.window[1])}s"
-        return f"smooth_peak_gauge_{_label(self.gauge)}_T{_num(self.temperature)}{w}"
+        w = "" if self.window is None else f"_in_{number_name(self.window[0])}_{number_name(self.window[1])}s"
+        return f"smooth_peak_gauge_{_label(self.gauge)}_T{number_name(self.temperature)}{w}"
 
     def t_required(self, setup) -> float | None:
         return None if self.window is None else self.window[1]
@@ -564,15 +564,15 @@ class ArrivalCentroid(Observable):
 
     def __init__(self, gauge, window, power: float = 2.0):
         self.gauge = _gauge(gauge)
-        self.window = _window(window)
-        self.power = _float(power, "power")
+        self.window = time_window(window)
+        self.power = static_float(power, "power")
         if not self.power > 0:
             raise ValueError(f"power must be > 0, got {power!r}")
 
     @property
     def name(self) -> str:
         w0, w1 = self.window
-        return f"arrival_centroid_{_label(self.gauge)}_{_num(w0)}_{_num(w1)}s_p{_num(self.power)}"
+        return f"arrival_centroid_{_label(self.gauge)}_{number_name(w0)}_{number_name(w1)}s_p{number_name(self.power)}"
 
     def t_required(self, setup) -> float | None:
         return self.window[1]
@@ -616,11 +616,11 @@ class ReflectedPulseRatio(Observable):
 
     def __init__(self, gauge, threshold: float = 0.1):
         self.gauge = _gauge(gauge)
-        self.threshold = _float(threshold, "threshold")
+        self.threshold = static_float(threshold, "threshold")
 
     @property
     def name(self) -> str:
-        return f"reflected_pulse_ratio_{_label(self.gauge)}_above{_num(self.threshold)}"
+        return f"reflected_pulse_ratio_{_label(self.gauge)}_above{number_name(self.threshold)}"
 
     def t_required(self, setup) -> float | None:
         return None

@@ -10,6 +10,7 @@ from __future__ import annotations
 import jax
 import numpy as np
 
+from .._json import json_float
 from ..integrate.batch import simulate_batch
 from ..integrate.solution import Solution
 from ..model.chain import Setup
@@ -20,11 +21,6 @@ from ..observe import signals as obs
 
 def _np(x):
     return np.asarray(x)
-
-
-def _f(x):
-    x = float(np.asarray(x))
-    return None if not np.isfinite(x) else x
 
 
 # ---- analysis of one column run (fig1/fig2 and their variants) -------------------
@@ -52,24 +48,24 @@ def analyse_column(sol: Solution, incident: str, transmitted: str) -> dict:
     read = {k: _np(sol.gauge_at(i)) for k, i in gi.items()}
     out = {"gauges": gi}
     inc = {k: obs.incident_pulse(t, read[k]) for k in read}
-    out["incident"] = {k: {"time": _f(a), "amplitude": _f(b)} for k, (a, b) in inc.items()}
+    out["incident"] = {k: {"time": json_float(a), "amplitude": json_float(b)} for k, (a, b) in inc.items()}
     refl = {}
     for k in ("incident_4", "incident_8"):
         ratio, tr, largest = obs.reflected_pulse(t, read[k])
-        refl[k] = {"ratio_same_gauge": _f(ratio), "time": _f(tr), "largest_after_incident": _f(largest),
-                   "ratio_to_incident_8": None if not np.isfinite(ratio) else _f(ratio * inc[k][1] / inc["incident_8"][1])}
+        refl[k] = {"ratio_same_gauge": json_float(ratio), "time": json_float(tr), "largest_after_incident": json_float(largest),
+                   "ratio_to_incident_8": None if not np.isfinite(ratio) else json_float(ratio * inc[k][1] / inc["incident_8"][1])}
     # gauge-model variant: a gauge reading the single contact below the bead
     F = _np(sol.contact_force)
     r_c, _, big_c = obs.reflected_pulse(t, F[:, gi["incident_4"]])
-    refl["incident_4_contact_model"] = {"ratio_same_gauge": _f(r_c), "largest_after_incident": _f(big_c)}
+    refl["incident_4_contact_model"] = {"ratio_same_gauge": json_float(r_c), "largest_after_incident": json_float(big_c)}
     out["reflected"] = refl
-    out["reflection_delay"] = _f(obs.reflection_delay(t, read["incident_4"], read["incident_8"]))
+    out["reflection_delay"] = json_float(obs.reflection_delay(t, read["incident_4"], read["incident_8"]))
     # gaps between the steel beads next to the interface (contacts 1-2 ... 5-6)
     first = s.bead(incident, 1, from_end=True)
     gaps = []
     for k in range(5):
         opened, width = obs.gap_opened(u, first - k - 1, first - k)
-        gaps.append({"contact": f"{k + 2}-{k + 1}", "opened": bool(opened), "widest_gap_m": _f(width)})
+        gaps.append({"contact": f"{k + 2}-{k + 1}", "opened": bool(opened), "widest_gap_m": json_float(width)})
     out["gaps"] = gaps
     # energy shares
     sides = {k: _np(e) / E_in for k, e in sol.side_energy().items()}
@@ -93,29 +89,29 @@ def analyse_column(sol: Solution, incident: str, transmitted: str) -> dict:
     i2 = s.bead(incident, 2, from_end=True)
     back = np.flatnonzero(v[:, i2] < 0)
     out["energy"] = {
-        "t_500us": _f(t[k500]),
-        "transmitted_exact_500us": _f(tr[k500]),
-        "reflected_exact_500us": _f(sides["near"][k500]),
-        "interface_exact_500us": _f(sides["interface"][k500]),
-        "striker_exact_500us": _f(sides["striker"][k500]),
-        "transmitted_kinetic_500us": _f(ke_tr[k500]),
-        "reflected_kinetic_500us": _f(ke_inc[k500]),
-        "magnet_work_25us_J": _f(W_mag),
-        "transmitted_paper_accounting_500us": _f(tr[k500] * E_in / (E_in + W_mag)),
-        "t_transmission_complete": _f(t[k_c]),
-        "reflected_kinetic_at_completion": _f(ke_inc[k_c]),
-        "reflected_backward_kinetic_at_completion": _f(ke_back[k_c]),
-        "t_first_transmission": _f(t[k1]),
-        "t_transmitted_peak": _f(t[k_pk]),
-        "transmitted_peak_first_interaction": _f(tr[k_pk]),
-        "reflected_at_transmitted_peak": _f(sides["near"][k_pk]),
-        "max_abs_energy_error": _f(np.abs(_np(sol.energy_error)).max()),
+        "t_500us": json_float(t[k500]),
+        "transmitted_exact_500us": json_float(tr[k500]),
+        "reflected_exact_500us": json_float(sides["near"][k500]),
+        "interface_exact_500us": json_float(sides["interface"][k500]),
+        "striker_exact_500us": json_float(sides["striker"][k500]),
+        "transmitted_kinetic_500us": json_float(ke_tr[k500]),
+        "reflected_kinetic_500us": json_float(ke_inc[k500]),
+        "magnet_work_25us_J": json_float(W_mag),
+        "transmitted_paper_accounting_500us": json_float(tr[k500] * E_in / (E_in + W_mag)),
+        "t_transmission_complete": json_float(t[k_c]),
+        "reflected_kinetic_at_completion": json_float(ke_inc[k_c]),
+        "reflected_backward_kinetic_at_completion": json_float(ke_back[k_c]),
+        "t_first_transmission": json_float(t[k1]),
+        "t_transmitted_peak": json_float(t[k_pk]),
+        "transmitted_peak_first_interaction": json_float(tr[k_pk]),
+        "reflected_at_transmitted_peak": json_float(sides["near"][k_pk]),
+        "max_abs_energy_error": json_float(np.abs(_np(sol.energy_error)).max()),
     }
     out["second_bead"] = {
-        "velocity_at_completion": _f(v[k_c, i2]),
-        "first_backward_time": _f(t[back[0]]) if back.size else None,
-        "most_backward_velocity": _f(v[:, i2].min()),
-        "most_backward_time": _f(t[np.argmin(v[:, i2])]),
+        "velocity_at_completion": json_float(v[k_c, i2]),
+        "first_backward_time": json_float(t[back[0]]) if back.size else None,
+        "most_backward_velocity": json_float(v[:, i2].min()),
+        "most_backward_time": json_float(t[np.argmin(v[:, i2])]),
     }
     out["series"] = {
         "kinetic_incident": ke_inc, "kinetic_transmitted": ke_tr, **{f"exact_{k}": x for k, x in sides.items()}
@@ -171,8 +167,8 @@ def gap_threshold(base: Setup, velocities, t_end: float, refine: int, lanes: int
         "amplitude_bracket": [float(amp[0]), float(amp[1])],
         "amplitude": float(amp[1]),
         "opened_at_bracket": opened.tolist(),
-        "reflection_delay": _f(delay),
-        "reflected_ratio_4th": _f(ratio),
+        "reflection_delay": json_float(delay),
+        "reflected_ratio_4th": json_float(ratio),
         "interface_static_force": _interface_force(base),
         "history": history,
     }
@@ -238,16 +234,16 @@ def analyse_fig3(sol: Solution, threshold: float = 0.05) -> dict:
     rare = dist[np.argmin(fs, axis=1)]
     over_trough = np.flatnonzero(after & (comp >= 10) & (rare >= 10) & (comp > rare))
     return {
-        "t_approach": _f(t[k_app]),
+        "t_approach": json_float(t[k_app]),
         "k_approach": k_app,
-        "t_hit": _f(t[k_hit]),
-        "t_reflected_at_200": _f(t[k_200]),
+        "t_hit": json_float(t[k_hit]),
+        "t_reflected_at_200": json_float(t[k_200]),
         "k_200": k_200,
         "incident_amplitude": incident_amp,
         "overtake_distance_beads": int(pos_front[over[0]]) if over.size else None,
-        "overtake_time": _f(t[over[0]]) if over.size else None,
+        "overtake_time": json_float(t[over[0]]) if over.size else None,
         "overtake_distance_trough_beads": int(comp[over_trough[0]]) if over_trough.size else None,
         "track": {"t": t, "compression_front": pos_front, "rarefaction_front": neg_front,
                   "compression_peak": comp, "rarefaction_trough": rare},
-        "max_abs_energy_error": _f(np.abs(_np(sol.energy_error)).max()) if "energy_error" in sol.fields else None,
+        "max_abs_energy_error": json_float(np.abs(_np(sol.energy_error)).max()) if "energy_error" in sol.fields else None,
     }

@@ -28,6 +28,7 @@ import numpy as np
 from ..observe import objectives as obj_mod
 from ..model import presets
 from ..observe.observables import ArrivalCentroid
+from ..integrate.solution import is_successful
 from ..workflows.optimise import DesignProblem, TotalMass, default_optimiser, design_problem
 from ..model.params import set_params
 
@@ -135,11 +136,11 @@ def tapered_scan(spec: DesignSpec, ratios=None, *, n_ratios: int = 41) -> dict:
     shape, Mk = _taper_masses(q, n, total)
     D = d0 * shape
     bounds = {f"{seg.name}.diameter": (0.5 * D.min(), 2.0 * D.max()), f"{seg.name}.mass": (0.5 * lo, 2.0 * hi)}
-    pb = prepare(setup, spec.objective, list(bounds), bounds, t_end=spec.options["t_end"])
+    pb = design_problem(setup, spec.objective, list(bounds), bounds, t_end=spec.options["t_end"])
     Z = _rows(pb, {f"{seg.name}.diameter": D, f"{seg.name}.mass": Mk})
     t0 = time.perf_counter()
     f, code = pb.values(Z)
-    k = int(np.nanargmin(np.where(code == 0, f, np.nan)))
+    k = int(np.nanargmin(np.where(is_successful(code), f, np.nan)))
     return {"ratio": q, "objective": f, "result": code, "best_ratio": float(q[k]), "best": float(f[k]),
             "masses": Mk[k], "diameters": D[k], "wall_time": time.perf_counter() - t0, "n_solves": int(q.size),
             "admissible": admissible}
@@ -172,7 +173,7 @@ def cma_es(problem: DesignProblem, solves: int, *, sigma0: float = 1.0, popsize:
         Z = np.asarray(es.ask())
         Z = Z[: solves - used]
         f, code = problem.values(Z)
-        g = np.where((code == 0) & np.isfinite(f), problem.sign * f, np.inf)
+        g = np.where(is_successful(code) & np.isfinite(f), problem.sign * f, np.inf)
         used += len(Z)
         if len(Z) == es.popsize:
             es.tell(list(Z), list(g))
@@ -218,7 +219,7 @@ def diode_map(spec: DesignSpec, forces, moduli) -> dict:
     t0 = time.perf_counter()
     f, code = pb.values(Z)
     wall = time.perf_counter() - t0
-    a = np.where(code == 0, f, np.nan).reshape(F.shape)
+    a = np.where(is_successful(code), f, np.nan).reshape(F.shape)
     k = np.unravel_index(np.nanargmax(a), a.shape)
     return {"forces": F[:, 0], "moduli": E[0], "asymmetry": a, "result": code.reshape(F.shape),
             "best": float(a[k]), "best_params": {"magnetic_force": float(F[k]), "ptfe.E": float(E[k])},
@@ -248,8 +249,8 @@ def delay_problem(extra_delay: float = 20e-6) -> DesignSpec:
     of the dynamic reading^4 over 200-450 us."""
     setup = presets.fig2()
     objective = obj_mod.delay(DELAY_GAUGE, DELAY_WINDOW, DELAY_POWER)
-    probe = prepare(setup, objective, ["magnetic_force"], {"magnetic_force": (1.0, 5.0)},
-                    t_end=DELAY_WINDOW[1] + 2e-6)
+    probe = design_problem(setup, objective, ["magnetic_force"], {"magnetic_force": (1.0, 5.0)},
+                           t_end=DELAY_WINDOW[1] + 2e-6)
     t_ref = float(probe.values(probe.z0)[0][0])
     return DesignSpec(setup, obj_mod.target(objective, t_ref + float(extra_delay)), ("magnetic_force",),
                       {"magnetic_force": (1.0, 5.0)}, {"t_end": DELAY_WINDOW[1] + 2e-6},

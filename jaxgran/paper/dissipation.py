@@ -8,12 +8,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from .._json import json_float
 from ..integrate.batch import simulate_batch
 from ..model import presets
 from ..model.chain import Segment, Setup
 from ..model.contact import Viscoelastic
 from ..observe import signals as obs
-from .analysis import _f, _np, analyse_column, lane_solution
+from .analysis import _np, analyse_column, lane_solution
 
 
 # ---- the paper revisited: viscoelastic dissipation (issue 12) -----------------------
@@ -135,8 +136,8 @@ def dissipation_sweep(etas, t_end: float = 1e-3) -> list:
         an = analyse_column(one, "steel", "ptfe")
         t = _np(one.ts)
         k500 = int(np.argmin(np.abs(t - 5e-4)))
-        an["energy"]["dissipated_500us"] = _f(_np(one.dissipated)[k500] / float(one.input_energy))
-        an["energy"]["dissipated_end"] = _f(_np(one.dissipated)[-1] / float(one.input_energy))
+        an["energy"]["dissipated_500us"] = json_float(_np(one.dissipated)[k500] / float(one.input_energy))
+        an["energy"]["dissipated_end"] = json_float(_np(one.dissipated)[-1] / float(one.input_energy))
         out.append((float(eta), one, an))
     return out
 

@@ -15,6 +15,7 @@ import equinox as eqx
 import numpy as np
 
 from ..model import materials, presets
+from .._json import to_json
 from .._version import __version__
 from ..model.chain import Setup, Striker
 from ..integrate.progress import NoProgressMeter, as_meter, metering
@@ -186,17 +187,12 @@ def _shorter_fig3(factor: int) -> Setup:
 
 
 def _jsonable(x):
+    """The report as JSON (`jaxgran._json.to_json`), without the traces (series, tracks)."""
     if isinstance(x, dict):
         return {k: _jsonable(v) for k, v in x.items() if k not in ("series", "track")}
     if isinstance(x, (list, tuple)):
         return [_jsonable(v) for v in x]
-    if isinstance(x, (np.floating, np.integer)):
-        return x.item()
-    if isinstance(x, np.ndarray):
-        return x.tolist()
-    if isinstance(x, float) and not np.isfinite(x):
-        return None
-    return x
+    return to_json(x)
 
 
 # ---- report -------------------------------------------------------------------------

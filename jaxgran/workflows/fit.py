@@ -50,6 +50,7 @@ from typing import Unpack
 
 import dataclasses
 import itertools
+import time
 import math
 import warnings
 from collections.abc import Mapping, Sequence
@@ -61,6 +62,7 @@ import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 
+from .._json import json_float
 from ..io import traces as traces_mod
 from .._checks import check_nonnegative, check_positive, check_time, finite_float
 from ..model._fields import param_specs
@@ -68,7 +70,7 @@ from ..integrate.accuracy import PilotReport, choose_step, pilot_solver
 from ..model.chain import Setup
 from ..model.params import check_distinct, set_params, validate
 from ..model.params import get as get_param
-from ..integrate.solution import Result, SolverError, result_code, result_message
+from ..integrate.solution import SolverError, flag_nonfinite, is_successful, result_code, result_message
 from ..integrate.options import FIELDS as RUN_FIELDS
 from ..integrate.options import OptionError, RunKeywords, RunOptions
 from ..integrate.prepare import default_step, prepare
@@ -157,7 +159,8 @@ class FitResult:
         t0: the impact time on the data's clock (estimate or given), s.
         dt, save_every, t_end: the simulation's step, save interval and end, s.
         mode: "forward" or "reverse" (how the Jacobian is taken).
-        pilot: with `accuracy`, the pilot's report (`jaxgran.integrate.accuracy`), as a dict.
+        pilot: with `accuracy`, the pilot's report (`jaxgran.integrate.accuracy.PilotReport`).
+        timings: seconds spent ("total_s")
     """
 
     names: tuple
@@ -194,7 +197,8 @@ class FitResult:
     t_end: float
     mode: str
     units: dict = dataclasses.field(default_factory=dict)
-    pilot: dict | None = None
+    pilot: object = None
+    timings: dict = dataclasses.field(default_factory=dict)
 
     @property
     def total_points(self) -> int:
@@ -203,7 +207,7 @@ class FitResult:
     def to_dict(self) -> dict:
         """JSON-ready: estimates, stderr, correlation ({names, matrix}),
         rms_residual, n_solves, converged, and the diagnostics."""
-        f = _json_float
+        f = json_float
         return {
             "estimates": {k: f(v) for k, v in self.estimates.items()},
             "stderr": {k: f(v) for k, v in self.stderr.items()},
@@ -225,7 +229,7 @@ class FitResult:
             "start": {k: f(v) for k, v in self.start.items()},
             "bounds": {k: [None if b is None else f(b) for b in v] for k, v in self.bounds.items()},
             "warnings": list(self.warnings),
-            "pilot": self.pilot,
+            "pilot": None if self.pilot is None else self.pilot.as_dict(), "timings": dict(self.timings),
         }
 
     def summary(self) -> str:
@@ -260,11 +264,6 @@ class FitResult:
     def __repr__(self) -> str:
         est = ", ".join(f"{n}={self.estimates[n]:.6g}+-{self.stderr[n]:.2g}" for n in self.names)
         return f"FitResult({est}; {self.n_solves} solves, converged={self.converged})"
-
-
-def _json_float(x):
-    x = float(x)
-    return x if math.isfinite(x) else None
 
 
 # ---- the traceable core -------------------------------------------------------------
@@ -382,11 +381,11 @@ def _evaluate(z, args: _Args, spec: _Spec):
     if spec.t0_pos is not None:
         slope = (G[k + 1, args.col] - G[k, args.col]) / h
         J = J.at[:, spec.t0_pos].set(-args.w * jnp.where(inside, slope, 0.0))
-    ok = (code == 0) & jnp.all(jnp.isfinite(r)) & jnp.all(jnp.isfinite(J))
+    ok = is_successful(code) & jnp.all(jnp.isfinite(r)) & jnp.all(jnp.isfinite(J))
     # a failed solve gives NaN residuals: LM's trust region rejects the step (counted, reported)
     r = jnp.where(ok, r, jnp.nan)
     J = jnp.where(ok, J, 0.0)
-    code = jnp.where((code == 0) & ~ok, result_code(Result.nonfinite), code)
+    code = flag_nonfinite(code, ok)
     return r, J * dth[None, :], J, G, code
 
 
@@ -430,14 +429,14 @@ def _residual_fn(spec: _Spec):
 
 
 def _fit_core(z0, args: _Args, spec: _Spec, solver):
-    """Core: LM from z0. Returns (z, optimistix result code, LM steps, and at
-    z: the residuals, dr/dtheta, the traces and the result code). The state
-    optimistix ends in holds the last accepted point's residuals and aux,
-    which is the point it returns, already evaluated."""
+    """Core: LM from z0. Returns (z, LM steps, and at z: the residuals,
+    dr/dtheta, the traces and the result code), and optimistix's result item.
+    The point it returns is evaluated once more (one solve): what optimistix's
+    state holds of it is not its public API."""
     sol = optx.least_squares(_residual_fn(spec), solver, z0, args=args, has_aux=True, max_steps=spec.max_steps,
                              throw=False)
-    J, G, code = sol.state.aux
-    return sol.value, sol.result._value, sol.stats["num_steps"], sol.state.f_info.residual, J, G, code
+    r, _, J, G, code = _evaluate(sol.value, args, spec)
+    return (sol.value, sol.stats["num_steps"], r, J, G, code), sol.result
 
 
 _fit_one = eqx.filter_jit(_fit_core)
@@ -628,8 +627,9 @@ def _problem(setup, data, params, bounds, *, gauges, weights, noise, max_solves,
         lo, hi = bnds.get(name, (None, None))
         kind, ai, bi, zi = _reparametrise(name, p, start, lo, hi)
         kinds.append(kind), a.append(ai), b.append(bi), z0.append(zi)
-    if isinstance(max_solves, bool) or not isinstance(max_solves, (int, np.integer)) or max_solves < 1:
-        raise ValueError(f"max_solves must be a positive integer, got {max_solves!r}")
+    if isinstance(max_solves, bool) or not isinstance(max_solves, (int, np.integer)) or max_solves < 2:
+        raise ValueError(f"max_solves must be a positive integer >= 2 (an LM step and the evaluation at the "
+                         f"estimate), got {max_solves!r}")
     if mode not in ("auto", "forward", "reverse"):
         raise ValueError(f"mode must be 'auto', 'forward' or 'reverse', got {mode!r}")
     save_every = check_time("save_every", save_every)
@@ -712,7 +712,7 @@ def _problem(setup, data, params, bounds, *, gauges, weights, noise, max_solves,
         solver=solver,
         # a dissipation parameter being fitted needs the dissipative force compiled in
         damped=has_damping(setup) or bool(fitted_diss),
-        mode="forward" if mode == "auto" else mode, max_steps=int(max_solves),
+        mode="forward" if mode == "auto" else mode, max_steps=int(max_solves) - 1,  # and one at the estimate
         data={"t": np.concatenate(ts), "col": np.concatenate(cols), "d": np.concatenate(ds), "w": w,
               "weights": weights_g, "noise": noise_g, "scale": scale},
         traces=tr,
@@ -761,7 +761,7 @@ def _pilot_dt(prob: _Problem, cfg, acc) -> PilotReport:
     def program(rows, substeps):  # rows: the points P, repeated once per step asked
         m, J, code = _pilot_model(jnp.asarray(rows), jnp.asarray(substeps), args, spec)
         out = {"model": np.asarray(m), "d/dtheta x |theta|": np.asarray(J)}
-        ok = (np.asarray(code) == 0) & np.all(np.isfinite(out["model"]), axis=1) \
+        ok = is_successful(np.asarray(code)) & np.all(np.isfinite(out["model"]), axis=1) \
             & np.all(np.isfinite(out["d/dtheta x |theta|"]), axis=(1, 2))
         return out, ok
 
@@ -807,6 +807,7 @@ def _stack(trees):
 def _run(problems: list[_Problem], least_squares, options: RunOptions) -> list[FitResult]:
     """Fit `problems` (one, or several sharing structure and data, vmapped):
     one step for all (the front door over every problem's start and bounds)."""
+    started = time.perf_counter()
     first = problems[0]
     lanes = [s for p in problems for s in _step_lanes(p)]
     params = [entry for p in problems for entry in p.resolved]
@@ -823,40 +824,42 @@ def _run(problems: list[_Problem], least_squares, options: RunOptions) -> list[F
     try:
         if len(problems) == 1:
             args = _args(problems[0], 0, run)
-            out = [tuple(np.asarray(x) for x in _fit_one(jnp.asarray(problems[0].z0), args, spec, least_squares))]
+            arrays, outcome = _fit_one(jnp.asarray(problems[0].z0), args, spec, least_squares)
+            out = [(tuple(np.asarray(x) for x in arrays), outcome)]
         else:
             lanes = [_args(p, i, run) for i, p in enumerate(problems)]
             shared = lanes[0]
             args = _Args(*(_stack([getattr(x, f) for x in lanes]) if getattr(_LANE_AXES, f) == 0
                            else getattr(shared, f) for f in _Args._fields))
-            batch = [np.asarray(x) for x in
-                     _fit_lanes(jnp.asarray(np.stack([p.z0 for p in problems])), args, spec, least_squares)]
-            out = [tuple(x[i] for x in batch) for i in range(len(problems))]
+            arrays, outcome = _fit_lanes(jnp.asarray(np.stack([p.z0 for p in problems])), args, spec, least_squares)
+            batch = [np.asarray(x) for x in arrays]
+            out = [(tuple(x[i] for x in batch), jax.tree_util.tree_map(lambda x, i=i: x[i], outcome))
+                   for i in range(len(problems))]
         records = _RECORDS.get(run, {})
         results = []
         for i, (p, o) in enumerate(zip(problems, out)):  # a loop, not a comprehension: warnings' stacklevel
             results.append(_result(p, spec, o, records.get(i, [])))
-            if pilot is not None:
-                results[-1].pilot = pilot.as_dict()
+            results[-1].pilot = pilot
+            results[-1].timings = {"total_s": time.perf_counter() - started}
         return results
     finally:
         _RECORDS.pop(run, None)
 
 
 def _result(prob: _Problem, spec: _Spec, out, codes) -> FitResult:
-    z, code, steps, r, J, G, scode = out
-    code, steps, scode = int(code), int(steps), int(scode)
+    (z, steps, r, J, G, scode), outcome = out
+    steps, scode = int(steps), int(scode)
     # a lane of a batch keeps running (masked) after it has finished: its own
     # evaluations are the first `steps` records
     codes = codes[:steps]
     notes = []
     who = "" if prob.label is None else f"candidate {prob.label!r}: "
-    if codes and codes[0] != 0:
+    if codes and not is_successful(codes[0]):
         raise SolverError(f"{who}the simulation at the start failed: {result_message(codes[0])}; check the "
                           f"start values {prob.start}")
-    failed = sum(1 for c in codes if c != 0)
-    n_solves = steps
-    if scode != 0:
+    failed = sum(1 for c in codes if not is_successful(c))
+    n_solves = steps + 1  # the LM steps and the evaluation at the estimate
+    if not is_successful(scode):
         raise SolverError(f"{who}the simulation at the estimate failed: {result_message(scode)}")
     theta, _ = (np.asarray(x) for x in _theta(jnp.asarray(z), prob.a, prob.b, prob.kinds))
     names = prob.names
@@ -910,10 +913,10 @@ def _result(prob: _Problem, spec: _Spec, out, codes) -> FitResult:
     if failed:
         notes.append((FitWarning, f"{failed} of {steps} trial solves failed (non-finite or flagged); LM rejected "
                                   "those steps"))
-    ok = code == int(optx.RESULTS.successful._value)
-    message = "tolerances met" if ok else optx.RESULTS._index_to_message[code].split(". ")[0]
-    if code == int(optx.RESULTS.nonlinear_max_steps_reached._value):
-        message = f"reached max_solves = {prob.max_steps} before the tolerances were met"
+    ok = bool(outcome == optx.RESULTS.successful)
+    message = "tolerances met" if ok else str(optx.RESULTS[outcome]).split(". ")[0]
+    if bool(outcome == optx.RESULTS.nonlinear_max_steps_reached):
+        message = f"reached max_solves = {prob.max_steps + 1} before the tolerances were met"
     for cls, msg in notes:
         warnings.warn(msg, cls, stacklevel=4)  # the caller of fit or compare_models
 
@@ -989,7 +992,8 @@ def fit(
         least_squares: the optimistix least-squares solver: None or "lm"
             (Levenberg-Marquardt, tolerances `RTOL`, `ATOL`), "gauss-newton", or
             an optimistix solver instance.
-        max_solves: LM steps at most (one simulation each).
+        max_solves: simulations at most: the LM steps (one simulation each)
+            and the evaluation at the estimate.
         t_end: simulate to this time, s (default: the last data time minus
             the smallest t0); later points are left out, and a t_end that
             leaves a fitted gauge without any point is refused.
@@ -1078,8 +1082,8 @@ class ModelComparison:
 
     def to_dict(self) -> dict:
         return {"criterion": self.criterion, "ranking": [str(x) for x in self.ranking],
-                "scores": {str(k): _json_float(v) for k, v in self.scores.items()},
-                "weights": {str(k): _json_float(v) for k, v in self.weights.items()},
+                "scores": {str(k): json_float(v) for k, v in self.scores.items()},
+                "weights": {str(k): json_float(v) for k, v in self.weights.items()},
                 "results": {str(k): v.to_dict() for k, v in self.results.items()}}
 
 

@@ -36,13 +36,13 @@ from ..observe import observables as obs_mod
 from .._checks import check_count
 from ..integrate.accuracy import choose_step, pilot_solver
 from ..integrate.stepping import choose_dt_batch
-from ..integrate.estimate import LARGE_SECONDS, MEMORY_LIMIT, _bytes, _seconds, check_lanes, estimate
+from ..integrate.estimate import LARGE_SECONDS, MEMORY_LIMIT, check_lanes, estimate, format_bytes, format_seconds
 from ..integrate.progress import as_meter, metering
 from ..model.chain import Setup
 from ..observe.objectives import Objective
 from ..model.params import as_names, check_distinct, set_params, stack, validate
 from ..model.params import get as get_param
-from ..integrate.solution import SUCCESS, Result, result_code
+from ..integrate.solution import flag_nonfinite, is_successful, result_code
 from ..integrate.options import RunKeywords, RunOptions
 from ..integrate.prepare import prepare
 from ..integrate.solve import solve_setup, wrap
@@ -231,7 +231,7 @@ def _step_pilot(setup, reparam, Z, objective, cfg, acc, seed, lanes_for_dt):
         value, grad, code = _pilot_values(setup, jnp.asarray(rows), jnp.asarray(substeps), reparam, objective, cfg)
         grad = np.asarray(grad)
         out = {"objective": np.asarray(value), **{f"d/dz[{i}]": grad[:, i] for i in range(grad.shape[1])}}
-        ok = (np.asarray(code) == SUCCESS) & np.all([np.isfinite(v) for v in out.values()], axis=0)
+        ok = is_successful(np.asarray(code)) & np.all([np.isfinite(v) for v in out.values()], axis=0)
         return out, ok
 
     h = min(choose_dt_batch(lanes, solver=splitting.name) for lanes in lanes_for_dt)
@@ -315,9 +315,10 @@ class OptimiseResult:
         n_solves: simulations run (a forward-mode solve with its tangents, or a
             solve with its reverse pass, counts as one; the diode runs two per
             evaluation); n_evaluations: objective evaluations.
-        wall_time: s; stopped: why it stopped; mode: "forward" or "reverse".
+        stopped: why it stopped; mode: "forward" or "reverse".
         dt: the fixed step of every solve, s; t_end, save_every: s.
-        pilot: with `accuracy`, the pilot's report (`jaxgran.integrate.accuracy`), as a dict.
+        pilot: with `accuracy`, the pilot's report (`jaxgran.integrate.accuracy.PilotReport`).
+        timings: seconds spent ("total_s"; `wall_time` reads it).
     """
 
     params: dict
@@ -333,14 +334,19 @@ class OptimiseResult:
     best_step: int
     n_solves: int
     n_evaluations: int
-    wall_time: float
     stopped: str
     mode: str
     dt: float
     t_end: float
     save_every: float
     solver: str = DEFAULT_SOLVER
-    pilot: dict | None = None
+    pilot: object = None
+    timings: dict = dataclasses.field(default_factory=dict)
+
+    @property
+    def wall_time(self) -> float:
+        """Seconds the optimisation took (`timings["total_s"]`)."""
+        return self.timings.get("total_s", float("nan"))
 
     def run_options(self) -> dict:
         """The run options that reproduce `objective` with `simulate`."""
@@ -363,7 +369,7 @@ class OptimiseResult:
             "starts": {"initial": list(map(float, self.starts["initial"])),
                        "best": list(map(float, self.starts["best"])),
                        "params": {k: np.asarray(v).tolist() for k, v in self.starts["params"].items()}},
-            "pilot": self.pilot,
+            "pilot": None if self.pilot is None else self.pilot.as_dict(),
         }
 
 
@@ -618,9 +624,9 @@ def _check_size(problem: DesignProblem, steps: int, starts: int, max_solves: int
     evals = steps if max_solves is None else min(steps, max_solves // (K * problem.n_sims))
     hist = float(evals) * K * 8 * (4 + n)
     if hist > MEMORY_LIMIT:
-        raise ValueError(f"steps = {steps:,} with starts = {K:,} would keep {_bytes(hist)} of history (objective, "
+        raise ValueError(f"steps = {steps:,} with starts = {K:,} would keep {format_bytes(hist)} of history (objective, "
                          f"gradient norm, result and {n} parameter(s) per step and start), more than the limit of "
-                         f"{_bytes(MEMORY_LIMIT)} (jaxgran.integrate.estimate.MEMORY_LIMIT): ask for fewer steps or set "
+                         f"{format_bytes(MEMORY_LIMIT)} (jaxgran.integrate.estimate.MEMORY_LIMIT): ask for fewer steps or set "
                          "max_solves")
     one = estimate(problem.setup, problem.cfg)
     solves = evals * K * problem.n_sims
@@ -629,7 +635,7 @@ def _check_size(problem: DesignProblem, steps: int, starts: int, max_solves: int
     if seconds > LARGE_SECONDS:
         print(f"jaxgran.optimise: large optimisation: estimate: up to {solves:,} solves with their gradients "
               f"({evals:,} steps x {K:,} starts x {problem.n_sims} simulation(s), {problem.mode} mode, ~{cost}x a "
-              f"solve each; one solve: {one.steps:,} steps x {one.n_bodies} bodies), ~{_seconds(seconds)}",
+              f"solve each; one solve: {one.steps:,} steps x {one.n_bodies} bodies), ~{format_seconds(seconds)}",
               file=sys.stderr)
 
 
@@ -662,8 +668,8 @@ def _run(problem: DesignProblem, opt, steps, max_solves, meter):
             f, g, code = problem.values_and_grads(Z)
             n_solves += K * n_sims
             n_evals += K
-            ok = (code == SUCCESS) & np.isfinite(f) & np.all(np.isfinite(g), axis=1) & alive
-            code = np.where((code == SUCCESS) & ~ok & alive, int(result_code(Result.nonfinite)), code)
+            ok = is_successful(code) & np.isfinite(f) & np.all(np.isfinite(g), axis=1) & alive
+            code = np.where(alive, flag_nonfinite(code, ok), code)
             if step == 0:
                 initial = np.where(ok, sign * f, np.nan)
                 # the optimiser sees f / |f(start)|: Adam's eps (1e-8) is absolute, and an
@@ -712,9 +718,9 @@ def _run(problem: DesignProblem, opt, steps, max_solves, meter):
         objective_name=objective.name, unit=objective.unit, maximise=bool(maximise), history=history,
         starts={"initial": initial, "best": sign * best_f, "params": per_start}, best_start=k,
         best_step=int(best_step[k]), n_solves=n_solves, n_evaluations=n_evals,
-        wall_time=time.perf_counter() - t0, stopped=stopped, mode=mode, dt=cfg.dt, t_end=cfg.t_end,
+        timings={"total_s": time.perf_counter() - t0}, stopped=stopped, mode=mode, dt=cfg.dt, t_end=cfg.t_end,
         save_every=cfg.save_every, solver=cfg.solver,
-        pilot=None if problem.pilot is None else problem.pilot.as_dict(),
+        pilot=problem.pilot,
     )
 
 

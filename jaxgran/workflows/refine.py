@@ -56,13 +56,8 @@ from ..integrate.progress import NoProgressMeter
 from ..integrate.estimate import check_lanes
 from ..observe.observables import Observable
 from .sensitivity import sensitivity
-from ..integrate.solution import SUCCESS, result_message
+from ..integrate.solution import SUCCESS, is_successful, result_message
 from .sweep import sweep
-
-
-def succeeded(code) -> np.ndarray:
-    """Which `Result` codes mean success (one place to adapt if the codes change)."""
-    return np.asarray(code) == SUCCESS
 
 
 def resolve_observable(observable) -> Observable:
@@ -121,12 +116,12 @@ class Crossings:
     dt: float
     grid: np.ndarray
     coarse: np.ndarray
-    pilot: dict | None = None
+    pilot: object = None
 
     @property
     def failed(self) -> np.ndarray:
         """Lanes where a simulation failed (a subset of ~found)."""
-        return ~succeeded(self.result)
+        return ~is_successful(self.result)
 
 
 def safeguarded_newton(evaluate, x, a, b, ra, rb, level, *, tol: float, max_iter: int, active=None, name: str = "x"):
@@ -167,7 +162,7 @@ def safeguarded_newton(evaluate, x, a, b, ra, rb, level, *, tol: float, max_iter
         r, dr, code = (np.asarray(v).reshape(-1) for v in evaluate(idx, x[idx]))
         n_solves += idx.size
         iterations[idx] += 1
-        ok = succeeded(code)
+        ok = is_successful(code)
         for j, c in zip(idx[~ok], code[~ok]):
             active[j] = False
             result[j] = int(c)
@@ -280,8 +275,8 @@ def refine_crossings(
     xs = np.linspace(lo, hi, n_coarse)
     axes = {param: np.tile(xs, k), **{name: np.repeat(v, n_coarse) for name, v in lanes.items()}}
     coarse = sweep(setup, axes, [obs], grid="zip", progress_meter=NoProgressMeter(), options=options)
-    pilot = coarse.metadata.get("accuracy")
-    dt = options.dt if pilot is None else pilot["dt"]
+    pilot = coarse.pilot
+    dt = options.dt if pilot is None else pilot.dt
     R = np.asarray(coarse.observables[obs.name], dtype=float).reshape(k, n_coarse)
     codes = np.asarray(coarse.result).reshape(k, n_coarse)
     n_solves = R.size
@@ -294,7 +289,7 @@ def refine_crossings(
     result = np.full(k, SUCCESS, dtype=np.int64)
     messages = [None] * k
     for j in range(k):
-        bad = ~succeeded(codes[j])
+        bad = ~is_successful(codes[j])
         if bad.any():
             result[j] = codes[j][bad][0]
             where = ", ".join(f"{param} = {xs[i]:.6g}: {result_message(codes[j][i])}"

@@ -15,18 +15,20 @@ from __future__ import annotations
 from typing import Unpack
 
 import dataclasses
+import time
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._json import Record
 from ..observe import observables as obs_mod
 from ..integrate.accuracy import choose_step, pilot_lanes, pilot_solver
 from ..integrate.stepping import choose_dt_batch, lane_frequencies
 from ..model.chain import Setup
 from ..model.params import as_beads, as_names, check_distinct, get as get_param, set_params, stack, validate
-from ..integrate.solution import SUCCESS, Result, result_code
+from ..integrate.solution import flag_nonfinite, is_successful, result_code
 from ..integrate.options import OptionError, RunKeywords, RunOptions
 from ..integrate.prepare import prepare
 from ..integrate.solve import solve_setup, wrap
@@ -38,7 +40,7 @@ DERIVATIVE_STEP_FRACTIONS = {name: cls.derivative_step_fraction for name, cls in
 
 
 @dataclasses.dataclass
-class Sensitivity:
+class Sensitivity(Record):
     """Value of an observable and its derivatives.
 
     Attributes:
@@ -50,6 +52,7 @@ class Sensitivity:
         mode: "forward" or "reverse".
         pilot: the `jaxgran.integrate.accuracy.PilotReport` that chose `dt` when
             `accuracy=` was given, else None.
+        timings: seconds spent ("total_s").
     """
 
     value: np.ndarray
@@ -58,6 +61,7 @@ class Sensitivity:
     dt: float
     mode: str
     pilot: object = None
+    timings: dict = dataclasses.field(default_factory=dict)
 
 
 def observable_of(setup: Setup, theta: dict, observable, cfg, substeps=None):
@@ -135,7 +139,7 @@ def derivative_pilot(lanes: Setup, observable, names, resolved, cfg, accuracy):
             g = (np.asarray(jac[n]) * scales[n]).reshape(substeps.size, -1)
             for i in range(g.shape[1]):
                 out[f"d/d{n}" + (f"[{i}]" if g.shape[1] > 1 else "")] = g[:, i]
-        ok = (np.asarray(code) == SUCCESS) & np.all([np.isfinite(v) for v in out.values()], axis=0)
+        ok = is_successful(np.asarray(code)) & np.all([np.isfinite(v) for v in out.values()], axis=0)
         return out, ok
 
     largest = accuracy.coarsest * splitting.derivative_step_fraction * choose_dt_batch(sub, solver=splitting.name)
@@ -178,6 +182,7 @@ def sensitivity(
             every one of them (`jaxgran.integrate.accuracy`); its report is
             `Sensitivity.pilot`; not with `dt`).
     """
+    started = time.perf_counter()
     validate(setup)
     opts = RunOptions.of(options, **run, **({} if t_end is None else {"t_end": t_end}))
     if opts.t_end is None:
@@ -208,11 +213,12 @@ def sensitivity(
         theta = {n: _start(setup, n, p, 0) for n, p in zip(names, resolved)}
         value, jac, code = _vd_jit(setup, theta, observable, cfg, mode)
         grad = {n: np.asarray(jac[n]) for n in names}
-        return Sensitivity(np.asarray(value), grad, np.asarray(code), cfg.dt, mode, pilot)
+        return Sensitivity(np.asarray(value), grad, np.asarray(code), cfg.dt, mode, pilot,
+                           {"total_s": time.perf_counter() - started})
     theta = {n: _start(lanes, n, p, 1) for n, p in zip(names, resolved)}
     value, jac, code = _vd_lanes(lanes, theta, observable, cfg, mode)
     grad = {n: np.asarray(jac[n]) for n in names}
     code = np.asarray(code)
     bad = ~np.isfinite(np.asarray(value)) | np.any([~np.isfinite(g) for g in grad.values()], axis=0)
-    code = np.where((code == SUCCESS) & bad, int(result_code(Result.nonfinite)), code)
-    return Sensitivity(np.asarray(value), grad, code, cfg.dt, mode, pilot)
+    code = flag_nonfinite(code, ~bad)
+    return Sensitivity(np.asarray(value), grad, code, cfg.dt, mode, pilot, {"total_s": time.perf_counter() - started})

@@ -36,6 +36,7 @@ from ..integrate.progress import NoProgressMeter, as_meter, metering
 from ..io.files import read_npz, write_npz
 from ..model.params import check_distinct, lane, stack, validate
 from ..io.scenario import describe
+from ..integrate.accuracy import PilotReport
 from ..integrate.options import RunKeywords, RunOptions
 from ..integrate.prepare import prepare
 from ..integrate.solution import SUCCESS, floats_per_save, result_message
@@ -79,6 +80,13 @@ class SweepResult:
     @property
     def failed(self) -> np.ndarray:
         return self.result != SUCCESS
+
+    @property
+    def pilot(self):
+        """The accuracy pilot's report (`jaxgran.integrate.accuracy.PilotReport`),
+        or None: what `metadata["accuracy"]` keeps."""
+        report = self.metadata.get("accuracy")
+        return None if report is None else PilotReport.from_dict(report)
 
     @property
     def shape(self) -> tuple[int, ...]:

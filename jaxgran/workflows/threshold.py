@@ -15,9 +15,11 @@ from __future__ import annotations
 from typing import Unpack
 
 import dataclasses
+import time
 
 import numpy as np
 
+from .._json import Record
 from ..integrate.options import RunKeywords, RunOptions
 from ..observe.observables import Observable, energy_fraction, natural_time
 from ..model.params import set_params
@@ -26,7 +28,7 @@ from ..integrate.solution import SUCCESS
 
 
 @dataclasses.dataclass
-class Threshold:
+class Threshold(Record):
     """Outcome of a threshold search.
 
     Attributes:
@@ -44,7 +46,8 @@ class Threshold:
         bracket_values: the observable at the two bracket ends.
         result: `Result` code of the failed solve (SUCCESS unless one failed).
         dt: the refinement's step, s (NaN if none ran).
-        pilot: with `accuracy`, the pilot's report (`jaxgran.integrate.accuracy`).
+        pilot: with `accuracy`, the pilot's report (`jaxgran.integrate.accuracy.PilotReport`).
+        timings: seconds spent ("total_s").
     """
 
     found: bool
@@ -62,7 +65,8 @@ class Threshold:
     bracket_values: tuple = (float("nan"), float("nan"))
     result: int = SUCCESS
     dt: float = float("nan")
-    pilot: dict | None = None
+    pilot: object = None
+    timings: dict = dataclasses.field(default_factory=dict)
 
 
 #: Default end time of each run of a threshold search, s: past the default
@@ -114,6 +118,7 @@ def find_threshold(
             `refine.refine_crossings`; the threshold is then off by about
             accuracy / |derivative|; not with `dt`), solver, energy_tol.
     """
+    started = time.perf_counter()
     obs = default_observable() if observable is None else resolve_observable(observable)
     opts = RunOptions.of(options, **run, **({} if t_end is None else {"t_end": t_end}))
     opts = opts.with_defaults(t_end=T_END, save_every=SAVE_EVERY)
@@ -124,12 +129,12 @@ def find_threshold(
         derivative=float(c.derivative[0]), level=float(c.level[0]), bracket=tuple(map(float, c.bracket[0])),
         iterations=int(c.iterations[0]), n_solves=int(c.n_solves), tolerance=c.tolerance, history=c.history[0],
         message=c.messages[0], param=param, bracket_values=tuple(map(float, c.bracket_values[0])),
-        result=int(c.result[0]), dt=c.dt, pilot=c.pilot,
+        result=int(c.result[0]), dt=c.dt, pilot=c.pilot, timings={"total_s": time.perf_counter() - started},
     )
 
 
 @dataclasses.dataclass
-class SwitchingCurve:
+class SwitchingCurve(Record):
     """F*(v): the threshold of `param` at each impact velocity.
 
     Attributes:
@@ -143,7 +148,8 @@ class SwitchingCurve:
             the observable at their ends; observable: the observable at each
             threshold; result: `Result` code of each velocity's failed solve
             (SUCCESS unless one failed); messages: per velocity; dt: the
-            refinement's step, s.
+            refinement's step, s; pilot: with `accuracy`, the pilot's report;
+            timings: seconds spent ("total_s").
     """
 
     velocities: np.ndarray
@@ -162,7 +168,8 @@ class SwitchingCurve:
     result: np.ndarray | None = None
     messages: list | None = None
     dt: float = float("nan")
-    pilot: dict | None = None
+    pilot: object = None
+    timings: dict = dataclasses.field(default_factory=dict)
 
 
 def switching_curve(
@@ -195,6 +202,7 @@ def switching_curve(
     it explicitly for an `observable` that reads later times. `options`,
     `run`: the run options, as for `find_threshold` (save_every default 1 us).
     """
+    started = time.perf_counter()
     v = np.asarray(velocities, dtype=float)
     if v.ndim != 1 or v.size < 1 or not np.all(v > 0):
         raise ValueError(f"velocities must be a 1-D array of positive m/s values, got {velocities!r}")
@@ -226,4 +234,5 @@ def switching_curve(
         power_law=power, iterations=int(c.iterations.max()), n_solves=int(c.n_solves), time_unit=time_unit,
         message=msg, bracket=c.bracket, bracket_values=c.bracket_values, observable=c.observable,
         result=c.result, messages=c.messages, dt=c.dt, pilot=c.pilot,
+        timings={"total_s": time.perf_counter() - started},
     )
