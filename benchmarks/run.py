@@ -132,7 +132,7 @@ def fig2_sweep_case(lanes_F, lanes_v, t_end, steps):
     dyn = jax.vmap(jg.dynamics)(stacked)
     arr = [np.ascontiguousarray(np.asarray(x)) for x in (dyn.u0, dyn.v0, dyn.mass, dyn.law.A, dyn.f_ext)]
     return {"setup": setup, "axes": {"magnetic_force": F, "velocity": v}, "FF": FF, "VV": VV, "stacked": stacked,
-            "o": obs.energy_fraction("near", at=t_end), "arr": arr, "n_p": n_p, "dt_p": t_end / n_p, "n_v": n_v,
+            "o": obs.EnergyFraction("near", at=t_end), "arr": arr, "n_p": n_p, "dt_p": t_end / n_p, "n_v": n_v,
             "dt_v": t_end / n_v, "t_end": t_end}
 
 
@@ -388,7 +388,7 @@ class Bench:
     def sensitivities(self, t_end):
         print("sensitivities (fig2, windowed reflected fraction)")
         setup = jg.presets.fig2()
-        o = obs.energy_fraction("near", window=(4e-4, 6e-4))
+        o = obs.EnergyFraction("near", window=(4e-4, 6e-4))
         dt = jg.sensitivity(setup, o, "magnetic_force", t_end).dt  # the default derivative step
 
         def solve():  # the primal of the sensitivity: same step, same saved fields
@@ -433,7 +433,7 @@ class Bench:
         setup = jg.presets.fig2()
         search = lambda: jg.find_threshold(setup, t_end=t_end, tol=1e-4)
         th = search()
-        o = obs.energy_fraction("near", window=(4e-4, 6e-4))
+        o = obs.EnergyFraction("near", window=(4e-4, 6e-4))
         dt = jg.sensitivity(setup, o, "magnetic_force", t_end).dt  # the step of the search's Newton solves
 
         def dense_fn(n):

@@ -138,7 +138,7 @@ def test_accuracy_with_dt_or_an_adaptive_solver_is_refused_before_any_work():
 
 
 def _reference(setup, axes, obs, grid="product"):
-    return jg.sweep(setup, axes, obs, T, grid=mode, dt=jg.choose_dt(setup) / 4, progress_meter=jg.NoProgressMeter()).observables
+    return jg.sweep(setup, axes, obs, T, grid=grid, dt=jg.choose_dt(setup) / 4, progress_meter=jg.NoProgressMeter()).observables
 
 
 @pytest.mark.slow  # three compiles (reference, pilot, sweep): ~12 s on 2 cores

@@ -1,6 +1,6 @@
 """Observables as values (jaxgran.observe.observables): each registry observable against
 an independent numpy computation from the raw saved arrays, names, value
-equality and compile reuse, t_required, the 'incident' -> 'near' rename."""
+equality and compile reuse, t_required, the former 'incident' side refused."""
 
 import functools
 import warnings
@@ -165,11 +165,11 @@ def test_registry_names_distinct_and_fields_saved():
 
 
 def test_derived_names_tell_observables_apart():
-    a, b = obs.arrival_time(("steel", 4, True)), obs.arrival_time(("steel", 4, False))
+    a, b = obs.ArrivalTime(("steel", 4, True)), obs.ArrivalTime(("steel", 4, False))
     assert a != b and a.name != b.name
-    g1 = obs.gap_opened_between(("steel", 2, True), ("steel", 1, True))
-    g2 = obs.gap_opened_between(("steel", 3, True), ("steel", 2, True))
-    g3 = obs.gap_opened_between(1, 2)
+    g1 = obs.GapOpened(("steel", 2, True), ("steel", 1, True))
+    g2 = obs.GapOpened(("steel", 3, True), ("steel", 2, True))
+    g3 = obs.GapOpened(1, 2)
     assert len({g1.name, g2.name, g3.name}) == 3
     # values that a 6-digit format would merge keep their own names
     w1, w2 = obs.EnergyFraction("near", window=(4e-4, 6e-4)), obs.EnergyFraction("near", window=(4e-4, 6.0000001e-4))
@@ -188,10 +188,10 @@ def test_derived_names_tell_observables_apart():
 
 def test_value_equality_hash_and_one_compile(sol):
     a = obs.EnergyFraction("near", window=W)
-    b = obs.energy_fraction("near", window=[4e-4, 6e-4])  # a list, built anew
+    b = obs.EnergyFraction("near", window=[4e-4, 6e-4])  # a list, built anew
     assert a is not b and a == b and hash(a) == hash(b) and a.name == b.name
     assert a == obs.REGISTRY["reflected_fraction"]
-    assert obs.peak_gauge(("steel", 8, True)) == obs.PeakGauge(["steel", 8, True])
+    assert obs.PeakGauge(("steel", 8, True)) == obs.PeakGauge(["steel", 8, True])
 
     traces = []
 
@@ -213,7 +213,7 @@ def test_value_equality_hash_and_one_compile(sol):
         filtered.append(1)
         return o(s)
 
-    value2(obs.arrival_time(("ptfe", 4, False)), sol)
+    value2(obs.ArrivalTime(("ptfe", 4, False)), sol)
     value2(obs.ArrivalTime(("ptfe", 4, False)), sol)
     assert len(filtered) == 1
 
@@ -244,18 +244,14 @@ def test_t_required():
         assert o.t_required(setup) is None or o.t_required(setup) <= T_END
 
 
-def test_incident_side_is_deprecated_alias_of_near(sol):
-    with pytest.warns(DeprecationWarning, match="'incident' is deprecated; use 'near'"):
-        old = obs.EnergyFraction(side="incident", window=W)
-    with pytest.warns(DeprecationWarning):
-        old2 = obs.energy_fraction("incident", window=W)
-    new = obs.EnergyFraction("near", window=W)
-    assert old == new == old2 and hash(old) == hash(new) and "near" in old.name and "incident" not in old.name
-    assert float(old(sol)) == float(new(sol))
+def test_the_former_incident_side_is_refused_naming_the_sides(sol):
+    """'incident', the near side's name before 0.1.0, is gone: refused, naming 'near'."""
+    with pytest.raises(ValueError, match="unknown side 'incident'; valid: striker, near"):
+        obs.EnergyFraction(side="incident", window=W)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         obs.EnergyFraction("near", window=W)
-        obs.energy_fraction()
+        obs.EnergyFraction()
     with pytest.raises(ValueError, match="unknown side 'reflected'; valid: striker, near"):
         obs.EnergyFraction("reflected", window=W)
 
@@ -278,9 +274,9 @@ def test_resolve():
         obs.resolve(3)
 
 
-def test_observable_constructor_builds_a_custom(sol):
+def test_a_custom_observable(sol):
     fn = lambda s: abs(s.v[:, 0]).max()  # noqa: E731
-    o = obs.Observable("max_striker_speed", ("v",), fn, "m/s")
+    o = obs.Custom("max_striker_speed", ("v",), fn, "m/s")
     assert isinstance(o, obs.Custom) and isinstance(o, obs.Observable)
     assert (o.name, o.fields, o.unit) == ("max_striker_speed", ("v",), "m/s")
     assert o == obs.Custom("max_striker_speed", ("v",), fn, "m/s")
@@ -295,7 +291,7 @@ def test_observable_constructor_builds_a_custom(sol):
 
 
 def test_signals_live_in_signals():
-    assert obs.window_mean is signals.window_mean and obs.smooth_max is signals.smooth_max
-    for name in ("dynamic", "peak", "incident_pulse", "reflected_pulse", "gap_opened", "first_time"):
+    for name in ("window_mean", "smooth_max", "dynamic", "peak", "incident_pulse", "reflected_pulse", "gap_opened",
+                 "first_time"):
         assert hasattr(signals, name) and not hasattr(obs, name), name
     assert not hasattr(obs, "named") and not hasattr(obs, "_reused")

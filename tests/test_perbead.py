@@ -99,7 +99,7 @@ def test_gradient_with_respect_to_one_bead_mass_matches_finite_difference():
     """d(reflected share)/d(mass of steel bead 3), forward mode through the
     per-bead leaf, against a central difference."""
     setup = jg.presets.fig2()
-    obs = jg.observe.observables.energy_fraction("near", window=(2e-4, 3e-4))
+    obs = jg.observe.observables.EnergyFraction("near", window=(2e-4, 3e-4))
     s = jg.sensitivity(setup, obs, "steel.mass[3]", 3e-4)
     h = 2e-6
     up = jg.sensitivity(setup, obs, "steel.mass[3]", 3e-4, at={"steel.mass[3]": [0.45e-3 + h]}, dt=s.dt)

@@ -49,7 +49,7 @@ def both():
     """A lane without and one with damping (eta, as in tests/test_dissipation.py),
     both on the damped path, in the loop and on frames."""
     kw = {"axes": {"eta": [0.0, 3e6], "velocity": [0.3, 0.44]}, "observables": REDUCIBLE + EXTRA, "t_end": T_END,
-          "grid": "zip", "dt": DT, "progress": False}
+          "grid": "zip", "dt": DT, "progress_meter": jg.NoProgressMeter()}
     return jg.sweep(damped_fig2(), **kw), jg.sweep(damped_fig2(), in_loop=False, **kw)
 
 
@@ -84,7 +84,7 @@ def test_result_codes_agree_drift_and_nonfinite():
     # at a 10 us step: lane 0.44 m/s drifts by 0.31 (under energy_tol), 5 m/s by
     # 0.69 (flagged), and 50 m/s becomes non-finite
     kw = {"axes": {"velocity": [0.44, 5.0, 50.0]}, "observables": ["reflected_fraction", "peak_gauge_ptfe4",
-          "energy_error"], "t_end": T_END, "dt": 1e-5, "save_every": 1e-5, "energy_tol": 0.5, "progress": False}
+          "energy_error"], "t_end": T_END, "dt": 1e-5, "save_every": 1e-5, "energy_tol": 0.5, "progress_meter": jg.NoProgressMeter()}
     loop = jg.sweep(jg.presets.fig2(), **kw)
     frames = jg.sweep(jg.presets.fig2(), in_loop=False, **kw)
     assert loop.metadata["reduction"] == "in-loop"

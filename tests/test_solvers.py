@@ -98,7 +98,7 @@ def test_undamped_fast_path_is_exact_and_damping_stays_differentiable():
     damped = jg.simulate(jg.model.params.set_params(setup, {"damping": 0.05}), 3e-4, save_every=1e-6, energy_tol=None)
     assert r.observables[early.name][1] == pytest.approx(float(early(damped)), rel=1e-10)
     # derivative with respect to damping at damping = 0
-    o = jg.observe.observables.energy_fraction("near", window=(2e-4, 3e-4))
+    o = jg.observe.observables.EnergyFraction("near", window=(2e-4, 3e-4))
     dt = jg.choose_dt(setup) / 4
     s = jg.sensitivity(setup, o, "damping", 3e-4, dt=dt)
 

@@ -101,8 +101,8 @@ def test_custom_observable():
       result (m_s - m_b) / (m_s + m_b) v_0 (observed -0.0416 v_0, i.e. it bounces back, vs +0.0217 v_0);
     - the sweep's value for a lane equals one `jg.simulate` run of it (1e-12).
     """
-    mine = obs.Observable("striker_final_velocity", ("v",), lambda sol: sol.v[-1, 0], "m/s")
-    half = obs.Observable("striker_velocity_half_time", ("v",), lambda sol: sol.v[sol.v.shape[0] // 2, 0], "m/s")
+    mine = obs.Custom("striker_final_velocity", ("v",), lambda sol: sol.v[-1, 0], "m/s")
+    half = obs.Custom("striker_velocity_half_time", ("v",), lambda sol: sol.v[sol.v.shape[0] // 2, 0], "m/s")
     v0 = np.array([0.2, 0.44])
     mu = v0 / v0[1]
     axes = {"velocity": v0, "magnetic_force": jg.presets.MAGNETIC_FORCE * mu ** 1.2, "gravity": np.zeros(2)}

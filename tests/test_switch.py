@@ -8,6 +8,7 @@ import pytest
 
 import jaxgran as jg
 from jaxgran.observe import observables as obs
+from jaxgran.observe import signals
 from jaxgran.model.params import set_params
 from jaxgran.workflows.refine import safeguarded_newton
 from jaxgran.integrate.solution import SUCCESS, result_code
@@ -15,7 +16,7 @@ from jaxgran.integrate.solution import SUCCESS, result_code
 NONFINITE = int(result_code(jg.Result.nonfinite))
 
 T_END = 6.2e-4
-WINDOWED = obs.energy_fraction("near", window=(4e-4, 6e-4))
+WINDOWED = obs.EnergyFraction("near", window=(4e-4, 6e-4))
 
 
 def value(setup, o, dt, **params):
@@ -73,9 +74,9 @@ def test_windowed_derivative_follows_the_dense_sweep():
 def test_smooth_max_bounds():
     x = np.array([0.0, 1.0, 3.0, 2.9])
     for T in (0.01, 0.1, 1.0):
-        m = float(obs.smooth_max(x, T))
+        m = float(signals.smooth_max(x, T))
         assert 3.0 - T * np.log(4) - 1e-12 <= m <= 3.0 + 1e-12
-    assert float(obs.smooth_max(x, 1e-3)) == pytest.approx(3.0, abs=2e-3)
+    assert float(signals.smooth_max(x, 1e-3)) == pytest.approx(3.0, abs=2e-3)
 
 
 @pytest.fixture(scope="module")

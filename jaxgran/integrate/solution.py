@@ -289,12 +289,10 @@ class Solution:
         the reflected-energy fraction (exact partition), 'dissipated' the
         share the dissipative forces have taken."""
         side = energy.side_name(side, dissipated=True)
-        if side == "dissipated":
-            e = _field(self, "dissipated")
-        else:
-            e = energy.side_sum(_field(self, "segment_energy"), self.groups, self.setup, side)
+        seg = None if side == "dissipated" else _field(self, "segment_energy")
+        dis = _field(self, "dissipated") if side == "dissipated" else None
         xp = np if is_concrete(self.input_energy) else jnp
-        return e / xp.expand_dims(xp.asarray(self.input_energy), -1)
+        return energy.side_share(seg, dis, self.groups, self.setup, side, xp.expand_dims(xp.asarray(self.input_energy), -1))
 
     @property
     def result_code(self):

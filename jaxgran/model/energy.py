@@ -14,15 +14,13 @@ share beside the four sides).
 Groups: "striker" (its body and the striker contact), one per segment (its
 beads and internal contacts; the last segment also owns the wall contact), and
 one per inter-segment contact, "upper|lower". Sides: "striker", "near" (the
-impacted side of the interface: the reflected energy ends up here; formerly
-"incident"), "interface" (the interface contact) and "transmitted" (the far
+impacted side of the interface: the reflected energy ends up here), "interface" (the interface contact) and "transmitted" (the far
 side, wall contact included).
 """
 
 from __future__ import annotations
 
 import functools
-import warnings
 
 import jax.numpy as jnp
 import numpy as np
@@ -32,18 +30,8 @@ from .._checks import is_concrete
 SIDES = ("striker", "near", "interface", "transmitted")
 #: The shares of E_in: the four sides and the work of the dissipative forces.
 SHARES = (*SIDES, "dissipated")
-_DEPRECATED_SIDES = {"incident": "near"}
-
-
-def side_name(side: str, *, stacklevel: int = 3, dissipated: bool = False) -> str:
-    """The canonical side name; 'incident' still means 'near' for one release
-    (with a DeprecationWarning attributed `stacklevel` frames up). With
-    `dissipated`, the share 'dissipated' is accepted too."""
-    if side in _DEPRECATED_SIDES:
-        new = _DEPRECATED_SIDES[side]
-        warnings.warn(f"side {side!r} is deprecated; use {new!r} (the same side: the impacted side of the "
-                      "interface)", DeprecationWarning, stacklevel=stacklevel)
-        return new
+def side_name(side: str, *, dissipated: bool = False) -> str:
+    """`side`, checked: one of `SIDES` (with `dissipated`, of `SHARES`)."""
     valid = SHARES if dissipated else SIDES
     if side not in valid:
         raise ValueError(f"unknown side {side!r}; valid: {', '.join(valid)}")
@@ -142,6 +130,15 @@ def body_excess_energy(mass, v, u, f_striker, u0_striker):
     -f_0 (u_0 - u_0(0)): what the virtual work of the loads leaves over."""
     striker = jnp.arange(v.shape[0]) == 0  # elementwise, so it fuses (a scatter would not)
     return kinetic_energy(mass, v) - jnp.where(striker, f_striker * (u[0] - u0_striker), 0.0)
+
+
+def side_share(segment_energy, dissipated, groups, setup, side: str, input_energy):
+    """The share of `input_energy` (J) on `side` (a side or 'dissipated'):
+    the sum of the side's group columns of `segment_energy` (J), or the
+    dissipated work `dissipated` (J), over E_in. The one place a share is
+    computed: `Solution.energy_fraction` and `observables.EnergyFraction` read it."""
+    e = dissipated if side == "dissipated" else side_sum(segment_energy, groups, setup, side)
+    return e / input_energy
 
 
 def side_sum(segment_energy, groups, setup, side: str):

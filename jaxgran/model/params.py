@@ -45,6 +45,38 @@ from .materials import Material
 
 ALIASES = {"velocity": "striker.velocity"}
 
+#: Readable names of the parameters, for figures and reports (`label`); SEGMENT.FIELD
+#: parameters are named from `_SEGMENT_LABELS`.
+LABELS = {
+    "magnetic_force": "magnetic preload on the top bead",
+    "velocity": "striker impact velocity",
+    "striker.velocity": "striker impact velocity",
+    "striker.mass": "striker mass",
+    "striker.E": "striker Young's modulus",
+    "striker.nu": "striker Poisson's ratio",
+    "wall.E": "wall Young's modulus",
+    "wall.nu": "wall Poisson's ratio",
+    "gravity": "gravitational acceleration",
+    "damping": "contact damping coefficient",
+    "eta": "viscoelastic (Kuwabara-Kono) damping coefficient",
+    "alpha": "Hunt-Crossley damping coefficient",
+}
+_SEGMENT_LABELS = {"E": "{} Young's modulus", "nu": "{} Poisson's ratio", "density": "{} density",
+                  "mass": "mass of one {} bead", "diameter": "{} bead diameter"}
+
+
+
+def label(name: str, segment_name=str) -> str:
+    """A parameter's readable name (`LABELS`; a segment's fields by
+    `_SEGMENT_LABELS`, the segment named by `segment_name`), or `name`."""
+    if name in LABELS:
+        return LABELS[name]
+    seg, _, attr = name.rpartition(".")
+    if seg and attr in _SEGMENT_LABELS:
+        return _SEGMENT_LABELS[attr].format(segment_name(seg))
+    return name
+
+
 
 @dataclasses.dataclass(frozen=True)
 class Entry:

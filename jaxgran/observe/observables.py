@@ -25,25 +25,26 @@ Every observable has `name` (derived from its type and fields, so two
 different observables never share one; a `Custom` carries the name it is
 given), `fields` (the saved fields it reads), `unit` (SI) and
 `t_required(setup)` (the latest time it reads, s, or None when it reads the
-whole run). `Observable(name, fields, fn, unit)` still works: calling the
-abstract base builds a `Custom`.
+whole run).
 
-In-loop form. An observable with `reducible = True` can also be reduced as
-the integration runs, at the same save times, without keeping the frames
-(`jaxgran.integrate.solve.solve_reduced`; a sweep does so by default when it can):
-`reduce_init(setup, t, sample)` gives a carry (a small pytree) at the first
-save, `reduce_update(setup, carry, t, sample)` folds in each later save, and
-`reduce_finish(setup, carry)` gives the value, equal to `__call__` on the
-frames of those saves up to rounding (tests/test_reductions.py: 1e-12). A
-sample is the dict of fields `jaxgran.integrate.solution.save_fields` gives at one save.
-The running forms are in `jaxgran.observe.reductions`. Reducible: EnergyFraction,
-MaxEnergyError, PeakGauge, SmoothPeakGauge, ArrivalCentroid, GapOpened. Not:
-ArrivalTime and ReflectedPulseRatio (which peak counts depends on the largest
-reading, known only at the end) and Custom.
+Written once, as a fold. A reducible observable (`reducible = True`) is a
+fold over the saves: `reduce_init(setup, t, sample)` gives a carry (a small
+pytree) at the first save, `reduce_update(setup, carry, t, sample)` folds in
+each later save, and `reduce_finish(setup, carry)` gives the value. A sample
+is the dict of fields `jaxgran.integrate.solution.save_fields` gives at one
+save. The fold runs inside the time loop (`jaxgran.integrate.solve.solve_reduced`;
+a sweep does so by default when it can), and its frames form, `__call__` on a
+`Solution`, is the same fold run over the saved frames (`fold_frames`): one
+definition, two places to run it. The running forms are in
+`jaxgran.observe.reductions`. Reducible: EnergyFraction, MaxEnergyError,
+PeakGauge, SmoothPeakGauge, ArrivalCentroid, GapOpened. Not: ArrivalTime and
+ReflectedPulseRatio (which peak counts depends on the largest reading, known
+only at the end) and Custom, which read the whole trace.
 
-`REGISTRY` holds the named observables the CLI offers; `resolve` and
-`resolve_many` turn registry names or observables into (label, observable)
-pairs, the label being the key of the value in results.
+`REGISTRY` holds the named observables the CLI offers, `LABELS` their readable
+names beside them; `resolve` and `resolve_many` turn registry names or
+observables into (label, observable) pairs, the label being the key of the
+value in results.
 
 The pure array functions these are built on are in `jaxgran.observe.signals`.
 Times in s, forces in N.
@@ -53,26 +54,24 @@ from __future__ import annotations
 
 import abc
 import math
-import sys
 from collections.abc import Callable, Iterable
 from typing import TYPE_CHECKING, ClassVar
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 
 from .._checks import OptionError
 from . import signals as sig
 from ..model.chain import contact_law
-from ..model.energy import energy_groups, side_bodies, side_name, side_sum
+from ..model.energy import energy_groups, side_bodies, side_name, side_share
 from .reductions import Interp, LogSumExp, WindowMean
-from .signals import smooth_max, window_mean
 
 __all__ = [
-    "ArrivalCentroid", "ArrivalTime", "Custom", "EnergyFraction", "GapOpened", "MaxEnergyError", "Observable",
-    "PeakGauge", "REGISTRY", "ReflectedPulseRatio", "SmoothPeakGauge", "arrival_centroid", "arrival_time",
-    "energy_fraction", "gap_opened_between", "max_energy_error", "natural_time", "peak_gauge",
-    "reflected_pulse_ratio", "resolve", "resolve_many", "smooth_max", "smooth_peak_gauge", "window_mean",
+    "ArrivalCentroid", "ArrivalTime", "Custom", "EnergyFraction", "GapOpened", "LABELS", "MaxEnergyError",
+    "Observable", "PeakGauge", "REGISTRY", "ReflectedPulseRatio", "SmoothPeakGauge", "check_covered", "fold_frames",
+    "natural_time", "resolve", "resolve_many",
 ]
 
 TIME_UNITS = ("s", "natural")
@@ -180,29 +179,31 @@ def _sample_gauge(setup, sample, gauge):
     return sample["gauge"][body - 1]
 
 
-def _warn_stacklevel() -> int:
-    """Stack level of the first frame outside this module and equinox (the
-    user's call), so that a DeprecationWarning is attributed to it."""
-    frame, level = sys._getframe(1), 1
-    here = __file__
-    while frame is not None and (frame.f_code.co_filename == here or "equinox" in frame.f_code.co_filename):
-        frame, level = frame.f_back, level + 1
-    return level
+def fold_frames(observable, sol):
+    """The value of a reducible `observable` on one lane's saved frames: its
+    fold (`reduce_init`, `reduce_update`, `reduce_finish`) run over the saves
+    of `sol`, as the time loop runs it in `solve_reduced`. Traceable."""
+    frames = {}
+    for f in observable.fields:
+        if f not in sol.fields:
+            raise KeyError(f"{f!r} was not saved; pass fields=(..., {f!r}) to simulate")
+        frames[f] = jnp.asarray(sol.fields[f])
+    ts = jnp.asarray(sol.ts)
+    setup = sol.setup
+    carry = observable.reduce_init(setup, ts[0], {k: v[0] for k, v in frames.items()})
+
+    def step(c, x):
+        t, sample = x
+        return observable.reduce_update(setup, c, t, sample), None
+
+    carry, _ = jax.lax.scan(step, carry, (ts[1:], {k: v[1:] for k, v in frames.items()}))
+    return observable.reduce_finish(setup, carry)
 
 
 # ---- the base type -----------------------------------------------------------------------
 
 
-class _ObservableMeta(type(eqx.Module)):
-    def __call__(cls, *args, **kwargs):
-        # `Observable(name, fields, fn, unit)`, the constructor of earlier
-        # releases, builds a `Custom` (as `pathlib.Path(...)` builds a PosixPath)
-        if cls is Observable:
-            return Custom(*args, **kwargs)
-        return super().__call__(*args, **kwargs)
-
-
-class Observable(eqx.Module, metaclass=_ObservableMeta):
+class Observable(eqx.Module):
     """Abstract base: a scalar function of one lane's `Solution`.
 
     Subclasses are equinox Modules with static fields only (value equality and
@@ -213,12 +214,9 @@ class Observable(eqx.Module, metaclass=_ObservableMeta):
         unit: SI unit of the value.
         t_required(setup): the latest time it reads, s, or None when it reads
             the whole run (a sweep should refuse t_end < t_required).
-        __call__(sol): the value (traceable).
-
-    Reducible ones (`reducible = True`) also give their in-loop form
-    (`reduce_init`, `reduce_update`, `reduce_finish`; module doc).
-
-    Calling `Observable(name, fields, fn, unit)` itself builds a `Custom`.
+        a fold (`reducible = True`: `reduce_init`, `reduce_update`,
+            `reduce_finish`; module doc), whose frames form `__call__` is
+            derived; or, for one that reads the whole trace, `__call__(sol)`.
     """
 
     #: whether `reduce_init`, `reduce_update` and `reduce_finish` are provided
@@ -229,9 +227,12 @@ class Observable(eqx.Module, metaclass=_ObservableMeta):
         fields: tuple[str, ...]
         unit: str
 
-    @abc.abstractmethod
     def __call__(self, sol):
-        """The value for `sol` (one lane)."""
+        """The value for `sol` (one lane; traceable): the fold run over its
+        saved frames (`fold_frames`)."""
+        if not self.reducible:
+            raise NotImplementedError(f"{type(self).__name__} reads the whole trace: it defines __call__")
+        return fold_frames(self, sol)
 
     @abc.abstractmethod
     def t_required(self, setup) -> float | None:
@@ -301,8 +302,6 @@ class EnergyFraction(Observable):
     blurring features shorter than the window: a wider window gives smoother
     derivatives and a less sharp switch.
 
-    side="incident" is the former name of "near": accepted, with a
-    DeprecationWarning, and gives an observable equal to the "near" one.
     """
 
     side: str = eqx.field(static=True)
@@ -314,7 +313,7 @@ class EnergyFraction(Observable):
     unit: ClassVar[str] = "1"
 
     def __init__(self, side: str = "near", window=None, at=None, kinetic: bool = False, time_unit: str = "s"):
-        side = side_name(side, stacklevel=_warn_stacklevel(), dissipated=True)
+        side = side_name(side, dissipated=True)
         if time_unit not in TIME_UNITS:
             raise ValueError(f"time_unit must be 's' or 'natural', got {time_unit!r}")
         if window is not None and at is not None:
@@ -354,31 +353,15 @@ class EnergyFraction(Observable):
             return t
         return t * _latest_natural_time(setup)
 
-    def __call__(self, sol):
-        if self.kinetic:
-            idx = jnp.asarray(side_bodies(sol.setup, self.side))
-            series = sol.ke[:, idx].sum(axis=1) / sol.input_energy
-        else:
-            series = sol.energy_fraction(self.side)
-        if self.at is None and self.window is None:
-            return series[-1]
-        scale = natural_time(sol.setup) if self.time_unit == "natural" else 1.0
-        if self.at is not None:
-            return jnp.interp(self.at * scale, sol.ts, series)
-        return window_mean(sol.ts, series, self.window[0] * scale, self.window[1] * scale)
-
-    # in-loop: the same series, one save at a time; the carry is its last value
-    # (final), an `Interp` (at) or a `WindowMean` (window)
     reducible: ClassVar[bool] = True
 
     def _share(self, setup, sample):
-        """The series `__call__` reads, at one save."""
+        """The share at one save (`jaxgran.model.energy.side_share`)."""
         e_in = _input_energy(setup)
         if self.kinetic:
             return sample["ke"][jnp.asarray(side_bodies(setup, self.side))].sum() / e_in
-        if self.side == "dissipated":
-            return sample["dissipated"] / e_in
-        return side_sum(sample["segment_energy"], energy_groups(setup)[0], setup, self.side) / e_in
+        return side_share(sample.get("segment_energy"), sample.get("dissipated"), energy_groups(setup)[0], setup,
+                          self.side, e_in)
 
     def reduce_init(self, setup, t, sample):
         y = self._share(setup, sample)
@@ -406,9 +389,6 @@ class MaxEnergyError(Observable):
 
     def t_required(self, setup) -> float | None:
         return None
-
-    def __call__(self, sol):
-        return jnp.max(jnp.abs(sol.energy_error))
 
     reducible: ClassVar[bool] = True  # a running max
 
@@ -446,10 +426,6 @@ class PeakGauge(Observable):
 
     def t_required(self, setup) -> float | None:
         return None
-
-    def __call__(self, sol):
-        g = sol.gauge_at(_body_index(sol.setup, self.gauge))
-        return jnp.max(sig.dynamic(g) if self.dynamic else g)
 
     reducible: ClassVar[bool] = True  # carry: (reading at t = 0, running max)
 
@@ -494,17 +470,6 @@ class SmoothPeakGauge(Observable):
     def t_required(self, setup) -> float | None:
         return None if self.window is None else self.window[1]
 
-    def __call__(self, sol):
-        g = sig.dynamic(sol.gauge_at(_body_index(sol.setup, self.gauge)))
-        if self.window is not None:
-            inside = (sol.ts >= self.window[0]) & (sol.ts <= self.window[1])
-            g = jnp.where(inside, g, -1e3 * self.temperature + jnp.min(g))
-        return smooth_max(g, self.temperature)
-
-    # in-loop: a running log-sum-exp of g / T over the saves inside the window;
-    # the saves outside add exp(<= -1000) = 0 to the frames' sum, so they are
-    # left out, but they count in n. The running min gives the frames' value
-    # when no save falls inside. Carry: (g(0), LogSumExp, min g, n).
     reducible: ClassVar[bool] = True
 
     def _fold(self, g0, lse, low, n, t, g):
@@ -576,12 +541,6 @@ class ArrivalCentroid(Observable):
 
     def t_required(self, setup) -> float | None:
         return self.window[1]
-
-    def __call__(self, sol):
-        g = sig.dynamic(sol.gauge_at(_body_index(sol.setup, self.gauge)))
-        inside = (sol.ts >= self.window[0]) & (sol.ts <= self.window[1])
-        w = jnp.where(inside, jnp.maximum(g, 0.0), 0.0) ** self.power
-        return jnp.sum(w * sol.ts) / jnp.maximum(jnp.sum(w), 1e-300)
 
     reducible: ClassVar[bool] = True  # carry: (reading at t = 0, sum w, sum w t)
 
@@ -655,10 +614,6 @@ class GapOpened(Observable):
     def t_required(self, setup) -> float | None:
         return None
 
-    def __call__(self, sol):
-        i, j = _body_index(sol.setup, self.upper), _body_index(sol.setup, self.lower)
-        return sig.gap_opened(sol.u, i, j)[0].astype(float)
-
     reducible: ClassVar[bool] = True  # carry: the running min of the overlap
 
     def _overlap(self, setup, sample):
@@ -672,52 +627,6 @@ class GapOpened(Observable):
 
     def reduce_finish(self, setup, carry):
         return (carry < 0).astype(float)
-
-
-# ---- constructor functions (the API of earlier releases) ---------------------------------
-
-
-def energy_fraction(side: str = "near", *, at=None, window=(4e-4, 6e-4), kinetic: bool = False,
-                    time_unit: str = "s") -> EnergyFraction:
-    """`EnergyFraction` at time `at`, or else averaged over `window` (default
-    400-600 us, around the paper's 500 us)."""
-    return EnergyFraction(side, window=None if at is not None else window, at=at, kinetic=kinetic,
-                          time_unit=time_unit)
-
-
-def peak_gauge(gauge, *, dynamic_part: bool = True) -> PeakGauge:
-    """`PeakGauge(gauge, dynamic=dynamic_part)`."""
-    return PeakGauge(gauge, dynamic=dynamic_part)
-
-
-def smooth_peak_gauge(gauge, temperature: float = 0.05, *, window=None) -> SmoothPeakGauge:
-    """`SmoothPeakGauge(gauge, temperature, window)`."""
-    return SmoothPeakGauge(gauge, temperature, window)
-
-
-def arrival_centroid(gauge, window, power: float = 2.0) -> ArrivalCentroid:
-    """`ArrivalCentroid(gauge, window, power)`."""
-    return ArrivalCentroid(gauge, window, power)
-
-
-def arrival_time(gauge) -> ArrivalTime:
-    """`ArrivalTime(gauge)`."""
-    return ArrivalTime(gauge)
-
-
-def reflected_pulse_ratio(gauge=("steel", 4, True), threshold: float = 0.1) -> ReflectedPulseRatio:
-    """`ReflectedPulseRatio(gauge, threshold)`."""
-    return ReflectedPulseRatio(gauge, threshold)
-
-
-def gap_opened_between(upper, lower) -> GapOpened:
-    """`GapOpened(upper, lower)`."""
-    return GapOpened(upper, lower)
-
-
-def max_energy_error() -> MaxEnergyError:
-    """`MaxEnergyError()`."""
-    return MaxEnergyError()
 
 
 # ---- registry ----------------------------------------------------------------------------
@@ -741,6 +650,27 @@ REGISTRY: dict[str, Observable] = {
     "energy_error": MaxEnergyError(),
     "smooth_peak_gauge_steel4": SmoothPeakGauge(("steel", 4, True), 0.05),
     "arrival_centroid_ptfe4": ArrivalCentroid(("ptfe", 4, False), (1e-4, 5e-4), 2.0),
+}
+
+
+_WINDOW = "mean over 400-600 µs"
+
+#: Readable names of the registry observables (`REGISTRY`), for figures and reports.
+LABELS = {
+    "reflected_fraction": f"reflected energy fraction ({_WINDOW})",
+    "transmitted_fraction": f"transmitted energy fraction ({_WINDOW})",
+    "reflected_fraction_500us": "reflected energy fraction at 500 µs",
+    "reflected_kinetic_fraction": f"reflected kinetic-energy fraction ({_WINDOW})",
+    "transmitted_kinetic_fraction": f"transmitted kinetic-energy fraction ({_WINDOW})",
+    "peak_gauge_steel8": "peak dynamic force at the 8th steel gauge above the interface",
+    "peak_gauge_ptfe4": "peak dynamic force at the 4th PTFE gauge below the interface",
+    "reflected_pulse_ratio": "reflected / incident pulse amplitude, 4th steel gauge",
+    "arrival_steel4": "incident pulse arrival at the 4th steel gauge",
+    "arrival_ptfe4": "transmitted pulse arrival at the 4th PTFE gauge",
+    "gap_opened_interface": "gap opened between the 1st and 2nd steel beads above the interface (1: yes)",
+    "energy_error": "largest relative energy error |H(t) - H(0)| / E_in",
+    "smooth_peak_gauge_steel4": "smoothed peak dynamic force at the 4th steel gauge",
+    "arrival_centroid_ptfe4": "pulse arrival centroid at the 4th PTFE gauge (100-500 µs)",
 }
 
 

@@ -98,59 +98,19 @@ def nice(x):
 #: The paper's operating points (magnetic force N, impact velocity m/s).
 PAPER_POINTS = {"Fig. 1": (0.0, 0.44), "Fig. 2": (2.38, 0.44)}
 
-_WINDOW = "mean over 400-600 µs"
-
-#: Readable names of the registry observables (`jaxgran.observe.observables.REGISTRY`).
-OBSERVABLE_LABELS = {
-    "reflected_fraction": f"reflected energy fraction ({_WINDOW})",
-    "transmitted_fraction": f"transmitted energy fraction ({_WINDOW})",
-    "reflected_fraction_500us": "reflected energy fraction at 500 µs",
-    "reflected_kinetic_fraction": f"reflected kinetic-energy fraction ({_WINDOW})",
-    "transmitted_kinetic_fraction": f"transmitted kinetic-energy fraction ({_WINDOW})",
-    "peak_gauge_steel8": "peak dynamic force at the 8th steel gauge above the interface",
-    "peak_gauge_ptfe4": "peak dynamic force at the 4th PTFE gauge below the interface",
-    "reflected_pulse_ratio": "reflected / incident pulse amplitude, 4th steel gauge",
-    "arrival_steel4": "incident pulse arrival at the 4th steel gauge",
-    "arrival_ptfe4": "transmitted pulse arrival at the 4th PTFE gauge",
-    "gap_opened_interface": "gap opened between the 1st and 2nd steel beads above the interface (1: yes)",
-    "energy_error": "largest relative energy error |H(t) - H(0)| / E_in",
-    "smooth_peak_gauge_steel4": "smoothed peak dynamic force at the 4th steel gauge",
-    "arrival_centroid_ptfe4": "pulse arrival centroid at the 4th PTFE gauge (100-500 µs)",
-}
-
-#: Readable names of the sweep parameters (`jaxgran.integrate.batch`); SEGMENT.attr
-#: parameters are named from `_SEGMENT_ATTRS`.
-PARAMETER_LABELS = {
-    "magnetic_force": "magnetic preload on the top bead",
-    "velocity": "striker impact velocity",
-    "striker.velocity": "striker impact velocity",
-    "striker.mass": "striker mass",
-    "striker.E": "striker Young's modulus",
-    "striker.nu": "striker Poisson's ratio",
-    "wall.E": "wall Young's modulus",
-    "wall.nu": "wall Poisson's ratio",
-    "gravity": "gravitational acceleration",
-    "damping": "contact damping coefficient",
-    "eta": "viscoelastic (Kuwabara-Kono) damping coefficient",
-    "alpha": "Hunt-Crossley damping coefficient",
-}
-_SEGMENT_ATTRS = {"E": "{} Young's modulus", "nu": "{} Poisson's ratio", "density": "{} density",
-                  "mass": "mass of one {} bead", "diameter": "{} bead diameter"}
-
 #: Units shown in a friendlier scale: SI unit -> (shown unit, factor).
 _DISPLAY_UNITS = {"s": ("µs", 1e6), "Pa": ("GPa", 1e-9), "m": ("mm", 1e3), "kg": ("g", 1e3)}
 
 
 def quantity_name(name: str) -> str:
-    """Readable name of an observable or a sweep parameter (the raw name if unknown)."""
-    if name in OBSERVABLE_LABELS:
-        return OBSERVABLE_LABELS[name]
-    if name in PARAMETER_LABELS:
-        return PARAMETER_LABELS[name]
-    seg, _, attr = name.rpartition(".")
-    if seg and attr in _SEGMENT_ATTRS:
-        return _SEGMENT_ATTRS[attr].format(segment_name(seg))
-    return name
+    """Readable name of an observable (`observables.LABELS`, beside the
+    registry) or a parameter (`params.label`), the raw name if unknown."""
+    from ..model.params import label
+    from ..observe.observables import LABELS
+
+    if name in LABELS:
+        return LABELS[name]
+    return label(name, segment_name)
 
 
 def _display_unit(unit: str):

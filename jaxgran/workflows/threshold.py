@@ -21,7 +21,7 @@ import numpy as np
 
 from .._json import Record
 from ..integrate.options import RunKeywords, RunOptions
-from ..observe.observables import Observable, energy_fraction, natural_time
+from ..observe.observables import EnergyFraction, Observable, natural_time
 from ..model.params import set_params
 from .refine import refine_crossings, resolve_observable
 from ..integrate.solution import SUCCESS
@@ -78,7 +78,7 @@ SAVE_EVERY = 1e-6
 
 def default_observable() -> Observable:
     """The windowed steel-side (reflected) energy fraction, 400-600 us."""
-    return energy_fraction("near", window=(4e-4, 6e-4))
+    return EnergyFraction("near", window=(4e-4, 6e-4))
 
 
 def find_threshold(
@@ -206,7 +206,7 @@ def switching_curve(
     v = np.asarray(velocities, dtype=float)
     if v.ndim != 1 or v.size < 1 or not np.all(v > 0):
         raise ValueError(f"velocities must be a 1-D array of positive m/s values, got {velocities!r}")
-    obs = (energy_fraction("near", window=window, time_unit=time_unit) if observable is None
+    obs = (EnergyFraction("near", window=window, time_unit=time_unit) if observable is None
            else resolve_observable(observable))
     opts = RunOptions.of(options, **run, **({} if t_end is None else {"t_end": t_end}))
     opts = opts.with_defaults(save_every=SAVE_EVERY)
