@@ -64,6 +64,7 @@ import optimistix as optx
 
 from .._json import json_float
 from ..io import traces as traces_mod
+from . import reparam
 from .._checks import check_nonnegative, check_positive, check_time, finite_float
 from ..model._fields import param_specs
 from ..integrate.accuracy import PilotReport, choose_step, pilot_solver
@@ -304,20 +305,9 @@ _LANE_AXES = _Args(setup=0, a=0, b=0, bodies=0, t0=0, lane=0, t=None, col=None, 
 
 
 def _theta(z, a, b, kinds):
-    """theta(z) and dtheta/dz of the reparametrisation (module doc)."""
-    th, dth = [], []
-    for i, kind in enumerate(kinds):
-        if kind == "sigmoid":
-            s = jax.nn.sigmoid(z[i])
-            th.append(a[i] + b[i] * s)
-            dth.append(b[i] * s * (1 - s))
-        elif kind == "exp":
-            e = jnp.exp(z[i])
-            th.append(a[i] + b[i] * e)
-            dth.append(b[i] * e)
-        else:
-            th.append(a[i] + b[i] * z[i])
-            dth.append(b[i])
+    """theta(z) and dtheta/dz of the reparametrisation (`jaxgran.workflows.reparam`)."""
+    th = [reparam.to_x(kind, z[i], a[i], b[i]) for i, kind in enumerate(kinds)]
+    dth = [reparam.derivative(kind, z[i], a[i], b[i]) for i, kind in enumerate(kinds)]
     return jnp.stack(th), jnp.stack(dth)
 
 
@@ -547,7 +537,8 @@ def _bounds_of(bounds, setup, parsed):
 
 
 def _reparametrise(name, p, start, lo, hi):
-    """(kind, a, b, z0) of theta = a + b f(z) (module doc)."""
+    """(kind, a, b, z0) of theta (`jaxgran.workflows.reparam.for_bounds`; a
+    sigmoid between two bounds in linear scale)."""
     if p is not None:
         for side, x in (("lo", lo), ("hi", hi)):
             if x is not None:
@@ -560,23 +551,15 @@ def _reparametrise(name, p, start, lo, hi):
     if (lo is not None and start <= lo) or (hi is not None and start >= hi):
         raise ValueError(f"the start of {name!r} ({start!r}) must lie strictly inside its bounds ({lo!r}, {hi!r}); "
                          f"give a start with params={{{name!r}: START}}")
-    if lo is not None and hi is not None:
-        x = (start - lo) / (hi - lo)
-        return "sigmoid", lo, hi - lo, math.log(x / (1 - x))
-    if lo is not None:
-        return "exp", lo, start - lo, 0.0
-    if hi is not None:
-        return "exp", hi, start - hi, 0.0
-    if name == T0:
+    if name == T0 and (lo is None or hi is None):
         raise ValueError(f"fitting {T0!r} needs bounds (lo, hi) in s: the simulation must run to the last data time "
                          "minus the smallest t0 allowed")
-    positive = p.entry.spec.check in (check_positive, check_nonnegative)
-    if start == 0:
+    if lo is None and hi is None and start == 0:
         raise ValueError(f"parameter {name!r} starts at 0 and has no bounds, so it has no scale; give bounds "
                          f"(lo, hi) or a non-zero start")
-    if positive:  # stays positive without bounds
-        return "exp", 0.0, start, 0.0
-    return "linear", start, abs(start), 0.0
+    positive = p is not None and p.entry.spec.check in (check_positive, check_nonnegative)
+    kind, a, b = reparam.for_bounds(start, lo, hi, positive=positive, log=False)
+    return kind, a, b, float(reparam.to_z(kind, start, a, b))
 
 
 def _per_gauge(what, value, gauges, *, default=None):

@@ -7,13 +7,12 @@ points in one compiled call per step; the core (`_evaluate`) is one
 evaluation: parameters -> set-ups -> solves -> objective.
 
 Bounds hold by construction: each parameter x in [lo, hi] is the image of an
-unbounded variable z under x = lo + (hi - lo) sigmoid(z), and the optax
-optimiser steps on z. A fixed total (`TotalMass`) is kept exactly by a shift
-lambda common to the block, x_i = lo_i + (hi_i - lo_i) sigmoid(z_i + lambda),
-with lambda solved so that sum_i x_i equals the total (sum x is increasing in
-lambda); its derivative follows from the implicit-function theorem by one
-Newton step taken with the gradient on. Both maps are smooth, so the iterate
-never leaves its bounds and no projection is needed.
+unbounded variable z (`jaxgran.workflows.reparam`, the one reparametrisation
+of design and fitting: a sigmoid between the bounds, in log scale for a
+decade or more), and the optax optimiser steps on z. A fixed total
+(`TotalMass`) is kept exactly by a shift common to the block, solved as a
+root (its derivative from the implicit-function theorem). Both maps are
+smooth, so the iterate never leaves its bounds and no projection is needed.
 """
 
 from __future__ import annotations
@@ -21,7 +20,6 @@ from __future__ import annotations
 from typing import Unpack
 
 import dataclasses
-import math
 import sys
 import time
 
@@ -44,6 +42,7 @@ from ..model.params import as_names, check_distinct, set_params, stack, validate
 from ..model.params import get as get_param
 from ..integrate.solution import flag_nonfinite, is_successful, result_code
 from ..integrate.options import RunKeywords, RunOptions
+from .reparam import Reparam
 from ..integrate.prepare import prepare
 from ..integrate.solve import solve_setup, wrap
 from ..integrate.solvers import DEFAULT_SOLVER
@@ -80,90 +79,6 @@ def default_optimiser(steps: int, learning_rate: float = LEARNING_RATE) -> optax
     decay of the learning rate to 1 % over `steps`: large early steps, and
     steps small enough at the end to settle within the bounds' resolution."""
     return optax.adam(optax.cosine_decay_schedule(learning_rate, max(int(steps), 1), alpha=0.01))
-
-
-# ---- the reparametrisation ---------------------------------------------------------------
-
-
-class Reparam(eqx.Module):
-    """z (one flat vector) <-> {parameter: value} within bounds, with fixed totals.
-
-    Each block maps u = sigmoid(z + shift) in (0, 1) to x = lo + (hi - lo) u
-    ("linear") or x = lo (hi / lo)^u ("log", for positive ranges of a decade
-    or more, such as moduli: equal steps in z are equal ratios in x). The
-    shift is 0, or for a block with a fixed total the lambda of `_shift`.
-    """
-
-    names: tuple[str, ...] = eqx.field(static=True)
-    shapes: tuple[tuple[int, ...], ...] = eqx.field(static=True)
-    totals: tuple[float | None, ...] = eqx.field(static=True)
-    scales: tuple[str, ...] = eqx.field(static=True)
-    lo: tuple
-    hi: tuple
-
-    @property
-    def sizes(self) -> tuple[int, ...]:
-        return tuple(math.prod(s) for s in self.shapes)
-
-    @property
-    def n(self) -> int:
-        return sum(self.sizes)
-
-    def split(self, z):
-        out, i = [], 0
-        for size, shape in zip(self.sizes, self.shapes):
-            out.append(jnp.reshape(z[i:i + size], shape))
-            i += size
-        return out
-
-    def params(self, z) -> dict:
-        """{name: value} of the flat variable z (traceable)."""
-        values = {}
-        for name, zb, lo, hi, total, scale in zip(self.names, self.split(z), self.lo, self.hi, self.totals,
-                                                  self.scales):
-            def x_of(u, lo=lo, hi=hi, scale=scale):
-                return lo + (hi - lo) * u if scale == "linear" else lo * (hi / lo) ** u
-
-            shift = 0.0 if total is None else _shift(zb, x_of, total)
-            values[name] = x_of(jax.nn.sigmoid(zb + shift))
-        return values
-
-    def variables(self, values: dict) -> np.ndarray:
-        """The z that maps to `values` (each strictly inside its bounds)."""
-        parts = []
-        for name, lo, hi, scale in zip(self.names, self.lo, self.hi, self.scales):
-            x, lo, hi = np.asarray(values[name], dtype=float), np.asarray(lo), np.asarray(hi)
-            u = (x - lo) / (hi - lo) if scale == "linear" else np.log(x / lo) / np.log(hi / lo)
-            with np.errstate(divide="ignore"):  # a point on a bound is z = -inf or +inf, which maps back onto it
-                parts.append(np.ravel(np.log(u) - np.log1p(-u)))
-        return np.concatenate(parts)
-
-
-def _shift(z, x_of, total):
-    """lambda with sum x_of(sigmoid(z + lambda)) = total. Bisection (the sum is
-    increasing in lambda) and Newton without gradients, then one Newton step
-    with them: at the root it leaves the value unchanged and gives
-    d lambda / dz = -(dg/dz) / (dg/dlambda), the implicit-function derivative."""
-
-    def g(lam, zz):
-        return jnp.sum(x_of(jax.nn.sigmoid(zz + lam))) - total
-
-    dg = jax.grad(g)
-    zs = jax.lax.stop_gradient(z)
-    span = jnp.max(jnp.abs(zs)) + 40.0
-
-    def bisect(_, ab):
-        a, b = ab
-        m = 0.5 * (a + b)
-        neg = g(m, zs) < 0
-        return jnp.where(neg, m, a), jnp.where(neg, b, m)
-
-    a, b = jax.lax.fori_loop(0, 80, bisect, (-span, span))
-    lam = 0.5 * (a + b)
-    for _ in range(3):
-        lam = lam - g(lam, zs) / dg(lam, zs)
-    lam = jax.lax.stop_gradient(lam)
-    return lam - g(lam, z) / dg(lam, z)
 
 
 # ---- core and driver ---------------------------------------------------------------------
@@ -419,7 +334,7 @@ def _reparam(setup, names, resolved, bounds, constraints, scales=None):
         if match[0].name in totals:
             raise ValueError(f"TotalMass({c.segment!r}) given twice")
         totals[match[0].name] = c.value
-    los, his, shapes, tots, scale_of, start = [], [], [], [], [], {}
+    los, his, shapes, tots, kinds, start, bounds_of = [], [], [], [], [], {}, {}
     for name, p in zip(names, resolved):
         # the leaf's own shape: a segment holding one value is designed as one value,
         # one holding a value per bead is designed bead by bead
@@ -451,13 +366,14 @@ def _reparam(setup, names, resolved, bounds, constraints, scales=None):
         scale = scales.get(p.name) or ("log" if np.all(lo > 0) and np.all(hi >= 10 * lo) else "linear")
         if scale == "log" and not np.all(lo > 0):
             raise ValueError(f"scales[{name!r}] = 'log' needs lo > 0, got lo={lo}")
-        scale_of.append(scale)
+        kinds.append("log_sigmoid" if scale == "log" else "sigmoid")
         los.append(jnp.asarray(lo))
-        his.append(jnp.asarray(hi))
+        his.append(jnp.asarray(hi / lo if scale == "log" else hi - lo))
+        bounds_of[name] = (lo, hi)
         shapes.append(shape)
         tots.append(total)
         start[name] = x
-    return Reparam(tuple(names), tuple(shapes), tuple(tots), tuple(scale_of), tuple(los), tuple(his)), start
+    return Reparam(tuple(names), tuple(shapes), tuple(kinds), tuple(tots), tuple(los), tuple(his)), start, bounds_of
 
 
 def _starting_points(reparam: Reparam, start: dict, starts: int, seed: int) -> np.ndarray:
@@ -472,16 +388,16 @@ def _starting_points(reparam: Reparam, start: dict, starts: int, seed: int) -> n
     return np.stack(rows)
 
 
-def _dt_lanes(setup, reparam: Reparam, Z: np.ndarray, objective: Objective) -> list:
+def _dt_lanes(setup, reparam: Reparam, bounds: dict, Z: np.ndarray, objective: Objective) -> list:
     """Stacked set-ups spanning the design, one per simulation of the objective
     (the diode's reversed chain too): every start, and the two corners of the
     bounds (the corners may break a fixed total: only the step uses them)."""
     rows = {n: [] for n in reparam.names}
     for n, v in _params_rows(reparam, Z).items():
         rows[n].extend(v)
-    for side in (reparam.lo, reparam.hi):
-        for n, v in zip(reparam.names, side):
-            rows[n].append(np.asarray(v))
+    for side in (0, 1):
+        for n in reparam.names:
+            rows[n].append(np.asarray(bounds[n][side]))
     lanes = stack(setup, {n: np.stack(v) for n, v in rows.items()})
     n_sims = len(objective.setups(setup))
     return [eqx.filter_vmap(lambda s, k=k: objective.setups(s)[k])(lanes) for k in range(n_sims)]
@@ -521,11 +437,11 @@ def design_problem(
         t_req = objective.t_required(setup)
         opts = opts.replace(t_end=1e-3 if t_req is None else t_req + 2 * opts.save_every)
     obs_mod.check_covered([(objective.name, objective)], setup, opts.t_end)  # an objective states t_required too
-    reparam, start = _reparam(setup, names, resolved, bounds, tuple(constraints), scales)
+    reparam, start, box = _reparam(setup, names, resolved, bounds, tuple(constraints), scales)
     if mode == "auto":
         mode = "forward" if reparam.n <= FORWARD_MAX_PARAMS else "reverse"
     Z = _starting_points(reparam, start, int(starts), int(seed))
-    lanes = _dt_lanes(setup, reparam, Z, objective)
+    lanes = _dt_lanes(setup, reparam, box, Z, objective)
     prep = prepare(setup, [objective], resolved, opts, lanes=lanes, derivatives=True, mode=mode,
                    pilot=lambda pcfg: _step_pilot(setup, reparam, Z, objective, pcfg, opts.accuracy, int(seed), lanes))
     return DesignProblem(setup, objective, reparam, prep.cfg, -1.0 if maximise else 1.0, mode,
