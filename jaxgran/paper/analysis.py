@@ -12,6 +12,7 @@ import numpy as np
 
 from .._json import json_float
 from ..integrate.batch import simulate_batch
+from ..workflows.refine import k_section
 from ..integrate.solution import Solution
 from ..model.chain import Setup
 from ..model.energy import side_bodies
@@ -125,7 +126,8 @@ def analyse_column(sol: Solution, incident: str, transmitted: str) -> dict:
 def gap_threshold(base: Setup, velocities, t_end: float, refine: int, lanes: int, incident="steel", transmitted="ptfe"):
     """Smallest incident amplitude (8th steel gauge) at which the gap between the
     interfacial and the 2nd steel bead opens, by varying the striker velocity:
-    a vmapped coarse pass, then `refine` vmapped bisection rounds of `lanes` lanes."""
+    a vmapped coarse pass, then `refine` vmapped rounds of `lanes` lanes
+    (`jaxgran.workflows.refine.k_section`)."""
     first = base.bead(incident, 1, from_end=True)
     gi = gauges(base, incident, transmitted)
     fields = ("u", "gauge")
@@ -138,23 +140,18 @@ def gap_threshold(base: Setup, velocities, t_end: float, refine: int, lanes: int
         amp = np.array([float(obs.incident_pulse(t, g8[i])[1]) for i in range(len(vs))])
         return opened, amp, sol
 
-    vs = np.asarray(velocities, dtype=float)
-    opened, amp, _ = run(vs)
-    history = [{"velocity": vs.tolist(), "opened": opened.tolist(), "amplitude": amp.tolist()}]
-    if opened.all() or not opened.any():
+    amplitudes = {}
+
+    def gap_opens(vs):
+        opened, amp, _ = run(vs)
+        amplitudes.update(zip(np.asarray(vs).tolist(), amp.tolist()))
+        return opened
+
+    lo, hi, rounds = k_section(gap_opens, velocities, points=lanes, rounds=refine)
+    history = [{"velocity": x.tolist(), "opened": o.tolist(), "amplitude": [amplitudes[v] for v in x.tolist()]}
+               for x, o in rounds]
+    if lo is None:
         return {"found": False, "history": history}
-    j = int(np.argmax(opened))
-    lo, hi = vs[j - 1], vs[j]
-    for _ in range(refine):
-        grid = np.linspace(lo, hi, lanes + 2)[1:-1]
-        o, a, _ = run(grid)
-        history.append({"velocity": grid.tolist(), "opened": o.tolist(), "amplitude": a.tolist()})
-        if o.any():
-            k = int(np.argmax(o))
-            hi = grid[k]
-            lo = grid[k - 1] if k > 0 else lo
-        else:
-            lo = grid[-1]
     opened, amp, sol = run(np.array([lo, hi]))
     one = lane_solution(sol, 1, base)
     t = _np(one.ts)

@@ -37,7 +37,9 @@ from the host. Past that, in optimistix 0.1.0:
   optimistix's `RESULTS`, and marking such a lane without stopping the others
   has no place in its termination logic.
 So the safeguarded loop is written here, vectorised with numpy over lanes; it
-is a dozen lines, and every rule of it is stated above. (optax is not used:
+is a dozen lines, and every rule of it is stated above. Its derivative-free
+partner, `k_section`, narrows the bracket of a quantity without a derivative
+(whether a gap opens) by evaluating several points of it in one batch. (optax is not used:
 the old code's clipping of the step to a width never changed a step that the
 bracket test then accepted.)
 """
@@ -195,6 +197,38 @@ def safeguarded_newton(evaluate, x, a, b, ra, rb, level, *, tol: float, max_iter
         messages[j] = f"not converged in {max_iter} iterations (bracket [{a[j]:.6g}, {b[j]:.6g}])"
     return dict(found=found, value=value, observable=robs, derivative=deriv, a=a, b=b, ra=ra, rb=rb,
                 iterations=iterations, result=result, messages=messages, history=history, n_solves=n_solves)
+
+
+def k_section(evaluate, xs, *, points: int, rounds: int, interpolate: bool = False, log: bool = False):
+    """The first crossing of a monotone quantity over a grid, narrowed by
+    k-section: `evaluate(x) -> ok` (one batched evaluation of the 1-D array x;
+    True where the crossing is passed) over `xs` (ascending) brackets the
+    first True, then `rounds` times `points` points evenly spaced inside the
+    bracket (in log x with `log`) narrow it. The derivative-free partner of
+    `safeguarded_newton`, for quantities that have none (a gap opens or not).
+
+    Returns (lo, hi, history): the final bracket (evaluate is False at lo,
+    True at hi) and the evaluated points of each round [(x, ok)], or None for
+    the bracket where the grid holds no crossing (all True or all False).
+    """
+    xs = np.asarray(xs, dtype=float)
+    ok = np.asarray(evaluate(xs), bool)
+    history = [(xs, ok)]
+    if ok.all() or not ok.any():
+        return None, None, history
+    j = int(np.argmax(ok))
+    lo, hi = xs[j - 1], xs[j]
+    for _ in range(rounds):
+        inner = (np.geomspace(lo, hi, points + 2) if log and lo > 0 else np.linspace(lo, hi, points + 2))[1:-1]
+        got = np.asarray(evaluate(inner), bool)
+        history.append((inner, got))
+        if got.any():
+            k = int(np.argmax(got))
+            hi = inner[k]
+            lo = inner[k - 1] if k > 0 else lo
+        else:
+            lo = inner[-1]
+    return lo, hi, history
 
 
 def refine_crossings(
