@@ -2,14 +2,14 @@ from . import integrate, io, model, observe, paper, plots, workflows
 from ._version import __version__ as __version__
 from .integrate.accuracy import Accuracy as Accuracy, PilotReport as PilotReport
 from .integrate.devices import use_cpu_devices as use_cpu_devices
+from .integrate.options import OptionError as OptionError, RunOptions as RunOptions
 from .integrate.progress import AbstractProgressMeter as AbstractProgressMeter, AutoProgressMeter as AutoProgressMeter
 from .integrate.progress import NoProgressMeter as NoProgressMeter, TextProgressMeter as TextProgressMeter
 from .integrate.progress import TqdmProgressMeter as TqdmProgressMeter
-from .integrate.solution import FIELDS as FIELDS, Result as Result, Solution as Solution, SolverError as SolverError
-from .integrate.options import RunOptions as RunOptions
 from .integrate.simulate import simulate as simulate
-from .integrate.solve import solve_setup as solve_setup
-from .integrate.solvers import PEFRL as PEFRL, SymplecticSplitting as SymplecticSplitting, VelocityVerlet as VelocityVerlet
+from .integrate.solution import FIELDS as FIELDS, Result as Result, Solution as Solution, SolverError as SolverError
+from .integrate.solvers import PEFRL as PEFRL, SymplecticSplitting as SymplecticSplitting
+from .integrate.solvers import VelocityVerlet as VelocityVerlet
 from .integrate.stepping import choose_dt as choose_dt
 from .io.scenario import describe as describe
 from .io.traces import Traces as Traces, read_traces as read_traces
@@ -17,15 +17,22 @@ from .model import materials as materials, presets as presets
 from .model._fields import parameter as parameter
 from .model.chain import Segment as Segment, Setup as Setup, Striker as Striker, Wall as Wall
 from .model.chain import reversed_chain as reversed_chain, static_state as static_state
-from .model.contact import AbstractContact as AbstractContact, Hertz as Hertz, HuntCrossley as HuntCrossley
-from .model.contact import LinearDashpot as LinearDashpot, PowerLaw as PowerLaw, Viscoelastic as Viscoelastic
-from .model.contact import hertz_force as hertz_force, hertz_potential as hertz_potential
-from .model.contact import hertz_prefactor as hertz_prefactor
+from .model.contact import AbstractContact as AbstractContact, AbstractDissipation as AbstractDissipation
+from .model.contact import Hertz as Hertz, HuntCrossley as HuntCrossley, LinearDashpot as LinearDashpot
+from .model.contact import PowerLaw as PowerLaw, Viscoelastic as Viscoelastic
 from .model.drives import AbstractDrive as AbstractDrive, Piston as Piston
 from .model.dynamics import ChainDynamics as ChainDynamics, dynamics as dynamics
 from .model.materials import Material as Material
 from .model.params import validate as validate
 from .observe.objectives import OBJECTIVES as OBJECTIVES, Objective as Objective
+from .observe.objectives import Delay as Delay, DiodeAsymmetry as DiodeAsymmetry, FromObservable as FromObservable
+from .observe.objectives import PeakWallForce as PeakWallForce, Target as Target
+from .observe.objectives import TransmittedEnergy as TransmittedEnergy, TransmittedImpulse as TransmittedImpulse
+from .observe.observables import REGISTRY as REGISTRY, Observable as Observable
+from .observe.observables import ArrivalCentroid as ArrivalCentroid, ArrivalTime as ArrivalTime, Custom as Custom
+from .observe.observables import EnergyFraction as EnergyFraction, GapOpened as GapOpened
+from .observe.observables import MaxEnergyError as MaxEnergyError, PeakGauge as PeakGauge
+from .observe.observables import ReflectedPulseRatio as ReflectedPulseRatio, SmoothPeakGauge as SmoothPeakGauge
 from .workflows.fit import FitResult as FitResult, ModelComparison as ModelComparison
 from .workflows.fit import compare_models as compare_models, fit as fit
 from .workflows.optimise import OptimiseResult as OptimiseResult, TotalMass as TotalMass, optimise as optimise

@@ -45,7 +45,7 @@ def test_force_is_minus_gradient_and_matches_hertz():
     delta = dyn.overlaps(u)
     np.testing.assert_allclose(np.asarray(F), np.asarray(dyn.law.A * jnp.maximum(delta, 0) ** 1.5), rtol=1e-14)
     # the trap of docs/physics.md ("Finite gradients at zero overlap"): the gradient of the force law is finite for separated contacts
-    g = jax.grad(lambda d: jg.hertz_force(d, 1.0))(jnp.asarray(-1e-7))
+    g = jax.grad(lambda d: jg.model.contact.hertz_force(d, 1.0))(jnp.asarray(-1e-7))
     assert float(g) == 0.0
 
 

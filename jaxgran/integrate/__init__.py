@@ -1,4 +1,23 @@
-"""How a chain moves in time: the splittings, the step choice, the accuracy
-pilot, the solve and its `Solution`."""
+"""How a chain moves in time: the run options and the front door, the
+splittings, the step choice, the accuracy pilot, the solve and its
+`Solution`, progress meters and devices. (`simulate`, the entry point, is
+`jaxgran.simulate`; this package's `simulate` is its module.)"""
 
-from . import accuracy, adjoint, batch, devices, estimate, options, prepare, progress, simulate, solution, solve, solvers, stepping
+from . import accuracy, adjoint, batch, devices, estimate, options, prepare, progress, simulate, solution, solve
+from . import solvers, stepping
+from .accuracy import Accuracy as Accuracy, PilotReport as PilotReport
+from .devices import use_cpu_devices as use_cpu_devices
+from .options import OptionError as OptionError, RunOptions as RunOptions
+from .progress import AbstractProgressMeter as AbstractProgressMeter, AutoProgressMeter as AutoProgressMeter
+from .progress import NoProgressMeter as NoProgressMeter, TextProgressMeter as TextProgressMeter
+from .progress import TqdmProgressMeter as TqdmProgressMeter
+from .solution import FIELDS as FIELDS, Result as Result, Solution as Solution, SolverError as SolverError
+from .solvers import PEFRL as PEFRL, SymplecticSplitting as SymplecticSplitting, VelocityVerlet as VelocityVerlet
+from .stepping import choose_dt as choose_dt
+
+__all__ = [
+    "FIELDS", "PEFRL", "AbstractProgressMeter", "Accuracy", "AutoProgressMeter", "NoProgressMeter", "OptionError",
+    "PilotReport", "Result", "RunOptions", "Solution", "SolverError", "SymplecticSplitting", "TextProgressMeter",
+    "TqdmProgressMeter", "VelocityVerlet", "accuracy", "adjoint", "batch", "choose_dt", "devices", "estimate",
+    "options", "prepare", "progress", "simulate", "solution", "solve", "solvers", "stepping", "use_cpu_devices",
+]

@@ -1,6 +1,11 @@
-"""Files: atomic writes, netCDF datasets, scenario TOML files, measured traces and saved runs."""
+"""Files: atomic writes (`files`), labelled netCDF datasets (`datasets`),
+scenario TOML files (`scenario`), measured traces (`traces`) and saved runs
+(`results`)."""
 
 from . import datasets, files, results, scenario, traces
-from .results import save_solution, summary, to_xarray
+from .results import save_solution as save_solution, summary as summary, to_xarray as to_xarray
+from .scenario import describe as describe
+from .traces import Traces as Traces, read_traces as read_traces
 
-__all__ = ["datasets", "files", "results", "save_solution", "scenario", "summary", "to_xarray", "traces"]
+__all__ = ["Traces", "datasets", "describe", "files", "read_traces", "results", "save_solution", "scenario",
+           "summary", "to_xarray", "traces"]

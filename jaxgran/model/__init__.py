@@ -1,4 +1,24 @@
-"""What a chain is: materials, contact laws, the set-up, the parameter table,
-the energy partition, the equations of motion and the presets."""
+"""What a chain is: materials, contact laws and drives, the set-up, the
+parameter table, the energy partition, the equations of motion and the presets.
 
-from . import _fields, chain, contact, dynamics, energy, materials, params, presets
+`materials` and `presets` are libraries of named things; `params` is the
+parameter table; the other names are the building blocks of a set-up.
+"""
+
+from . import _fields, chain, contact, drives, dynamics, energy, materials, params, presets
+from ._fields import parameter as parameter
+from .chain import Segment as Segment, Setup as Setup, Striker as Striker, Wall as Wall
+from .chain import reversed_chain as reversed_chain, static_state as static_state
+from .contact import AbstractContact as AbstractContact, AbstractDissipation as AbstractDissipation
+from .contact import Hertz as Hertz, HuntCrossley as HuntCrossley, LinearDashpot as LinearDashpot
+from .contact import PowerLaw as PowerLaw, Viscoelastic as Viscoelastic
+from .drives import AbstractDrive as AbstractDrive, Piston as Piston
+from .dynamics import ChainDynamics as ChainDynamics, ChainState as ChainState
+from .materials import Material as Material
+
+__all__ = [
+    "AbstractContact", "AbstractDissipation", "AbstractDrive", "ChainDynamics", "ChainState", "Hertz", "HuntCrossley",
+    "LinearDashpot", "Material", "Piston", "PowerLaw", "Segment", "Setup", "Striker", "Viscoelastic", "Wall",
+    "chain", "contact", "drives", "dynamics", "energy", "materials", "parameter", "params", "presets",
+    "reversed_chain", "static_state",
+]

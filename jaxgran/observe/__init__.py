@@ -1,3 +1,20 @@
-"""What is read from a run: pure signal functions, observables and design objectives."""
+"""What is read from a run: pure signal functions (`signals`), observables
+written once as folds (`observables`) and design objectives (`objectives`)."""
 
 from . import objectives, observables, reductions, signals
+from .objectives import OBJECTIVES as OBJECTIVES, Objective as Objective
+from .objectives import Delay as Delay, DiodeAsymmetry as DiodeAsymmetry, FromObservable as FromObservable
+from .objectives import PeakWallForce as PeakWallForce, Target as Target, TransmittedEnergy as TransmittedEnergy
+from .objectives import TransmittedImpulse as TransmittedImpulse
+from .observables import LABELS as LABELS, REGISTRY as REGISTRY, Observable as Observable
+from .observables import ArrivalCentroid as ArrivalCentroid, ArrivalTime as ArrivalTime, Custom as Custom
+from .observables import EnergyFraction as EnergyFraction, GapOpened as GapOpened, MaxEnergyError as MaxEnergyError
+from .observables import PeakGauge as PeakGauge, ReflectedPulseRatio as ReflectedPulseRatio
+from .observables import SmoothPeakGauge as SmoothPeakGauge, natural_time as natural_time
+
+__all__ = [
+    "ArrivalCentroid", "ArrivalTime", "Custom", "Delay", "DiodeAsymmetry", "EnergyFraction", "FromObservable",
+    "GapOpened", "LABELS", "MaxEnergyError", "OBJECTIVES", "Objective", "Observable", "PeakGauge", "PeakWallForce",
+    "REGISTRY", "ReflectedPulseRatio", "SmoothPeakGauge", "Target", "TransmittedEnergy", "TransmittedImpulse",
+    "natural_time", "objectives", "observables", "reductions", "signals",
+]

@@ -1,3 +1,18 @@
-"""What users ask for: sweeps, sensitivities, thresholds, design and fitting."""
+"""What users ask for: sweeps (resumable), sensitivities, thresholds and
+switching curves, design and fitting, each a thin layer on the front door
+(`jaxgran.integrate.prepare`). The entry points `sweep`, `sensitivity`,
+`optimise` and `fit` are `jaxgran.sweep`, ...; here those names are their modules."""
 
-from . import fit, optimise, refine, sensitivity, sweep, threshold
+from . import checkpoint, fit, optimise, refine, reparam, sensitivity, sweep, threshold
+from .fit import FitResult as FitResult, ModelComparison as ModelComparison, compare_models as compare_models
+from .optimise import OptimiseResult as OptimiseResult, TotalMass as TotalMass, design_problem as design_problem
+from .sensitivity import Sensitivity as Sensitivity
+from .sweep import SweepResult as SweepResult, load_sweep as load_sweep
+from .threshold import SwitchingCurve as SwitchingCurve, Threshold as Threshold
+from .threshold import find_threshold as find_threshold, switching_curve as switching_curve
+
+__all__ = [
+    "FitResult", "ModelComparison", "OptimiseResult", "Sensitivity", "SweepResult", "SwitchingCurve", "Threshold",
+    "TotalMass", "checkpoint", "compare_models", "design_problem", "find_threshold", "fit", "load_sweep", "optimise",
+    "refine", "reparam", "sensitivity", "sweep", "switching_curve", "threshold",
+]
