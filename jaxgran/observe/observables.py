@@ -70,8 +70,9 @@ from .reductions import Interp, LogSumExp, WindowMean
 
 __all__ = [
     "ArrivalCentroid", "ArrivalTime", "Custom", "EnergyFraction", "GapOpened", "LABELS", "MaxEnergyError",
-    "Observable", "PeakGauge", "REGISTRY", "ReflectedPulseRatio", "SmoothPeakGauge", "check_covered", "fold_frames",
-    "natural_time", "resolve", "resolve_many",
+    "Observable", "PeakGauge", "REGISTRY", "ReflectedPulseRatio", "SmoothPeakGauge", "body_index", "body_label",
+    "check_body", "check_covered", "check_gauge", "fold_frames", "natural_time", "number_name", "resolve",
+    "resolve_many", "sample_gauge", "static_float", "time_window",
 ]
 
 TIME_UNITS = ("s", "natural")
@@ -104,6 +105,8 @@ def _latest_natural_time(setup) -> float:
 
 
 def static_float(x, what: str) -> float:
+    """`x` as a finite Python float (a static field of an observable); raises
+    TypeError or ValueError naming `what`."""
     try:
         v = float(x)
     except (TypeError, ValueError):
@@ -114,6 +117,8 @@ def static_float(x, what: str) -> float:
 
 
 def time_window(window, what: str = "window") -> tuple[float, float]:
+    """`window` as a pair of floats (t0, t1), s, with 0 <= t0 < t1; raises
+    TypeError or ValueError naming `what`."""
     try:
         t0, t1 = window
     except (TypeError, ValueError):
@@ -124,7 +129,7 @@ def time_window(window, what: str = "window") -> tuple[float, float]:
     return t0, t1
 
 
-def _body(b, what: str, lowest: int):
+def check_body(b, what: str, lowest: int):
     """A body as an int (>= lowest) or (segment, k, from_end); (segment, k)
     means from_end=False."""
     if isinstance(b, (bool, np.bool_)):
@@ -141,18 +146,21 @@ def _body(b, what: str, lowest: int):
     raise TypeError(f"{what} must be a body index or (segment, k, from_end), got {b!r}")
 
 
-def _gauge(g):
-    return _body(g, "gauge", 1)  # gauges sit in beads 1..N
+def check_gauge(g):
+    """A gauge as an observable stores it: a bead's body index (>= 1) or
+    (segment, k, from_end). Raises TypeError or ValueError naming `gauge`."""
+    return check_body(g, "gauge", 1)  # gauges sit in beads 1..N
 
 
-def _body_index(setup, b) -> int:
+def body_index(setup, b) -> int:
+    """The body index of `b` (from `check_body`) in `setup`."""
     if isinstance(b, int):
         return b
     seg, k, from_end = b
     return setup.bead(seg, k, from_end=from_end)
 
 
-def _label(b) -> str:
+def body_label(b) -> str:
     """'body12' for a body index; 'steel[4]' for the 4th steel bead from the
     impacted end, 'steel[-4]' for the 4th from the far end."""
     if isinstance(b, int):
@@ -171,9 +179,9 @@ def _input_energy(setup):
     return 0.5 * setup.striker.mass * setup.striker.velocity**2
 
 
-def _sample_gauge(setup, sample, gauge):
+def sample_gauge(setup, sample, gauge):
     """The reading of `gauge` in one save, as `Solution.gauge_at` reads it at every save."""
-    body = _body_index(setup, gauge)
+    body = body_index(setup, gauge)
     if not 1 <= body <= setup.n_beads:
         raise ValueError(f"gauge: body must be a bead's body index in [1, {setup.n_beads}], got {body!r}")
     return sample["gauge"][body - 1]
@@ -417,12 +425,12 @@ class PeakGauge(Observable):
     unit: ClassVar[str] = "N"
 
     def __init__(self, gauge, dynamic: bool = True):
-        self.gauge = _gauge(gauge)
+        self.gauge = check_gauge(gauge)
         self.dynamic = bool(dynamic)
 
     @property
     def name(self) -> str:
-        return f"peak_gauge_{_label(self.gauge)}{'' if self.dynamic else '_raw'}"
+        return f"peak_gauge_{body_label(self.gauge)}{'' if self.dynamic else '_raw'}"
 
     def t_required(self, setup) -> float | None:
         return None
@@ -433,12 +441,12 @@ class PeakGauge(Observable):
         return g - g0 if self.dynamic else g
 
     def reduce_init(self, setup, t, sample):
-        g0 = _sample_gauge(setup, sample, self.gauge)
+        g0 = sample_gauge(setup, sample, self.gauge)
         return g0, self._value(g0, g0)
 
     def reduce_update(self, setup, carry, t, sample):
         g0, top = carry
-        return g0, jnp.maximum(top, self._value(g0, _sample_gauge(setup, sample, self.gauge)))
+        return g0, jnp.maximum(top, self._value(g0, sample_gauge(setup, sample, self.gauge)))
 
     def reduce_finish(self, setup, carry):
         return carry[1]
@@ -456,7 +464,7 @@ class SmoothPeakGauge(Observable):
     unit: ClassVar[str] = "N"
 
     def __init__(self, gauge, temperature: float = 0.05, window=None):
-        self.gauge = _gauge(gauge)
+        self.gauge = check_gauge(gauge)
         self.temperature = static_float(temperature, "temperature")
         if not self.temperature > 0:
             raise ValueError(f"temperature must be > 0, got {temperature!r}")
@@ -465,7 +473,7 @@ class SmoothPeakGauge(Observable):
     @property
     def name(self) -> str:
         w = "" if self.window is None else f"_in_{number_name(self.window[0])}_{number_name(self.window[1])}s"
-        return f"smooth_peak_gauge_{_label(self.gauge)}_T{number_name(self.temperature)}{w}"
+        return f"smooth_peak_gauge_{body_label(self.gauge)}_T{number_name(self.temperature)}{w}"
 
     def t_required(self, setup) -> float | None:
         return None if self.window is None else self.window[1]
@@ -478,12 +486,12 @@ class SmoothPeakGauge(Observable):
         return g0, lse.add(x / self.temperature, inside), jnp.minimum(low, x), n + 1
 
     def reduce_init(self, setup, t, sample):
-        g0 = _sample_gauge(setup, sample, self.gauge)
+        g0 = sample_gauge(setup, sample, self.gauge)
         zero = g0 - g0
         return self._fold(g0, LogSumExp.empty(zero), zero, zero, t, g0)
 
     def reduce_update(self, setup, carry, t, sample):
-        return self._fold(*carry, t, _sample_gauge(setup, sample, self.gauge))
+        return self._fold(*carry, t, sample_gauge(setup, sample, self.gauge))
 
     def reduce_finish(self, setup, carry):
         _, lse, low, n = carry
@@ -501,17 +509,17 @@ class ArrivalTime(Observable):
     unit: ClassVar[str] = "s"
 
     def __init__(self, gauge):
-        self.gauge = _gauge(gauge)
+        self.gauge = check_gauge(gauge)
 
     @property
     def name(self) -> str:
-        return f"arrival_time_{_label(self.gauge)}"
+        return f"arrival_time_{body_label(self.gauge)}"
 
     def t_required(self, setup) -> float | None:
         return None
 
     def __call__(self, sol):
-        return sig.incident_pulse(sol.ts, sol.gauge_at(_body_index(sol.setup, self.gauge)))[0]
+        return sig.incident_pulse(sol.ts, sol.gauge_at(body_index(sol.setup, self.gauge)))[0]
 
 
 class ArrivalCentroid(Observable):
@@ -528,7 +536,7 @@ class ArrivalCentroid(Observable):
     unit: ClassVar[str] = "s"
 
     def __init__(self, gauge, window, power: float = 2.0):
-        self.gauge = _gauge(gauge)
+        self.gauge = check_gauge(gauge)
         self.window = time_window(window)
         self.power = static_float(power, "power")
         if not self.power > 0:
@@ -537,7 +545,7 @@ class ArrivalCentroid(Observable):
     @property
     def name(self) -> str:
         w0, w1 = self.window
-        return f"arrival_centroid_{_label(self.gauge)}_{number_name(w0)}_{number_name(w1)}s_p{number_name(self.power)}"
+        return f"arrival_centroid_{body_label(self.gauge)}_{number_name(w0)}_{number_name(w1)}s_p{number_name(self.power)}"
 
     def t_required(self, setup) -> float | None:
         return self.window[1]
@@ -550,12 +558,12 @@ class ArrivalCentroid(Observable):
         return g0, sw + w, swt + w * t
 
     def reduce_init(self, setup, t, sample):
-        g0 = _sample_gauge(setup, sample, self.gauge)
+        g0 = sample_gauge(setup, sample, self.gauge)
         zero = g0 - g0
         return self._fold(g0, zero, zero, t, g0)
 
     def reduce_update(self, setup, carry, t, sample):
-        return self._fold(*carry, t, _sample_gauge(setup, sample, self.gauge))
+        return self._fold(*carry, t, sample_gauge(setup, sample, self.gauge))
 
     def reduce_finish(self, setup, carry):
         _, sw, swt = carry
@@ -574,18 +582,18 @@ class ReflectedPulseRatio(Observable):
     unit: ClassVar[str] = "1"
 
     def __init__(self, gauge, threshold: float = 0.1):
-        self.gauge = _gauge(gauge)
+        self.gauge = check_gauge(gauge)
         self.threshold = static_float(threshold, "threshold")
 
     @property
     def name(self) -> str:
-        return f"reflected_pulse_ratio_{_label(self.gauge)}_above{number_name(self.threshold)}"
+        return f"reflected_pulse_ratio_{body_label(self.gauge)}_above{number_name(self.threshold)}"
 
     def t_required(self, setup) -> float | None:
         return None
 
     def __call__(self, sol):
-        g = sol.gauge_at(_body_index(sol.setup, self.gauge))
+        g = sol.gauge_at(body_index(sol.setup, self.gauge))
         ratio, _, _ = sig.reflected_pulse(sol.ts, g, threshold=self.threshold)
         return jnp.where(jnp.isnan(ratio), 0.0, ratio)
 
@@ -604,12 +612,12 @@ class GapOpened(Observable):
     unit: ClassVar[str] = "1"
 
     def __init__(self, upper, lower):
-        self.upper = _body(upper, "upper", 0)
-        self.lower = _body(lower, "lower", 0)
+        self.upper = check_body(upper, "upper", 0)
+        self.lower = check_body(lower, "lower", 0)
 
     @property
     def name(self) -> str:
-        return f"gap_opened_{_label(self.upper)}_{_label(self.lower)}"
+        return f"gap_opened_{body_label(self.upper)}_{body_label(self.lower)}"
 
     def t_required(self, setup) -> float | None:
         return None
@@ -617,7 +625,7 @@ class GapOpened(Observable):
     reducible: ClassVar[bool] = True  # carry: the running min of the overlap
 
     def _overlap(self, setup, sample):
-        return sample["u"][_body_index(setup, self.upper)] - sample["u"][_body_index(setup, self.lower)]
+        return sample["u"][body_index(setup, self.upper)] - sample["u"][body_index(setup, self.lower)]
 
     def reduce_init(self, setup, t, sample):
         return self._overlap(setup, sample)
