@@ -28,6 +28,7 @@ from .observe.objectives import OBJECTIVES as OBJECTIVES, Objective as Objective
 from .observe.objectives import Delay as Delay, DiodeAsymmetry as DiodeAsymmetry, FromObservable as FromObservable
 from .observe.objectives import PeakWallForce as PeakWallForce, Target as Target
 from .observe.objectives import TransmittedEnergy as TransmittedEnergy, TransmittedImpulse as TransmittedImpulse
+from .observe.impulse import GaugeImpulse as GaugeImpulse
 from .observe.observables import REGISTRY as REGISTRY, Observable as Observable
 from .observe.observables import ArrivalCentroid as ArrivalCentroid, ArrivalTime as ArrivalTime, Custom as Custom
 from .observe.observables import EnergyFraction as EnergyFraction, GapOpened as GapOpened

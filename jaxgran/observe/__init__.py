@@ -1,7 +1,8 @@
 """What is read from a run: pure signal functions (`signals`), observables
 written once as folds (`observables`) and design objectives (`objectives`)."""
 
-from . import objectives, observables, reductions, signals
+from . import impulse, objectives, observables, reductions, signals
+from .impulse import GaugeImpulse as GaugeImpulse
 from .objectives import OBJECTIVES as OBJECTIVES, Objective as Objective
 from .objectives import Delay as Delay, DiodeAsymmetry as DiodeAsymmetry, FromObservable as FromObservable
 from .objectives import PeakWallForce as PeakWallForce, Target as Target, TransmittedEnergy as TransmittedEnergy
@@ -14,7 +15,7 @@ from .observables import SmoothPeakGauge as SmoothPeakGauge, natural_time as nat
 
 __all__ = [
     "ArrivalCentroid", "ArrivalTime", "Custom", "Delay", "DiodeAsymmetry", "EnergyFraction", "FromObservable",
-    "GapOpened", "LABELS", "MaxEnergyError", "OBJECTIVES", "Objective", "Observable", "PeakGauge", "PeakWallForce",
-    "REGISTRY", "ReflectedPulseRatio", "SmoothPeakGauge", "Target", "TransmittedEnergy", "TransmittedImpulse",
-    "natural_time", "objectives", "observables", "reductions", "signals",
+    "GapOpened", "GaugeImpulse", "LABELS", "MaxEnergyError", "OBJECTIVES", "Objective", "Observable", "PeakGauge",
+    "PeakWallForce", "REGISTRY", "ReflectedPulseRatio", "SmoothPeakGauge", "Target", "TransmittedEnergy",
+    "TransmittedImpulse", "impulse", "natural_time", "objectives", "observables", "reductions", "signals",
 ]
