@@ -23,7 +23,7 @@ from .model.contact import PowerLaw as PowerLaw, Viscoelastic as Viscoelastic
 from .model.drives import AbstractDrive as AbstractDrive, Piston as Piston
 from .model.dynamics import ChainDynamics as ChainDynamics, dynamics as dynamics
 from .model.materials import Material as Material
-from .model.params import validate as validate
+from .model.params import set_params as set_params, validate as validate
 from .observe.objectives import OBJECTIVES as OBJECTIVES, Objective as Objective
 from .observe.objectives import Delay as Delay, DiodeAsymmetry as DiodeAsymmetry, FromObservable as FromObservable
 from .observe.objectives import PeakWallForce as PeakWallForce, Target as Target

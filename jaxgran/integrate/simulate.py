@@ -52,7 +52,8 @@ def simulate(
         fields: names from `FIELDS` to save (default: every field that applies).
         mode: "reverse" (for `jax.grad`) or "forward" (for `jax.jvp`/`jacfwd`).
         throw: raise `SolverError` on failure; with False, inspect `Solution.result`.
-        options, run: the run options (`jaxgran.RunOptions`: t_end, save_every
+        options: a `jaxgran.RunOptions`, or None.
+        **run: the run options (`jaxgran.RunOptions`: t_end, save_every
             (default t_end / 1000), dt (default `choose_dt(setup, solver=solver)`,
             rounded down so that it divides `save_every`; for adaptive solvers
             the initial step), solver ("pefrl", the default, or "verlet"; or

@@ -15,10 +15,11 @@ from .contact import PowerLaw as PowerLaw, Viscoelastic as Viscoelastic
 from .drives import AbstractDrive as AbstractDrive, Piston as Piston
 from .dynamics import ChainDynamics as ChainDynamics, ChainState as ChainState
 from .materials import Material as Material
+from .params import set_params as set_params, validate as validate
 
 __all__ = [
     "AbstractContact", "AbstractDissipation", "AbstractDrive", "ChainDynamics", "ChainState", "Hertz", "HuntCrossley",
     "LinearDashpot", "Material", "Piston", "PowerLaw", "Segment", "Setup", "Striker", "Viscoelastic", "Wall",
     "chain", "contact", "drives", "dynamics", "energy", "materials", "parameter", "params", "presets",
-    "reversed_chain", "static_state",
+    "reversed_chain", "set_params", "static_state", "validate",
 ]

@@ -34,9 +34,11 @@ class GaugeImpulse(Observable):
         window: (t0, t1) in s, or None for the whole run.
 
     Example:
-        >>> J = jg.GaugeImpulse(("ptfe", 4), window=(0.0, 4e-4))
-        >>> sol = jg.simulate(jg.presets.fig2(), 4e-4, fields=("gauge",))
-        >>> J(sol)  # N s
+        ```python
+        sol = jg.simulate(jg.presets.fig2(), 4e-4, fields=("gauge",))
+        J = jg.GaugeImpulse(("ptfe", 4), window=(0.0, 4e-4))
+        print(f"{float(J(sol)):.4g} N s")
+        ```
     """
 
     gauge: int | tuple = eqx.field(static=True)

@@ -983,7 +983,8 @@ def fit(
         t0: the impact time on the data's clock, s, when it is not fitted.
         mode: how the Jacobian is taken: "auto" (forward mode), "forward" or
             "reverse".
-        options, run: the run options (`jaxgran.RunOptions`), as one object or
+        options: a `jaxgran.RunOptions`, or None.
+        **run: the run options (`jaxgran.RunOptions`), as one object or
             as keywords: save_every (of the simulation the model is
             interpolated on, s; default `SAVE_EVERY`), dt (default: the
             derivative rule of `jaxgran.sensitivity` at the start and the
@@ -1089,9 +1090,11 @@ def compare_models(candidates, data, params, bounds: dict | None = None, *, crit
 
     Args:
         candidates: {label: Setup} or a sequence of set-ups (labels 0, 1, ...).
-        data, params, bounds: as for `fit` (the same for every candidate).
+        data: as for `fit` (the same for every candidate).
+        params: as for `fit`.
+        bounds: as for `fit`.
         criterion: "aic" or "bic" (`FitResult.aic`, `.bic`).
-        options: the keyword options of `fit`.
+        **options: the keyword options of `fit`.
     """
     if isinstance(candidates, Mapping):
         items = list(candidates.items())

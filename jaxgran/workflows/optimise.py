@@ -498,7 +498,8 @@ def optimise(
             parameters, reverse mode above), "forward" or "reverse".
         scales: {name: "linear" or "log"}: how z maps onto [lo, hi] (default:
             "log" for positive bounds spanning a decade or more, else "linear").
-        options, run: the run options (`jaxgran.RunOptions`), as one object or
+        options: a `jaxgran.RunOptions`, or None.
+        **run: the run options (`jaxgran.RunOptions`), as one object or
             as keywords: dt (default: the solver's `derivative_step_fraction`
             of the smallest `choose_dt` over the starts and the corners of the
             bounds, the rule `sensitivity` uses), solver and save_every (as for

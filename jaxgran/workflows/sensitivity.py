@@ -171,7 +171,8 @@ def sensitivity(
         at: optional {parameter: 1-D values}: evaluate at each lane (zipped)
             in one vmapped program; derivatives are taken with respect to
             `params` at each lane's values.
-        options, run: the run options (`jaxgran.RunOptions`), as one object or
+        options: a `jaxgran.RunOptions`, or None.
+        **run: the run options (`jaxgran.RunOptions`), as one object or
             as keywords: dt (default: the solver's `derivative_step_fraction`
             of `choose_dt`), solver ("pefrl", the default, or "verlet"),
             save_every (default 1 us), energy_tol, accuracy (an absolute

@@ -332,7 +332,8 @@ def sweep(
         t_end: end time, s (default 1 ms; or `options.t_end`).
         grid: "product" (outer product of the axes) or "zip" (lane i takes value i
             of every axis).
-        options, run: the run options (`jaxgran.RunOptions`), as one object or
+        options: a `jaxgran.RunOptions`, or None.
+        **run: the run options (`jaxgran.RunOptions`), as one object or
             as keywords: save_every (inside each lane, s; the observables see
             these saves; default 1 us), dt (default: the smallest any lane
             needs, or the pilot's with `accuracy`), solver ("pefrl", the

@@ -110,7 +110,8 @@ def find_threshold(
         n_coarse: lanes of the coarse vmapped pass.
         tol: stop when the step or the bracket is below `tol` (param units).
         max_iter: Newton iterations at most.
-        options, run: the run options (`jaxgran.RunOptions`), as one object or
+        options: a `jaxgran.RunOptions`, or None.
+        **run: the run options (`jaxgran.RunOptions`), as one object or
             as keywords: dt (default: the sweep's for the coarse pass, the
             sensitivity's for the refinement), save_every (default 1 us),
             accuracy (an absolute tolerance on the observable, or a
