@@ -12,6 +12,11 @@ from jaxtyping import Array, Float
 from .._checks import as_floats, check_poisson, check_positive, require_x64
 from ._fields import check_params, parameter
 
+__all__ = [
+    "Material", "alumina", "brass", "chrome_steel", "get", "glass", "names", "ptfe", "ptfe_static", "ss316",
+    "tungsten_carbide",
+]
+
 
 class Material(eqx.Module):
     """An isotropic linear-elastic solid.

@@ -25,6 +25,12 @@ from .._checks import check_count, check_positive
 from .chain import Segment, Setup, Striker, Wall
 from .materials import Material
 
+__all__ = [
+    "BEAD_DIAMETER", "GRAVITY", "IMPACT_VELOCITY", "MAGNETIC_FORCE", "PTFE_BEAD_MASS", "RUN_DEFAULTS",
+    "STEEL_BEAD_MASS", "STRIKER_MASS", "decorated", "fig1", "fig1_reversed", "fig2", "fig2_reversed", "fig3", "get",
+    "names", "protector", "run_defaults", "tapered",
+]
+
 BEAD_DIAMETER = 4.76e-3  # m
 STEEL_BEAD_MASS = 0.45e-3  # kg
 PTFE_BEAD_MASS = 0.123e-3  # kg
