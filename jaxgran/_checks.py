@@ -15,7 +15,16 @@ import numpy as np
 
 class OptionError(ValueError):
     """An argument or run option that cannot act; `option` is its name (the
-    command line names the flag that gave it instead)."""
+    command line names the flag that gave it instead).
+
+    Example:
+        ```python
+        try:
+            jg.simulate(jg.presets.fig2(), 3e-4, save_every=1e-3)   # a save interval longer than the run
+        except jg.OptionError as e:                                  # refused before any work
+            print(e.option, "->", e)
+        ```
+    """
 
     def __init__(self, option: str, message: str):
         super().__init__(message)

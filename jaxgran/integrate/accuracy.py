@@ -90,6 +90,17 @@ class Accuracy:
             h_0 / 256).
         refinements: bisections between the chosen rung and the failed rung
             above it (module doc, step 5; default 2, 0 for rungs only).
+
+    Example:
+        ```python
+        # the largest step that a pilot estimates to keep the final near and
+        # transmitted shares of E_in (simulate's default accuracy_of) within 1e-3
+        setup = jg.presets.fig2()
+        acc = jg.Accuracy(1e-3, safety=0.25)       # the same as accuracy=1e-3
+        sol = jg.simulate(setup, 3e-4, save_every=1e-5, accuracy=acc)
+        print(f"dt = {sol.dt:.3g} s, against the default {jg.choose_dt(setup):.3g} s")
+        assert max(sol.pilot.estimate.values()) <= acc.safety * acc.tolerance
+        ```
     """
 
     tolerance: float
@@ -161,6 +172,15 @@ class PilotReport:
         solves: simulations run; seconds: wall time of the pilot.
         derivative: whether derivatives were among the quantities.
         estimates: ((quantity, estimated error at `dt`), ...).
+
+    Example:
+        ```python
+        sol = jg.simulate(jg.presets.fig2(), 3e-4, save_every=1e-5, accuracy=1e-3)
+        report = sol.pilot                         # what the pilot measured
+        print(report)                              # one line: the step chosen and what it cost
+        print({q: f"{e:.1e}" for q, e in report.estimate.items()})   # errors at dt (shares of E_in)
+        assert jg.PilotReport.from_dict(report.as_dict()) == report  # as saved results keep it
+        ```
     """
 
     tolerance: float

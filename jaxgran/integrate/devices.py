@@ -76,7 +76,22 @@ def use_cpu_devices(n: int | None = None) -> int:
     """Ask XLA for `n` host CPU devices (default: `JAXGRAN_CPU_DEVICES`, else
     one per usable core) and return how many JAX sees. Raises RuntimeError if
     JAX has already started with another number (call this first thing,
-    before any computation)."""
+    before any computation).
+
+    Example:
+        ```python
+        # First thing in a script, before any computation (building a preset counts):
+        #     jg.use_cpu_devices()        # one XLA CPU device per usable core
+        # JAX has already started here, so its device count is fixed: asking for the
+        # count it has returns it, and asking for another raises RuntimeError.
+        n = len(jax.devices("cpu"))
+        print(jg.use_cpu_devices(n), "CPU device(s)")
+        try:
+            jg.use_cpu_devices(n + 1)
+        except RuntimeError as e:
+            print("refused:", str(e).split(";")[0])
+        ```
+    """
     if n is None:
         n = requested_cpu_devices() or usable_cores()
     n = int(n)

@@ -67,7 +67,17 @@ def _time(name: str, value):
 @dataclasses.dataclass(frozen=True)
 class RunOptions:
     """How a run is integrated (module doc). Frozen and hashable; `replace`
-    gives a copy with some options changed."""
+    gives a copy with some options changed.
+
+    Example:
+        ```python
+        opts = jg.RunOptions(t_end=3e-4, save_every=1e-6)   # s; every other option at its default
+        sol = jg.simulate(jg.presets.fig2(), options=opts)   # = simulate(setup, 3e-4, save_every=1e-6)
+        print(sol.ts.shape, f"dt = {sol.dt:.3g} s")
+        verlet = opts.replace(solver="verlet")               # a checked copy with one option changed
+        print(verlet.to_dict()["solver"], verlet.t_end, "s")
+        ```
+    """
 
     t_end: float | None = None
     save_every: float | None = None

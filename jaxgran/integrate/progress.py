@@ -3,9 +3,10 @@ to an entry point (`progress_meter=`), which calls `init`, then `step` as the
 work goes, then `close`. Everything here runs on the host: a sweep moves its
 meter once per chunk, `optimise` once per step, `reproduce` once per part;
 `simulate` moves it once per save interval through a host callback compiled
-into the run, which it asks for only for runs estimated to be long
-(`jaxgran.integrate.estimate.LARGE_SECONDS`), since the callback costs a
-little at every save.
+into the run, which with the default meter it asks for only for runs
+estimated to be long (`jaxgran.integrate.estimate.LARGE_SECONDS`), since the
+callback costs a little at every save (an explicit meter that draws is moved
+in any run).
 
 - `NoProgressMeter`: nothing.
 - `TqdmProgressMeter`: a tqdm bar on stderr (80 columns on a terminal that
@@ -63,7 +64,26 @@ class AbstractProgressMeter(eqx.Module):
     """A progress meter: `init(total, desc, unit) -> state`, `step(state, done,
     note)` with the work done so far (in `unit`s), `write(state, line)` for a
     line of text above the meter, `close(state)`. `shows` says whether it
-    draws anything (so that the work it meters can skip preparing ticks)."""
+    draws anything (so that the work it meters can skip preparing ticks).
+
+    Example:
+        ```python
+        class Recorder(jg.AbstractProgressMeter):   # keeps the progress it is given
+
+            def init(self, total, desc, unit="it", done=0.0):
+                return {"desc": desc, "unit": unit, "total": total, "seen": []}
+
+            def step(self, state, done, note=None):
+                state["seen"].append(done)
+
+            def close(self, state):
+                print(f"{state['desc']}: {len(state['seen'])} updates, the last at "
+                      f"{state['seen'][-1] * 1e6:.0f} of {state['total'] * 1e6:.0f} u{state['unit']}")
+
+        # an explicit meter meters any run: simulate moves it at every save, in simulated time (s)
+        sol = jg.simulate(jg.presets.fig2(), 3e-4, save_every=1e-5, progress_meter=Recorder())
+        ```
+    """
 
     shows: ClassVar[bool] = True
 
@@ -89,7 +109,17 @@ class AbstractProgressMeter(eqx.Module):
 
 
 class NoProgressMeter(AbstractProgressMeter):
-    """Shows nothing."""
+    """Shows nothing.
+
+    Example:
+        ```python
+        # no bar, even on a terminal and for a long run (any entry point takes one:
+        # sweep, sensitivity, optimise, fit, ...)
+        sol = jg.simulate(jg.presets.fig2(), 3e-4, progress_meter=jg.NoProgressMeter())
+        assert not jg.NoProgressMeter.shows
+        print(f"{float(sol.energy_fraction('near')[-1]):.3f} of E_in reflected at 300 us")
+        ```
+    """
 
     shows: ClassVar[bool] = False
 
@@ -104,7 +134,16 @@ class NoProgressMeter(AbstractProgressMeter):
 
 
 class TqdmProgressMeter(AbstractProgressMeter):
-    """A tqdm bar on stderr (`terminal_bar`; in a notebook, tqdm's widget)."""
+    """A tqdm bar on stderr (`terminal_bar`; in a notebook, tqdm's widget).
+
+    Example:
+        ```python
+        # a bar in simulated time (s) for any run (the default, AutoProgressMeter,
+        # draws one only for runs estimated to be long)
+        sol = jg.simulate(jg.presets.fig2(), 3e-4, save_every=1e-5, progress_meter=jg.TqdmProgressMeter())
+        print(f"{float(sol.energy_fraction('transmitted')[-1]):.3f} of E_in transmitted at 300 us")
+        ```
+    """
 
     def init(self, total, desc, unit="it", done=0.0):
         if _in_notebook() and not is_terminal(sys.stderr):
@@ -133,7 +172,16 @@ class TqdmProgressMeter(AbstractProgressMeter):
 
 
 class TextProgressMeter(AbstractProgressMeter):
-    """One line per step on stderr ('DESC: DONE/TOTAL UNIT, NOTE'), for logs."""
+    """One line per step on stderr ('DESC: DONE/TOTAL UNIT, NOTE'), for logs.
+
+    Example:
+        ```python
+        # simulate steps it at each save (here every 100 us) and once at the end:
+        # lines such as "simulate: 0.0001/0.0003 s" on stderr
+        sol = jg.simulate(jg.presets.fig2(), 3e-4, save_every=1e-4, progress_meter=jg.TextProgressMeter())
+        print(f"{float(sol.energy_fraction('transmitted')[-1]):.3f} of E_in transmitted at 300 us")
+        ```
+    """
 
     def init(self, total, desc, unit="it", done=0.0):
         return {"total": total, "desc": desc, "unit": unit}
@@ -148,7 +196,17 @@ class TextProgressMeter(AbstractProgressMeter):
 
 class AutoProgressMeter(AbstractProgressMeter):
     """The default: a `TqdmProgressMeter` where stderr is a terminal or in a
-    notebook, else a `NoProgressMeter` (logs, pipes, CI)."""
+    notebook, else a `NoProgressMeter` (logs, pipes, CI).
+
+    Example:
+        ```python
+        meter = jg.AutoProgressMeter().resolve()   # decides now, from where stderr goes
+        assert isinstance(meter, (jg.TqdmProgressMeter, jg.NoProgressMeter))
+        # the default of every entry point: simulate draws it only for runs estimated to be long
+        sol = jg.simulate(jg.presets.fig2(), 3e-4, progress_meter=jg.AutoProgressMeter())
+        print(type(meter).__name__, f"{float(sol.energy_fraction('near')[-1]):.3f} of E_in reflected")
+        ```
+    """
 
     def resolve(self) -> AbstractProgressMeter:
         if is_terminal(sys.stderr) or _in_notebook():

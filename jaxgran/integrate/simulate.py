@@ -74,12 +74,21 @@ def simulate(
         progress_meter: a `jaxgran.integrate.progress` meter in simulated time
             (s), moved once per save interval by a host callback compiled into
             the run (it costs a little at every save). Default
-            (`AutoProgressMeter`): a bar on a terminal's stderr, and only for a
-            run estimated to take over `jaxgran.integrate.estimate.LARGE_SECONDS`;
+            (`AutoProgressMeter`): a bar on a terminal's stderr or in a
+            notebook, and only for a run estimated to take over
+            `jaxgran.integrate.estimate.LARGE_SECONDS`;
             an explicit `TqdmProgressMeter()` meters any run, `NoProgressMeter()` none.
 
     Returns:
         A `Solution`.
+
+    Example:
+        ```python
+        setup = jg.presets.fig2()                  # striker, magnet + 20 steel + 21 PTFE beads, 2.38 N
+        sol = jg.simulate(setup, 3e-4)             # 300 us, saved every 0.3 us
+        print(f"{float(sol.energy_fraction('transmitted')[-1]):.3f} of E_in in the PTFE at 300 us")
+        print(f"max |energy_error| = {float(np.max(np.abs(sol.energy_error))):.1e}")
+        ```
     """
     validate(setup)
     opts = RunOptions.of(options, **run, **({} if t_end is None else {"t_end": t_end}))

@@ -34,7 +34,17 @@ class Result(eqx.Enumeration):
     """Outcome of a simulation (one per lane in a batch), with its message
     (`OUTCOMES`). `int(code)` values in saved results and sweeps are the
     positions there (success = 0); `result_message(code)` turns them back into
-    messages, `is_successful(code)` tests them."""
+    messages, `is_successful(code)` tests them.
+
+    Example:
+        ```python
+        # an energy tolerance that no step of this size meets; throw=False returns
+        # the failed run instead of raising SolverError
+        sol = jg.simulate(jg.presets.fig2(), 3e-4, energy_tol=1e-9, throw=False)
+        assert sol.result == jg.Result.energy_drift and not sol.ok
+        print(int(sol.result_code), sol.message())
+        ```
+    """
 
     success = OUTCOMES[0][1]
     max_steps = OUTCOMES[1][1]
@@ -75,7 +85,18 @@ def flag_nonfinite(code, finite):
 
 
 class SolverError(RuntimeError):
-    """Raised by `simulate(..., throw=True)` when the integration failed."""
+    """Raised by `simulate(..., throw=True)` when the integration failed (a
+    `Result` other than success), and by `fit` when the simulation at its start
+    or at its estimate failed.
+
+    Example:
+        ```python
+        try:
+            jg.simulate(jg.presets.fig2(), 3e-4, energy_tol=1e-9)   # a drift tolerance too tight
+        except jg.SolverError as e:
+            print(e)                                # the failure's message and result code
+        ```
+    """
 
 
 # ---- the saved fields ---------------------------------------------------------------
@@ -236,6 +257,18 @@ class Solution:
         groups: names of the `segment_energy` columns (static).
         pilot: the `jaxgran.integrate.accuracy.PilotReport` that chose `dt` when
             `simulate` was given `accuracy=` (static), else None.
+
+    Example:
+        ```python
+        setup = jg.presets.fig2()
+        sol = jg.simulate(setup, 3e-4)              # saves every 0.3 us
+        gauge = sol.gauge_at(setup.bead("steel", 4, from_end=True))   # the paper's 4th steel gauge, N
+        k = int(np.argmax(gauge))
+        print(f"peak {float(gauge[k]):.2f} N at {float(sol.ts[k]) * 1e6:.1f} us")
+        shares = {side: float(e[-1] / sol.input_energy) for side, e in sol.side_energy().items()}
+        print({side: round(x, 3) for side, x in shares.items()})   # shares of E_in at 300 us
+        assert sol.ok and abs(sum(shares.values()) - 1) < 1e-5     # the exact partition
+        ```
     """
 
     ts: Array

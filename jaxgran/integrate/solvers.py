@@ -82,6 +82,33 @@ class SymplecticSplitting(diffrax.AbstractSolver):
     Attributes:
         substeps: splitting steps per diffrax step (static).
         unroll: loop unrolling of the sub-steps (static, speed only).
+
+    Example:
+        ```python
+        import diffrax
+        from typing import ClassVar
+
+        class PositionVerlet(jg.SymplecticSplitting):   # drift h/2, kick h, drift h/2
+            kicks: ClassVar = (1.0,)
+            drifts: ClassVar = (0.5, 0.5)
+            kick_first: ClassVar = False
+            splitting_order: ClassVar = 2
+            name: ClassVar = "position_verlet"
+            step_factor: ClassVar = 0.01
+            derivative_step_fraction: ClassVar = 0.5
+
+        # simulate takes the registered splittings (PEFRL, VelocityVerlet); any
+        # splitting is a diffrax solver for a term (u, v) -> (v, a): here a pendulum
+        # u'' = -sin u (u in rad, t in s), 6 s in diffrax steps of 0.5 s
+        term = diffrax.ODETerm(lambda t, y, args: (y[1], -jnp.sin(y[0])))
+        y0 = (jnp.asarray(1.5), jnp.asarray(0.0))
+        energy = lambda u, v: 0.5 * v**2 - jnp.cos(u)     # per unit m g l
+        for n in (50, 100):                                 # splitting steps per diffrax step
+            out = diffrax.diffeqsolve(term, PositionVerlet(substeps=n), 0.0, 6.0, 0.5, y0,
+                                      saveat=diffrax.SaveAt(t1=True))
+            u, v = out.ys[0][-1], out.ys[1][-1]
+            print(f"h = {0.5 / n:.3f} s: energy change {float(energy(u, v) - energy(*y0)):.2e} m g l")
+        ```
     """
 
     substeps: int = eqx.field(static=True, default=1)
@@ -237,7 +264,17 @@ def _replace(y, **parts):
 
 
 class VelocityVerlet(SymplecticSplitting):
-    """Velocity Verlet: v += (h/2) a; u += h v; v += (h/2) a(u). Order 2."""
+    """Velocity Verlet: v += (h/2) a; u += h v; v += (h/2) a(u). Order 2.
+
+    Example:
+        ```python
+        setup = jg.presets.fig2()
+        sol = jg.simulate(setup, 3e-4, solver=jg.VelocityVerlet())   # or solver="verlet"
+        # choose_dt gives it 1/8 of PEFRL's step (step_factor 0.01 against 0.08), then
+        # simulate rounds it down to divide the save interval
+        print(f"dt = {sol.dt:.3g} s, max |energy_error| = {float(np.max(np.abs(sol.energy_error))):.1e}")
+        ```
+    """
 
     kicks: ClassVar = (0.5, 0.5)
     drifts: ClassVar = (1.0,)
@@ -257,7 +294,15 @@ _CHI = -0.06626458266981849
 
 
 class PEFRL(SymplecticSplitting):
-    """Omelyan-Mryglod-Folk position-extended Forest-Ruth-like splitting. Order 4."""
+    """Omelyan-Mryglod-Folk position-extended Forest-Ruth-like splitting. Order 4.
+
+    Example:
+        ```python
+        setup = jg.presets.fig2()
+        sol = jg.simulate(setup, 3e-4, solver=jg.PEFRL())   # the default; solver="pefrl" is the same
+        print(f"dt = {sol.dt:.3g} s, max |energy_error| = {float(np.max(np.abs(sol.energy_error))):.1e}")
+        ```
+    """
 
     kicks: ClassVar = (0.5 * (1 - 2 * _LAMBDA), _LAMBDA, _LAMBDA, 0.5 * (1 - 2 * _LAMBDA))
     drifts: ClassVar = (_XI, _CHI, 1 - 2 * (_CHI + _XI), _CHI, _XI)

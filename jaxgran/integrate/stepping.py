@@ -69,7 +69,17 @@ def contact_frequencies(setup: Setup, force=None):
 def choose_dt(setup: Setup, factor: float | None = None, *, solver=None) -> float:
     """The default step of `solver`, s: `factor / max(omega_c)` at the expected
     peak force (the stiffest linearised contact); `factor` defaults to the
-    solver's `step_factor`. Needs a concrete set-up."""
+    solver's `step_factor`. Needs a concrete set-up.
+
+    Example:
+        ```python
+        setup = jg.presets.fig2()
+        print(f"PEFRL  {jg.choose_dt(setup):.3g} s")                    # 0.08 / omega_max
+        print(f"Verlet {jg.choose_dt(setup, solver='verlet'):.3g} s")   # 0.01 / omega_max
+        # simulate's default step: this one, rounded down to divide the save interval
+        assert jg.simulate(setup, 3e-4).dt <= jg.choose_dt(setup)
+        ```
+    """
     factor = step_factor(solver) if factor is None else factor
     for leaf in jax.tree_util.tree_leaves(setup):
         if not is_concrete(leaf):

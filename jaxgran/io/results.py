@@ -40,7 +40,17 @@ def to_xarray(result, run: dict | None = None):
     """A run (`Solution`) or a sweep (`SweepResult`) as an `xarray.Dataset`:
     a run's dimensions are time, body, bead, contact and group, with units in
     attrs and `run` (its options) in the metadata; a sweep's are its axes
-    (`jaxgran.io.datasets`)."""
+    (`jaxgran.io.datasets`).
+
+    Example:
+        ```python
+        sol = jg.simulate(jg.presets.fig2(), 3e-4)
+        ds = jg.io.to_xarray(sol)                  # labelled: time, body, bead, contact, group
+        print(dict(ds.sizes))
+        peak = ds["gauge"].max("time")             # the largest reading of each bead
+        print(f"largest gauge reading {float(peak.max()):.2f} {ds['gauge'].attrs['units']}")
+        ```
+    """
     if isinstance(result, Solution):
         return solution_dataset(result, solution_metadata(result, run))
     if run is not None:
@@ -51,7 +61,19 @@ def to_xarray(result, run: dict | None = None):
 def save_solution(path, sol: Solution, run: dict | None = None) -> None:
     """Write `sol` atomically: `.nc` as netCDF4 (an xarray Dataset with
     dimensions time, body, bead, contact and group, compressed), `.npz` as
-    numpy arrays with a JSON `metadata` entry."""
+    numpy arrays with a JSON `metadata` entry.
+
+    Example:
+        ```python
+        import json
+
+        sol = jg.simulate(jg.presets.fig2(), 3e-4, save_every=1e-6)
+        jg.io.save_solution("run.npz", sol, run={"t_end": 3e-4, "save_every": 1e-6})   # or "run.nc"
+        with np.load("run.npz") as f:
+            meta = json.loads(str(f["metadata"]))   # parameters, run options, units, versions
+            print(f["t"].shape, f["gauge"].shape, meta["units"]["gauge"], meta["run"])
+        ```
+    """
     path = str(path)
     ext = os.path.splitext(path)[1].lower()
     if ext == ".nc":
@@ -64,7 +86,14 @@ def save_solution(path, sol: Solution, run: dict | None = None) -> None:
 
 
 def summary(sol: Solution) -> str:
-    """A one-screen text summary: peak gauge forces, energy fractions, energy error."""
+    """A one-screen text summary: peak gauge forces, energy fractions, energy error.
+
+    Example:
+        ```python
+        sol = jg.simulate(jg.presets.fig2(), 3e-4)
+        print(jg.io.summary(sol))   # peak dynamic gauge forces (N), shares of E_in, max |energy_error|
+        ```
+    """
     lines = []
     setup = sol.setup
     t = np.asarray(sol.ts)

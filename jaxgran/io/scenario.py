@@ -384,7 +384,16 @@ def to_dict(setup: Setup, run: dict | None = None) -> dict:
 def describe(setup: Setup) -> dict:
     """Every parameter of `setup` as a JSON-ready scenario document (SI units),
     with a `units` table of the parameters that act on it. `from_dict` reads it
-    back into the same set-up."""
+    back into the same set-up.
+
+    Example:
+        ```python
+        doc = jg.describe(jg.presets.fig2())       # JSON-ready, SI units
+        print(doc["striker"])                      # kg, m/s
+        print([s["name"] for s in doc["segment"]], doc["load"])   # load in m/s^2 and N
+        print(doc["units"]["striker.velocity"], doc["units"]["ptfe.E"])
+        ```
+    """
     doc = to_dict(setup)
     doc["units"] = {n: e.spec.unit for n, e in entries(setup).items() if e.inactive is None}
     return doc

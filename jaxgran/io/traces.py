@@ -55,6 +55,16 @@ class Traces:
         t: sample times, s, strictly increasing, shape (n,).
         columns: {gauge name: readings in N, shape (n,), NaN where missing}.
         source: where they came from (a path), or None.
+
+    Example:
+        ```python
+        setup = jg.presets.fig2()
+        sol = jg.simulate(setup, 3e-4, fields=("gauge",))
+        reading = sol.gauge_at(setup.bead("steel", 4, from_end=True))   # N, static load included
+        tr = jg.read_traces({"t": np.asarray(sol.ts), "steel:4": np.asarray(reading)})   # checked Traces
+        t, y = tr.samples("steel:4")               # its finite samples: s, N
+        print(tr.gauges, f"peak {y.max():.2f} N at {t[y.argmax()] * 1e6:.1f} us")
+        ```
     """
 
     t: np.ndarray
@@ -203,7 +213,24 @@ def read_traces(source) -> Traces:
     """Measured traces from a CSV or .npz path, a {name: array} mapping, or
     `Traces` (returned as they are). ValueError saying what is wrong: no `t`
     column, times that do not increase, a gauge column longer than `t`, a
-    malformed gauge name, a cell that is not a number."""
+    malformed gauge name, a cell that is not a number.
+
+    Example:
+        ```python
+        rows = ["# two gauges, one sample missing",
+                "t,steel:4,ptfe:1",                # t in s, one column per gauge in N
+                "0.0,2.39,2.47",
+                "1e-5,2.41,",
+                "2e-5,9.80,2.48"]
+        with open("gauges.csv", "w") as f:
+            for row in rows:
+                print(row, file=f)
+        tr = jg.read_traces("gauges.csv")
+        print(tr)                                  # the times, and the samples of each gauge
+        t, y = tr.samples("ptfe:1")                # the gap left out
+        print(t, "s", y, "N")
+        ```
+    """
     if isinstance(source, Traces):
         return source
     if isinstance(source, Mapping):

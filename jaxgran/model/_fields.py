@@ -46,7 +46,32 @@ class ParamSpec:
 
 
 def parameter(unit: str, check: Callable, doc: str, *, shape: str = "scalar", **kwargs):
-    """An `eqx.field` declaring a physical parameter (see module doc)."""
+    """An `eqx.field` declaring a physical parameter (see module doc).
+
+    Example:
+        ```python
+        from jaxgran.model.contact import hertz_prefactor
+
+        def positive(name, value):
+            if np.any(np.asarray(value) <= 0):
+                raise ValueError(f"{name} must be > 0, got {value}")
+
+        class ScaledHertz(jg.Hertz):
+            # Hertz's law with its prefactor scaled by a factor to calibrate (one for all contacts or one each)
+            scale: jax.Array = jg.parameter("1", positive, "factor on Hertz's prefactor", shape="contact",
+                                            default=1.0)
+
+            def bind(self, pairs):
+                return jg.Hertz(self.scale * hertz_prefactor(pairs.E_star, pairs.R_star))
+
+        s = jg.presets.fig2()
+        setup = jg.Setup(s.striker, s.segments, s.wall, gravity=s.gravity, magnetic_force=s.magnetic_force,
+                         interface=s.interface, contact=ScaledHertz())
+        softer = jg.set_params(setup, {"contact.scale": 0.5})  # its name in the parameter table
+        ratio = jg.static_state(softer)[1][-1] / jg.static_state(setup)[1][-1]  # wall contact's overlap
+        print(f"half the stiffness: {float(ratio):.4f} x the static overlap")  # 0.5^(-2/3) = 1.5874
+        ```
+    """
     if shape not in SHAPES:
         raise ValueError(f"shape must be one of {', '.join(map(repr, SHAPES))}, got {shape!r}")
     return eqx.field(metadata={"param": ParamSpec(unit, check, doc, shape)}, **kwargs)

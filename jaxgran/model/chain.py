@@ -65,6 +65,15 @@ class Segment(eqx.Module):
         count: number of beads (static).
         name: label used in outputs and parameter names (static); defaults to
             the material's name.
+
+    Example:
+        ```python
+        steel = jg.materials.ss316()
+        seg = jg.Segment(steel, 20, 4.76e-3, 0.45e-3, name="steel")  # 20 beads: 4.76 mm, 0.45 g each
+        print(seg.count, "beads of", float(seg.bead_mass) * 1e3, "g")
+        graded = jg.Segment(steel, 4, jnp.array([6e-3, 5.5e-3, 5e-3, 4.5e-3]))  # one diameter per bead, m
+        print(np.round(graded.bead_mass * 1e3, 3), "g")  # rho pi d^3 / 6 from the density: [0.905 ... 0.382]
+        ```
     """
 
     material: Material
@@ -129,6 +138,19 @@ class Striker(eqx.Module):
         shape: "flat" (R* = the bead's radius, e.g. a cylinder's flat end) or
             "sphere" (static).
         diameter: sphere diameter, m (required for "sphere"; a flat striker has none).
+
+    Example:
+        ```python
+        flat = jg.Striker(0.47e-3, 0.44, jg.materials.alumina())  # 0.47 g cylinder, flat face, at 0.44 m/s
+        ball = jg.Striker(0.45e-3, 0.44, jg.materials.ss316(), shape="sphere", diameter=4.76e-3)
+        for striker in (flat, ball):
+            print(f"{striker.shape}: E_in = {0.5 * float(striker.mass * striker.velocity**2) * 1e6:.4f} uJ")
+        s = jg.presets.fig2()
+        setup = jg.Setup(ball, s.segments, s.wall, gravity=s.gravity, magnetic_force=s.magnetic_force,
+                         interface=s.interface)  # fig2's column struck by the steel ball
+        sol = jg.simulate(setup, 1e-4, fields=("segment_energy",))
+        print(f"{float(sol.input_energy) * 1e6:.4f} uJ put in")
+        ```
     """
 
     mass: Float[Array, ""] = parameter("kg", check_positive, "striker mass")
@@ -159,7 +181,19 @@ class Striker(eqx.Module):
 
 class Wall(eqx.Module):
     """A fixed, rigid support under the last bead: a Hertzian flat of `material`
-    (its density has no effect)."""
+    (its density has no effect).
+
+    Example:
+        ```python
+        s = jg.presets.fig2()
+        setup = jg.Setup(s.striker, s.segments, jg.Wall(jg.materials.tungsten_carbide()), gravity=s.gravity,
+                         magnetic_force=s.magnetic_force, interface=s.interface)  # a carbide anvil
+        F0, delta0, u0 = jg.static_state(setup)
+        weight = sum(seg.count * float(seg.bead_mass) for seg in setup.segments) * float(setup.gravity)
+        print(f"the wall carries {float(F0[-1]):.4f} N = {float(setup.magnetic_force)} N + {weight:.4f} N of beads")
+        assert np.isclose(float(F0[-1]), float(setup.magnetic_force) + weight, rtol=1e-12)
+        ```
+    """
 
     material: Material
 
@@ -196,6 +230,19 @@ class Setup(eqx.Module):
         interface: number of segments on the near (impacted) side (static); the
             contact between segment `interface - 1` and `interface` is "the
             interface". Defaults to the last segment boundary.
+
+    Example:
+        ```python
+        steel, ptfe = jg.materials.ss316(), jg.materials.ptfe()
+        striker = jg.Striker(0.47e-3, 0.44, jg.materials.alumina())  # kg, m/s, flat face
+        setup = jg.Setup(striker, [jg.Segment(steel, 10, 4.76e-3, 0.45e-3, name="steel"),
+                                   jg.Segment(ptfe, 10, 4.76e-3, 0.123e-3, name="ptfe")],
+                         jg.Wall(steel), gravity=9.81, magnetic_force=2.38)  # m/s^2; N on bead 1
+        print(f"{setup.n_beads} beads, {setup.n_contacts} contacts; the interface is contact "
+              f"{setup.interface_contact()}; the 3rd PTFE bead is body {setup.bead('ptfe', 3)}")
+        sol = jg.simulate(setup, 2e-4, fields=("segment_energy",))
+        print(f"{float(sol.energy_fraction('transmitted')[-1]):.3f} of E_in in the PTFE at 200 us")
+        ```
     """
 
     striker: Striker
@@ -586,6 +633,16 @@ def static_state(setup: Setup, law: AbstractContact | None = None):
 
     u of bead i is the sum of the static overlaps between it and the wall; the
     striker sits on bead 1 with zero overlap. Without a wall nothing is loaded.
+
+    Example:
+        ```python
+        setup = jg.presets.fig2()
+        F0, delta0, u0 = jg.static_state(setup)  # N, m, m
+        c = setup.interface_contact()
+        print(f"interface: {float(F0[c]):.3f} N, overlap {float(delta0[c]) * 1e6:.2f} um")
+        print(f"bead 1 is {float(u0[1]) * 1e6:.2f} um nearer the wall than at touching")  # u > 0 toward the wall
+        print(f"the wall carries {float(F0[-1]):.3f} N")
+        ```
     """
     law = contact_law(setup) if law is None else law
     F0 = static_contact_forces(setup)
@@ -618,6 +675,16 @@ def reversed_chain(setup: Setup) -> Setup:
     Traceable: the reversed set-up is built from the same leaves, so a
     derivative taken through both directions covers both (the diode objective).
     Unbatched set-ups only.
+
+    Example:
+        ```python
+        setup = jg.presets.fig2()
+        rev = jg.reversed_chain(setup)
+        print([seg.name for seg in rev.segments])  # ['ptfe', 'steel', 'magnet']: struck from the PTFE end
+        F0, F0_rev = jg.static_state(setup)[0], jg.static_state(rev)[0]
+        print(f"static interface force {float(F0[setup.interface_contact()]):.3f} N, reversed "
+              f"{float(F0_rev[rev.interface_contact()]):.3f} N")  # 2.473 N and 2.405 N: the weights differ
+        ```
     """
     if setup.drives:
         raise ValueError(f"reversed_chain: the set-up has drives ({', '.join(d.name for d in setup.drives)}), which "

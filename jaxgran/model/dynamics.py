@@ -40,7 +40,17 @@ class ChainState(NamedTuple):
     """The state of a chain: displacements u (m) and velocities v (m/s) of
     bodies 0..N; in a damped run the work dissipated through each body per
     unit of its mass w (J/kg), in a driven run the drives' work e (J/kg) the
-    same way; None where the run has none (a pytree: None holds no array)."""
+    same way; None where the run has none (a pytree: None holds no array).
+
+    Example:
+        ```python
+        dyn = jg.dynamics(jg.presets.fig2())
+        y = jg.model.ChainState(dyn.u0, dyn.v0)  # the loaded static state, the striker at 0.44 m/s
+        dy = dyn.vector_field(0.0, y)  # d(u, v)/dt, a ChainState too: (v, a)
+        print(f"striker: {float(dy.u[0])} m/s, {float(dy.v[0]):.2f} m/s^2 (touching, only gravity acts)")
+        assert float(jnp.abs(dy.v[1:]).max()) < 1e-6  # the beads start at rest in equilibrium
+        ```
+    """
 
     u: Array
     v: Array
@@ -53,6 +63,16 @@ class ChainDynamics(eqx.Module):
 
     Built inside the compiled program, so every field stays differentiable
     with respect to the set-up's leaves.
+
+    Example:
+        ```python
+        dyn = jg.ChainDynamics.from_setup(jg.presets.fig2())
+        y0 = dyn.initial_state()  # u (m), v (m/s); no work components in an undamped, undriven run
+        f = dyn.force(y0.u, jnp.zeros_like(y0.v))  # N, on the striker and the 42 beads
+        print(f"striker: {float(f[0]) * 1e3:.3f} mN (its weight); largest force on a bead "
+              f"{float(jnp.abs(f[1:]).max()):.1e} N (static equilibrium)")
+        print(f"E_in = {float(dyn.input_energy()) * 1e6:.2f} uJ")
+        ```
     """
 
     mass: Float[Array, " B"]
@@ -278,5 +298,15 @@ def _state(y):
 
 
 def dynamics(setup: Setup) -> ChainDynamics:
-    """The `ChainDynamics` of a set-up."""
+    """The `ChainDynamics` of a set-up.
+
+    Example:
+        ```python
+        setup = jg.presets.fig2()
+        dyn = jg.dynamics(setup)
+        sol = jg.simulate(setup, 1e-4, fields=("u", "v"))
+        H = jax.vmap(dyn.hamiltonian)(sol.u, sol.v)  # J, at every save
+        print(f"H drifts by {float(jnp.abs(H - H[0]).max() / dyn.input_energy()):.1e} of E_in over 100 us")
+        ```
+    """
     return ChainDynamics.from_setup(setup)

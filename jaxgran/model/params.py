@@ -286,7 +286,19 @@ def as_beads(leaf, size: int, batch_ndim: int):
 
 def set_params(setup: Setup, values: dict, *, batch_shape: tuple[int, ...] = ()) -> Setup:
     """A copy of `setup` with the named parameters replaced. Values may carry
-    leading lane axes `batch_shape` (for a stacked set-up), or be tracers."""
+    leading lane axes `batch_shape` (for a stacked set-up), or be tracers.
+
+    Example:
+        ```python
+        setup = jg.presets.fig2()
+        new = jg.set_params(setup, {"magnetic_force": 1.0, "steel.mass[3]": 0.9e-3})  # N; the 4th steel bead, kg
+        print(float(new.magnetic_force), "N;", np.asarray(new.segments[1].mass[:5]) * 1e3, "g")
+        try:
+            jg.set_params(setup, {"ptfe.E": -1.0})  # every value is checked
+        except ValueError as err:
+            print(err)
+        ```
+    """
     params = check_distinct(setup, list(values))
     nb = len(batch_shape)
     for p, value in zip(params, values.values()):
@@ -362,6 +374,18 @@ def validate(setup: Setup, *, batch_ndim: int = 0) -> None:
     it. With `batch_ndim` leading lane axes (a stacked sweep) every lane is
     checked and messages name the first failing lane. A set-up already checked
     is not checked again (~1 us).
+
+    Example:
+        ```python
+        import equinox as eqx
+        setup = jg.presets.fig2()
+        jg.validate(setup)  # passes silently
+        pulled = eqx.tree_at(lambda s: s.magnetic_force, setup, jnp.asarray(-5.0))  # N: no Setup checks ran
+        try:
+            jg.validate(pulled)
+        except ValueError as err:
+            print(err)  # a 5 N pull on bead 1 leaves its contact in tension: no state at rest
+        ```
     """
     if batch_ndim == 0 and _VALIDATED.get(id(setup)) is setup:
         return

@@ -57,7 +57,14 @@ def _alumina_striker():
 
 
 def fig1() -> Setup:
-    """Paper Fig. 1: no magnetic preload, gravity on."""
+    """Paper Fig. 1: no magnetic preload, gravity on.
+
+    Example:
+        ```python
+        sol = jg.simulate(jg.presets.fig1(), 3e-4)
+        print(f"{float(sol.energy_fraction('transmitted')[-1]):.3f} of E_in in the PTFE at 300 us")
+        ```
+    """
     return Setup(
         _alumina_striker(), (_magnet(), _steel(), _ptfe()), Wall(materials.ss316()),
         gravity=GRAVITY, magnetic_force=0.0, interface=2,
@@ -65,7 +72,15 @@ def fig1() -> Setup:
 
 
 def fig2() -> Setup:
-    """Paper Fig. 2: 2.38 N magnetic preload on the top bead, gravity on."""
+    """Paper Fig. 2: 2.38 N magnetic preload on the top bead, gravity on.
+
+    Example:
+        ```python
+        setup = jg.presets.fig2()
+        sol = jg.simulate(setup, 3e-4)
+        print(f"{float(sol.energy_fraction('transmitted')[-1]):.3f} of E_in in the PTFE at 300 us")
+        ```
+    """
     return Setup(
         _alumina_striker(), (_magnet(), _steel(), _ptfe()), Wall(materials.ss316()),
         gravity=GRAVITY, magnetic_force=MAGNETIC_FORCE, interface=2,
@@ -74,7 +89,15 @@ def fig2() -> Setup:
 
 def fig3() -> Setup:
     """Paper Fig. 3: 1900 steel + 100 PTFE beads, no gravity, 2.38 N preload,
-    a striker of the steel bead's mass."""
+    a striker of the steel bead's mass.
+
+    Example:
+        ```python
+        setup = jg.presets.fig3()
+        print({seg.name: seg.count for seg in setup.segments}, setup.striker.shape, "striker")
+        print(jg.presets.run_defaults("fig3"))  # a 20 ms run, s
+        ```
+    """
     striker = Striker(STEEL_BEAD_MASS, IMPACT_VELOCITY, materials.ss316(), shape="sphere", diameter=BEAD_DIAMETER)
     return Setup(
         striker, (_magnet(), _steel(1899), _ptfe(100)), Wall(materials.ss316()),
@@ -90,12 +113,29 @@ def _reversed(force: float) -> Setup:
 
 
 def fig1_reversed() -> Setup:
-    """The fig1 column struck from the PTFE end (no preload)."""
+    """The fig1 column struck from the PTFE end (no preload).
+
+    Example:
+        ```python
+        setup = jg.presets.fig1_reversed()
+        print([seg.name for seg in setup.segments])  # ['ptfe', 'steel', 'magnet']: the PTFE end is struck
+        print(float(setup.magnetic_force), "N preload")
+        ```
+    """
     return _reversed(0.0)
 
 
 def fig2_reversed() -> Setup:
-    """The fig2 column struck from the PTFE end, 2.38 N on the impacted bead."""
+    """The fig2 column struck from the PTFE end, 2.38 N on the impacted bead.
+
+    Example:
+        ```python
+        setup = jg.presets.fig2_reversed()
+        F0 = jg.static_state(setup)[0]  # N
+        print(f"{float(setup.magnetic_force)} N on the first PTFE bead; {float(F0[setup.interface_contact()]):.3f} N "
+              "at the interface")
+        ```
+    """
     return _reversed(MAGNETIC_FORCE)
 
 
@@ -103,12 +143,30 @@ _PRESETS = {f.__name__: f for f in (fig1, fig2, fig3, fig1_reversed, fig2_revers
 
 
 def names() -> tuple[str, ...]:
-    """Valid preset names."""
+    """Valid preset names.
+
+    Example:
+        ```python
+        for name in jg.presets.names():
+            print(name, jg.presets.get(name).n_beads, "beads")
+        ```
+    """
     return tuple(_PRESETS)
 
 
 def get(name: str) -> Setup:
-    """The preset called `name`; raises ValueError listing the valid names."""
+    """The preset called `name`; raises ValueError listing the valid names.
+
+    Example:
+        ```python
+        setup = jg.presets.get("fig2")
+        print(setup.n_beads, "beads,", float(setup.magnetic_force), "N preload")
+        try:
+            jg.presets.get("fig4")
+        except ValueError as err:
+            print(err)  # unknown preset 'fig4'; valid names: fig1, fig2, ...
+        ```
+    """
     try:
         return _PRESETS[name]()
     except KeyError:
@@ -126,7 +184,15 @@ RUN_DEFAULTS = {
 
 
 def run_defaults(name: str) -> dict:
-    """Default run options (t_end, save_every) of the preset `name`."""
+    """Default run options (t_end, save_every) of the preset `name`.
+
+    Example:
+        ```python
+        opts = jg.presets.run_defaults("fig2")  # for jg.simulate(jg.presets.get("fig2"), **opts)
+        print(opts)  # {'t_end': 0.001, 'save_every': 1e-06}, s
+        print(round(opts["t_end"] / opts["save_every"]) + 1, "saves")
+        ```
+    """
     get(name)
     return dict(RUN_DEFAULTS[name])
 
@@ -142,6 +208,16 @@ def tapered(material: Material, count: int, d0: float, ratio: float, *, name: st
     toward the far end (the shock-absorbing taper). Source: R. L. Doney and
     S. Sen, Phys. Rev. Lett. 97, 155502 (2006); docs/physics.md, "Per-bead
     parameters".
+
+    Example:
+        ```python
+        steel = jg.materials.ss316()
+        taper = jg.presets.tapered(steel, 8, 6e-3, 0.05, name="taper")  # 6 mm first, each bead 5 % smaller
+        print(np.round(taper.diameter * 1e3, 3), "mm")
+        striker = jg.Striker(1e-3, 0.44, steel, shape="sphere", diameter=6e-3)  # 1 g, 0.44 m/s
+        sol = jg.simulate(jg.Setup(striker, [taper], jg.Wall(steel)), 1e-4, fields=("contact_force",))
+        print(f"peak wall force {float(sol.contact_force[:, -1].max()):.2f} N")
+        ```
     """
     check_count("tapered: count", count)
     check_positive("tapered: d0", d0)
@@ -163,7 +239,15 @@ def decorated(material: Material, count: int, d_large: float, d_small: float, *,
     """A decorated segment: `count` beads alternating large (diameter d_large,
     first at the impacted end) and small (d_small), of one material, masses
     from its density. Source: Doney and Sen (2006); docs/physics.md,
-    "Per-bead parameters"."""
+    "Per-bead parameters".
+
+    Example:
+        ```python
+        seg = jg.presets.decorated(jg.materials.ss316(), 6, 6e-3, 3e-3, name="decorated")  # m
+        print(seg.diameter * 1e3, "mm")  # [6. 3. 6. 3. 6. 3.]
+        print(np.round(seg.bead_mass * 1e3, 4), "g")
+        ```
+    """
     check_count("decorated: count", count)
     check_positive("decorated: d_large", d_large)
     check_positive("decorated: d_small", d_small)
@@ -182,7 +266,16 @@ def protector(n_chain: int = 10, n_protector: int = 10) -> Setup:
     beads (one mass and modulus per bead, so that each can be designed); no
     gravity, no preload. After Fraternali, Porter and Daraio, Mech. Adv.
     Mat. Struct. 17, 1 (2010), where the protector's layers are designed to
-    lower the force on the wall."""
+    lower the force on the wall.
+
+    Example:
+        ```python
+        setup = jg.presets.protector(n_chain=10, n_protector=10)
+        print(setup.segments[1].material.E.shape, "moduli to design, Pa")  # (10,): one per protector bead
+        sol = jg.simulate(setup, 3e-4, fields=("contact_force",))
+        print(f"peak wall force {float(jg.PeakWallForce()((sol,))):.2f} N")  # the objective to lower
+        ```
+    """
     check_count("protector: n_chain", n_chain)
     check_count("protector: n_protector", n_protector)
     steel = materials.ss316()

@@ -67,6 +67,25 @@ class Objective(eqx.Module):
     `t_required(setup)` (the latest time read, s, or None for the whole run),
     `__call__(sols)` and, when they need more than the set-up itself,
     `setups(setup)`.
+
+    Example:
+        ```python
+        from typing import ClassVar
+
+        class ReboundSpeed(jg.Objective):
+            # the striker's speed away from the chain at the end of the run, m/s
+            name: ClassVar[str] = "rebound_speed"
+            unit: ClassVar[str] = "m/s"
+            fields: ClassVar[tuple[str, ...]] = ("v",)
+
+            def __call__(self, sols):
+                return -sols[0].v[-1, 0]
+
+        objective = ReboundSpeed()  # what jg.optimise(setup, objective, ...) would minimise
+        setup = jg.presets.fig2()
+        sols = [jg.simulate(s, 2e-4, fields=objective.fields) for s in objective.setups(setup)]
+        print(f"{objective.name}: {float(objective(sols)):.4f} {objective.unit}")
+        ```
     """
 
     name: ClassVar[str]
@@ -100,7 +119,18 @@ class PeakWallForce(Objective):
     with F(t) = F_wall(t) - F_wall(0). It lies within T log n below the sampled
     maximum and is smooth in the parameters. The protector's figure of merit
     (Fraternali, Porter and Daraio, Mech. Adv. Mat. Struct. 17, 1, 2010).
-    `temperature` T in N: smaller is closer to the maximum, larger smoother."""
+    `temperature` T in N: smaller is closer to the maximum, larger smoother.
+
+    Example:
+        ```python
+        sol = jg.simulate(jg.presets.protector(), 3e-4, fields=("contact_force",))  # the pulse reaches the wall
+        objective = jg.PeakWallForce(temperature=0.05)  # N
+        smooth = float(objective((sol,)))
+        sampled = float((sol.contact_force[:, -1] - sol.contact_force[0, -1]).max())
+        print(f"smooth {smooth:.3f} N, sampled {sampled:.3f} N")
+        assert sampled - 0.05 * np.log(len(sol.ts)) <= smooth <= sampled
+        ```
+    """
 
     temperature: float = eqx.field(static=True)
 
@@ -124,7 +154,15 @@ class PeakWallForce(Objective):
 class TransmittedImpulse(Objective):
     """Impulse the wall receives beyond its static load over the run, N s:
     integral of F_wall(t) - F_wall(0) dt, by the trapezoidal rule over the saves
-    (smooth: no smoothing parameter)."""
+    (smooth: no smoothing parameter).
+
+    Example:
+        ```python
+        sol = jg.simulate(jg.presets.protector(), 3e-4, fields=("contact_force",))  # the pulse reaches the wall
+        J = jg.TransmittedImpulse()((sol,))
+        print(f"{float(J) * 1e6:.2f} uN s into the wall by 300 us")
+        ```
+    """
 
     name: ClassVar[str] = "transmitted_impulse"
     unit: ClassVar[str] = "N s"
@@ -143,7 +181,15 @@ class TransmittedEnergy(Objective):
     (temperature T, a share) of the excess elastic energy stored in the wall
     contact. A rigid, fixed wall takes no work, so what reaches it is measured
     by what its contact stores at the peak: the energy a compliant support
-    would have to absorb."""
+    would have to absorb.
+
+    Example:
+        ```python
+        sol = jg.simulate(jg.presets.protector(), 3e-4, fields=("contact_energy",))
+        share = jg.TransmittedEnergy(temperature=1e-3)((sol,))  # temperature a share of E_in
+        print(f"{float(share):.3f} of E_in stored in the wall contact at its peak")
+        ```
+    """
 
     temperature: float = eqx.field(static=True)
 
@@ -166,7 +212,15 @@ class TransmittedEnergy(Objective):
 
 
 class FromObservable(Objective):
-    """An `Observable` of the set-up's own simulation as an objective."""
+    """An `Observable` of the set-up's own simulation as an objective.
+
+    Example:
+        ```python
+        objective = jg.FromObservable(jg.EnergyFraction("transmitted", at=3e-4), label="ptfe_share_300us")
+        sol = jg.simulate(jg.presets.fig2(), 3e-4, fields=objective.fields)  # the fields it reads
+        print(f"{objective.name}: {float(objective((sol,))):.3f} ({objective.unit}: a share of E_in)")
+        ```
+    """
 
     observable: Observable = eqx.field(static=True)
     label: str = eqx.field(static=True)
@@ -196,7 +250,16 @@ class FromObservable(Objective):
 
 
 class Target(Objective):
-    """(f - value)^2 of an objective f: reach `value` (in f's unit)."""
+    """(f - value)^2 of an objective f: reach `value` (in f's unit).
+
+    Example:
+        ```python
+        objective = jg.Target(jg.EnergyFraction("transmitted", at=3e-4), 0.60)  # aim: 60 % in the PTFE at 300 us
+        sol = jg.simulate(jg.presets.fig2(), 3e-4, fields=objective.fields)
+        miss = float(objective((sol,)))
+        print(f"{objective.name}: {miss:.4f} ({objective.unit}); off by {np.sqrt(miss):.3f}")
+        ```
+    """
 
     objective: Objective = eqx.field(static=True)
     value: float = eqx.field(static=True)
@@ -236,7 +299,15 @@ class Delay(Objective):
     sum t w / sum w of the positive dynamic reading within `window` (s), with
     w = max(reading, 0)^power (`observables.ArrivalCentroid`). Smooth, unlike
     the time of a sampled maximum; the window selects the pulse. For delay
-    lines."""
+    lines.
+
+    Example:
+        ```python
+        objective = jg.Delay(("steel", 4, True), window=(1e-4, 2e-4))  # gauge; window, s
+        sol = jg.simulate(jg.presets.fig2(), 2e-4, fields=objective.fields)
+        print(f"{objective.name}: {float(objective((sol,))) * 1e6:.2f} us")
+        ```
+    """
 
     centroid: ArrivalCentroid = eqx.field(static=True)
 
@@ -263,7 +334,16 @@ class DiodeAsymmetry(Objective):
     R(reversed_chain(setup)) - R(setup); each R is the near-side energy
     fraction averaged over `window` (s). Both simulations are built from the
     same parameters, so one gradient covers both directions
-    (`chain.reversed_chain`: the magnetic force stays on the impacted bead)."""
+    (`chain.reversed_chain`: the magnetic force stays on the impacted bead).
+
+    Example:
+        ```python
+        objective = jg.DiodeAsymmetry(window=(4e-4, 6e-4))  # the reflected shares' window, s
+        setup = jg.presets.fig2()
+        sols = [jg.simulate(s, 6e-4, fields=objective.fields) for s in objective.setups(setup)]  # both directions
+        print(f"reflected share struck from the steel end minus from the PTFE end: {float(objective(sols)):+.3f}")
+        ```
+    """
 
     window: tuple[float, float] = eqx.field(static=True)
     far_first: bool = eqx.field(static=True)

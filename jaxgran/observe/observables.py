@@ -88,7 +88,19 @@ def natural_time(setup):
     (striker mass m_s, velocity v, striker-contact prefactor A_0); under the
     self-similarity of pure Hertz chains without gravity (velocity x mu, static
     forces x mu^(6/5)), time scales as tau. Source: Nesterenko (2001), sec. 1.1;
-    docs/physics.md, "Self-similar scaling"."""
+    docs/physics.md, "Self-similar scaling".
+
+    Example:
+        ```python
+        setup = jg.presets.fig2()
+        tau = jg.observe.natural_time(setup)
+        print(f"tau = {float(tau) * 1e6:.3f} us")  # 5.621 us for the alumina striker at 0.44 m/s
+        faster = jg.set_params(setup, {"velocity": 0.88})
+        assert np.isclose(float(jg.observe.natural_time(faster) / tau), 2 ** -0.2)  # tau ~ v^(-1/5)
+        window = jg.EnergyFraction("near", window=(50, 60), time_unit="natural")  # 50-60 tau at any velocity
+        print(f"at 0.88 m/s it reads the run up to {window.t_required(faster) * 1e6:.1f} us")
+        ```
+    """
     law = contact_law(setup)[0]
     return law.impact_time(setup.striker.mass, setup.striker.velocity)
 
@@ -225,6 +237,36 @@ class Observable(eqx.Module):
         a fold (`reducible = True`: `reduce_init`, `reduce_update`,
             `reduce_finish`; module doc), whose frames form `__call__` is
             derived; or, for one that reads the whole trace, `__call__(sol)`.
+
+    Example:
+        ```python
+        from typing import ClassVar
+
+        class PeakStrikerForce(jg.Observable):
+            # the largest force in the striker contact, N, as a fold over the saves
+            # (so a sweep can run it inside the time loop)
+            name: ClassVar[str] = "peak_striker_force"
+            fields: ClassVar[tuple[str, ...]] = ("contact_force",)
+            unit: ClassVar[str] = "N"
+            reducible: ClassVar[bool] = True
+
+            def t_required(self, setup):
+                return None  # it reads the whole run
+
+            def reduce_init(self, setup, t, sample):
+                return sample["contact_force"][0]
+
+            def reduce_update(self, setup, carry, t, sample):
+                return jnp.maximum(carry, sample["contact_force"][0])
+
+            def reduce_finish(self, setup, carry):
+                return carry
+
+        sol = jg.simulate(jg.presets.fig2(), 1e-4, fields=("contact_force",))
+        F = PeakStrikerForce()(sol)  # the fold run over the saved frames
+        assert float(F) == float(sol.contact_force[:, 0].max())
+        print(f"{float(F):.3f} N")
+        ```
     """
 
     #: whether `reduce_init`, `reduce_update` and `reduce_finish` are provided
@@ -269,6 +311,14 @@ class Custom(Observable):
         fn: the function (compared by identity: define it once, reuse it).
         unit: SI unit of the value.
         reads_until: the latest time `fn` reads, s (None: the whole run).
+
+    Example:
+        ```python
+        rebound = jg.Custom("rebound_speed", "v", lambda sol: -sol.v[-1, 0], unit="m/s")  # the striker's, at the end
+        sol = jg.simulate(jg.presets.fig2(), 2e-4, fields=rebound.fields)
+        print(f"{rebound.name}: {float(rebound(sol)):.4f} {rebound.unit}")
+        # in a sweep: jg.sweep(setup, {"magnetic_force": [0.0, 2.38]}, [rebound], 2e-4)
+        ```
     """
 
     name: str = eqx.field(static=True)
@@ -310,6 +360,12 @@ class EnergyFraction(Observable):
     blurring features shorter than the window: a wider window gives smoother
     derivatives and a less sharp switch.
 
+    Example:
+        ```python
+        sol = jg.simulate(jg.presets.fig2(), 3e-4, fields=("segment_energy",))
+        for share in (jg.EnergyFraction("transmitted", at=3e-4), jg.EnergyFraction("near", window=(2e-4, 3e-4))):
+            print(f"{share.name}: {float(share(sol)):.3f} of E_in")
+        ```
     """
 
     side: str = eqx.field(static=True)
@@ -389,7 +445,16 @@ class EnergyFraction(Observable):
 
 
 class MaxEnergyError(Observable):
-    """max |energy_error| over the run (relative energy error; docs/physics.md, "Energy error")."""
+    """max |energy_error| over the run (relative energy error; docs/physics.md, "Energy error").
+
+    Example:
+        ```python
+        sol = jg.simulate(jg.presets.fig2(), 2e-4, fields=("energy_error",))
+        err = float(jg.MaxEnergyError()(sol))
+        print(f"max |energy error| = {err:.1e} of E_in")  # ~1e-6 at PEFRL's default step
+        assert err < 1e-5
+        ```
+    """
 
     name: ClassVar[str] = "max_energy_error"
     fields: ClassVar[tuple[str, ...]] = ("energy_error",)
@@ -416,7 +481,16 @@ class MaxEnergyError(Observable):
 class PeakGauge(Observable):
     """Largest gauge reading in a bead, N: of its dynamic part (reading(t) -
     reading(0), what a piezo gauge reads) by default, of the whole reading with
-    `dynamic=False`."""
+    `dynamic=False`.
+
+    Example:
+        ```python
+        sol = jg.simulate(jg.presets.fig2(), 2e-4, fields=("gauge",))
+        gauge = ("steel", 4, True)  # the 4th steel bead above the interface
+        dyn, raw = jg.PeakGauge(gauge)(sol), jg.PeakGauge(gauge, dynamic=False)(sol)
+        print(f"peak {float(dyn):.3f} N dynamic, {float(raw):.3f} N with the static load")
+        ```
+    """
 
     gauge: int | tuple = eqx.field(static=True)
     dynamic: bool = eqx.field(static=True)
@@ -454,7 +528,17 @@ class PeakGauge(Observable):
 
 class SmoothPeakGauge(Observable):
     """`smooth_max` of the dynamic gauge reading in a bead, N, over the whole
-    run or a time `window` (s). `temperature` is in N."""
+    run or a time `window` (s). `temperature` is in N.
+
+    Example:
+        ```python
+        sol = jg.simulate(jg.presets.fig2(), 2e-4, fields=("gauge",))
+        gauge, T = ("steel", 4, True), 0.05  # the 4th steel bead above the interface; N
+        smooth, peak = float(jg.SmoothPeakGauge(gauge, T)(sol)), float(jg.PeakGauge(gauge)(sol))
+        print(f"smooth peak {smooth:.3f} N, sampled peak {peak:.3f} N")
+        assert peak - T * np.log(len(sol.ts)) <= smooth <= peak  # at most T log(n saves) below, and smooth
+        ```
+    """
 
     gauge: int | tuple = eqx.field(static=True)
     temperature: float = eqx.field(static=True)
@@ -501,7 +585,16 @@ class SmoothPeakGauge(Observable):
 
 class ArrivalTime(Observable):
     """Arrival time of the incident pulse at a gauge (its refined peak,
-    `signals.incident_pulse`), s."""
+    `signals.incident_pulse`), s.
+
+    Example:
+        ```python
+        sol = jg.simulate(jg.presets.fig2(), 2e-4, fields=("gauge",))
+        t1, t2 = jg.ArrivalTime(("steel", 1))(sol), jg.ArrivalTime(("steel", 17))(sol)  # 1st, 17th steel bead; s
+        speed = 16 * 4.76e-3 / float(t2 - t1)  # 16 bead diameters, m, over the delay
+        print(f"{float(t1) * 1e6:.1f} us, {float(t2) * 1e6:.1f} us: the pulse runs at {speed:.0f} m/s")
+        ```
+    """
 
     gauge: int | tuple = eqx.field(static=True)
 
@@ -526,7 +619,17 @@ class ArrivalCentroid(Observable):
     """Arrival time as the centroid sum t w / sum w of the positive dynamic
     reading within `window` (s), with weights w = max(reading, 0)^power:
     smooth, unlike the time of a sampled maximum. Higher powers weigh the peak
-    more."""
+    more.
+
+    Example:
+        ```python
+        sol = jg.simulate(jg.presets.fig2(), 2e-4, fields=("gauge",))
+        gauge = ("steel", 4, True)  # the 4th steel bead above the interface
+        centroid = jg.ArrivalCentroid(gauge, window=(1e-4, 2e-4))(sol)  # s
+        peak = jg.ArrivalTime(gauge)(sol)  # s
+        print(f"centroid {float(centroid) * 1e6:.2f} us, sampled peak {float(peak) * 1e6:.2f} us")
+        ```
+    """
 
     gauge: int | tuple = eqx.field(static=True)
     window: tuple[float, float] = eqx.field(static=True)
@@ -573,7 +676,15 @@ class ArrivalCentroid(Observable):
 class ReflectedPulseRatio(Observable):
     """Leading reflected compression pulse at a gauge over the incident
     amplitude there (`signals.reflected_pulse` with `threshold`); 0 where there
-    is none."""
+    is none.
+
+    Example:
+        ```python
+        sol = jg.simulate(jg.presets.fig2(), 4e-4, fields=("gauge",))
+        ratio = jg.ReflectedPulseRatio(("steel", 4, True))(sol)  # the 4th steel gauge above the interface
+        print(f"reflected / incident = {float(ratio):.3f}")  # 0.225 with the 2.38 N preload
+        ```
+    """
 
     gauge: int | tuple = eqx.field(static=True)
     threshold: float = eqx.field(static=True)
@@ -603,7 +714,17 @@ class ReflectedPulseRatio(Observable):
 
 class GapOpened(Observable):
     """1.0 if bodies `upper` and `lower` (body indices, 0 = striker, or
-    (segment, k, from_end)) ever separate (overlap < 0), else 0.0."""
+    (segment, k, from_end)) ever separate (overlap < 0), else 0.0.
+
+    Example:
+        ```python
+        sol = jg.simulate(jg.presets.fig2(), 3e-4, fields=("u",))
+        pairs = {"striker|bead 1": (0, 1), "last two steel beads": (("steel", 2, True), ("steel", 1, True)),
+                 "steel|ptfe": (("steel", 1, True), ("ptfe", 1))}
+        for label, (upper, lower) in pairs.items():
+            print(label, float(jg.GapOpened(upper, lower)(sol)))  # 1.0, 1.0, 0.0: gaps opened by 300 us
+        ```
+    """
 
     upper: int | tuple = eqx.field(static=True)
     lower: int | tuple = eqx.field(static=True)

@@ -96,6 +96,16 @@ def reproduce(out: str = "jaxgran-out", only=None, fast: bool = False, pdf: bool
         progress_meter: a `jaxgran.integrate.progress` meter over the runs
             (and the same kind in simulated time inside the long Fig. 3 run);
             default: a bar where stderr is a terminal.
+
+    Example:
+        ```python
+        import os
+        # the reversed-column part of the reproduction, at reduced size (two 1.5 ms runs of 42 beads)
+        report = jg.paper.run_reproduction("repro", only=["reverse"], fast=True, progress_meter=jg.NoProgressMeter())
+        row = report["rows"][0]
+        print(row["quantity"], {k: round(v, 3) for k, v in row["ours"].items() if v is not None})
+        print(report["figures"], sorted(os.listdir("repro")))
+        ```
     """
     parts = PARTS if only is None else tuple(only)
     unknown = [p for p in parts if p not in PARTS]

@@ -49,7 +49,23 @@ class InlineFigure(Figure):
 
 def new_figure(**kwargs) -> InlineFigure:
     """A new figure with constrained layout (kwargs go to `Figure`), not
-    registered with pyplot: it is freed when no longer referenced."""
+    registered with pyplot: it is freed when no longer referenced.
+
+    Example:
+        ```python
+        setup = jg.presets.fig2()
+        sol = jg.simulate(setup, 3e-4)
+        fig = jg.plots.new_figure(figsize=(5.0, 3.0))  # constrained layout, not registered with pyplot
+        ax = fig.subplots()
+        for side, energy in sol.side_energy().items():
+            ax.plot(sol.ts * 1e6, energy / sol.input_energy, label=side)
+        ax.set_xlabel("time (µs)")
+        ax.set_ylabel("share of the input energy")
+        ax.legend(fontsize=7)
+        fig.savefig("energy.png", dpi=100)
+        print(f"{len(ax.lines)} curves, {sol.ts.size} saves up to {float(sol.ts[-1]) * 1e6:.0f} us")
+        ```
+    """
     kwargs.setdefault("layout", "constrained")
     return InlineFigure(**kwargs)
 
@@ -145,7 +161,19 @@ def sweep_map(res, out, observable=None):
     lines and the paper's operating points; a curve for a 1-D sweep.
 
     `out` is the file to write, as PNG, PDF or SVG by its extension (None: write
-    nothing). Returns the Figure."""
+    nothing). Returns the Figure.
+
+    Example:
+        ```python
+        setup = jg.presets.fig2()
+        # the steel-side (reflected) share of the input energy, averaged over 200-300 us
+        reflected = jg.EnergyFraction("near", window=(2e-4, 3e-4))
+        res = jg.sweep(setup, {"magnetic_force": [0.0, 1.5, 3.0], "velocity": [0.3, 0.44]},
+                       [reflected, "peak_gauge_steel8"], t_end=3e-4, progress_meter=jg.NoProgressMeter())
+        fig = jg.plots.sweep_map(res, "preload_map.png")  # colour map with contours and the paper's operating points
+        print(fig.axes[0].get_xlabel(), "|", fig.axes[0].get_ylabel())
+        ```
+    """
     fmt = None if out is None else format_of(out)
     name = observable or next(iter(res.observables))
     if name not in res.observables:
@@ -238,7 +266,19 @@ def run_traces(ts, gauge, setup, out, title: str = ""):
     """Gauge traces of a single run (`jaxgran plot RUN`): the dynamic reading
     (reading minus static reading) of each gauge of `run_gauges`, offset for
     legibility, against time in µs. `gauge[time, bead]` in N, bead 1..N as
-    columns 0..N-1. Writes `out` by its extension (None: nothing). Returns the Figure."""
+    columns 0..N-1. Writes `out` by its extension (None: nothing). Returns the Figure.
+
+    Example:
+        ```python
+        setup = jg.presets.fig2()
+        sol = jg.simulate(setup, 3e-4, fields=("gauge",))
+        # the paper's gauges (8th and 4th steel beads above the interface, 4th and 8th PTFE below), N against µs
+        fig = jg.plots.run_traces(sol.ts, sol.gauge, setup, "gauges.png", title="fig2, first 300 µs")
+        print([line.get_label() for line in fig.axes[0].lines[:4]])
+        import os
+        assert os.path.getsize("gauges.png") > 0
+        ```
+    """
     fmt = None if out is None else format_of(out)
     fig = new_figure(figsize=(7.5, 4.8))
     ax = fig.subplots()
@@ -278,7 +318,19 @@ def switching_curve_figure(curve, out, *, param: str, unit: str, observable: str
     `observable` names the observable whose crossing of `curve.level` defines
     the threshold (a registry name or an observable's `name`). `out` is the
     file to write, PNG, PDF or SVG by its extension (None: write nothing).
-    Returns the Figure."""
+    Returns the Figure.
+
+    Example:
+        ```python
+        setup = jg.presets.fig2()
+        # the steel-side (reflected) share of the input energy, averaged over 200-300 us
+        reflected = jg.EnergyFraction("near", window=(2e-4, 3e-4))
+        curve = jg.switching_curve(setup, [0.3, 0.44, 0.6], 0.5, bracket=(0.0, 5.0), window=(2e-4, 3e-4), n_coarse=8)
+        fig = jg.plots.switching_curve_figure(curve, "switching.png", param="magnetic_force", unit="N",
+                                              observable=reflected.name)
+        print(fig.axes[0].get_title())
+        ```
+    """
     fmt = None if out is None else format_of(out)
     shown, scale = _display_unit(unit)
     v = np.asarray(curve.velocities, dtype=float)

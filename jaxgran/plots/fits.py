@@ -28,7 +28,28 @@ def _write(fig, out):
 def fit_traces(result, out=None, title: str = ""):
     """The measured readings (dots) against the fitted model (line) of each
     gauge, one panel per gauge, with the residual RMS. Writes `out` by its
-    extension (.png, .pdf, .svg; None: nothing). Returns the Figure."""
+    extension (.png, .pdf, .svg; None: nothing). Returns the Figure.
+
+    Example:
+        ```python
+        # a short steel-on-PTFE column (5 + 5 beads) under gravity and a 2 N magnet
+        steel = jg.Segment(jg.materials.ss316(), 5, 4.76e-3, 0.45e-3, name="steel")
+        ptfe = jg.Segment(jg.materials.ptfe(), 5, 4.76e-3, 0.123e-3, name="ptfe")
+        setup = jg.Setup(jg.Striker(0.47e-3, 0.44, jg.materials.alumina()), [steel, ptfe],
+                         jg.Wall(jg.materials.ss316()), gravity=9.81, magnetic_force=2.0)
+        # "measured" gauges: beads 4 (steel) and 7 (PTFE) every 1 us over 100 us, 0.05 N noise
+        sol = jg.simulate(setup, 1e-4, fields=("gauge",))
+        t = np.arange(0.0, 1e-4, 1e-6)
+        rng = np.random.default_rng(0)
+        data = jg.Traces(t, {f"bead:{b}": np.interp(t, sol.ts, sol.gauge_at(b)) + 0.05 * rng.standard_normal(t.size)
+                             for b in (4, 7)})
+        res = jg.fit(setup, data, {"ptfe.E": 1.2e9, "velocity": 0.5}, noise=0.05)
+        fig = jg.plots.fit_traces(res, "fit.png")  # data (dots) and fitted model (line), one panel per gauge
+        print(len(fig.axes), "panels; RMS residuals (N):", {g: round(v, 4) for g, v in res.rms_residual.items()})
+        import os
+        assert os.path.getsize("fit.png") > 0
+        ```
+    """
     if out is not None:
         format_of(out)  # a bad extension is refused before drawing
     gauges = list(result.traces)
@@ -79,7 +100,32 @@ def ellipse_figure(result, x: str, y: str, truth=None, scale=None, labels=None, 
     """The 1- and 2-sigma ellipses of `x` and `y` (`confidence_ellipse`),
     with the true values ({name: value}) when known; `scale` = (sx, sy)
     divides the coordinates, `labels` = (x label, y label) names the axes.
-    Returns the Figure."""
+    Returns the Figure.
+
+    Example:
+        ```python
+        # a short steel-on-PTFE column (5 + 5 beads) under gravity and a 2 N magnet
+        steel = jg.Segment(jg.materials.ss316(), 5, 4.76e-3, 0.45e-3, name="steel")
+        ptfe = jg.Segment(jg.materials.ptfe(), 5, 4.76e-3, 0.123e-3, name="ptfe")
+        setup = jg.Setup(jg.Striker(0.47e-3, 0.44, jg.materials.alumina()), [steel, ptfe],
+                         jg.Wall(jg.materials.ss316()), gravity=9.81, magnetic_force=2.0)
+        # "measured" gauges: beads 4 (steel) and 7 (PTFE) every 1 us over 100 us, 0.05 N noise
+        sol = jg.simulate(setup, 1e-4, fields=("gauge",))
+        t = np.arange(0.0, 1e-4, 1e-6)
+        rng = np.random.default_rng(0)
+        data = jg.Traces(t, {f"bead:{b}": np.interp(t, sol.ts, sol.gauge_at(b)) + 0.05 * rng.standard_normal(t.size)
+                             for b in (4, 7)})
+        res = jg.fit(setup, data, {"ptfe.E": 1.2e9, "velocity": 0.5}, noise=0.05)
+        # 1- and 2-sigma ellipses of (E, v), E shown in GPa, with the values the data were made with
+        fig = jg.plots.ellipse_figure(res, "ptfe.E", "velocity", truth={"ptfe.E": 1.46e9, "velocity": 0.44},
+                                      scale=(1e9, 1.0), labels=("PTFE E (GPa)", "impact velocity (m/s)"),
+                                      out="ellipse.png")
+        d = np.array([1.46e9 - res.estimates["ptfe.E"], 0.44 - res.estimates["velocity"]])
+        n_sigma = float(np.sqrt(d @ np.linalg.solve(res.covariance, d)))
+        print(fig.axes[0].get_title(), f"- the truth lies on the {n_sigma:.2f}-sigma ellipse")
+        assert n_sigma < 2
+        ```
+    """
     fig = new_figure(figsize=(5.0, 4.2))
     ax = fig.subplots()
     sx, sy = (1.0, 1.0) if scale is None else scale
@@ -104,7 +150,28 @@ def ellipse_figure(result, x: str, y: str, truth=None, scale=None, labels=None, 
 def identifiability_figure(result, out=None):
     """The singular values of the scaled Jacobian (1 / relative standard error
     along each direction; below 1 a direction is not identifiable), and each
-    parameter's relative standard error. Returns the Figure."""
+    parameter's relative standard error. Returns the Figure.
+
+    Example:
+        ```python
+        # a short steel-on-PTFE column (5 + 5 beads) under gravity and a 2 N magnet
+        steel = jg.Segment(jg.materials.ss316(), 5, 4.76e-3, 0.45e-3, name="steel")
+        ptfe = jg.Segment(jg.materials.ptfe(), 5, 4.76e-3, 0.123e-3, name="ptfe")
+        setup = jg.Setup(jg.Striker(0.47e-3, 0.44, jg.materials.alumina()), [steel, ptfe],
+                         jg.Wall(jg.materials.ss316()), gravity=9.81, magnetic_force=2.0)
+        # "measured" gauges: beads 4 (steel) and 7 (PTFE) every 1 us over 100 us, 0.05 N noise
+        sol = jg.simulate(setup, 1e-4, fields=("gauge",))
+        t = np.arange(0.0, 1e-4, 1e-6)
+        rng = np.random.default_rng(0)
+        data = jg.Traces(t, {f"bead:{b}": np.interp(t, sol.ts, sol.gauge_at(b)) + 0.05 * rng.standard_normal(t.size)
+                             for b in (4, 7)})
+        res = jg.fit(setup, data, {"ptfe.E": 1.2e9, "velocity": 0.5}, noise=0.05)
+        fig = jg.plots.identifiability_figure(res, out="identifiability.png")
+        # singular values above 1: every direction of (E, v) is fixed by the data to better than 100 %
+        print("singular values:", np.round(res.singular_values, 1), "identifiable:", res.identifiable)
+        assert np.all(res.singular_values > 1)
+        ```
+    """
     fig = new_figure(figsize=(8.0, 3.2))
     a, b = fig.subplots(1, 2)
     S = np.asarray(result.singular_values)

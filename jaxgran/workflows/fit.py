@@ -162,6 +162,28 @@ class FitResult:
         mode: "forward" or "reverse" (how the Jacobian is taken).
         pilot: with `accuracy`, the pilot's report (`jaxgran.integrate.accuracy.PilotReport`).
         timings: seconds spent ("total_s")
+
+    Example:
+        ```python
+        # a short steel-on-PTFE column (5 + 5 beads) under gravity and a 2 N magnet
+        steel = jg.Segment(jg.materials.ss316(), 5, 4.76e-3, 0.45e-3, name="steel")
+        ptfe = jg.Segment(jg.materials.ptfe(), 5, 4.76e-3, 0.123e-3, name="ptfe")
+        setup = jg.Setup(jg.Striker(0.47e-3, 0.44, jg.materials.alumina()), [steel, ptfe],
+                         jg.Wall(jg.materials.ss316()), gravity=9.81, magnetic_force=2.0)
+        # "measured" gauges: beads 4 (steel) and 7 (PTFE) every 1 us over 100 us, 0.05 N noise
+        sol = jg.simulate(setup, 1e-4, fields=("gauge",))
+        t = np.arange(0.0, 1e-4, 1e-6)
+        rng = np.random.default_rng(0)
+        data = jg.Traces(t, {f"bead:{b}": np.interp(t, sol.ts, sol.gauge_at(b)) + 0.05 * rng.standard_normal(t.size)
+                             for b in (4, 7)})
+        res = jg.fit(setup, data, {"ptfe.E": 1.2e9, "velocity": 0.5}, noise=0.05)
+        print(res.summary())  # estimates +- standard errors, correlation, residuals per gauge (N)
+        assert res.identifiable == {"ptfe.E": True, "velocity": True}
+        assert float(res.setup.segments[1].material.E) == res.estimates["ptfe.E"]  # the fitted set-up
+        import json
+        with open("FIT.json", "w") as f:
+            json.dump(res.to_dict(), f)
+        ```
     """
 
     names: tuple
@@ -1002,6 +1024,26 @@ def fit(
         issued and kept in `FitResult.warnings`. Raises ValueError for bad
         inputs (naming the argument) before any simulation, and `SolverError`
         if the simulation fails at the start.
+
+    Example:
+        ```python
+        # a short steel-on-PTFE column (5 + 5 beads) under gravity and a 2 N magnet
+        steel = jg.Segment(jg.materials.ss316(), 5, 4.76e-3, 0.45e-3, name="steel")
+        ptfe = jg.Segment(jg.materials.ptfe(), 5, 4.76e-3, 0.123e-3, name="ptfe")
+        setup = jg.Setup(jg.Striker(0.47e-3, 0.44, jg.materials.alumina()), [steel, ptfe],
+                         jg.Wall(jg.materials.ss316()), gravity=9.81, magnetic_force=2.0)
+        # "measured" gauges: beads 4 (steel) and 7 (PTFE) every 1 us over 100 us, 0.05 N noise
+        sol = jg.simulate(setup, 1e-4, fields=("gauge",))
+        t = np.arange(0.0, 1e-4, 1e-6)
+        rng = np.random.default_rng(0)
+        data = jg.Traces(t, {f"bead:{b}": np.interp(t, sol.ts, sol.gauge_at(b)) + 0.05 * rng.standard_normal(t.size)
+                             for b in (4, 7)})
+        # fit the PTFE modulus (Pa) and the impact velocity (m/s) from a start 20 % off
+        res = jg.fit(setup, data, {"ptfe.E": 1.2e9, "velocity": 0.5}, noise=0.05)
+        print(f"E = {res.estimates['ptfe.E'] / 1e9:.3f} +- {res.stderr['ptfe.E'] / 1e9:.3f} GPa, "
+              f"v = {res.estimates['velocity']:.4f} +- {res.stderr['velocity']:.4f} m/s, {res.n_solves} solves")
+        assert res.converged and abs(res.estimates["ptfe.E"] - 1.46e9) < 3 * res.stderr["ptfe.E"]
+        ```
     """
     opts = _fit_options(options, run, t_end)
     prob = _problem(setup, data, params, bounds, gauges=gauges, weights=weights, noise=noise, max_solves=max_solves,
@@ -1035,6 +1077,27 @@ class ModelComparison:
         groups: the candidates fitted together as one vmapped program. Each
             result's `n_solves` counts that candidate's own LM steps; a group
             runs as many steps as its slowest lane (the finished lanes idle).
+
+    Example:
+        ```python
+        # a short steel-on-PTFE column (5 + 5 beads) under gravity and a 2 N magnet
+        steel = jg.Segment(jg.materials.ss316(), 5, 4.76e-3, 0.45e-3, name="steel")
+        ptfe = jg.Segment(jg.materials.ptfe(), 5, 4.76e-3, 0.123e-3, name="ptfe")
+        setup = jg.Setup(jg.Striker(0.47e-3, 0.44, jg.materials.alumina()), [steel, ptfe],
+                         jg.Wall(jg.materials.ss316()), gravity=9.81, magnetic_force=2.0)
+        # "measured" gauges: beads 4 (steel) and 7 (PTFE) every 1 us over 100 us, 0.05 N noise
+        sol = jg.simulate(setup, 1e-4, fields=("gauge",))
+        t = np.arange(0.0, 1e-4, 1e-6)
+        rng = np.random.default_rng(0)
+        data = jg.Traces(t, {f"bead:{b}": np.interp(t, sol.ts, sol.gauge_at(b)) + 0.05 * rng.standard_normal(t.size)
+                             for b in (4, 7)})
+        candidates = {f"{F} N": jg.set_params(setup, {"magnetic_force": F}) for F in (1.5, 2.0, 2.5)}
+        cmp = jg.compare_models(candidates, data, {"ptfe.E": 1.2e9, "velocity": 0.5}, noise=0.05, criterion="bic")
+        for label in cmp.ranking:  # best first; Schwarz weights sum to 1
+            print(f"{label}: delta BIC = {cmp.delta[label]:8.2f}, weight {cmp.weights[label]:.3f}, "
+                  f"E = {cmp.results[label].estimates['ptfe.E'] / 1e9:.3f} GPa")
+        assert abs(sum(cmp.weights.values()) - 1) < 1e-12
+        ```
     """
 
     labels: tuple
@@ -1095,6 +1158,26 @@ def compare_models(candidates, data, params, bounds: dict | None = None, *, crit
         bounds: as for `fit`.
         criterion: "aic" or "bic" (`FitResult.aic`, `.bic`).
         **options: the keyword options of `fit`.
+
+    Example:
+        ```python
+        # a short steel-on-PTFE column (5 + 5 beads) under gravity and a 2 N magnet
+        steel = jg.Segment(jg.materials.ss316(), 5, 4.76e-3, 0.45e-3, name="steel")
+        ptfe = jg.Segment(jg.materials.ptfe(), 5, 4.76e-3, 0.123e-3, name="ptfe")
+        setup = jg.Setup(jg.Striker(0.47e-3, 0.44, jg.materials.alumina()), [steel, ptfe],
+                         jg.Wall(jg.materials.ss316()), gravity=9.81, magnetic_force=2.0)
+        # "measured" gauges: beads 4 (steel) and 7 (PTFE) every 1 us over 100 us, 0.05 N noise
+        sol = jg.simulate(setup, 1e-4, fields=("gauge",))
+        t = np.arange(0.0, 1e-4, 1e-6)
+        rng = np.random.default_rng(0)
+        data = jg.Traces(t, {f"bead:{b}": np.interp(t, sol.ts, sol.gauge_at(b)) + 0.05 * rng.standard_normal(t.size)
+                             for b in (4, 7)})
+        # which magnet preload (N) explains the data best? Candidates of one structure run as one vmapped fit
+        candidates = {f"{F} N": jg.set_params(setup, {"magnetic_force": F}) for F in (1.5, 2.0, 2.5)}
+        cmp = jg.compare_models(candidates, data, {"ptfe.E": 1.2e9, "velocity": 0.5}, noise=0.05)
+        print(cmp.summary())
+        assert cmp.best == "2.0 N" and cmp.groups == [["1.5 N", "2.0 N", "2.5 N"]]
+        ```
     """
     if isinstance(candidates, Mapping):
         items = list(candidates.items())

@@ -64,7 +64,22 @@ LEARNING_RATE = 0.1
 class TotalMass:
     """Keep the total mass of a segment's beads fixed: sum_k SEGMENT.mass[k] =
     `value` kg (default: the set-up's own total). Needs `SEGMENT.mass` (the
-    whole per-bead array) among the optimised parameters."""
+    whole per-bead array) among the optimised parameters.
+
+    Example:
+        ```python
+        # a granular protector: 3 steel beads carry the pulse into 3 designable beads in front of a wall
+        M = jg.presets.STEEL_BEAD_MASS  # kg
+        setup = jg.presets.protector(n_chain=3, n_protector=3)
+        # design the masses; their sum stays 3 M exactly (a shift common to the block)
+        res = jg.optimise(setup, "peak_wall_force", ["protector.mass"], {"protector.mass": (0.3 * M, 3 * M)},
+                          constraints=[jg.TotalMass("protector")], steps=3, t_end=1.5e-4,
+                          progress_meter=jg.NoProgressMeter())
+        totals = res.history["params"]["protector.mass"].sum(axis=-1)  # kg, every step and start
+        print(f"total mass {totals.min() * 1e3:.6f}..{totals.max() * 1e3:.6f} g (3 M = {3 * M * 1e3:.6f} g)")
+        assert np.allclose(totals, 3 * M, rtol=1e-12)
+        ```
+    """
 
     segment: str
     value: float | None = None
@@ -234,6 +249,22 @@ class OptimiseResult:
         dt: the fixed step of every solve, s; t_end, save_every: s.
         pilot: with `accuracy`, the pilot's report (`jaxgran.integrate.accuracy.PilotReport`).
         timings: seconds spent ("total_s"; `wall_time` reads it).
+
+    Example:
+        ```python
+        # a granular protector: 3 steel beads carry the pulse into 3 designable beads in front of a wall
+        M = jg.presets.STEEL_BEAD_MASS  # kg
+        setup = jg.presets.protector(n_chain=3, n_protector=3)
+        res = jg.optimise(setup, "peak_wall_force", ["protector.mass"], {"protector.mass": (0.3 * M, 3 * M)},
+                          constraints=[jg.TotalMass("protector")], steps=3, t_end=1.5e-4,
+                          progress_meter=jg.NoProgressMeter())
+        print(res.objective_name, f"({res.unit}): {res.initial:.4f} -> {res.objective:.4f}")
+        print("per step:", np.round(res.history["objective"][:, 0], 4), "best at step", res.best_step)
+        print("reproduce it with jg.simulate(res.setup, **res.run_options()):", res.run_options())
+        import json
+        with open("design.json", "w") as f:
+            json.dump(res.to_dict(), f)
+        ```
     """
 
     params: dict
@@ -420,7 +451,25 @@ def design_problem(
     **run: Unpack[RunKeywords],
 ) -> DesignProblem:
     """Check and convert the arguments of `optimise` (see there) into a
-    `DesignProblem`, before any solve."""
+    `DesignProblem`, before any solve of the optimisation (with `accuracy`,
+    the pilot that chooses the step runs here).
+
+    Example:
+        ```python
+        # a granular protector: 3 steel beads carry the pulse into 3 designable beads in front of a wall
+        M = jg.presets.STEEL_BEAD_MASS  # kg
+        setup = jg.presets.protector(n_chain=3, n_protector=3)
+        # check and convert once, then evaluate the objective anywhere in the reparametrised variables z
+        pb = jg.workflows.design_problem(setup, "peak_wall_force", ["protector.mass"],
+                                         {"protector.mass": (0.3 * M, 3 * M)}, constraints=[jg.TotalMass("protector")],
+                                         t_end=1.5e-4)
+        Z = np.stack([pb.z0[0], np.array([1.0, 0.0, -1.0])])  # the set-up's own masses, and another design
+        values, codes = pb.values(Z)  # one vmapped call, no derivatives
+        for z, f in zip(Z, values):
+            print("masses (g):", np.round(pb.params(z)["protector.mass"] * 1e3, 4), f"peak wall force {f:.3f} N")
+        assert np.all(codes == 0)
+        ```
+    """
     validate(setup)
     opts = RunOptions.of(options, **run, **({} if t_end is None else {"t_end": t_end}))
     opts = opts.with_defaults(save_every=1e-6)
@@ -516,6 +565,20 @@ def optimise(
     A failed solve (non-finite, energy drift, ...) is recorded in the history
     and its step rejected: that start backs off halfway to its last good point
     and keeps its optimiser state. Returns an `OptimiseResult`.
+
+    Example:
+        ```python
+        # a granular protector: 3 steel beads carry the pulse into 3 designable beads in front of a wall
+        M = jg.presets.STEEL_BEAD_MASS  # kg
+        setup = jg.presets.protector(n_chain=3, n_protector=3)
+        # lower the peak wall force (N) by shaping the protector's masses at their fixed total
+        res = jg.optimise(setup, "peak_wall_force", ["protector.mass"], {"protector.mass": (0.3 * M, 3 * M)},
+                          constraints=[jg.TotalMass("protector")], steps=3, t_end=1.5e-4,
+                          progress_meter=jg.NoProgressMeter())
+        print(f"peak wall force {res.initial:.3f} N -> {res.objective:.3f} N in {res.n_solves} solves;",
+              "masses (g):", np.round(res.params["protector.mass"] * 1e3, 4))
+        assert res.objective <= res.initial
+        ```
     """
     check_count("steps", steps)
     if max_solves is not None:

@@ -53,6 +53,18 @@ class Sensitivity(Record):
         pilot: the `jaxgran.integrate.accuracy.PilotReport` that chose `dt` when
             `accuracy=` was given, else None.
         timings: seconds spent ("total_s").
+
+    Example:
+        ```python
+        setup = jg.presets.fig2()
+        # the steel-side (reflected) share of the input energy, averaged over 200-300 us
+        reflected = jg.EnergyFraction("near", window=(2e-4, 3e-4))
+        # value and slope at 4 preloads (N) in one vmapped program
+        s = jg.sensitivity(setup, reflected, "magnetic_force", t_end=3e-4, at={"magnetic_force": [1.0, 2.0, 3.0, 4.0]})
+        for F, v, g in zip([1.0, 2.0, 3.0, 4.0], s.value, s.gradient["magnetic_force"]):
+            print(f"F = {F:.1f} N: reflected share {v:.4f}, slope {g:+.4f} per N")
+        assert np.all(s.result == 0)
+        ```
     """
 
     value: np.ndarray
@@ -182,6 +194,17 @@ def sensitivity(
             extremes of each, evenly spaced ones) estimates to meet it for
             every one of them (`jaxgran.integrate.accuracy`); its report is
             `Sensitivity.pilot`; not with `dt`).
+
+    Example:
+        ```python
+        setup = jg.presets.fig2()
+        # the steel-side (reflected) share of the input energy, averaged over 200-300 us
+        reflected = jg.EnergyFraction("near", window=(2e-4, 3e-4))
+        s = jg.sensitivity(setup, reflected, ["magnetic_force", "velocity"], t_end=3e-4)
+        print(f"reflected share {float(s.value):.4f}; d/dF = {float(s.gradient['magnetic_force']):.4f} per N, "
+              f"d/dv = {float(s.gradient['velocity']):.4f} per m/s (step {s.dt:.3g} s, {s.mode} mode)")
+        assert int(s.result) == 0
+        ```
     """
     started = time.perf_counter()
     validate(setup)

@@ -65,6 +65,22 @@ class SweepResult:
         metadata: the base set-up, run options and version.
         checkpoint: the checkpoint directory that holds this result's chunks,
             or None; `save` removes it once the file is written.
+
+    Example:
+        ```python
+        setup = jg.presets.fig2()
+        # the steel-side (reflected) share of the input energy, averaged over 200-300 us
+        reflected = jg.EnergyFraction("near", window=(2e-4, 3e-4))
+        # a 3 x 2 grid over the preload (N) and the impact velocity (m/s)
+        res = jg.sweep(setup, {"magnetic_force": [0.0, 1.5, 3.0], "velocity": [0.3, 0.44]},
+                       [reflected, "peak_gauge_steel8"], t_end=3e-4, progress_meter=jg.NoProgressMeter())
+        print("reflected share, rows F = 0, 1.5, 3 N, columns v = 0.3, 0.44 m/s:")
+        print(np.round(res.observables[reflected.name], 3))
+        print(f"peak dynamic gauge, 8th steel bead: {res.observables['peak_gauge_steel8'].max():.2f}",
+              res.units["peak_gauge_steel8"])
+        res.save("preload.npz")  # or .nc (netCDF, an xarray Dataset); read back with jg.load_sweep
+        assert res.shape == (3, 2) and res.failures() == []
+        ```
     """
 
     axes: tuple[str, ...]
@@ -155,7 +171,21 @@ def _file_kind(path: str) -> str:
 
 
 def load_sweep(path) -> SweepResult:
-    """Read a file written by `SweepResult.save` (.nc or .npz), exactly."""
+    """Read a file written by `SweepResult.save` (.nc or .npz), exactly.
+
+    Example:
+        ```python
+        setup = jg.presets.fig2()
+        # the steel-side (reflected) share of the input energy, averaged over 200-300 us
+        reflected = jg.EnergyFraction("near", window=(2e-4, 3e-4))
+        res = jg.sweep(setup, {"magnetic_force": [0.0, 1.5, 3.0], "velocity": [0.3, 0.44]},
+                       [reflected, "peak_gauge_steel8"], t_end=3e-4, progress_meter=jg.NoProgressMeter())
+        res.save("preload.nc")  # netCDF4; .npz works the same way
+        back = jg.load_sweep("preload.nc")
+        assert np.array_equal(back.observables[reflected.name], res.observables[reflected.name])  # exactly
+        print(back.axes, back.coords["magnetic_force"], back.units["magnetic_force"], back.metadata["dt"], "s")
+        ```
+    """
     path = str(path)
     if _file_kind(path) == "nc":
         return sweep_from_dataset(read_netcdf(path), path)
@@ -345,7 +375,7 @@ def sweep(
             spaced ones, estimates to meet it (`jaxgran.integrate.accuracy`);
             the pilot's report is in `metadata["accuracy"]`; not with `dt`).
         chunk_size: lanes per compiled call. Default: at most `chunk_memory`
-            bytes and about 2 s of work per device on a CPU (much more on GPUs),
+            bytes and about 1 s of work per device on a CPU (much more on GPUs),
             evened out over the chunks; a function of the inputs only, never of
             timings, so the same inputs always give the same chunks (and bits).
         chunk_memory: bytes of ONE CHUNK's working memory (its lanes' saved
@@ -394,6 +424,18 @@ def sweep(
         returns the whole result (with a checkpoint, each process writes the
         chunks of its share, named by their global lanes, and process 0 the
         manifest; save the result from process 0).
+
+    Example:
+        ```python
+        setup = jg.presets.fig2()
+        # the steel-side (reflected) share of the input energy, averaged over 200-300 us
+        reflected = jg.EnergyFraction("near", window=(2e-4, 3e-4))
+        # a 3 x 2 grid of preloads (N) and impact velocities (m/s): 6 lanes in one compiled, vmapped program
+        res = jg.sweep(setup, {"magnetic_force": [0.0, 1.5, 3.0], "velocity": [0.3, 0.44]},
+                       [reflected, "peak_gauge_steel8"], t_end=3e-4, progress_meter=jg.NoProgressMeter())
+        print(res.summary())  # each observable's range, with its unit
+        assert res.shape == (3, 2) and not res.failed.any()
+        ```
     """
     t_start = time.time()
     validate(setup)

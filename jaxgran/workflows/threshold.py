@@ -48,6 +48,18 @@ class Threshold(Record):
         dt: the refinement's step, s (NaN if none ran).
         pilot: with `accuracy`, the pilot's report (`jaxgran.integrate.accuracy.PilotReport`).
         timings: seconds spent ("total_s").
+
+    Example:
+        ```python
+        setup = jg.presets.fig2()
+        # the steel-side (reflected) share of the input energy, averaged over 200-300 us
+        reflected = jg.EnergyFraction("near", window=(2e-4, 3e-4))
+        th = jg.find_threshold(setup, reflected, level=0.5, bracket=(0.0, 5.0), t_end=3.1e-4, n_coarse=4)
+        print(th.message)
+        print(f"{th.param} = {th.value:.4f} N in the bracket {np.round(th.bracket, 4)} N "
+              f"(share there {np.round(th.bracket_values, 4)}), tolerance {th.tolerance:g} N")
+        assert abs(th.observable - th.level) < 1e-3
+        ```
     """
 
     found: bool
@@ -118,6 +130,17 @@ def find_threshold(
             `jaxgran.Accuracy`: the step of both passes from a pilot,
             `refine.refine_crossings`; the threshold is then off by about
             accuracy / |derivative|; not with `dt`), solver, energy_tol.
+
+    Example:
+        ```python
+        setup = jg.presets.fig2()
+        # the steel-side (reflected) share of the input energy, averaged over 200-300 us
+        reflected = jg.EnergyFraction("near", window=(2e-4, 3e-4))
+        # the smallest preload (N) in [0, 5] at which the reflected share reaches 0.5
+        th = jg.find_threshold(setup, reflected, level=0.5, bracket=(0.0, 5.0), t_end=3.1e-4, n_coarse=4)
+        print(f"F* = {th.value:.4f} N, d share / dF = {th.derivative:.4f} per N, {th.n_solves} solves")
+        assert th.found and th.bracket[0] <= th.value <= th.bracket[1]
+        ```
     """
     started = time.perf_counter()
     obs = default_observable() if observable is None else resolve_observable(observable)
@@ -151,6 +174,17 @@ class SwitchingCurve(Record):
             (SUCCESS unless one failed); messages: per velocity; dt: the
             refinement's step, s; pilot: with `accuracy`, the pilot's report;
             timings: seconds spent ("total_s").
+
+    Example:
+        ```python
+        setup = jg.presets.fig2()
+        # the steel-side (reflected) share of the input energy, averaged over 200-300 us
+        reflected = jg.EnergyFraction("near", window=(2e-4, 3e-4))
+        curve = jg.switching_curve(setup, [0.3, 0.44, 0.6], 0.5, bracket=(0.0, 5.0), window=(2e-4, 3e-4), n_coarse=8)
+        for v, F, ok in zip(curve.velocities, curve.thresholds, curve.found):
+            print(f"v = {v:.2f} m/s: F* = {F:.4f} N" if ok else f"v = {v:.2f} m/s: no threshold in the bracket")
+        print(f"{curve.n_solves} simulations, refinement step {curve.dt:.3g} s")
+        ```
     """
 
     velocities: np.ndarray
@@ -199,9 +233,21 @@ def switching_curve(
     (`natural_time`, which scales as v^(-1/5)). With gravity off and natural
     time units, pure Hertz contacts make the problem self-similar and
     F*(v) = C v^(6/5) (docs/physics.md, "Self-similar scaling"). `t_end` defaults to 5 % past
-    the end of `window` (at the slowest velocity when in natural units); pass
-    it explicitly for an `observable` that reads later times. `options`,
+    the end of `window` (at the slowest velocity when in natural units) plus two
+    saves; pass it explicitly for an `observable` that reads later times. `options`,
     `run`: the run options, as for `find_threshold` (save_every default 1 us).
+
+    Example:
+        ```python
+        setup = jg.presets.fig2()
+        # the steel-side (reflected) share of the input energy, averaged over 200-300 us
+        reflected = jg.EnergyFraction("near", window=(2e-4, 3e-4))
+        # the threshold preload F*(v), N, for 3 impact velocities (m/s), all batched
+        curve = jg.switching_curve(setup, [0.3, 0.44, 0.6], 0.5, bracket=(0.0, 5.0), window=(2e-4, 3e-4), n_coarse=8)
+        print(curve.message)
+        print("F* (N):", np.round(curve.thresholds, 4), "fit: F* = %.3g v^%.3g" % curve.power_law)
+        assert curve.found.all()
+        ```
     """
     started = time.perf_counter()
     v = np.asarray(velocities, dtype=float)

@@ -39,6 +39,17 @@ class ContactPairs(NamedTuple):
         E_star: effective modulus 1 / ((1 - nu1^2)/E1 + (1 - nu2^2)/E2), Pa.
         R_star: effective radius R1 R2 / (R1 + R2), m (R for a sphere on a flat).
         m_eff: effective mass m1 m2 / (m1 + m2), kg (the bead's mass at the wall).
+
+    Example:
+        ```python
+        from jaxgran.model.contact import ContactPairs, effective_modulus, effective_radius
+        steel, R, m = jg.materials.ss316(), 4.76e-3 / 2, 0.45e-3  # two steel beads: radius m, mass kg
+        pairs = ContactPairs(E_star=jnp.atleast_1d(effective_modulus(steel.E, steel.nu, steel.E, steel.nu)),
+                             R_star=jnp.atleast_1d(effective_radius(R, R)), m_eff=jnp.array([m * m / (m + m)]))
+        law = jg.Hertz().bind(pairs)  # what a Setup does with the pairs of its contacts
+        tau = law.impact_time(pairs.m_eff, 0.44)  # at 0.44 m/s
+        print(f"A = {float(law.A[0]):.4g} N/m^(3/2), impact time scale {float(tau[0]) * 1e6:.2f} us")
+        ```
     """
 
     E_star: Float[Array, " C"]
@@ -67,6 +78,40 @@ class AbstractContact(eqx.Module):
     (its parameters), or bound to a chain's contacts (`bind`).
 
     Class attribute `name`: the law's name in scenario files and metadata.
+
+    Example:
+        ```python
+        from jaxgran.model.contact import AbstractContact, ContactPairs
+
+        class LinearSpring(AbstractContact):
+            # F = k max(delta, 0), k = E* R* (N/m); a class attribute
+            # name = "linear_spring" would also register it for scenario files
+            k: jax.Array | None = None  # N/m, one per contact once bound
+
+            def bind(self, pairs: ContactPairs):
+                return LinearSpring(pairs.E_star * pairs.R_star)
+
+            def potential(self, delta):
+                return 0.5 * self.k * jnp.maximum(delta, 0.0) ** 2
+
+            def force(self, delta):
+                return self.k * jnp.maximum(delta, 0.0)
+
+            def stiffness(self, delta):
+                return jnp.where(delta > 0, self.k, 0.0)
+
+            def static_overlap(self, force):
+                return jnp.maximum(force, 0.0) / self.k
+
+            def peak_force(self, reduced_mass, velocity):  # k d^2 / 2 = mu v^2 / 2
+                return jnp.sqrt(self.k * reduced_mass) * jnp.abs(velocity)
+
+        steel, m = jg.materials.ss316(), 0.45e-3  # kg
+        striker = jg.Striker(m, 0.1, steel, shape="sphere", diameter=4.76e-3)  # at 0.1 m/s
+        setup = jg.Setup(striker, [jg.Segment(steel, 1, 4.76e-3, m)], contact=LinearSpring())  # one free bead
+        sol = jg.simulate(setup, 2e-5, fields=("v",))
+        print(np.round(sol.v[-1], 6), "m/s")  # [0. 0.1]: equal masses on a linear spring swap velocities
+        ```
     """
 
     name: ClassVar[str | None] = None

@@ -78,6 +78,35 @@ class AbstractDissipation(eqx.Module):
     Attributes:
         allow_pull: keep the unclipped total F_e + F_d (static; default False:
             the total is clipped at zero, beads do not pull; module doc).
+
+    Example:
+        ```python
+        from jaxgran.model.contact import AbstractDissipation
+
+        def nonnegative(name, value):
+            if np.any(np.asarray(value) < 0):
+                raise ValueError(f"{name} must be >= 0, got {value}")
+
+        class QuadraticDrag(AbstractDissipation):
+            # F_d = b rate |rate| on touching contacts; a class attribute
+            # name = "quadratic_drag" would also register it for scenario files
+            b: jax.Array = jg.parameter("N s^2/m^2", nonnegative, "quadratic drag coefficient")
+
+            def __init__(self, b, *, allow_pull=False):
+                self.b = jnp.asarray(b, dtype=float)
+                self.allow_pull = allow_pull
+
+            def force(self, delta, rate):
+                return jnp.where(delta > 0, self.b * rate * jnp.abs(rate), 0.0)
+
+        s = jg.presets.fig2()
+        setup = jg.Setup(s.striker, s.segments, s.wall, gravity=s.gravity, magnetic_force=s.magnetic_force,
+                         interface=s.interface, dissipation=QuadraticDrag(5.0))
+        sol = jg.simulate(setup, 3e-4, fields=("dissipated",))
+        W = sol.energy_fraction("dissipated")  # the work of the drag, a share of E_in
+        assert np.all(np.diff(W) >= 0)  # it only ever takes energy out
+        print(f"{float(W[-1]):.2e} of E_in dissipated by 300 us")
+        ```
     """
 
     allow_pull: bool = eqx.field(static=True, default=False, kw_only=True)
@@ -122,6 +151,16 @@ class LinearDashpot(AbstractDissipation):
     (it damps slow impacts more). Source: the viscous damping of
     granular-chain models, e.g. E. B. Herbold and V. F. Nesterenko, Phys. Rev. E
     75, 021304 (2007).
+
+    Example:
+        ```python
+        s = jg.presets.fig2()
+        setup = jg.Setup(s.striker, s.segments, s.wall, gravity=s.gravity, magnetic_force=s.magnetic_force,
+                         interface=s.interface, dissipation=jg.LinearDashpot(damping=0.5))  # N s/m, every contact
+        sol = jg.simulate(setup, 3e-4, fields=("dissipated",))
+        print(f"damping {float(setup.damping)} N s/m: {float(sol.energy_fraction('dissipated')[-1]):.3f} "
+              "of E_in dissipated by 300 us")
+        ```
     """
 
     damping: Float[Array, "*contacts"] = parameter("N s/m", check_nonnegative, "linear dashpot coefficient",
@@ -164,6 +203,15 @@ class Viscoelastic(AbstractDissipation):
     Jpn. J. Appl. Phys. 26, 1230 (1987); N. V. Brilliantov, F. Spahn,
     J.-M. Hertzsch, T. Poeschel, Phys. Rev. E 53, 5382 (1996); T. Schwager,
     T. Poeschel, Phys. Rev. E 57, 650 (1998).
+
+    Example:
+        ```python
+        s = jg.presets.fig2()
+        setup = jg.Setup(s.striker, s.segments, s.wall, gravity=s.gravity, magnetic_force=s.magnetic_force,
+                         interface=s.interface, dissipation=jg.Viscoelastic(eta=1.2e8))  # 1/(m s)
+        sol = jg.simulate(setup, 3e-4, fields=("dissipated",))
+        print(f"{float(sol.energy_fraction('dissipated')[-1]):.3f} of E_in dissipated by 300 us")
+        ```
     """
 
     eta: Float[Array, "*contacts"] = parameter("1/(m s)", check_nonnegative,
@@ -209,6 +257,18 @@ class HuntCrossley(AbstractDissipation):
 
     For a two-body Hertz impact at speed v, 1 - e = (2/3) alpha v to first
     order. Source: K. H. Hunt, F. R. E. Crossley, J. Appl. Mech. 42, 440 (1975).
+
+    Example:
+        ```python
+        steel, m, v, alpha = jg.materials.ss316(), 0.45e-3, 0.2, 0.05  # kg, m/s, s/m
+        striker = jg.Striker(m, v, steel, shape="sphere", diameter=4.76e-3)
+        # a two-body impact: the striker on one free bead
+        setup = jg.Setup(striker, [jg.Segment(steel, 1, 4.76e-3, m)], dissipation=jg.HuntCrossley(alpha))
+        sol = jg.simulate(setup, 5e-5, fields=("v",))
+        e = float(sol.v[-1, 1] - sol.v[-1, 0]) / v  # coefficient of restitution
+        print(f"1 - e = {1 - e:.5f}; first order, (2/3) alpha v = {2 / 3 * alpha * v:.5f}")
+        assert abs((1 - e) / (2 / 3 * alpha * v) - 1) < 0.02
+        ```
     """
 
     alpha: Float[Array, "*contacts"] = parameter("s/m", check_nonnegative, "Hunt-Crossley damping coefficient",

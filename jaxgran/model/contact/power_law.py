@@ -57,6 +57,19 @@ class PowerLaw(AbstractContact):
     Attributes:
         k: prefactor, N/m^n: one value for every contact, or one per contact.
         n: exponent (>= 1): one value for every contact, or one per contact.
+
+    Example:
+        ```python
+        steel, m, v = jg.materials.ss316(), 0.45e-3, 0.44  # kg, m/s
+        law = jg.PowerLaw(k=5e9, n=1.6)  # F = k delta^n, k in N/m^n: a measured contact, say
+        striker = jg.Striker(m, v, steel, shape="sphere", diameter=4.76e-3)
+        # a two-body impact (the striker on one free bead); k and n are contact.k, contact.n in the table
+        setup = jg.Setup(striker, [jg.Segment(steel, 1, 4.76e-3, m)], contact=law)
+        sol = jg.simulate(setup, 3e-5, save_every=1e-8, fields=("contact_force",))
+        F_max, F_energy = float(sol.contact_force.max()), float(law.peak_force(m / 2, v))
+        print(f"peak force {F_max:.4f} N; from U(delta_max) = mu v^2 / 2: {F_energy:.4f} N")
+        assert abs(F_max / F_energy - 1) < 1e-4
+        ```
     """
 
     k: Float[Array, "*contacts"] = parameter("N/m^n", check_positive, "power-law contact prefactor (F = k delta^n)",

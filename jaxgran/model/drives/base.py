@@ -44,6 +44,35 @@ class AbstractDrive(eqx.Module):
         label: its name in the parameter table (`NAME.FIELD`) and in messages
             (static; None: the kind); `name` reads it. Two drives of one
             set-up need two names.
+
+    Example:
+        ```python
+        import equinox as eqx
+        from jaxgran.model.drives import AbstractDrive
+
+        def finite(name, value):
+            if not np.all(np.isfinite(np.asarray(value))):
+                raise ValueError(f"{name} must be finite, got {value}")
+
+        class ConstantPush(AbstractDrive):
+            # a constant force on one body from t = 0; a class attribute
+            # kind = "push" would also register it for scenario files
+            force: jax.Array = jg.parameter("N", finite, "force toward the wall")
+            body: int = eqx.field(static=True)
+
+            def accelerations(self, t, a, inv_mass):
+                here = jnp.arange(a.shape[0]) == self.body
+                return a + jnp.where(here, self.force * inv_mass, 0.0)
+
+        s = jg.presets.fig2()
+        push = ConstantPush(jnp.asarray(0.5), 0, label="push")  # 0.5 N on the striker (body 0)
+        setup = jg.Setup(s.striker, s.segments, s.wall, gravity=s.gravity, magnetic_force=s.magnetic_force,
+                         interface=s.interface, drives=(push,))  # its force is "push.force" in the table
+        sol = jg.simulate(setup, 2e-4, fields=("u", "drive_work", "energy_error"))
+        W = float(sol.drive_work[-1])  # the drive's work, J: force x the striker's displacement
+        print(f"drive work {W:.4e} J = {0.5 * float(sol.u[-1, 0] - sol.u[0, 0]):.4e} J; "
+              f"energy error {float(abs(sol.energy_error).max()):.1e}")
+        ```
     """
 
     label: str | None = eqx.field(static=True, kw_only=True, default=None)

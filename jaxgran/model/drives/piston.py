@@ -39,6 +39,19 @@ class Piston(AbstractDrive):
     Attributes:
         velocity: V, m/s, toward the wall.
         ramp: tau, s: the time the piston takes to reach V.
+
+    Example:
+        ```python
+        s = jg.presets.fig2()
+        head = jg.Striker(s.striker.mass, 0.0, s.striker.material)  # the piston's head, at rest at t = 0
+        piston = jg.Piston(velocity=0.05, ramp=2e-5)  # 5 cm/s after a 20 us ramp
+        setup = jg.Setup(head, s.segments, s.wall, gravity=s.gravity, magnetic_force=s.magnetic_force,
+                         interface=s.interface, drives=(piston,))
+        sol = jg.simulate(setup, 2e-4, fields=("u", "contact_force"))
+        x, v, a = piston.motion(2e-4)  # the prescribed head motion: m, m/s, m/s^2
+        assert np.isclose(float(sol.u[-1, 0] - sol.u[0, 0]), float(x), rtol=1e-9)
+        print(f"head at {float(x) * 1e6:.2f} um, pushing bead 1 with {float(sol.contact_force[-1, 0]):.2f} N")
+        ```
     """
 
     velocity: Float[Array, ""] = parameter("m/s", check_positive, "piston velocity toward the wall")
