@@ -1,4 +1,4 @@
-"""Worker for test_sweep.py: one of N processes of a jax.distributed sweep on
+"""Worker for tests/workflows/test_sweep.py: one of N processes of a jax.distributed sweep on
 loopback (CPU collectives through gloo). Usage: worker.py PORT N ID OUT."""
 
 import sys

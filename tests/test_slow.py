@@ -7,11 +7,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from notebook_runner import run_notebook
 
 import jaxgran as jg
 from jaxgran.model import materials, presets
 from jaxgran.paper.analysis import analyse_fig3
-from notebook_runner import run_notebook
 
 pytestmark = pytest.mark.slow
 ROOT = Path(__file__).parent.parent
@@ -71,7 +71,7 @@ def test_full_reproduction(tmp_path, fig3):
     assert r6["max_abs_energy_error"] < 1e-5
     assert r6["distance_beads"] == fig3["analysis"]["overtake_distance_beads"]
     assert r6["time_s"] == pytest.approx(fig3["analysis"]["overtake_time"], rel=1e-12)
-    # the fig1/fig2 runs are those of --fast (tests/test_reproduce.py checks them in
+    # the fig1/fig2 runs are those of --fast (tests/paper/test_reproduce.py checks them in
     # detail): no reflected compression pulse above the report's 10 % detection level
     # without preload, one smaller than the incident pulse with it
     assert rows[("4", "fig1")]["ours"]["ratio_4th_gauge"] is None

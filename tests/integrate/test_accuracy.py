@@ -1,0 +1,269 @@
+"""`jaxgran.integrate.accuracy`, accuracy=: the step from a pilot.
+
+Checked against independent things: Richardson's estimate against a closed-form
+error model; every lane of a sweep against a converged reference (the default
+step / 4, whose own error is ~1e-8), including lanes the pilot never ran; and
+what simulate, sensitivity, find_threshold, fit and optimise promise under
+accuracy= against their own results at a finer step (or, for the threshold, a
+tighter search at the default step)."""
+
+import numpy as np
+import pytest
+
+import jaxgran as jg
+from jaxgran.integrate.accuracy import (
+    Accuracy,
+    as_accuracy,
+    error_estimates,
+    pilot_lanes,
+    run_pilot,
+    step_ladder,
+)
+
+T = 6.2e-4  # covers the 400-600 us window of reflected_fraction
+
+
+def test_richardson_estimate_is_exact_for_a_pure_power_law():
+    # Q(h) = Q* + C h^p: the estimate of the finest value's error is its true error
+    p, C, Q = 4, 3e20, 0.25
+    hs = np.array([1e-6, 5e-7, 2.5e-7])
+    vals = [np.array([Q + C * h**p, Q - C * h**p]) for h in hs]
+    e, q = error_estimates(vals, [np.ones(2, bool)] * 3, order=p)
+    np.testing.assert_allclose(q, p, rtol=1e-9)
+    np.testing.assert_allclose(e[-1], C * hs[-1] ** p, rtol=1e-9)
+    # coarser steps: bounded above by the triangle inequality, never below the truth
+    assert np.all(e[:-1] >= C * hs[:-1, None] ** p * (1 - 1e-9))
+
+
+def test_an_order_above_the_solvers_is_clipped_and_a_failed_step_spoils_coarser_ones():
+    hs = [4e-7, 2e-7, 1e-7, 5e-8]
+    vals = [np.array([1 + (h / 1e-7) ** 8]) for h in hs]  # "order 8" from a 4th-order solver
+    ok = [np.array([False]), np.array([True]), np.array([True]), np.array([True])]
+    e, q = error_estimates(vals, ok, order=4)
+    assert q[0] == 4.0  # clipped to the solver's order: the safe side
+    assert np.isinf(e[0, 0]) and np.all(np.isfinite(e[1:, 0]))
+    # the clipped order overestimates the finest error (2^8 - 1 > 2^4 - 1)
+    assert e[-1, 0] > (hs[-1] / 1e-7) ** 8
+
+
+def test_run_pilot_takes_the_largest_step_that_meets_the_tolerance():
+    C = 1e24  # error C h^4 in units of the quantity
+    ladder = step_ladder(1e-6, 1e-6, 6)
+
+    def evaluate(hs):
+        return [({"q": np.array([0.5 + C * h**4])}, np.array([True])) for h in hs]
+
+    rep = run_pilot(evaluate, ladder, Accuracy(1e-3), 4, lanes=[0])
+    # true errors: 1e0, 6e-2, 3.9e-3, 2.4e-4, ...; safety 0.25 -> the first below 2.5e-4
+    true = C * np.asarray(rep.steps) ** 4
+    assert rep.dt == ladder[int(np.flatnonzero(true <= 2.5e-4)[0])]
+    assert rep.estimate["q"] <= 2.5e-4 + 1e-12
+    with pytest.raises(ValueError, match="accuracy 1e-30 was not reached"):
+        run_pilot(evaluate, ladder, Accuracy(1e-30), 4, lanes=[0])
+
+
+def test_a_step_between_two_rungs_is_taken_when_its_bound_meets_the_target():
+    """Error C h^4: the rung 1.25e-7 s (true 4.9e-5) meets 2.5e-4, the one above
+    (2.5e-7 s, 7.8e-4) does not; the step between, 1e-6 / 6 s (true 1.5e-4),
+    is run, and its bound |Q(h) - Q_j| + e_j holds and meets the target."""
+    from jaxgran.integrate.accuracy import between
+
+    C = 2e23
+    ladder = step_ladder(1e-6, 1e-6, 6)
+
+    def evaluate(hs):
+        return [({"q": np.array([0.5 + C * h**4])}, np.array([True])) for h in hs]
+
+    rungs = run_pilot(evaluate, ladder, Accuracy(1e-3), 4, lanes=[0])
+    assert rungs.dt == 1.25e-7
+    rep = run_pilot(evaluate, ladder, Accuracy(1e-3, refinements=1), 4, lanes=[0], refine=between(1e-6))
+    assert rep.dt == pytest.approx(1e-6 / 6, rel=1e-15) and rep.steps[-1] == rep.dt
+    true = C * rep.dt**4
+    assert true <= rep.estimate["q"] <= 2.5e-4
+    assert rep.solves == rungs.solves + 1
+    # when the bound misses, the rung stays
+    rep = run_pilot(evaluate, ladder, Accuracy(1e-3, safety=0.1, refinements=1), 4, lanes=[0],
+                    refine=between(1e-6))
+    assert rep.dt == 1.25e-7 and len(rep.steps) == len(rungs.steps) + 1
+
+
+def test_bisections_between_rungs_close_in_on_the_largest_step_that_meets_the_target():
+    """Error C h^4 with steps 1e-5 / n: the largest step whose bound meets
+    2.5e-4 lies between the rungs 1.25e-7 and 2.5e-7 s. Each bisection halves
+    the gap in log h; every estimate bounds the true error; the step taken is
+    the largest tried whose bound meets the target."""
+    from jaxgran.integrate.accuracy import between
+
+    C = 2e23
+    ladder = step_ladder(1e-5, 1e-6, 6)
+
+    def evaluate(hs):
+        return [({"q": np.array([0.5 + C * h**4])}, np.array([True])) for h in hs]
+
+    rungs = run_pilot(evaluate, ladder, Accuracy(1e-3), 4, lanes=[0])
+    last = rungs.dt
+    for k in (1, 2, 3):
+        rep = run_pilot(evaluate, ladder, Accuracy(1e-3, refinements=k), 4, lanes=[0], refine=between(1e-5))
+        tried = rep.steps[len(rungs.steps):]
+        assert len(tried) == k and all(rungs.dt < h < 2 * rungs.dt for h in tried)
+        errs = dict(rep.errors)["q"][len(rungs.steps):]
+        for h, e in zip(tried, errs):
+            assert C * h**4 <= e  # a bound, never below the truth
+        ok = [h for h, e in zip(tried, errs) if e <= 2.5e-4]
+        assert rep.dt == max([rungs.dt, *ok]) and rep.dt >= last
+        last = rep.dt
+        # the step taken is within 2^(1/2^k) of the smallest that failed (up to the rounding to 1e-5 / n)
+        failed = [h for h, e in zip(tried, errs) if e > 2.5e-4] + [2 * rungs.dt]
+        assert min(failed) / rep.dt <= 2 ** (1 / 2**k) * 1.1
+    with pytest.raises(ValueError, match="refinements"):
+        Accuracy(1e-3, refinements=-1)
+
+
+def test_pilot_lanes_hold_the_extremes_of_every_axis():
+    s = jg.model.params.stack(jg.presets.fig2(), {"magnetic_force": np.linspace(0, 5, 40),
+                                            "velocity": np.tile([0.6, 0.2, 0.4, 0.3], 10)})
+    idx = pilot_lanes(s, 9).tolist()
+    # F: smallest in lane 0, largest in lane 39; v: largest (0.6) first in lane 0, smallest (0.2) in lane 1
+    assert {0, 1, 39} <= set(idx) and len(idx) <= 9
+
+
+@pytest.mark.parametrize("bad", [0, -1e-4, float("nan"), float("inf"), "tight", True])
+def test_bad_accuracy_is_refused_naming_it(bad):
+    with pytest.raises(ValueError, match="accuracy"):
+        as_accuracy(bad)
+
+
+def test_accuracy_with_dt_or_an_adaptive_solver_is_refused_before_any_work():
+    s = jg.presets.fig2()
+    with pytest.raises(ValueError, match="dt= or accuracy="):
+        jg.sweep(s, {"magnetic_force": [1.0, 2.0]}, ["reflected_fraction"], T, dt=1e-7, accuracy=1e-4)
+    with pytest.raises(ValueError, match="dt= or accuracy="):
+        jg.simulate(s, T, dt=1e-7, accuracy=1e-4)
+    with pytest.raises(ValueError, match="adaptive solver .tsit5."):
+        jg.simulate(s, T, solver="tsit5", accuracy=1e-4)
+    with pytest.raises(ValueError, match="accuracy_of= names what accuracy= applies to"):
+        jg.simulate(s, T, accuracy_of=["reflected_fraction"])
+    with pytest.raises(ValueError, match="dt= or accuracy="):
+        jg.find_threshold(s, dt=1e-7, accuracy=1e-4, t_end=T)
+
+
+def _reference(setup, axes, obs, grid="product"):
+    return jg.sweep(setup, axes, obs, T, grid=grid, dt=jg.choose_dt(setup) / 4, progress_meter=jg.NoProgressMeter()).observables
+
+
+@pytest.mark.slow  # three compiles (reference, pilot, sweep): ~12 s on 2 cores
+def test_every_lane_of_a_sweep_meets_the_accuracy_asked():
+    s = jg.presets.fig2()
+    axes = {"magnetic_force": np.linspace(0, 5, 8), "velocity": [0.25, 0.6]}
+    obs = ["reflected_fraction", "transmitted_fraction"]
+    ref = _reference(s, axes, obs)
+    for a in (1e-3,):
+        res = jg.sweep(s, axes, obs, T, accuracy=a, progress_meter=jg.NoProgressMeter())
+        pilot = res.metadata["accuracy"]
+        assert pilot["dt"] == res.metadata["dt"] and pilot["tolerance"] == a
+        assert len(pilot["lanes"]) < res.result.size  # most lanes were never in the pilot
+        for k in obs:
+            err = np.abs(res.observables[k] - ref[k])
+            assert err.max() <= a, (a, k, err.max())
+        assert not res.failed.any()
+
+
+@pytest.mark.slow
+def test_simulate_meets_the_accuracy_on_the_final_fractions():
+    s = jg.presets.fig2()
+    sol = jg.simulate(s, T, accuracy=1e-4)
+    ref = jg.simulate(s, T, dt=jg.choose_dt(s) / 4)
+    assert sol.pilot is not None and sol.dt == sol.pilot.dt
+    for side in ("near", "transmitted"):
+        assert abs(float(sol.energy_fraction(side)[-1] - ref.energy_fraction(side)[-1])) <= 1e-4
+
+
+@pytest.mark.slow
+def test_every_lane_of_a_large_sweep_meets_the_accuracy_far_from_the_pilot():
+    s = jg.presets.fig2()
+    axes = {"magnetic_force": np.linspace(0, 5, 128), "velocity": [0.2, 0.33, 0.47, 0.6]}
+    obs = ["reflected_fraction", "transmitted_fraction", "reflected_fraction_500us", "peak_gauge_ptfe4"]
+    ref = _reference(s, axes, obs)
+    for a in (1e-3, 1e-4, 1e-5):
+        res = jg.sweep(s, axes, obs, T, accuracy=a, progress_meter=jg.NoProgressMeter())
+        for k in obs[:3]:
+            assert np.abs(res.observables[k] - ref[k]).max() <= a
+        # a force in N is held to the same absolute tolerance in N
+        assert np.abs(res.observables["peak_gauge_ptfe4"] - ref["peak_gauge_ptfe4"]).max() <= a
+    # an instantaneous share at t_end, saved every T / 10, so that steps up to 8x the default
+    # are open to the pilot: the steepest case (a lane at 1.40 N was off 3x the pilot's estimate at 5.2e-7 s)
+    at_end = jg.observe.observables.EnergyFraction("near", at=T)
+    F = {"magnetic_force": np.linspace(0, 5, 1024)}
+    ref = jg.sweep(s, F, [at_end], T, save_every=T / 10, dt=jg.choose_dt(s) / 4, progress_meter=jg.NoProgressMeter()).observables
+    for a in (1e-3, 1e-4):
+        res = jg.sweep(s, F, [at_end], T, save_every=T / 10, accuracy=a, progress_meter=jg.NoProgressMeter())
+        assert np.abs(res.observables[at_end.name] - ref[at_end.name]).max() <= a
+
+
+@pytest.mark.slow
+def test_sensitivity_accuracy_holds_for_the_derivative():
+    s = jg.presets.fig2()
+    F = np.linspace(0.2, 3.0, 8)
+    a = 1e-3
+    r = jg.sensitivity(s, "reflected_fraction", "magnetic_force", T, at={"magnetic_force": F}, accuracy=a)
+    ref = jg.sensitivity(s, "reflected_fraction", "magnetic_force", T, at={"magnetic_force": F}, dt=r.dt / 8)
+    assert r.pilot is not None and r.pilot.derivative
+    assert np.abs(r.value - ref.value).max() <= a
+    # the derivative times |F|: the change of R it predicts for a change of F by F
+    assert np.abs((r.gradient["magnetic_force"] - ref.gradient["magnetic_force"]) * F).max() <= a
+
+
+@pytest.mark.slow
+def test_threshold_with_accuracy_is_within_accuracy_over_the_slope():
+    s = jg.presets.fig2()
+    ref = jg.find_threshold(s, level=0.3, tol=1e-7, t_end=T)
+    for a in (1e-3, 1e-4):
+        th = jg.find_threshold(s, level=0.3, tol=1e-7, t_end=T, accuracy=a)
+        assert th.found and th.pilot.tolerance == a
+        assert abs(th.value - ref.value) <= a / abs(ref.derivative)
+
+
+@pytest.mark.slow
+def test_fit_accuracy_holds_for_the_model_at_the_data_points():
+    import pathlib
+    import sys
+
+    sys.path.insert(0, str(pathlib.Path(__file__).parent.parent / "workflows"))
+    from test_fit import SAVE_EVERY, T_END, measured
+
+    setup = jg.presets.fig2()
+    truth = jg.simulate(setup, T_END, save_every=0.125e-6, fields=("gauge",), dt=0.1 * jg.choose_dt(setup))
+    data = measured(truth, 2e-6, 1)
+    start = {"ptfe.E": 1.3 * 1.46e9, "velocity": 1.3 * 0.44}
+    a = 0.02  # N: below the 0.05 N noise
+    res = jg.fit(setup, data, start, save_every=SAVE_EVERY, t0=20e-6, accuracy=a)
+    assert res.pilot is not None and res.pilot.dt == res.dt and res.converged
+    # the fitted model at the chosen step against the same model at dt / 8, at every data point
+    fine = jg.simulate(res.setup, res.t_end, save_every=SAVE_EVERY, fields=("gauge",), dt=res.dt / 8)
+    coarse = jg.simulate(res.setup, res.t_end, save_every=SAVE_EVERY, fields=("gauge",), dt=res.dt)
+    for g, tr in res.traces.items():
+        b = jg.io.traces.gauge_body(setup, g)
+        t = np.asarray(tr["t"]) - res.t0
+        m1 = np.interp(t, np.asarray(coarse.ts), np.asarray(coarse.gauge_at(b)))
+        m2 = np.interp(t, np.asarray(fine.ts), np.asarray(fine.gauge_at(b)))
+        assert np.abs(m1 - m2).max() <= a
+    for n, v in {"ptfe.E": 1.46e9, "velocity": 0.44}.items():
+        assert abs(res.estimates[n] - v) <= 3 * res.stderr[n]
+
+
+@pytest.mark.slow
+def test_optimise_accuracy_holds_for_the_objective_at_the_result():
+    from jaxgran.observe.objectives import Target
+
+    s = jg.presets.fig2()
+    obj = Target(jg.observe.observables.REGISTRY["reflected_fraction"], 0.3)
+    a = 1e-4
+    res = jg.optimise(s, obj, "magnetic_force", {"magnetic_force": (0.0, 3.0)}, steps=5, accuracy=a, progress_meter=jg.NoProgressMeter(),
+                      t_end=T)
+    assert res.pilot is not None and res.pilot.dt == res.dt and res.pilot.derivative
+    # the objective at the best point: at the chosen step against dt / 8
+    o = jg.observe.observables.REGISTRY["reflected_fraction"]
+    r1 = jg.sweep(res.setup, {"velocity": [0.44]}, [o], T, dt=res.dt, progress_meter=jg.NoProgressMeter()).observables[o.name][0]
+    r2 = jg.sweep(res.setup, {"velocity": [0.44]}, [o], T, dt=res.dt / 8, progress_meter=jg.NoProgressMeter()).observables[o.name][0]
+    assert abs((r1 - 0.3) ** 2 - (r2 - 0.3) ** 2) <= a
+    assert abs(res.objective - (r1 - 0.3) ** 2) <= 1e-12

@@ -1,0 +1,136 @@
+"""`jaxgran.optimise` (`jaxgran.workflows.optimise`), the design driver's
+guarantees: the objective improves within the bounds and a fixed total mass,
+the reported best is what its set-up gives, failed evaluations are recorded and
+their steps rejected, max_solves stops the run, bad arguments are refused
+before any solve, and a large optimisation prints its estimate first."""
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxgran as jg
+from jaxgran.model import presets
+from jaxgran.observe.objectives import Objective
+from jaxgran.workflows.optimise import TotalMass, design_problem, optimise
+
+M = presets.STEEL_BEAD_MASS
+
+
+def small_protector():
+    return presets.protector(n_chain=3, n_protector=4)
+
+
+PROTECTOR_BOUNDS = {"protector.mass": (0.2 * M, 3 * M), "protector.E": (1e9, 2e11)}
+
+
+@pytest.mark.slow
+def test_protector_improves_within_bounds_at_a_fixed_total_mass():
+    s = small_protector()
+    total = 4 * M
+    r = optimise(s, "peak_wall_force", list(PROTECTOR_BOUNDS), PROTECTOR_BOUNDS, constraints=[TotalMass("protector")],
+                 t_end=2.5e-4, steps=12, starts=2, progress_meter=jg.NoProgressMeter())
+    assert r.mode == "reverse"  # 8 scalar parameters
+    assert r.objective < r.initial
+    assert r.history["objective"].shape == (12, 2)
+    assert r.n_solves == 24 and r.n_evaluations == 24
+    for name, (lo, hi) in PROTECTOR_BOUNDS.items():
+        hist = r.history["params"][name]
+        assert np.all(hist >= lo) and np.all(hist <= hi)
+    assert np.max(np.abs(r.history["params"]["protector.mass"].sum(axis=-1) - total)) <= 1e-12 * total
+    # the reported best is what the set-up it returns gives
+    pb = design_problem(r.setup, "peak_wall_force", ["velocity"], {"velocity": (0.1, 1.0)}, t_end=2.5e-4, dt=r.dt)
+    assert abs(pb.values(pb.z0)[0][0] - r.objective) < 1e-9 * r.objective
+
+
+class _NaNBeyond(Objective):
+    """(F - 4)^2, but NaN (a failed evaluation) for F > 3: the optimiser is
+    pulled into the failing region and must back off without being poisoned."""
+
+    name = "nan_beyond_3"
+    unit = "N^2"
+    fields = ("segment_energy",)
+
+    def __call__(self, sols):
+        F = sols[0].setup.magnetic_force
+        return jnp.where(F > 3.0, jnp.nan, (F - 4.0) ** 2)
+
+
+def test_a_failed_evaluation_is_recorded_and_its_step_rejected():
+    s = presets.fig2()
+    r = optimise(s, _NaNBeyond(), ["magnetic_force"], {"magnetic_force": (0.0, 5.0)}, t_end=2e-5, steps=25,
+                 progress_meter=jg.NoProgressMeter(), optimiser=__import__("optax").sgd(0.5))
+    acc = r.history["accepted"][:, 0]
+    assert not acc.all()  # it stepped into F > 3 ...
+    assert np.all(np.isnan(r.history["objective"][~acc, 0]))  # ... recorded as failed
+    assert np.all(r.history["params"]["magnetic_force"][~acc, 0] > 3.0)
+    assert np.isfinite(r.objective) and r.params["magnetic_force"] <= 3.0
+    assert r.objective == np.nanmin(r.history["objective"])
+
+
+@pytest.mark.slow
+def test_every_solve_failing_is_an_error_not_a_nan():
+    s = presets.fig2()
+    with pytest.raises(RuntimeError, match="no evaluation succeeded"):
+        optimise(s, "reflected_fraction", ["magnetic_force"], {"magnetic_force": (0.0, 5.0)}, steps=3,
+                 progress_meter=jg.NoProgressMeter(), energy_tol=1e-14)
+
+
+@pytest.mark.slow
+def test_max_solves_stops_the_run():
+    s = small_protector()
+    r = optimise(s, "peak_wall_force", ["velocity"], {"velocity": (0.1, 1.0)}, t_end=2e-4, steps=50, starts=2,
+                 max_solves=7, progress_meter=jg.NoProgressMeter())
+    assert r.n_solves == 6 and r.stopped.startswith("max_solves")
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"bounds": {}}, "bounds missing"),
+    ({"bounds": {"magnetic_force": (3.0, 1.0)}}, "lo < hi"),
+    ({"bounds": {"magnetic_force": (3.0, 5.0)}}, "outside bounds"),
+    ({"bounds": {"magnetic_force": (0.0, 5.0), "gravity": (0, 10)}}, "not among the optimised"),
+    ({"bounds": {"magnetic_force": (0.0, float("inf"))}}, "finite"),
+    ({"t_end": 3e-4}, "reads the run up to"),
+    ({"objective": "no_such"}, "unknown objective"),
+    ({"params": ["ptfe.density"]}, "has no effect"),
+    ({"constraints": [TotalMass("ptfe")]}, "needs the whole array"),
+    ({"steps": 0}, "steps must be"),
+    ({"starts": 2, "max_solves": 1}, "fewer than one evaluation"),
+    ({"scales": {"magnetic_force": "cubic"}}, "'linear' or 'log'"),
+    ({"steps": 10**9}, r"steps = 1,000,000,000 with starts = 1 would keep 40 GB of history"),
+])
+def test_bad_arguments_are_refused_before_any_solve(kwargs, match):
+    args = {"objective": "reflected_fraction", "params": ["magnetic_force"],
+            "bounds": {"magnetic_force": (0.0, 5.0)}} | kwargs
+    with pytest.raises((ValueError, TypeError), match=match):
+        optimise(presets.fig2(), args.pop("objective"), args.pop("params"), args.pop("bounds"), progress_meter=jg.NoProgressMeter(),
+                 **args)
+
+
+def test_a_large_optimisation_prints_its_estimate_first(capsys):
+    """steps x starts solves, each with a forward-mode gradient (~2 solves for
+    one parameter), at ~10^4 steps x 43 bodies per solve: the note comes
+    before any solve and names each factor."""
+    from jaxgran.workflows.optimise import _check_size
+
+    pb = design_problem(presets.fig2(), "reflected_fraction", ["magnetic_force"], {"magnetic_force": (0.0, 5.0)})
+    _check_size(pb, 3, 1, None)
+    assert capsys.readouterr().err == ""
+    _check_size(pb, 100_000, 4, None)
+    err = capsys.readouterr().err
+    assert "large optimisation: estimate: up to 400,000 solves" in err
+    assert "100,000 steps x 4 starts x 1 simulation(s), forward mode, ~2x" in err
+    _check_size(pb, 100_000, 4, 8)  # max_solves caps the steps: 2 per start
+    assert capsys.readouterr().err == ""
+
+
+def test_total_mass_out_of_reach_of_the_bounds_is_refused():
+    with pytest.raises(ValueError, match="strictly between"):
+        design_problem(small_protector(), "peak_wall_force", ["protector.mass"], {"protector.mass": (0.5 * M, 2 * M)},
+                constraints=[TotalMass("protector", 10 * M)], t_end=2e-4)
+
+
+def test_wall_objective_without_a_wall_is_refused():
+    s = presets.protector(3, 3)
+    free = jg.Setup(s.striker, s.segments, None, interface=1)
+    with pytest.raises(ValueError, match="no wall"):
+        design_problem(free, "peak_wall_force", ["velocity"], {"velocity": (0.1, 1.0)}, t_end=2e-4)
