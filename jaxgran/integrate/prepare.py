@@ -34,7 +34,8 @@ from .accuracy import PilotReport
 from .options import RunOptions
 from .solution import FIELDS
 from .solve import SolveConfig, has_damping, make_config
-from .stepping import choose_dt, choose_dt_batch, derivative_step_fraction
+from .solvers import FIXED_STEP
+from .stepping import check_dissipation_step, choose_dt, choose_dt_batch, derivative_step_fraction
 
 __all__ = ["Prepared", "default_step", "fields_read", "prepare"]
 
@@ -124,6 +125,9 @@ def prepare(
         dt = report.dt
     if dt is None:
         dt = default_step(lanes, opts.solver, derivatives)
+    elif damped and opts.solver in FIXED_STEP:
+        for s in lanes:  # make_config checks the first lane; a sweep's other lanes are checked here
+            check_dissipation_step(s, dt, stacked=_is_stacked(s))
     cfg = make_config(first, options=opts.replace(accuracy=None), fields=fields, adjoint=adjoint, damped=damped,
                       in_loop=in_loop, default_dt=dt)
     return Prepared(opts.replace(dt=cfg.dt, accuracy=None), cfg.fields, damped, cfg.dt, report, cfg)

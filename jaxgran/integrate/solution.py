@@ -16,7 +16,7 @@ from jaxtyping import Array
 
 from ..model import energy
 from .._checks import is_concrete
-from ..model.chain import Setup
+from ..model.chain import Setup, has_damping
 from ..model.dynamics import ChainState
 
 
@@ -168,10 +168,12 @@ def _zero_or(x, ctx):
 _FIELDS = (
     Field("u", "m", lambda s: s.n_bodies, lambda d, s, c: s.u, "displacement of each body"),
     Field("v", "m/s", lambda s: s.n_bodies, lambda d, s, c: s.v, "velocity of each body"),
-    Field("contact_force", "N", lambda s: s.n_contacts, lambda d, s, c: d.contact_force(s.u),
-          "elastic force of each contact, compression positive"),
-    Field("gauge", "N", lambda s: s.n_beads, lambda d, s, c: d.gauge(s.u),
-          "gauge reading of each bead (mean of its two contact forces); read with Solution.gauge_at"),
+    Field("contact_force", "N", lambda s: s.n_contacts, lambda d, s, c: d.contact_force(s.u, s.v),
+          "total force of each contact (elastic plus dissipative, clipped unless allow_pull), compression positive"),
+    Field("elastic_force", "N", lambda s: s.n_contacts, lambda d, s, c: d.elastic_force(s.u),
+          "elastic part F_e(delta) of each contact force (saved by default in damped runs)"),
+    Field("gauge", "N", lambda s: s.n_beads, lambda d, s, c: d.gauge(s.u, s.v),
+          "gauge reading of each bead (mean of its two total contact forces); read with Solution.gauge_at"),
     Field("ke", "J", lambda s: s.n_bodies, lambda d, s, c: d.kinetic_energy(s.v),
           "kinetic energy of each body"),
     Field("contact_energy", "J", lambda s: s.n_contacts, lambda d, s, c: d.contact_excess_energy(s.u),
@@ -191,16 +193,20 @@ FIELDS = tuple(FIELD_REGISTRY)
 FIELD_UNITS = {"t": "s"} | {f.name: f.unit for f in _FIELDS}
 
 
-#: Fields saved by default only where they can be non-zero: the drives' work in driven runs.
+#: Fields saved by default only where they differ from others or from zero:
+#: the drives' work in driven runs, the elastic part of the contact forces in damped ones.
 _DRIVEN_ONLY = ("drive_work",)
+_DAMPED_ONLY = ("elastic_force",)
 
 
 def check_fields(fields, setup=None) -> tuple[str, ...]:
     """Validate field names (in registry order, duplicates dropped). None:
-    every field that applies to `setup` (`drive_work` only with drives)."""
+    every field that applies to `setup` (`drive_work` only with drives,
+    `elastic_force` only with damping)."""
     if fields is None:
         driven = setup is not None and bool(setup.drives)
-        return tuple(f for f in FIELDS if driven or f not in _DRIVEN_ONLY)
+        damped = setup is not None and has_damping(setup)
+        return tuple(f for f in FIELDS if (driven or f not in _DRIVEN_ONLY) and (damped or f not in _DAMPED_ONLY))
     fields = (fields,) if isinstance(fields, str) else tuple(fields)
     unknown = [f for f in fields if f not in FIELD_REGISTRY]
     if unknown or not fields:

@@ -22,10 +22,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._checks import is_concrete
-from ..model._fields import param_specs
 from .accuracy import choose_step, pilot_lanes, pilot_solver
 from .adjoint import with_discrete_adjoint
-from ..model.chain import Setup
+from ..model.chain import Setup, has_damping
 from ..model.dynamics import ChainDynamics, ChainState
 from ..model.energy import energy_groups, group_matrix
 from .estimate import check_limits
@@ -46,7 +45,7 @@ from .solution import (
     save_fields,
 )
 from .solvers import DEFAULT_SOLVER, FIXED_STEP, Folding, adaptive_solver
-from .stepping import choose_dt, choose_dt_batch, lane_frequencies
+from .stepping import check_dissipation_step, choose_dt, choose_dt_batch, lane_frequencies
 
 # ---- configuration (static) ------------------------------------------------------
 
@@ -95,14 +94,6 @@ class SolveConfig:
     def dt(self) -> float:
         """The fixed step actually taken, s (for adaptive solvers, the initial step)."""
         return self.save_every / self.substeps if self.solver in FIXED_STEP else float(self.dt0)
-
-
-def has_damping(setup: Setup) -> bool:
-    """False only when every parameter of the dissipative force is concrete
-    and zero in every lane (then the compiled force can leave it out)."""
-    diss = setup.dissipation
-    values = [getattr(diss, name) for name in param_specs(diss)]
-    return not all(is_concrete(x) and not np.any(np.asarray(x) != 0) for x in values)
 
 
 def make_config(
@@ -160,6 +151,8 @@ def make_config(
                                     "a save interval (the step is rounded down to divide it); lower dt or raise "
                                     "save_every")
         substeps = max(1, int(math.ceil(save_every / h - 1e-9)))
+        if dt is not None and damped:
+            check_dissipation_step(setup, save_every / substeps, stacked=False)
         # diffrax's steps are save intervals here; max_steps bounds the fixed steps (check_limits)
         cfg = SolveConfig(
             t_end, save_every, fields, solver, substeps, opts.rtol, opts.atol, None, n_saves + 1, adjoint,

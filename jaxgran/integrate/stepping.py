@@ -6,6 +6,16 @@ omega_c = sqrt(k_c (1/m_c + 1/m_{c+1})) (the wall contact: sqrt(k/m_N)). The
 default step of a splitting is `step_factor / max(omega_c)`; its class states
 the factor and how it was chosen (`jaxgran.integrate.solvers`). See docs/physics.md,
 "Time integration".
+
+Dissipation has its own limit. The splittings integrate the dissipative forces
+in two half-step sub-steps by the explicit midpoint rule, stable while
+(h / 2) lambda <= 2 for the largest decay rate lambda of the velocities under
+those forces. Linearised at the same peak overlaps, a contact with viscosity
+gamma_c = dF_d/d(rate) damps body i at a rate bounded (Gershgorin) by
+lambda_i = 2 sum_(c at i) gamma_c / m_i (`dissipation_rates`), so the step is
+stable below 4 / max(lambda_i) (`dissipation_step_limit`). A damped set-up's
+default step is at most `DAMPED_STEP_FRACTION` of that limit; a step given
+above the limit is refused (`check_dissipation_step`).
 """
 
 from __future__ import annotations
@@ -16,8 +26,9 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
-from .._checks import is_concrete
-from ..model.chain import Setup
+from .._checks import OptionError, is_concrete
+from ..model.chain import Setup, has_damping
+from ..model._fields import param_specs
 from ..model.dynamics import ChainDynamics
 from .solvers import DEFAULT_SOLVER, FIXED_STEP, VelocityVerlet, solver_name
 
@@ -90,7 +101,7 @@ def choose_dt(setup: Setup, factor: float | None = None, *, solver=None) -> floa
     omega = float(jnp.max(contact_frequencies(setup)))
     if not math.isfinite(omega) or omega <= 0:
         raise ValueError("cannot choose a step: the chain has no loaded or impacted contact; pass dt=")
-    return factor / omega
+    return _damped_cap(factor / omega, setup, lambda s: float(dissipation_step_limit(s)))
 
 
 @eqx.filter_jit
@@ -107,4 +118,73 @@ def choose_dt_batch(stacked: Setup, factor: float | None = None, *, solver=DEFAU
     """One step for all lanes: `factor / omega_max` over the batch, s
     (`factor` defaults to the solver's step factor, as in `choose_dt`)."""
     factor = step_factor(solver) if factor is None else factor
-    return factor / float(_max_frequency(stacked))
+    return _damped_cap(factor / float(_max_frequency(stacked)), stacked, lambda s: float(jnp.min(lane_step_limits(s))))
+
+
+# ---- the dissipation sub-steps ------------------------------------------------------
+
+#: The default step of a damped set-up is at most this fraction of the dissipation
+#: sub-steps' stability limit (`dissipation_step_limit`): (h / 2) lambda <= 1/2, where
+#: the midpoint rule's amplification 1 - z + z^2 / 2 is within 1.3 % of exp(-z).
+DAMPED_STEP_FRACTION = 0.25
+
+
+def dissipation_rates(setup: Setup, force=None):
+    """Upper bound of the rate at which the dissipative forces damp each
+    body's velocity, 1/s: lambda_i = 2 sum_(c at i) gamma_c / m_i (Gershgorin's
+    bound on the linearised sub-step), gamma_c = dF_d/d(rate) of contact c at
+    the overlap its law gives at `force` (default: the peak estimate plus the
+    contact's static force, as `contact_frequencies`). The dissipation laws are
+    linear in the rate (a Rayleigh function quadratic in it), so gamma_c is
+    F_d(delta_c, rate = 1 m/s). Traceable."""
+    dyn = ChainDynamics.from_setup(setup)
+    F = peak_force_estimate(setup, dyn) + dyn.F0 if force is None else force
+    delta = dyn.law.static_overlap(F)
+    gamma = dyn.dissipation.force(delta, jnp.ones_like(delta))
+    n = dyn.inv_mass.shape[0]
+    on_lower = jnp.concatenate([jnp.zeros(1), gamma[: n - 1]])  # contact c - 1 ends at body c
+    on_upper = gamma[:n] if dyn.has_wall else jnp.concatenate([gamma, jnp.zeros(1)])
+    return 2.0 * (on_lower + on_upper) * dyn.inv_mass
+
+
+def dissipation_step_limit(setup: Setup):
+    """The largest step at which the dissipation sub-steps are stable by
+    `dissipation_rates`' bound, 4 / max(lambda_i), s (inf without damping). Traceable."""
+    lam = jnp.max(dissipation_rates(setup))
+    return jnp.where(lam > 0, 4.0 / jnp.where(lam > 0, lam, 1.0), jnp.inf)
+
+
+@eqx.filter_jit
+def lane_step_limits(stacked):
+    """`dissipation_step_limit` of each lane, s."""
+    return jax.vmap(dissipation_step_limit)(stacked)
+
+
+def _damped_cap(h: float, setup: Setup, limit) -> float:
+    # undamped set-ups keep the elastic step bit for bit: the limit is not even computed
+    if not has_damping(setup):
+        return h
+    return min(h, DAMPED_STEP_FRACTION * limit(setup))
+
+
+def check_dissipation_step(setup: Setup, dt: float, stacked: bool = False) -> None:
+    """Refuse a fixed step `dt` above the dissipation sub-steps' stability
+    limit (`dissipation_step_limit`, the smallest over the lanes of a stacked
+    set-up), naming the coefficient, the largest stable step and the largest
+    coefficient stable at `dt` (the limit is inversely proportional to it)."""
+    if not has_damping(setup) or not all(is_concrete(x) for x in jax.tree_util.tree_leaves(setup)):
+        return  # inside a trace the caller's step stands (the values are not known here)
+    limits = lane_step_limits(setup) if stacked else dissipation_step_limit(setup)[None]
+    limit = float(jnp.min(limits))
+    if dt <= limit * (1 + 1e-9):
+        return
+    diss = setup.dissipation
+    names = list(param_specs(diss))
+    law = type(diss).__name__
+    coef = ", ".join(f"{n} up to {float(jnp.max(jnp.asarray(getattr(diss, n)))):.4g}" for n in names)
+    stable = ", ".join(f"{n} <= {float(jnp.max(jnp.asarray(getattr(diss, n)))) * limit / dt:.4g}" for n in names)
+    raise OptionError(
+        "dt", f"dt = {dt:.4g} s is above the stability limit {limit:.4g} s of the {law} dissipation sub-steps "
+        f"({coef}; docs/physics.md, \"Dissipation and the step\"): lower dt to at most {limit:.4g} s, leave dt to "
+        f"the default (which stays below it), or lower the coefficient to {stable} at this dt"
+    )

@@ -603,6 +603,14 @@ def contact_law(setup: Setup) -> AbstractContact:
     return setup.contact.bind(contact_pairs(setup))
 
 
+def has_damping(setup: Setup) -> bool:
+    """False only when every parameter of the dissipative force is concrete
+    and zero in every lane (then the compiled force can leave it out)."""
+    diss = setup.dissipation
+    values = [getattr(diss, name) for name in param_specs(diss)]
+    return not all(is_concrete(x) and not np.any(np.asarray(x) != 0) for x in values)
+
+
 def contact_prefactors(setup: Setup):
     """Hertz prefactors A_c of contacts 0..n_contacts-1, N/m^(3/2) (Hertz chains only)."""
     law = contact_law(setup)

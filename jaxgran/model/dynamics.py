@@ -149,9 +149,21 @@ class ChainDynamics(eqx.Module):
         """V(u) = sum_c U(delta_c) - sum_i f_i u_i, J."""
         return jnp.sum(self.contact_potential(u)) - jnp.dot(self.f_ext, u)
 
-    def contact_force(self, u):
-        """Elastic force of each contact, N, compression positive."""
+    def elastic_force(self, u):
+        """Elastic force F_e(delta) of each contact, N, compression positive."""
         return self.law.force(self.overlaps(u))
+
+    def contact_force(self, u, v):
+        """Total force of each contact, N, compression positive: the elastic
+        force plus the dissipative force as applied (clipped so that the total
+        is >= 0 unless the law has `allow_pull`), what a force sensor in the
+        contact reads (docs/physics.md, "No pulling: the clipped total force").
+        Without damping compiled in (`damped` False) the elastic force alone."""
+        d = self.overlaps(u)
+        q = self.law.force(d)
+        if self.damped:
+            q = q + self.dissipation.contact_force(d, self.overlap_rates(v), q)
+        return q
 
     def conservative_force(self, u):
         """-dV/du, N (autodiff of the potential)."""
@@ -186,11 +198,7 @@ class ChainDynamics(eqx.Module):
         once. This is the analytic -dV/du + dissipation (tests check it against
         `conservative_force`); the hot loop uses it because it costs one pass
         over the contacts. Drives are not in it (`acceleration`)."""
-        d = self.overlaps(u)
-        q = self.law.force(d)
-        if self.damped:
-            q = q + self.dissipation.contact_force(d, self.overlap_rates(v), q)
-        return self.f_ext + self._contacts_to_bodies(q)
+        return self.f_ext + self._contacts_to_bodies(self.contact_force(u, v))
 
     def forces(self, u, v):
         """(total force, dissipative force) on each body, N, from one pass over
@@ -281,10 +289,11 @@ class ChainDynamics(eqx.Module):
         relative to the start (`jaxgran.model.energy.body_excess_energy`), J."""
         return energy.body_excess_energy(self.mass, v, u, self.f_ext[0], self.u0[0])
 
-    def gauge(self, u):
-        """Reading of a gauge inside each bead: the mean of its two contact
-        forces, (F_{i-1,i} + F_{i,i+1}) / 2, N (docs/physics.md, "Gauges")."""
-        F = self.contact_force(u)
+    def gauge(self, u, v):
+        """Reading of a gauge inside each bead: the mean of its two total
+        contact forces (`contact_force`), (F_{i-1,i} + F_{i,i+1}) / 2, N
+        (docs/physics.md, "Gauges")."""
+        F = self.contact_force(u, v)
         n = self.mass.shape[0] - 1
         below = F[1 : n + 1] if self.has_wall else jnp.concatenate([F[1:n], jnp.zeros(1)])
         return 0.5 * (F[:n] + below)
