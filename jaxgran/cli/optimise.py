@@ -88,7 +88,7 @@ def add_parser(sub) -> None:
     s.add_argument("--fix-total", dest="fix_total", action="append",
                    help="SEGMENT.mass[=KG]: keep the segment's total mass (default: as in the set-up)")
     s.add_argument("--starts", type=int, default=1, help="starting points, run as one vmapped batch")
-    s.add_argument("--steps", type=int, default=100, help="gradient steps per start (default 100)")
+    s.add_argument("--steps", type=int, help="gradient steps per start (default: as many as --max-solves holds, else 100)")
     s.add_argument("--max-solves", dest="max_solves", type=int, help="stop before exceeding this many solves")
     s.add_argument("--seed", type=int, default=0, help="seed of the starting points after the first")
     s.add_argument("--out", required=True, help="result .json (objective, initial, params, n_solves, history)")

@@ -37,7 +37,7 @@ from ..integrate.stepping import choose_dt_batch
 from ..integrate.estimate import LARGE_SECONDS, MEMORY_LIMIT, check_lanes, estimate, format_bytes, format_seconds
 from ..integrate.progress import as_meter, metering
 from ..model.chain import Setup
-from ..observe.objectives import Objective
+from ..observe.objectives import Objective, Target
 from ..model.params import as_names, check_distinct, set_params, stack, validate
 from ..model.params import get as get_param
 from ..integrate.solution import flag_nonfinite, is_successful, result_code
@@ -58,6 +58,9 @@ FORWARD_MAX_PARAMS = 3
 #: argument: 0.1 moves x by at most 2.5 % of its range per step), decayed by a
 #: cosine schedule to 1 % of it over the steps.
 LEARNING_RATE = 0.1
+
+#: Gradient steps per start when neither `steps` nor `max_solves` is given.
+DEFAULT_STEPS = 100
 
 
 @dataclasses.dataclass(frozen=True)
@@ -389,6 +392,12 @@ def _reparam(setup, names, resolved, bounds, constraints, scales=None):
         eps = 1e-6 * (hi - lo)  # a value on a bound maps to z = -inf/+inf: start just inside
         x = np.clip(x, lo + eps, hi - eps)
         total = None
+        if p.name in totals and x.size <= 1:
+            seg = p.base.split(".")[0]
+            raise ValueError(
+                f"TotalMass({seg!r}): {name} is one value shared by the segment's beads, so a fixed total fixes it "
+                f"and nothing can move; give {seg!r} one mass per bead (an array of its {_count(setup, seg)} beads' "
+                "masses in the Segment, or in the scenario file) to design them under a fixed total")
         if p.name in totals:
             total = float(np.sum(x)) if totals[p.name] is None else float(totals[p.name])
             if not (np.sum(lo) < total < np.sum(hi)):
@@ -405,6 +414,10 @@ def _reparam(setup, names, resolved, bounds, constraints, scales=None):
         tots.append(total)
         start[name] = x
     return Reparam(tuple(names), tuple(shapes), tuple(kinds), tuple(tots), tuple(los), tuple(his)), start, bounds_of
+
+
+def _count(setup, segment: str) -> int:
+    return next(s.count for s in setup.segments if s.name == segment)
 
 
 def _starting_points(reparam: Reparam, start: dict, starts: int, seed: int) -> np.ndarray:
@@ -474,6 +487,10 @@ def design_problem(
     opts = RunOptions.of(options, **run, **({} if t_end is None else {"t_end": t_end}))
     opts = opts.with_defaults(save_every=1e-6)
     objective = obj_mod.resolve(objective)
+    if maximise and isinstance(objective, Target):
+        raise ValueError(f"objective {objective.name!r} is a Target, minimised as its squared distance to the "
+                         "target: maximise=True would maximise that distance; drop maximise (or --maximise), or "
+                         "maximise the objective itself without a target")
     names = as_names(params)
     resolved = check_distinct(setup, names)
     check_count("starts", starts)
@@ -504,7 +521,7 @@ def optimise(
     bounds: dict,
     *,
     optimiser: optax.GradientTransformation | None = None,
-    steps: int = 100,
+    steps: int | None = None,
     starts: int = 1,
     constraints=(),
     t_end: float | None = None,
@@ -534,12 +551,15 @@ def optimise(
         optimiser: an optax `GradientTransformation` acting on the
             reparametrised variables (default `default_optimiser(steps)`:
             Adam, learning rate 0.1 with a cosine decay to 1 %).
-        steps: gradient evaluations per start at most.
+        steps: gradient evaluations per start at most (default: as many as
+            `max_solves` holds, else `DEFAULT_STEPS`, 100).
         starts: K starting points, run as one vmapped batch.
         constraints: `TotalMass(segment, value)` objects, kept exactly.
         t_end: end time of every simulation, s (default: the objective's
             window end plus two saves, or 1 ms when it reads the whole run).
-        max_solves: stop before the simulations run would exceed it.
+        max_solves: the budget of simulations: without `steps` the run takes
+            as many steps as it holds and spends it; with `steps`, it stops
+            before the simulations run would exceed it.
         seed: seeds the starting points 1..K-1.
         progress_meter: a `jaxgran.integrate.progress` meter in steps, with the
             best objective (default: a bar on a terminal or in a notebook).
@@ -580,16 +600,20 @@ def optimise(
         assert res.objective <= res.initial
         ```
     """
-    check_count("steps", steps)
+    if steps is not None:
+        check_count("steps", steps)
     if max_solves is not None:
         check_count("max_solves", max_solves)
     if optimiser is not None and not isinstance(optimiser, optax.GradientTransformation):
         raise ValueError(f"optimiser must be an optax GradientTransformation, got {optimiser!r}")
     problem = design_problem(setup, objective, params, bounds, starts=starts, constraints=constraints, t_end=t_end,
                              seed=seed, maximise=maximise, mode=mode, scales=scales, options=options, **run)
-    if max_solves is not None and max_solves < starts * problem.n_sims:
-        raise ValueError(f"max_solves = {max_solves} is fewer than one evaluation of every start "
-                         f"({starts} starts x {problem.n_sims} simulation(s))")
+    per_step = starts * problem.n_sims
+    if max_solves is not None and max_solves < per_step:
+        raise ValueError(f"max_solves = {max_solves} is fewer than one step of the optimiser, one evaluation of every "
+                         f"start ({starts} starts x {problem.n_sims} simulation(s) = {per_step} solves)")
+    if steps is None:  # a budget alone is spent: as many steps as it holds
+        steps = DEFAULT_STEPS if max_solves is None else max_solves // per_step
     _check_size(problem, int(steps), starts, max_solves)
     opt = default_optimiser(steps) if optimiser is None else optimiser
     return _run(problem, opt, int(steps), max_solves, as_meter(progress_meter))
@@ -638,7 +662,7 @@ def _run(problem: DesignProblem, opt, steps, max_solves, meter):
     hist = {"objective": [], "grad_norm": [], "accepted": [], "result": []}
     hist_params = {n: [] for n in reparam.names}
     n_solves = n_evals = 0
-    stopped = f"steps: ran the {steps} steps asked"
+    stopped = None
     update = jax.vmap(opt.update)
     with metering(meter, steps, f"optimise {objective.name}", "step") as progress:
         for step in range(steps):
@@ -683,6 +707,11 @@ def _run(problem: DesignProblem, opt, steps, max_solves, meter):
             if not alive.any():
                 stopped = "failed: every start failed at its last good point (see history['result'])"
                 break
+    if stopped is None:
+        stopped = f"steps: ran the {steps} steps asked"
+        if max_solves is not None and n_solves + K * n_sims > max_solves:
+            stopped = (f"max_solves: spent {n_solves} of max_solves = {max_solves} solves in {steps} steps "
+                       f"(another step takes {K * n_sims})")
     if not np.isfinite(best_f).any():
         raise RuntimeError(f"optimise: no evaluation succeeded ({stopped}); result codes "
                            f"{sorted(set(np.concatenate(hist['result']).tolist()))} (see jaxgran.Result)")
