@@ -170,6 +170,45 @@ def write_or_recover(write, out, kept: str = "") -> None:
         raise SystemExit(f"error: cannot write {out} ({getattr(e, 'strerror', None) or e}); {saved}{kept}") from None
 
 
+def failed_path(out) -> str:
+    """Where a failed run is kept for diagnosis: NAME.failed.EXT beside `out`."""
+    import os
+
+    stem, ext = os.path.splitext(str(out))
+    return f"{stem}.failed{ext}"
+
+
+def step_hint(setup, opts, source: dict) -> str:
+    """For a run that failed at a step the user chose: which flag or [run]
+    entry gave it, and the step `choose_dt` would take; else ''."""
+    from ..integrate.stepping import choose_dt
+
+    where = source.get("dt")
+    if opts.dt is None or where in (None, "the default"):
+        return ""
+    try:
+        default = choose_dt(setup, solver=opts.solver)
+    except ValueError:
+        return ""
+    return (f"; the step came from {where} = {opts.dt:g} s, {opts.dt / default:.3g} times the {default:.4g} s "
+            f"that choose_dt takes for this set-up: lower it, or leave it to the default")
+
+
+def keep_failed(write, out) -> str:
+    """Write a failed run to `failed_path(out)` (nothing at `out`), and return
+    the words that name where it went."""
+    from ..io.files import write_recovered
+
+    failed = failed_path(out)
+    try:
+        write(failed)
+        return f"nothing was written at {out}; the failed run is in {failed} for diagnosis"
+    except (OSError, RuntimeError):
+        where = write_recovered(write, failed)
+        kept = f"the failed run is in {where}" if where is not None else "the failed run could not be written"
+        return f"nothing was written at {out}; {kept}"
+
+
 LIMITS_HELP = """limits:
   Before any compiling, jaxgran estimates the steps, the saved bytes and the
   output size; a large run (over ~10 s or 100 MB) prints that estimate on stderr
@@ -178,4 +217,6 @@ LIMITS_HELP = """limits:
   'error: ...' saying what to change (dt, t_end, save_every, the counts).
   If the output file cannot be written at the end, the results go to a recovery
   file (OUT.recovered-PID.EXT beside it, else in the temp directory), the error
-  names it, and the exit status is 1."""
+  names it, and the exit status is 1. A run that fails (a non-finite state, the
+  energy tolerance exceeded, every lane of a sweep failed) writes nothing at the
+  output path: it is kept as OUT.failed.EXT, named in the error, exit status 1."""

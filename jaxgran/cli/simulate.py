@@ -5,8 +5,8 @@ from __future__ import annotations
 import argparse
 import sys
 
-from .common import LIMITS_HELP, check_out, load_setup, meter, note, quiet_parent, refusals, run_options, \
-    run_parent, run_record, scenario_parent, write_or_recover
+from .common import LIMITS_HELP, check_out, keep_failed, load_setup, meter, note, quiet_parent, refusals, \
+    run_options, run_parent, run_record, scenario_parent, step_hint, write_or_recover
 
 
 def cmd_simulate(args) -> int:
@@ -33,12 +33,13 @@ def cmd_simulate(args) -> int:
     if sol.pilot is not None:
         print(sol.pilot)
     run = run_record(opts, sol.dt if sol.pilot is not None else None)
-    write_or_recover(lambda path: save_solution(path, sol, run), args.out)
     print(summary(sol))
-    print(f"wrote {args.out}")
     if not bool(sol.ok):
-        print(f"error: {sol.message()}", file=sys.stderr)
+        kept = keep_failed(lambda path: save_solution(path, sol, run), args.out)
+        print(f"error: {sol.message()}{step_hint(setup, opts, source)}; {kept}", file=sys.stderr)
         return 1
+    write_or_recover(lambda path: save_solution(path, sol, run), args.out)
+    print(f"wrote {args.out}")
     return 0
 
 

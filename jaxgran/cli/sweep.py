@@ -5,8 +5,8 @@ from __future__ import annotations
 import argparse
 import sys
 
-from .common import LIMITS_HELP, check_out, given_once, load_setup, meter, quiet_parent, refusals, run_options, \
-    run_parent, scenario_parent, write_or_recover
+from .common import LIMITS_HELP, check_out, given_once, keep_failed, load_setup, meter, quiet_parent, refusals, \
+    run_options, run_parent, scenario_parent, step_hint, write_or_recover
 
 
 def _parse_axis(text: str, setup):
@@ -84,6 +84,13 @@ def cmd_sweep(args) -> int:
               f"ran {n_chunks - res.timings['chunks_resumed']}")
     elif args.resume:
         print(f"--resume: no finished chunks in {ckpt}; ran all {n_chunks} chunks")
+    if res.failed.all():  # nothing to read: keep it for diagnosis under a name that says so
+        where = keep_failed(res._write, args.out)
+        if res.checkpoint is not None:
+            remove_checkpoint(res.checkpoint)
+        print(res.summary())
+        print(f"error: every lane failed{step_hint(setup, opts, source)}; {where}", file=sys.stderr)
+        return 1
     kept = (f"; the finished chunks are kept in {ckpt}: rerun the same command with --resume to rebuild "
             "the result from them" if checkpoint_chunks(ckpt) else "")
     write_or_recover(res._write, args.out, kept)  # as res.save(args.out) does, then as it does:
@@ -96,7 +103,7 @@ def cmd_sweep(args) -> int:
         print(describe(res.metadata["accuracy"]))
     print(res.summary())
     print(f"wrote {args.out}")
-    return 1 if res.failed.all() else 0
+    return 0
 
 
 def add_parser(sub) -> None:
