@@ -49,3 +49,16 @@ def png_size(path):
     if interlace == 0:  # one filter byte per row, then the row's pixels
         assert len(raw) == h * (1 + (w * channels * depth + 7) // 8), f"{path.name}: truncated image data"
     return w, h
+
+
+#: A law and a coefficient of each dissipation family, moderate on fig2: dashpot N s/m,
+#: viscoelastic eta 1/(m s), Hunt-Crossley alpha s/m.
+DAMPING_LAWS = {"dashpot": (jg.LinearDashpot, 0.05), "viscoelastic": (jg.Viscoelastic, 5e7),
+                "hunt_crossley": (jg.HuntCrossley, 0.1)}
+
+
+def damped_fig2(law, coef, allow_pull=False):
+    """fig2 with the dissipation law `law` (a key of DAMPING_LAWS) of coefficient coef on every contact."""
+    s = jg.presets.fig2()
+    return jg.Setup(s.striker, s.segments, s.wall, gravity=s.gravity, magnetic_force=s.magnetic_force,
+                    interface=s.interface, dissipation=DAMPING_LAWS[law][0](coef, allow_pull=allow_pull))

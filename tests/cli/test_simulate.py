@@ -306,3 +306,32 @@ def test_cli_errors(tmp_path):
     assert p.returncode != 0 and "Striker.mass must be > 0, got -1.0" in p.stderr
     p = run_cli("simulate", "--preset", "fig2", "--t-end", "-1")
     assert p.returncode != 0 and "t_end must be > 0" in p.stderr
+
+
+# ---- a failed run leaves nothing at the output path (issue 25, section 3) -----------------------
+
+
+@pytest.mark.parametrize("ext", [".nc", ".npz"])
+def test_a_failed_run_writes_nothing_at_out_and_keeps_the_run_as_failed(tmp_path, capsys, ext):
+    out = tmp_path / f"r{ext}"
+    rc = main(["simulate", "--preset", "fig2", "--t-end", "3e-4", "--save-every", "3e-6", "--dt", "3e-6",
+               "--out", str(out)])
+    err = capsys.readouterr().err
+    failed = tmp_path / f"r.failed{ext}"
+    assert rc == 1 and not out.exists() and failed.exists()
+    assert "energy_tol" in err and f"the failed run is in {failed}" in err
+    # the cause is the step: the message names the flag, the value and the step choose_dt takes
+    default = jg.choose_dt(jg.presets.fig2())
+    assert f"--dt = 3e-06 s, {3e-6 / default:.3g} times the {default:.4g} s that choose_dt takes" in err
+    if ext == ".nc":  # the failed file holds the run, its failure code among the attributes, for diagnosis
+        import xarray as xr
+        with xr.open_dataset(failed) as ds:
+            assert ds.attrs["result"] != 0 and "energy_tol" in ds.attrs["result_message"]
+
+
+def test_a_failed_run_leaves_an_existing_file_at_out_untouched(tmp_path, capsys):
+    out = tmp_path / "r.nc"
+    out.write_bytes(b"an earlier result")
+    rc = main(["simulate", "--preset", "fig2", "--t-end", "3e-4", "--save-every", "3e-6", "--dt", "3e-6",
+               "--out", str(out)])
+    assert rc == 1 and out.read_bytes() == b"an earlier result" and (tmp_path / "r.failed.nc").exists()

@@ -322,3 +322,25 @@ def test_cli_sweep_and_plot(tmp_path):
     assert png.stat().st_size > 1000
     p = run_cli("sweep", "--preset", "fig2", "--axis", "preload=0:1:2", "--out", str(out))
     assert p.returncode != 0 and "unknown parameter 'preload'" in p.stderr
+
+
+# ---- a sweep whose every lane failed writes nothing at --out (issue 25, section 3) ----------------
+
+
+def test_a_sweep_whose_every_lane_failed_keeps_it_as_failed(tmp_path, capsys):
+    out = tmp_path / "s.nc"
+    rc = main(["sweep", "--preset", "fig2", "--t-end", "3e-4", "--save-every", "3e-6", "--dt", "3e-6",
+               "--axis", "velocity=0.5,1.0", "--observable", "energy_error", "--out", str(out)])
+    err = capsys.readouterr().err
+    failed = tmp_path / "s.failed.nc"
+    assert rc == 1 and not out.exists() and failed.exists()
+    assert "every lane failed; the step came from --dt = 3e-06 s" in err and str(failed) in err
+    assert jg.load_sweep(failed).failed.all()
+
+
+def test_a_sweep_with_some_failed_lanes_writes_its_flagged_file(tmp_path, capsys):
+    out = tmp_path / "s.nc"
+    rc = main(["sweep", "--preset", "fig2", "--t-end", "3e-4", "--save-every", "3e-6", "--dt", "3e-6",
+               "--axis", "velocity=0.4,0.5", "--observable", "energy_error", "--out", str(out)])
+    res = jg.load_sweep(out)
+    assert rc == 0 and res.failed.tolist() == [False, True] and not (tmp_path / "s.failed.nc").exists()

@@ -94,7 +94,7 @@ def test_max_solves_stops_the_run():
     ({"params": ["ptfe.density"]}, "has no effect"),
     ({"constraints": [TotalMass("ptfe")]}, "needs the whole array"),
     ({"steps": 0}, "steps must be"),
-    ({"starts": 2, "max_solves": 1}, "fewer than one evaluation"),
+    ({"starts": 2, "max_solves": 1}, "fewer than one step of the optimiser, one evaluation of every start"),
     ({"scales": {"magnetic_force": "cubic"}}, "'linear' or 'log'"),
     ({"steps": 10**9}, r"steps = 1,000,000,000 with starts = 1 would keep 40 GB of history"),
 ])
@@ -134,3 +134,38 @@ def test_wall_objective_without_a_wall_is_refused():
     free = jg.Setup(s.striker, s.segments, None, interface=1)
     with pytest.raises(ValueError, match="no wall"):
         design_problem(free, "peak_wall_force", ["velocity"], {"velocity": (0.1, 1.0)}, t_end=2e-4)
+
+
+# ---- the budget is spent; contradictory requests are refused (issues 23 and 25) --------------
+
+
+def test_a_budget_without_steps_is_spent():
+    M = jg.presets.STEEL_BEAD_MASS
+    setup = jg.presets.protector(n_chain=3, n_protector=3)
+    res = jg.optimise(setup, "peak_wall_force", ["protector.mass"], {"protector.mass": (0.3 * M, 3 * M)},
+                      starts=2, max_solves=9, t_end=1.5e-4, progress_meter=jg.NoProgressMeter())
+    # 2 starts x 1 simulation a step: 4 steps, 8 of the 9 solves
+    assert res.n_solves == 8 and len(res.history["objective"]) == 4
+    assert res.stopped == "max_solves: spent 8 of max_solves = 9 solves in 4 steps (another step takes 2)"
+
+
+def test_max_solves_below_one_step_is_refused(no_solve):
+    M = jg.presets.STEEL_BEAD_MASS
+    setup = jg.presets.protector(n_chain=3, n_protector=3)
+    with pytest.raises(ValueError, match=r"max_solves = 1 is fewer than one step of the optimiser.*= 2 solves"):
+        jg.optimise(setup, "peak_wall_force", ["protector.mass"], {"protector.mass": (0.3 * M, 3 * M)},
+                    starts=2, max_solves=1, t_end=1.5e-4)
+
+
+def test_a_target_cannot_be_maximised(no_solve):
+    M = jg.presets.STEEL_BEAD_MASS
+    setup = jg.presets.protector(n_chain=3, n_protector=3)
+    with pytest.raises(ValueError, match="is a Target, minimised as its squared distance"):
+        jg.optimise(setup, jg.Target("peak_wall_force", 1.0), ["protector.mass"],
+                    {"protector.mass": (0.3 * M, 3 * M)}, maximise=True, t_end=1.5e-4)
+
+
+def test_a_fixed_total_of_one_shared_mass_is_refused_naming_the_segment(no_solve):
+    with pytest.raises(ValueError, match=r"TotalMass\('steel'\): steel.mass is one value shared .* its 20 beads"):
+        jg.optimise(jg.presets.fig2(), "peak_wall_force", ["steel.mass"], {"steel.mass": (1e-4, 1e-3)},
+                    constraints=[jg.TotalMass("steel")], t_end=1.5e-4)
