@@ -7,7 +7,7 @@ import argparse
 import sys
 
 from .._version import __version__
-from . import fit, optimise, plot, preset, reproduce, simulate, sweep, threshold
+from . import fit, interrupt, optimise, plot, preset, reproduce, simulate, sweep, threshold
 
 COMMANDS = (simulate, preset, sweep, plot, optimise, threshold, fit, reproduce)
 
@@ -22,6 +22,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
+    if argv is None:  # run as the program: Ctrl-C ends it the same way whatever it is doing (cli.interrupt)
+        interrupt.install()
     args = build_parser().parse_args(argv)
     if argv is None:  # run as the program (not called in-process): one CPU device per core, before JAX starts
         from ..integrate.devices import default_cpu_devices
@@ -35,6 +37,6 @@ def main(argv=None) -> int:
     jax.config.update("jax_enable_x64", True)  # the CLI owns its process: float64, as jaxgran needs
     try:
         return args.func(args)
-    except KeyboardInterrupt:
-        print("\njaxgran: interrupted", file=sys.stderr)  # on its own line after a progress bar
-        return 130
+    except KeyboardInterrupt:  # called in-process (main([...])): the caller's SIGINT, as Python delivers it
+        print("\n" + interrupt.line(), file=sys.stderr)  # on its own line after a progress bar
+        return interrupt.EXIT_INTERRUPTED

@@ -20,7 +20,7 @@ def cmd_fit(args) -> int:
 
     from ..model import params as params_mod
     from ..workflows.fit import T0, fit
-    from ..io.files import write_json
+    from ..io.files import all_or_none, write_json
     from ..plots.figures import format_of
     from ..integrate.solution import SolverError
     from ..io.traces import read_traces
@@ -79,13 +79,13 @@ def cmd_fit(args) -> int:
     print(res.summary())
     out = res.to_dict() | {"data": str(args.data), "gauges": list(res.traces),
                            "setup": args.preset or os.fspath(args.file)}
-    write_json(args.out, out)
-    print(f"wrote {args.out}")
-    if args.plot is not None:
-        from ..plots.fits import fit_traces
+    with all_or_none():  # the JSON and the figure land together (an interrupt finds both or neither)
+        write_json(args.out, out)
+        if args.plot is not None:
+            from ..plots.fits import fit_traces
 
-        fit_traces(res, args.plot)
-        print(f"wrote {args.plot}")
+            fit_traces(res, args.plot)
+    print(f"wrote {args.out}" + (f" and {args.plot}" if args.plot is not None else ""))
     if not res.converged:
         print(f"error: the fit did not converge: {res.message}", file=sys.stderr)
         return 1

@@ -13,7 +13,7 @@ def cmd_optimise(args) -> int:
     import math
 
     from ..io import scenario
-    from ..io.files import write_json, write_text
+    from ..io.files import all_or_none, write_json, write_text
     from ..observe.objectives import Target, resolve
     from ..workflows.optimise import TotalMass, optimise
 
@@ -59,9 +59,10 @@ def cmd_optimise(args) -> int:
     except RuntimeError as e:
         print(f"error: {e}", file=sys.stderr)
         return 1
-    write_json(args.out, res.to_dict())
-    if args.scenario_out is not None:
-        write_text(args.scenario_out, scenario.dumps(res.setup, res.run_options()))
+    with all_or_none():  # the record and the scenario land together
+        write_json(args.out, res.to_dict())
+        if args.scenario_out is not None:
+            write_text(args.scenario_out, scenario.dumps(res.setup, res.run_options()))
     sense = "max" if res.maximise else "min"
     print(f"optimise {res.objective_name} ({sense}): {res.initial:.6g} -> {res.objective:.6g} {res.unit}  "
           f"solves {res.n_solves}  {res.mode} mode  {res.wall_time:.1f} s  stopped: {res.stopped}")

@@ -4,7 +4,15 @@ from __future__ import annotations
 
 import os
 
+from . import interrupt
 from .common import check_out, meter, quiet_parent
+
+
+def _partial_note(out) -> str:
+    """What an interrupted reproduction leaves: the files it finished, without report.json (written last)."""
+    names = [n for n in sorted(os.listdir(out)) if not n.startswith(".")] if os.path.isdir(out) else []
+    return (f"the {len(names)} file{'s' * (len(names) != 1)} finished so far are in {out}, without report.json: "
+            "the reproduction is incomplete") if names else ""
 
 
 def cmd_reproduce(args) -> int:
@@ -15,7 +23,8 @@ def cmd_reproduce(args) -> int:
         raise SystemExit(f"error: --out {args.out!r} is a file; reproduce writes a directory of figures and reports")
     check_out(os.path.join(args.out, "report.json"))  # refused before any work, as the other commands do
     try:
-        reproduce(out=args.out, only=only, fast=args.fast, pdf=args.pdf, progress_meter=meter(args))
+        with interrupt.noting(lambda: _partial_note(args.out)):
+            reproduce(out=args.out, only=only, fast=args.fast, pdf=args.pdf, progress_meter=meter(args))
     except ValueError as e:
         raise SystemExit(f"error: {e}") from None
     return 0

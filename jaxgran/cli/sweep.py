@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
+from . import interrupt
 from .common import LIMITS_HELP, check_out, given_once, keep_failed, load_setup, meter, quiet_parent, refusals, \
     run_options, run_parent, scenario_parent, step_hint, write_or_recover
 
@@ -47,9 +48,18 @@ def _chunk_memory(args, default: float) -> float:
     return value
 
 
+def _resume_note(ckpt) -> str:
+    """What an interrupted sweep leaves: its finished chunks, and how to use them."""
+    from ..workflows.checkpoint import checkpoint_chunks
+
+    n = checkpoint_chunks(ckpt)
+    return (f"{n} finished chunk{'s' * (n != 1)} kept in {ckpt}: rerun the same command with --resume "
+            "to skip them") if n else ""
+
+
 def cmd_sweep(args) -> int:
-    from ..workflows.checkpoint import checkpoint_chunks, default_checkpoint, remove_checkpoint
-    from ..workflows.sweep import CHUNK_MEMORY, sweep
+    from ..workflows.checkpoint import default_checkpoint
+    from ..workflows.sweep import CHUNK_MEMORY
 
     setup, table = load_setup(args)
     if not args.axis:
@@ -63,6 +73,15 @@ def cmd_sweep(args) -> int:
         raise SystemExit(f"error: --out {args.out!r}: sweep results are written as .nc (netCDF4) or .npz")
     check_out(args.out)
     ckpt = args.checkpoint or default_checkpoint(args.out)
+    # an interrupt from here to the end says how to resume from the finished chunks
+    with interrupt.noting(lambda: _resume_note(ckpt)):
+        return _run(args, setup, axes, chunk_memory, opts, source, ckpt)
+
+
+def _run(args, setup, axes, chunk_memory, opts, source, ckpt) -> int:
+    from ..workflows.checkpoint import checkpoint_chunks, remove_checkpoint
+    from ..workflows.sweep import sweep
+
     try:
         with refusals(source):
             res = sweep(setup, axes, args.observable or ["reflected_fraction"], grid=args.grid,
@@ -71,13 +90,10 @@ def cmd_sweep(args) -> int:
     except ValueError as e:
         raise SystemExit(f"error: {e}") from None
     except KeyboardInterrupt:
-        # the finished chunks are on disk: say how to use them, then end as main() does for
-        # other commands (status 130), without its leading newline (the bar ends its own line)
-        n = checkpoint_chunks(ckpt)
-        kept = (f"; {n} finished chunk{'s' * (n != 1)} kept in {ckpt}: rerun the same command with --resume "
-                "to skip them") if n else ""
-        print(f"jaxgran: interrupted{kept}", file=sys.stderr)  # one line
-        return 130
+        # in-process (main([...])); run as the program, Ctrl-C ends it through cli.interrupt with the
+        # same line. Without main's leading newline: the bar ends its own line
+        print(interrupt.line(), file=sys.stderr)
+        return interrupt.EXIT_INTERRUPTED
     n_chunks = len(res.timings["chunks_s"])
     if res.timings["chunks_resumed"]:
         print(f"resumed {res.timings['chunks_resumed']} of {n_chunks} chunks from {ckpt}, "

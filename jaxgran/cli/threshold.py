@@ -160,7 +160,7 @@ def cmd_threshold(args) -> int:
     import numpy as np
 
     from ..io import scenario
-    from ..io.files import write_json
+    from ..io.files import all_or_none, write_json
     from ..workflows.threshold import find_threshold, switching_curve
 
     try:
@@ -247,12 +247,13 @@ def cmd_threshold(args) -> int:
         setup=scenario.to_dict(a.setup), setup_note=f"the set-up searched; its own {p} and velocity are not used",
         units={"velocities": "m/s", "thresholds": u, "derivative": d_unit, "level": a.obs.unit,
                "power_law.C": u, "bracket": u, "tolerance": u, "t_end": "s", "save_every": "s", "dt": "s"})
-    write_json(a.out, record)
-    print(f"wrote {a.out}")
     try:
-        switching_curve_figure(curve, a.plot, param=p, unit=u, observable=a.obs_name)
+        with all_or_none():  # the record and its figure land together
+            write_json(a.out, record)
+            switching_curve_figure(curve, a.plot, param=p, unit=u, observable=a.obs_name)
     except ValueError as e:
         raise SystemExit(f"error: --plot: {e}") from None
+    print(f"wrote {a.out}")
     print(f"wrote {a.plot}")
     return 0 if curve.found.all() else 1
 

@@ -9,6 +9,7 @@ import contextlib
 import json
 import os
 import tempfile
+import threading
 import zipfile
 
 import numpy as np
@@ -64,9 +65,66 @@ def _remove_stale(path: str) -> None:
             pass
 
 
+#: Held while a finished temporary is renamed onto its destination. Whatever ends the
+#: process at once (the command line's Ctrl-C, `jaxgran.cli.interrupt`) takes it
+#: first, so that a destination is either wholly in place or untouched.
+RENAME_LOCK = threading.Lock()
+_PENDING: set[str] = set()  # this process's temporaries not yet renamed
+_DEFERRED: list[list[tuple[str, str]]] = []  # renames held back by all_or_none blocks, innermost last
+
+
+def pending_temporaries() -> list[str]:
+    """The temporary files this process has opened and not yet renamed onto
+    their destinations (what a process ended at once must remove)."""
+    return sorted(_PENDING)
+
+
+@contextlib.contextmanager
+def all_or_none():
+    """Within the block, the atomic writes land together: each is written to
+    its temporary as usual, and all are renamed into place when the block ends
+    (under one hold of `RENAME_LOCK`, so an interrupt finds all of them in
+    place or none). If the block raises, none is renamed and the temporaries
+    are removed. For a command's outputs that belong together (a fit's JSON
+    and its figure); nested blocks land with the outermost.
+
+    Example:
+        ```python
+        import os, tempfile
+        from jaxgran.io.files import all_or_none, write_text
+        d = tempfile.mkdtemp()
+        with all_or_none():
+            write_text(os.path.join(d, "a.txt"), "a")
+            write_text(os.path.join(d, "b.txt"), "b")
+            assert os.listdir(d) == [] or all(n.startswith(".") for n in os.listdir(d))
+        print(sorted(os.listdir(d)))  # ['a.txt', 'b.txt']
+        ```
+    """
+    renames: list[tuple[str, str]] = []
+    _DEFERRED.append(renames)
+    try:
+        yield
+    except BaseException:
+        _DEFERRED.pop()
+        for tmp, _ in renames:
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(tmp)
+            _PENDING.discard(tmp)
+        raise
+    _DEFERRED.pop()
+    if _DEFERRED:  # nested: land with the enclosing block
+        _DEFERRED[-1].extend(renames)
+        return
+    with RENAME_LOCK:
+        for tmp, path in renames:
+            os.replace(tmp, path)
+            _PENDING.discard(tmp)
+
+
 @contextlib.contextmanager
 def atomic_path(path, suffix: str = ""):
-    """Yield a temporary path beside `path`; rename it onto `path` on success."""
+    """Yield a temporary path beside `path`; rename it onto `path` on success.
+    The rename holds `RENAME_LOCK`."""
     path = os.fspath(path)
     directory = os.path.dirname(os.path.abspath(path))
     os.makedirs(directory, exist_ok=True)
@@ -74,6 +132,7 @@ def atomic_path(path, suffix: str = ""):
     fd, tmp = tempfile.mkstemp(dir=directory, prefix=f"{_tmp_prefix(path)}{os.getpid()}-",
                                suffix=suffix or os.path.splitext(path)[1])
     os.close(fd)
+    _PENDING.add(tmp)
     try:
         yield tmp
         # mkstemp makes 0600 whatever the umask: give the file the mode open() would
@@ -84,10 +143,16 @@ def atomic_path(path, suffix: str = ""):
             os.umask(umask)
             mode = 0o666 & ~umask
         os.chmod(tmp, mode)
-        os.replace(tmp, path)
+        if _DEFERRED:  # an all_or_none block renames it with the others
+            _DEFERRED[-1].append((tmp, path))
+            return
+        with RENAME_LOCK:
+            os.replace(tmp, path)
+            _PENDING.discard(tmp)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
+        _PENDING.discard(tmp)
         raise
 
 
