@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import time
+import warnings
 
 import jax
 import numpy as np
@@ -138,11 +139,73 @@ def fit_rows(quick: bool, repeats: int | None = None) -> list[dict]:
     return rows
 
 
+#: The continuation case: the truth 30 % and -15 % off the set-up's PTFE modulus and striker speed
+FAR = {"ptfe.E": 1.3, "velocity": 0.85}
+FAR_BOUNDS = {"ptfe.E": (0.3e9, 5e9), "velocity": (0.1, 1.0)}
+FAR_CASE = "fig2 fit from the set-up's values, truth E +30 %, v -15 %, 1 ms"
+
+
+def far_traces(seed: int = 0) -> tuple[dict, dict]:
+    """(data, truth): fig2 with the FAR parameters, four gauges over 1 ms every
+    1 us, simulated at a tenth of the default step, with Gaussian noise of 1 %
+    of each gauge's peak dynamic reading."""
+    base = jg.presets.fig2()
+    truth = {k: f * float(jg.model.params.get(base, k)) for k, f in FAR.items()}
+    setup = jg.set_params(base, truth)
+    sol = jg.simulate(setup, 1e-3, save_every=0.25e-6, fields=("gauge",), dt=0.1 * jg.choose_dt(setup))
+    rng = np.random.default_rng(seed)
+    t = np.arange(0.0, 1e-3, SPACING)
+    cols = {"t": t}
+    for g in GAUGES:
+        clean = np.interp(t, np.asarray(sol.ts), np.asarray(sol.gauge_at(jg.io.traces.gauge_body(setup, g))))
+        cols[g] = clean + 0.01 * (clean.max() - clean[0]) * rng.standard_normal(t.size)
+    return cols, truth
+
+
+def continuation_rows(quick: bool, repeats: int | None = None) -> list[dict]:
+    """Rows as `fit_rows` for the continuation case (FAR_CASE), from the
+    set-up's values: the default fit (time-window continuation), one LM run
+    over the whole trace (windows=None), and scipy least_squares (2-point) on
+    the same residuals, interleaved; each note says how far from the truth it
+    ended (relative error per parameter) and the fit's verdict."""
+    setup = jg.presets.fig2()
+    data, truth = far_traces()
+    start = {k: float(jg.model.params.get(setup, k)) for k in FAR}
+    repeats = (1 if quick else 3) if repeats is None else repeats
+    fun, scale, calls, _ = _scipy_problem(setup, data, start)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", jg.workflows.fit.FitWarning)  # the one-run fit's verdict is reported in its row
+        res = interleaved({"default": lambda: jg.fit(setup, data, start, FAR_BOUNDS),
+                           "one LM run": lambda: jg.fit(setup, data, start, FAR_BOUNDS, windows=None, max_solves=50),
+                           "scipy": lambda: _scipy_fit(fun, scale, calls)}, repeats)
+    timing = {k: {kk: vv for kk, vv in r.items() if kk != "value"} for k, r in res.items()}
+
+    def off(est):
+        return ", ".join(f"{n} {est[n] / truth[n] - 1:+.1e}" for n in truth)
+
+    rows = []
+    for key, method in (("default", "jaxgran fit, default (window continuation)"),
+                        ("one LM run", "jaxgran fit, windows=None (one LM run)")):
+        r = res[key]["value"]
+        q = round_ratios(res[key], res["default"])
+        rows.append({"case": FAR_CASE, "method": method, "timing": timing[key], "seconds": timing[key]["median_s"],
+                     "n_solves": r.n_solves, "converged": bool(r.converged),
+                     "note": f"relative error {off(r.estimates)}; verdict {'passed' if r.verdict.passed else 'failed'}"
+                             f"; {fmt_ratio(q)} the default's time"})
+    theirs, n_scipy = res["scipy"]["value"]
+    q = round_ratios(res["scipy"], res["default"])
+    rows.append({"case": FAR_CASE, "method": "scipy least_squares 2-point", "timing": timing["scipy"],
+                 "seconds": timing["scipy"]["median_s"], "n_solves": n_scipy, "converged": bool(theirs.success),
+                 "note": f"relative error {off(dict(zip(FAR, theirs.x * scale)))}; no bounds; "
+                         f"{fmt_ratio(q)} the default's time"})
+    return rows
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="python -m benchmarks.fit_bench", description=__doc__.split("\n\n")[0])
     p.add_argument("--quick", action="store_true", help="3 repeats, the +30 %% start only")
     args = p.parse_args(argv)
-    rows = fit_rows(args.quick)
+    rows = fit_rows(args.quick) + continuation_rows(args.quick)
     base = rows[0]["seconds"]
     print(f"{'case':<58} {'method':<32} {'time, median (min-max)':>24} {'vs jaxgran':>10} {'solves':>6} "
           f"{'conv.':>5}  note")

@@ -636,7 +636,7 @@ def main(argv=None) -> int:
     des = design_bench.design_rows(b)
     stamp()
     print("identification (jaxgran.fit against scipy least_squares)")
-    fits = fit_bench.fit_rows(b.quick, b.repeats)
+    fits = fit_bench.fit_rows(b.quick, b.repeats) + fit_bench.continuation_rows(b.quick)
     for r in fits:
         b.row(r["case"], r["method"], r["timing"], note=f"{r['n_solves']} solves, converged {r['converged']}; "
                                                         f"{r['note']}")

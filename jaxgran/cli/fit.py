@@ -60,14 +60,16 @@ def cmd_fit(args) -> int:
                                      f"widen the bounds or give a start, {name}={lo!r}:{hi!r}:START")
         starts[name], bounds[name] = start, (lo, hi)
     t0 = None if T0 in starts else args.t0
+    windows = _parse_windows(args.windows)
     # a scenario file's [run] table (t_end, dt, save_every, solver), the flags overriding it; a
     # preset's run defaults are its figure's, and a fit's times come from its data instead
     opts, source = run_options(args, table, keep=("solver",) if args.preset else ("t_end", "save_every", "dt",
                                                                                   "solver"))
     try:
         with refusals(source):
-            res = fit(setup, data, starts, bounds, gauges=args.gauges, noise=args.noise, max_solves=args.max_solves,
-                      t0=t0, options=opts)
+            res = fit(setup, data, starts, bounds, gauges=args.gauges, noise=args.noise, t0=t0, options=opts,
+                      **({} if args.max_solves is None else {"max_solves": args.max_solves}),
+                      starts=args.starts, windows=windows, seed=args.seed)
     except ValueError as e:
         raise SystemExit(f"error: {e}") from None
     except SolverError as e:
@@ -86,10 +88,24 @@ def cmd_fit(args) -> int:
 
             fit_traces(res, args.plot)
     print(f"wrote {args.out}" + (f" and {args.plot}" if args.plot is not None else ""))
-    if not res.converged:
-        print(f"error: the fit did not converge: {res.message}", file=sys.stderr)
-        return 1
-    return 0
+    errors = ([] if res.converged else [f"the fit did not converge: {res.message}"]) + (
+        [] if res.verdict.passed else [f"the fit fails its goodness-of-fit verdict: {res.verdict.message}"])
+    for e in errors:
+        print(f"error: {e}", file=sys.stderr)
+    return 1 if errors else 0
+
+
+def _parse_windows(text: str):
+    """--windows: "auto", "none", or a comma list of window ends, s."""
+    if text in ("auto", None):
+        return "auto"
+    if text.strip().lower() == "none":
+        return None
+    try:
+        return [float(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise SystemExit(f"error: --windows {text!r}: expected auto, none or a comma list of window ends in s "
+                         "(e.g. 3e-4,6e-4)") from None
 
 
 def add_parser(sub) -> None:
@@ -109,7 +125,16 @@ def add_parser(sub) -> None:
     s.add_argument("--gauges", help="comma list of the gauges to fit (default: every column)")
     s.add_argument("--noise", type=float, help="noise standard deviation, N (default: estimated from the residuals)")
     s.add_argument("--t0", type=float, help="impact time on the data's clock, s, when not fitted (default 0)")
-    s.add_argument("--max-solves", dest="max_solves", type=int, default=50, help="simulations at most (default 50)")
+    s.add_argument("--max-solves", dest="max_solves", type=int,
+                   help="simulations at most per start, shared by the windows (default 60)")
+    s.add_argument("--starts", type=int, default=1,
+                   help="starting points: the set-up's values and STARTS - 1 more spread over the bounds (Latin "
+                        "hypercube), run as one vmapped batch; every distinct minimum is reported (default 1)")
+    s.add_argument("--windows", default="auto",
+                   help="time-window continuation against cycle skipping: auto (the leading pulses, half the trace, "
+                        "all of it, read from the data), none, or a comma list of window ends on the data's clock, "
+                        "s (default auto)")
+    s.add_argument("--seed", type=int, default=0, help="seed of the quasi-random starts (default 0)")
     s.add_argument("--out", default="fit.json", help="output .json (default fit.json)")
     s.add_argument("--plot", help="figure of the data against the fitted traces (.png, .pdf or .svg)")
     s.set_defaults(func=cmd_fit)

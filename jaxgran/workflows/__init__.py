@@ -3,7 +3,8 @@ switching curves, design and fitting, each a thin layer on the front door
 (`jaxgran.integrate.prepare`). The entry points `sweep`, `sensitivity`,
 `optimise` and `fit` are `jaxgran.sweep`, ...; here those names are their modules."""
 
-from . import checkpoint, fit, optimise, refine, reparam, sensitivity, sweep, threshold
+from . import checkpoint, continuation, fit, goodness, optimise, refine, reparam, sensitivity, sweep, threshold
+from .goodness import Verdict as Verdict
 from .fit import FitResult as FitResult, ModelComparison as ModelComparison, compare_models as compare_models
 from .optimise import OptimiseResult as OptimiseResult, TotalMass as TotalMass, design_problem as design_problem
 from .sensitivity import Sensitivity as Sensitivity
@@ -13,6 +14,6 @@ from .threshold import find_threshold as find_threshold, switching_curve as swit
 
 __all__ = [
     "FitResult", "ModelComparison", "OptimiseResult", "Sensitivity", "SweepResult", "SwitchingCurve", "Threshold",
-    "TotalMass", "checkpoint", "compare_models", "design_problem", "find_threshold", "fit", "load_sweep", "optimise",
-    "refine", "reparam", "sensitivity", "sweep", "switching_curve", "threshold",
+    "TotalMass", "Verdict", "checkpoint", "compare_models", "continuation", "design_problem", "find_threshold", "fit",
+    "goodness", "load_sweep", "optimise", "refine", "reparam", "sensitivity", "sweep", "switching_curve", "threshold",
 ]

@@ -64,7 +64,7 @@ import optimistix as optx
 
 from .._json import json_float
 from ..io import traces as traces_mod
-from . import reparam
+from . import continuation, goodness, reparam
 from .._checks import check_nonnegative, check_positive, check_time, finite_float
 from ..model._fields import param_specs
 from ..integrate.accuracy import PilotReport, choose_step, pilot_solver
@@ -95,6 +95,8 @@ IDENTIFIABLE_RELATIVE_ERROR = 1.0
 #: gauge pulse of the paper's set-up is ~20 us wide; linear interpolation at
 #: 1 us errs by ~(1/20)^2 / 8 ~ 3e-4 of its height.
 SAVE_EVERY = 1e-6
+#: Default simulations per start, over the windows of the continuation (20 for each of three).
+MAX_SOLVES = 60
 
 
 class FitWarning(UserWarning):
@@ -160,6 +162,20 @@ class FitResult:
         t0: the impact time on the data's clock (estimate or given), s.
         dt, save_every, t_end: the simulation's step, save interval and end, s.
         mode: "forward" or "reverse" (how the Jacobian is taken).
+        verdict: the goodness-of-fit verdict at the estimate
+            (`jaxgran.workflows.goodness.Verdict`): whether the residuals are
+            white and, with the noise given, the chi-square p-value. When it
+            fails the standard errors do not hold (a local minimum, or physics
+            the model lacks), and `summary` and `warnings` say so.
+        windows: the continuation's window ends on the data's clock, s (the
+            last inf: the whole trace; `jaxgran.workflows.continuation`).
+        starts: one record per start: its values, and where it ended
+            (estimates, stderr, ssr, converged, verdict, n_solves) or why it
+            failed.
+        minima: the distinct minima the starts ended in, lowest ssr first,
+            with how many starts ended in each and its verdict.
+        n_solves_all: simulations of every start together (n_solves counts
+            the best start's, each start being a lane of one vmapped program).
         pilot: with `accuracy`, the pilot's report (`jaxgran.integrate.accuracy.PilotReport`).
         timings: seconds spent ("total_s")
 
@@ -220,6 +236,11 @@ class FitResult:
     t_end: float
     mode: str
     units: dict = dataclasses.field(default_factory=dict)
+    verdict: goodness.Verdict | None = None
+    windows: list = dataclasses.field(default_factory=list)
+    starts: list = dataclasses.field(default_factory=list)
+    minima: list = dataclasses.field(default_factory=list)
+    n_solves_all: int = 0
     pilot: object = None
     timings: dict = dataclasses.field(default_factory=dict)
 
@@ -252,6 +273,9 @@ class FitResult:
             "start": {k: f(v) for k, v in self.start.items()},
             "bounds": {k: [None if b is None else f(b) for b in v] for k, v in self.bounds.items()},
             "warnings": list(self.warnings),
+            "verdict": None if self.verdict is None else self.verdict.to_dict(),
+            "windows": [f(x) if math.isfinite(x) else "end" for x in self.windows],
+            "starts": self.starts, "minima": self.minima, "n_solves_all": int(self.n_solves_all),
             "pilot": None if self.pilot is None else self.pilot.as_dict(), "timings": dict(self.timings),
         }
 
@@ -259,7 +283,10 @@ class FitResult:
         """The table `jaxgran fit` prints: estimate +- standard error per
         parameter, the correlations, the residual RMS per gauge and the solves."""
         w = max(len(n) for n in self.names)
-        lines = [f"{'parameter':<{w}}  {'estimate':>12}    {'std. error':>10}  {'rel.':>8}  unit"]
+        lines = []
+        if self.verdict is not None and not self.verdict.passed:  # never the standard errors without it
+            lines.append(f"WARNING: {self.verdict.message}")
+        lines.append(f"{'parameter':<{w}}  {'estimate':>12}    {'std. error':>10}  {'rel.':>8}  unit")
         for n in self.names:
             est, se = self.estimates[n], self.stderr[n]
             rel = abs(se / est) if est != 0 else math.inf
@@ -281,7 +308,20 @@ class FitResult:
         lines.append(f"solves: {self.n_solves} ({self.mode} mode"
                      + (f", {self.n_failed_solves} failed and rejected" if self.n_failed_solves else "")
                      + f"); converged: {'yes' if self.converged else 'no'} ({self.message})")
-        lines += [f"warning: {m}" for m in self.warnings]
+        if self.verdict is not None:
+            lines.append(f"verdict: {'passed' if self.verdict.passed else 'FAILED'} ({self.verdict.message})")
+        if len(self.windows) > 1:
+            lines.append("windows: " + ", ".join(f"{x * 1e6:.4g} us" if math.isfinite(x) else "the whole trace"
+                                                 for x in self.windows))
+        if len(self.starts) > 1:
+            failed = sum(1 for s in self.starts if "failed" in s)
+            lines.append(f"starts: {len(self.starts)} ({self.n_solves_all} solves in all"
+                         + (f", {failed} failed" if failed else "") + f"); {len(self.minima)} distinct minima:")
+            for m in self.minima:
+                est = ", ".join(f"{n} = {v:.6g}" for n, v in m["estimates"].items())
+                lines.append(f"  ssr {m['ssr']:.6g}  {est}  ({m['starts']} start{'s' * (m['starts'] != 1)}, "
+                             f"verdict {'passed' if m['verdict'] else 'failed'})")
+        lines += [f"warning: {m}" for m in self.warnings if not m.startswith("the fit fails its goodness")]
         return "\n".join(lines)
 
     def __repr__(self) -> str:
@@ -809,11 +849,52 @@ def _stack(trees):
     return jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *trees)
 
 
-def _run(problems: list[_Problem], least_squares, options: RunOptions) -> list[FitResult]:
+def _window_ends(prob: _Problem, windows) -> list[float]:
+    """The continuation's window ends on the data's clock, s, ascending, the last inf."""
+    if windows is None or windows is False:
+        return [math.inf]
+    if isinstance(windows, str):
+        if windows != "auto":
+            raise ValueError(f"windows must be 'auto', None or a sequence of window ends (s), got {windows!r}")
+        d = prob.data
+        return continuation.data_windows({g: (d["t"][d["col"] == j], d["d"][d["col"] == j])
+                                          for j, g in enumerate(prob.gauges)})
+    if not isinstance(windows, Sequence) or not windows:
+        raise ValueError(f"windows must be 'auto', None or a sequence of window ends (s), got {windows!r}")
+    ends = [finite_float("windows", w) for w in windows]
+    t_first = float(prob.data["t"].min())
+    if any(not b > a for a, b in zip(ends, ends[1:])) or not ends[0] > t_first:
+        raise ValueError(f"windows must be ascending window ends after the first data time ({t_first:.6g} s), "
+                         f"got {list(windows)!r}")
+    return ends + [math.inf]
+
+
+def _stage_solves(prob: _Problem, n_windows: int, starts: int) -> int:
+    """Solves each window may take (its LM steps and the evaluation at its end)."""
+    total = prob.max_steps + 1
+    per = total // n_windows
+    if per < 2:
+        raise ValueError(f"max_solves = {total} is fewer than 2 solves for each of the {n_windows} windows of the "
+                         f"continuation (an LM step and the evaluation at its end); raise max_solves to at least "
+                         f"{2 * n_windows}, or give windows=None")
+    return per
+
+
+def _run(problems: list[_Problem], least_squares, options: RunOptions, *, starts: int = 1, windows="auto",
+         seed: int = 0) -> list[FitResult]:
     """Fit `problems` (one, or several sharing structure and data, vmapped):
-    one step for all (the front door over every problem's start and bounds)."""
+    one step for all (the front door over every problem's start and bounds).
+    Each problem runs from `starts` starting points (`continuation.latin_hypercube_starts`),
+    every start a lane of one vmapped program, through the windows of the
+    continuation in turn (`continuation.data_windows`): the points past a
+    window's end weigh 0 in it, and each window starts where the last ended."""
     started = time.perf_counter()
     first = problems[0]
+    if isinstance(starts, bool) or not isinstance(starts, (int, np.integer)) or starts < 1:
+        raise ValueError(f"starts must be an integer >= 1 (the set-up's values, then quasi-random points within "
+                         f"the bounds), got {starts!r}")
+    ends = _window_ends(first, windows)
+    per_stage = _stage_solves(first, len(ends), starts)
     lanes = [s for p in problems for s in _step_lanes(p)]
     params = [entry for p in problems for entry in p.resolved]
     opts = options.replace(t_end=first.t_end, save_every=first.save_every, energy_tol=None)
@@ -824,31 +905,110 @@ def _run(problems: list[_Problem], least_squares, options: RunOptions) -> list[F
     prep = prepare(first.setup, params=params, options=opts, fields=("gauge",), lanes=lanes, derivatives=True,
                    mode=first.mode, pilot=pilot)
     pilot = prep.pilot
-    spec = _spec(first, prep.cfg)
-    run = next(_RUNS)
-    try:
-        if len(problems) == 1:
-            args = _args(problems[0], 0, run)
-            arrays, outcome = _fit_one(jnp.asarray(problems[0].z0), args, spec, least_squares)
-            out = [(tuple(np.asarray(x) for x in arrays), outcome)]
+    spec = dataclasses.replace(_spec(first, prep.cfg), max_steps=per_stage - 1)
+    # the lanes: every start of every problem
+    owner, Z = [], []
+    for i, p in enumerate(problems):
+        for z in continuation.latin_hypercube_starts(p.z0, p.kinds, int(starts), seed):
+            owner.append(i), Z.append(z)
+    Z = np.array(Z)
+    n_lanes = len(owner)
+    solves = np.zeros(n_lanes, dtype=int)
+    codes = [[] for _ in range(n_lanes)]
+    lane_args = [_args(problems[i], k, 0) for k, i in enumerate(owner)]
+    shared = lane_args[0]
+    args = shared if n_lanes == 1 else _Args(
+        *(_stack([getattr(x, f) for x in lane_args]) if getattr(_LANE_AXES, f) == 0 else getattr(shared, f)
+          for f in _Args._fields))
+    w_all = np.asarray(shared.w)
+    t_all = np.asarray(shared.t)
+    for end in ends:
+        run = next(_RUNS)
+        w = w_all if math.isinf(end) else np.where(t_all <= end, w_all, 0.0)
+        stage_args = args._replace(w=jnp.asarray(w), run=jnp.asarray(run))
+        try:
+            if n_lanes == 1:
+                arrays, outcome = _fit_one(jnp.asarray(Z[0]), stage_args, spec, least_squares)
+                out = [(tuple(np.asarray(x) for x in arrays), outcome)]
+            else:
+                arrays, outcome = _fit_lanes(jnp.asarray(Z), stage_args, spec, least_squares)
+                batch = [np.asarray(x) for x in arrays]
+                out = [(tuple(x[k] for x in batch), jax.tree_util.tree_map(lambda x, k=k: x[k], outcome))
+                       for k in range(n_lanes)]
+            records = _RECORDS.get(run, {})
+        finally:
+            _RECORDS.pop(run, None)
+        for k, ((z, steps, *_), _) in enumerate(out):
+            solves[k] += int(steps) + 1
+            codes[k] += list(records.get(k, []))[: int(steps)]
+            Z[k] = np.where(np.isfinite(z), z, Z[k])  # a lane whose solve failed keeps its point
+    results = []
+    for i, p in enumerate(problems):
+        mine = [k for k in range(n_lanes) if owner[k] == i]
+        lane_results, caught = {}, {}
+        for k in mine:
+            with warnings.catch_warnings(record=True) as seen:
+                warnings.simplefilter("always")
+                try:
+                    res = _result(p, spec, out[k], codes[k])
+                except SolverError as e:
+                    if len(mine) == 1:
+                        raise
+                    lane_results[k] = str(e)
+                    continue
+            res.n_solves = int(solves[k])
+            if not res.converged and bool(out[k][1] == optx.RESULTS.nonlinear_max_steps_reached):
+                share = f" ({per_stage} for each of the {len(ends)} windows)" if len(ends) > 1 else ""
+                res.message = f"reached max_solves = {p.max_steps + 1}{share} before the tolerances were met"
+            lane_results[k], caught[k] = res, seen
+        ok = [k for k in mine if isinstance(lane_results[k], FitResult)]
+        if not ok:
+            raise SolverError(f"every one of the {len(mine)} starts failed: " + "; ".join(lane_results.values()))
+        best_k = min(ok, key=lambda k: lane_results[k].ssr)
+        best = lane_results[best_k]
+        for w in caught[best_k]:  # the best start's warnings reach the caller
+            warnings.warn(w.message, w.category, stacklevel=3)
+        best.windows = list(ends)
+        best.starts = [_start_record(p, Z0, lane_results[k]) for k, Z0 in zip(mine, _starts_of(p, starts, seed))]
+        best.minima = _minima([lane_results[k] for k in ok])
+        best.n_solves_all = int(solves[mine].sum())
+        best.pilot = pilot
+        best.timings = {"total_s": time.perf_counter() - started}
+        results.append(best)
+    return results
+
+
+def _starts_of(prob: _Problem, starts: int, seed: int):
+    theta, _ = _theta(jnp.asarray(continuation.latin_hypercube_starts(prob.z0, prob.kinds, int(starts), seed)).T,
+                      prob.a, prob.b, prob.kinds)
+    return np.asarray(theta).T
+
+
+def _start_record(prob: _Problem, theta0, res) -> dict:
+    start = {n: float(v) for n, v in zip(prob.names, theta0)}
+    if not isinstance(res, FitResult):
+        return {"start": start, "failed": res}
+    return {"start": start, "estimates": dict(res.estimates), "stderr": dict(res.stderr), "ssr": res.ssr,
+            "converged": res.converged, "verdict": res.verdict.passed, "n_solves": res.n_solves}
+
+
+#: Two starts ended in the same minimum when every estimate agrees to this, relative to its scale.
+SAME_MINIMUM = 1e-3
+
+
+def _minima(results: list[FitResult]) -> list[dict]:
+    """The distinct minima the starts ended in, lowest cost first: {estimates,
+    ssr, starts (how many ended there), verdict (passed)}."""
+    out = []
+    for res in sorted(results, key=lambda r: r.ssr):
+        for m in out:
+            if all(abs(res.estimates[n] - m["estimates"][n]) <= SAME_MINIMUM * res.scales[n] for n in res.names):
+                m["starts"] += 1
+                break
         else:
-            lanes = [_args(p, i, run) for i, p in enumerate(problems)]
-            shared = lanes[0]
-            args = _Args(*(_stack([getattr(x, f) for x in lanes]) if getattr(_LANE_AXES, f) == 0
-                           else getattr(shared, f) for f in _Args._fields))
-            arrays, outcome = _fit_lanes(jnp.asarray(np.stack([p.z0 for p in problems])), args, spec, least_squares)
-            batch = [np.asarray(x) for x in arrays]
-            out = [(tuple(x[i] for x in batch), jax.tree_util.tree_map(lambda x, i=i: x[i], outcome))
-                   for i in range(len(problems))]
-        records = _RECORDS.get(run, {})
-        results = []
-        for i, (p, o) in enumerate(zip(problems, out)):  # a loop, not a comprehension: warnings' stacklevel
-            results.append(_result(p, spec, o, records.get(i, [])))
-            results[-1].pilot = pilot
-            results[-1].timings = {"total_s": time.perf_counter() - started}
-        return results
-    finally:
-        _RECORDS.pop(run, None)
+            out.append({"estimates": dict(res.estimates), "ssr": res.ssr, "starts": 1,
+                        "verdict": res.verdict.passed})
+    return out
 
 
 def _result(prob: _Problem, spec: _Spec, out, codes) -> FitResult:
@@ -922,12 +1082,15 @@ def _result(prob: _Problem, spec: _Spec, out, codes) -> FitResult:
     message = "tolerances met" if ok else str(optx.RESULTS[outcome]).split(". ")[0]
     if bool(outcome == optx.RESULTS.nonlinear_max_steps_reached):
         message = f"reached max_solves = {prob.max_steps + 1} before the tolerances were met"
-    for cls, msg in notes:
-        warnings.warn(msg, cls, stacklevel=4)  # the caller of fit or compare_models
-
     # readings, per gauge, at the data times and on the save grid
     d, col = prob.data["d"], prob.data["col"]
     m = r / prob.data["w"] + d
+    verdict = goodness.verdict({g: (m - d)[col == j] for j, g in enumerate(prob.gauges)}, dof=dof,
+                               chi2=chi2 if noise_given else None)
+    if not verdict.passed:
+        notes.insert(0, (FitWarning, f"the fit fails its goodness-of-fit verdict: {verdict.message}"))
+    for cls, msg in notes:
+        warnings.warn(msg, cls, stacklevel=4)  # the caller of fit or compare_models
     tr_out, rms, npts, noise_out = {}, {}, {}, {}
     for j, g in enumerate(prob.gauges):
         sel = col == j
@@ -951,6 +1114,7 @@ def _result(prob: _Problem, spec: _Spec, out, codes) -> FitResult:
         message=message, warnings=[msg for _, msg in notes], start=dict(prob.start), bounds=dict(prob.bounds),
         traces=tr_out, model_t=ts + t0, model={g: G[:, j] for j, g in enumerate(prob.gauges)}, setup=fitted_setup,
         t0=float(t0), dt=spec.cfg.dt, save_every=prob.save_every, t_end=prob.t_end, mode=prob.mode, units=prob.units,
+        verdict=verdict,
     )
 
 
@@ -967,7 +1131,10 @@ def fit(
     weights=None,
     noise=None,
     least_squares=None,
-    max_solves: int = 50,
+    max_solves: int = MAX_SOLVES,
+    starts: int = 1,
+    windows="auto",
+    seed: int = 0,
     t_end: float | None = None,
     t0: float | None = None,
     mode: str = "auto",
@@ -997,8 +1164,22 @@ def fit(
         least_squares: the optimistix least-squares solver: None or "lm"
             (Levenberg-Marquardt, tolerances `RTOL`, `ATOL`), "gauss-newton", or
             an optimistix solver instance.
-        max_solves: simulations at most: the LM steps (one simulation each)
-            and the evaluation at the estimate.
+        max_solves: simulations at most for each start: the LM steps (one
+            simulation each) and the evaluation at the end of each window,
+            shared equally between the windows.
+        starts: starting points: the set-up's values (or those given in
+            `params`) and starts - 1 more spread over the bounds (a Latin
+            hypercube, `jaxgran.workflows.continuation`), all run as lanes of
+            one vmapped program; the result is the start of lowest cost, and
+            `FitResult.minima` lists every distinct minimum found.
+        windows: the time-window continuation against cycle skipping
+            (`jaxgran.workflows.continuation`): "auto" (the default) fits the
+            leading pulse at every gauge first, then half the trace, then all
+            of it, each window from where the last ended, the windows read
+            from the data (`data_windows`); None fits the whole trace at once;
+            or a sequence of window ends on the data's clock, s (the whole
+            trace follows the last).
+        seed: the seed of the quasi-random starts.
         t_end: simulate to this time, s (default: the last data time minus
             the smallest t0); later points are left out, and a t_end that
             leaves a fitted gauge without any point is refused.
@@ -1048,7 +1229,7 @@ def fit(
     opts = _fit_options(options, run, t_end)
     prob = _problem(setup, data, params, bounds, gauges=gauges, weights=weights, noise=noise, max_solves=max_solves,
                     t_end=opts.t_end, t0=t0, save_every=opts.save_every, solver=opts.solver, mode=mode)
-    return _run([prob], _least_squares_of(least_squares), opts)[0]
+    return _run([prob], _least_squares_of(least_squares), opts, starts=starts, windows=windows, seed=seed)[0]
 
 
 def _fit_options(options, run: dict, t_end) -> RunOptions:
@@ -1157,7 +1338,8 @@ def compare_models(candidates, data, params, bounds: dict | None = None, *, crit
         params: as for `fit`.
         bounds: as for `fit`.
         criterion: "aic" or "bic" (`FitResult.aic`, `.bic`).
-        **options: the keyword options of `fit`.
+        **options: the keyword options of `fit` (`starts`, `windows` and
+            `seed` among them: every candidate runs the same strategy).
 
     Example:
         ```python
@@ -1192,7 +1374,8 @@ def compare_models(candidates, data, params, bounds: dict | None = None, *, crit
         raise ValueError(f"criterion must be 'aic' or 'bic', got {criterion!r}")
     least_squares = _least_squares_of(options.pop("least_squares", None))
     run_options = options.pop("options", None)
-    defaults = dict(gauges=None, weights=None, noise=None, max_solves=50, t0=None, mode="auto")
+    defaults = dict(gauges=None, weights=None, noise=None, max_solves=MAX_SOLVES, t0=None, mode="auto")
+    strategy = {k: options.pop(k) for k in ("starts", "windows", "seed") if k in options}
     run = {k: options.pop(k) for k in list(options) if k in RUN_FIELDS}
     unknown = sorted(set(options) - set(defaults) - {"t_end"})
     if unknown:
@@ -1215,7 +1398,7 @@ def compare_models(candidates, data, params, bounds: dict | None = None, *, crit
         groups.setdefault(_structure_key(prob), []).append(i)
     results = {}
     for members in groups.values():
-        for i, res in zip(members, _run([probs[i] for i in members], least_squares, opts)):
+        for i, res in zip(members, _run([probs[i] for i in members], least_squares, opts, **strategy)):
             results[items[i][0]] = res
     labels = tuple(lab for lab, _ in items)
     scores = {lab: float(getattr(results[lab], criterion)) for lab in labels}
@@ -1231,5 +1414,5 @@ def compare_models(candidates, data, params, bounds: dict | None = None, *, crit
     )
 
 
-__all__ = ["ATOL", "FitResult", "FitWarning", "IdentifiabilityWarning", "ModelComparison", "RTOL", "T0",
+__all__ = ["ATOL", "FitResult", "FitWarning", "IdentifiabilityWarning", "MAX_SOLVES", "ModelComparison", "RTOL", "T0",
            "compare_models", "fit"]

@@ -211,21 +211,32 @@ def test_model_comparison_picks_the_true_interface_position():
 @pytest.mark.slow  # ~30 s: two compiled fits
 def test_candidates_of_one_structure_run_vmapped_and_agree_with_single_fits():
     """Candidates that differ only in parameter values (here the magnet's force) are fitted as lanes
-    of one vmapped program; each lane gives what fitting it alone gives, and the true one ranks first."""
+    of one vmapped program; each lane gives what fitting it alone gives, and the true one ranks first
+    (the wrong ones fail their verdict: their residuals are structured). In one LM run the lanes
+    agree with the single fits to 1e-9; through the continuation's three windows, rounding-level
+    differences between the batched and the single program carry through three stopping tests, and
+    they agree to a thousandth of a standard error."""
     gauges = ("steel:3", "ptfe:2")
     truth = _column(6, 6, magnetic_force=2.0)
     data = _measured_on(truth, gauges, 2e-4, seed=5)
     candidates = {F: _column(6, 6, magnetic_force=F) for F in (1.5, 2.0, 2.5)}
     start = {"ptfe.E": 1.2e9, "velocity": 0.5}
-    cmp = jg.compare_models(candidates, data, start, criterion="bic")
+    with pytest.warns(FitWarning, match="goodness-of-fit verdict"):
+        cmp = jg.compare_models(candidates, data, start, criterion="bic")
     assert cmp.groups == [[1.5, 2.0, 2.5]] and cmp.best == 2.0
+    assert [cmp.results[F].verdict.passed for F in candidates] == [False, True, False]
+    one_run = jg.compare_models(candidates, data, start, criterion="bic", windows=None)
     for F, setup in candidates.items():
-        alone = jg.fit(setup, data, start)
-        lane = cmp.results[F]
-        assert lane.n_solves == alone.n_solves
-        for n in start:
-            assert math.isclose(lane.estimates[n], alone.estimates[n], rel_tol=1e-9), (F, n)
-            assert math.isclose(lane.stderr[n], alone.stderr[n], rel_tol=1e-6), (F, n)
+        for batch, windows, rel in ((one_run, None, 1e-9), (cmp, "auto", None)):
+            alone = jg.fit(setup, data, start, windows=windows)
+            lane = batch.results[F]
+            assert lane.n_solves == alone.n_solves
+            for n in start:
+                if rel is None:
+                    assert abs(lane.estimates[n] - alone.estimates[n]) < 1e-3 * alone.stderr[n], (F, n)
+                else:
+                    assert math.isclose(lane.estimates[n], alone.estimates[n], rel_tol=rel), (F, n)
+                assert math.isclose(lane.stderr[n], alone.stderr[n], rel_tol=1e-6 if rel else 1e-3), (F, n)
 
 
 @pytest.mark.slow  # ~40 s: three compiled fits
