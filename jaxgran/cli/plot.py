@@ -4,42 +4,81 @@ from __future__ import annotations
 
 from .common import check_out
 
+WHAT = "a jaxgran sweep or run (.nc or .npz, written by jaxgran sweep or jaxgran simulate)"
 
-def _read_result(path):
-    """('sweep', SweepResult) or ('run', (t, gauge, setup, title)) from a file
-    jaxgran wrote; SystemExit saying what the file is otherwise."""
-    import os
+
+def _run(path, t, gauge, setup_doc):
+    """(t, gauge, setup) of a saved run, its arrays and set-up checked, so that a
+    damaged file is refused by name rather than failing inside the plot."""
+    import numpy as np
 
     from ..io import scenario
-    from ..io.datasets import FORMAT_RUN, FORMAT_SWEEP, read_netcdf
-    from ..io.files import read_npz
+
+    if not isinstance(setup_doc, dict):
+        raise ValueError(f"a jaxgran run whose metadata 'setup' is not a table (got {type(setup_doc).__name__})")
+    try:
+        setup = scenario.from_dict(setup_doc)[0]
+    except ValueError as e:
+        raise ValueError(f"a jaxgran run whose saved set-up is damaged ({e})") from None
+    except (TypeError, AttributeError, KeyError, IndexError) as e:
+        raise ValueError(f"a jaxgran run whose saved set-up is damaged ({type(e).__name__}: {e})") from None
+    t, gauge = np.asarray(t), np.asarray(gauge)
+    if t.dtype.kind not in "fiu" or t.ndim != 1 or t.size == 0:
+        raise ValueError(f"a jaxgran run whose times 't' are damaged (expected a non-empty 1-D array of numbers, got "
+                         f"{t.dtype} of shape {t.shape})")
+    want = (t.size, setup.n_beads)
+    if gauge.dtype.kind not in "fiu" or gauge.shape != want:
+        raise ValueError(f"a jaxgran run whose gauge readings are damaged (expected numbers of shape {want}: one "
+                         f"column per bead of its set-up, one row per time; got {gauge.dtype} of shape {gauge.shape})")
+    return t, gauge, setup
+
+
+def _read_result(path):
+    """('sweep', SweepResult) or ('run', (t, gauge, setup)) from a file
+    jaxgran wrote; SystemExit naming the file, saying what it is and what was
+    expected otherwise (an empty, truncated, renamed or damaged file too)."""
+    import json
+    import os
+
+    from ..io import datasets
     from ..workflows.sweep import sweep_from_dataset, sweep_from_npz
 
-    what = "a jaxgran sweep or run (.nc or .npz, written by jaxgran sweep or jaxgran simulate)"
-    ext = os.path.splitext(str(path))[1].lower()
+    path = str(path)
+    ext = os.path.splitext(path)[1].lower()
     try:
         if ext == ".nc":
-            ds = read_netcdf(path)
+            ds = datasets.read_netcdf(path, WHAT)
             fmt = ds.attrs.get("format")
-            if fmt == FORMAT_RUN:
-                import json
-
-                meta = json.loads(ds.attrs["metadata"])
-                return "run", (ds["time"].values, ds["gauge"].values, scenario.from_dict(meta["setup"])[0])
-            if fmt != FORMAT_SWEEP:
+            if fmt == datasets.FORMAT_RUN:
+                try:
+                    meta = json.loads(ds.attrs["metadata"])
+                except KeyError:
+                    raise ValueError("a jaxgran run without its 'metadata' attribute") from None
+                except (TypeError, json.JSONDecodeError) as e:
+                    raise ValueError(f"a jaxgran run whose 'metadata' attribute is not valid JSON ({e})") from None
+                missing = [k for k in ("time", "gauge") if k not in ds.variables]
+                if missing or not isinstance(meta, dict) or "setup" not in meta:
+                    raise ValueError(f"a jaxgran run without {', '.join(missing) or 'its saved set-up'}: nothing to "
+                                     "plot (a run's plot shows its gauge traces: simulate with the gauge field saved)")
+                return "run", _run(path, ds["time"].values, ds["gauge"].values, meta["setup"])
+            if fmt != datasets.FORMAT_SWEEP:
                 raise ValueError(f"a netCDF file, but not one written by jaxgran (format {fmt!r})")
             return "sweep", sweep_from_dataset(ds, path)
         if ext == ".npz":
-            arrays, meta = read_npz(path)
-            if meta.get("format") == "jaxgran-sweep-1":
-                return "sweep", sweep_from_npz(arrays, meta, path)
+            arrays, meta = datasets.read_npz(path, WHAT)
+            if meta.get("format") == datasets.FORMAT_SWEEP:
+                res = sweep_from_npz(arrays, meta, path)
+                datasets.check_sweep_arrays(vars(res), path)
+                return "sweep", res
             if "setup" in meta and "gauge" in arrays and "t" in arrays:
-                return "run", (arrays["t"], arrays["gauge"], scenario.from_dict(meta["setup"])[0])
+                return "run", _run(path, arrays["t"], arrays["gauge"], meta["setup"])
             raise ValueError("an .npz file, but neither a jaxgran sweep nor a run with gauges saved")
         raise ValueError(f"unknown extension {ext or '(none)'!r}")
-    except (OSError, ValueError, KeyError) as e:
-        msg = str(e).replace(f"{path}: ", "")
-        raise SystemExit(f"error: {path}: {msg}; expected {what}") from None
+    except (OSError, ValueError) as e:
+        msg = str(e).removeprefix(f"{path}: ")
+        if "; expected " not in msg:
+            msg += f"; expected {WHAT}"
+        raise SystemExit(f"error: {path}: {msg}") from None
 
 
 def cmd_plot(args) -> int:

@@ -59,6 +59,7 @@ loads back with `from_dict`.
 
 from __future__ import annotations
 
+import os
 import tomllib
 
 import numpy as np
@@ -165,9 +166,16 @@ def from_dict(doc: dict) -> tuple[Setup, dict]:
         if key not in _TABLES:
             raise ScenarioError(f"unknown table [{key}]; valid: {', '.join(sorted(_TABLES))}")
     custom = {}
-    for name, t in doc.get("materials", {}).items():
+    mats = doc.get("materials", {})
+    if not isinstance(mats, dict):
+        raise ScenarioError(f"[materials] must be a table of [materials.NAME] tables, got {type(mats).__name__} "
+                            f"{mats!r}")
+    for name, t in mats.items():
         t = _check_table(f"materials.{name}", "materials", t)
-        custom[name] = Material(t["E"], t["nu"], t["density"], name=t.get("name", name))
+        try:
+            custom[name] = Material(t["E"], t["nu"], t["density"], name=t.get("name", name))
+        except ValueError as e:
+            raise ScenarioError(f"materials.{name}: {e}") from None
 
     def material(where, name):
         if name in custom:
@@ -276,7 +284,7 @@ def _drives(doc) -> tuple:
         if not isinstance(t, dict):
             raise ScenarioError(f"{where} must be a table, got {type(t).__name__}")
         kind = t.get("kind")
-        if kind not in DRIVES:
+        if not isinstance(kind, str) or kind not in DRIVES:
             raise ScenarioError(f"{where}.kind: unknown drive {kind!r}; valid: {', '.join(DRIVES) or 'none'}")
         own = param_specs(DRIVES[kind])
         for key, value in t.items():
@@ -295,10 +303,21 @@ def _drives(doc) -> tuple:
     return tuple(out)
 
 
+#: what a scenario file is, for the messages that refuse one
+EXPECTED = ("a scenario: UTF-8 TOML text with a [striker] table and [[segment]] tables (`jaxgran preset fig2` "
+            "writes one)")
+#: the largest scenario file read (a million beads' masses, diameters and moduli as lists fit)
+MAX_BYTES = 128 << 20
+
+
 def loads(text) -> tuple[Setup, dict]:
     """Parse scenario TOML text (str or UTF-8 bytes) into (setup, run options)."""
     if isinstance(text, (bytes, bytearray)):
-        text = bytes(text).decode("utf-8")
+        try:
+            text = bytes(text).decode("utf-8")
+        except UnicodeDecodeError as e:
+            raise ScenarioError(f"not UTF-8 text (byte 0x{e.object[e.start]:02X} at byte {e.start}); expected "
+                                f"{EXPECTED}") from None
     try:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
@@ -321,9 +340,24 @@ def _offending_line(text: str, message: str) -> str:
 
 
 def load(path) -> tuple[Setup, dict]:
-    """Read a scenario file into (setup, run options)."""
-    with open(path, encoding="utf-8") as f:
-        return loads(f.read())
+    """Read a scenario file into (setup, run options). Every refusal is a
+    `ScenarioError` that names the file: one that is missing, empty, of
+    another kind (by its first bytes), binary, not UTF-8 or over `MAX_BYTES`
+    is refused before it is parsed (or read, for its size); then the TOML and
+    the set-up are checked."""
+    from .datasets import read_text
+
+    path = os.fspath(path)
+    try:
+        text = read_text(path, EXPECTED, MAX_BYTES, what="TOML text")
+    except ValueError as e:
+        raise ScenarioError(str(e)) from None
+    try:
+        return loads(text)
+    except ValueError as e:
+        raise ScenarioError(f"{path}: {e}") from None
+    except (TypeError, AttributeError, KeyError, IndexError) as e:  # a check missed: still name the file
+        raise ScenarioError(f"{path}: cannot build the set-up ({type(e).__name__}: {e}); expected {EXPECTED}") from None
 
 
 def _value(x):

@@ -31,15 +31,17 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import io
+import itertools
 import math
 import os
 import re
-import zipfile
 from collections.abc import Mapping
 
 import numpy as np
 
 from ..model.chain import Setup
+from . import datasets
 
 TIME = "t"
 BEAD = "bead"
@@ -114,7 +116,7 @@ def from_columns(columns: Mapping, source: str | None = None) -> Traces:
         raise ValueError(f"{where}no time column {TIME!r} (s); columns: {list(cols) or 'none'}")
     t = _as_1d(where, TIME, cols.pop(TIME))
     if t.size == 0:
-        raise ValueError(f"{where}the time column {TIME!r} is empty")
+        raise ValueError(f"{where}the time column {TIME!r} is empty: no samples (expected one time per sample, in s)")
     bad = ~np.isfinite(t)
     if np.any(bad):
         i = int(np.argmax(bad))
@@ -154,35 +156,101 @@ def _as_1d(where, name, values) -> np.ndarray:
     return a
 
 
+#: what a CSV of traces is, for the messages that refuse one
+CSV_EXPECTED = ("CSV text: a header row naming t (s) and the gauges (SEGMENT:K or bead:I, N), then one row of "
+                "numbers per sample")
+#: what an .npz of traces is
+NPZ_EXPECTED = "an .npz of 1-D arrays: t (s) and one per gauge (SEGMENT:K or bead:I, N)"
+#: the largest CSV read (parsing takes about 3 s per 100 MB on one core); larger traces belong in an .npz
+MAX_CSV_BYTES = 1 << 30
+#: the longest line of a CSV (a header of thousands of gauges fits)
+MAX_CSV_LINE = 1 << 20
+_BLOCK = 4096  # rows parsed into one array at a time
+
+
+def _csv_lines(path: str, f):
+    """The lines of the binary file `f` as text (UTF-8, a byte-order mark
+    dropped, any line ending), each checked before it is parsed: at most
+    `MAX_CSV_LINE` characters and no NUL. So a file is never read further than
+    its first bad line."""
+    text = io.TextIOWrapper(f, encoding="utf-8-sig", newline="")
+    for n in itertools.count(1):
+        try:
+            line = text.readline(MAX_CSV_LINE + 1)
+        except UnicodeDecodeError as e:
+            raise ValueError(f"{path}, line {n}: not UTF-8 text (byte 0x{e.object[e.start]:02X} is not UTF-8: binary "
+                             f"data, or text in another encoding); expected {CSV_EXPECTED}") from None
+        if not line:
+            return
+        if "\0" in line:
+            raise ValueError(f"{path}, line {n}: binary data (a NUL byte at column {line.index(chr(0)) + 1}), not CSV "
+                             f"text; expected {CSV_EXPECTED}")
+        if len(line) > MAX_CSV_LINE:
+            raise ValueError(f"{path}, line {n}: longer than {MAX_CSV_LINE} characters; expected {CSV_EXPECTED}")
+        yield line
+
+
 def read_csv(path) -> Traces:
-    """Traces from a CSV file (format in the module doc)."""
+    """Traces from a CSV file (format in the module doc). The file is looked
+    at before it is parsed: an empty one, another kind of file (by its first
+    bytes), one that holds NUL bytes or is not UTF-8, or one over
+    `MAX_CSV_BYTES` is refused at once with a ValueError that names it, says
+    what it is and what was expected; it is then parsed line by line, each
+    line bounded."""
     path = os.fspath(path)
+    size, head = datasets.sniff(path, CSV_EXPECTED)
+    why = datasets.text_problem(head, final=size <= len(head))
+    if why is not None:
+        raise ValueError(f"{path}: {why}, not CSV text; expected {CSV_EXPECTED}")
+    if size > MAX_CSV_BYTES:
+        lines = head.split(b"\n")[1:-1]  # whole lines after the header
+        rows = f", about {size // (sum(map(len, lines)) // len(lines) + 1):.2g} rows at its first rows' length" \
+            if lines else ""
+        raise ValueError(f"{path}: {datasets.human_bytes(size)}{rows}: larger than the "
+                         f"{datasets.human_bytes(MAX_CSV_BYTES)} a CSV of traces is read up to; write the traces as "
+                         f".npz (jaxgran.io.traces.write_traces) and give that")
+    names = None
+    blocks, lines_of = [], []
     try:
-        with open(path, newline="", encoding="utf-8") as f:
-            rows = [(i + 1, row) for i, row in enumerate(csv.reader(f))]
-    except (OSError, UnicodeDecodeError) as e:
-        raise ValueError(f"{path}: cannot read ({e})") from None
-    rows = [(n, r) for n, r in rows if r and any(c.strip() for c in r) and not r[0].lstrip().startswith("#")]
-    if not rows:
+        with open(path, "rb") as f:
+            reader = csv.reader(_csv_lines(path, f))
+            for row in reader:
+                if not row or not any(c.strip() for c in row) or row[0].lstrip().startswith("#"):
+                    continue
+                if names is None:
+                    names = [_column(h) for h in row]
+                    twice = sorted({n for n in names if names.count(n) > 1})
+                    if twice:
+                        raise ValueError(f"{path}: column(s) {', '.join(map(repr, twice))} appear more than once "
+                                         "in the header")
+                    width = len(names)
+                    continue
+                line = reader.line_num
+                if len(row) > width:
+                    raise ValueError(f"{path}, line {line}: {len(row)} cells but the header names {width} columns")
+                if not blocks or len(lines_of[-1]) == _BLOCK:
+                    blocks.append(np.full((_BLOCK, width), np.nan))
+                    lines_of.append([])
+                values, k = blocks[-1], len(lines_of[-1])
+                for j, cell in enumerate(row):
+                    cell = cell.strip()
+                    if not cell:
+                        continue
+                    try:
+                        values[k, j] = float(cell)
+                    except ValueError:
+                        raise ValueError(f"{path}, line {line}, column {names[j]!r}: {cell[:40]!r}"
+                                         f"{'...' if len(cell) > 40 else ''} is not a number; expected a number, or "
+                                         "an empty cell or nan for a missing sample") from None
+                lines_of[-1].append(line)
+    except csv.Error as e:  # a field over the csv module's limit, an unterminated quote
+        raise ValueError(f"{path}, line {reader.line_num}: {e}; expected {CSV_EXPECTED}") from None
+    except OSError as e:
+        raise ValueError(f"{path}: cannot read ({e.strerror or e})") from None
+    if names is None:
         raise ValueError(f"{path}: no header row (expected t and gauge columns such as steel:8)")
-    (_, header), body = rows[0], rows[1:]
-    names = [_column(h) for h in header]
-    twice = sorted({n for n in names if names.count(n) > 1})
-    if twice:
-        raise ValueError(f"{path}: column(s) {', '.join(map(repr, twice))} appear more than once in the header")
-    width = len(names)
-    values = np.full((len(body), width), np.nan)
-    for j, (line, row) in enumerate(body):
-        if len(row) > width:
-            raise ValueError(f"{path}, line {line}: {len(row)} cells but the header names {width} columns")
-        for k, cell in enumerate(row):
-            cell = cell.strip()
-            if not cell:
-                continue
-            try:
-                values[j, k] = float(cell)
-            except ValueError:
-                raise ValueError(f"{path}, line {line}, column {names[k]!r}: {cell!r} is not a number") from None
+    body = [line for block in lines_of for line in block]
+    values = np.concatenate([b[:len(n)] for b, n in zip(blocks, lines_of)]) if blocks else np.zeros((0, width))
     if TIME in names:
         k = names.index(TIME)
         missing = np.isnan(values[:, k])
@@ -190,23 +258,21 @@ def read_csv(path) -> Traces:
         last = len(body) if not np.any(~missing) else int(np.flatnonzero(~missing)[-1]) + 1
         if np.any(missing[:last]):
             j = int(np.argmax(missing[:last]))
-            raise ValueError(f"{path}, line {body[j][0]}: no time in column {TIME!r}")
+            raise ValueError(f"{path}, line {body[j]}: no time in column {TIME!r}")
         if last < len(body) and np.any(np.isfinite(values[last:])):
             j = last + int(np.argmax(np.any(np.isfinite(values[last:]), axis=1)))
-            raise ValueError(f"{path}, line {body[j][0]}: readings without a time in column {TIME!r}")
+            raise ValueError(f"{path}, line {body[j]}: readings without a time in column {TIME!r}")
         values = values[:last]
     return from_columns({n: values[:, k] for k, n in enumerate(names)}, path)
 
 
 def read_npz(path) -> Traces:
-    """Traces from an .npz file of 1-D arrays (format in the module doc)."""
+    """Traces from an .npz file of 1-D arrays (format in the module doc).
+    An empty file, another kind of file renamed (a .npy, a CSV, netCDF) or a
+    damaged archive is refused with a ValueError that names it and says what
+    was expected (`jaxgran.io.datasets.read_npz_arrays`)."""
     path = os.fspath(path)
-    try:
-        with np.load(path, allow_pickle=False) as data:
-            arrays = {k: data[k] for k in data.files}
-    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as e:
-        raise ValueError(f"{path}: not a readable .npz file ({e})") from None
-    return from_columns(arrays, path)
+    return from_columns(datasets.read_npz_arrays(path, NPZ_EXPECTED), path)
 
 
 def read_traces(source) -> Traces:

@@ -29,7 +29,8 @@ import jax
 import numpy as np
 
 from .._version import __version__
-from ..io.files import LockedError, lock_file, read_npz, write_json, write_npz
+from ..io.datasets import read_npz, read_text
+from ..io.files import LockedError, lock_file, write_json, write_npz
 from ..io.scenario import to_dict
 
 CHECKPOINT_SUFFIX = ".jaxgran-chunks"
@@ -37,6 +38,9 @@ _MANIFEST = "manifest.json"
 _LOCK = "lock"
 _MANIFEST_FORMAT = "jaxgran-sweep-checkpoint-1"
 _CHUNK_FORMAT = "jaxgran-sweep-chunk-1"
+_MANIFEST_EXPECTED = f"the JSON manifest of a jaxgran sweep checkpoint (format {_MANIFEST_FORMAT!r})"
+_CHUNK_EXPECTED = f"a chunk of a jaxgran sweep checkpoint (an .npz, format {_CHUNK_FORMAT!r})"
+_MAX_MANIFEST_BYTES = 256 << 20  # a fingerprint holds the set-up: a million beads' lists fit
 
 
 def default_checkpoint(out) -> str:
@@ -58,6 +62,22 @@ def _is_ours(name: str) -> bool:
             or (name.startswith(".") and ".jaxgran-tmp-" in name))
 
 
+def read_manifest(path) -> dict:
+    """A checkpoint's manifest, read in a bounded way; a ValueError naming the
+    file and saying what it is if it is empty, binary, too large, not JSON, not
+    an object or not a manifest's format."""
+    text = read_text(path, _MANIFEST_EXPECTED, _MAX_MANIFEST_BYTES, what="JSON text")
+    try:
+        manifest = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise ValueError(f"{path}: not valid JSON ({e}); expected {_MANIFEST_EXPECTED}") from None
+    if not isinstance(manifest, dict):
+        raise ValueError(f"{path}: JSON {type(manifest).__name__}, not an object; expected {_MANIFEST_EXPECTED}")
+    if manifest.get("format") != _MANIFEST_FORMAT:
+        raise ValueError(f"{path}: format {manifest.get('format')!r}; expected {_MANIFEST_EXPECTED}")
+    return manifest
+
+
 def checkpoint_chunks(directory) -> int:
     """The number of finished chunks in a checkpoint directory (0 if there is none)."""
     try:
@@ -77,9 +97,8 @@ def remove_checkpoint(directory) -> None:
     except FileNotFoundError:
         return
     try:
-        with open(os.path.join(directory, _MANIFEST), encoding="utf-8") as f:
-            created = bool(json.load(f).get("created_directory", False))
-    except (OSError, ValueError, AttributeError):
+        created = bool(read_manifest(os.path.join(directory, _MANIFEST)).get("created_directory", False))
+    except ValueError:  # missing or damaged: a directory jaxgran may not have made stays
         created = False
     last = [_MANIFEST, _LOCK]
     for name in sorted(n for n in names if _is_ours(n) and n not in last) + last:
@@ -166,12 +185,9 @@ class Checkpoint:
         manifest = None
         if _MANIFEST in names:
             try:
-                with open(os.path.join(d, _MANIFEST), encoding="utf-8") as f:
-                    manifest = json.load(f)
-                if manifest.get("format") != _MANIFEST_FORMAT:
-                    raise ValueError(f"format {manifest.get('format')!r}")
-            except (OSError, ValueError, AttributeError) as e:
-                self._refuse(f"its {_MANIFEST} is unreadable ({e}); remove the directory to start over")
+                manifest = read_manifest(os.path.join(d, _MANIFEST))
+            except ValueError as e:
+                self._refuse(f"its {_MANIFEST} is unreadable: {e}; remove the directory to start over")
             created = bool(manifest.get("created_directory", False))
         if chunks and manifest is None:
             self._refuse(f"holds {len(chunks)} chunk files but no {_MANIFEST}: cannot tell what they are; "
@@ -222,7 +238,7 @@ class Checkpoint:
         if not os.path.exists(path):
             return None
         try:
-            arrays, meta = read_npz(path)
+            arrays, meta = read_npz(path, _CHUNK_EXPECTED)
             if meta.get("format") != _CHUNK_FORMAT or meta.get("digest") != self.digest:
                 raise ValueError("written by another sweep")
             vals = {k: arrays[f"obs:{k}"] for k in labels}
@@ -232,7 +248,7 @@ class Checkpoint:
                                                                    for v in vals.values()):
                 raise ValueError("arrays of the wrong shape or type")
             return vals, code, float(meta.get("seconds", 0.0))
-        except (ValueError, KeyError) as e:
+        except (ValueError, KeyError, TypeError) as e:
             print(f"jaxgran.sweep: {path}: {e}; running that chunk again", file=sys.stderr)
             return None
 

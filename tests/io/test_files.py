@@ -54,7 +54,7 @@ def test_load_sweep_on_broken_or_foreign_files(tmp_path):
         jg.load_sweep(bad)
     junk = tmp_path / "junk.npz"
     junk.write_bytes(b"PK\x03\x04 truncated")
-    with pytest.raises(ValueError, match="not a readable .npz file"):
+    with pytest.raises(ValueError, match="a damaged or truncated zip archive.*expected a jaxgran sweep file"):
         jg.load_sweep(junk)
 
 
