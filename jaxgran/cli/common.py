@@ -36,7 +36,8 @@ def run_parent(t_end: str = "end time of each simulation, s (default: the [run] 
     g = p.add_argument_group("run options (override the scenario's [run] table)")
     g.add_argument("--t-end", dest="t_end", type=float, help=t_end)
     g.add_argument("--save-every", dest="save_every", type=float, help=save_every)
-    g.add_argument("--dt", type=float, help="fixed step, s (default: automatic)")
+    g.add_argument("--dt", type=float, help="step, s: the fixed step of pefrl and verlet, the first step of an adaptive "
+                                            "solver (default: automatic)")
     g.add_argument("--solver", help=solvers)
     g.add_argument("--accuracy", type=float, metavar="A", help=accuracy)
     return p
@@ -107,8 +108,8 @@ def load_setup(args):
             raise SystemExit(f"error: {e}") from None
     try:
         return scenario.load(args.file)
-    except (OSError, ValueError) as e:
-        raise SystemExit(f"error: {args.file}: {e}") from None
+    except (OSError, ValueError) as e:  # the message names the file
+        raise SystemExit(f"error: {e}") from None
 
 
 def check_out(path, flag: str = "--out") -> None:

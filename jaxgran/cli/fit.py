@@ -18,6 +18,8 @@ def cmd_fit(args) -> int:
     import math
     import os
 
+    import numpy as np
+
     from ..model import params as params_mod
     from ..workflows.fit import T0, fit
     from ..io.files import all_or_none, write_json
@@ -49,18 +51,28 @@ def cmd_fit(args) -> int:
             raise SystemExit(f"error: --param {name}: LO must be < HI, both finite, got {lo!r}:{hi!r}")
         if start is None:
             if name == T0:
-                start = args.t0 if args.t0 is not None and lo < args.t0 < hi else 0.5 * (lo + hi)
+                if args.t0 is not None and not lo < args.t0 < hi:
+                    raise SystemExit(f"error: --t0 {args.t0!r} lies outside --param t0={lo!r}:{hi!r}; give a start "
+                                     f"inside the range (t0={lo!r}:{hi!r}:START) or leave --t0 out")
+                start = args.t0 if args.t0 is not None else 0.5 * (lo + hi)
             else:
                 try:
-                    start = float(params_mod.get(setup, name))
+                    value = np.asarray(params_mod.get(setup, name))
                 except (ValueError, TypeError) as e:
                     raise SystemExit(f"error: --param {name}: {e}") from None
+                if value.size != 1:
+                    raise SystemExit(f"error: --param {name} holds one value per bead ({value.size}): fit one of "
+                                     f"them, {name}[k], or give the segment one value")
+                start = float(value.reshape(()))
                 if not lo < start < hi:
                     raise SystemExit(f"error: --param {name}: the set-up's value {start!r} lies outside {lo!r}:{hi!r}; "
                                      f"widen the bounds or give a start, {name}={lo!r}:{hi!r}:START")
         starts[name], bounds[name] = start, (lo, hi)
     t0 = None if T0 in starts else args.t0
     windows = _parse_windows(args.windows)
+    if args.seed is not None and args.starts == 1:
+        raise SystemExit("error: --seed places the starts after the first, and --starts is 1: give --starts K > 1, "
+                         "or no --seed")
     # a scenario file's [run] table (t_end, dt, save_every, solver), the flags overriding it; a
     # preset's run defaults are its figure's, and a fit's times come from its data instead
     opts, source = run_options(args, table, keep=("solver",) if args.preset else ("t_end", "save_every", "dt",
@@ -69,7 +81,7 @@ def cmd_fit(args) -> int:
         with refusals(source):
             res = fit(setup, data, starts, bounds, gauges=args.gauges, noise=args.noise, t0=t0, options=opts,
                       **({} if args.max_solves is None else {"max_solves": args.max_solves}),
-                      starts=args.starts, windows=windows, seed=args.seed)
+                      starts=args.starts, windows=windows, seed=args.seed or 0)
     except ValueError as e:
         raise SystemExit(f"error: {e}") from None
     except SolverError as e:
@@ -134,7 +146,7 @@ def add_parser(sub) -> None:
                    help="time-window continuation against cycle skipping: auto (the leading pulses, half the trace, "
                         "all of it, read from the data), none, or a comma list of window ends on the data's clock, "
                         "s (default auto)")
-    s.add_argument("--seed", type=int, default=0, help="seed of the quasi-random starts (default 0)")
+    s.add_argument("--seed", type=int, help="seed of the quasi-random starts (default 0; needs --starts above 1)")
     s.add_argument("--out", default="fit.json", help="output .json (default fit.json)")
     s.add_argument("--plot", help="figure of the data against the fitted traces (.png, .pdf or .svg)")
     s.set_defaults(func=cmd_fit)

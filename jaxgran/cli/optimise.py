@@ -44,6 +44,9 @@ def cmd_optimise(args) -> int:
             constraints.append(TotalMass(seg[: -len(".mass")], float(value) if value else None))
         except ValueError:
             raise SystemExit(f"error: --fix-total {text!r}: {value!r} is not a mass in kg") from None
+    if args.seed is not None and args.starts == 1:
+        raise SystemExit("error: --seed places the starts after the first, and --starts is 1: give --starts K > 1, "
+                         "or no --seed")
     # the scenario's [run] table (t_end, dt, solver, save_every), the flags overriding it
     opts, source = run_options(args, table)
     try:
@@ -52,7 +55,7 @@ def cmd_optimise(args) -> int:
             objective = Target(objective, args.target)
         with refusals(source):
             res = optimise(setup, objective, list(bounds), bounds, steps=args.steps, starts=args.starts,
-                           constraints=constraints, max_solves=args.max_solves, seed=args.seed,
+                           constraints=constraints, max_solves=args.max_solves, seed=args.seed or 0,
                            progress_meter=meter(args), maximise=args.maximise, options=opts)
     except (ValueError, TypeError) as e:
         raise SystemExit(f"error: {e}") from None
@@ -91,7 +94,8 @@ def add_parser(sub) -> None:
     s.add_argument("--starts", type=int, default=1, help="starting points, run as one vmapped batch")
     s.add_argument("--steps", type=int, help="gradient steps per start (default: as many as --max-solves holds, else 100)")
     s.add_argument("--max-solves", dest="max_solves", type=int, help="stop before exceeding this many solves")
-    s.add_argument("--seed", type=int, default=0, help="seed of the starting points after the first")
+    s.add_argument("--seed", type=int, help="seed of the starting points after the first (default 0; needs "
+                                            "--starts above 1)")
     s.add_argument("--out", required=True, help="result .json (objective, initial, params, n_solves, history)")
     s.add_argument("--scenario-out", dest="scenario_out", help="the optimised set-up as a scenario .toml")
     s.set_defaults(func=cmd_optimise)

@@ -101,6 +101,10 @@ def simulate(
         raise ValueError("accuracy_of= names what accuracy= applies to; give accuracy= too")
     pilot = None
     if opts.accuracy is not None:
+        if accuracy_of is None and not np.all(np.asarray(setup.striker.velocity) != 0):
+            raise ValueError("accuracy= holds by default on the reflected and transmitted shares of the impact "
+                             "energy, and the striker is at rest (a drive moves it): E_in = 0; give accuracy_of= "
+                             "the observables it should hold on (for example 'peak_gauge_steel8')")
         pairs = obs_mod.resolve_many(DEFAULT_ACCURACY_OF if accuracy_of is None else accuracy_of)
         obs_mod.check_covered(pairs, setup, opts.t_end)
         one = jax.tree_util.tree_map(lambda x: np.asarray(x)[None], setup)

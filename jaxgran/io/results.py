@@ -114,10 +114,15 @@ def summary(sol: Solution) -> str:
                 f"  {name:>14}: {dyn[k, j]:9.4f} N at bead {j + 1} ({k and t[k] * 1e6:.1f} us); "
                 f"static {g[0, j]:.4f} N"
             )
-    if "segment_energy" in sol.fields:
+    e_in = float(np.asarray(sol.input_energy))
+    if "segment_energy" in sol.fields and e_in > 0:
         lines.append("energy fractions at t_end (exact partition, docs/physics.md; share of E_in):")
         for side, e in sol.side_energy().items():
-            lines.append(f"  {side:>14}: {float(np.asarray(e)[-1] / np.asarray(sol.input_energy)):9.5f}")
+            lines.append(f"  {side:>14}: {float(np.asarray(e)[-1]) / e_in:9.5f}")
+    elif "segment_energy" in sol.fields:  # a drive does the work: no impact energy to share out
+        lines.append("energy at t_end (exact partition, docs/physics.md; E_in = 0: a drive does the work), J:")
+        for side, e in sol.side_energy().items():
+            lines.append(f"  {side:>14}: {float(np.asarray(e)[-1]):9.4e}")
     if "energy_error" in sol.fields:
         lines.append(f"max |energy_error| = {np.max(np.abs(np.asarray(sol.energy_error))):.3e}")
     return "\n".join(lines)

@@ -132,6 +132,9 @@ class PeakWallForce(Objective):
         ```
     """
 
+    #: read from the saves' samples of a pulse (`observables.check_covered`)
+    reads_pulses: ClassVar[bool] = True
+
     temperature: float = eqx.field(static=True)
 
     unit: ClassVar[str] = "N"
@@ -225,6 +228,22 @@ class FromObservable(Objective):
     observable: Observable = eqx.field(static=True)
     label: str = eqx.field(static=True)
 
+    @property
+    def shares_input_energy(self) -> bool:
+        return getattr(self.observable, "shares_input_energy", False)
+
+    @property
+    def reads_pulses(self) -> bool:
+        return getattr(self.observable, "reads_pulses", False)
+
+    @property
+    def window(self):
+        return getattr(self.observable, "window", None)
+
+    @property
+    def time_unit(self) -> str:
+        return getattr(self.observable, "time_unit", "s")
+
     def __init__(self, observable, label: str | None = None):
         name, o = obs_mod.resolve(observable)
         self.observable = o
@@ -263,6 +282,22 @@ class Target(Objective):
 
     objective: Objective = eqx.field(static=True)
     value: float = eqx.field(static=True)
+
+    @property
+    def shares_input_energy(self) -> bool:
+        return getattr(self.objective, "shares_input_energy", False)
+
+    @property
+    def reads_pulses(self) -> bool:
+        return getattr(self.objective, "reads_pulses", False)
+
+    @property
+    def window(self):
+        return getattr(self.objective, "window", None)
+
+    @property
+    def time_unit(self) -> str:
+        return getattr(self.objective, "time_unit", "s")
 
     def __init__(self, objective, value: float):
         self.objective = resolve(objective)
@@ -308,6 +343,9 @@ class Delay(Objective):
         print(f"{objective.name}: {float(objective((sol,))) * 1e6:.2f} us")
         ```
     """
+
+    #: read from the saves' samples of a pulse (`observables.check_covered`)
+    reads_pulses: ClassVar[bool] = True
 
     centroid: ArrivalCentroid = eqx.field(static=True)
 

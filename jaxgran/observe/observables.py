@@ -368,6 +368,9 @@ class EnergyFraction(Observable):
         ```
     """
 
+    #: a share of the striker's impact energy (`check_covered` refuses it where that is 0)
+    shares_input_energy: ClassVar[bool] = True
+
     side: str = eqx.field(static=True)
     window: tuple[float, float] | None = eqx.field(static=True)
     at: float | None = eqx.field(static=True)
@@ -492,6 +495,9 @@ class PeakGauge(Observable):
         ```
     """
 
+    #: read from the saves' samples of a pulse (`check_covered` asks for saves that resolve it)
+    reads_pulses: ClassVar[bool] = True
+
     gauge: int | tuple = eqx.field(static=True)
     dynamic: bool = eqx.field(static=True)
 
@@ -539,6 +545,9 @@ class SmoothPeakGauge(Observable):
         assert peak - T * np.log(len(sol.ts)) <= smooth <= peak  # at most T log(n saves) below, and smooth
         ```
     """
+
+    #: read from the saves' samples of a pulse (`check_covered` asks for saves that resolve it)
+    reads_pulses: ClassVar[bool] = True
 
     gauge: int | tuple = eqx.field(static=True)
     temperature: float = eqx.field(static=True)
@@ -596,6 +605,9 @@ class ArrivalTime(Observable):
         ```
     """
 
+    #: read from the saves' samples of a pulse (`check_covered` asks for saves that resolve it)
+    reads_pulses: ClassVar[bool] = True
+
     gauge: int | tuple = eqx.field(static=True)
 
     fields: ClassVar[tuple[str, ...]] = ("gauge",)
@@ -630,6 +642,9 @@ class ArrivalCentroid(Observable):
         print(f"centroid {float(centroid) * 1e6:.2f} us, sampled peak {float(peak) * 1e6:.2f} us")
         ```
     """
+
+    #: read from the saves' samples of a pulse (`check_covered` asks for saves that resolve it)
+    reads_pulses: ClassVar[bool] = True
 
     gauge: int | tuple = eqx.field(static=True)
     window: tuple[float, float] = eqx.field(static=True)
@@ -686,6 +701,9 @@ class ReflectedPulseRatio(Observable):
         ```
     """
 
+    #: read from the saves' samples of a pulse (`check_covered` asks for saves that resolve it)
+    reads_pulses: ClassVar[bool] = True
+
     gauge: int | tuple = eqx.field(static=True)
     threshold: float = eqx.field(static=True)
 
@@ -725,6 +743,9 @@ class GapOpened(Observable):
             print(label, float(jg.GapOpened(upper, lower)(sol)))  # 1.0, 1.0, 0.0: gaps opened by 300 us
         ```
     """
+
+    #: read from the saves' samples of a pulse (`check_covered` asks for saves that resolve it)
+    reads_pulses: ClassVar[bool] = True
 
     upper: int | tuple = eqx.field(static=True)
     lower: int | tuple = eqx.field(static=True)
@@ -838,11 +859,32 @@ def resolve_many(observables) -> tuple[tuple[str, Observable], ...]:
     return pairs
 
 
-def check_covered(observables, setup, t_end: float) -> None:
+#: Saves a window must hold for a mean over it to be read from them.
+MIN_WINDOW_SAVES = 2
+
+
+def _window_seconds(o, setup):
+    """The window of `o` in s (its `window`, in `natural_time` units where its
+    `time_unit` says so), or None."""
+    window = getattr(o, "window", None)
+    if window is None:
+        return None
+    if getattr(o, "time_unit", "s") == "natural":
+        tau = _latest_natural_time(setup)
+        return window[0] * tau, window[1] * tau
+    return window
+
+
+def check_covered(observables, setup, t_end: float, save_every: float | None = None) -> None:
     """Refuse, before any work, observables ((label, Observable) pairs) that
     read past `t_end` s: a window or time beyond the end of the run would be
     read from the last save and give a wrong value without a word. `setup`
-    may be stacked (the latest time over its lanes counts)."""
+    may be stacked (the latest time over its lanes counts). With `save_every`
+    (s), refuse saves too coarse for what is read from them: a window holding
+    fewer than MIN_WINDOW_SAVES saves, or, for an observable that reads a
+    pulse (`reads_pulses`: a peak, an arrival, a pulse ratio), saves further
+    apart than the impact's natural time (`natural_time`, the duration scale
+    of the pulse: a coarser sampling misses its peak)."""
     for label, o in observables:
         t = o.t_required(setup)
         if t is not None and t > t_end * (1 + 1e-9):
@@ -850,3 +892,26 @@ def check_covered(observables, setup, t_end: float) -> None:
                 "t_end", f"observable {label!r} reads the run up to t = {t:.6g} s, but t_end = {t_end:.6g} s: raise "
                 f"t_end to at least {t:.6g} s or choose an earlier window"
             )
+        if getattr(o, "shares_input_energy", False) and not np.all(np.asarray(setup.striker.velocity) != 0):
+            raise ValueError(
+                f"observable {label!r} is a share of the striker's impact energy E_in, and the striker is at rest "
+                "(a drive moves it): E_in = 0, so the share is undefined; read an energy in J or the drive's work "
+                "(the drive_work field) instead")
+        if save_every is None:
+            continue
+        window = _window_seconds(o, setup)
+        if window is not None:
+            a, b = window
+            held = math.floor(b / save_every * (1 + 1e-12)) - math.ceil(a / save_every * (1 - 1e-12)) + 1
+            if held < MIN_WINDOW_SAVES:
+                raise OptionError(
+                    "save_every", f"observable {label!r} reads its window {a:.6g}-{b:.6g} s from the saves, and "
+                    f"save_every = {save_every:.6g} s puts {max(held, 0)} save(s) in it: lower save_every to at most "
+                    f"{(b - a) / MIN_WINDOW_SAVES:.4g} s")
+        if getattr(o, "reads_pulses", False):
+            tau = _latest_natural_time(setup)
+            if math.isfinite(tau) and save_every > tau * (1 + 1e-9):
+                raise OptionError(
+                    "save_every", f"observable {label!r} reads a pulse from the saves, and save_every = "
+                    f"{save_every:.6g} s is longer than the impact's natural time {tau:.4g} s (the pulse's "
+                    f"duration scale, observe.natural_time): lower save_every to at most {tau:.4g} s")

@@ -502,7 +502,7 @@ def design_problem(
     if opts.t_end is None:
         t_req = objective.t_required(setup)
         opts = opts.replace(t_end=1e-3 if t_req is None else t_req + 2 * opts.save_every)
-    obs_mod.check_covered([(objective.name, objective)], setup, opts.t_end)  # an objective states t_required too
+    obs_mod.check_covered([(objective.name, objective)], setup, opts.t_end, opts.save_every)  # an objective states t_required too
     reparam, start, box = _reparam(setup, names, resolved, bounds, tuple(constraints), scales)
     if mode == "auto":
         mode = "forward" if reparam.n <= FORWARD_MAX_PARAMS else "reverse"
@@ -512,6 +512,24 @@ def design_problem(
                    pilot=lambda pcfg: _step_pilot(setup, reparam, Z, objective, pcfg, opts.accuracy, int(seed), lanes))
     return DesignProblem(setup, objective, reparam, prep.cfg, -1.0 if maximise else 1.0, mode,
                          len(objective.setups(setup)), Z, bool(maximise), prep.pilot)
+
+
+def _refuse_dead_parameters(reparam, g, objective, t_end) -> None:
+    """Refuse parameters the objective does not depend on at the start: a
+    gradient that is exactly 0 in every start that ran (a pulse that never
+    reaches what they change before t_end, or a parameter with no effect on
+    the objective), which the optimiser would never move. `g`: (starts, z)."""
+    if g.shape[0] == 0:
+        return
+    dead = [name for name, part in zip(reparam.names, np.split(g, np.cumsum(reparam.sizes)[:-1], axis=1))
+            if part.size and not np.any(part)]
+    if dead:
+        raise ValueError(
+            f"the objective {objective.name!r} does not depend on {', '.join(dead)} at the start: its gradient is "
+            f"exactly 0 in every start, so the optimiser would never move {'it' if len(dead) == 1 else 'them'}; the "
+            f"pulse may not reach what {'it changes' if len(dead) == 1 else 'they change'} before t_end = "
+            f"{t_end:.6g} s (raise t_end), or {'it has' if len(dead) == 1 else 'they have'} no effect on the "
+            f"objective (leave {'it' if len(dead) == 1 else 'them'} out)")
 
 
 def optimise(
@@ -675,6 +693,7 @@ def _run(problem: DesignProblem, opt, steps, max_solves, meter):
             ok = is_successful(code) & np.isfinite(f) & np.all(np.isfinite(g), axis=1) & alive
             code = np.where(alive, flag_nonfinite(code, ok), code)
             if step == 0:
+                _refuse_dead_parameters(reparam, np.asarray(g)[ok], objective, problem.cfg.t_end)
                 initial = np.where(ok, sign * f, np.nan)
                 # the optimiser sees f / |f(start)|: Adam's eps (1e-8) is absolute, and an
                 # objective in s^2 (~1e-10) would otherwise take steps 100x too small

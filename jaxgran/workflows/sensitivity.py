@@ -229,7 +229,7 @@ def sensitivity(
     # a single set-up's lane in numpy: its config and checks read it, and a dispatched JAX op
     # per leaf (twice, with `lane` below) cost ~6 ms of a ~20 ms fig2 sensitivity
     lanes = stack(setup, values) if values else jax.tree_util.tree_map(lambda x: np.asarray(x)[None], setup)
-    obs_mod.check_covered(pairs, lanes, opts.t_end)
+    obs_mod.check_covered(pairs, lanes, opts.t_end, opts.save_every)
     prep = prepare(lanes, [observable], resolved, opts, derivatives=True, mode=mode,
                    pilot=lambda pcfg: derivative_pilot(lanes, observable, names, resolved, pcfg, opts.accuracy))
     cfg, pilot = prep.cfg, prep.pilot

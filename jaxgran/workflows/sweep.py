@@ -33,7 +33,8 @@ from ..model.chain import Setup
 from ..integrate.estimate import MEMORY_LIMIT, estimate, lane_bytes
 from ..io.datasets import check_sweep_entries, read_netcdf, sweep_dataset, sweep_fields, write_netcdf
 from ..integrate.progress import NoProgressMeter, as_meter, metering
-from ..io.files import read_npz, write_npz
+from ..io import datasets
+from ..io.files import write_npz
 from ..model.params import check_distinct, lane, stack, validate
 from ..io.scenario import describe
 from ..integrate.accuracy import PilotReport
@@ -189,7 +190,7 @@ def load_sweep(path) -> SweepResult:
     path = str(path)
     if _file_kind(path) == "nc":
         return sweep_from_dataset(read_netcdf(path), path)
-    return sweep_from_npz(*read_npz(path), path)
+    return sweep_from_npz(*datasets.read_npz(path, "a jaxgran sweep file"), path)
 
 
 def sweep_from_dataset(ds, path="dataset") -> SweepResult:
@@ -472,7 +473,7 @@ def sweep(
     values, shape = _lane_values(axes, grid)
     n_lanes = int(np.prod(shape))
     stacked_all = stack(setup, values)
-    obs_mod.check_covered(obs, stacked_all, opts.t_end)
+    obs_mod.check_covered(obs, stacked_all, opts.t_end, opts.save_every)
     quantities = [o for _, o in obs]
     prep = prepare(stacked_all, quantities, options=opts, in_loop=in_loop,
                    pilot=lambda pcfg: value_pilot(stacked_all, obs, pcfg, opts.accuracy, devices=devices))

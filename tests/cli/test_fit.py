@@ -162,3 +162,33 @@ def test_fit_takes_a_scenario_files_run_table_and_the_flags_override_it(monkeypa
     with pytest.raises(Stop):  # a preset: the data decide t_end, the default save interval stays
         main(["fit", "--preset", "fig2", *args[2:]])
     assert {k: pick()[k] for k in ("t_end", "save_every", "dt")} == {"t_end": None, "save_every": None, "dt": None}
+
+
+def test_a_t0_outside_the_fitted_range_and_a_seed_without_starts_are_refused(tmp_path, capsys):
+    data = tmp_path / "d.csv"
+    data.write_text("t,steel:8\n0,2.4\n1e-6,2.5\n2e-6,2.6\n")
+    base = ["fit", "--preset", "fig2", "--data", str(data), "--param", "velocity=0.3:0.6"]
+    with pytest.raises(SystemExit, match=r"--t0 5e-06 lies outside --param t0=-1e-06:1e-06"):
+        main(base + ["--param", "t0=-1e-6:1e-6", "--t0", "5e-6", "--out", str(tmp_path / "f.json")])
+    with pytest.raises(SystemExit, match="--seed places the starts after the first, and --starts is 1"):
+        main(base + ["--seed", "7", "--out", str(tmp_path / "f.json")])
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["d.csv"]
+
+
+def test_a_per_bead_array_is_refused_naming_one_bead(tmp_path):
+    from jaxgran.io import scenario
+
+    s = jg.presets.fig2()
+    steel = s.segments[1]
+    per_bead = jg.Setup(s.striker, [s.segments[0], jg.Segment(steel.material, steel.count, steel.diameter,
+                                                              np.full(steel.count, 0.45e-3), name=steel.name),
+                                    *s.segments[2:]], s.wall, gravity=s.gravity, magnetic_force=s.magnetic_force,
+                        interface=s.interface)
+    toml = tmp_path / "perbead.toml"
+    toml.write_text(scenario.dumps(per_bead))
+    data = tmp_path / "d.csv"
+    data.write_text("t,steel:8\n0,2.4\n1e-6,2.5\n2e-6,2.6\n")
+    with pytest.raises(SystemExit, match=rf"--param steel.mass holds one value per bead \({steel.count}\): fit one of "
+                                         r"them, steel.mass\[k\]"):
+        main(["fit", str(toml), "--data", str(data), "--param", "steel.mass=3e-4:6e-4", "--out",
+              str(tmp_path / "f.json")])

@@ -57,6 +57,7 @@ def test_cli_optimise_round_trips_through_simulate(tmp_path, capsys):
     (["--param", "protector.E=1e9:2e11", "--fix-total", "protector.E"], "SEGMENT.mass"),
     (["--param", "protector.E=1e9:2e11", "--param", "protector.E=1e9:3e11"], "more than once"),
     (["--param", "nope=1:2"], "unknown parameter"),
+    (["--param", "protector.E=1e9:2e11", "--seed", "7"], "--seed places the starts after the first, and --starts is 1"),
 ])
 def test_cli_optimise_refuses_bad_flags(tmp_path, argv, match, capsys):
     base = ["optimise", "--preset", "protector", "--objective", "peak_wall_force", "--quiet"]

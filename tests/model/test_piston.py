@@ -119,3 +119,20 @@ def test_derivative_with_respect_to_the_piston_velocity():
     val = [float(jg.sensitivity(jg.model.params.set_params(s, {"piston.velocity": V + k * h}), obs,
                                 "piston.velocity", 8e-5, dt=sens.dt).value) for k in (1, -1)]
     assert float(sens.gradient["piston.velocity"]) == pytest.approx((val[0] - val[1]) / (2 * h), rel=1e-3)
+
+
+def test_shares_of_the_impact_energy_are_refused_when_a_drive_does_the_work(no_solve):
+    """The striker at rest under a piston has no impact energy: E_in = 0, and a share of it is
+    undefined (the probe saw inf and nan printed, and a sweep of reflected_fraction whose every lane
+    'became non-finite')."""
+    s = pushed()
+    with pytest.raises(ValueError, match="a share of the striker's impact energy E_in, and the striker is at rest"):
+        jg.sweep(s, {"piston.velocity": [0.05, 0.1]}, [jg.EnergyFraction("transmitted")], 2e-4)
+    with pytest.raises(ValueError, match="accuracy= holds by default on the reflected and transmitted shares"):
+        jg.simulate(s, 2e-4, accuracy=1e-3)
+
+
+def test_the_summary_of_a_driven_run_gives_energies_not_shares():
+    sol = jg.simulate(pushed(), 1e-4)
+    text = jg.io.summary(sol)
+    assert "E_in = 0: a drive does the work" in text and "nan" not in text and "inf" not in text

@@ -312,3 +312,44 @@ def test_observable_window_past_t_end_is_refused_before_work():
 
     with pytest.raises(SystemExit, match="reads the run up to"):
         main(["sweep", "--preset", "fig2", "--t-end", "2e-4", "--axis", "magnetic_force=0:1:2"])
+
+
+# ---- saves too coarse for what is read from them are refused (issue 25, section 2) -------------
+
+
+def test_a_window_holding_fewer_than_two_saves_is_refused_before_any_solve(no_solve):
+    # reflected_fraction averages over 400-600 us: saves every 650 us put none in it
+    with pytest.raises(jg.OptionError, match=r"'reflected_fraction' reads its window 0.0004-0.0006 s from the saves, "
+                                             r"and save_every = 0.00065 s puts 0 save\(s\) in it") as e:
+        jg.sweep(jg.presets.fig2(), {"magnetic_force": [1.0, 2.0]}, ["reflected_fraction"], 6.5e-4,
+                 save_every=6.5e-4)
+    assert e.value.option == "save_every"
+    # in natural units the window scales with the impact's time: 70-72 tau of fig2 (5.62 us) is 11 us wide
+    tau = float(jg.observe.natural_time(jg.presets.fig2()))
+    narrow = jg.EnergyFraction("near", window=(70, 72), time_unit="natural")
+    with pytest.raises(jg.OptionError, match=f"lower save_every to at most {tau:.4g} s"):
+        jg.sensitivity(jg.presets.fig2(), narrow, ["magnetic_force"], t_end=5e-4, save_every=8e-6)
+
+
+def test_a_pulse_sampled_more_coarsely_than_the_natural_time_is_refused(no_solve):
+    fig2 = jg.presets.fig2()
+    tau = float(jg.observe.natural_time(fig2))
+    with pytest.raises(jg.OptionError, match=rf"'peak_gauge_steel8' reads a pulse .* longer than the impact's natural "
+                                             rf"time {tau:.4g} s"):
+        jg.sweep(fig2, {"magnetic_force": [1.0, 2.0]}, ["peak_gauge_steel8"], 2e-4, save_every=1.5e-4)
+    with pytest.raises(jg.OptionError, match="reads a pulse"):  # an objective, and one wrapped in a Target
+        jg.optimise(fig2, jg.Target("peak_gauge_steel8", 10.0), ["magnetic_force"], {"magnetic_force": (0.0, 5.0)},
+                    t_end=2e-4, save_every=1e-4)
+    # at the natural time itself, and for what reads no pulse (the energy balance), saves are fine
+    obs.check_covered([("p", obs.resolve("peak_gauge_steel8")[1])], fig2, 2e-4, tau)
+    obs.check_covered([("e", obs.resolve("energy_error")[1])], fig2, 2e-4, 1e-4)
+
+
+def test_the_command_line_names_the_flag(tmp_path, capsys):
+    from jaxgran.cli import main
+
+    with pytest.raises(SystemExit) as e:
+        main(["sweep", "--preset", "fig2", "--t-end", "2e-4", "--save-every", "1.5e-4", "--axis",
+              "magnetic_force=1,2", "--observable", "peak_gauge_steel8", "--out", str(tmp_path / "s.nc")])
+    assert "--save-every" in str(e.value) and "reads a pulse" in str(e.value)
+    assert list(tmp_path.iterdir()) == []

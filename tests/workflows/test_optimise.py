@@ -169,3 +169,12 @@ def test_a_fixed_total_of_one_shared_mass_is_refused_naming_the_segment(no_solve
     with pytest.raises(ValueError, match=r"TotalMass\('steel'\): steel.mass is one value shared .* its 20 beads"):
         jg.optimise(jg.presets.fig2(), "peak_wall_force", ["steel.mass"], {"steel.mass": (1e-4, 1e-3)},
                     constraints=[jg.TotalMass("steel")], t_end=1.5e-4)
+
+
+def test_a_parameter_the_objective_does_not_depend_on_is_refused_after_the_first_gradient():
+    """The pulse never reaches the wall in 200 us: the wall modulus cannot act on a steel gauge's peak,
+    and its gradient is exactly 0 in every start (the probe saw '13.3415 -> 13.3415' with no word)."""
+    with pytest.raises(ValueError, match=r"does not depend on wall.E at the start: its gradient is exactly 0 in every "
+                                         r"start.*before t_end = 0.0002 s"):
+        jg.optimise(jg.presets.fig2(), "peak_gauge_steel8", ["wall.E"], {"wall.E": (1e11, 3e11)}, t_end=2e-4,
+                    steps=2, starts=2, progress_meter=jg.NoProgressMeter())
