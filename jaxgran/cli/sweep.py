@@ -35,6 +35,53 @@ def _parse_axis(text: str, setup):
     return name.strip(), values
 
 
+def _distinct_lanes(texts, axes: dict, grid: str) -> None:
+    """Refuse lanes that repeat one another (the same run twice): on a product
+    grid a value an --axis gives twice (START == STOP with NUM > 1, or a comma
+    list that repeats a value); on a zip grid two lanes with the same value on
+    every axis."""
+    import numpy as np
+
+    if grid == "zip":
+        if len({v.size for v in axes.values()}) > 1:  # the sweep refuses it, naming the lengths
+            return
+        seen = {}
+        for i, lane in enumerate(zip(*(v.tolist() for v in axes.values()))):
+            if lane in seen:
+                where = ", ".join(f"{n}={x:g}" for n, x in zip(axes, lane))
+                raise SystemExit(f"error: --axis: zip lanes {seen[lane]} and {i} are the same run ({where}); "
+                                 "give each lane once")
+            seen[lane] = i
+        return
+    for text, (name, values) in zip(texts, axes.items()):
+        uniq, counts = np.unique(values, return_counts=True)
+        if (counts > 1).any():
+            if ":" in text.split("=", 1)[1]:
+                raise SystemExit(f"error: --axis {text}: START == STOP gives {values.size} identical lanes; "
+                                 "give START != STOP, or NUM 1")
+            twice = ", ".join(f"{x:g}" for x in uniq[counts > 1])
+            raise SystemExit(f"error: --axis {text}: {name} = {twice} given more than once; give each value once")
+
+
+def _checkpoint(args) -> str:
+    """The checkpoint directory: --checkpoint, or the default beside --out;
+    refused where it is the --out path or inside it (the chunks' directory
+    would stand where the result is written)."""
+    import os
+
+    from ..workflows.checkpoint import default_checkpoint
+
+    if args.checkpoint is None:
+        return default_checkpoint(args.out)
+    ckpt, out = (os.path.abspath(os.path.realpath(p)) for p in (args.checkpoint, args.out))
+    if ckpt == out:
+        raise SystemExit(f"error: --checkpoint {args.checkpoint!r} is the --out path; give another directory")
+    if ckpt.startswith(out + os.sep):
+        raise SystemExit(f"error: --checkpoint {args.checkpoint!r} is inside the --out path {args.out!r}; "
+                         "give another directory")
+    return args.checkpoint
+
+
 def _chunk_memory(args, default: float) -> float:
     """--chunk-memory, checked here so that the message names the flag (sweep's
     own names its argument, chunk_memory)."""
@@ -43,6 +90,8 @@ def _chunk_memory(args, default: float) -> float:
     value = args.chunk_memory
     if value is None:
         return default
+    if args.chunk_size is not None:
+        raise SystemExit("error: --chunk-memory sets the default --chunk-size; give one of them")
     if not (math.isfinite(value) and value > 0):
         raise SystemExit(f"error: --chunk-memory: must be a positive number of bytes, got {value!r}")
     return value
@@ -58,7 +107,6 @@ def _resume_note(ckpt) -> str:
 
 
 def cmd_sweep(args) -> int:
-    from ..workflows.checkpoint import default_checkpoint
     from ..workflows.sweep import CHUNK_MEMORY
 
     setup, table = load_setup(args)
@@ -67,12 +115,13 @@ def cmd_sweep(args) -> int:
     parsed = [_parse_axis(a, setup) for a in args.axis]
     given_once("--axis", [n for n, _ in parsed], "axis")
     axes = dict(parsed)
+    _distinct_lanes(args.axis, axes, args.grid)
     chunk_memory = _chunk_memory(args, CHUNK_MEMORY)
     opts, source = run_options(args, table, t_end=1e-3, save_every=1e-6)
     if not str(args.out).endswith((".npz", ".nc")):
         raise SystemExit(f"error: --out {args.out!r}: sweep results are written as .nc (netCDF4) or .npz")
     check_out(args.out)
-    ckpt = args.checkpoint or default_checkpoint(args.out)
+    ckpt = _checkpoint(args)
     # an interrupt from here to the end says how to resume from the finished chunks
     with interrupt.noting(lambda: _resume_note(ckpt)):
         return _run(args, setup, axes, chunk_memory, opts, source, ckpt)
@@ -128,7 +177,9 @@ def add_parser(sub) -> None:
         parents=[scenario_parent(), run_parent(
             t_end="end time, s (default: the [run] table's, else 1e-3)",
             accuracy="absolute tolerance on every observable, in its unit: the largest step a pilot on a few "
-                     "lanes spanning the sweep says meets it (not with --dt)"), quiet_parent()],
+                     "lanes spanning the sweep says meets it (not with --dt)",
+            solvers="pefrl (default, 4th order), verlet, tsit5, dopri5, dopri8 (adaptive: not with --accuracy)"),
+            quiet_parent()],
         formatter_class=argparse.RawDescriptionHelpFormatter,
         description="Sweep parameters of a scenario or preset and save reduced observables.",
         epilog="""resuming:
@@ -155,8 +206,9 @@ progress:
                    help="product: every combination of the axes (default); zip: lane i takes value i of each")
     s.add_argument("--chunk-size", dest="chunk_size", type=int, help="lanes per compiled call")
     s.add_argument("--chunk-memory", dest="chunk_memory", type=float, metavar="BYTES",
-                   help="bytes of one chunk's working memory (default 2e9; sets the default chunk size; not the "
-                        "whole process, which also holds the stacked set-up of all lanes, ~0.5 KB a lane for fig2)")
+                   help="bytes of one chunk's working memory (default 2e9; sets the default chunk size, so not with "
+                        "--chunk-size; not the whole process, which also holds the stacked set-up of all lanes, "
+                        "~0.5 KB a lane for fig2)")
     s.add_argument("--out", default="sweep.npz", help="output .nc (netCDF4) or .npz (default sweep.npz)")
     s.add_argument("--checkpoint", metavar="DIR",
                    help="directory for the finished chunks (default: OUT.jaxgran-chunks beside --out)")

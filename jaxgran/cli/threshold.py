@@ -11,7 +11,7 @@ from .common import check_out, load_setup, refusals, run_options, run_parent, sc
 
 #: The library's arguments the flags give (`refusals` names the flag of a refused one).
 FLAGS = {"bracket": "--bracket", "level": "--level", "tol": "--tol", "n_coarse": "--n-coarse",
-         "max_iter": "--max-iter", "param": "--param", "observable": "--observable"}
+         "max_iter": "--max-iter", "param": "--param", "observable": "--observable", "velocities": "--velocity"}
 
 
 THRESHOLD_EPILOG = """\
@@ -100,6 +100,9 @@ def _threshold_inputs(args):
 
     velocities = None
     if args.velocity:
+        why = params.entries(setup)["striker.velocity"].inactive  # a drive prescribes the striker's motion
+        if why is not None:
+            refuse("--velocity", f"{why}; give no --velocity")
         try:
             velocities = [float(x) for text in args.velocity for x in text.split(",") if x.strip()]
         except ValueError:
@@ -112,7 +115,10 @@ def _threshold_inputs(args):
             refuse("--velocity", f"{', '.join(f'{v:g}' for v in twice)} m/s given more than once; give each once")
     several = velocities is not None and len(velocities) > 1
     if velocities is not None and not several:
-        setup = params.set_params(setup, {"velocity": velocities[0]})
+        try:
+            setup = params.set_params(setup, {"velocity": velocities[0]})
+        except ValueError as e:
+            refuse("--velocity", e)
     if several and args.level is None:
         refuse("--level", "a switching curve needs one level for all velocities (the default, midway between "
                "the observable at the bracket ends, differs from one velocity to the next); give --level L")

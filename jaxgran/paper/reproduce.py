@@ -108,9 +108,14 @@ def reproduce(out: str = "jaxgran-out", only=None, fast: bool = False, pdf: bool
         ```
     """
     parts = PARTS if only is None else tuple(only)
+    if not parts:
+        raise ValueError(f"--only names no part; parts: {', '.join(PARTS)}")
     unknown = [p for p in parts if p not in PARTS]
     if unknown:
         raise ValueError(f"--only: unknown part(s) {unknown}; valid: {', '.join(PARTS)}")
+    twice = sorted({p for p in parts if parts.count(p) > 1})
+    if twice:
+        raise ValueError(f"--only {', '.join(twice)} given more than once; give each part once")
     meter = as_meter(progress_meter)
     total = _plan(parts, fast)
     with metering(meter, total, "reproduce", "run") as progress:

@@ -53,13 +53,19 @@ import numpy as np
 
 from ..observe import observables as obs_mod
 from ..integrate.options import OptionError, RunOptions
-from ..model.params import set_params, validate
+from ..model.params import resolve, set_params, validate
 from ..integrate.progress import NoProgressMeter
 from ..integrate.estimate import check_lanes
 from ..observe.observables import Observable
 from .sensitivity import sensitivity
 from ..integrate.solution import SUCCESS, is_successful, result_message
+from ..integrate.solvers import FIXED_STEP
 from .sweep import sweep
+
+
+#: A lane whose coarse values spread over at most this fraction of their magnitude
+#: is constant (rounding: a parameter without effect moves them by ~1e-13), not refined.
+FLAT = 1e-10
 
 
 def resolve_observable(observable) -> Observable:
@@ -261,8 +267,14 @@ def refine_crossings(
             refinement; default: each chooses its own, and the refinement
             keeps the step of its first solve).
         n_coarse: coarse values of `param` per lane (>= 2).
-        tol: stop when the step or the bracket is below `tol` (param units).
+        tol: stop when the step or the bracket is below `tol` (param units;
+            below the width of `bracket`).
         max_iter: refinement solves per lane at most.
+
+    `param` is one number: a leaf that holds one value per bead (or contact)
+    in `setup` is refused (search one entry, `SEGMENT.mass[k]`). A lane whose
+    coarse values are all equal (to `FLAT` of their magnitude) is not refined:
+    it is reported not found.
         options.accuracy: an absolute tolerance on the observable (or a
             `jaxgran.Accuracy`): the coarse sweep's pilot (over its lanes, so
             over the whole range and every lane) chooses the step, and the
@@ -286,6 +298,22 @@ def refine_crossings(
         raise OptionError("tol", f"tol must be finite and > 0 ({param} units), got {tol!r}")
     if isinstance(max_iter, bool) or not isinstance(max_iter, (int, np.integer)) or max_iter < 1:
         raise OptionError("max_iter", f"max_iter must be an integer >= 1, got {max_iter!r}")
+    if options.dt is None and options.solver not in FIXED_STEP:  # else sensitivity refuses after the coarse pass
+        raise OptionError("solver", f"the refinement's derivatives need a fixed-step solver "
+                                    f"({', '.join(FIXED_STEP)}) or an explicit dt, got solver={options.solver!r}")
+    try:
+        p = resolve(setup, param)
+    except ValueError as e:
+        raise OptionError("param", str(e)) from None
+    if p.index is None and p.entry.size is not None and np.ndim(p.entry.get(setup)) >= 1:
+        # one number searched for a leaf of many: one value per lane and its derivative are undefined
+        what = "contact" if p.entry.spec.shape == "contact" else "bead"
+        raise OptionError("param", f"param {p.name} holds one value per {what} ({p.entry.size}); search one "
+                                   f"{what}, {p.name}[k] (k = 0..{p.entry.size - 1})")
+    if tol >= hi - lo:  # the search would stop at its first point, which says nothing of the crossing
+        unit = "" if p.unit in ("", "1") else f" {p.unit}"
+        raise OptionError("tol", f"tol = {tol:g}{unit} is not below the width of the bracket ({lo:g}, {hi:g}), "
+                                 f"{hi - lo:g}{unit}: give a tol < {hi - lo:g}{unit}")
     for end in (lo, hi):  # both ends must be values the parameter may take in this set-up
         try:
             validate(set_params(setup, {param: end}))
@@ -293,7 +321,8 @@ def refine_crossings(
             raise OptionError("bracket", f"bracket ({lo:g}, {hi:g}): {param} = {end:g} cannot be searched: {e}") \
                 from None
     obs = resolve_observable(observable)
-    obs_mod.check_covered([(obs.name, obs)], setup, options.t_end)  # before the coarse pass
+    label = observable if isinstance(observable, str) else obs.name  # a registry name as given
+    obs_mod.check_covered([(obs.name, obs)], setup, options.t_end, options.save_every)  # before the coarse pass
     lanes = {name: np.atleast_1d(np.asarray(v, dtype=float)) for name, v in (lanes or {}).items()}
     if param in lanes:
         raise ValueError(f"{param!r} is the searched parameter; it cannot also be a lane axis")
@@ -329,6 +358,12 @@ def refine_crossings(
             where = ", ".join(f"{param} = {xs[i]:.6g}: {result_message(codes[j][i])}"
                               for i in np.flatnonzero(bad)[:3])
             messages[j] = f"{int(bad.sum())} coarse solves failed ({where})"
+            continue
+        spread = float(R[j].max() - R[j].min())
+        if spread <= FLAT * float(np.abs(R[j]).max()):  # constant: Newton would only bisect (dR/dx = 0)
+            within = "" if spread == 0 else f", within {spread:.2g}"
+            messages[j] = (f"the observable {label} does not vary over the bracket [{lo:g}, {hi:g}] (every "
+                           f"coarse value is {R[j, 0]:.6g}{within}): the parameter has no effect on it here")
             continue
         i = first_crossing(R[j], lvl[j])
         if i is None:

@@ -20,9 +20,9 @@ import time
 import numpy as np
 
 from .._json import Record
-from ..integrate.options import RunKeywords, RunOptions
+from ..integrate.options import OptionError, RunKeywords, RunOptions
 from ..observe.observables import EnergyFraction, Observable, natural_time
-from ..model.params import set_params
+from ..model.params import resolve, set_params
 from .refine import refine_crossings, resolve_observable
 from ..integrate.solution import SUCCESS
 
@@ -120,7 +120,8 @@ def find_threshold(
         t_end: end time of each simulation, s (default 650 us; must cover the
             observable's window).
         n_coarse: lanes of the coarse vmapped pass.
-        tol: stop when the step or the bracket is below `tol` (param units).
+        tol: stop when the step or the bracket is below `tol` (param units;
+            below the bracket's width).
         max_iter: Newton iterations at most.
         options: a `jaxgran.RunOptions`, or None.
         **run: the run options (`jaxgran.RunOptions`), as one object or
@@ -130,6 +131,11 @@ def find_threshold(
             `jaxgran.Accuracy`: the step of both passes from a pilot,
             `refine.refine_crossings`; the threshold is then off by about
             accuracy / |derivative|; not with `dt`), solver, energy_tol.
+
+    A `param` that holds one value per bead in `setup` (a list of masses) is
+    refused: search one bead, `SEGMENT.mass[k]`. An observable that takes one
+    value at every coarse point (`refine.FLAT`) is reported not found, with no
+    refinement.
 
     Example:
         ```python
@@ -146,7 +152,8 @@ def find_threshold(
     obs = default_observable() if observable is None else resolve_observable(observable)
     opts = RunOptions.of(options, **run, **({} if t_end is None else {"t_end": t_end}))
     opts = opts.with_defaults(t_end=T_END, save_every=SAVE_EVERY)
-    c = refine_crossings(setup, obs, param, bracket, level, n_coarse=n_coarse, tol=tol, max_iter=max_iter,
+    named = observable if isinstance(observable, str) else obs  # a registry name as given, for the messages
+    c = refine_crossings(setup, named, param, bracket, level, n_coarse=n_coarse, tol=tol, max_iter=max_iter,
                          options=opts)
     return Threshold(
         found=bool(c.found[0]), value=float(c.value[0]), observable=float(c.observable[0]),
@@ -253,6 +260,10 @@ def switching_curve(
     v = np.asarray(velocities, dtype=float)
     if v.ndim != 1 or v.size < 1 or not np.all(v > 0):
         raise ValueError(f"velocities must be a 1-D array of positive m/s values, got {velocities!r}")
+    try:  # a drive prescribes the striker's motion: its impact velocity is no lane axis
+        resolve(setup, "velocity")
+    except ValueError as e:
+        raise OptionError("velocities", f"velocities cannot act: {e}") from None
     obs = (EnergyFraction("near", window=window, time_unit=time_unit) if observable is None
            else resolve_observable(observable))
     opts = RunOptions.of(options, **run, **({} if t_end is None else {"t_end": t_end}))
@@ -262,7 +273,8 @@ def switching_curve(
         if time_unit == "natural":
             scale = float(natural_time(set_params(setup, {"velocity": float(v.min())})))
         opts = opts.replace(t_end=window[1] * scale * 1.05 + 2 * opts.save_every)
-    c = refine_crossings(setup, obs, param, bracket, level, lanes={"velocity": v}, n_coarse=n_coarse, tol=tol,
+    named = observable if isinstance(observable, str) else obs  # a registry name as given, for the messages
+    c = refine_crossings(setup, named, param, bracket, level, lanes={"velocity": v}, n_coarse=n_coarse, tol=tol,
                          max_iter=max_iter, options=opts)
     thresholds = c.value
     ok = c.found & (thresholds > 0)

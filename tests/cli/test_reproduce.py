@@ -124,3 +124,22 @@ def test_reproduce_refuses_a_file_as_its_output_directory(tmp_path):
     (tmp_path / "rep").write_text("")
     with pytest.raises(SystemExit, match="is a file; reproduce writes a directory"):
         main(["reproduce", "--fast", "--only", "fig2", "--out", str(tmp_path / "rep")])
+
+
+@pytest.mark.parametrize("only, want", [
+    (",", "error: --only names no part; parts: fig1, fig2, fig3, reverse, threshold, dissipation"),
+    ("", "error: --only names no part; parts: fig1, fig2, fig3, reverse, threshold, dissipation"),
+    ("fig1,fig1", "error: --only fig1 given more than once; give each part once"),
+])
+def test_reproduce_refuses_an_empty_or_repeated_only(tmp_path, monkeypatch, only, want):
+    """It ran with 0 figures, or quietly dropped the repeat."""
+    def ran(*args, **kwargs):
+        raise AssertionError("the reproduction started before --only was checked")
+
+    monkeypatch.setattr(reproduce_mod, "_reproduce", ran)
+    with pytest.raises(SystemExit) as e:
+        main(["reproduce", "--fast", "--quiet", "--only", only, "--out", str(tmp_path / "r")])
+    assert e.value.code == want
+    assert list(tmp_path.iterdir()) == []
+    with pytest.raises(ValueError, match="names no part"):  # the library refuses it too
+        jg.paper.run_reproduction(str(tmp_path / "r"), only=[])

@@ -344,3 +344,60 @@ def test_a_sweep_with_some_failed_lanes_writes_its_flagged_file(tmp_path, capsys
                "--axis", "velocity=0.4,0.5", "--observable", "energy_error", "--out", str(out)])
     res = jg.load_sweep(out)
     assert rc == 0 and res.failed.tolist() == [False, True] and not (tmp_path / "s.failed.nc").exists()
+
+
+@pytest.mark.parametrize("checkpoint", ["s.npz", "./s.npz/", "s.npz/chunks"])
+def test_a_checkpoint_at_or_inside_the_out_path_is_refused_up_front(tmp_path, monkeypatch, no_solve, checkpoint):
+    """It ran the whole sweep, then could not write --out over the chunks' directory."""
+    monkeypatch.chdir(tmp_path)
+    msg = _refusal([*SWEEP_ARGS, "--checkpoint", checkpoint, "--out", "s.npz"])
+    where = "is the --out path" if checkpoint != "s.npz/chunks" else "is inside the --out path 's.npz'"
+    assert msg == f"error: --checkpoint {checkpoint!r} {where}; give another directory", msg
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("axes, grid, want", [
+    (["magnetic_force=1:1:3"], "product",
+     "error: --axis magnetic_force=1:1:3: START == STOP gives 3 identical lanes; give START != STOP, or NUM 1"),
+    (["magnetic_force=1,2,1"], "product",
+     "error: --axis magnetic_force=1,2,1: magnetic_force = 1 given more than once; give each value once"),
+    (["magnetic_force=1,1", "velocity=0.3,0.4"], "product",
+     "error: --axis magnetic_force=1,1: magnetic_force = 1 given more than once; give each value once"),
+    (["magnetic_force=1,1", "velocity=0.3,0.3"], "zip",
+     "error: --axis: zip lanes 0 and 1 are the same run (magnetic_force=1, velocity=0.3); give each lane once"),
+])
+def test_identical_lanes_are_refused(tmp_path, no_solve, axes, grid, want):
+    args = ["sweep", "--preset", "fig2", "--t-end", str(T), "--observable", "energy_error", "--grid", grid]
+    msg = _refusal([*args, *(x for a in axes for x in ("--axis", a)), "--out", str(tmp_path / "s.npz")])
+    assert msg == want, msg
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_distinct_lanes_reach_the_sweep(monkeypatch, tmp_path):
+    """A value repeated on one zip axis beside another that varies, and NUM 1, are distinct runs."""
+    calls = []
+
+    def spy(setup, axes, *args, **kwargs):
+        calls.append({k: np.asarray(v).tolist() for k, v in axes.items()})
+        raise Stop
+
+    monkeypatch.setattr(sweeps, "sweep", spy)
+    base = ["sweep", "--preset", "fig2", "--t-end", str(T), "--observable", "energy_error"]
+    for extra in (["--grid", "zip", "--axis", "magnetic_force=1,1", "--axis", "velocity=0.3,0.4"],
+                  ["--axis", "magnetic_force=1:1:1"]):
+        with pytest.raises(Stop):
+            main([*base, *extra, "--out", str(tmp_path / "s.npz")])
+    assert calls == [{"magnetic_force": [1.0, 1.0], "velocity": [0.3, 0.4]}, {"magnetic_force": [1.0]}]
+
+
+def test_chunk_memory_with_chunk_size_is_refused_and_the_help_lists_every_solver(tmp_path, no_solve, capsys):
+    msg = _refusal(_sweep_args("--chunk-size", "1", "--chunk-memory", "1e3", out=tmp_path / "s.nc"))
+    assert msg == "error: --chunk-memory sets the default --chunk-size; give one of them", msg
+    assert list(tmp_path.iterdir()) == []
+    with pytest.raises(SystemExit):
+        main(["sweep", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    from jaxgran.integrate.solvers import SOLVERS
+
+    stated = text.split("--solver SOLVER ", 1)[1].split(" --accuracy", 1)[0]
+    assert all(name in stated for name in SOLVERS), stated

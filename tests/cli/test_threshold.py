@@ -311,3 +311,63 @@ def test_help_states_the_library_defaults(capsys):
                                           ("s", "N s/m", "s/(N s/m)"), ("N", "1", "N"), ("1", "1", "1")])
 def test_derivative_units(num, den, want):
     assert cli.threshold._per_unit(num, den) == want
+
+
+def _scenario(tmp_path, setup, name):
+    path = tmp_path / name
+    path.write_text(jg.io.scenario.dumps(setup))
+    return str(path)
+
+
+def test_velocity_with_a_drive_and_a_per_bead_param_are_refused_naming_the_flag(capsys, tmp_path, no_solve):
+    """A drive prescribes the striker's motion (--velocity was a traceback);
+    a per-bead leaf cannot be searched as one number (an IndexError after
+    the coarse pass). Both exit 2 before any solve, writing nothing."""
+    import equinox as eqx
+
+    f = jg.presets.fig2()
+    pushed = jg.Setup(jg.Striker(f.striker.mass, 0.0, f.striker.material, shape="flat"), f.segments, f.wall,
+                      magnetic_force=f.magnetic_force, drives=(jg.Piston(0.05, 2e-5),))
+    piston = _scenario(tmp_path, pushed, "piston.toml")
+    assert 'kind = "piston"' in open(piston).read()
+    common = ("--observable", "peak_gauge_steel8", "--t-end", "2e-4", "--n-coarse", "3")
+    for velocity in ("0.3", "0.3,0.4"):
+        code, out, err = run(capsys, piston, "--bracket", "0:3", "--velocity", velocity, "--level", "1", *common)
+        assert (code, out) == (2, ""), (code, out, err)
+        assert err == "error: --velocity: a drive prescribes the striker's motion; give no --velocity\n", err
+    steel = f.segments[1]
+    per_bead = eqx.tree_at(lambda s: s.segments[1].mass, f, np.full(steel.count, 4.5e-4))
+    perbead = _scenario(tmp_path, per_bead, "perbead.toml")
+    code, out, err = run(capsys, perbead, "--param", "steel.mass", "--bracket", "3e-4:6e-4", *common)
+    assert (code, out) == (2, ""), (code, out, err)
+    assert err == ("error: --param: param steel.mass holds one value per bead (20); search one bead, "
+                   "steel.mass[k] (k = 0..19)\n"), err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["perbead.toml", "piston.toml"]
+
+
+def test_tol_wider_than_the_bracket_and_an_adaptive_solver_are_refused(capsys, tmp_path, monkeypatch, no_solve):
+    monkeypatch.chdir(tmp_path)
+    code, out, err = run(capsys, "--preset", "fig2", "--bracket", "0:3", "--tol", "10")
+    assert (code, out) == (2, "") and err == ("error: --tol: tol = 10 N is not below the width of the bracket "
+                                              "(0, 3), 3 N: give a tol < 3 N\n"), err
+    code, out, err = run(capsys, "--preset", "fig2", "--solver", "tsit5")
+    assert (code, out) == (2, "") and err.startswith("error: --solver: the refinement's derivatives need a "
+                                                     "fixed-step solver"), err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_parameter_without_effect_stops_after_the_coarse_pass(capsys, monkeypatch):
+    """wall.E when the pulse never reaches the wall: the coarse values agree
+    to rounding, and the search stops there (it ran 20 bisections on a zero
+    derivative and ended 'not converged')."""
+    def boom(*a, **k):
+        raise AssertionError("a Newton iteration ran")
+
+    monkeypatch.setattr(refine_mod, "sensitivity", boom)
+    code, out, err = run(capsys, "--preset", "fig2", "--param", "wall.E", "--bracket", "1e11:3e11",
+                         "--observable", "peak_gauge_steel8", "--t-end", "2e-4", "--n-coarse", "3")
+    assert code == 1, (code, out, err)
+    assert out.startswith("threshold wall.E not found in [1e+11, 3e+11] Pa  solves 3  level "), out
+    assert re.fullmatch(r"error: the observable peak_gauge_steel8 does not vary over the bracket \[1e\+11, 3e\+11\] "
+                        r"\(every coarse value is \S+(, within \S+)?\): the parameter has no effect on it here\n",
+                        err), err

@@ -160,3 +160,78 @@ def test_find_threshold_refuses_a_non_finite_level_before_any_work(monkeypatch):
     # the stubs are on the path: a finite level reaches the coarse sweep
     with pytest.raises(AssertionError, match="the work started"):
         jg.find_threshold(FIG2, level=0.5)
+
+
+def _pushed():
+    """fig2's chain pushed by a piston: the striker's velocity is the drive's (0 in the set-up)."""
+    f = FIG2
+    return jg.Setup(jg.Striker(f.striker.mass, 0.0, f.striker.material, shape="flat"), f.segments, f.wall,
+                    magnetic_force=f.magnetic_force, drives=(jg.Piston(0.05, 2e-5),))
+
+
+def _per_bead():
+    """fig2 with the steel masses given bead by bead (20 values)."""
+    steel = FIG2.segments[1]
+    assert steel.name == "steel" and steel.count == 20
+    masses = np.full(20, float(np.asarray(steel.mass).reshape(-1)[0]))
+    return eqx.tree_at(lambda s: s.segments[1].mass, FIG2, masses)
+
+
+def test_a_per_bead_parameter_is_refused_before_any_work(no_solve):
+    """One number cannot search a leaf of 20 (the refinement ended in an IndexError after the coarse pass)."""
+    setup = _per_bead()
+    want = r"^param steel.mass holds one value per bead \(20\); search one bead, steel.mass\[k\] \(k = 0..19\)$"
+    with pytest.raises(jg.OptionError, match=want) as e:
+        jg.find_threshold(setup, "peak_gauge_steel8", param="steel.mass", bracket=(3e-4, 6e-4), t_end=2e-4)
+    assert e.value.option == "param"
+    with pytest.raises(jg.OptionError, match=want):
+        jg.switching_curve(setup, [0.3, 0.4], 13.0, param="steel.mass", bracket=(3e-4, 6e-4),
+                           observable="peak_gauge_steel8", t_end=2e-4)
+    # one bead of it passes the checks and reaches the coarse pass
+    with pytest.raises(AssertionError, match="a solve started"):
+        jg.find_threshold(setup, "peak_gauge_steel8", param="steel.mass[3]", bracket=(3e-4, 6e-4), t_end=2e-4)
+
+
+@pytest.mark.parametrize("tol", [3.0, 10.0])
+def test_a_tol_not_below_the_bracket_width_is_refused(no_solve, tol):
+    with pytest.raises(jg.OptionError, match=rf"^tol = {tol:g} N is not below the width of the bracket \(0, 3\), "
+                                             r"3 N: give a tol < 3 N$") as e:
+        jg.find_threshold(FIG2, bracket=(0.0, 3.0), tol=tol)
+    assert e.value.option == "tol"
+
+
+def test_a_drive_and_an_adaptive_solver_are_refused_before_any_work(no_solve):
+    with pytest.raises(jg.OptionError, match="^velocities cannot act: .*a drive prescribes the striker's motion") as e:
+        jg.switching_curve(_pushed(), [0.3, 0.4], 1.0, bracket=(0.0, 3.0), observable="peak_gauge_steel8",
+                           t_end=2e-4)
+    assert e.value.option == "velocities"
+    # the refinement's derivatives need a fixed step: refused before the coarse pass, not after it
+    with pytest.raises(jg.OptionError, match=r"need a fixed-step solver \(verlet, pefrl\) or an explicit dt, "
+                                             "got solver='tsit5'") as e:
+        jg.find_threshold(FIG2, "peak_gauge_steel8", bracket=(0.0, 3.0), t_end=2e-4, solver="tsit5")
+    assert e.value.option == "solver"
+
+
+@pytest.mark.parametrize("spread", [0.0, 1e-12])
+def test_an_observable_that_does_not_vary_is_not_found_without_refinement(monkeypatch, spread):
+    """Coarse values equal (to rounding) over the bracket: not found at once,
+    no Newton iteration (it bisected 20 times on a zero derivative)."""
+    import types
+
+    def coarse(setup, axes, obs, **kwargs):
+        x = np.asarray(axes["wall.E"])
+        return types.SimpleNamespace(observables={obs[0].name: 13.3415 + spread * (x - 1e11) / 2e11},
+                                     result=np.full(x.size, SUCCESS), pilot=None)
+
+    monkeypatch.setattr(refine_mod, "sweep", coarse)
+    monkeypatch.setattr(refine_mod, "sensitivity", _work_started)
+    th = jg.find_threshold(FIG2, "peak_gauge_steel8", param="wall.E", bracket=(1e11, 3e11), t_end=2e-4, n_coarse=3)
+    within = "" if spread == 0 else ", within 1e-12"
+    assert not th.found and th.iterations == 0 and th.n_solves == 3, th
+    assert th.message == ("the observable peak_gauge_steel8 does not vary over the bracket [1e+11, 3e+11] (every "
+                          f"coarse value is 13.3415{within}): the parameter has no effect on it here")
+    # a level given does not change it, nor do several lanes
+    curve = jg.switching_curve(FIG2, [0.3, 0.4], 13.0, param="wall.E", bracket=(1e11, 3e11),
+                               observable="peak_gauge_steel8", t_end=2e-4, n_coarse=3)
+    assert not curve.found.any() and curve.n_solves == 6
+    assert all("does not vary over the bracket" in m for m in curve.messages)
