@@ -72,10 +72,12 @@ def protector_comparison() -> dict:
     taper = design.tapered_scan(spec)
     t = time.perf_counter()
     pb.values(pb.z0[:1])
-    out = {"uniform": {"objective": r.initial, "n_solves": 1, "wall_time": time.perf_counter() - t},
+    # every design compared on the surrogate the searches minimise (CMA-ES and the taper scan see it too)
+    smooth = r.surrogate or {"objective": r.objective, "initial": r.initial}
+    out = {"uniform": {"objective": smooth["initial"], "n_solves": 1, "wall_time": time.perf_counter() - t},
            "taper": {"objective": taper["best"], "n_solves": taper["n_solves"], "wall_time": taper["wall_time"],
                      "ratio": taper["best_ratio"]},
-           "jaxgran": {"objective": r.objective, "n_solves": r.n_solves, "wall_time": r.wall_time, "mode": r.mode,
+           "jaxgran": {"objective": smooth["objective"], "n_solves": r.n_solves, "wall_time": r.wall_time, "mode": r.mode,
                        "masses": (r.params["protector.mass"] / jg.presets.STEEL_BEAD_MASS).tolist(),
                        "E_GPa": (r.params["protector.E"] / 1e9).tolist()}}
     for k in (1, 10):

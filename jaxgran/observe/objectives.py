@@ -107,6 +107,21 @@ class Objective(eqx.Module):
     def __call__(self, sols):
         """The value from the `Solution`s of `setups(setup)` (traceable)."""
 
+    #: whether `__call__` is a smooth surrogate of the figure of merit (`true_value`), for gradients
+    smoothed: ClassVar[bool] = False
+
+    @property
+    def true_name(self) -> str:
+        """The name of the figure of merit `true_value` gives (`name` unless smoothed)."""
+        return self.name
+
+    def true_value(self, sols):
+        """The figure of merit itself (traceable): `__call__` unless the
+        objective is a smooth surrogate of it (a log-sum-exp maximum), whose
+        plain maximum over the saves this is. `optimise` reports it, the
+        surrogate beside it."""
+        return self(sols)
+
 
 def _wall_force(sol):
     """Dynamic part of the wall contact's force, F_wall(t) - F_wall(0), N."""
@@ -152,6 +167,13 @@ class PeakWallForce(Objective):
 
     def __call__(self, sols):
         return sig.smooth_max(_wall_force(sols[0]), self.temperature)
+
+    smoothed: ClassVar[bool] = True
+    true_name: ClassVar[str] = "peak_wall_force"
+
+    def true_value(self, sols):
+        """max over the saves of F_wall(t) - F_wall(0), N."""
+        return jnp.max(_wall_force(sols[0]))
 
 
 class TransmittedImpulse(Objective):
@@ -212,6 +234,14 @@ class TransmittedEnergy(Objective):
     def __call__(self, sols):
         sol = sols[0]
         return sig.smooth_max(sol.contact_energy[:, -1] / sol.input_energy, self.temperature)
+
+    smoothed: ClassVar[bool] = True
+    true_name: ClassVar[str] = "transmitted_energy"
+
+    def true_value(self, sols):
+        """max over the saves of the wall contact's excess energy / E_in."""
+        sol = sols[0]
+        return jnp.max(sol.contact_energy[:, -1] / sol.input_energy)
 
 
 class FromObservable(Objective):
@@ -327,6 +357,17 @@ class Target(Objective):
 
     def __call__(self, sols):
         return (self.objective(sols) - self.value) ** 2
+
+    @property
+    def smoothed(self) -> bool:
+        return self.objective.smoothed
+
+    @property
+    def true_name(self) -> str:
+        return f"target_{self.objective.true_name}_{obs_mod.number_name(self.value)}"
+
+    def true_value(self, sols):
+        return (self.objective.true_value(sols) - self.value) ** 2
 
 
 class Delay(Objective):

@@ -40,7 +40,7 @@ from ..model.chain import Setup
 from ..observe.objectives import Objective, Target
 from ..model.params import as_names, check_distinct, set_params, stack, validate
 from ..model.params import get as get_param
-from ..integrate.solution import flag_nonfinite, is_successful, result_code
+from ..integrate.solution import flag_nonfinite, is_successful, result_code, result_message
 from ..integrate.options import RunKeywords, RunOptions
 from .reparam import Reparam
 from ..integrate.prepare import prepare
@@ -178,6 +178,18 @@ def _values_only(setup, Z, reparam, objective, cfg, sign):
     return jax.vmap(lambda z: _evaluate(setup, z, reparam, objective, cfg, sign))(Z)
 
 
+@eqx.filter_jit
+def _true_values(setup, Z, reparam, objective, cfg):
+    """The figure of merit itself (`Objective.true_value`, not its smooth
+    surrogate) and the worst result code at the rows of Z."""
+    def one(z):
+        s = set_params(setup, reparam.params(z))
+        sols = tuple(wrap(si, cfg, *solve_setup(si, cfg)) for si in objective.setups(s))
+        return objective.true_value(sols), jnp.max(jnp.stack([result_code(sol.result) for sol in sols]))
+
+    return jax.vmap(one)(Z)
+
+
 @dataclasses.dataclass(frozen=True)
 class DesignProblem:
     """A checked design problem: the objective of `setup` as a function of
@@ -233,13 +245,21 @@ class OptimiseResult:
     Attributes:
         params: the best parameters, {name: float or array (per-bead)}, SI.
         setup: the set-up with them.
-        objective: the objective at the best point (in the user's sense: the
-            largest value with maximise=True).
-        initial: the objective at the starting point of start 0 (the set-up's
+        objective: the figure of merit at the best point (in the user's sense:
+            the largest value with maximise=True). For a smoothed objective
+            (`Objective.smoothed`: a log-sum-exp maximum) the figure of merit
+            itself, the plain maximum over the saves (`Objective.true_value`),
+            evaluated once more at the end; what the optimiser minimised is in
+            `surrogate`.
+        initial: the same at the starting point of start 0 (the set-up's
             own parameters).
-        objective_name, unit: which objective, and its SI unit.
+        surrogate: for a smoothed objective, {"name", "objective", "initial"}
+            of the smooth surrogate the optimiser saw (the history holds it);
+            None otherwise.
+        objective_name, unit: which figure of merit, and its SI unit.
         maximise: whether it was maximised.
-        history: per step (rows) and start (columns): "objective" (NaN where
+        history: per step (rows) and start (columns): "objective" (the value
+            the optimiser saw: the surrogate of a smoothed objective; NaN where
             the solve failed), "grad_norm" (|d objective / dz| on the
             reparametrised variables), "accepted" (the step was taken),
             "result" (`Result` codes), "params" {name: (steps, starts, ...)}.
@@ -274,6 +294,7 @@ class OptimiseResult:
     setup: Setup
     objective: float
     initial: float
+    surrogate: dict | None
     objective_name: str
     unit: str
     maximise: bool
@@ -311,7 +332,7 @@ class OptimiseResult:
         hist["params"] = {k: np.asarray(v).tolist() for k, v in self.history["params"].items()}
         return {
             "objective": self.objective, "initial": self.initial, "objective_name": self.objective_name,
-            "unit": self.unit, "maximise": self.maximise, "params": {k: plain(v) for k, v in self.params.items()},
+            "surrogate": self.surrogate, "unit": self.unit, "maximise": self.maximise, "params": {k: plain(v) for k, v in self.params.items()},
             "n_solves": self.n_solves, "n_evaluations": self.n_evaluations, "wall_time": self.wall_time,
             "stopped": self.stopped, "mode": self.mode, "best_start": self.best_start, "best_step": self.best_step,
             "run": self.run_options(), "history": hist,
@@ -514,6 +535,11 @@ def design_problem(
                          len(objective.setups(setup)), Z, bool(maximise), prep.pilot)
 
 
+def _final_solves(problem) -> int:
+    """Solves of the final evaluation: a smoothed objective's figure of merit at the best point and the start."""
+    return 2 * problem.n_sims if problem.objective.smoothed else 0
+
+
 def _refuse_dead_parameters(reparam, g, objective, t_end) -> None:
     """Refuse parameters the objective does not depend on at the start: a
     gradient that is exactly 0 in every start that ran (a pulse that never
@@ -627,11 +653,14 @@ def optimise(
     problem = design_problem(setup, objective, params, bounds, starts=starts, constraints=constraints, t_end=t_end,
                              seed=seed, maximise=maximise, mode=mode, scales=scales, options=options, **run)
     per_step = starts * problem.n_sims
-    if max_solves is not None and max_solves < per_step:
+    final = _final_solves(problem)
+    if max_solves is not None and max_solves < per_step + final:
+        extra = (f" and the {final} that evaluate {problem.objective.true_name!r} itself at the best point and the "
+                 "start") if final else ""
         raise ValueError(f"max_solves = {max_solves} is fewer than one step of the optimiser, one evaluation of every "
-                         f"start ({starts} starts x {problem.n_sims} simulation(s) = {per_step} solves)")
+                         f"start ({starts} starts x {problem.n_sims} simulation(s) = {per_step} solves){extra}")
     if steps is None:  # a budget alone is spent: as many steps as it holds
-        steps = DEFAULT_STEPS if max_solves is None else max_solves // per_step
+        steps = DEFAULT_STEPS if max_solves is None else (max_solves - final) // per_step
     _check_size(problem, int(steps), starts, max_solves)
     opt = default_optimiser(steps) if optimiser is None else optimiser
     return _run(problem, opt, int(steps), max_solves, as_meter(progress_meter))
@@ -682,9 +711,10 @@ def _run(problem: DesignProblem, opt, steps, max_solves, meter):
     n_solves = n_evals = 0
     stopped = None
     update = jax.vmap(opt.update)
+    budget = None if max_solves is None else max_solves - _final_solves(problem)  # the final evaluation's kept
     with metering(meter, steps, f"optimise {objective.name}", "step") as progress:
         for step in range(steps):
-            if max_solves is not None and n_solves + K * n_sims > max_solves:
+            if budget is not None and n_solves + K * n_sims > budget:
                 stopped = f"max_solves: another step would exceed max_solves = {max_solves}"
                 break
             f, g, code = problem.values_and_grads(Z)
@@ -728,9 +758,11 @@ def _run(problem: DesignProblem, opt, steps, max_solves, meter):
                 break
     if stopped is None:
         stopped = f"steps: ran the {steps} steps asked"
-        if max_solves is not None and n_solves + K * n_sims > max_solves:
-            stopped = (f"max_solves: spent {n_solves} of max_solves = {max_solves} solves in {steps} steps "
-                       f"(another step takes {K * n_sims})")
+        if budget is not None and n_solves + K * n_sims > budget:
+            final = _final_solves(problem)
+            stopped = (f"max_solves: spent {n_solves + final} of max_solves = {max_solves} solves in {steps} steps"
+                       + (f" and the final evaluation ({final})" if final else "")
+                       + f" (another step takes {K * n_sims})")
     if not np.isfinite(best_f).any():
         raise RuntimeError(f"optimise: no evaluation succeeded ({stopped}); result codes "
                            f"{sorted(set(np.concatenate(hist['result']).tolist()))} (see jaxgran.Result)")
@@ -741,9 +773,20 @@ def _run(problem: DesignProblem, opt, steps, max_solves, meter):
     history["params"] = {n: np.stack(v) for n, v in hist_params.items()}
     best_setup = set_params(setup, {n: jnp.asarray(v) for n, v in best_params.items()})
     validate(best_setup)
+    value, start_value = float(sign * best_f[k]), float(initial[0])
+    surrogate = None
+    if objective.smoothed:  # report the figure of merit itself, the surrogate the optimiser saw beside it
+        rows = jnp.asarray(np.stack([best_z[k], np.asarray(problem.z0)[0]]))
+        true, codes = (np.asarray(x) for x in _true_values(setup, rows, reparam, objective, cfg))
+        n_solves += 2 * n_sims
+        if not np.all(is_successful(codes)):
+            raise RuntimeError(f"optimise: the evaluation of {objective.true_name!r} at the best point or the start "
+                               f"failed ({result_message(int(np.max(codes)))})")
+        surrogate = {"name": objective.name, "objective": value, "initial": start_value}
+        value, start_value = float(true[0]), float(true[1])
     return OptimiseResult(
-        params=best_params, setup=best_setup, objective=float(sign * best_f[k]), initial=float(initial[0]),
-        objective_name=objective.name, unit=objective.unit, maximise=bool(maximise), history=history,
+        params=best_params, setup=best_setup, objective=value, initial=start_value, surrogate=surrogate,
+        objective_name=objective.true_name, unit=objective.unit, maximise=bool(maximise), history=history,
         starts={"initial": initial, "best": sign * best_f, "params": per_start}, best_start=k,
         best_step=int(best_step[k]), n_solves=n_solves, n_evaluations=n_evals,
         timings={"total_s": time.perf_counter() - t0}, stopped=stopped, mode=mode, dt=cfg.dt, t_end=cfg.t_end,

@@ -35,7 +35,7 @@ def test_cli_optimise_round_trips_through_simulate(tmp_path, capsys):
     assert line.startswith("optimise peak_wall_force")
     res = json.loads(out.read_text())
     assert {"objective", "initial", "params", "n_solves", "history", "stopped"} <= set(res)
-    assert res["n_solves"] == 4 and res["objective"] <= res["initial"]
+    assert res["n_solves"] == 4 + 2 and res["objective"] <= res["initial"]  # 4 steps, the peak at the best and start
     assert abs(sum(res["params"]["protector.mass"]) - 4 * M) <= 1e-12 * 4 * M
     # simulate the written scenario and compute the objective from its own output
     run_nc = tmp_path / "run.nc"
@@ -45,9 +45,12 @@ def test_cli_optimise_round_trips_through_simulate(tmp_path, capsys):
     with xr.open_dataset(run_nc, engine="h5netcdf") as ds:
         F = ds["contact_force"].values[:, -1]
     F = F - F[0]
-    T = 0.05
+    # objective is the peak wall force itself, the plain maximum over the saves (was the surrogate under its name)
+    assert abs(F.max() - res["objective"]) < 1e-9 * res["objective"]
+    T = 0.05  # and the smooth surrogate the optimiser minimised, under its own name
     value = T * (np.log(np.sum(np.exp((F - F.max()) / T))) + F.max() / T - np.log(F.size))
-    assert abs(value - res["objective"]) < 1e-9 * res["objective"]
+    assert res["surrogate"]["name"] == "peak_wall_force_T0.05"
+    assert abs(value - res["surrogate"]["objective"]) < 1e-9 * res["objective"]
 
 
 @pytest.mark.parametrize("argv, match", [

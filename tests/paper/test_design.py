@@ -34,7 +34,8 @@ def test_protector_improves_on_the_uniform_start_and_cma_runs_on_the_same_budget
     lo, hi = taper["admissible"]
     assert np.all(taper["masses"] >= 0.2 * m * (1 - 1e-9)) and np.all(taper["masses"] <= 3 * m * (1 + 1e-9))
     start = design.tapered_scan(spec, [0.0])  # q = 0 is the uniform start
-    assert lo < 0 < hi and abs(start["best"] - r.initial) < 1e-3 * r.initial
+    # the scan minimises the surrogate, as the optimiser does: at q = 0 it is the optimiser's start
+    assert lo < 0 < hi and abs(start["best"] - r.surrogate["initial"]) < 1e-3 * r.initial
     with pytest.raises(ValueError, match="taper ratios must lie"):
         design.tapered_scan(spec, [hi + 0.01])
     c = design.cma_es(spec.problem(), r.n_solves)

@@ -32,14 +32,19 @@ def test_protector_improves_within_bounds_at_a_fixed_total_mass():
     assert r.mode == "reverse"  # 8 scalar parameters
     assert r.objective < r.initial
     assert r.history["objective"].shape == (12, 2)
-    assert r.n_solves == 24 and r.n_evaluations == 24
+    assert r.n_solves == 24 + 2 and r.n_evaluations == 24  # and the peak itself at the best point and the start
     for name, (lo, hi) in PROTECTOR_BOUNDS.items():
         hist = r.history["params"][name]
         assert np.all(hist >= lo) and np.all(hist <= hi)
     assert np.max(np.abs(r.history["params"]["protector.mass"].sum(axis=-1) - total)) <= 1e-12 * total
-    # the reported best is what the set-up it returns gives
+    # the reported best is what the set-up it returns gives: the surrogate the optimiser saw, and the peak itself
     pb = design_problem(r.setup, "peak_wall_force", ["velocity"], {"velocity": (0.1, 1.0)}, t_end=2.5e-4, dt=r.dt)
-    assert abs(pb.values(pb.z0)[0][0] - r.objective) < 1e-9 * r.objective
+    assert abs(pb.values(pb.z0)[0][0] - r.surrogate["objective"]) < 1e-9 * r.objective
+    sol = jg.simulate(r.setup, 2.5e-4, save_every=r.save_every, dt=r.dt, fields=("contact_force",))
+    wall = np.asarray(sol.contact_force)[:, -1]
+    assert abs((wall - wall[0]).max() - r.objective) < 1e-9 * r.objective
+    assert r.objective_name == "peak_wall_force" and r.surrogate["name"] == "peak_wall_force_T0.05"
+    assert 0 < r.objective - r.surrogate["objective"] <= 0.05 * np.log(wall.size)  # within T log n of the peak
 
 
 class _NaNBeyond(Objective):
@@ -144,15 +149,17 @@ def test_a_budget_without_steps_is_spent():
     setup = jg.presets.protector(n_chain=3, n_protector=3)
     res = jg.optimise(setup, "peak_wall_force", ["protector.mass"], {"protector.mass": (0.3 * M, 3 * M)},
                       starts=2, max_solves=9, t_end=1.5e-4, progress_meter=jg.NoProgressMeter())
-    # 2 starts x 1 simulation a step: 4 steps, 8 of the 9 solves
-    assert res.n_solves == 8 and len(res.history["objective"]) == 4
-    assert res.stopped == "max_solves: spent 8 of max_solves = 9 solves in 4 steps (another step takes 2)"
+    # 2 starts x 1 simulation a step, and 2 solves of the peak itself at the end: 3 steps, 8 of the 9 solves
+    assert res.n_solves == 8 and len(res.history["objective"]) == 3
+    assert res.stopped == ("max_solves: spent 8 of max_solves = 9 solves in 3 steps and the final evaluation (2) "
+                           "(another step takes 2)")
 
 
 def test_max_solves_below_one_step_is_refused(no_solve):
     M = jg.presets.STEEL_BEAD_MASS
     setup = jg.presets.protector(n_chain=3, n_protector=3)
-    with pytest.raises(ValueError, match=r"max_solves = 1 is fewer than one step of the optimiser.*= 2 solves"):
+    with pytest.raises(ValueError, match=r"max_solves = 1 is fewer than one step of the optimiser.*= 2 solves\) and "
+                                         r"the 2 that evaluate 'peak_wall_force' itself"):
         jg.optimise(setup, "peak_wall_force", ["protector.mass"], {"protector.mass": (0.3 * M, 3 * M)},
                     starts=2, max_solves=1, t_end=1.5e-4)
 
