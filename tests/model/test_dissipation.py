@@ -53,13 +53,22 @@ def test_zero_coefficient_reproduces_the_elastic_run_bit_for_bit(name, elastic):
 def test_zero_coefficient_on_the_damped_path_is_still_bit_for_bit(name, elastic):
     """A zero coefficient kept in the compiled program (a sweep with a zero
     lane, a derivative at zero) adds exact zeros: the state is still the
-    elastic one bit for bit. (energy_error only to rounding, 2e-22: XLA fuses
-    the sum in H differently beside the extra state.)"""
+    elastic one bit for bit. Read from it: energy_error to rounding (2e-22:
+    XLA fuses the sum in H differently beside the extra state), and the
+    gauges, which are the total force (elastic plus the zero dissipative
+    part), to 1 ulp (the added zero changes how XLA fuses the mean of two
+    contact forces: 1886 of 8442 readings differ by 1 ulp, 3.6e-15 N at 16.6 N)."""
     setup = fig2_with(LAWS[name](0.0))
     out = solve_setup(setup, make_config(setup, T, save_every=1e-6, damped=True))[0]
+    state = solve_setup(setup, make_config(setup, T, save_every=1e-6, damped=True, fields=("u", "v")))[0]
+    plain = jg.simulate(jg.presets.fig2(), T, save_every=1e-6, fields=("u", "v"))
+    for k in ("u", "v"):  # the state, bit for bit
+        assert np.array_equal(np.asarray(state[k]), np.asarray(plain.fields[k])), k
     for k in elastic.fields:
         if k == "energy_error":
             np.testing.assert_allclose(np.asarray(out[k]), np.asarray(elastic.fields[k]), rtol=0, atol=1e-15)
+        elif k in ("gauge", "contact_force"):
+            np.testing.assert_array_max_ulp(np.asarray(out[k]), np.asarray(elastic.fields[k]), maxulp=1)
         else:
             assert np.array_equal(np.asarray(out[k]), np.asarray(elastic.fields[k])), k
 

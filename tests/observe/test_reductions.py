@@ -83,8 +83,9 @@ def test_observables_that_need_the_whole_trace_run_on_frames():
 @pytest.mark.slow  # compiles both paths of several sweeps: ~20-45 s on 2 cores
 def test_result_codes_agree_drift_and_nonfinite():
     # at a 10 us step: lane 0.44 m/s drifts by 0.31 (under energy_tol), 5 m/s by
-    # 0.69 (flagged), and 50 m/s becomes non-finite
-    kw = {"axes": {"velocity": [0.44, 5.0, 50.0]}, "observables": ["reflected_fraction", "peak_gauge_ptfe4",
+    # 0.69 (flagged), and 50 m/s becomes non-finite. (Saves every 10 us cannot resolve a pulse,
+    # 5.6 us at 0.44 m/s, and a peak read from them is refused: energy shares and the drift only.)
+    kw = {"axes": {"velocity": [0.44, 5.0, 50.0]}, "observables": ["reflected_fraction", "transmitted_fraction",
           "energy_error"], "t_end": T_END, "dt": 1e-5, "save_every": 1e-5, "energy_tol": 0.5, "progress_meter": jg.NoProgressMeter()}
     loop = jg.sweep(jg.presets.fig2(), **kw)
     frames = jg.sweep(jg.presets.fig2(), in_loop=False, **kw)
