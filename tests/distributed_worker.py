@@ -17,7 +17,7 @@ import jaxgran as jg  # noqa: E402
 
 assert jax.process_count() == n
 res = jg.sweep(jg.presets.fig2(), {"magnetic_force": np.linspace(0.0, 4.0, 5)},
-               ["peak_gauge_ptfe4", "energy_error"], 3e-4, save_every=1e-5, dt=4e-8, progress_meter=jg.NoProgressMeter())
+               ["peak_gauge_ptfe4", "energy_error"], 3e-4, save_every=5e-6, dt=4e-8, progress_meter=jg.NoProgressMeter())
 if pid == 0:
     res.save(out)
 jax.distributed.shutdown()

@@ -150,7 +150,7 @@ jax.config.update("jax_enable_x64", True)
 import jaxgran as jg
 assert len(jax.devices()) == 2, jax.devices()
 kw = dict(axes={"magnetic_force": np.linspace(0, 4, 6)}, observables=["peak_gauge_ptfe4", "energy_error"],
-          t_end=3e-4, save_every=1e-5, dt=4e-8, progress_meter=jg.NoProgressMeter())
+          t_end=3e-4, save_every=5e-6, dt=4e-8, progress_meter=jg.NoProgressMeter())
 a = jg.sweep(jg.presets.fig2(), **kw)
 b = jg.sweep(jg.presets.fig2(), devices=jax.devices()[:1], **kw)
 assert a.metadata["devices"] == 2 and b.metadata["devices"] == 1
@@ -187,7 +187,7 @@ def test_two_processes_on_loopback_equal_one(tmp_path):
     dist = jg.load_sweep(out)
     assert dist.metadata["processes"] == 2
     single = jg.sweep(jg.presets.fig2(), {"magnetic_force": np.linspace(0.0, 4.0, 5)},
-                      ["peak_gauge_ptfe4", "energy_error"], 3e-4, save_every=1e-5, dt=4e-8, progress_meter=jg.NoProgressMeter())
+                      ["peak_gauge_ptfe4", "energy_error"], 3e-4, save_every=5e-6, dt=4e-8, progress_meter=jg.NoProgressMeter())
     for k in single.observables:
         np.testing.assert_allclose(dist.observables[k], single.observables[k], **ULP)
 
