@@ -90,7 +90,9 @@ def _watch(signals) -> None:
 
 
 def _handler(signum, frame) -> None:
-    end()
+    # in the main thread, between two bytecodes, perhaps inside a rename that holds RENAME_LOCK:
+    # end from another thread, which waits for the rename while this one finishes it
+    threading.Thread(target=end, name="jaxgran-sigint-end", daemon=True).start()
 
 
 def install() -> None:
