@@ -65,9 +65,10 @@ def _remove_stale(path: str) -> None:
             pass
 
 
-#: Held while a finished temporary is renamed onto its destination. Whatever ends the
-#: process at once (the command line's Ctrl-C, `jaxgran.cli.interrupt`) takes it
-#: first, so that a destination is either wholly in place or untouched.
+#: Held while a temporary is made and registered, and while a finished one is renamed
+#: onto its destination. Whatever ends the process at once (the command line's Ctrl-C,
+#: `jaxgran.cli.interrupt`) takes it first, so that a destination is either wholly in
+#: place or untouched, and every temporary made is known to it.
 RENAME_LOCK = threading.Lock()
 _PENDING: set[str] = set()  # this process's temporaries not yet renamed
 _DEFERRED: list[list[tuple[str, str]]] = []  # renames held back by all_or_none blocks, innermost last
@@ -129,10 +130,11 @@ def atomic_path(path, suffix: str = ""):
     directory = os.path.dirname(os.path.abspath(path))
     os.makedirs(directory, exist_ok=True)
     _remove_stale(path)
-    fd, tmp = tempfile.mkstemp(dir=directory, prefix=f"{_tmp_prefix(path)}{os.getpid()}-",
-                               suffix=suffix or os.path.splitext(path)[1])
+    with RENAME_LOCK:  # made and registered at once: a process ended at once removes it or never sees it made
+        fd, tmp = tempfile.mkstemp(dir=directory, prefix=f"{_tmp_prefix(path)}{os.getpid()}-",
+                                   suffix=suffix or os.path.splitext(path)[1])
+        _PENDING.add(tmp)
     os.close(fd)
-    _PENDING.add(tmp)
     try:
         yield tmp
         # mkstemp makes 0600 whatever the umask: give the file the mode open() would
