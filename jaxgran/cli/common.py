@@ -221,3 +221,10 @@ LIMITS_HELP = """limits:
   names it, and the exit status is 1. A run that fails (a non-finite state, the
   energy tolerance exceeded, every lane of a sweep failed) writes nothing at the
   output path: it is kept as OUT.failed.EXT, named in the error, exit status 1."""
+
+
+def check_seed(args) -> None:
+    """Refuse --seed with one start: the seed places the starts after the first (fit, optimise)."""
+    if args.seed is not None and args.starts == 1:
+        raise SystemExit("error: --seed places the starts after the first, and --starts is 1: give --starts K > 1, "
+                         "or no --seed")

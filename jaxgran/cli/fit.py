@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import sys
 
-from .common import check_out, given_once, load_setup, parse_param_range, refusals, run_options, run_parent, \
-    scenario_parent
+from .common import check_out, check_seed, given_once, load_setup, parse_param_range, refusals, run_options, \
+    run_parent, scenario_parent
 
 
 def _parse_fit_param(text: str):
@@ -70,9 +70,7 @@ def cmd_fit(args) -> int:
         starts[name], bounds[name] = start, (lo, hi)
     t0 = None if T0 in starts else args.t0
     windows = _parse_windows(args.windows)
-    if args.seed is not None and args.starts == 1:
-        raise SystemExit("error: --seed places the starts after the first, and --starts is 1: give --starts K > 1, "
-                         "or no --seed")
+    check_seed(args)
     # a scenario file's [run] table (t_end, dt, save_every, solver), the flags overriding it; a
     # preset's run defaults are its figure's, and a fit's times come from its data instead
     opts, source = run_options(args, table, keep=("solver",) if args.preset else ("t_end", "save_every", "dt",

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 
-from .common import check_out, given_once, load_setup, meter, parse_param_range, quiet_parent, refusals, \
+from .common import check_out, check_seed, given_once, load_setup, meter, parse_param_range, quiet_parent, refusals, \
     run_options, run_parent, scenario_parent
 
 
@@ -44,9 +44,7 @@ def cmd_optimise(args) -> int:
             constraints.append(TotalMass(seg[: -len(".mass")], float(value) if value else None))
         except ValueError:
             raise SystemExit(f"error: --fix-total {text!r}: {value!r} is not a mass in kg") from None
-    if args.seed is not None and args.starts == 1:
-        raise SystemExit("error: --seed places the starts after the first, and --starts is 1: give --starts K > 1, "
-                         "or no --seed")
+    check_seed(args)
     # the scenario's [run] table (t_end, dt, solver, save_every), the flags overriding it
     opts, source = run_options(args, table)
     try:

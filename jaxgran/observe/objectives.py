@@ -244,7 +244,33 @@ class TransmittedEnergy(Objective):
         return jnp.max(sol.contact_energy[:, -1] / sol.input_energy)
 
 
-class FromObservable(Objective):
+class _Wraps(Objective):
+    """An objective read through another (an observable or an objective,
+    `_inner`): what `observables.check_covered` asks of it (the saves it
+    needs, whether it shares E_in) is the inner one's."""
+
+    @property
+    def _inner(self):
+        raise NotImplementedError
+
+    @property
+    def shares_input_energy(self) -> bool:
+        return getattr(self._inner, "shares_input_energy", False)
+
+    @property
+    def reads_pulses(self) -> bool:
+        return getattr(self._inner, "reads_pulses", False)
+
+    @property
+    def window(self):
+        return getattr(self._inner, "window", None)
+
+    @property
+    def time_unit(self) -> str:
+        return getattr(self._inner, "time_unit", "s")
+
+
+class FromObservable(_Wraps):
     """An `Observable` of the set-up's own simulation as an objective.
 
     Example:
@@ -259,20 +285,8 @@ class FromObservable(Objective):
     label: str = eqx.field(static=True)
 
     @property
-    def shares_input_energy(self) -> bool:
-        return getattr(self.observable, "shares_input_energy", False)
-
-    @property
-    def reads_pulses(self) -> bool:
-        return getattr(self.observable, "reads_pulses", False)
-
-    @property
-    def window(self):
-        return getattr(self.observable, "window", None)
-
-    @property
-    def time_unit(self) -> str:
-        return getattr(self.observable, "time_unit", "s")
+    def _inner(self):
+        return self.observable
 
     def __init__(self, observable, label: str | None = None):
         name, o = obs_mod.resolve(observable)
@@ -298,7 +312,7 @@ class FromObservable(Objective):
         return self.observable(sols[0])
 
 
-class Target(Objective):
+class Target(_Wraps):
     """(f - value)^2 of an objective f: reach `value` (in f's unit).
 
     Example:
@@ -314,20 +328,8 @@ class Target(Objective):
     value: float = eqx.field(static=True)
 
     @property
-    def shares_input_energy(self) -> bool:
-        return getattr(self.objective, "shares_input_energy", False)
-
-    @property
-    def reads_pulses(self) -> bool:
-        return getattr(self.objective, "reads_pulses", False)
-
-    @property
-    def window(self):
-        return getattr(self.objective, "window", None)
-
-    @property
-    def time_unit(self) -> str:
-        return getattr(self.objective, "time_unit", "s")
+    def _inner(self):
+        return self.objective
 
     def __init__(self, objective, value: float):
         self.objective = resolve(objective)

@@ -869,7 +869,7 @@ def _window_ends(prob: _Problem, windows) -> list[float]:
     return ends + [math.inf]
 
 
-def _stage_solves(prob: _Problem, n_windows: int, starts: int) -> int:
+def _stage_solves(prob: _Problem, n_windows: int) -> int:
     """Solves each window may take (its LM steps and the evaluation at its end)."""
     total = prob.max_steps + 1
     per = total // n_windows
@@ -894,7 +894,7 @@ def _run(problems: list[_Problem], least_squares, options: RunOptions, *, starts
         raise ValueError(f"starts must be an integer >= 1 (the set-up's values, then quasi-random points within "
                          f"the bounds), got {starts!r}")
     ends = _window_ends(first, windows)
-    per_stage = _stage_solves(first, len(ends), starts)
+    per_stage = _stage_solves(first, len(ends))
     lanes = [s for p in problems for s in _step_lanes(p)]
     params = [entry for p in problems for entry in p.resolved]
     opts = options.replace(t_end=first.t_end, save_every=first.save_every, energy_tol=None)
@@ -912,6 +912,7 @@ def _run(problems: list[_Problem], least_squares, options: RunOptions, *, starts
         for z in continuation.latin_hypercube_starts(p.z0, p.kinds, int(starts), seed):
             owner.append(i), Z.append(z)
     Z = np.array(Z)
+    Z_start = Z.copy()  # where each lane started, for its record
     n_lanes = len(owner)
     solves = np.zeros(n_lanes, dtype=int)
     codes = [[] for _ in range(n_lanes)]
@@ -969,7 +970,7 @@ def _run(problems: list[_Problem], least_squares, options: RunOptions, *, starts
         for w in caught[best_k]:  # the best start's warnings reach the caller
             warnings.warn(w.message, w.category, stacklevel=3)
         best.windows = list(ends)
-        best.starts = [_start_record(p, Z0, lane_results[k]) for k, Z0 in zip(mine, _starts_of(p, starts, seed))]
+        best.starts = [_start_record(p, Z_start[k], lane_results[k]) for k in mine]
         best.minima = _minima([lane_results[k] for k in ok])
         best.n_solves_all = int(solves[mine].sum())
         best.pilot = pilot
@@ -978,14 +979,9 @@ def _run(problems: list[_Problem], least_squares, options: RunOptions, *, starts
     return results
 
 
-def _starts_of(prob: _Problem, starts: int, seed: int):
-    theta, _ = _theta(jnp.asarray(continuation.latin_hypercube_starts(prob.z0, prob.kinds, int(starts), seed)).T,
-                      prob.a, prob.b, prob.kinds)
-    return np.asarray(theta).T
-
-
-def _start_record(prob: _Problem, theta0, res) -> dict:
-    start = {n: float(v) for n, v in zip(prob.names, theta0)}
+def _start_record(prob: _Problem, z0, res) -> dict:
+    theta0, _ = _theta(jnp.asarray(z0), prob.a, prob.b, prob.kinds)
+    start = {n: float(v) for n, v in zip(prob.names, np.asarray(theta0))}
     if not isinstance(res, FitResult):
         return {"start": start, "failed": res}
     return {"start": start, "estimates": dict(res.estimates), "stderr": dict(res.stderr), "ssr": res.ssr,
