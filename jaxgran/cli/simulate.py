@@ -11,6 +11,7 @@ from .common import LIMITS_HELP, check_out, keep_failed, load_setup, meter, note
 
 def cmd_simulate(args) -> int:
     from ..integrate.estimate import estimate
+    from ..integrate.solution import check_fields
     from ..integrate.simulate import simulate
     from ..integrate.solve import make_config
     from ..io.results import save_solution, summary
@@ -22,12 +23,16 @@ def cmd_simulate(args) -> int:
         raise SystemExit(f"error: --out {args.out!r}: a run is written as .nc (netCDF4) or .npz")
     check_out(args.out)
     try:
+        fields = None if args.fields is None else check_fields([f.strip() for f in args.fields.split(",")], setup)
+    except ValueError as e:
+        raise SystemExit(f"error: --fields {args.fields!r}: {e}") from None
+    try:
         with refusals(source):
             validate(setup)
             # refusals (jaxgran.integrate.estimate) come here; with --accuracy, at the default step
             # first, and again at the pilot's (simulate checks its own configuration)
-            note(estimate(setup, make_config(setup, options=opts.replace(accuracy=None))))
-            sol = simulate(setup, options=opts, throw=False, progress_meter=meter(args))
+            note(estimate(setup, make_config(setup, options=opts.replace(accuracy=None), fields=fields)))
+            sol = simulate(setup, options=opts, fields=fields, throw=False, progress_meter=meter(args))
     except ValueError as e:
         raise SystemExit(f"error: {e}") from None
     if sol.pilot is not None:
@@ -53,4 +58,7 @@ def add_parser(sub) -> None:
             solvers="pefrl (default, 4th order), verlet, tsit5, dopri5, dopri8"), quiet_parent()],
         formatter_class=argparse.RawDescriptionHelpFormatter, epilog=LIMITS_HELP)
     s.add_argument("--out", default="run.npz", help="output .nc (netCDF4) or .npz (default run.npz)")
+    s.add_argument("--fields", metavar="NAME[,NAME...]",
+                   help="fields to save (default: every field that applies; the running maxima over every step, "
+                        "peak_force and peak_contact_energy, only when named); a name not known lists the valid ones")
     s.set_defaults(func=cmd_simulate)

@@ -114,13 +114,15 @@ class SaveContext:
 class Saved(NamedTuple):
     """What the field functions read of the state at a save: displacements u
     (m) and velocities v (m/s) of bodies 0..N, the work W (J) the dissipative
-    forces have taken so far (None for an undamped run) and the work the
-    drives have done (J; None for an undriven run)."""
+    forces have taken so far (None for an undamped run), the work the
+    drives have done (J; None for an undriven run) and the running maxima over
+    every step ({field name: array}; None where none is asked)."""
 
     u: Array
     v: Array
     dissipated: Array | None
     drive_work: Array | None
+    peak: dict | None = None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -186,6 +188,11 @@ _FIELDS = (
           "work W(t) done by the dissipative forces so far (>= 0; 0 without dissipation)"),
     Field("drive_work", "J", lambda s: None, lambda d, s, c: _zero_or(s.drive_work, c),
           "work W_drive(t) the drives have done on the chain so far (0 without drives)"),
+    Field("peak_force", "N", lambda s: s.n_contacts, lambda d, s, c: s.peak["peak_force"],
+          "largest total force of each contact over every step since t = 0 (the last save: the run's peak; on "
+          "request, fixed-step solvers)"),
+    Field("peak_contact_energy", "J", lambda s: s.n_contacts, lambda d, s, c: s.peak["peak_contact_energy"],
+          "largest excess energy e_c of each contact over every step since t = 0 (on request, fixed-step solvers)"),
 )
 
 FIELD_REGISTRY: dict[str, Field] = {f.name: f for f in _FIELDS}
@@ -198,15 +205,23 @@ FIELD_UNITS = {"t": "s"} | {f.name: f.unit for f in _FIELDS}
 _DRIVEN_ONLY = ("drive_work",)
 _DAMPED_ONLY = ("elastic_force",)
 
+#: Running maxima over every step, saved only when asked: each costs one more pass
+#: over the contacts per step, and the state that carries them takes diffrax's
+#: checkpointed adjoint instead of the splitting's discrete one.
+PEAK_FIELDS = {"peak_force": lambda dyn, u, v: dyn.contact_force(u, v),
+               "peak_contact_energy": lambda dyn, u, v: dyn.contact_excess_energy(u)}
+
 
 def check_fields(fields, setup=None) -> tuple[str, ...]:
     """Validate field names (in registry order, duplicates dropped). None:
     every field that applies to `setup` (`drive_work` only with drives,
-    `elastic_force` only with damping)."""
+    `elastic_force` only with damping; the running maxima `PEAK_FIELDS` only
+    when asked)."""
     if fields is None:
         driven = setup is not None and bool(setup.drives)
         damped = setup is not None and has_damping(setup)
-        return tuple(f for f in FIELDS if (driven or f not in _DRIVEN_ONLY) and (damped or f not in _DAMPED_ONLY))
+        return tuple(f for f in FIELDS if (driven or f not in _DRIVEN_ONLY) and (damped or f not in _DAMPED_ONLY)
+                     and f not in PEAK_FIELDS)
     fields = (fields,) if isinstance(fields, str) else tuple(fields)
     unknown = [f for f in fields if f not in FIELD_REGISTRY]
     if unknown or not fields:
@@ -223,7 +238,7 @@ def save_fields(dyn, y, fields, ctx: SaveContext) -> dict:
     """The saved fields of a state: a `ChainState`, or a pair (u, v)."""
     if isinstance(y, ChainState):
         work = lambda x: None if x is None else dyn.dissipated_work(x)  # noqa: E731
-        s = Saved(y.u, y.v, work(y.w), work(y.e))
+        s = Saved(y.u, y.v, work(y.w), work(y.e), y.peak)
     else:
         s = Saved(y[0], y[1], None, None)
     return {name: FIELD_REGISTRY[name].fn(dyn, s, ctx) for name in fields}

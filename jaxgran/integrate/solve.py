@@ -33,6 +33,7 @@ from .progress import tick
 from ..observe.observables import MaxEnergyError
 from .solution import (
     FIELDS,
+    PEAK_FIELDS,
     Result,
     SaveContext,
     Solution,
@@ -136,6 +137,11 @@ def make_config(
         raise OptionError("save_every", f"save_every must be <= t_end ({t_end!r} s), got {save_every!r}")
     fields = check_fields(fields, setup)
     solver, dt = opts.solver, opts.dt
+    peaks = [f for f in fields if f in PEAK_FIELDS]
+    if peaks and solver not in FIXED_STEP:
+        raise OptionError("fields", f"{', '.join(peaks)}: the running maxima over every step are kept by the "
+                                    f"fixed-step splittings ({', '.join(FIXED_STEP)}), not by solver={solver!r}; "
+                                    "choose a splitting or leave them out")
     if in_loop and solver not in FIXED_STEP:
         raise ValueError(f"in_loop needs a fixed-step solver ({', '.join(FIXED_STEP)}): the reductions fold in "
                          f"the saves, which only fixed steps land on; got solver={solver!r}")
@@ -196,7 +202,7 @@ def solve_setup(setup: Setup, cfg: SolveConfig, substeps=None):
     number of diffrax steps).
     """
     dyn = _dynamics(setup, cfg)
-    y0 = _initial_state(dyn)
+    y0 = _initial_state(dyn, cfg)
     extra = (dyn.hamiltonian(dyn.u0, dyn.v0), dyn.input_energy())
     groups = group_matrix(setup)
     run = functools.partial(_run_frames, cfg, groups, substeps)
@@ -222,13 +228,32 @@ def _dynamics(setup: Setup, cfg: SolveConfig) -> ChainDynamics:
                                     drive_work=any(f in cfg.fields for f in ("energy_error", "drive_work")))
 
 
-def _initial_state(dyn: ChainDynamics):
+def _initial_state(dyn: ChainDynamics, cfg: SolveConfig):
     """The state at t = 0: a damped run carries the dissipated work, a driven
     one the drives' work (per body and unit mass, see
-    jaxgran.integrate.solvers); an undamped, undriven one keeps the pair (u, v),
+    jaxgran.integrate.solvers), one that saves running maxima (`PEAK_FIELDS`)
+    their values at t = 0; an undamped, undriven one keeps the pair (u, v),
     so nothing new enters its computation (and the discrete adjoint takes it)."""
     y0 = dyn.initial_state()
+    peaks = {f: PEAK_FIELDS[f](dyn, y0.u, y0.v) for f in cfg.fields if f in PEAK_FIELDS}
+    if peaks:
+        return y0._replace(peak=peaks)
     return (y0.u, y0.v) if y0.w is None and y0.e is None else y0
+
+
+def _track_peaks(dyn: ChainDynamics, t, y):
+    """The splittings' per-step monitor: each running maximum of `y.peak`
+    updated with the state after the step."""
+    if not isinstance(y, ChainState) or y.peak is None:
+        return y
+    return y._replace(peak={f: jnp.maximum(m, PEAK_FIELDS[f](dyn, y.u, y.v)) for f, m in y.peak.items()})
+
+
+def _splitting(cfg: SolveConfig, traced_substeps=None):
+    """The fixed-step solver of `cfg`, with the running maxima's monitor where fields ask for them."""
+    monitor = _track_peaks if any(f in PEAK_FIELDS for f in cfg.fields) else None
+    return FIXED_STEP[cfg.solver](substeps=cfg.substeps, unroll=cfg.unroll, traced_substeps=traced_substeps,
+                                  monitor=monitor)
 
 
 def uses_discrete_adjoint(cfg: SolveConfig, substeps=None) -> bool:
@@ -260,7 +285,7 @@ def _run_frames(cfg: SolveConfig, groups, substeps, dyn: ChainDynamics, y0, extr
         return (fields, (y[0], y[1])) if keep_states else fields
 
     if cfg.solver in FIXED_STEP:
-        solver = FIXED_STEP[cfg.solver](substeps=cfg.substeps, unroll=cfg.unroll, traced_substeps=substeps)
+        solver = _splitting(cfg, substeps)
         controller = diffrax.StepTo(ts=ts)
         dt0 = None
         field = _splitting_field
@@ -333,7 +358,7 @@ def solve_reduced(setup: Setup, cfg: SolveConfig, observables):
     if cfg.solver not in FIXED_STEP:
         raise ValueError(f"solve_reduced needs a fixed-step solver ({', '.join(FIXED_STEP)}), got {cfg.solver!r}")
     dyn = _dynamics(setup, cfg)
-    y0 = _initial_state(dyn)
+    y0 = _initial_state(dyn, cfg)
     ctx = SaveContext(group_matrix(setup), dyn.hamiltonian(dyn.u0, dyn.v0), dyn.input_energy())
     ts = cfg.save_times()
     reducers = tuple(o for _, o in observables)
@@ -352,7 +377,7 @@ def solve_reduced(setup: Setup, cfg: SolveConfig, observables):
         sample, finite = sample_at(y, d)
         return carry[0] * finite, tuple(o.reduce_update(setup, c, t, sample) for o, c in zip(reducers, carry[1]))
 
-    solver = FIXED_STEP[cfg.solver](substeps=cfg.substeps, unroll=cfg.unroll)
+    solver = _splitting(cfg)
     sol = diffrax.diffeqsolve(
         diffrax.ODETerm(_folding_field),
         Folding(solver, fold),

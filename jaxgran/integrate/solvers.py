@@ -82,6 +82,10 @@ class SymplecticSplitting(diffrax.AbstractSolver):
     Attributes:
         substeps: splitting steps per diffrax step (static).
         unroll: loop unrolling of the sub-steps (static, speed only).
+        monitor: `monitor(args, t, y) -> y`, called on the state after every
+            splitting step (static; None: nothing). It may change only what
+            the splitting does not move (a `ChainState`'s running maxima,
+            `peak`), so the trajectory is the same with or without it.
 
     Example:
         ```python
@@ -116,6 +120,7 @@ class SymplecticSplitting(diffrax.AbstractSolver):
     # a traced number of sub-steps, which overrides `substeps`: one compiled
     # program then runs any step (the accuracy pilot runs several steps at once)
     traced_substeps: jax.Array | None = None
+    monitor: Callable | None = eqx.field(static=True, default=None)
 
     kicks: ClassVar[tuple[float, ...]]
     drifts: ClassVar[tuple[float, ...]]
@@ -223,14 +228,17 @@ class SymplecticSplitting(diffrax.AbstractSolver):
                 return self._kick_first(terms, ts, kh, dh, y, f, args)
             return self._drift_first(terms, ts, kh, dh, y, args), f
 
-        def body(i, carry):
-            y, f = carry
-            start = t0 + i * tau
+        def step_once(start, y, f):
             if not damped:
                 return conservative(start, y, f)
             y = self._dissipate(terms, start, 0.5 * h, y, args)
             y, f = conservative(start, y, f)
             return self._dissipate(terms, start + tau, 0.5 * h, y, args), f
+
+        def body(i, carry):
+            start = t0 + i * tau
+            y, f = step_once(start, *carry)
+            return (y, f) if self.monitor is None else (self.monitor(args, start + tau, y), f)
 
         unroll = self.unroll if self.traced_substeps is None else None  # a traced count cannot be unrolled
         y1, f = jax.lax.fori_loop(0, n, body, (y0, solver_state), unroll=unroll)

@@ -186,7 +186,8 @@ def solution_dataset(sol, metadata: dict):
     dims = {"u": ("time", "body"), "v": ("time", "body"), "ke": ("time", "body"),
             "contact_force": ("time", "contact"), "contact_energy": ("time", "contact"),
             "gauge": ("time", "bead"), "segment_energy": ("time", "group"), "energy_error": ("time",),
-            "dissipated": ("time",)}
+            "dissipated": ("time",), "drive_work": ("time",), "elastic_force": ("time", "contact"),
+            "peak_force": ("time", "contact"), "peak_contact_energy": ("time", "contact")}
     data = {name: xr.Variable(dims[name], np.asarray(x), attrs={"units": FIELD_UNITS[name]})
             for name, x in sol.fields.items()}
     coords = {

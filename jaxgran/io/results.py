@@ -114,6 +114,11 @@ def summary(sol: Solution) -> str:
                 f"  {name:>14}: {dyn[k, j]:9.4f} N at bead {j + 1} ({k and t[k] * 1e6:.1f} us); "
                 f"static {g[0, j]:.4f} N"
             )
+    if "peak_force" in sol.fields and setup.wall is not None:
+        F = np.asarray(sol.peak_force)[-1, -1] - np.asarray(sol.contact_force)[0, -1] if "contact_force" in sol.fields \
+            else None
+        lines.append(f"peak wall force over every step: {np.asarray(sol.peak_force)[-1, -1]:.6g} N"
+                     + ("" if F is None else f" (dynamic part {F:.6g} N)"))
     e_in = float(np.asarray(sol.input_energy))
     if "segment_energy" in sol.fields and e_in > 0:
         lines.append("energy fractions at t_end (exact partition, docs/physics.md; share of E_in):")

@@ -41,6 +41,10 @@ class ChainState(NamedTuple):
     bodies 0..N; in a damped run the work dissipated through each body per
     unit of its mass w (J/kg), in a driven run the drives' work e (J/kg) the
     same way; None where the run has none (a pytree: None holds no array).
+    `peak`, where a run asks for it, holds running maxima over every step
+    ({field name: per-contact array}, e.g. the largest total force of each
+    contact so far, `jaxgran.integrate.solve`): the splittings leave it to
+    their per-step monitor, and the vector field gives it no rate.
 
     Example:
         ```python
@@ -56,6 +60,7 @@ class ChainState(NamedTuple):
     v: Array
     w: Array | None = None
     e: Array | None = None
+    peak: dict | None = None
 
 
 class ChainDynamics(eqx.Module):
@@ -230,7 +235,7 @@ class ChainDynamics(eqx.Module):
         u, v, w, e = _state(y)
         if w is None and e is None:
             a = self.acceleration(t, u, v)
-            return ChainState(v, a) if isinstance(y, ChainState) else (v, a)
+            return ChainState(v, a, peak=_no_rate(y)) if isinstance(y, ChainState) else (v, a)
         if w is None:
             a = self.force(u, v) * self.inv_mass
             dw = None
@@ -239,7 +244,7 @@ class ChainDynamics(eqx.Module):
             a = total * self.inv_mass
             dw = -dissipative * self.inv_mass * v
         a, a_e = self.drive(t, a) if self.driven else (a, None)
-        return ChainState(v, a, dw, None if e is None else a_e * v)
+        return ChainState(v, a, dw, None if e is None else a_e * v, _no_rate(y))
 
     def splitting_field(self, t, y, args=None):
         """The field the splittings take at time t (`jaxgran.integrate.solvers`):
@@ -250,7 +255,7 @@ class ChainDynamics(eqx.Module):
         fixed u) and a_e, the drives' part of a_c, where the state carries
         their work."""
         u, v, w, e = _state(y)
-        if w is None and e is None:
+        if w is None and e is None and not _has_peak(y):
             return (v, self.acceleration(t, u, v))
         d = self.overlaps(u)
         q = self.law.force(d)
@@ -260,7 +265,7 @@ class ChainDynamics(eqx.Module):
             q_d = self.dissipation.contact_force(d, self.overlap_rates(v), q)
             a_d = self._contacts_to_bodies(q_d) * self.inv_mass
         a_c, a_e = self.drive(t, a_c) if self.driven else (a_c, None)
-        return ChainState(v, a_c, a_d, None if e is None else a_e)
+        return ChainState(v, a_c, a_d, None if e is None else a_e, _no_rate(y))
 
     def dissipated_work(self, w):
         """W = sum_i m_i w_i, J, from the per-unit-mass work of a damped state
@@ -302,8 +307,18 @@ class ChainDynamics(eqx.Module):
 def _state(y):
     """(u, v, w, e) of a `ChainState` or of a pair (u, v) (w, e None)."""
     if isinstance(y, ChainState):
-        return y
+        return y.u, y.v, y.w, y.e
     return (y[0], y[1], None, None)
+
+
+def _has_peak(y) -> bool:
+    return isinstance(y, ChainState) and y.peak is not None
+
+
+def _no_rate(y):
+    """The running maxima's slot of the field: zeros in their own shape (diffrax's
+    term checks the field against the state), or None."""
+    return jax.tree_util.tree_map(jnp.zeros_like, y.peak) if _has_peak(y) else None
 
 
 def dynamics(setup: Setup) -> ChainDynamics:

@@ -111,15 +111,20 @@ class Objective(eqx.Module):
     smoothed: ClassVar[bool] = False
 
     @property
+    def true_fields(self) -> tuple[str, ...]:
+        """The fields `true_value` reads (`fields` unless it reads running maxima over every step)."""
+        return self.fields
+
+    @property
     def true_name(self) -> str:
         """The name of the figure of merit `true_value` gives (`name` unless smoothed)."""
         return self.name
 
     def true_value(self, sols):
-        """The figure of merit itself (traceable): `__call__` unless the
-        objective is a smooth surrogate of it (a log-sum-exp maximum), whose
-        plain maximum over the saves this is. `optimise` reports it, the
-        surrogate beside it."""
+        """The figure of merit itself (traceable), from solutions that saved
+        `true_fields`: `__call__` unless the objective is a smooth surrogate of
+        it (a log-sum-exp maximum over the saves), whose plain maximum over
+        every step this is. `optimise` reports it, the surrogate beside it."""
         return self(sols)
 
 
@@ -170,10 +175,14 @@ class PeakWallForce(Objective):
 
     smoothed: ClassVar[bool] = True
     true_name: ClassVar[str] = "peak_wall_force"
+    true_fields: ClassVar[tuple[str, ...]] = ("contact_force", "peak_force")
 
     def true_value(self, sols):
-        """max over the saves of F_wall(t) - F_wall(0), N."""
-        return jnp.max(_wall_force(sols[0]))
+        """max over every step of F_wall(t) - F_wall(0), N (the saved running
+        maximum `peak_force` at the last save; the saves alone can miss the
+        peak between them)."""
+        sol = sols[0]
+        return sol.peak_force[-1, -1] - sol.contact_force[0, -1]
 
 
 class TransmittedImpulse(Objective):
@@ -237,11 +246,13 @@ class TransmittedEnergy(Objective):
 
     smoothed: ClassVar[bool] = True
     true_name: ClassVar[str] = "transmitted_energy"
+    true_fields: ClassVar[tuple[str, ...]] = ("peak_contact_energy",)
 
     def true_value(self, sols):
-        """max over the saves of the wall contact's excess energy / E_in."""
+        """max over every step of the wall contact's excess energy / E_in
+        (the running maximum `peak_contact_energy` at the last save)."""
         sol = sols[0]
-        return jnp.max(sol.contact_energy[:, -1] / sol.input_energy)
+        return sol.peak_contact_energy[-1, -1] / sol.input_energy
 
 
 class _Wraps(Objective):
@@ -367,6 +378,10 @@ class Target(_Wraps):
     @property
     def true_name(self) -> str:
         return f"target_{self.objective.true_name}_{obs_mod.number_name(self.value)}"
+
+    @property
+    def true_fields(self) -> tuple[str, ...]:
+        return self.objective.true_fields
 
     def true_value(self, sols):
         return (self.objective.true_value(sols) - self.value) ** 2

@@ -40,7 +40,7 @@ from ..model.chain import Setup
 from ..observe.objectives import Objective, Target
 from ..model.params import as_names, check_distinct, set_params, stack, validate
 from ..model.params import get as get_param
-from ..integrate.solution import flag_nonfinite, is_successful, result_code, result_message
+from ..integrate.solution import check_fields, flag_nonfinite, is_successful, result_code, result_message
 from ..integrate.options import RunKeywords, RunOptions
 from .reparam import Reparam
 from ..integrate.prepare import prepare
@@ -181,7 +181,10 @@ def _values_only(setup, Z, reparam, objective, cfg, sign):
 @eqx.filter_jit
 def _true_values(setup, Z, reparam, objective, cfg):
     """The figure of merit itself (`Objective.true_value`, not its smooth
-    surrogate) and the worst result code at the rows of Z."""
+    surrogate: a maximum over every step) and the worst result code at the
+    rows of Z; the solves save the objective's `true_fields`."""
+    cfg = dataclasses.replace(cfg, fields=check_fields(objective.true_fields))
+
     def one(z):
         s = set_params(setup, reparam.params(z))
         sols = tuple(wrap(si, cfg, *solve_setup(si, cfg)) for si in objective.setups(s))
@@ -248,7 +251,7 @@ class OptimiseResult:
         objective: the figure of merit at the best point (in the user's sense:
             the largest value with maximise=True). For a smoothed objective
             (`Objective.smoothed`: a log-sum-exp maximum) the figure of merit
-            itself, the plain maximum over the saves (`Objective.true_value`),
+            itself, the plain maximum over every step (`Objective.true_value`),
             evaluated once more at the end; what the optimiser minimised is in
             `surrogate`.
         initial: the same at the starting point of start 0 (the set-up's

@@ -39,14 +39,17 @@ def test_cli_optimise_round_trips_through_simulate(tmp_path, capsys):
     assert abs(sum(res["params"]["protector.mass"]) - 4 * M) <= 1e-12 * 4 * M
     # simulate the written scenario and compute the objective from its own output
     run_nc = tmp_path / "run.nc"
-    assert cli.main(["simulate", str(best), "--out", str(run_nc)]) == 0
+    assert cli.main(["simulate", str(best), "--fields", "contact_force,peak_force", "--out", str(run_nc)]) == 0
     import xarray as xr
 
     with xr.open_dataset(run_nc, engine="h5netcdf") as ds:
         F = ds["contact_force"].values[:, -1]
+        peak = ds["peak_force"].values[-1, -1] - F[0]
     F = F - F[0]
-    # objective is the peak wall force itself, the plain maximum over the saves (was the surrogate under its name)
-    assert abs(F.max() - res["objective"]) < 1e-9 * res["objective"]
+    # objective is the peak wall force itself, the plain maximum over every step (was the surrogate under its
+    # name, then the maximum over the saves), which no save exceeds
+    assert abs(peak - res["objective"]) < 1e-9 * res["objective"]
+    assert F.max() <= res["objective"] * (1 + 1e-12)
     T = 0.05  # and the smooth surrogate the optimiser minimised, under its own name
     value = T * (np.log(np.sum(np.exp((F - F.max()) / T))) + F.max() / T - np.log(F.size))
     assert res["surrogate"]["name"] == "peak_wall_force_T0.05"

@@ -79,3 +79,45 @@ def test_no_solve_fails_a_run_even_of_a_program_compiled_before(request):
     with pytest.raises(AssertionError, match="a solve started"):
         jg.sweep(setup, {"striker.velocity": [0.1, 0.2]}, "energy_error", 1e-4, save_every=1e-5,
                  progress_meter=jg.NoProgressMeter())
+
+
+def _peaks(setup, t_end, every, dt, fields=("contact_force", "contact_energy", "peak_force", "peak_contact_energy")):
+    return jg.simulate(setup, t_end, save_every=every, dt=dt, fields=fields, energy_tol=None)
+
+
+@pytest.mark.parametrize("damped", [False, True], ids=["elastic", "viscoelastic"])
+def test_running_maxima_hold_the_maximum_over_every_step(damped):
+    """`peak_force` and `peak_contact_energy` are the running maxima over every
+    step, not over the saves: saved at every step they are the cumulative
+    maximum of the saved force and energy (to rounding, 1e-12 of the peak: the
+    monitor and the save compute the same force in different fusions, and a
+    damped total force is an elastic and a viscous part that partly cancel:
+    1.6e-13 measured on the viscoelastic fig2); saved every 10 steps they
+    are that cumulative maximum read at every 10th step, above the maximum of
+    their own saves where the peak falls between two; and the trajectory is
+    the one without them, bit for bit."""
+    from helpers import damped_fig2
+
+    setup = damped_fig2("viscoelastic", 5e7) if damped else jg.presets.protector(n_chain=3, n_protector=4)
+    t_end = 1.2e-4
+    dt = jg.choose_dt(setup)
+    dt = t_end / np.ceil(t_end / dt / 10) / 10  # 10 steps divide a save interval, and the saves divide t_end
+    fine = _peaks(setup, t_end, dt, dt)
+    coarse = _peaks(setup, t_end, 10 * dt, dt)
+    plain = jg.simulate(setup, t_end, save_every=10 * dt, dt=dt, fields=("contact_force",), energy_tol=None)
+    assert fine.dt == coarse.dt == plain.dt == pytest.approx(dt, rel=1e-12)
+    np.testing.assert_array_equal(np.asarray(coarse.contact_force), np.asarray(plain.contact_force))
+    for peak, saved in (("peak_force", "contact_force"), ("peak_contact_energy", "contact_energy")):
+        scale = float(np.max(np.asarray(fine.fields[saved])))
+        cummax = np.maximum.accumulate(np.asarray(fine.fields[saved]), axis=0)
+        np.testing.assert_allclose(np.asarray(fine.fields[peak]), cummax, rtol=0, atol=1e-12 * scale)
+        np.testing.assert_allclose(np.asarray(coarse.fields[peak]), cummax[::10], rtol=0, atol=1e-12 * scale)
+    between = np.asarray(coarse.peak_force)[-1] - np.asarray(coarse.contact_force).max(axis=0)
+    assert between.max() > 1e-6 * float(np.max(np.asarray(coarse.contact_force)))  # the saves miss a peak
+
+
+def test_running_maxima_need_a_splitting_and_are_not_saved_by_default():
+    setup = jg.presets.fig2()
+    assert "peak_force" not in jg.simulate(setup, 2e-5).fields
+    with pytest.raises(jg.OptionError, match="peak_force.*fixed-step splittings"):
+        jg.simulate(setup, 2e-5, solver="tsit5", fields=("u", "peak_force"))

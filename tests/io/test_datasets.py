@@ -114,6 +114,32 @@ def _refusal(argv) -> str:
     return e.value.code
 
 
+def test_every_field_of_a_damped_driven_run_is_written(tmp_path):
+    """Each field of `FIELDS` has its dimensions in the netCDF file: a damped
+    run saves elastic_force, a driven one drive_work, and the running maxima
+    their per-contact columns (a field without them was a KeyError at the
+    write, after the run)."""
+    from helpers import damped_fig2
+
+    from jaxgran.integrate.solution import FIELDS
+
+    setup = damped_fig2("viscoelastic", 5e7)
+    push = jg.Piston(0.3, ramp=2e-6)
+    striker = jg.Striker(setup.striker.mass, 0.0, setup.striker.material)  # the piston moves it from rest
+    setup = jg.Setup(striker, setup.segments, setup.wall, gravity=setup.gravity,
+                     magnetic_force=setup.magnetic_force, interface=setup.interface, dissipation=setup.dissipation,
+                     drives=(push,))
+    sol = jg.simulate(setup, 2e-5, fields=FIELDS, energy_tol=None)
+    save_solution(tmp_path / "run.nc", sol)
+    import xarray as xr
+
+    with xr.open_dataset(tmp_path / "run.nc", engine="h5netcdf") as ds:
+        assert set(FIELDS) <= set(ds.data_vars)
+        for name in FIELDS:
+            assert ds[name].dims[0] == "time" and ds[name].attrs["units"]
+            np.testing.assert_array_equal(ds[name].values, np.asarray(sol.fields[name]))
+
+
 def test_sweep_dataset_carries_axes_observables_flags_and_provenance(grid):
     """`SweepResult.to_xarray()`: the axes are coordinates (dimension
     coordinates of a product sweep) with their units in attrs; every observable
