@@ -34,27 +34,33 @@ BEFORE_SHARE = 0.02
 LEADING_SHARE_MAX = 0.7
 
 
-def leading_pulse_end(t, d) -> float:
-    """The time the leading pulse of one gauge's trace has passed, s: the
-    first time after the reading first reaches ARRIVAL_FRACTION of its largest
-    dynamic value at which it falls back below END_FRACTION of it (the
-    dynamic value is measured from the median of the first BEFORE_SHARE of the
-    samples). NaN when the trace shows no pulse."""
+def leading_pulse(t, d) -> tuple[float, float]:
+    """(arrival, end) of the leading pulse of one gauge's trace, s: the first
+    time the reading reaches ARRIVAL_FRACTION of its largest dynamic value,
+    and the first time after it that it falls back below END_FRACTION of it
+    (the dynamic value is measured from the median of the first BEFORE_SHARE
+    of the samples). NaN where the trace shows no pulse (the end NaN too
+    where it has not passed by the trace's end)."""
     t, d = np.asarray(t, float), np.asarray(d, float)
     ok = np.isfinite(d)
     t, d = t[ok], d[ok]
     if t.size < 10:
-        return math.nan
+        return math.nan, math.nan
     k = max(3, int(BEFORE_SHARE * t.size))
     y = np.abs(d - np.median(d[:k]))
     peak = float(y.max())
     if not peak > 0:
-        return math.nan
+        return math.nan, math.nan
     above = np.flatnonzero(y >= ARRIVAL_FRACTION * peak)
     if above.size == 0:
-        return math.nan
+        return math.nan, math.nan
     after = np.flatnonzero(y[above[0]:] < END_FRACTION * peak)
-    return float(t[above[0] + after[0]]) if after.size else math.nan
+    return float(t[above[0]]), (float(t[above[0] + after[0]]) if after.size else math.nan)
+
+
+def leading_pulse_end(t, d) -> float:
+    """The time the leading pulse of one gauge's trace has passed, s (`leading_pulse`); NaN without one."""
+    return leading_pulse(t, d)[1]
 
 
 def data_windows(samples: dict) -> list[float]:
@@ -122,4 +128,4 @@ def latin_hypercube_starts(z0, kinds, n: int, seed: int = 0) -> np.ndarray:
 
 
 __all__ = ["ARRIVAL_FRACTION", "BEFORE_SHARE", "END_FRACTION", "LEADING_SHARE_MAX", "data_windows", "latin_hypercube",
-           "latin_hypercube_starts", "leading_pulse_end"]
+           "latin_hypercube_starts", "leading_pulse", "leading_pulse_end"]

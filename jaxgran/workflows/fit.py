@@ -734,6 +734,7 @@ def _problem(setup, data, params, bounds, *, gauges, weights, noise, max_solves,
                          "parameters" + (" (the noise level is estimated from the residuals)" if noise is None else "")
                          + (f"; t_end = {t_end:.6g} s leaves out the {cut} points after t_end + t0 = {t_cut:.6g} s"
                             if cut else ""))
+    _check_holds_a_pulse(tr, gauges, t_cut, t_end, noise_g)
     if noise_g is not None:
         w_g = {g: 1.0 / noise_g[g] for g in gauges}
         scale = 1.0
@@ -762,6 +763,46 @@ def _problem(setup, data, params, bounds, *, gauges, weights, noise, max_solves,
               "weights": weights_g, "noise": noise_g, "scale": scale},
         traces=tr,
     )
+
+
+#: A reading counts as a pulse where it leaves its static value by this many noise levels (`noise` given).
+PULSE_NOISE_LEVELS = 5.0
+
+
+def _check_holds_a_pulse(tr, gauges, t_cut: float, t_end: float, noise_g) -> None:
+    """Before any solve, refuse data a fit cannot use: no fitted gauge departs
+    from its static reading before t_end + t0 by more than `PULSE_NOISE_LEVELS`
+    noise levels (`noise`, else the scatter `traces.robust_noise` of its whole
+    trace; a constant reading never does): what no parameter of a struck chain
+    moves the model onto; or a span that ends inside a gauge's leading pulse
+    (`continuation.leading_pulse` of its whole trace): less than one pulse."""
+    moving, inside = [], []
+    for g in gauges:
+        t, d = tr.samples(g)
+        keep = t <= t_cut * (1 + 1e-12) + 1e-15
+        tk, dk = t[keep], d[keep]
+        k = max(3, int(continuation.BEFORE_SHARE * dk.size))
+        swing = float(np.max(np.abs(dk - np.median(dk[:k])))) if dk.size else 0.0
+        sigma = traces_mod.robust_noise(d[np.isfinite(d)]) if noise_g is None else noise_g[g]
+        level = PULSE_NOISE_LEVELS * sigma if math.isfinite(sigma) else 0.0
+        if swing > max(level, 1e-12 * float(np.max(np.abs(dk)) if dk.size else 0.0)):
+            moving.append(g)
+        arrival, end = continuation.leading_pulse(t, d)
+        if keep.sum() < t.size and arrival <= t_cut and not end <= t_cut:  # (the end NaN: not passed at all)
+            inside.append((g, end))
+    if not moving:
+        what = (f"stays within {PULSE_NOISE_LEVELS:g} noise levels ("
+                + ("estimated from its sample-to-sample scatter" if noise_g is None else "noise") + ") of its static "
+                "reading")
+        raise ValueError(f"the data show no pulse before t_end + t0 = {t_cut:.6g} s: every fitted gauge ({', '.join(gauges)}) "
+                         f"{what}, which no parameter of a struck chain moves the model onto; fit a span that holds "
+                         "the arrival (raise t_end, or leave it out: it defaults to the data's end), or other gauges")
+    if inside:
+        where = ", ".join(f"{g} (its leading pulse passes at t = {e:.6g} s)" if math.isfinite(e) else
+                          f"{g} (its leading pulse has not passed by the data's end)" for g, e in inside)
+        raise ValueError(f"t_end = {t_end:.6g} s ends the fitted span (t_end + t0 = {t_cut:.6g} s) inside the leading "
+                         f"pulse at {where}: the fit would see less than one pulse; raise t_end past it, or leave it "
+                         "out (it defaults to the data's end)")
 
 
 def _table_names(prob: _Problem) -> list[str]:
@@ -866,6 +907,17 @@ def _window_ends(prob: _Problem, windows) -> list[float]:
     if any(not b > a for a, b in zip(ends, ends[1:])) or not ends[0] > t_first:
         raise ValueError(f"windows must be ascending window ends after the first data time ({t_first:.6g} s), "
                          f"got {list(windows)!r}")
+    d = prob.data
+    pulse = {g: continuation.leading_pulse(d["t"][d["col"] == j], d["d"][d["col"] == j])
+             for j, g in enumerate(prob.gauges)}
+    short = {g: e for g, (a, e) in pulse.items() if math.isfinite(e) and a <= ends[0] < e}
+    if short or not any(e <= ends[0] for _, e in pulse.values()):
+        where = (", ".join(f"{g} (it passes at t = {e:.6g} s)" for g, e in short.items()) if short
+                 else "every gauge (none has passed)")
+        passed = [e for _, e in pulse.values() if math.isfinite(e)]
+        hint = f"end it after the leading pulses (at or after {max(passed):.6g} s), " if passed else ""
+        raise ValueError(f"windows: the first window ends at {ends[0]:.6g} s, inside the leading pulse of {where}: a "
+                         f"window shorter than one pulse fits part of a pulse; {hint}or give windows='auto'")
     return ends + [math.inf]
 
 
@@ -1225,6 +1277,7 @@ def fit(
     opts = _fit_options(options, run, t_end)
     prob = _problem(setup, data, params, bounds, gauges=gauges, weights=weights, noise=noise, max_solves=max_solves,
                     t_end=opts.t_end, t0=t0, save_every=opts.save_every, solver=opts.solver, mode=mode)
+    _window_ends(prob, windows)  # refused here, before the driver starts
     return _run([prob], _least_squares_of(least_squares), opts, starts=starts, windows=windows, seed=seed)[0]
 
 
@@ -1389,6 +1442,11 @@ def compare_models(candidates, data, params, bounds: dict | None = None, *, crit
             probs.append(dataclasses.replace(_problem(setup, tr, params, bounds, **defaults), label=label))
         except ValueError as e:
             raise ValueError(f"candidate {label!r}: {e}") from None
+    for prob in probs:
+        try:
+            _window_ends(prob, strategy.get("windows", "auto"))  # refused here, before the driver starts
+        except ValueError as e:
+            raise ValueError(f"candidate {prob.label!r}: {e}") from None
     groups: dict = {}
     for i, prob in enumerate(probs):
         groups.setdefault(_structure_key(prob), []).append(i)

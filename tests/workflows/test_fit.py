@@ -107,7 +107,7 @@ def test_synthetic_recovery_and_stderr_shrink_as_one_over_sqrt_points(truth_run)
 def test_wrong_inputs_are_refused_before_any_simulation(tmp_path):
     setup = jg.presets.fig2()
     t = np.arange(0, 1e-4, 1e-6)
-    data = {"t": t, "steel:8": np.full(t.size, 2.4), "ptfe:4": np.full(t.size, 2.5)}
+    data = _pulsed()  # a pulse at each gauge: data a parameter can move
 
     def refused(match, *args, **kwargs):
         with pytest.raises(ValueError, match=match):
@@ -293,9 +293,11 @@ def _work_started(*args, **kwargs):
 
 
 def _traces():
-    """90 flat readings, every 1 us from 10 us on; ptfe:4 only from 50 us on (NaN before)."""
+    """90 readings, every 1 us from 10 us on, a 10 N pulse at steel:8 at 30 us and at ptfe:4 at
+    70 us; ptfe:4 only from 50 us on (NaN before)."""
     t = 1e-5 + 1e-6 * np.arange(90)
-    return {"t": t, "steel:8": np.full(t.size, 2.4), "ptfe:4": np.where(t < 5e-5, np.nan, 2.5)}
+    pulse = lambda c: 10.0 * np.exp(-(((t - c) / 5e-6) ** 2))  # noqa: E731
+    return {"t": t, "steel:8": 2.4 + pulse(3e-5), "ptfe:4": np.where(t < 5e-5, np.nan, 2.5 + pulse(7e-5))}
 
 
 def test_fit_refuses_a_t_end_that_does_not_cover_the_data_before_any_solve(monkeypatch):
@@ -315,3 +317,47 @@ def test_fit_refuses_a_t_end_that_does_not_cover_the_data_before_any_solve(monke
     # the stub is on the path a covered fit takes: the refusals above came before any solve
     with pytest.raises(AssertionError, match="the work started"):
         jg.fit(FIG2, data, ["velocity"], t_end=1e-4)
+
+
+def _pulsed(noise=0.0, seed=0):
+    """Two gauges, every 1 us to 150 us: a 10 N pulse at steel:8 centred at 40 us and at ptfe:4 at
+    80 us (Gaussian, 5 us wide) on static readings of 2.4 and 2.5 N, with Gaussian noise."""
+    t = 1e-6 * np.arange(151)
+    rng = np.random.default_rng(seed)
+    pulse = lambda c: 10.0 * np.exp(-(((t - c) / 5e-6) ** 2))  # noqa: E731
+    return {"t": t, "steel:8": 2.4 + pulse(4e-5) + noise * rng.standard_normal(t.size),
+            "ptfe:4": 2.5 + pulse(8e-5) + noise * rng.standard_normal(t.size)}
+
+
+def test_fit_refuses_data_no_parameter_moves_and_spans_shorter_than_a_pulse(monkeypatch):
+    """Before any solve: traces that never leave their static reading (constant, or within 5 noise
+    levels with `noise` given) hold nothing a parameter could be fitted to; an explicit t_end or a
+    first continuation window that ends inside a gauge's leading pulse fits part of a pulse. The
+    pulse times come from the data (`continuation.leading_pulse`), here 40 and 80 us +- 5 us."""
+    monkeypatch.setattr(fit_mod, "_run", _work_started)
+    t = 1e-6 * np.arange(151)
+    flat = {"t": t, "steel:8": np.full(t.size, 2.4), "ptfe:4": np.full(t.size, 2.5)}
+    with pytest.raises(ValueError, match=r"the data show no pulse before .*every fitted gauge \(steel:8, ptfe:4\) "
+                                         r"stays within 5 noise levels \(estimated from its sample-to-sample "
+                                         r"scatter\) of its static reading"):
+        jg.fit(FIG2, flat, ["velocity"])
+    quiet = {"t": t, "steel:8": 2.4 + 0.01 * np.sin(1e5 * t), "ptfe:4": np.full(t.size, 2.5)}
+    with pytest.raises(ValueError, match=r"stays within 5 noise levels \(noise\) of its static reading"):
+        jg.fit(FIG2, quiet, ["velocity"], noise=0.05)
+    # only the data before t_end count: before either pulse arrives only the noise moves (given, or estimated)
+    for noise in (0.05, None):
+        with pytest.raises(ValueError, match="the data show no pulse before t_end"):
+            jg.fit(FIG2, _pulsed(0.05), ["velocity"], t_end=2e-5, noise=noise)
+    # t_end inside steel:8's pulse (it reaches half its peak at 36 us and passes a quarter at 46 us)
+    with pytest.raises(ValueError, match=r"inside the leading pulse at steel:8 \(its leading pulse passes at "
+                                         r"t = 4\.6e-05 s\)"):
+        jg.fit(FIG2, _pulsed(0.05), ["velocity"], t_end=4e-5)
+    with pytest.raises(ValueError, match=r"windows: the first window ends at 8e-05 s, inside the leading pulse of "
+                                         r"ptfe:4 \(it passes at t = 8\.6e-05 s\)"):
+        jg.fit(FIG2, _pulsed(0.05), ["velocity"], windows=[8e-5])
+    with pytest.raises(ValueError, match="inside the leading pulse of every gauge"):
+        jg.fit(FIG2, _pulsed(0.05), ["velocity"], windows=[3e-5])
+    # the same data with a span past the pulse, and a window past both pulses, reach the work
+    for kwargs in ({"t_end": 5e-5}, {"windows": [1e-4]}, {"noise": 0.05}):
+        with pytest.raises(AssertionError, match="the work started"):
+            jg.fit(FIG2, _pulsed(0.05), ["velocity"], **kwargs)
