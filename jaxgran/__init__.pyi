@@ -24,6 +24,7 @@ from .model.drives import AbstractDrive as AbstractDrive, Piston as Piston
 from .model.dynamics import ChainDynamics as ChainDynamics, dynamics as dynamics
 from .model.materials import Material as Material
 from .model.params import set_params as set_params, validate as validate
+from .model.spectrum import Dispersion as Dispersion, Modes as Modes, dispersion as dispersion, modes as modes
 from .observe.objectives import OBJECTIVES as OBJECTIVES, Objective as Objective
 from .observe.objectives import Delay as Delay, DiodeAsymmetry as DiodeAsymmetry, FromObservable as FromObservable
 from .observe.objectives import PeakWallForce as PeakWallForce, Target as Target

@@ -5,7 +5,7 @@ parameter table, the energy partition, the equations of motion and the presets.
 parameter table; the other names are the building blocks of a set-up.
 """
 
-from . import _fields, chain, contact, drives, dynamics, energy, materials, params, presets
+from . import _fields, chain, contact, drives, dynamics, energy, materials, params, presets, spectrum
 from ._fields import parameter as parameter
 from .chain import Segment as Segment, Setup as Setup, Striker as Striker, Wall as Wall
 from .chain import reversed_chain as reversed_chain, static_state as static_state
@@ -16,10 +16,11 @@ from .drives import AbstractDrive as AbstractDrive, Piston as Piston
 from .dynamics import ChainDynamics as ChainDynamics, ChainState as ChainState
 from .materials import Material as Material
 from .params import set_params as set_params, validate as validate
+from .spectrum import Dispersion as Dispersion, Modes as Modes, dispersion as dispersion, modes as modes
 
 __all__ = [
-    "AbstractContact", "AbstractDissipation", "AbstractDrive", "ChainDynamics", "ChainState", "Hertz", "HuntCrossley",
-    "LinearDashpot", "Material", "Piston", "PowerLaw", "Segment", "Setup", "Striker", "Viscoelastic", "Wall",
-    "chain", "contact", "drives", "dynamics", "energy", "materials", "parameter", "params", "presets",
-    "reversed_chain", "set_params", "static_state", "validate",
+    "AbstractContact", "AbstractDissipation", "AbstractDrive", "ChainDynamics", "ChainState", "Dispersion", "Hertz",
+    "HuntCrossley", "LinearDashpot", "Material", "Modes", "Piston", "PowerLaw", "Segment", "Setup", "Striker", "Viscoelastic", "Wall",
+    "chain", "contact", "dispersion", "drives", "dynamics", "energy", "materials", "modes", "parameter", "params",
+    "presets", "reversed_chain", "set_params", "spectrum", "static_state", "validate",
 ]
