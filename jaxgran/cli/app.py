@@ -7,9 +7,9 @@ import argparse
 import sys
 
 from .._version import __version__
-from . import fit, interrupt, optimise, plot, preset, reproduce, simulate, sweep, threshold
+from . import fit, interrupt, modes, optimise, plot, preset, reproduce, simulate, sweep, threshold
 
-COMMANDS = (simulate, preset, sweep, plot, optimise, threshold, fit, reproduce)
+COMMANDS = (simulate, preset, sweep, plot, optimise, threshold, fit, modes, reproduce)
 
 
 def build_parser() -> argparse.ArgumentParser:

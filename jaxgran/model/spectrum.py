@@ -352,3 +352,42 @@ def dispersion(unit_cell: Sequence[Segment], precompression, k=None, *, contact:
     ends = _omega(_bloch_eigenvalues(m, K, a, jnp.stack([jnp.zeros(()), jnp.pi / a])))
     edges = jnp.stack([jnp.min(ends, axis=0), jnp.max(ends, axis=0)], axis=1)
     return Dispersion(k, omega, omega / (2 * jnp.pi), edges, a, K, m)
+
+
+def segment_bands(setup: Setup) -> dict:
+    """The bulk band of each segment's periodic chain at its own static forces:
+    {segment name: {"beads", "static_force" (lowest, highest over its internal
+    contacts, N), "band_top_hz" (2 sqrt(K/m) / (2 pi) at those forces, Hz)}},
+    or {"beads", "reason"} where no band is defined (one bead: no internal
+    contact; per-bead values or per-contact law parameters: not periodic). A monoatomic chain passes
+    [0, 2 sqrt(K/m)]; under gravity F0, hence K, grows along the segment, so
+    its top spans a range. Computed by `dispersion` of the segment's bead.
+
+    Example:
+        ```python
+        from jaxgran.model.spectrum import segment_bands
+        for name, band in segment_bands(jg.presets.fig2()).items():
+            print(name, band)  # the magnet is one bead: no band
+        ```
+    """
+    F0 = np.asarray(static_contact_forces(setup))
+    out, start = {}, 1
+    for s in setup.segments:
+        contacts = range(start, start + s.count - 1)  # contact c joins bodies c and c + 1
+        start += s.count
+        if s.count < 2:
+            out[s.name] = {"beads": s.count, "reason": "one bead: no internal contact"}
+            continue
+        per_contact = any(np.ndim(x) for x in jax.tree_util.tree_leaves(setup.contact))
+        if per_contact or any(np.ndim(x) for x in (s.diameter, s.bead_mass, s.material.E)):
+            out[s.name] = {"beads": s.count, "reason": "per-bead values: not a periodic chain"}
+            continue
+        F = (float(F0[contacts].min()), float(F0[contacts].max()))
+        if not F[0] > 0:
+            out[s.name] = {"beads": s.count, "reason": "an internal contact carries no static force"}
+            continue
+        bead = Segment(s.material, 1, s.diameter, s.mass, name=s.name)
+        tops = tuple(float(dispersion([bead], f, contact=setup.contact, n_k=2).band_edges[0, 1]) / (2 * np.pi)
+                     for f in F)
+        out[s.name] = {"beads": s.count, "static_force": F, "band_top_hz": tops}
+    return out
