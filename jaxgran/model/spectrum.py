@@ -59,6 +59,44 @@ def participation_ratio(shapes):
     return s2**2 / jnp.sum(shapes**4, axis=0)
 
 
+@jax.custom_jvp
+def tridiagonal_eigenvalues(d, e):
+    """Eigenvalues (ascending) of the symmetric tridiagonal matrix with diagonal
+    `d` and off-diagonal `e`, by bisection; differentiable by Hellmann-Feynman."""
+    if e.size == 0:
+        return d
+    return jax.scipy.linalg.eigh_tridiagonal(d, e, eigvals_only=True)
+
+
+def _eigenvector(d, e, lam):
+    """The unit eigenvector of eigenvalue `lam`: two steps of inverse iteration,
+    shifted off `lam` by a round-off's worth so the solve is not exactly singular."""
+    scale = jnp.max(jnp.abs(d)) + 2 * jnp.max(jnp.abs(e))
+    shift = lam + 1e-13 * scale
+    dl = jnp.concatenate([jnp.zeros(1), e])
+    du = jnp.concatenate([e, jnp.zeros(1)])
+    x = jnp.ones((d.shape[0], 1)) / jnp.sqrt(d.shape[0]) + 1e-3 * jnp.cos(jnp.arange(d.shape[0]))[:, None]
+    for _ in range(2):
+        x = jax.lax.linalg.tridiagonal_solve(dl, d - shift, du, x)
+        x = x / jnp.linalg.norm(x)
+    return x[:, 0]
+
+
+@tridiagonal_eigenvalues.defjvp
+def _tridiagonal_eigenvalues_jvp(primals, tangents):
+    d, e = primals
+    dd, de = tangents
+    lam = tridiagonal_eigenvalues(d, e)
+    if e.size == 0:
+        return lam, dd
+
+    def one(lam_j):
+        v = jax.lax.stop_gradient(_eigenvector(d, e, lam_j))
+        return jnp.sum(v * v * dd) + 2.0 * jnp.sum(v[:-1] * v[1:] * de)
+
+    return lam, jax.lax.map(one, lam, batch_size=min(64, lam.shape[0]))
+
+
 def _omega(lam):
     # a zero mode comes out as +-1e-10 of the largest eigenvalue: clip to 0 (its derivative is not defined)
     return jnp.sqrt(jnp.maximum(lam, 0.0))
@@ -73,9 +111,11 @@ class Modes(eqx.Module):
         omega: angular frequencies omega_j, rad/s, shape (N,).
         frequencies_hz: omega_j / (2 pi), Hz.
         shapes: mass-normalised mode shapes u_ij (displacement of bead i + 1 in
-            mode j, column j; u_j^T M u_j = 1), kg^(-1/2), shape (N, N).
+            mode j, column j; u_j^T M u_j = 1), kg^(-1/2), shape (N, N); None
+            with `modes(setup, shapes=False)`.
         participation: participation ratio P_j = (sum_i u_ij^2)^2 / sum_i u_ij^4,
-            beads (1: one bead moves; 2N/3: a sine wave over the chain).
+            beads (1: one bead moves; 2N/3: a sine wave over the chain); None
+            without shapes.
         stiffness: K_c = dF/d delta at the static force of contacts 1..n_contacts-1
             (bead-bead, then the wall's), N/m: contact c of the set-up is entry c - 1.
         masses: bead masses, kg, shape (N,).
@@ -98,8 +138,8 @@ class Modes(eqx.Module):
 
     omega: Float[Array, " N"]
     frequencies_hz: Float[Array, " N"]
-    shapes: Float[Array, "N N"]
-    participation: Float[Array, " N"]
+    shapes: Float[Array, "N N"] | None
+    participation: Float[Array, " N"] | None
     stiffness: Float[Array, " C"]
     masses: Float[Array, " N"]
     static_force: Float[Array, " C"]
@@ -108,6 +148,9 @@ class Modes(eqx.Module):
     def localised(self, below: float = 5.0):
         """Indices of the modes whose participation ratio is below `below` beads
         (default 5: a mode over a few beads, a defect's or an interface's)."""
+        if self.participation is None:
+            raise ValueError("Modes.localised: these modes were computed without shapes (modes(shapes=False)), "
+                             "so without participation ratios; call modes(setup) with shapes")
         return np.flatnonzero(np.asarray(self.participation) < below)
 
 
@@ -144,16 +187,20 @@ def chain_matrices(setup: Setup):
     return m, diag, -K[: n - 1], K, F0, labels
 
 
-def modes(setup: Setup) -> Modes:
+def modes(setup: Setup, *, shapes: bool = True) -> Modes:
     """The normal modes of the loaded static state of `setup` (module doc):
 
         K u = omega^2 M u,  K = Hessian of sum_c U_c at delta0 (tridiagonal),
         K_c = d^2 U_c/d delta^2 (delta0_c) = (3/2) A_c^(2/3) F0_c^(1/3) (Hertz),
 
-    solved as the symmetric eigenproblem of M^-1/2 K M^-1/2 (a dense
-    `jnp.linalg.eigh`: O(N^3), a second for 2,000 beads). Differentiable in
-    every parameter of the set-up (jvp and grad), except at a degenerate or a
-    zero frequency.
+    solved as the symmetric eigenproblem of M^-1/2 K M^-1/2: with `shapes`
+    (default) a dense `jnp.linalg.eigh`, O(N^3) (a second for 2,000 beads);
+    with `shapes=False` the frequencies only, by bisection on the tridiagonal
+    (`jax.scipy.linalg.eigh_tridiagonal`), O(N^2) (`shapes` and
+    `participation` are then None). Differentiable in every parameter of the
+    set-up (jvp and grad), except at a degenerate or a zero frequency; without
+    shapes the derivative is d omega^2 = w^T dD w (Hellmann-Feynman), w from
+    two steps of inverse iteration, mode by mode.
 
     Rules: the striker is not a body of the spectrum. It rests on bead 1 with
     zero overlap and zero force (`static_contact_forces`), so its contact has
@@ -194,9 +241,12 @@ def modes(setup: Setup) -> Modes:
     m, diag, off, K, F0, labels = chain_matrices(setup)
     _check_closed("modes", K, F0, labels, first_index=1)
     s = 1.0 / jnp.sqrt(m)
-    D = jnp.diag(diag * s * s)
+    d, e = diag * s * s, off * s[:-1] * s[1:]
+    if not shapes:
+        omega = _omega(tridiagonal_eigenvalues(d, e))
+        return Modes(omega, omega / (2 * jnp.pi), None, None, K, m, F0, labels)
+    D = jnp.diag(d)
     if off.size:
-        e = off * s[:-1] * s[1:]
         D = D + jnp.diag(e, 1) + jnp.diag(e, -1)
     lam, w = jnp.linalg.eigh(D)
     # one sign per mode (largest component positive): a reproducible output, without changing any modulus

@@ -240,24 +240,51 @@ def _two_segment(Fm, E_ptfe, m_steel):
                     gravity=9.81, magnetic_force=Fm)
 
 
-@pytest.mark.parametrize("mode", [2, 9])
-def test_frequency_derivatives_forward_and_reverse_against_central_differences(mode):
-    """d f_j / d (magnetic force, PTFE modulus, steel bead mass) of a
-    non-degenerate mode (1-D chains have simple spectra), by jvp and by grad."""
+def test_frequency_derivatives_forward_and_reverse_against_central_differences():
+    """d f_j / d (magnetic force, PTFE modulus, steel bead mass) of two
+    non-degenerate modes (1-D chains have simple spectra), by jvp and by grad."""
     x0 = np.array([1.5, 1.46e9, M_STEEL])
 
+    @jax.jit
     def f(x):
-        return jg.modes(_two_segment(x[0], x[1], x[2])).frequencies_hz[mode]
+        return jg.modes(_two_segment(x[0], x[1], x[2])).frequencies_hz
 
-    grad = np.asarray(jax.grad(f)(jnp.asarray(x0)))
-    for i in range(3):
-        e = np.zeros(3)
-        e[i] = 1.0
-        jvp = float(jax.jvp(f, (jnp.asarray(x0),), (jnp.asarray(e),))[1])
-        h = 1e-4 * x0[i]
-        fd = (float(f(jnp.asarray(x0 + h * e))) - float(f(jnp.asarray(x0 - h * e)))) / (2 * h)
-        print(f"mode {mode}, parameter {i}: jvp {jvp:.8g}, grad {grad[i]:.8g}, central difference {fd:.8g}")
-        assert np.isclose(jvp, fd, rtol=1e-6) and np.isclose(grad[i], fd, rtol=1e-6)
+    for mode in (2, 9):
+        grad = np.asarray(jax.jit(jax.grad(lambda x, mode=mode: f(x)[mode]))(jnp.asarray(x0)))
+        for i in range(3):
+            e = np.zeros(3)
+            e[i] = 1.0
+            jvp = float(jax.jvp(f, (jnp.asarray(x0),), (jnp.asarray(e),))[1][mode])
+            h = 1e-4 * x0[i]
+            fd = (float(f(jnp.asarray(x0 + h * e))[mode]) - float(f(jnp.asarray(x0 - h * e))[mode])) / (2 * h)
+            print(f"mode {mode}, parameter {i}: jvp {jvp:.8g}, grad {grad[i]:.8g}, central difference {fd:.8g}")
+            assert np.isclose(jvp, fd, rtol=1e-6) and np.isclose(grad[i], fd, rtol=1e-6)
+
+
+def test_frequencies_only_by_bisection_agree_and_differentiate():
+    """modes(shapes=False): bisection on the tridiagonal and Hellmann-Feynman
+    derivatives (inverse-iteration vectors) against the dense eigh path and
+    central differences, on fig2 (42 modes)."""
+    s = jg.presets.fig2()
+    dense, bisect = jg.modes(s), jg.modes(s, shapes=False)
+    lam_err = np.max(np.abs(np.asarray(bisect.omega) ** 2 - np.asarray(dense.omega) ** 2)) / float(dense.omega[-1]) ** 2
+    print(f"bisection against eigh: max |d omega^2| / omega_max^2 = {lam_err:.2e}")
+    assert lam_err < 1e-14 and bisect.shapes is None and bisect.participation is None
+
+    @jax.jit
+    def f(Fm):  # one compile for the whole test: the bisection's loops are slow to trace
+        setup = jg.Setup(s.striker, s.segments, s.wall, gravity=s.gravity, magnetic_force=Fm, interface=s.interface)
+        return jg.modes(setup, shapes=False).frequencies_hz
+
+    jvps = jax.jit(lambda F: jax.jvp(f, (F,), (1.0,))[1])(2.38)
+    fds = (f(2.38 + 1e-4) - f(2.38 - 1e-4)) / 2e-4
+    for j in (3, 41):
+        jvp, fd = float(jvps[j]), float(fds[j])
+        grad = float(jax.jit(jax.grad(lambda F, j=j: f(F)[j]))(2.38))
+        print(f"mode {j + 1}: jvp {jvp:.9g}, grad {grad:.9g}, central difference {fd:.9g} Hz/N")
+        assert np.isclose(jvp, fd, rtol=1e-6) and np.isclose(grad, fd, rtol=1e-6)
+    with pytest.raises(ValueError, match=r"computed without shapes"):
+        bisect.localised()
 
 
 def test_dispersion_edge_derivative_is_edge_over_6F():
