@@ -45,7 +45,7 @@ import jaxgran as jg
 from jaxgran.observe import observables as obs
 from jaxgran.io.files import write_json, write_text
 
-from . import accuracy_bench, baselines, design_bench, fit_bench
+from . import accuracy_bench, baselines, design_bench, fit_bench, spectrum_bench
 from .timing import (
     MET,
     at_least,
@@ -644,6 +644,13 @@ def main(argv=None) -> int:
         b.skip("the fit from the other three corners 30 % away")
     stamp()
     acc = accuracy_bench.accuracy_rows(b)
+    stamp()
+    print("linear spectrum (jaxgran.modes against scipy.linalg.eigh_tridiagonal)")
+    for r in spectrum_bench.spectrum_rows(b.repeats):
+        q = r["ratio"]
+        b.row(r["case"], r["method"], r["timing"], error=r["error"],
+              note="" if q is None else f"x{q['median']:.2f} scipy ({q['min']:.2f}-{q['max']:.2f} per round); error: "
+                                        "max |d omega^2| / omega_max^2")
     stamp()
     accel = b.accelerator_rows(dt2, fig3, dt3, ref3)
 
