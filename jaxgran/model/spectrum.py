@@ -211,7 +211,10 @@ def modes(setup: Setup, *, shapes: bool = True) -> Modes:
     (omega = 0, the rigid translation, P = N). Every bead-bead and wall contact
     must be stiff at rest: one with zero stiffness (a Hertz contact with no
     static force: the fig1 or fig2 column with neither gravity nor magnet) is
-    refused with an error that names it, before the eigensolve.
+    refused with an error that names it, before the eigensolve (on concrete
+    values: under `jax.jit` the check cannot look, and such a contact gives a
+    mode of the chain cut there). The dissipation and the drives play no part:
+    these are the modes of the conservative chain about its static state.
 
     Sources: Theocharis et al., PRE 80, 066601 (2009); Boechler et al., PRL
     104, 244302 (2010).
