@@ -98,7 +98,7 @@ def _tridiagonal_eigenvalues_jvp(primals, tangents):
 
 
 def _omega(lam):
-    # a zero mode comes out as +-1e-10 of the largest eigenvalue: clip to 0 (its derivative is not defined)
+    # a zero mode comes out as +- round-off of the largest eigenvalue: clip to 0 (its derivative is not defined)
     return jnp.sqrt(jnp.maximum(lam, 0.0))
 
 

@@ -277,6 +277,13 @@ def test_frequencies_only_by_bisection_agree_and_differentiate():
         return jg.modes(setup, shapes=False).frequencies_hz
 
     jvps = jax.jit(lambda F: jax.jvp(f, (F,), (1.0,))[1])(2.38)
+    # every mode's derivative against the dense path's (eigh's own jvp)
+    dense_jvps = jax.jvp(lambda F: jg.modes(jg.Setup(s.striker, s.segments, s.wall, gravity=s.gravity,
+                                                      magnetic_force=F, interface=s.interface)).frequencies_hz,
+                         (2.38,), (1.0,))[1]
+    rel = np.max(np.abs(np.asarray(jvps) / np.asarray(dense_jvps) - 1))
+    print(f"Hellmann-Feynman against eigh's jvp, all {jvps.size} modes: max relative difference {rel:.1e}")
+    assert rel < 1e-10
     fds = (f(2.38 + 1e-4) - f(2.38 - 1e-4)) / 2e-4
     for j in (3, 41):
         jvp, fd = float(jvps[j]), float(fds[j])
