@@ -47,7 +47,7 @@ def spectrum_rows(repeats: int, sizes=(10_000, 2_000)) -> list[dict]:
     from scipy.linalg import eigh_tridiagonal
 
     rows = []
-    for n, shapes in zip(sizes, (False, True)):
+    for n, shapes in zip(sizes, (False, True), strict=True):
         setup = chain(n)
         d, e = _tridiagonal(setup)
         fn = jax.jit(lambda s, shapes=shapes: spectrum.modes(s, shapes=shapes).omega)

@@ -20,7 +20,8 @@ from .spectrum import Dispersion as Dispersion, Modes as Modes, dispersion as di
 
 __all__ = [
     "AbstractContact", "AbstractDissipation", "AbstractDrive", "ChainDynamics", "ChainState", "Dispersion", "Hertz",
-    "HuntCrossley", "LinearDashpot", "Material", "Modes", "Piston", "PowerLaw", "Segment", "Setup", "Striker", "Viscoelastic", "Wall",
+    "HuntCrossley", "LinearDashpot", "Material", "Modes", "Piston", "PowerLaw", "Segment", "Setup", "Striker",
+    "Viscoelastic", "Wall",
     "chain", "contact", "dispersion", "drives", "dynamics", "energy", "materials", "modes", "parameter", "params",
     "presets", "reversed_chain", "set_params", "spectrum", "static_state", "validate",
 ]

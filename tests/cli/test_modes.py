@@ -75,7 +75,7 @@ def test_a_light_defect_is_reported_where_it_is(tmp_path, capsys):
     (loc,) = rec["localised"]
     assert loc["peak_bead"] == 16 and loc["segment"] == "light" and loc["mode"] == j + 1
     assert np.array_equal(loc["shape"], np.asarray(ref.shapes[:, j]))
-    # the Montroll-Potts frequency of a 0.2 g bead among 0.45 g ones, 1 N on equal springs (tests/model/test_spectrum.py)
+    # the Montroll-Potts frequency of a 0.2 g bead among 0.45 g ones on equal springs (tests/model/test_spectrum.py)
     K = float(ref.stiffness[1])
     m, md = 0.45e-3, 0.2e-3
     expected = math.sqrt(4 * K * m / (md * (2 * m - md))) / (2 * math.pi)
