@@ -17,7 +17,9 @@ each call `prepare` once, then run one compiled lane program on its
    at the stiffest contact over every lane (`jaxgran.integrate.stepping`),
    times the solver's `derivative_step_fraction` when derivatives are taken;
 4. the configuration (`make_config`): the limits are checked there, before
-   anything is traced.
+   anything is traced; with drives, each drive's `check_run` (its frequency
+   against the chain's modes, a signal's span, a ramp against the step) runs
+   before the pilot and again once the step is chosen.
 """
 
 from __future__ import annotations
@@ -35,7 +37,7 @@ from .options import RunOptions
 from .solution import FIELDS
 from .solve import SolveConfig, has_damping, make_config
 from .solvers import FIXED_STEP
-from .stepping import check_dissipation_step, choose_dt, choose_dt_batch, derivative_step_fraction
+from .stepping import check_dissipation_step, check_drive_run, choose_dt, choose_dt_batch, derivative_step_fraction
 
 __all__ = ["Prepared", "default_step", "fields_read", "prepare"]
 
@@ -115,6 +117,9 @@ def prepare(
     adjoint = "forward" if mode == "forward" else "reverse"
     report = None
     dt = opts.dt
+    driven = [s for s in lanes if s.drives]
+    for s in driven:  # what the drives cannot do (their frequency, a signal's span), before the pilot's work
+        check_drive_run(s, opts.t_end, dt, stacked=_is_stacked(s))
     if opts.accuracy is not None:
         if pilot is None:
             raise ValueError("accuracy= needs a pilot of what is read; this entry point has none")
@@ -130,6 +135,9 @@ def prepare(
             check_dissipation_step(s, dt, stacked=_is_stacked(s))
     cfg = make_config(first, options=opts.replace(accuracy=None), fields=fields, adjoint=adjoint, damped=damped,
                       in_loop=in_loop, default_dt=dt)
+    if opts.dt is None:
+        for s in driven:  # the step is known now: a ramp shorter than it
+            check_drive_run(s, opts.t_end, cfg.dt, stacked=_is_stacked(s))
     return Prepared(opts.replace(dt=cfg.dt, accuracy=None), cfg.fields, damped, cfg.dt, report, cfg)
 
 

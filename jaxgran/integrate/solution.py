@@ -150,7 +150,10 @@ def _segment_energy(dyn, s, ctx):
 
 def _energy_error(dyn, s, ctx):
     """(H(t) + W(t) - W_drive(t) - H(0)) / scale, the scale E_in, or, with
-    drives, E_in + |W_drive(t)| (the energy put in so far)."""
+    drives, E_in + |W_drive(t)| (the energy put in so far) plus the drives'
+    own energy scales (`AbstractDrive.energy_scale`: the work one stroke
+    exchanges, so that the scale does not vanish where an oscillating drive's
+    net work crosses zero)."""
     change = dyn.hamiltonian(s.u, s.v) - ctx.H0
     if s.dissipated is not None:  # (an undamped run adds nothing, so its numbers stay as they were)
         change = change + s.dissipated
@@ -158,6 +161,10 @@ def _energy_error(dyn, s, ctx):
         scale = jnp.where(ctx.E_in > 0, ctx.E_in, 1.0)
         return change / scale
     scale = ctx.E_in + jnp.abs(s.drive_work)
+    for d in dyn.drives:
+        own = d.energy_scale(dyn)
+        if own is not None:
+            scale = scale + own
     return (change - s.drive_work) / jnp.where(scale > 0, scale, 1.0)
 
 
@@ -181,7 +188,8 @@ _FIELDS = (
     Field("segment_energy", "J", lambda s: len(energy.energy_groups(s)[0]), _segment_energy,
           "energy of each group (striker, segments, inter-segment contacts)"),
     Field("energy_error", "1", lambda s: None, _energy_error,
-          "(H(t) + W(t) - W_drive(t) - H(0)) / E_in, W = dissipated (E_in + |W_drive| with drives)"),
+          "(H(t) + W(t) - W_drive(t) - H(0)) / E_in, W = dissipated (E_in + |W_drive| + the drives' scales with "
+          "drives)"),
     Field("dissipated", "J", lambda s: None, lambda d, s, c: _zero_or(s.dissipated, c),
           "work W(t) done by the dissipative forces so far (>= 0; 0 without dissipation)"),
     Field("drive_work", "J", lambda s: None, lambda d, s, c: _zero_or(s.drive_work, c),

@@ -25,6 +25,7 @@ import math
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from .._checks import OptionError, is_concrete
 from ..model.chain import Setup, has_damping
@@ -61,7 +62,54 @@ def peak_force_estimate(setup: Setup, dyn: ChainDynamics | None = None):
         impact = d.equivalent_impact(dyn.mass)
         if impact is not None:
             peak = jnp.maximum(peak, dyn.law[0].peak_force(*impact))
+        own = d.peak_force()
+        if own is not None:
+            peak = jnp.maximum(peak, own)
     return peak + jnp.max(dyn.F0)
+
+
+def mode_frequency_bound(setup: Setup):
+    """An upper bound of the highest linear mode frequency of the chain, Hz:
+    Gershgorin's bound on M^(-1/2) K M^(-1/2), K the chain's stiffness matrix
+    linearised at the static force plus the drives' force scale
+    (F_c = F0_c + `peak_force_estimate` - max F0: a precompressed chain's own
+    modes where the drive is weak, the drive's force where nothing is
+    precompressed),
+
+        omega_max^2 <= max_i sum_(c at i) [k_c / m_i + k_c / sqrt(m_i m_j)],
+
+    j the body across contact c (none for the wall), k_c the contact's
+    stiffness dF/d delta at F_c (Hertz: (3/2) A^(2/3) F_c^(1/3)). For a
+    uniform chain it is the band edge 2 sqrt(k / m). Traceable."""
+    dyn = ChainDynamics.from_setup(setup)
+    F = dyn.F0 + (peak_force_estimate(setup, dyn) - jnp.max(dyn.F0))
+    k = dyn.law.stiffness_at_force(F)
+    m = dyn.mass
+    n = m.shape[0]
+    inner = k[: n - 1]  # contact c between bodies c and c + 1
+    cross = inner / jnp.sqrt(m[:-1] * m[1:])
+    row = jnp.concatenate([inner, jnp.zeros(1)]) / m + jnp.concatenate([jnp.zeros(1), inner]) / m
+    row = row + jnp.concatenate([cross, jnp.zeros(1)]) + jnp.concatenate([jnp.zeros(1), cross])
+    if dyn.has_wall:
+        row = row.at[-1].add(k[-1] / m[-1])
+    return jnp.sqrt(jnp.max(row)) / (2.0 * jnp.pi)
+
+
+@eqx.filter_jit
+def lane_mode_bounds(stacked):
+    """`mode_frequency_bound` of each lane, Hz."""
+    return jax.vmap(mode_frequency_bound)(stacked)
+
+
+def check_drive_run(setup: Setup, t_end, dt=None, *, stacked: bool = False) -> None:
+    """Each drive's `check_run` (before any work): the run to `t_end` at the
+    step `dt` (None: not chosen yet), against `mode_frequency_bound` (one per
+    lane of a stacked set-up). Nothing for an undriven set-up."""
+    if not setup.drives or not all(is_concrete(x) for x in jax.tree_util.tree_leaves(setup)):
+        return
+    bound = np.asarray(lane_mode_bounds(setup) if stacked else mode_frequency_bound(setup))
+    for d in setup.drives:
+        d.check_run(t_end, dt, bound)
 
 
 def contact_frequencies(setup: Setup, force=None):

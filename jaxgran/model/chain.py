@@ -120,7 +120,7 @@ def _check_impact_velocity(name: str, x) -> None:
 
 def _check_striker_velocity(name: str, x) -> None:
     """v >= 0 for the Striker alone: one moving away never strikes. Whether
-    v = 0 can act depends on the set-up (`check_striker`: a drive may move it)."""
+    v = 0 can act depends on the set-up (`check_striker`: a drive may move it, or do the work)."""
     try:
         check_nonnegative(name, x)
     except ValueError as err:
@@ -483,11 +483,14 @@ def striker_is_driven(setup: Setup) -> bool:
 def check_striker(setup: Setup) -> None:
     """The striker strikes (velocity > 0), unless a drive prescribes its
     motion: its own velocity then has no effect, and must be 0 (every lane
-    of a batch)."""
+    of a batch). With a drive that does not move it (a force on a bead) the
+    striker may also rest (velocity 0): the drive does the work."""
     v = setup.striker.velocity
     if not is_concrete(v):
         return
     if not striker_is_driven(setup):
+        if setup.drives and np.all(np.asarray(v) >= 0):
+            return  # a drive does the work (a force on a bead): the striker may rest on the chain
         _check_impact_velocity("striker.velocity", v)
         return
     if np.any(np.asarray(v) != 0):

@@ -18,8 +18,11 @@ order with no extra code in a drive.
 
 To add a drive, subclass `AbstractDrive` with a `kind` (its name in scenario
 files, `[drive] kind = "KIND"`), declare its parameters, and implement
-`accelerations`, and `initial_velocities` and `check` where needed. Subclasses
-register themselves in `DRIVES`.
+`accelerations`, and `initial_velocities`, `check` and `check_run` where
+needed. Subclasses register themselves in `DRIVES`. Fields that are not
+parameters (a body index, sampled data) are named in the class attribute
+`options` ({key: type}) and written by `options_table`, so scenario files can
+carry them.
 """
 
 from __future__ import annotations
@@ -29,6 +32,7 @@ from typing import ClassVar
 
 import equinox as eqx
 
+from .._fields import check_params
 from ..contact.base import register
 
 DRIVES: dict[str, type] = {}
@@ -77,10 +81,15 @@ class AbstractDrive(eqx.Module):
 
     label: str | None = eqx.field(static=True, kw_only=True, default=None)
     kind: ClassVar[str | None] = None
+    options: ClassVar[dict] = {}
 
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)
         register(DRIVES, cls, "drive", key="kind")
+
+    def __check_init__(self):
+        # the parameter checks where the drive is made (the set-up runs them again, naming the drive)
+        check_params(self, type(self).__name__)
 
     @property
     def name(self) -> str:
@@ -110,3 +119,28 @@ class AbstractDrive(eqx.Module):
 
     def check(self, setup) -> None:
         """Refuse (ValueError) a set-up on which the drive cannot act."""
+
+    def check_run(self, t_end, dt, mode_frequency) -> None:
+        """Refuse (ValueError) a run the drive cannot act in, before any work
+        (`jaxgran.integrate.prepare` calls it): to `t_end` (s) at the step `dt`
+        (s; None where it is not chosen yet), on a chain whose highest linear
+        mode is below `mode_frequency` (Hz). In a sweep the drive's parameters
+        and `mode_frequency` carry a leading lane axis."""
+
+    def peak_force(self):
+        """An upper estimate of the contact force the drive adds, N (the step
+        choice linearises the contacts there), or None for a drive whose
+        `equivalent_impact` says it, or that adds none. Traceable."""
+
+    def options_table(self) -> dict:
+        """The drive's fields that are not parameters, as scenario values
+        ({key in `options`: value})."""
+        return {}
+
+    def energy_scale(self, dyn):
+        """The work one stroke of the drive exchanges with the chain, J
+        (`dyn` the run's `ChainDynamics`), added to the scale of
+        `energy_error` in driven runs: an oscillating drive's net work W_drive
+        crosses zero, and a relative error against |W_drive| alone would not
+        be defined there. None: no scale of its own (|W_drive| grows, as a
+        piston's). Traceable."""
