@@ -43,6 +43,16 @@ Layout (all values SI):
     allow_pull = false        # true: keep the unclipped elastic + dissipative sum (default:
                               # clipped at zero, beads do not pull)
 
+    [drive]                   # optional (or [[drive]] tables): what is prescribed in time
+    kind = "harmonic"         # "piston", "harmonic", "force", "signal", "force_signal"
+    amplitude = 1e-8          # its parameters, SI (here m); harmonic.amplitude in the table
+    frequency = 5e3           # Hz
+    ramp_cycles = 2.0         # periods of the ramp
+                              # force: body = 12 (an option, not a parameter);
+                              # signal, force_signal: file = "drive.csv" (a CSV with a t
+                              # column, relative to this file) and column = "u", or t and
+                              # values as lists
+
     [run]
     t_end = 1e-3              # s
     save_every = 1e-6         # s
@@ -72,6 +82,7 @@ from ..model.contact import DISSIPATIONS, LAWS, LinearDashpot
 from ..model.drives import DRIVES
 from ..model.materials import Material
 from ..model.params import entries, resolve, validate
+from .traces import read_signal
 
 RUN_KEYS = ("t_end", "save_every", "dt", "solver")
 _STRUCTURE = {
@@ -157,9 +168,11 @@ def _check_table(where: str, kind: str, table) -> dict:
     return table
 
 
-def from_dict(doc: dict) -> tuple[Setup, dict]:
+def from_dict(doc: dict, base: str | None = None) -> tuple[Setup, dict]:
     """Build (setup, run options) from a parsed scenario document (or from
-    the `metadata["setup"]` that jaxgran saves with every result)."""
+    the `metadata["setup"]` that jaxgran saves with every result). `base`:
+    the folder that relative file names in it (a drive's `file`) start from
+    (default: the working directory)."""
     if not isinstance(doc, dict):
         raise ScenarioError(f"a scenario is a table, got {type(doc).__name__}")
     for key in doc:
@@ -239,7 +252,7 @@ def from_dict(doc: dict) -> tuple[Setup, dict]:
         dissipation = DISSIPATIONS[kind](**options)
     except TypeError as e:
         raise ScenarioError(f"chain: dissipation {kind!r} does not take these keys ({e})") from None
-    drives = _drives(doc.get("drive", []))
+    drives = _drives(doc.get("drive", []), base)
     try:
         setup = Setup(
             striker, segments, wall,
@@ -271,10 +284,12 @@ def from_dict(doc: dict) -> tuple[Setup, dict]:
     return setup, dict(run)
 
 
-def _drives(doc) -> tuple:
+def _drives(doc, base: str | None = None) -> tuple:
     """The drives of a `[drive]` table (one drive) or `[[drive]]` tables: each
     names its `kind` (`jaxgran.model.drives.DRIVES`), optionally a `label`,
-    and its parameters (SI)."""
+    its parameters (SI) and its options (the class's `options`: a force's
+    `body`, a signal's samples `t` and `values`, or `file` (a CSV with a `t`
+    column, relative to `base`, the scenario file's folder) and `column`)."""
     tables = [doc] if isinstance(doc, dict) else doc
     if not isinstance(tables, list):
         raise ScenarioError(f"[drive] must be a table or an array of tables, got {type(doc).__name__}")
@@ -286,18 +301,44 @@ def _drives(doc) -> tuple:
         kind = t.get("kind")
         if not isinstance(kind, str) or kind not in DRIVES:
             raise ScenarioError(f"{where}.kind: unknown drive {kind!r}; valid: {', '.join(DRIVES) or 'none'}")
-        own = param_specs(DRIVES[kind])
+        cls = DRIVES[kind]
+        own, options = param_specs(cls), dict(cls.options)
+        sampled = "t" in options and "values" in options
+        if sampled:  # sampled data may come from a CSV file with a t column instead
+            options |= {"file": str, "column": str}
         for key, value in t.items():
             if key in ("kind", "label"):
                 if not isinstance(value, str):
                     raise ScenarioError(f"{where}.{key} must be a string, got {value!r}")
+            elif key in options:
+                want = options[key]
+                ok = (isinstance(value, list) and all(_is_number(x) for x in value) if want is list
+                      else isinstance(value, want) and not isinstance(value, bool))
+                if not ok:
+                    what = "a list of numbers" if want is list else want.__name__
+                    raise ScenarioError(f"{where}.{key} must be {what}, got {value!r}")
             elif key not in own:
-                raise ScenarioError(f"{where}.{key} is not a parameter of drive {kind!r} (its parameters: "
-                                    f"{', '.join(own) or 'none'})")
+                raise ScenarioError(f"{where}.{key} is not a parameter or option of drive {kind!r} (its parameters: "
+                                    f"{', '.join(own) or 'none'}; options: {', '.join(options) or 'none'})")
             elif not _is_number(value):
                 raise ScenarioError(f"{where}.{key} must be a number ({own[key].unit}), got {value!r}")
+        extra = {k: t[k] for k in cls.options if k in t}
+        if sampled:
+            if "file" in t:
+                if "t" in t or "values" in t:
+                    raise ScenarioError(f"{where}: give the samples either as file = ... or as t and values, not both")
+                path = t["file"] if base is None else os.path.join(base, t["file"])
+                try:
+                    extra["t"], extra["values"] = read_signal(path, t.get("column", cls.default_column))
+                except ValueError as e:
+                    raise ScenarioError(f"{where}.file: {e}") from None
+            elif "column" in t:
+                raise ScenarioError(f"{where}.column names a column of file = ..., which is not given")
+            elif not ("t" in t and "values" in t):
+                raise ScenarioError(f"{where}: drive {kind!r} needs samples: file = \"drive.csv\" (a CSV with a t "
+                                    f"column and a {cls.default_column!r} column), or t and values as lists")
         try:
-            out.append(DRIVES[kind](**{k: t[k] for k in own if k in t}, label=t.get("label")))
+            out.append(cls(**extra, **{k: t[k] for k in own if k in t}, label=t.get("label")))
         except (TypeError, ValueError) as e:
             raise ScenarioError(f"{where}: {e}") from None
     return tuple(out)
@@ -310,8 +351,9 @@ EXPECTED = ("a scenario: UTF-8 TOML text with a [striker] table and [[segment]] 
 MAX_BYTES = 128 << 20
 
 
-def loads(text) -> tuple[Setup, dict]:
-    """Parse scenario TOML text (str or UTF-8 bytes) into (setup, run options)."""
+def loads(text, base: str | None = None) -> tuple[Setup, dict]:
+    """Parse scenario TOML text (str or UTF-8 bytes) into (setup, run options)
+    (`base`: as `from_dict`'s)."""
     if isinstance(text, (bytes, bytearray)):
         try:
             text = bytes(text).decode("utf-8")
@@ -322,7 +364,7 @@ def loads(text) -> tuple[Setup, dict]:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise ScenarioError(f"invalid TOML: {e}{_offending_line(text, str(e))}") from None
-    return from_dict(doc)
+    return from_dict(doc, base)
 
 
 def _offending_line(text: str, message: str) -> str:
@@ -353,7 +395,7 @@ def load(path) -> tuple[Setup, dict]:
     except ValueError as e:
         raise ScenarioError(str(e)) from None
     try:
-        return loads(text)
+        return loads(text, os.path.dirname(os.path.abspath(path)))
     except ValueError as e:
         raise ScenarioError(f"{path}: {e}") from None
     except (TypeError, AttributeError, KeyError, IndexError) as e:  # a check missed: still name the file
@@ -408,7 +450,8 @@ def to_dict(setup: Setup, run: dict | None = None) -> dict:
     doc["chain"] = {"dissipation": diss.name, **own, "interface": setup.interface, "contact": law, **own_contact}
     if setup.drives:
         doc["drive"] = [{"kind": d.kind, **({"label": d.label} if d.label is not None else {}),
-                         **{k: _value(getattr(d, k)) for k in param_specs(d)}} for d in setup.drives]
+                         **{k: _value(getattr(d, k)) for k in param_specs(d)}, **d.options_table()}
+                        for d in setup.drives]
     if run:
         doc["run"] = {k: v for k, v in run.items() if v is not None}
     doc["materials"] = mats

@@ -198,6 +198,12 @@ def read_csv(path) -> Traces:
     what it is and what was expected; it is then parsed line by line, each
     line bounded."""
     path = os.fspath(path)
+    return from_columns(_csv_columns(path), path)
+
+
+def _csv_columns(path: str) -> dict:
+    """{column name: values (NaN where empty)} of a CSV file, checked as
+    `read_csv` says; the `t` column's gaps refused, its ragged tail dropped."""
     size, head = datasets.sniff(path, CSV_EXPECTED)
     why = datasets.text_problem(head, final=size <= len(head))
     if why is not None:
@@ -263,7 +269,44 @@ def read_csv(path) -> Traces:
             j = last + int(np.argmax(np.any(np.isfinite(values[last:]), axis=1)))
             raise ValueError(f"{path}, line {body[j]}: readings without a time in column {TIME!r}")
         values = values[:last]
-    return from_columns({n: values[:, k] for k, n in enumerate(names)}, path)
+    return {n: values[:, k] for k, n in enumerate(names)}
+
+
+def read_signal(path, column: str) -> tuple[np.ndarray, np.ndarray]:
+    """(t, values) of one column of a CSV file with a `t` column (s), read as
+    traces are (`read_csv`: the same checks of the file), for a sampled drive
+    (`jaxgran.Signal`: displacements in m; `jaxgran.ForceSignal`: forces in N).
+    Every sample needs a value: an empty cell or NaN is refused, naming the line.
+
+    Example:
+        ```python
+        path = "drive.csv"  # (the examples run in a scratch folder)
+        t = np.linspace(0.0, 3e-4, 301)  # s
+        np.savetxt(path, np.c_[t, 1e-8 * np.sin(2 * np.pi * 5e3 * t)], delimiter=",", header="t,u", comments="")
+        t, u = jg.io.read_signal(path, "u")  # for jg.Signal(t, u): the striker's displacement, m
+        print(f"{t.size} samples to {t[-1] * 1e6:.0f} us, peak {np.abs(u).max() * 1e9:.2f} nm")
+        ```
+    """
+    path = os.fspath(path)
+    cols = _csv_columns(path)
+    if TIME not in cols:
+        raise ValueError(f"{path}: no time column {TIME!r} (s); columns: {list(cols) or 'none'}")
+    if column not in cols or column == TIME:
+        raise ValueError(f"{path}: no column {column!r} besides {TIME!r}; columns: {list(cols)}")
+    t, y = cols[TIME], cols[column]
+    if t.size < 2:
+        raise ValueError(f"{path}: {t.size} sample(s); a drive signal needs at least 2")
+    bad = ~np.isfinite(y)
+    if np.any(bad):
+        i = int(np.argmax(bad))
+        raise ValueError(f"{path}: column {column!r} has no finite value at sample {i} (t = {float(t[i])!r} s): a "
+                         "drive signal needs a value at every sample")
+    steps = np.diff(t)
+    if np.any(steps <= 0):
+        i = int(np.argmax(steps <= 0))
+        raise ValueError(f"{path}: times must increase strictly: t[{i}] = {float(t[i])!r} s is followed by "
+                         f"t[{i + 1}] = {float(t[i + 1])!r} s")
+    return t, y
 
 
 def read_npz(path) -> Traces:
