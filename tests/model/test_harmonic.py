@@ -84,7 +84,8 @@ def _static(beads):
     Es = 1 / (2 * (1 - nu**2) / E)
     A = np.array([4 / 3 * Es * np.sqrt(D / 2)] + [4 / 3 * Es * np.sqrt(D / 4)] * (beads - 1)
                  + [4 / 3 * Es * np.sqrt(D / 2)])  # flat head on a sphere, spheres, sphere on the wall
-    F0 = M * G * np.arange(1, beads + 2) + np.r_[0.0, np.full(beads, F_M)]  # load above each contact
+    # the load above each contact: the striker touches bead 1 with zero overlap at t = 0 (it carries none)
+    F0 = np.r_[0.0, F_M + M * G * np.arange(1, beads + 1)]
     delta0 = (F0 / A) ** (2 / 3)
     u0 = np.cumsum(delta0[::-1])[::-1]  # bodies 0..N: the overlaps below each
     return A, F0, u0
@@ -118,7 +119,7 @@ def _independent(beads, t_end, every, head=None, force=None):
 
     y0 = np.concatenate([u0[-n:], np.zeros(n)])
     ts = np.arange(0.0, t_end + every / 2, every)
-    sol = solve_ivp(rhs, (0, ts[-1]), y0, method="DOP853", t_eval=ts, rtol=1e-12, atol=1e-22, max_step=every / 4)
+    sol = solve_ivp(rhs, (0, ts[-1]), y0, method="DOP853", t_eval=ts, rtol=1e-12, atol=1e-18, max_step=every / 4)
     Fc = np.stack([forces(t, y) for t, y in zip(ts, sol.y.T)])
     return ts, 0.5 * (Fc[:, :-1] + Fc[:, 1:])
 
@@ -126,27 +127,34 @@ def _independent(beads, t_end, every, head=None, force=None):
 @pytest.mark.slow  # scipy DOP853 on 10 beads over 0.3 ms: ~10 s
 def test_the_driven_chain_matches_independent_integrators():
     """Gauges of the harmonically driven chain against scipy's DOP853 and diffrax's Dopri8 (adaptive),
-    to 1e-4 of the gauges' peak dynamic reading; the same for a harmonic force on bead 5."""
+    to 1e-4 of the gauges' peak dynamic reading, over the first push (40 us: the head touches bead 1 with
+    zero overlap at t = 0, and the contact opens when the head first retracts); the same for a harmonic
+    force on bead 5 over 0.1 ms."""
     h = jg.Harmonic(X, F, ramp_cycles=1.0)
     f = jg.Force(0.05, F, ramp_cycles=1.0, body=5)
-    cases = ((h, dict(head=lambda t: float(h.motion(t)[0]))), (f, dict(force=lambda t: (5, float(f.force(t))))))
-    for drive, how in cases:
+
+    def ramped(t):  # the module doc's closed form, in numpy: smootherstep over one period, then the sine
+        y = min(t * F, 1.0)
+        return (10 * y**3 - 15 * y**4 + 6 * y**5) * np.sin(2 * np.pi * F * t)
+
+    cases = ((h, dict(head=lambda t: X * ramped(t))), (f, dict(force=lambda t: (5, 0.05 * ramped(t)))))
+    for (drive, how), t_end in zip(cases, (4e-5, 1e-4)):
         s = driven(drive=drive)
-        ts, G_ref = _independent(10, 3e-4, 1e-6, **how)
-        g = np.asarray(jg.simulate(s, 3e-4, save_every=1e-6, fields=("gauge",)).gauge)
-        g8 = np.asarray(jg.simulate(s, 3e-4, save_every=1e-6, fields=("gauge",), solver="dopri8", rtol=1e-10,
+        ts, G_ref = _independent(10, t_end, 1e-6, **how)
+        g = np.asarray(jg.simulate(s, t_end, save_every=1e-6, fields=("gauge",)).gauge)
+        g8 = np.asarray(jg.simulate(s, t_end, save_every=1e-6, fields=("gauge",), solver="dopri8", rtol=1e-10,
                                     atol=1e-16).gauge)
         peak = np.max(np.abs(g - g[0]))
         e_ref, e_8 = np.max(np.abs(g - G_ref)) / peak, np.max(np.abs(g - g8)) / peak
         print(f"{drive.kind}: peak dynamic gauge {peak:.3e} N; max |PEFRL - DOP853| {e_ref:.2e}, "
               f"max |PEFRL - Dopri8| {e_8:.2e} of it")
-        assert peak > 1e-3 and e_ref < 1e-4 and e_8 < 1e-4
+        assert peak > 1e-5 and e_ref < 1e-4 and e_8 < 1e-4
 
 
-def _orders(solver, dts, t_end=2e-4):
+def _orders(solver, dts, t_end=4e-5):
     s = driven()
     runs = [np.asarray(jg.simulate(s, t_end, save_every=dts[0], dt=dt, solver=solver, fields=("u",)).u[:, 1:])
-            for dt in dts]
+            for dt in dts]  # the beads (the head's motion is prescribed)
     scale = np.max(np.abs(runs[-1] - runs[-1][0]))
     e = [np.max(np.abs(a - b)) / scale for a, b in zip(runs, runs[1:])]
     return e, [np.log2(a / b) for a, b in zip(e, e[1:])], runs
@@ -155,15 +163,21 @@ def _orders(solver, dts, t_end=2e-4):
 @pytest.mark.slow  # six solves of 10 beads at steps down to 1.25e-7 s
 def test_the_splittings_keep_their_order_on_a_driven_chain():
     """Self-convergence of the beads' displacements under the ramped harmonic drive in a precompressed
-    chain whose contacts stay closed (the Hertz force is smooth there): PEFRL order 4, Verlet order 2."""
-    for solver, dts, p in (("pefrl", [2e-6, 1e-6, 5e-7, 2.5e-7], 4), ("verlet", [4e-7, 2e-7, 1e-7, 5e-8], 2)):
+    chain, over the first push (40 us), while every contact stays closed (the Hertz force is smooth there):
+    PEFRL order 4, Verlet order 2."""
+    # steps down to where the differences (~3e-8 of the beads' ~2e-10 m motion at 2.5e-7 s) stay above the
+    # roundoff of u (~5e-6 m of static overlaps, 1e-21 m an operation, ~1e-18 m over a run): finer, the
+    # measured order falls to ~2 at that floor
+    for solver, dts, p in (("pefrl", [2e-6, 1e-6, 5e-7, 2.5e-7], 4), ("verlet", [2e-7, 1e-7, 5e-8, 2.5e-8], 2)):
         e, orders, runs = _orders(solver, dts)
         print(f"{solver}: differences {['%.2e' % x for x in e]}, orders {['%.2f' % x for x in orders]}")
         assert all(abs(q - p) < 0.3 for q in orders), (solver, e, orders)
-        # the contacts stayed closed: the smooth regime the orders need
+        # the contacts stayed closed after the start: the smooth regime the orders need
         u = runs[-1]
-        A, F0, u0 = _static(10)
         assert np.all(u[:, :-1] - u[:, 1:] > 0) and np.all(u[:, -1] > 0)
+        head = np.asarray(jg.simulate(driven(), 4e-5, save_every=dts[0], dt=dts[-1], solver=solver,
+                                      fields=("u",)).u)
+        assert np.all(head[1:, 0] - head[1:, 1] > 0)
 
 
 def test_its_parameters_are_in_the_table_a_sweep_and_the_derivatives():
