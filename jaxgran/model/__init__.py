@@ -12,15 +12,16 @@ from .chain import reversed_chain as reversed_chain, static_state as static_stat
 from .contact import AbstractContact as AbstractContact, AbstractDissipation as AbstractDissipation
 from .contact import Hertz as Hertz, HuntCrossley as HuntCrossley, LinearDashpot as LinearDashpot
 from .contact import PowerLaw as PowerLaw, Viscoelastic as Viscoelastic
-from .drives import AbstractDrive as AbstractDrive, Force as Force, Harmonic as Harmonic, Piston as Piston
+from .drives import AbstractDrive as AbstractDrive, Force as Force, ForceSignal as ForceSignal
+from .drives import Harmonic as Harmonic, Piston as Piston, Signal as Signal
 from .dynamics import ChainDynamics as ChainDynamics, ChainState as ChainState
 from .materials import Material as Material
 from .params import set_params as set_params, validate as validate
 
 __all__ = [
-    "AbstractContact", "AbstractDissipation", "AbstractDrive", "ChainDynamics", "ChainState", "Force",
+    "AbstractContact", "AbstractDissipation", "AbstractDrive", "ChainDynamics", "ChainState", "Force", "ForceSignal",
     "Harmonic", "Hertz", "HuntCrossley", "LinearDashpot", "Material", "Piston", "PowerLaw", "Segment", "Setup",
-    "Striker", "Viscoelastic", "Wall",
+    "Signal", "Striker", "Viscoelastic", "Wall",
     "chain", "contact", "drives", "dynamics", "energy", "materials", "parameter", "params", "presets",
     "reversed_chain", "set_params", "static_state", "validate",
 ]

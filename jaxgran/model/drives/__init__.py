@@ -3,5 +3,6 @@
 from .base import DRIVES, AbstractDrive
 from .harmonic import Force, Harmonic
 from .piston import Piston
+from .signal import ForceSignal, Signal
 
-__all__ = ["DRIVES", "AbstractDrive", "Force", "Harmonic", "Piston"]
+__all__ = ["DRIVES", "AbstractDrive", "Force", "ForceSignal", "Harmonic", "Piston", "Signal"]
