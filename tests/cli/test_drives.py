@@ -1,0 +1,65 @@
+"""Driven scenario files on the command line: `jaxgran simulate FILE.toml` with
+a `[drive]` table (a harmonic head) saves the drive's work and closes the energy
+balance, and `jaxgran sweep` takes the drive's parameter as an axis; no new
+flags. The saved lanes are the library's runs of the same set-ups."""
+
+import numpy as np
+import pytest
+import tomli_w
+
+import jaxgran as jg
+from jaxgran.cli import main
+from jaxgran.io import files as io
+from jaxgran.io import scenario
+from jaxgran.model.materials import ss316
+
+M, D = 0.45e-3, 4.76e-3  # kg, m: steel beads
+
+
+def _driven_toml(tmp_path):
+    """A steel head at rest on 10 precompressed steel beads and a wall, driven at 10 kHz, 1 nm."""
+    mat = ss316()
+    setup = jg.Setup(jg.Striker(M, 0.0, mat), [jg.Segment(mat, 10, D, M, name="steel")], jg.Wall(mat),
+                     gravity=9.81, magnetic_force=2.0, drives=(jg.Harmonic(1e-9, 1e4, ramp_cycles=1.0),))
+    doc = scenario.to_dict(setup, {"t_end": 2e-4, "save_every": 1e-6})
+    doc["drive"] = {"kind": "harmonic", "amplitude": 1e-9, "frequency": 1e4, "ramp_cycles": 1.0}  # a [drive] table
+    path = tmp_path / "driven.toml"
+    path.write_text(tomli_w.dumps(doc))
+    assert "[drive]" in path.read_text()
+    return setup, path
+
+
+def test_simulate_a_driven_scenario_file(tmp_path):
+    setup, path = _driven_toml(tmp_path)
+    out = tmp_path / "run.npz"
+    assert main(["simulate", str(path), "--quiet", "--out", str(out)]) == 0
+    arrays, meta = io.read_npz(out)
+    assert meta["setup"]["drive"][0]["kind"] == "harmonic" and meta["setup"]["units"]["harmonic.frequency"] == "Hz"
+    W, err = arrays["drive_work"], arrays["energy_error"]
+    print(f"CLI: max |W_drive| {np.abs(W).max():.3e} J, max |energy_error| {np.abs(err).max():.2e}")
+    assert np.abs(W).max() > 0 and np.abs(err).max() < 1e-5
+    # the file's run is the library's run of the same set-up
+    sol = jg.simulate(setup, 2e-4, save_every=1e-6, fields=("u", "drive_work"))
+    assert np.array_equal(arrays["u"], np.asarray(sol.u)) and np.array_equal(W, np.asarray(sol.drive_work))
+
+
+@pytest.mark.slow  # a two-lane fig2 sweep and two runs of 0.3 ms: ~5 s (tests/model/test_harmonic.py sweeps by API)
+def test_sweep_a_driven_scenario_over_the_drive_frequency(tmp_path):
+    """fig2's chain under a harmonic head (its registry observables name fig2's gauges)."""
+    s = jg.presets.fig2()
+    head = jg.Striker(s.striker.mass, 0.0, s.striker.material)
+    setup = jg.Setup(head, s.segments, s.wall, gravity=s.gravity, magnetic_force=s.magnetic_force,
+                     interface=s.interface, drives=(jg.Harmonic(1e-8, 5e3, ramp_cycles=1.0),))
+    path = tmp_path / "fig2_driven.toml"
+    path.write_text(scenario.dumps(setup, {"t_end": 3e-4, "save_every": 1e-6}))
+    out = tmp_path / "sweep.npz"
+    assert main(["sweep", str(path), "--axis", "harmonic.frequency=4e3,6e3", "--observable", "peak_gauge_steel8",
+                 "--dt", "2e-7", "--quiet", "--out", str(out)]) == 0
+    res = jg.load_sweep(out)
+    got = np.asarray(res.observables["peak_gauge_steel8"])
+    for k, f in enumerate((4e3, 6e3)):
+        one = jg.simulate(jg.set_params(setup, {"harmonic.frequency": f}), 3e-4, save_every=1e-6, dt=2e-7,
+                          fields=("gauge",))
+        assert got[k] == pytest.approx(float(jg.REGISTRY["peak_gauge_steel8"](one)), rel=1e-9)
+    print(f"CLI sweep: peak_gauge_steel8 {got} N at 4 and 6 kHz")
+    assert got[0] > 0 and got[0] != got[1]
