@@ -7,6 +7,8 @@ adaptive Dopri8; the splittings' orders on a precompressed chain whose
 contacts stay closed; the energy balance with the drive's work; the parameters
 in the table, sweeps and derivatives; and the refusals before any work."""
 
+import itertools
+
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
@@ -94,7 +96,7 @@ def _static(beads):
 def _independent(beads, t_end, every, head=None, force=None):
     """Gauges of `driven(beads)` from scipy's DOP853 on a plain numpy right-hand side: the head's
     displacement prescribed (`head(t)`) or a force (`force(t)`, on (body, N)) on a bead."""
-    A, F0, u0 = _static(beads)
+    A, _, u0 = _static(beads)
     f_ext = M * G + np.r_[F_M, np.zeros(beads - 1)]
 
     def full(t, u):
@@ -137,10 +139,10 @@ def test_the_driven_chain_matches_independent_integrators():
         y = min(t * F, 1.0)
         return (10 * y**3 - 15 * y**4 + 6 * y**5) * np.sin(2 * np.pi * F * t)
 
-    cases = ((h, dict(head=lambda t: X * ramped(t))), (f, dict(force=lambda t: (5, 0.05 * ramped(t)))))
+    cases = ((h, {"head": lambda t: X * ramped(t)}), (f, {"force": lambda t: (5, 0.05 * ramped(t))}))
     for (drive, how), t_end in zip(cases, (4e-5, 1e-4)):
         s = driven(drive=drive)
-        ts, G_ref = _independent(10, t_end, 1e-6, **how)
+        _, G_ref = _independent(10, t_end, 1e-6, **how)
         g = np.asarray(jg.simulate(s, t_end, save_every=1e-6, fields=("gauge",)).gauge)
         g8 = np.asarray(jg.simulate(s, t_end, save_every=1e-6, fields=("gauge",), solver="dopri8", rtol=1e-10,
                                     atol=1e-16).gauge)
@@ -156,8 +158,8 @@ def _orders(solver, dts, t_end=4e-5):
     runs = [np.asarray(jg.simulate(s, t_end, save_every=dts[0], dt=dt, solver=solver, fields=("u",)).u[:, 1:])
             for dt in dts]  # the beads (the head's motion is prescribed)
     scale = np.max(np.abs(runs[-1] - runs[-1][0]))
-    e = [np.max(np.abs(a - b)) / scale for a, b in zip(runs, runs[1:])]
-    return e, [np.log2(a / b) for a, b in zip(e, e[1:])], runs
+    e = [np.max(np.abs(a - b)) / scale for a, b in itertools.pairwise(runs)]
+    return e, [np.log2(a / b) for a, b in itertools.pairwise(e)], runs
 
 
 @pytest.mark.slow  # six solves of 10 beads at steps down to 1.25e-7 s
@@ -170,7 +172,7 @@ def test_the_splittings_keep_their_order_on_a_driven_chain():
     # measured order falls to ~2 at that floor
     for solver, dts, p in (("pefrl", [2e-6, 1e-6, 5e-7, 2.5e-7], 4), ("verlet", [2e-7, 1e-7, 5e-8, 2.5e-8], 2)):
         e, orders, runs = _orders(solver, dts)
-        print(f"{solver}: differences {['%.2e' % x for x in e]}, orders {['%.2f' % x for x in orders]}")
+        print(f"{solver}: differences {[f'{x:.2e}' for x in e]}, orders {[f'{x:.2f}' for x in orders]}")
         assert all(abs(q - p) < 0.3 for q in orders), (solver, e, orders)
         # the contacts stayed closed after the start: the smooth regime the orders need
         u = runs[-1]
@@ -186,7 +188,7 @@ def test_its_parameters_are_in_the_table_a_sweep_and_the_derivatives():
     assert {"harmonic.amplitude", "harmonic.frequency", "harmonic.ramp_cycles"} <= set(names)
     assert "striker.velocity" not in names
     obs = jg.PeakGauge(5)
-    run = dict(save_every=1e-6, dt=2e-7)
+    run = {"save_every": 1e-6, "dt": 2e-7}
     res = jg.sweep(s, {"harmonic.frequency": [8e3, 1.2e4]}, [obs], 2e-4, progress_meter=jg.NoProgressMeter(), **run)
     assert not res.failed.any()
     # each lane is the run of its own set-up
@@ -251,7 +253,7 @@ def test_the_mode_bound_is_an_upper_bound_of_the_linear_modes():
     """`mode_frequency_bound` (Gershgorin) against the eigenvalues of the chain's linearised stiffness
     matrix at the static forces, built here in numpy (with a vanishing drive the two linearise alike)."""
     s = driven(drive=jg.Force(1e-12, F, body=5))
-    A, F0, u0 = _static(10)
+    A, F0, _ = _static(10)
     k = 1.5 * A ** (2 / 3) * F0 ** (1 / 3)
     n = 11
     K = np.zeros((n, n))
