@@ -268,3 +268,19 @@ def test_the_mode_bound_is_an_upper_bound_of_the_linear_modes():
     bound = float(mode_frequency_bound(s))
     print(f"highest linear mode {f_top:.4e} Hz, bound {bound:.4e} Hz")
     assert f_top <= bound * (1 + 1e-9) and bound < 2 * f_top
+
+
+@pytest.mark.slow  # a fit of a few solves over 0.2 ms: ~10 s
+def test_fit_recovers_the_drive_amplitude_from_traces():
+    """`fit` takes a drive parameter like any other: traces of the driven chain at X, with Gaussian noise of
+    1e-3 of the gauges' dynamic range, fitted from 1.3 X, give X back within 4 standard errors."""
+    s = driven()
+    sol = jg.simulate(s, 2e-4, save_every=1e-6, fields=("gauge",))
+    rng = np.random.default_rng(0)
+    clean = {f"bead:{i}": np.asarray(sol.gauge_at(i)) for i in (5, 8)}
+    sigma = 1e-3 * max(np.ptp(y) for y in clean.values())
+    data = {"t": np.asarray(sol.ts)} | {k: y + rng.normal(0.0, sigma, y.size) for k, y in clean.items()}
+    res = jg.fit(s, data, {"harmonic.amplitude": 1.3 * X}, noise=sigma, t_end=2e-4, save_every=1e-6)
+    got, err = float(res.estimates["harmonic.amplitude"]), float(res.stderr["harmonic.amplitude"])
+    print(f"fit: harmonic.amplitude {got:.6e} +- {err:.1e} m (truth {X:.1e} m), verdict {res.verdict}")
+    assert abs(got - X) < 4 * err and err < 1e-2 * X and res.verdict.passed

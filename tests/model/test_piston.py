@@ -136,3 +136,8 @@ def test_the_summary_of_a_driven_run_gives_energies_not_shares():
     sol = jg.simulate(pushed(), 1e-4)
     text = jg.io.summary(sol)
     assert "E_in = 0: a drive does the work" in text and "nan" not in text and "inf" not in text
+
+
+def test_a_ramp_shorter_than_the_step_is_refused(no_solve):
+    with pytest.raises(ValueError, match=r"piston.ramp = 1e-07 s is shorter than the step dt = 2e-07 s"):
+        jg.simulate(pushed(ramp=1e-7), 1e-4, save_every=1e-6, dt=2e-7)

@@ -18,7 +18,9 @@ velocity makes a shock (E. B. Herbold and V. F. Nesterenko, Phys. Rev. E 75,
 021304 (2007)).
 
 Parameters (`piston.velocity`, `piston.ramp` in the parameter table): V in
-m/s (> 0, toward the wall), tau in s (> 0).
+m/s (> 0, toward the wall), tau in s (> 0). A ramp shorter than the run's
+step is refused when the run is prepared (`check_run`): the step would not
+resolve it.
 """
 
 from __future__ import annotations
@@ -26,9 +28,10 @@ from __future__ import annotations
 from typing import ClassVar
 
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Float
 
-from ..._checks import as_floats, check_positive
+from ..._checks import as_floats, check_positive, is_concrete
 from .._fields import parameter
 from .base import AbstractDrive
 
@@ -89,3 +92,11 @@ class Piston(AbstractDrive):
     def equivalent_impact(self, masses):
         # an infinitely heavy head at V on bead 1: the reduced mass is bead 1's
         return masses[1], self.velocity
+
+    def check_run(self, t_end, dt, mode_frequency) -> None:
+        if dt is None or not is_concrete(self.ramp):
+            return
+        tau = np.asarray(self.ramp, dtype=float)
+        if np.any(tau < dt):
+            raise ValueError(f"{self.name}.ramp = {float(np.min(tau)):.4g} s is shorter than the step dt = {dt:.4g} s, "
+                             "so the run would not resolve it; raise it")
