@@ -392,6 +392,9 @@ def _check_drives(drives, segment_names) -> tuple:
     names = [d.name for d in drives]
     if len(set(names)) != len(names):
         raise ValueError(f"Setup.drives need distinct names, got {names}; pass label= to tell them apart")
+    movers = [d.name for d in drives if d.moves_striker()]
+    if len(movers) > 1:
+        raise ValueError(f"Setup.drives: {', '.join(map(repr, movers))} each prescribe the striker's motion; give one")
     clash = sorted(set(names) & (set(segment_names) | {"striker", "wall", "contact"}))
     if clash:
         raise ValueError(f"drive name(s) {clash} are taken by a segment or reserved (striker, wall, contact): they "

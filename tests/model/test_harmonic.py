@@ -238,6 +238,9 @@ def test_bad_input_is_refused_before_any_work(no_solve):
         driven(drive=jg.Force(0.1, F, body=12))
     with pytest.raises(ValueError, match="striker.velocity has no effect: drive 'harmonic'"):
         driven(striker_velocity=0.1)
+    with pytest.raises(ValueError, match="'harmonic', 'piston' each prescribe the striker's motion; give one"):
+        jg.Setup(jg.Striker(M, 0.0, ss316()), driven().segments, jg.Wall(ss316()),
+                 drives=(jg.Harmonic(X, F), jg.Piston(0.1, 1e-5)))
     # a frequency above 10 x the bound on the highest mode, in a run and in a sweep's lane
     bound = float(mode_frequency_bound(driven()))
     with pytest.raises(ValueError, match=r"harmonic.frequency = .* Hz is above 10 x .* Hz, the bound on the highest"):
