@@ -1,7 +1,10 @@
 """Driven scenario files on the command line: `jaxgran simulate FILE.toml` with
 a `[drive]` table (a harmonic head) saves the drive's work and closes the energy
 balance, and `jaxgran sweep` takes the drive's parameter as an axis; no new
-flags. The saved lanes are the library's runs of the same set-ups."""
+flags, and `jaxgran optimise` takes it as a design variable. What the command line
+saves is the library's runs of the same set-ups."""
+
+import json
 
 import numpy as np
 import pytest
@@ -63,3 +66,25 @@ def test_sweep_a_driven_scenario_over_the_drive_frequency(tmp_path):
         assert got[k] == pytest.approx(float(jg.REGISTRY["peak_gauge_steel8"](one)), rel=1e-9)
     print(f"CLI sweep: peak_gauge_steel8 {got} N at 4 and 6 kHz")
     assert got[0] > 0 and got[0] != got[1]
+
+
+@pytest.mark.slow  # five forward-mode solves of fig2 over 0.3 ms and one check run: ~8 s
+def test_optimise_a_driven_scenario_over_the_drive_frequency(tmp_path):
+    """`jaxgran optimise FILE --param harmonic.frequency=LO:HI`: the drive's parameter is a design variable
+    with no new flag; the best value it reports is the library's run at the frequency it reports."""
+    s = jg.presets.fig2()
+    head = jg.Striker(s.striker.mass, 0.0, s.striker.material)
+    setup = jg.Setup(head, s.segments, s.wall, gravity=s.gravity, magnetic_force=s.magnetic_force,
+                     interface=s.interface, drives=(jg.Harmonic(1e-8, 5e3, ramp_cycles=1.0),))
+    path = tmp_path / "fig2_driven.toml"
+    path.write_text(scenario.dumps(setup, {"t_end": 3e-4, "save_every": 1e-6}))
+    out = tmp_path / "best.json"
+    assert main(["optimise", str(path), "--objective", "peak_gauge_steel8", "--maximise",
+                 "--param", "harmonic.frequency=3e3:8e3", "--steps", "5", "--quiet", "--out", str(out)]) == 0
+    best = json.loads(out.read_text())
+    f = best["params"]["harmonic.frequency"]
+    one = jg.simulate(jg.set_params(setup, {"harmonic.frequency": f}), 3e-4, save_every=1e-6, dt=best["run"]["dt"],
+                      fields=("gauge",))
+    print(f"CLI optimise: {best['initial']:.6e} -> {best['objective']:.6e} N at {f:.1f} Hz")
+    assert 3e3 <= f <= 8e3 and best["objective"] >= best["initial"]
+    assert best["objective"] == pytest.approx(float(jg.REGISTRY["peak_gauge_steel8"](one)), rel=1e-9)
