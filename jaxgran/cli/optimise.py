@@ -15,7 +15,7 @@ def cmd_optimise(args) -> int:
     from ..io import scenario
     from ..io.files import all_or_none, write_json, write_text
     from ..observe.objectives import Target, resolve
-    from ..workflows.optimise import TotalMass, optimise
+    from ..workflows.optimise import LBFGS, Adam, Smoothing, TotalMass, optimise
 
     setup, table = load_setup(args)
     if not args.param:
@@ -45,6 +45,16 @@ def cmd_optimise(args) -> int:
         except ValueError:
             raise SystemExit(f"error: --fix-total {text!r}: {value!r} is not a mass in kg") from None
     check_seed(args)
+    if args.learning_rate is not None and args.optimiser != "adam":
+        raise SystemExit("error: --learning-rate sets Adam's step: L-BFGS (--optimiser lbfgs) takes its step lengths "
+                         "from its line search; drop one")
+    try:
+        optimiser = LBFGS() if args.optimiser == "lbfgs" else Adam(*(() if args.learning_rate is None
+                                                                      else (args.learning_rate,)))
+        continuation = None if args.smoothing is None else (
+            Smoothing() if args.smoothing == "default" else Smoothing(tuple(float(x) for x in args.smoothing.split(","))))
+    except ValueError as e:
+        raise SystemExit(f"error: --smoothing or --learning-rate: {e}") from None
     # the scenario's [run] table (t_end, dt, solver, save_every), the flags overriding it
     opts, source = run_options(args, table)
     try:
@@ -53,7 +63,7 @@ def cmd_optimise(args) -> int:
             objective = Target(objective, args.target)
         with refusals(source):
             res = optimise(setup, objective, list(bounds), bounds, steps=args.steps, starts=args.starts,
-                           constraints=constraints, max_solves=args.max_solves, seed=args.seed or 0,
+                           optimiser=optimiser, continuation=continuation, constraints=constraints, max_solves=args.max_solves, seed=args.seed or 0,
                            progress_meter=meter(args), maximise=args.maximise, options=opts)
     except (ValueError, TypeError) as e:
         raise SystemExit(f"error: {e}") from None
@@ -89,7 +99,15 @@ def add_parser(sub) -> None:
                    "LO and HI apply to every bead)")
     s.add_argument("--fix-total", dest="fix_total", action="append",
                    help="SEGMENT.mass[=KG]: keep the segment's total mass (default: as in the set-up)")
-    s.add_argument("--starts", type=int, default=1, help="starting points, run as one vmapped batch")
+    s.add_argument("--starts", type=int, default=4,
+                   help="starting points, run as one vmapped batch (default 4: the set-up's values and 3 spread "
+                        "within the bounds)")
+    s.add_argument("--optimiser", choices=("adam", "lbfgs"), default="adam",
+                   help="adam (default: cosine-decayed steps) or lbfgs (L-BFGS with a backtracking line search)")
+    s.add_argument("--learning-rate", dest="learning_rate", type=float, help="Adam's initial step (default 0.5)")
+    s.add_argument("--smoothing", metavar="F1,F2,...,1", nargs="?", const="default",
+                   help="a continuation on a smoothed objective's temperature: stages at these multiples of it, "
+                        "decreasing to 1 (the flag alone: 40,10,1); default: one stage")
     s.add_argument("--steps", type=int, help="gradient steps per start (default: as many as --max-solves holds, else 100)")
     s.add_argument("--max-solves", dest="max_solves", type=int, help="stop before exceeding this many solves")
     s.add_argument("--seed", type=int, help="seed of the starting points after the first (default 0; needs "

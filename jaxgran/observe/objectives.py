@@ -115,6 +115,11 @@ class Objective(eqx.Module):
         """The fields `true_value` reads (`fields` unless it reads running maxima over every step)."""
         return self.fields
 
+    def at_temperature(self, factor: float):
+        """The same objective with its smoothing temperature times `factor`
+        (`optimise`'s continuation, `jaxgran.Smoothing`), or None where it has none."""
+        return None
+
     @property
     def true_name(self) -> str:
         """The name of the figure of merit `true_value` gives (`name` unless smoothed)."""
@@ -169,6 +174,9 @@ class PeakWallForce(Objective):
 
     def requires_wall(self) -> bool:
         return True
+
+    def at_temperature(self, factor: float):
+        return PeakWallForce(self.temperature * factor)
 
     def __call__(self, sols):
         return sig.smooth_max(_wall_force(sols[0]), self.temperature)
@@ -239,6 +247,9 @@ class TransmittedEnergy(Objective):
 
     def requires_wall(self) -> bool:
         return True
+
+    def at_temperature(self, factor: float):
+        return TransmittedEnergy(self.temperature * factor)
 
     def __call__(self, sols):
         sol = sols[0]
@@ -382,6 +393,10 @@ class Target(_Wraps):
     @property
     def true_fields(self) -> tuple[str, ...]:
         return self.objective.true_fields
+
+    def at_temperature(self, factor: float):
+        inner = self.objective.at_temperature(factor)
+        return None if inner is None else Target(inner, self.value)
 
     def true_value(self, sols):
         return (self.objective.true_value(sols) - self.value) ** 2

@@ -29,7 +29,7 @@ from ..observe import objectives as obj_mod
 from ..model import presets
 from ..observe.observables import ArrivalCentroid
 from ..integrate.solution import is_successful
-from ..workflows.optimise import DesignProblem, TotalMass, default_optimiser, design_problem
+from ..workflows.optimise import Adam, DesignProblem, TotalMass, default_optimiser, design_problem
 from ..model.params import set_params
 
 __all__ = [
@@ -57,19 +57,22 @@ class DesignSpec:
 
     def problem(self, **extra) -> DesignProblem:
         """The checked `DesignProblem` (for baselines that search its variables)."""
-        skip = ("steps", "max_solves", "progress_meter", "optimiser")
+        skip = ("steps", "max_solves", "progress_meter", "optimiser", "continuation")
         opts = {k: v for k, v in (self.options | extra).items() if k not in skip}
         return design_problem(self.setup, self.objective, list(self.params), self.bounds, **opts)
 
 
 # ---- 1. the preload for a target reflection ------------------------------------------------
 
+#: The one-parameter problems (1 and 4) as documented: one start, Adam at learning rate 0.1.
+ONE_START = {"starts": 1, "optimiser": Adam(0.1)}
+
 
 def reflection_target(level: float = 0.30) -> DesignSpec:
     """Problem 1: magnetic_force in [0, 5] N such that the reflected share of
     fig2 averaged over 400-600 us equals `level`: minimise (R - level)^2."""
     return DesignSpec(presets.fig2(), obj_mod.target("reflected_fraction", level), ("magnetic_force",),
-                      {"magnetic_force": (0.0, 5.0)}, {"t_end": 6.02e-4})
+                      {"magnetic_force": (0.0, 5.0)}, {"t_end": 6.02e-4, **ONE_START})
 
 
 # ---- 2. a granular protector ---------------------------------------------------------------
@@ -250,8 +253,8 @@ def delay_problem(extra_delay: float = 20e-6) -> DesignSpec:
     setup = presets.fig2()
     objective = obj_mod.delay(DELAY_GAUGE, DELAY_WINDOW, DELAY_POWER)
     probe = design_problem(setup, objective, ["magnetic_force"], {"magnetic_force": (1.0, 5.0)},
-                           t_end=DELAY_WINDOW[1] + 2e-6)
+                           t_end=DELAY_WINDOW[1] + 2e-6, starts=1)
     t_ref = float(probe.values(probe.z0)[0][0])
     return DesignSpec(setup, obj_mod.target(objective, t_ref + float(extra_delay)), ("magnetic_force",),
-                      {"magnetic_force": (1.0, 5.0)}, {"t_end": DELAY_WINDOW[1] + 2e-6},
+                      {"magnetic_force": (1.0, 5.0)}, {"t_end": DELAY_WINDOW[1] + 2e-6, **ONE_START},
                       {"t_ref": t_ref, "extra_delay": float(extra_delay)})

@@ -17,9 +17,11 @@ smooth, so the iterate never leaves its bounds and no projection is needed.
 
 from __future__ import annotations
 
-from typing import Unpack
+from typing import ClassVar, Unpack
 
 import dataclasses
+import functools
+import math
 import sys
 import time
 
@@ -47,7 +49,8 @@ from ..integrate.prepare import prepare
 from ..integrate.solve import solve_setup, wrap
 from ..integrate.solvers import DEFAULT_SOLVER
 
-__all__ = ["DesignProblem", "OptimiseResult", "Reparam", "TotalMass", "default_optimiser", "design_problem", "optimise"]
+__all__ = ["Adam", "DesignProblem", "LBFGS", "OptimiseResult", "Reparam", "Smoothing", "TotalMass", "default_optimiser",
+           "design_problem", "optimise"]
 
 #: Scalar parameters up to which gradients use forward mode (one solve
 #: carries the tangents, ~1 + n/2 solves of work); above it reverse mode
@@ -55,9 +58,16 @@ __all__ = ["DesignProblem", "OptimiseResult", "Reparam", "TotalMass", "default_o
 FORWARD_MAX_PARAMS = 3
 
 #: Default learning rate on the reparametrised variables z (a sigmoid's
-#: argument: 0.1 moves x by at most 2.5 % of its range per step), decayed by a
-#: cosine schedule to 1 % of it over the steps.
-LEARNING_RATE = 0.1
+#: argument: 0.5 moves x by at most 12.5 % of its range per step), decayed by a
+#: cosine schedule to 1 % of it over the steps. With `DEFAULT_STARTS`, the best
+#: of the levers measured on four protector problems (benchmarks/optimiser_bench.py:
+#: 5.8 % above CMA-ES with 10x the solves in the geometric mean, against 23 % for
+#: 0.1 from one start, the earlier default).
+LEARNING_RATE = 0.5
+
+#: Starting points when `starts` is not given: the set-up's values and three
+#: spread within the bounds (seeded), one vmapped batch.
+DEFAULT_STARTS = 4
 
 #: Gradient steps per start when neither `steps` nor `max_solves` is given.
 DEFAULT_STEPS = 100
@@ -97,6 +107,138 @@ def default_optimiser(steps: int, learning_rate: float = LEARNING_RATE) -> optax
     decay of the learning rate to 1 % over `steps`: large early steps, and
     steps small enough at the end to settle within the bounds' resolution."""
     return optax.adam(optax.cosine_decay_schedule(learning_rate, max(int(steps), 1), alpha=0.01))
+
+
+@dataclasses.dataclass(frozen=True)
+class LBFGS:
+    """Limited-memory BFGS with a backtracking line search, on the
+    reparametrised variables z: quasi-Newton directions d = -H g, H the
+    inverse-Hessian estimate from the last `memory` steps and gradient
+    changes (the two-loop recursion, `optax.scale_by_lbfgs`: J. Nocedal, Math.
+    Comp. 35, 773 (1980); D. C. Liu and J. Nocedal, Math. Prog. 45, 503
+    (1989)), and step lengths alpha = 1, 1/2, 1/4, ... until the Armijo
+    condition f(z + alpha d) <= f(z) + c1 alpha g.d holds (c1 = 1e-4;
+    J. Nocedal and S. J. Wright, *Numerical Optimization*, 2nd ed., Springer
+    2006, alg. 3.1).
+
+    Every trial point is one solve with its gradient (the gradient at the
+    accepted point is the next step's), at most `max_linesearch_steps` per
+    step and start, the starts' trial points evaluated in one vmapped call; a
+    failed solve is a rejected trial. A start whose line search finds no lower
+    point, or whose direction does not descend, restarts from a
+    steepest-descent step (its memory cleared); when that finds none either,
+    the start has converged to the resolution of its steps and stops.
+
+    Attributes:
+        memory: pairs kept for the inverse-Hessian estimate.
+        max_linesearch_steps: trial points per line search at most.
+
+    Example:
+        ```python
+        M = jg.presets.STEEL_BEAD_MASS  # kg
+        setup = jg.presets.protector(n_chain=3, n_protector=3)
+        res = jg.optimise(setup, "peak_wall_force", ["protector.mass"], {"protector.mass": (0.3 * M, 3 * M)},
+                          constraints=[jg.TotalMass("protector")], optimiser=jg.LBFGS(memory=5), max_solves=12,
+                          t_end=1.5e-4, continuation=None, progress_meter=jg.NoProgressMeter())
+        print(f"{res.initial:.3f} -> {res.objective:.3f} N in {res.n_solves} solves; {res.stopped}")
+        ```
+    """
+
+    memory: int = 10
+    max_linesearch_steps: int = 8
+
+    #: Armijo's sufficient-decrease constant.
+    c1: ClassVar[float] = 1e-4
+
+    def __post_init__(self):
+        check_count("LBFGS.memory", self.memory)
+        check_count("LBFGS.max_linesearch_steps", self.max_linesearch_steps)
+
+    def transformation(self):
+        """The optax direction transformation (cached: one compiled program per memory size)."""
+        return _lbfgs_transformation(int(self.memory))
+
+
+@functools.lru_cache(maxsize=8)
+def _lbfgs_transformation(memory: int):
+    return optax.scale_by_lbfgs(memory_size=memory)
+
+
+@dataclasses.dataclass(frozen=True)
+class Adam:
+    """Adam (D. P. Kingma and J. Ba, ICLR 2015) on the reparametrised
+    variables, with a cosine decay of the learning rate to 1 % over the steps
+    of each stage (`default_optimiser`): one evaluation of every start per
+    step, no line search.
+
+    Attributes:
+        learning_rate: the initial step on z (default `LEARNING_RATE`, 0.5: a
+            parameter moves by at most 12.5 % of its range per step).
+
+    Example:
+        ```python
+        M = jg.presets.STEEL_BEAD_MASS  # kg
+        setup = jg.presets.protector(n_chain=3, n_protector=3)
+        res = jg.optimise(setup, "peak_wall_force", ["protector.mass"], {"protector.mass": (0.3 * M, 3 * M)},
+                          constraints=[jg.TotalMass("protector")], optimiser=jg.Adam(0.3), steps=4, t_end=1.5e-4,
+                          continuation=None, progress_meter=jg.NoProgressMeter())
+        print(f"{res.initial:.3f} -> {res.objective:.3f} N in {res.n_solves} solves")
+        ```
+    """
+
+    learning_rate: float = LEARNING_RATE
+
+    def __post_init__(self):
+        if not (isinstance(self.learning_rate, (int, float)) and math.isfinite(self.learning_rate)
+                and self.learning_rate > 0):
+            raise ValueError(f"Adam.learning_rate must be a finite number > 0, got {self.learning_rate!r}")
+
+    def transformation(self, steps: int):
+        """The optax transformation for `steps` steps."""
+        return default_optimiser(steps, float(self.learning_rate))
+
+
+@dataclasses.dataclass(frozen=True)
+class Smoothing:
+    """Continuation on the temperature of a smoothed objective (`Objective.smoothed`,
+    a log-sum-exp maximum of temperature T): the search runs in stages at
+    T x `factors[0]`, T x `factors[1]`, ..., ending at T itself, each stage
+    from the last stage's best point of every start, the budget shared
+    equally. A large temperature averages the peaks, so the early stages see
+    a landscape with fewer, wider minima; the last one sharpens it to the
+    objective asked (graduated optimisation: A. Blake and A. Zisserman,
+    *Visual Reconstruction*, MIT Press 1987; H. Mobahi and J. W. Fisher,
+    EMMCVPR 2015). Objectives without a temperature run in one stage.
+
+    Attributes:
+        factors: the stages' temperatures in units of the objective's, each
+            > 0, decreasing, the last 1.
+
+    Example:
+        ```python
+        M = jg.presets.STEEL_BEAD_MASS  # kg
+        setup = jg.presets.protector(n_chain=3, n_protector=3)
+        res = jg.optimise(setup, "peak_wall_force", ["protector.mass"], {"protector.mass": (0.3 * M, 3 * M)},
+                          constraints=[jg.TotalMass("protector")], continuation=jg.Smoothing((4.0, 1.0)),
+                          max_solves=20, t_end=1.5e-4, progress_meter=jg.NoProgressMeter())
+        print([f"T = {st['temperature']} N: {st['best']:.3f}" for st in res.stages])
+        ```
+    """
+
+    factors: tuple = (40.0, 10.0, 1.0)
+
+    def __post_init__(self):
+        f = tuple(float(x) for x in self.factors)
+        if not f or any(not (x > 0 and math.isfinite(x)) for x in f) or any(b >= a for a, b in zip(f, f[1:])) \
+                or f[-1] != 1.0:
+            raise ValueError(f"Smoothing.factors must be finite, > 0, decreasing and end at 1, got {self.factors!r}")
+        object.__setattr__(self, "factors", f)
+
+
+#: The optimiser and the continuation `optimise` takes unless told otherwise
+#: (measured against the others in benchmarks/optimiser_bench.py; README, "Design").
+DEFAULT_OPTIMISER = Adam()
+DEFAULT_CONTINUATION = None
 
 
 # ---- core and driver ---------------------------------------------------------------------
@@ -173,6 +315,14 @@ def _step_pilot(setup, reparam, Z, objective, cfg, acc, seed, lanes_for_dt):
                        order=splitting.splitting_order, derivative=True)
 
 
+@functools.partial(jax.jit, static_argnums=(3,))
+def _lbfgs_directions(G, state, Z, opt):
+    """The L-BFGS direction -H g of every start (vmapped `optax.scale_by_lbfgs`)
+    and its state, which takes the step and gradient change from the last call."""
+    U, state = jax.vmap(opt.update)(G, state, Z)
+    return -U, state
+
+
 @eqx.filter_jit
 def _values_only(setup, Z, reparam, objective, cfg, sign):
     return jax.vmap(lambda z: _evaluate(setup, z, reparam, objective, cfg, sign))(Z)
@@ -181,14 +331,16 @@ def _values_only(setup, Z, reparam, objective, cfg, sign):
 @eqx.filter_jit
 def _true_values(setup, Z, reparam, objective, cfg):
     """The figure of merit itself (`Objective.true_value`, not its smooth
-    surrogate: a maximum over every step) and the worst result code at the
-    rows of Z; the solves save the objective's `true_fields`."""
-    cfg = dataclasses.replace(cfg, fields=check_fields(objective.true_fields))
+    surrogate: a maximum over every step), the surrogate from the same solves,
+    and the worst result code at the rows of Z; the solves save the
+    objective's `true_fields` (and `fields`)."""
+    cfg = dataclasses.replace(cfg, fields=check_fields(objective.true_fields + objective.fields))
 
     def one(z):
         s = set_params(setup, reparam.params(z))
         sols = tuple(wrap(si, cfg, *solve_setup(si, cfg)) for si in objective.setups(s))
-        return objective.true_value(sols), jnp.max(jnp.stack([result_code(sol.result) for sol in sols]))
+        code = jnp.max(jnp.stack([result_code(sol.result) for sol in sols]))
+        return objective.true_value(sols), objective(sols), code
 
     return jax.vmap(one)(Z)
 
@@ -275,6 +427,10 @@ class OptimiseResult:
         dt: the fixed step of every solve, s; t_end, save_every: s.
         pilot: with `accuracy`, the pilot's report (`jaxgran.integrate.accuracy.PilotReport`).
         timings: seconds spent ("total_s"; `wall_time` reads it).
+        stages: with the smoothing continuation, per stage {"objective",
+            "temperature", "best" (its surrogate), "n_solves", "stopped"};
+            None for one stage. The history's rows run through the stages,
+            each row's objective the surrogate at its stage's temperature.
 
     Example:
         ```python
@@ -315,6 +471,7 @@ class OptimiseResult:
     solver: str = DEFAULT_SOLVER
     pilot: object = None
     timings: dict = dataclasses.field(default_factory=dict)
+    stages: list | None = None
 
     @property
     def wall_time(self) -> float:
@@ -343,6 +500,7 @@ class OptimiseResult:
                        "best": list(map(float, self.starts["best"])),
                        "params": {k: np.asarray(v).tolist() for k, v in self.starts["params"].items()}},
             "pilot": None if self.pilot is None else self.pilot.as_dict(),
+            "stages": self.stages,
         }
 
 
@@ -567,9 +725,10 @@ def optimise(
     params,
     bounds: dict,
     *,
-    optimiser: optax.GradientTransformation | None = None,
+    optimiser=None,
+    continuation=DEFAULT_CONTINUATION,
     steps: int | None = None,
-    starts: int = 1,
+    starts: int = DEFAULT_STARTS,
     constraints=(),
     t_end: float | None = None,
     max_solves: int | None = None,
@@ -595,12 +754,21 @@ def optimise(
         bounds: {name: (lo, hi)} in the parameter's SI unit; lo and hi are
             one value or one per element of a per-bead array. The iterate
             never leaves them (a sigmoid reparametrisation; see the module).
-        optimiser: an optax `GradientTransformation` acting on the
-            reparametrised variables (default `default_optimiser(steps)`:
-            Adam, learning rate 0.1 with a cosine decay to 1 %).
-        steps: gradient evaluations per start at most (default: as many as
-            `max_solves` holds, else `DEFAULT_STEPS`, 100).
-        starts: K starting points, run as one vmapped batch.
+        optimiser: `Adam(learning_rate)` (the default, `Adam()`: learning
+            rate 0.5 with a cosine decay, one evaluation per step), `LBFGS()`
+            (quasi-Newton directions with a backtracking line search), or any
+            optax `GradientTransformation` acting on the reparametrised
+            variables.
+        continuation: None (the default: one stage), or `Smoothing(factors)`:
+            a smoothed objective optimised in stages of decreasing temperature,
+            each from the last's best point. Objectives without a temperature
+            always run in one stage.
+        steps: optimiser steps per start at most, over all stages (default:
+            as many as `max_solves` holds, else `DEFAULT_STEPS`, 100; an
+            L-BFGS step takes one to `max_linesearch_steps` solves).
+        starts: K starting points, run as one vmapped batch (default
+            `DEFAULT_STARTS`, 4: the set-up's values and K - 1 spread within
+            the bounds).
         constraints: `TotalMass(segment, value)` objects, kept exactly.
         t_end: end time of every simulation, s (default: the objective's
             window end plus two saves, or 1 ms when it reads the whole run).
@@ -628,10 +796,15 @@ def optimise(
             `OptimiseResult.pilot`); not with `dt`).
 
     The optimiser is given the gradient of f / |f(start)| (each start's own
-    value at step 0), so that its steps do not depend on the objective's unit.
-    A failed solve (non-finite, energy drift, ...) is recorded in the history
-    and its step rejected: that start backs off halfway to its last good point
-    and keeps its optimiser state. Returns an `OptimiseResult`.
+    value at its stage's step 0), so that its steps do not depend on the
+    objective's unit. A failed solve (non-finite, energy drift, ...) is
+    recorded in the history and its step rejected: with a first-order
+    optimiser that start backs off halfway to its last good point and keeps
+    its optimiser state; in L-BFGS's line search it is a rejected trial point.
+    The defaults were measured against the alternatives and CMA-ES on four
+    protector problems (benchmarks/optimiser_bench.py; README, "Design").
+    Returns an `OptimiseResult` (`stages` holds each stage's temperature,
+    best value, solves and stop reason).
 
     Example:
         ```python
@@ -651,22 +824,89 @@ def optimise(
         check_count("steps", steps)
     if max_solves is not None:
         check_count("max_solves", max_solves)
-    if optimiser is not None and not isinstance(optimiser, optax.GradientTransformation):
-        raise ValueError(f"optimiser must be an optax GradientTransformation, got {optimiser!r}")
+    optimiser = DEFAULT_OPTIMISER if optimiser is None else optimiser
+    if not isinstance(optimiser, (LBFGS, Adam, optax.GradientTransformation)):
+        raise ValueError(f"optimiser must be a jaxgran.LBFGS, a jaxgran.Adam or an optax GradientTransformation, "
+                         f"got {optimiser!r}")
+    if continuation is not None and not isinstance(continuation, Smoothing):
+        raise ValueError(f"continuation must be a jaxgran.Smoothing or None, got {continuation!r}")
     problem = design_problem(setup, objective, params, bounds, starts=starts, constraints=constraints, t_end=t_end,
                              seed=seed, maximise=maximise, mode=mode, scales=scales, options=options, **run)
+    stages = _stage_objectives(problem.objective, continuation)
     per_step = starts * problem.n_sims
     final = _final_solves(problem)
-    if max_solves is not None and max_solves < per_step + final:
+    least = len(stages) * per_step + final
+    if max_solves is not None and max_solves < least:
         extra = (f" and the {final} that evaluate {problem.objective.true_name!r} itself at the best point and the "
                  "start") if final else ""
+        staged = f" in each of the {len(stages)} stages of the continuation" if len(stages) > 1 else ""
         raise ValueError(f"max_solves = {max_solves} is fewer than one step of the optimiser, one evaluation of every "
-                         f"start ({starts} starts x {problem.n_sims} simulation(s) = {per_step} solves){extra}")
+                         f"start ({starts} starts x {problem.n_sims} simulation(s) = {per_step} solves){staged}{extra}"
+                         f": give at least {least}" + (", or continuation=None" if staged else ""))
+    lbfgs = isinstance(optimiser, LBFGS)
     if steps is None:  # a budget alone is spent: as many steps as it holds
-        steps = DEFAULT_STEPS if max_solves is None else (max_solves - final) // per_step
+        if max_solves is None:
+            steps = DEFAULT_STEPS
+        else:  # first order: one evaluation per step; L-BFGS: at least one per step, the budget decides
+            steps = max(1, (max_solves - final) // (per_step if not lbfgs else problem.n_sims))
     _check_size(problem, int(steps), starts, max_solves)
-    opt = default_optimiser(steps) if optimiser is None else optimiser
-    return _run(problem, opt, int(steps), max_solves, as_meter(progress_meter))
+    return _run_stages(problem, stages, optimiser, int(steps), max_solves, final, as_meter(progress_meter))
+
+
+def _stage_objectives(objective: Objective, continuation) -> list:
+    """The objective of each stage of the continuation: at the temperatures of
+    `continuation` (a `Smoothing`), or the objective alone (no continuation,
+    or an objective without a temperature)."""
+    if continuation is None or not objective.smoothed:
+        return [objective]
+    stages = [objective.at_temperature(f) for f in continuation.factors[:-1]]
+    return [objective] if any(o is None for o in stages) else stages + [objective]
+
+
+def _run_stages(problem: DesignProblem, stages: list, optimiser, steps: int, max_solves, final: int, meter):
+    """Run the driver of `optimiser` through the stages (`_stage_objectives`),
+    each from the last's best point of every start, the steps and the budget
+    (less the final evaluation) shared equally; the best point is the last
+    stage's (the surrogates of two temperatures do not compare)."""
+    t0 = time.perf_counter()
+    n = len(stages)
+    hist = {"objective": [], "grad_norm": [], "accepted": [], "result": []}
+    hist_params = {k: [] for k in problem.reparam.names}
+    n_solves = n_evals = rows = 0
+    initial, start_z, record = None, np.asarray(problem.z0)[0], []
+    Z = np.asarray(problem.z0)
+    for k, objective in enumerate(stages):
+        last = k == n - 1
+        stage = problem if n == 1 else dataclasses.replace(problem, objective=objective, z0=Z)
+        stage_steps = max(1, steps * (k + 1) // n - steps * k // n)
+        label = "max_solves" if n == 1 else f"stage {k + 1}'s share of max_solves"
+        cap = None
+        if max_solves is not None:  # cumulative shares: what a stage leaves goes to the next
+            cap = (max_solves - final) * (k + 1) // n - n_solves + (final if last else 0)
+        if isinstance(optimiser, LBFGS):
+            out = _run_lbfgs(stage, optimiser, stage_steps, cap, meter, final if last else 0, label)
+        else:
+            opt = optimiser.transformation(stage_steps) if isinstance(optimiser, Adam) else optimiser
+            out = _run(stage, opt, stage_steps, cap, meter, final if last else 0, label)
+        best_f, best_z, best_step, init, h, hp, solves, evals, stopped, _ = out
+        initial = init if initial is None else initial
+        for key in hist:
+            hist[key].extend(h[key])
+        for key in hist_params:
+            hist_params[key].extend(hp[key])
+        n_solves, n_evals = n_solves + solves, n_evals + evals
+        best_step = best_step + rows
+        rows += len(h["objective"])
+        record.append({"objective": objective.name, "temperature": getattr(objective, "temperature", None),
+                       "best": float(problem.sign * np.min(best_f)) if np.isfinite(best_f).any() else float("nan"),
+                       "n_solves": int(solves), "stopped": stopped})
+        Z = best_z
+    if n > 1:
+        temps = ", ".join(f"{st['temperature']:g}" for st in record)
+        spent = "" if max_solves is None else f", {n_solves + final} of max_solves = {max_solves} solves"
+        stopped = f"{n} stages of the smoothing continuation (T = {temps}{spent}); the last: {stopped}"
+    return _finish(dataclasses.replace(problem, objective=stages[-1]), best_f, best_z, best_step, initial, hist,
+                   hist_params, n_solves, n_evals, stopped, t0, start_z=start_z, stages=record if n > 1 else None)
 
 
 def _check_size(problem: DesignProblem, steps: int, starts: int, max_solves: int | None) -> None:
@@ -693,10 +933,12 @@ def _check_size(problem: DesignProblem, steps: int, starts: int, max_solves: int
               file=sys.stderr)
 
 
-def _run(problem: DesignProblem, opt, steps, max_solves, meter):
-    """The driver: one vmapped evaluation of every start per step, then one
-    optax update per start (vmapped, so per-start transformations such as
-    gradient clipping never mix the starts)."""
+def _run(problem: DesignProblem, opt, steps, max_solves, meter, final: int, budget_label: str = "max_solves"):
+    """The first-order driver: one vmapped evaluation of every start per step,
+    then one optax update per start (vmapped, so per-start transformations
+    such as gradient clipping never mix the starts). `final`: the solves kept
+    for the final evaluation within `max_solves`. Returns the search state
+    for `_finish`."""
     t0 = time.perf_counter()
     setup, objective, reparam, cfg, sign = problem.setup, problem.objective, problem.reparam, problem.cfg, problem.sign
     n_sims, maximise, mode, Z = problem.n_sims, problem.maximise, problem.mode, problem.z0
@@ -714,11 +956,11 @@ def _run(problem: DesignProblem, opt, steps, max_solves, meter):
     n_solves = n_evals = 0
     stopped = None
     update = jax.vmap(opt.update)
-    budget = None if max_solves is None else max_solves - _final_solves(problem)  # the final evaluation's kept
+    budget = None if max_solves is None else max_solves - final  # the final evaluation's kept
     with metering(meter, steps, f"optimise {objective.name}", "step") as progress:
         for step in range(steps):
             if budget is not None and n_solves + K * n_sims > budget:
-                stopped = f"max_solves: another step would exceed max_solves = {max_solves}"
+                stopped = f"max_solves: another step would exceed {budget_label} = {max_solves}"
                 break
             f, g, code = problem.values_and_grads(Z)
             n_solves += K * n_sims
@@ -762,10 +1004,128 @@ def _run(problem: DesignProblem, opt, steps, max_solves, meter):
     if stopped is None:
         stopped = f"steps: ran the {steps} steps asked"
         if budget is not None and n_solves + K * n_sims > budget:
-            final = _final_solves(problem)
-            stopped = (f"max_solves: spent {n_solves + final} of max_solves = {max_solves} solves in {steps} steps"
+            stopped = (f"max_solves: spent {n_solves + final} of {budget_label} = {max_solves} solves in {steps} steps"
                        + (f" and the final evaluation ({final})" if final else "")
                        + f" (another step takes {K * n_sims})")
+    return best_f, best_z, best_step, initial, hist, hist_params, n_solves, n_evals, stopped, t0
+
+
+def _run_lbfgs(problem: DesignProblem, lbfgs: LBFGS, steps, max_solves, meter, final: int,
+               budget_label: str = "max_solves"):
+    """The L-BFGS driver (`LBFGS`): the objective and gradient at every start
+    (one vmapped call), then per step the starts' directions and a
+    backtracking line search whose trial points, one per searching start, are
+    evaluated in one vmapped call each. The objective is divided by |f(start)|
+    of each start, as for the first-order driver. The run stops when every
+    start has converged, when the steps are done, or before a step whose line
+    searches could pass the budget. Returns the search state for `_finish`."""
+    t0 = time.perf_counter()
+    objective, reparam, cfg, sign = problem.objective, problem.reparam, problem.cfg, problem.sign
+    n_sims = problem.n_sims
+    opt = lbfgs.transformation()
+    Z = np.asarray(problem.z0, dtype=float)
+    K = Z.shape[0]
+    hist = {"objective": [], "grad_norm": [], "accepted": [], "result": []}
+    hist_params = {n: [] for n in reparam.names}
+
+    def record(z, f, g, ok, code):
+        hist["objective"].append(np.where(ok, sign * f, np.nan))
+        hist["grad_norm"].append(np.where(ok, np.linalg.norm(np.where(np.isfinite(g), g, 0.0), axis=1), np.nan))
+        hist["accepted"].append(ok)
+        hist["result"].append(code)
+        for n, v in _params_rows(reparam, jnp.asarray(z)).items():
+            hist_params[n].append(v)
+
+    budget = None if max_solves is None else max_solves - final
+    stopped = None
+    with metering(meter, steps, f"optimise {objective.name}", "step") as progress:
+        f, g, code = (np.array(x) for x in problem.values_and_grads(Z))
+        n_solves, n_evals = K * n_sims, K
+        ok = is_successful(code) & np.isfinite(f) & np.all(np.isfinite(g), axis=1)
+        code = flag_nonfinite(code, ok)
+        _refuse_dead_parameters(reparam, g[ok], objective, cfg.t_end)
+        initial = np.where(ok, sign * f, np.nan)
+        scale = np.where(ok & (np.abs(f) > 0), np.abs(f), 1.0)
+        record(Z, f, g, ok, code)
+        best_f, best_z, best_step = np.where(ok, f, np.inf), Z.copy(), np.zeros(K, dtype=int)
+        V, G = np.where(ok, f / scale, np.inf), np.where(ok[:, None], g / scale[:, None], 0.0)
+        alive, restarted = ok.copy(), np.zeros(K, dtype=bool)
+        state = jax.vmap(opt.init)(jnp.asarray(Z))
+        progress.step(1, f"best {sign * np.min(best_f):.6g}" if ok.any() else "every start failed")
+        for step in range(1, steps):
+            if not alive.any():
+                break
+            tries = lbfgs.max_linesearch_steps
+            if budget is not None:  # the last steps search no further than the budget holds
+                tries = min(tries, (budget - n_solves) // (int(alive.sum()) * n_sims))
+            if tries < 1:
+                stopped = (f"max_solves: spent {n_solves + final} of {budget_label} = {max_solves} solves in {step} "
+                           f"steps" + (f" and the final evaluation ({final})" if final else "")
+                           + f" (another trial point takes {int(alive.sum()) * n_sims})")
+                break
+            D, new_state = _lbfgs_directions(jnp.asarray(G), state, jnp.asarray(Z), opt)
+            D = np.array(D)
+            slope = np.sum(G * D, axis=1)
+            steep = alive & ~(slope < 0)  # not a descent direction: steepest descent, memory cleared
+            if steep.any():
+                D[steep] = -G[steep] / np.maximum(np.linalg.norm(G[steep], axis=1, keepdims=True), 1e-300)
+                slope[steep] = np.sum(G[steep] * D[steep], axis=1)
+            alpha = np.ones(K)
+            searching, found = alive.copy(), np.zeros(K, dtype=bool)
+            Zn, Vn, Gn = Z.copy(), V.copy(), G.copy()
+            failed = np.zeros(K, dtype=bool)
+            for _ in range(tries):
+                if not searching.any():
+                    break
+                trial = np.where(searching[:, None], Z + alpha[:, None] * D, Z)
+                ft, gt, ct = problem.values_and_grads(trial)
+                n_evals += int(searching.sum())
+                n_solves += int(searching.sum()) * n_sims
+                good = is_successful(ct) & np.isfinite(ft) & np.all(np.isfinite(gt), axis=1)
+                failed |= searching & ~good
+                vt = np.where(good, ft / scale, np.inf)
+                accept = searching & good & (vt <= V + LBFGS.c1 * alpha * slope) & (vt < V)
+                Zn[accept], Vn[accept], Gn[accept] = trial[accept], vt[accept], gt[accept] / scale[accept, None]
+                found |= accept
+                searching &= ~accept
+                alpha = np.where(searching, 0.5 * alpha, alpha)
+            # no lower point: restart once from steepest descent (memory cleared), then stop
+            retry = alive & ~found & ~restarted
+            alive &= found | retry
+            restarted = np.where(found, False, restarted | retry)
+            keep = jnp.asarray(found & ~steep)
+            state = _select(keep, new_state, state)
+            reset = (alive & steep & found) | retry
+            if reset.any():  # the memory restarts at the new point
+                state = _select(jnp.asarray(reset), jax.vmap(opt.init)(jnp.asarray(np.where(found[:, None], Zn, Z))),
+                                state)
+            Z, V, G = Zn, Vn, Gn
+            f = V * scale
+            record(Z, f, G * scale[:, None], found, flag_nonfinite(np.zeros(K, dtype=int), ~(failed & ~found)))
+            better = found & (f < best_f)
+            best_f = np.where(better, f, best_f)
+            best_z[better] = Z[better]
+            best_step[better] = step
+            progress.step(step + 1, f"best {sign * np.min(best_f):.6g}")
+    if stopped is None:
+        if not alive.any() and np.isfinite(best_f).any():
+            stopped = ("converged: the line search of every start found no lower point, also from a "
+                       f"steepest-descent restart, after {len(hist['objective'])} steps")
+        elif not alive.any():
+            stopped = "failed: every start failed (see history['result'])"
+        else:
+            stopped = f"steps: ran the {steps} steps asked"
+    return best_f, best_z, best_step, initial, hist, hist_params, n_solves, n_evals, stopped, t0
+
+
+def _finish(problem, best_f, best_z, best_step, initial, hist, hist_params, n_solves, n_evals, stopped, t0,
+            start_z=None, stages=None):
+    """The `OptimiseResult` of a driver's search: the best point over the
+    starts, and for a smoothed objective the figure of merit itself at it and
+    at the start (`start_z`, default start 0 of `problem`: the final
+    evaluation), with the surrogate of `problem.objective` at both."""
+    setup, objective, reparam, cfg, sign = problem.setup, problem.objective, problem.reparam, problem.cfg, problem.sign
+    n_sims, maximise, mode = problem.n_sims, problem.maximise, problem.mode
     if not np.isfinite(best_f).any():
         raise RuntimeError(f"optimise: no evaluation succeeded ({stopped}); result codes "
                            f"{sorted(set(np.concatenate(hist['result']).tolist()))} (see jaxgran.Result)")
@@ -779,13 +1139,14 @@ def _run(problem: DesignProblem, opt, steps, max_solves, meter):
     value, start_value = float(sign * best_f[k]), float(initial[0])
     surrogate = None
     if objective.smoothed:  # report the figure of merit itself, the surrogate the optimiser saw beside it
-        rows = jnp.asarray(np.stack([best_z[k], np.asarray(problem.z0)[0]]))
-        true, codes = (np.asarray(x) for x in _true_values(setup, rows, reparam, objective, cfg))
+        start = np.asarray(problem.z0)[0] if start_z is None else np.asarray(start_z)
+        rows = jnp.asarray(np.stack([best_z[k], start]))
+        true, smooth, codes = (np.asarray(x) for x in _true_values(setup, rows, reparam, objective, cfg))
         n_solves += 2 * n_sims
         if not np.all(is_successful(codes)):
             raise RuntimeError(f"optimise: the evaluation of {objective.true_name!r} at the best point or the start "
                                f"failed ({result_message(int(np.max(codes)))})")
-        surrogate = {"name": objective.name, "objective": value, "initial": start_value}
+        surrogate = {"name": objective.name, "objective": float(smooth[0]), "initial": float(smooth[1])}
         value, start_value = float(true[0]), float(true[1])
     return OptimiseResult(
         params=best_params, setup=best_setup, objective=value, initial=start_value, surrogate=surrogate,
@@ -794,7 +1155,7 @@ def _run(problem: DesignProblem, opt, steps, max_solves, meter):
         best_step=int(best_step[k]), n_solves=n_solves, n_evaluations=n_evals,
         timings={"total_s": time.perf_counter() - t0}, stopped=stopped, mode=mode, dt=cfg.dt, t_end=cfg.t_end,
         save_every=cfg.save_every, solver=cfg.solver,
-        pilot=problem.pilot,
+        pilot=problem.pilot, stages=stages,
     )
 
 

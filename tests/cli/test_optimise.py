@@ -35,7 +35,8 @@ def test_cli_optimise_round_trips_through_simulate(tmp_path, capsys):
     assert line.startswith("optimise peak_wall_force")
     res = json.loads(out.read_text())
     assert {"objective", "initial", "params", "n_solves", "history", "stopped"} <= set(res)
-    assert res["n_solves"] == 4 + 2 and res["objective"] <= res["initial"]  # 4 steps, the peak at the best and start
+    # 4 steps of the 4 default starts, the peak at the best and start
+    assert res["n_solves"] == 4 * 4 + 2 and res["objective"] <= res["initial"]
     assert abs(sum(res["params"]["protector.mass"]) - 4 * M) <= 1e-12 * 4 * M
     # simulate the written scenario and compute the objective from its own output
     run_nc = tmp_path / "run.nc"
@@ -63,7 +64,12 @@ def test_cli_optimise_round_trips_through_simulate(tmp_path, capsys):
     (["--param", "protector.E=1e9:2e11", "--fix-total", "protector.E"], "SEGMENT.mass"),
     (["--param", "protector.E=1e9:2e11", "--param", "protector.E=1e9:3e11"], "more than once"),
     (["--param", "nope=1:2"], "unknown parameter"),
-    (["--param", "protector.E=1e9:2e11", "--seed", "7"], "--seed places the starts after the first, and --starts is 1"),
+    (["--param", "protector.E=1e9:2e11", "--optimiser", "lbfgs", "--learning-rate", "0.3"],
+     "--learning-rate sets Adam's step"),
+    (["--param", "protector.E=1e9:2e11", "--smoothing", "1,10"], "decreasing and end at 1"),
+    (["--param", "protector.E=1e9:2e11", "--learning-rate", "-1"], "Adam.learning_rate must be"),
+    (["--param", "protector.E=1e9:2e11", "--starts", "1", "--seed", "7"],
+     "--seed places the starts after the first, and --starts is 1"),
 ])
 def test_cli_optimise_refuses_bad_flags(tmp_path, argv, match, capsys):
     base = ["optimise", "--preset", "protector", "--objective", "peak_wall_force", "--quiet"]

@@ -40,11 +40,14 @@ def test_protector_improves_within_bounds_at_a_fixed_total_mass():
     # the reported best is what the set-up it returns gives: the surrogate the optimiser saw, and the peak itself
     pb = design_problem(r.setup, "peak_wall_force", ["velocity"], {"velocity": (0.1, 1.0)}, t_end=2.5e-4, dt=r.dt)
     assert abs(pb.values(pb.z0)[0][0] - r.surrogate["objective"]) < 1e-9 * r.objective
-    sol = jg.simulate(r.setup, 2.5e-4, save_every=r.save_every, dt=r.dt, fields=("contact_force",))
+    sol = jg.simulate(r.setup, 2.5e-4, save_every=r.save_every, dt=r.dt, fields=("contact_force", "peak_force"))
     wall = np.asarray(sol.contact_force)[:, -1]
-    assert abs((wall - wall[0]).max() - r.objective) < 1e-9 * r.objective
+    # the objective is the peak over every step, which no save exceeds
+    assert abs(float(sol.peak_force[-1, -1]) - wall[0] - r.objective) < 1e-9 * r.objective
+    assert (wall - wall[0]).max() <= r.objective * (1 + 1e-12)
     assert r.objective_name == "peak_wall_force" and r.surrogate["name"] == "peak_wall_force_T0.05"
-    assert 0 < r.objective - r.surrogate["objective"] <= 0.05 * np.log(wall.size)  # within T log n of the peak
+    # the surrogate lies within T log n below the saves' maximum
+    assert 0 < (wall - wall[0]).max() - r.surrogate["objective"] <= 0.05 * np.log(wall.size)
 
 
 class _NaNBeyond(Objective):
@@ -101,7 +104,7 @@ def test_max_solves_stops_the_run():
     ({"steps": 0}, "steps must be"),
     ({"starts": 2, "max_solves": 1}, "fewer than one step of the optimiser, one evaluation of every start"),
     ({"scales": {"magnetic_force": "cubic"}}, "'linear' or 'log'"),
-    ({"steps": 10**9}, r"steps = 1,000,000,000 with starts = 1 would keep 40 GB of history"),
+    ({"steps": 10**9, "starts": 1}, r"steps = 1,000,000,000 with starts = 1 would keep 40 GB of history"),
 ])
 def test_bad_arguments_are_refused_before_any_solve(kwargs, match):
     args = {"objective": "reflected_fraction", "params": ["magnetic_force"],
@@ -185,3 +188,73 @@ def test_a_parameter_the_objective_does_not_depend_on_is_refused_after_the_first
                                          r"start.*before t_end = 0.0002 s"):
         jg.optimise(jg.presets.fig2(), "peak_gauge_steel8", ["wall.E"], {"wall.E": (1e11, 3e11)}, t_end=2e-4,
                     steps=2, starts=2, progress_meter=jg.NoProgressMeter())
+
+
+# ---- the optimisers and the continuation (issue 23, section 3) --------------------------------
+
+
+def _velocity_target(v_true=0.6, T=0.05):
+    """A target on the protector's smooth peak wall force, which rises strictly with the striker's
+    speed: the value at v_true (one solve), so the minimum lies at v_true, and only there."""
+    setup = jg.presets.protector(n_chain=3, n_protector=3)
+    objective = jg.PeakWallForce(T)
+    pb = design_problem(setup, objective, ["velocity"], {"velocity": (0.2, 1.0)}, t_end=1.5e-4)
+    z = pb.reparam.variables({"velocity": np.asarray(v_true)})
+    target = float(pb.values(z[None, :])[0][0])
+    return setup, jg.Target(objective, target)
+
+
+def test_lbfgs_finds_the_point_that_made_the_target_and_keeps_its_budget():
+    """L-BFGS with its backtracking line search from 0.44 m/s reaches the speed whose peak made the
+    target (0.6 m/s) to 1e-5; its solves (each trial point one) stay within max_solves, and it
+    stops on convergence, saying so, or on the budget."""
+    setup, objective = _velocity_target()
+    res = jg.optimise(setup, objective, ["velocity"], {"velocity": (0.2, 1.0)}, optimiser=jg.LBFGS(),
+                      starts=1, max_solves=30, t_end=1.5e-4, progress_meter=jg.NoProgressMeter())
+    assert abs(res.params["velocity"] / 0.6 - 1) < 1e-5, (res.params, res.stopped)
+    assert res.n_solves <= 30
+    assert res.stopped.startswith(("converged: the line search", "max_solves: spent"))
+    assert res.history["accepted"][0].all() and res.stages is None
+
+
+def test_smoothing_runs_its_stages_within_the_budget():
+    """Smoothing((40, 10, 1)) on PeakWallForce(0.05): three stages at T = 2, 0.5 and 0.05 N, each
+    from the last one's best, the solves of the stages and the final evaluation adding up to
+    n_solves <= max_solves; the objective is the true peak at the best point."""
+    M = jg.presets.STEEL_BEAD_MASS
+    setup = jg.presets.protector(n_chain=3, n_protector=3)
+    res = jg.optimise(setup, jg.PeakWallForce(0.05), ["protector.mass"], {"protector.mass": (0.3 * M, 3 * M)},
+                      constraints=[jg.TotalMass("protector")], continuation=jg.Smoothing((40.0, 10.0, 1.0)),
+                      starts=2, max_solves=20, t_end=1.5e-4, progress_meter=jg.NoProgressMeter())
+    assert [st["temperature"] for st in res.stages] == pytest.approx([2.0, 0.5, 0.05])
+    assert sum(st["n_solves"] for st in res.stages) + 2 == res.n_solves <= 20
+    assert res.stopped.startswith("3 stages of the smoothing continuation (T = 2, 0.5, 0.05")
+    assert res.history["objective"].shape[1] == 2 and res.surrogate["name"] == "peak_wall_force_T0.05"
+    assert res.objective <= res.initial
+    # one stage for an objective without a temperature, three for a target on a smoothed one
+    stages = jg.workflows.optimise._stage_objectives
+    flat = jg.observe.objectives.resolve("reflected_fraction")
+    assert stages(flat, jg.Smoothing()) == [flat]
+    assert [o.objective.temperature for o in stages(jg.Target(jg.PeakWallForce(0.1), 1.0), jg.Smoothing())] == \
+        pytest.approx([4.0, 1.0, 0.1])
+
+
+@pytest.mark.parametrize("make, match", [
+    (lambda: jg.Smoothing((1.0, 10.0)), "decreasing and end at 1"),
+    (lambda: jg.Smoothing((4.0, 2.0)), "decreasing and end at 1"),
+    (lambda: jg.Smoothing(()), "decreasing and end at 1"),
+    (lambda: jg.LBFGS(memory=0), "LBFGS.memory"),
+    (lambda: jg.Adam(-1.0), "Adam.learning_rate"),
+])
+def test_optimiser_options_refuse_what_cannot_act(make, match):
+    with pytest.raises(ValueError, match=match):
+        make()
+
+
+def test_an_optimiser_of_the_wrong_kind_is_refused(no_solve):
+    with pytest.raises(ValueError, match="optimiser must be a jaxgran.LBFGS, a jaxgran.Adam or an optax"):
+        jg.optimise(small_protector(), "peak_wall_force", ["velocity"], {"velocity": (0.1, 1.0)}, optimiser="lbfgs",
+                    t_end=2e-4)
+    with pytest.raises(ValueError, match="continuation must be a jaxgran.Smoothing or None"):
+        jg.optimise(small_protector(), "peak_wall_force", ["velocity"], {"velocity": (0.1, 1.0)},
+                    continuation=(40, 1), t_end=2e-4)
