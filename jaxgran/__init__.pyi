@@ -38,7 +38,7 @@ from .observe.observables import MaxEnergyError as MaxEnergyError, PeakGauge as 
 from .observe.observables import ReflectedPulseRatio as ReflectedPulseRatio, SmoothPeakGauge as SmoothPeakGauge
 from .workflows.fit import FitResult as FitResult, ModelComparison as ModelComparison
 from .workflows.fit import compare_models as compare_models, fit as fit
-from .workflows.optimise import Adam as Adam, LBFGS as LBFGS, OptimiseResult as OptimiseResult, Smoothing as Smoothing
+from .workflows.optimise import Adam as Adam, CMAES as CMAES, Hybrid as Hybrid, LBFGS as LBFGS, OptimiseResult as OptimiseResult, Smoothing as Smoothing
 from .workflows.optimise import TotalMass as TotalMass, optimise as optimise
 from .workflows.sensitivity import Sensitivity as Sensitivity, sensitivity as sensitivity
 from .workflows.sweep import SweepResult as SweepResult, load_sweep as load_sweep, sweep as sweep

@@ -6,7 +6,7 @@ switching curves, design and fitting, each a thin layer on the front door
 from . import checkpoint, continuation, fit, goodness, optimise, refine, reparam, sensitivity, sweep, threshold
 from .goodness import Verdict as Verdict
 from .fit import FitResult as FitResult, ModelComparison as ModelComparison, compare_models as compare_models
-from .optimise import Adam as Adam, LBFGS as LBFGS, Smoothing as Smoothing
+from .optimise import Adam as Adam, CMAES as CMAES, Hybrid as Hybrid, LBFGS as LBFGS, Smoothing as Smoothing
 from .optimise import OptimiseResult as OptimiseResult, TotalMass as TotalMass, design_problem as design_problem
 from .sensitivity import Sensitivity as Sensitivity
 from .sweep import SweepResult as SweepResult, load_sweep as load_sweep
@@ -14,7 +14,7 @@ from .threshold import SwitchingCurve as SwitchingCurve, Threshold as Threshold
 from .threshold import find_threshold as find_threshold, switching_curve as switching_curve
 
 __all__ = [
-    "Adam", "FitResult", "LBFGS", "ModelComparison", "OptimiseResult", "Smoothing", "Sensitivity", "SweepResult", "SwitchingCurve", "Threshold",
+    "Adam", "CMAES", "FitResult", "Hybrid", "LBFGS", "ModelComparison", "OptimiseResult", "Smoothing", "Sensitivity", "SweepResult", "SwitchingCurve", "Threshold",
     "TotalMass", "Verdict", "checkpoint", "compare_models", "continuation", "design_problem", "find_threshold", "fit",
     "goodness", "load_sweep", "optimise", "refine", "reparam", "sensitivity", "sweep", "switching_curve", "threshold",
 ]

@@ -49,7 +49,7 @@ from ..integrate.prepare import prepare
 from ..integrate.solve import solve_setup, wrap
 from ..integrate.solvers import DEFAULT_SOLVER
 
-__all__ = ["Adam", "DesignProblem", "LBFGS", "OptimiseResult", "Reparam", "Smoothing", "TotalMass", "default_optimiser",
+__all__ = ["Adam", "CMAES", "DesignProblem", "Hybrid", "LBFGS", "OptimiseResult", "Reparam", "Smoothing", "TotalMass", "default_optimiser",
            "design_problem", "optimise"]
 
 #: Scalar parameters up to which gradients use forward mode (one solve
@@ -196,6 +196,83 @@ class Adam:
     def transformation(self, steps: int):
         """The optax transformation for `steps` steps."""
         return default_optimiser(steps, float(self.learning_rate))
+
+
+@dataclasses.dataclass(frozen=True)
+class CMAES:
+    """CMA-ES, the covariance matrix adaptation evolution strategy (N. Hansen
+    and A. Ostermeier, Evol. Comput. 9, 159 (2001); N. Hansen, "The CMA
+    evolution strategy: a tutorial", arXiv:1604.00772), through Hansen's `cma`
+    package, on the reparametrised variables z (so the bounds and a fixed
+    total hold as for the gradient): one search per start, from it, every
+    generation's populations of all starts evaluated in one vmapped call, no
+    gradients. A population search, for the global stage of a `Hybrid`.
+
+    Attributes:
+        popsize: offspring per generation (None: cma's default,
+            4 + floor(3 ln n) for n variables).
+        sigma0: the initial step size on z (1: a sizeable part of each range).
+        seed: seeds start k's search with seed + k.
+
+    Example:
+        ```python
+        M = jg.presets.STEEL_BEAD_MASS  # kg
+        setup = jg.presets.protector(n_chain=3, n_protector=3)
+        res = jg.optimise(setup, "peak_wall_force", ["protector.mass"], {"protector.mass": (0.3 * M, 3 * M)},
+                          constraints=[jg.TotalMass("protector")], optimiser=jg.CMAES(popsize=6), starts=1,
+                          max_solves=20, t_end=1.5e-4, progress_meter=jg.NoProgressMeter())
+        print(f"{res.initial:.3f} -> {res.objective:.3f} N in {res.n_solves} solves; {res.stopped}")
+        ```
+    """
+
+    popsize: int | None = None
+    sigma0: float = 1.0
+    seed: int = 1
+
+    def __post_init__(self):
+        if self.popsize is not None:
+            check_count("CMAES.popsize", self.popsize)
+            if self.popsize < 2:
+                raise ValueError(f"CMAES.popsize must be >= 2 (a population), got {self.popsize!r}")
+        if not (isinstance(self.sigma0, (int, float)) and math.isfinite(self.sigma0) and self.sigma0 > 0):
+            raise ValueError(f"CMAES.sigma0 must be a finite number > 0, got {self.sigma0!r}")
+
+
+@dataclasses.dataclass(frozen=True)
+class Hybrid:
+    """A population search, then a gradient: `first` (a `CMAES`) spends
+    `share` of the budget, and `then` (`Adam`, `LBFGS` or an optax
+    transformation) goes on from each start's best point with the rest.
+
+    Attributes:
+        first: the global stage (`CMAES`).
+        then: the polishing stage.
+        share: the share of the budget (less the final evaluation) the first
+            stage takes, in (0, 1).
+
+    Example:
+        ```python
+        M = jg.presets.STEEL_BEAD_MASS  # kg
+        setup = jg.presets.protector(n_chain=3, n_protector=3)
+        res = jg.optimise(setup, "peak_wall_force", ["protector.mass"], {"protector.mass": (0.3 * M, 3 * M)},
+                          constraints=[jg.TotalMass("protector")], optimiser=jg.Hybrid(jg.CMAES(popsize=4), jg.Adam()),
+                          starts=1, max_solves=20, t_end=1.5e-4, progress_meter=jg.NoProgressMeter())
+        print([f"{st['optimiser']}: {st['best']:.3f}" for st in res.stages])
+        ```
+    """
+
+    first: CMAES = dataclasses.field(default_factory=CMAES)
+    then: object = dataclasses.field(default_factory=lambda: Adam())
+    share: float = 0.5
+
+    def __post_init__(self):
+        if not isinstance(self.first, CMAES):
+            raise ValueError(f"Hybrid.first must be a jaxgran.CMAES, got {self.first!r}")
+        if not isinstance(self.then, (LBFGS, Adam, optax.GradientTransformation)):
+            raise ValueError(f"Hybrid.then must be a jaxgran.LBFGS, a jaxgran.Adam or an optax GradientTransformation, "
+                             f"got {self.then!r}")
+        if not (isinstance(self.share, (int, float)) and 0 < self.share < 1):
+            raise ValueError(f"Hybrid.share must lie in (0, 1), got {self.share!r}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -825,14 +902,20 @@ def optimise(
     if max_solves is not None:
         check_count("max_solves", max_solves)
     optimiser = DEFAULT_OPTIMISER if optimiser is None else optimiser
-    if not isinstance(optimiser, (LBFGS, Adam, optax.GradientTransformation)):
-        raise ValueError(f"optimiser must be a jaxgran.LBFGS, a jaxgran.Adam or an optax GradientTransformation, "
-                         f"got {optimiser!r}")
+    if not isinstance(optimiser, (LBFGS, Adam, CMAES, Hybrid, optax.GradientTransformation)):
+        raise ValueError(f"optimiser must be a jaxgran.LBFGS, a jaxgran.Adam, a jaxgran.CMAES, a jaxgran.Hybrid or an "
+                         f"optax GradientTransformation, got {optimiser!r}")
     if continuation is not None and not isinstance(continuation, Smoothing):
         raise ValueError(f"continuation must be a jaxgran.Smoothing or None, got {continuation!r}")
+    if continuation is not None and isinstance(optimiser, Hybrid):
+        raise ValueError("a Hybrid runs its own two stages: give continuation=None with it, or a single optimiser")
     problem = design_problem(setup, objective, params, bounds, starts=starts, constraints=constraints, t_end=t_end,
                              seed=seed, maximise=maximise, mode=mode, scales=scales, options=options, **run)
-    stages = _stage_objectives(problem.objective, continuation)
+    objectives = _stage_objectives(problem.objective, continuation)
+    if isinstance(optimiser, Hybrid):
+        stages = [(problem.objective, optimiser.first, optimiser.share), (problem.objective, optimiser.then, None)]
+    else:
+        stages = [(o, optimiser, None) for o in objectives]
     per_step = starts * problem.n_sims
     final = _final_solves(problem)
     least = len(stages) * per_step + final
@@ -843,14 +926,16 @@ def optimise(
         raise ValueError(f"max_solves = {max_solves} is fewer than one step of the optimiser, one evaluation of every "
                          f"start ({starts} starts x {problem.n_sims} simulation(s) = {per_step} solves){staged}{extra}"
                          f": give at least {least}" + (", or continuation=None" if staged else ""))
-    lbfgs = isinstance(optimiser, LBFGS)
+    budgeted = isinstance(optimiser, (LBFGS, CMAES, Hybrid))
+    if isinstance(optimiser, (CMAES, Hybrid)) and max_solves is None and steps is None:
+        raise ValueError("a population search (CMAES, Hybrid) needs a budget: give max_solves (or steps)")
     if steps is None:  # a budget alone is spent: as many steps as it holds
         if max_solves is None:
             steps = DEFAULT_STEPS
-        else:  # first order: one evaluation per step; L-BFGS: at least one per step, the budget decides
-            steps = max(1, (max_solves - final) // (per_step if not lbfgs else problem.n_sims))
+        else:  # first order: one evaluation per step; the others: at least one per step, the budget decides
+            steps = max(1, (max_solves - final) // (per_step if not budgeted else problem.n_sims))
     _check_size(problem, int(steps), starts, max_solves)
-    return _run_stages(problem, stages, optimiser, int(steps), max_solves, final, as_meter(progress_meter))
+    return _run_stages(problem, stages, int(steps), max_solves, final, as_meter(progress_meter))
 
 
 def _stage_objectives(objective: Objective, continuation) -> list:
@@ -863,11 +948,13 @@ def _stage_objectives(objective: Objective, continuation) -> list:
     return [objective] if any(o is None for o in stages) else stages + [objective]
 
 
-def _run_stages(problem: DesignProblem, stages: list, optimiser, steps: int, max_solves, final: int, meter):
-    """Run the driver of `optimiser` through the stages (`_stage_objectives`),
-    each from the last's best point of every start, the steps and the budget
-    (less the final evaluation) shared equally; the best point is the last
-    stage's (the surrogates of two temperatures do not compare)."""
+def _run_stages(problem: DesignProblem, stages: list, steps: int, max_solves, final: int, meter):
+    """Run the stages ((objective, optimiser, share) each: the smoothing
+    continuation's temperatures, a `Hybrid`'s two optimisers, or one stage),
+    each from the last's best point of every start. A stage takes its share
+    of the steps and of the budget less the final evaluation (None: an equal
+    part of what the others leave); the best point is the last stage's (the
+    surrogates of two temperatures do not compare)."""
     t0 = time.perf_counter()
     n = len(stages)
     hist = {"objective": [], "grad_norm": [], "accepted": [], "result": []}
@@ -875,16 +962,22 @@ def _run_stages(problem: DesignProblem, stages: list, optimiser, steps: int, max
     n_solves = n_evals = rows = 0
     initial, start_z, record = None, np.asarray(problem.z0)[0], []
     Z = np.asarray(problem.z0)
-    for k, objective in enumerate(stages):
+    fixed = sum(sh for _, _, sh in stages if sh is not None)
+    free = sum(1 for _, _, sh in stages if sh is None)
+    shares = [sh if sh is not None else (1 - fixed) / free for _, _, sh in stages]
+    ends = np.cumsum(shares)
+    for k, (objective, optimiser, _) in enumerate(stages):
         last = k == n - 1
         stage = problem if n == 1 else dataclasses.replace(problem, objective=objective, z0=Z)
-        stage_steps = max(1, steps * (k + 1) // n - steps * k // n)
+        stage_steps = max(1, round(steps * ends[k]) - (round(steps * ends[k - 1]) if k else 0))
         label = "max_solves" if n == 1 else f"stage {k + 1}'s share of max_solves"
         cap = None
         if max_solves is not None:  # cumulative shares: what a stage leaves goes to the next
-            cap = (max_solves - final) * (k + 1) // n - n_solves + (final if last else 0)
+            cap = (max_solves - final if last else int((max_solves - final) * ends[k])) - n_solves + (final if last else 0)
         if isinstance(optimiser, LBFGS):
             out = _run_lbfgs(stage, optimiser, stage_steps, cap, meter, final if last else 0, label)
+        elif isinstance(optimiser, CMAES):
+            out = _run_cma(stage, optimiser, stage_steps, cap, meter, final if last else 0, label)
         else:
             opt = optimiser.transformation(stage_steps) if isinstance(optimiser, Adam) else optimiser
             out = _run(stage, opt, stage_steps, cap, meter, final if last else 0, label)
@@ -898,15 +991,89 @@ def _run_stages(problem: DesignProblem, stages: list, optimiser, steps: int, max
         best_step = best_step + rows
         rows += len(h["objective"])
         record.append({"objective": objective.name, "temperature": getattr(objective, "temperature", None),
+                       "optimiser": type(optimiser).__name__,
                        "best": float(problem.sign * np.min(best_f)) if np.isfinite(best_f).any() else float("nan"),
                        "n_solves": int(solves), "stopped": stopped})
         Z = best_z
     if n > 1:
-        temps = ", ".join(f"{st['temperature']:g}" for st in record)
         spent = "" if max_solves is None else f", {n_solves + final} of max_solves = {max_solves} solves"
-        stopped = f"{n} stages of the smoothing continuation (T = {temps}{spent}); the last: {stopped}"
-    return _finish(dataclasses.replace(problem, objective=stages[-1]), best_f, best_z, best_step, initial, hist,
+        if len({o.name for o, _, _ in stages}) > 1:
+            temps = ", ".join(f"{st['temperature']:g}" for st in record)
+            kind = f"{n} stages of the smoothing continuation (T = {temps}{spent})"
+        else:
+            kind = f"{n} stages ({' then '.join(st['optimiser'] for st in record)}{spent})"
+        stopped = f"{kind}; the last: {stopped}"
+    return _finish(dataclasses.replace(problem, objective=stages[-1][0]), best_f, best_z, best_step, initial, hist,
                    hist_params, n_solves, n_evals, stopped, t0, start_z=start_z, stages=record if n > 1 else None)
+
+
+def _run_cma(problem: DesignProblem, opt: CMAES, steps, max_solves, meter, final: int,
+             budget_label: str = "max_solves"):
+    """The CMA-ES driver (`CMAES`): the starts evaluated once, then one search
+    per start, the generations' populations of every start evaluated in one
+    vmapped call (`DesignProblem.values`), until the steps (generations) are
+    done or another generation would pass the budget. A failed evaluation
+    counts as +inf. Returns the search state for `_finish`."""
+    import cma  # (a dependency, imported where used: it is not needed at import time)
+
+    t0 = time.perf_counter()
+    sign, n_sims, reparam = problem.sign, problem.n_sims, problem.reparam
+    Z0 = np.asarray(problem.z0, dtype=float)
+    K = Z0.shape[0]
+    hist = {"objective": [], "grad_norm": [], "accepted": [], "result": []}
+    hist_params = {n: [] for n in reparam.names}
+    budget = None if max_solves is None else max_solves - final
+
+    def record(z, f, ok, code):
+        hist["objective"].append(np.where(ok, sign * f, np.nan))
+        hist["grad_norm"].append(np.full(K, np.nan))  # no gradients
+        hist["accepted"].append(ok)
+        hist["result"].append(code)
+        for n, v in _params_rows(reparam, jnp.asarray(z)).items():
+            hist_params[n].append(v)
+
+    stopped = None
+    with metering(meter, steps, f"optimise {problem.objective.name} (CMA-ES)", "generation") as progress:
+        user, code = problem.values(Z0)
+        f = sign * user  # minimised
+        ok = is_successful(code) & np.isfinite(f)
+        code = flag_nonfinite(code, ok)
+        n_solves, n_evals = K * n_sims, K
+        initial = np.where(ok, user, np.nan)
+        record(Z0, f, ok, code)
+        best_f, best_z, best_step = np.where(ok, f, np.inf), Z0.copy(), np.zeros(K, dtype=int)
+        options = {"verbose": -9, **({} if opt.popsize is None else {"popsize": int(opt.popsize)})}
+        searches = [cma.CMAEvolutionStrategy(Z0[k], float(opt.sigma0), {**options, "seed": int(opt.seed) + k})
+                    for k in range(K)]
+        lam = searches[0].popsize
+        progress.step(1, f"best {sign * np.min(best_f):.6g}" if ok.any() else "every start failed")
+        for step in range(1, steps):
+            if budget is not None and n_solves + K * lam * n_sims > budget:
+                stopped = (f"max_solves: spent {n_solves + final} of {budget_label} = {max_solves} solves in {step - 1} "
+                           f"generations" + (f" and the final evaluation ({final})" if final else "")
+                           + f" (another takes {K * lam * n_sims})")
+                break
+            pops = [np.asarray(es.ask()) for es in searches]
+            user, code = problem.values(np.concatenate(pops))
+            f = sign * user
+            good = is_successful(code) & np.isfinite(f)
+            g = np.where(good, f, np.inf).reshape(K, lam)
+            n_solves, n_evals = n_solves + K * lam * n_sims, n_evals + K * lam
+            for k, es in enumerate(searches):
+                es.tell(list(pops[k]), list(g[k]))
+            j = np.argmin(g, axis=1)
+            gen_best = g[np.arange(K), j]
+            gen_z = np.stack([pops[k][j[k]] for k in range(K)])
+            better = gen_best < best_f
+            best_f = np.where(better, gen_best, best_f)
+            best_z[better] = gen_z[better]
+            best_step[better] = step
+            codes = np.asarray(flag_nonfinite(code, good)).reshape(K, lam).max(axis=1)
+            record(gen_z, gen_best, np.isfinite(gen_best), codes)
+            progress.step(step + 1, f"best {sign * np.min(best_f):.6g}")
+    if stopped is None:
+        stopped = f"steps: ran the {steps} generations asked"
+    return best_f, best_z, best_step, initial, hist, hist_params, n_solves, n_evals, stopped, t0
 
 
 def _check_size(problem: DesignProblem, steps: int, starts: int, max_solves: int | None) -> None:

@@ -252,9 +252,53 @@ def test_optimiser_options_refuse_what_cannot_act(make, match):
 
 
 def test_an_optimiser_of_the_wrong_kind_is_refused(no_solve):
-    with pytest.raises(ValueError, match="optimiser must be a jaxgran.LBFGS, a jaxgran.Adam or an optax"):
+    with pytest.raises(ValueError, match="optimiser must be a jaxgran.LBFGS, a jaxgran.Adam, a jaxgran.CMAES"):
         jg.optimise(small_protector(), "peak_wall_force", ["velocity"], {"velocity": (0.1, 1.0)}, optimiser="lbfgs",
                     t_end=2e-4)
     with pytest.raises(ValueError, match="continuation must be a jaxgran.Smoothing or None"):
         jg.optimise(small_protector(), "peak_wall_force", ["velocity"], {"velocity": (0.1, 1.0)},
                     continuation=(40, 1), t_end=2e-4)
+
+
+def test_cmaes_and_a_hybrid_stay_within_the_budget_and_the_hybrid_polishes_to_the_target():
+    """CMA-ES from two starts: one vmapped call per generation for both populations, the solves of
+    the starts, the generations and the final evaluation within max_solves, and no lower point than
+    the best it reports. A Hybrid of CMA-ES (a quarter of the budget) and L-BFGS reaches the speed
+    that made the target (0.6 m/s) to 1e-5."""
+    setup, objective = _velocity_target()
+    kw = dict(t_end=1.5e-4, progress_meter=jg.NoProgressMeter())
+    res = jg.optimise(setup, objective, ["velocity"], {"velocity": (0.2, 1.0)}, optimiser=jg.CMAES(popsize=4),
+                      starts=2, max_solves=25, **kw)
+    # 2 starts, then generations of 2 x 4: 2 + 2 x 8 = 18, a third would pass 25 less the final 2 (the peak
+    # itself at the best point and the start): 20
+    assert res.n_solves == 20 and res.history["objective"].shape == (3, 2)
+    assert res.stopped.startswith("max_solves: spent 20 of max_solves = 25 solves in 2 generations and the final")
+    # the best point is the lowest the generations saw (the surrogate, evaluated again at the end)
+    best = np.nanmin(res.history["objective"])
+    assert abs(res.surrogate["objective"] - best) <= 1e-9 * best
+    hyb = jg.optimise(setup, objective, ["velocity"], {"velocity": (0.2, 1.0)},
+                      optimiser=jg.Hybrid(jg.CMAES(popsize=4), jg.LBFGS(), share=0.25), starts=1, max_solves=40, **kw)
+    assert [st["optimiser"] for st in hyb.stages] == ["CMAES", "LBFGS"] and hyb.n_solves <= 40
+    assert abs(hyb.params["velocity"] / 0.6 - 1) < 1e-5, (hyb.params, hyb.stopped)
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"optimiser": jg.Hybrid(), "continuation": jg.Smoothing()}, "a Hybrid runs its own two stages"),
+    ({"optimiser": jg.CMAES()}, "a population search .* needs a budget"),
+])
+def test_population_searches_refuse_what_cannot_act(kwargs, match, no_solve):
+    with pytest.raises(ValueError, match=match):
+        jg.optimise(small_protector(), "peak_wall_force", ["velocity"], {"velocity": (0.1, 1.0)}, t_end=2e-4,
+                    **kwargs)
+
+
+@pytest.mark.parametrize("make, match", [
+    (lambda: jg.CMAES(popsize=1), "CMAES.popsize must be >= 2"),
+    (lambda: jg.CMAES(sigma0=0.0), "CMAES.sigma0"),
+    (lambda: jg.Hybrid(share=1.0), r"Hybrid.share must lie in \(0, 1\)"),
+    (lambda: jg.Hybrid(first=jg.Adam()), "Hybrid.first must be a jaxgran.CMAES"),
+    (lambda: jg.Hybrid(then=jg.CMAES()), "Hybrid.then must be"),
+])
+def test_population_options_refuse_bad_values(make, match):
+    with pytest.raises(ValueError, match=match):
+        make()
