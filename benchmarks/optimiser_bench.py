@@ -24,9 +24,11 @@ Methods (all through `jaxgran.optimise` unless said):
 - lbfgs+smoothing x4: the same with four starts;
 - adam+smoothing: `Adam(0.1)` with `Smoothing()`, one start;
 - adam 0.1: `Adam(0.1)`, one start (the default before);
-- hybrid: CMA-ES for N/2 evaluations, then the default from its best for the
-  rest;
-- cma xk: CMA-ES (`jaxgran.paper.design.cma_es`) with k N evaluations.
+- cmaes x4: `CMAES()` through `optimise`, four searches sharing the budget;
+- hybrid: `Hybrid(CMAES(), Adam())`, CMA-ES for N/2 evaluations and Adam from
+  each start's best, four starts (`jaxgran.optimise`);
+- cma xk: CMA-ES (`jaxgran.paper.design.cma_es`, one search from the set-up's
+  values, seeded) with k N evaluations: the baseline.
 Measured earlier and dropped: optax's `lbfgs` with its zoom line search inside
 one compiled step (10 s of compiling per temperature; from one start it
 stopped in the nearest minimum: 1.309 N on the documented problem at 40 and
@@ -107,17 +109,15 @@ def run_methods(spec, N: int, quick: bool) -> dict:
                "lbfgs+smoothing": {"optimiser": jg.LBFGS(), "continuation": jg.Smoothing(), **one},
                "lbfgs+smoothing x4": {"optimiser": jg.LBFGS(), "continuation": jg.Smoothing(), "starts": 4},
                "adam+smoothing": {"optimiser": jg.Adam(0.1), "continuation": jg.Smoothing(), **one},
-               "adam 0.1": {"optimiser": jg.Adam(0.1), **one}}
+               "adam 0.1": {"optimiser": jg.Adam(0.1), **one},
+               "cmaes x4": {"optimiser": jg.CMAES()}}
     for name, kw in methods.items():
         t0 = time.perf_counter()
         r = spec.optimise(**_quiet(max_solves=N, **kw))
         record(name, t0, r.objective, r.n_solves)
     t0 = time.perf_counter()
-    c = design.cma_es(pb, N // 2)
-    polish = design.DesignSpec(jg.model.params.set_params(spec.setup, {k: jnp.asarray(v) for k, v in c["params"].items()}),
-                               spec.objective, spec.params, spec.bounds, spec.options)
-    r = polish.optimise(**_quiet(max_solves=N - c["n_solves"]))
-    record("hybrid", t0, r.objective, c["n_solves"] + r.n_solves)
+    r = spec.optimise(**_quiet(max_solves=N, optimiser=jg.Hybrid(jg.CMAES(), jg.Adam())))
+    record("hybrid", t0, r.objective, r.n_solves)
     for k in ((1,) if quick else (1, 10)):
         t0 = time.perf_counter()
         c = design.cma_es(pb, k * N)

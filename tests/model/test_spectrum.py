@@ -83,6 +83,7 @@ def test_diatomic_band_edges_and_curves():
 # ---- modes: closed forms -------------------------------------------------------------
 
 
+@pytest.mark.slow  # (~5 s)
 def test_fixed_free_chain_of_equal_springs_is_exact():
     """A power law with one k everywhere and only the magnet loading the
     column: every contact (the wall's too) carries F_m, so every spring is
@@ -138,6 +139,7 @@ def test_free_chain_has_a_zero_mode():
     assert np.isclose(float(m.participation[0]), N, rtol=1e-12)
 
 
+@pytest.mark.slow  # a 120-bead chain (~5 s)
 def test_light_defect_mode_against_the_infinite_chain():
     """One bead of mass m_d < m in the middle of an equal-spring chain: the
     mode above the band, u_n = (-1)^n x^|n|, x = m_d / (2 m - m_d), at
@@ -167,6 +169,7 @@ def test_light_defect_mode_against_the_infinite_chain():
     assert np.isclose(float(m.participation[top]), s2**2 / s4, rtol=1e-9)
 
 
+@pytest.mark.slow  # three chains up to 160 beads, dense eigh (~14 s)
 def test_finite_hertz_chain_converges_to_the_band_edge():
     """The highest mode of a uniform Hertz chain approaches 2 sqrt(K/m) from
     below as N grows, its deficit shrinking as 1/N^2 (for equal springs, the
@@ -261,6 +264,7 @@ def test_frequency_derivatives_forward_and_reverse_against_central_differences()
             assert np.isclose(jvp, fd, rtol=1e-6) and np.isclose(grad[i], fd, rtol=1e-6)
 
 
+@pytest.mark.slow  # the bisection path's programs and derivatives (~9 s)
 def test_frequencies_only_by_bisection_agree_and_differentiate():
     """modes(shapes=False): bisection on the tridiagonal and Hellmann-Feynman
     derivatives (inverse-iteration vectors) against the dense eigh path and
