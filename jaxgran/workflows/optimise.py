@@ -229,6 +229,10 @@ class CMAES:
     sigma0: float = 1.0
     seed: int = 1
 
+    def size(self, n: int) -> int:
+        """Offspring per generation for n variables: `popsize`, or cma's default 4 + floor(3 ln n)."""
+        return int(self.popsize) if self.popsize is not None else 4 + int(3 * math.log(n))
+
     def __post_init__(self):
         if self.popsize is not None:
             check_count("CMAES.popsize", self.popsize)
@@ -919,13 +923,18 @@ def optimise(
     per_step = starts * problem.n_sims
     final = _final_solves(problem)
     least = len(stages) * per_step + final
+    population = next((o for _, o, _ in stages if isinstance(o, CMAES)), None)
+    if population is not None:  # the starts, then one generation of every search
+        least += per_step * population.size(problem.reparam.n)
     if max_solves is not None and max_solves < least:
         extra = (f" and the {final} that evaluate {problem.objective.true_name!r} itself at the best point and the "
                  "start") if final else ""
-        staged = f" in each of the {len(stages)} stages of the continuation" if len(stages) > 1 else ""
+        staged = f" in each of the {len(stages)} stages" if len(stages) > 1 else ""
+        if population is not None:
+            staged += (f", then one CMA-ES generation of {population.size(problem.reparam.n)} per start")
         raise ValueError(f"max_solves = {max_solves} is fewer than one step of the optimiser, one evaluation of every "
                          f"start ({starts} starts x {problem.n_sims} simulation(s) = {per_step} solves){staged}{extra}"
-                         f": give at least {least}" + (", or continuation=None" if staged else ""))
+                         f": give at least {least}")
     budgeted = isinstance(optimiser, (LBFGS, CMAES, Hybrid))
     if isinstance(optimiser, (CMAES, Hybrid)) and max_solves is None and steps is None:
         raise ValueError("a population search (CMAES, Hybrid) needs a budget: give max_solves (or steps)")
@@ -1046,6 +1055,7 @@ def _run_cma(problem: DesignProblem, opt: CMAES, steps, max_solves, meter, final
         searches = [cma.CMAEvolutionStrategy(Z0[k], float(opt.sigma0), {**options, "seed": int(opt.seed) + k})
                     for k in range(K)]
         lam = searches[0].popsize
+        assert lam == opt.size(Z0.shape[1]), (lam, opt.size(Z0.shape[1]))  # the budget check counted these
         progress.step(1, f"best {sign * np.min(best_f):.6g}" if ok.any() else "every start failed")
         for step in range(1, steps):
             if budget is not None and n_solves + K * lam * n_sims > budget:

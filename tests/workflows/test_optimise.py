@@ -285,6 +285,8 @@ def test_cmaes_and_a_hybrid_stay_within_the_budget_and_the_hybrid_polishes_to_th
 @pytest.mark.parametrize("kwargs, match", [
     ({"optimiser": jg.Hybrid(), "continuation": jg.Smoothing()}, "a Hybrid runs its own two stages"),
     ({"optimiser": jg.CMAES()}, "a population search .* needs a budget"),
+    # 4 starts, then a generation of 4 + floor(3 ln 1) = 4 for each: 20 solves, and the final 2
+    ({"optimiser": jg.CMAES(), "max_solves": 21}, r"max_solves = 21 is fewer than one step.*give at least 22"),
 ])
 def test_population_searches_refuse_what_cannot_act(kwargs, match, no_solve):
     with pytest.raises(ValueError, match=match):
