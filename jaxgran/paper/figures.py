@@ -330,6 +330,32 @@ def dissipation_figure(dis, out, pdf, written):
     return save_figure(fig, out, "dissipation", pdf, written)
 
 
+def shock_figure(sh, out, pdf, written):
+    """The probe bead's velocity and contact force against time in the front's
+    frame (bead transit times a / D), at 0.5, 1 and 1.5 times the simulated
+    critical damping (`jaxgran.paper.shock.reproduce_shock`)."""
+    pr, crit = sh["profiles"], sh["critical"]
+    fig = new_figure(figsize=(6.4, 6.0))
+    ax_v, ax_f = fig.subplots(2, 1, sharex=True)
+    for g, s, v, f in zip(pr["gamma"], pr["s"], pr["v"], pr["force"]):
+        where = "below" if g < 0.99 * crit["gamma"] else ("above" if g > 1.01 * crit["gamma"] else "at")
+        label = rf"$\gamma$ = {g:.3f} ({where} the simulated critical {crit['gamma']:.3f})"
+        ax_v.plot(s, v, lw=1.1, label=label)
+        ax_f.plot(s, f, lw=1.1, label=label)
+    for ax in (ax_v, ax_f):
+        ax.axhline(1.0, color="k", lw=0.6, ls=":")
+        ax.set_xlim(-3, 20)
+    ax_v.set_ylabel(f"velocity of bead {crit['probe']} / piston velocity")
+    ax_f.set_ylabel(f"force between beads {crit['probe']} and {crit['probe'] + 1} / $F_f$")
+    ax_f.set_xlabel("time after the front's arrival (bead transit times a / D)")
+    rh = crit["rankine_hugoniot"]
+    ax_v.set_title(f"Shock from a piston at {rh['velocity']:g} m/s into {crit['n_beads']} dashpot-damped steel beads\n"
+                   rf"$\gamma$ = c a / (m D); linearised chain $\gamma^*$ = {crit['gamma_discrete']:.3f}, "
+                   f"long wave {crit['gamma_long_wave']:.2f}; $F_f$ = {rh['force']:.1f} N", fontsize=9)
+    ax_v.legend(fontsize=7)
+    return save_figure(fig, out, "shock", pdf, written)
+
+
 def draw_all(res, out, pdf=False, *, return_figures=False):
     """Draw every figure whose runs are in `res` into the folder `out`.
 
@@ -355,4 +381,6 @@ def draw_all(res, out, pdf=False, *, return_figures=False):
         figures["threshold"] = threshold_figure(res["threshold"], out, pdf, written)
     if "dissipation" in res:
         figures["dissipation"] = dissipation_figure(res["dissipation"], out, pdf, written)
+    if "shock" in res:
+        figures["shock"] = shock_figure(res["shock"], out, pdf, written)
     return (written, figures) if return_figures else written

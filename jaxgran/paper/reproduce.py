@@ -31,8 +31,9 @@ from .dissipation import (
     dissipation_verdict,
     revisit_dissipation,
 )
+from .shock import reproduce_shock, shock_chain, shock_rows, shock_summary
 
-PARTS = ("fig1", "fig2", "fig3", "reverse", "threshold", "dissipation")
+PARTS = ("fig1", "fig2", "fig3", "reverse", "threshold", "dissipation", "shock")
 
 
 #: The meter of the reproduction in progress, and the steps it has opened ([Progress, count]; None: none).
@@ -58,6 +59,7 @@ def _plan(parts, fast: bool) -> int:
     if "fig1" in parts or "fig2" in parts:
         n += 3 + (0 if fast else 6)
     n += 2 * ("reverse" in parts) + ("threshold" in parts) + ("dissipation" in parts) + ("fig3" in parts)
+    n += "shock" in parts
     return n + 1  # drawing the figures
 
 
@@ -89,7 +91,8 @@ def reproduce(out: str = "jaxgran-out", only=None, fast: bool = False, pdf: bool
     Args:
         out: output directory.
         only: subset of ("fig1", "fig2", "fig3", "reverse", "threshold",
-            "dissipation").
+            "dissipation", "shock"); "shock" is the piston-driven shock of
+            Herbold and Nesterenko (2007), `jaxgran.paper.shock`.
         fast: reduced sizes (Fig. 3 on a 5x shorter chain, a coarse threshold
             search, no sensitivity reruns, 3 dissipation lanes instead of 6).
         pdf: also write PDF figures.
@@ -167,6 +170,13 @@ def _reproduce(out, parts, fast: bool, pdf: bool, meter) -> dict:
         report["dissipation"] = {"calibration": dis["calibration"], "table": dissipation_table(dis),
                                  "ptfe_over_steel_damping": dis["ptfe_over_steel_damping"],
                                  "verdict": dissipation_verdict(dis)}
+    if "shock" in parts:
+        _log("shock: a piston into 60 dashpot-damped steel beads, vmapped over the damping")
+        sh = reproduce_shock(fast)
+        res["shock"] = sh
+        report["runs"]["shock"] = {"setup": describe(shock_chain(sh["critical"]["n_beads"])),
+                                   "t_end": sh["critical"]["t_end"]}
+        report["shock"] = shock_summary(sh)
     if "fig3" in parts:
         s3 = presets.fig3()
         t3 = 20e-3
@@ -338,6 +348,8 @@ def build_rows(res: dict, fast: bool) -> list:
     dis = res.get("dissipation")
     if dis is not None:
         rows += dissipation_rows(dis)
+    if "shock" in res:
+        rows += shock_rows(res["shock"])
     return rows
 
 

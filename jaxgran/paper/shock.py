@@ -210,7 +210,8 @@ def tail_modes(gamma: float, n: float = N_HERTZ) -> dict:
     Example:
         ```python
         m = jg.paper.shock.tail_modes(0.1)
-        print(f"real {m['real']:.3f}; complex {m['complex']:.4f}: decrement {np.exp(-2 * np.pi * m['complex'].real / m['complex'].imag):.3f} per period")
+        z = m["complex"]
+        print(f"real {m['real']:.3f}; complex {z:.4f}: decrement {np.exp(-2 * np.pi * z.real / z.imag):.3f} per period")
         ```
     """
     if not gamma > 0:
@@ -449,7 +450,7 @@ def shock_profiles(gammas, n_beads: int = 60, velocity=VELOCITY, *, probe: int |
 
 
 def reproduce_shock(fast: bool = False) -> dict:
-    """The shock part of `jaxgran reproduce`: the front speed at two dampings,
+    """The shock part of `jaxgran reproduce`: the front speed at two dampings (80 beads),
     the critical viscosity (k-section rounds: 3 in `fast`, 5 otherwise), the
     two linearised criteria and the profiles at 0.5, 1 and 1.5 times the
     simulated critical value."""
@@ -457,7 +458,7 @@ def reproduce_shock(fast: bool = False) -> dict:
     crit = critical_viscosity(n_beads, rounds=3 if fast else 5)
     rh = crit["rankine_hugoniot"]
     unit = rh["mass"] * rh["speed"] / rh["diameter"]
-    speed = shock_speed(np.array([0.5, 1.5]) * crit["gamma"] * unit, n_beads)
+    speed = shock_speed(np.array([0.5, 1.5]) * crit["gamma"] * unit, 80)  # beads 20 to 50
     gammas = [0.5 * crit["gamma"], crit["gamma"], 1.5 * crit["gamma"]]
     return {"critical": crit, "speed": speed, "profiles": shock_profiles(gammas, n_beads),
             "tail_modes": {g: tail_modes(g) for g in (0.1, 0.2)}}
@@ -479,12 +480,22 @@ def shock_rows(sh: dict) -> list:
     }, {
         "id": "9", "case": "shock: critical viscosity",
         "quantity": "damping at which the steady shock turns monotonic, gamma = c a / (m D)",
-        "paper": f"long wave: gamma = sqrt(n (n-1) / 3) = {crit['gamma_long_wave']:.3f} "
+        "paper": f"long wave (derived in docs/physics.md; the paper's own prefactor not checked): "
+                 f"gamma = sqrt(n (n-1) / 3) = {crit['gamma_long_wave']:.3f} "
                  f"(c = {crit['long_wave']:.2f} N s/m); linearised discrete chain {crit['gamma_discrete']:.4f}",
         "ours": {"gamma": crit["gamma"], "damping_N_s_per_m": crit["damping"], "bracket_N_s_per_m": crit["bracket"]},
         "definition": f"root of the overshoot max_t v_k / V - 1 of bead {crit['probe']} (k-section on vmapped runs)",
         "note": f"The simulated overshoot vanishes at gamma = {crit['gamma']:.3f}, "
                 f"{crit['gamma'] / crit['gamma_discrete'] - 1:+.1%} from the linearised chain's "
-                f"{crit['gamma_discrete']:.3f} and {crit['gamma'] / crit['gamma_long_wave'] - 1:+.1%} from the long-wave "
+                f"{crit['gamma_discrete']:.3f} and {crit['gamma'] / crit['gamma_long_wave'] - 1:+.1%} from the "
+                f"long-wave "
                 f"{crit['gamma_long_wave']:.3f}; docs/physics.md explains both differences.",
     }]
+
+
+def shock_summary(sh: dict) -> dict:
+    """The shock part of report.json: plain numbers (complex roots as [Re, Im])."""
+    crit = {k: v for k, v in sh["critical"].items()}
+    modes = {f"gamma_{g:g}": {"real": m["real"], "complex": [m["complex"].real, m["complex"].imag]}
+             for g, m in sh["tail_modes"].items()}
+    return {"critical": crit, "speed": sh["speed"], "tail_modes": modes}

@@ -156,3 +156,23 @@ def test_bad_input_is_refused_before_any_work(no_solve, monkeypatch):
         sh.oscillation_measure([-1.0], 60)
     with pytest.raises(ValueError, match="too short for a steady shock"):
         sh.shock_speed([10.0], 40, beads=(20, 30))
+
+
+def test_the_profiles_figure_is_readable(profiles, tmp_path):
+    """The reproduction's shock figure, drawn from the fixture's records (three of them)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    from figure_checks import check_readable
+
+    from jaxgran.paper.figures import shock_figure
+
+    setup = sh.shock_chain(N)
+    three = {k: v[1:4] for k, v in profiles.items()}
+    crit = {"gamma": three["gamma"][1], "probe": sh.default_probe(N), "n_beads": N,
+            "gamma_discrete": sh.discrete_critical_ratio(), "gamma_long_wave": sh.long_wave_critical_ratio(),
+            "rankine_hugoniot": sh.rankine_hugoniot(setup)}
+    written = []
+    fig = shock_figure({"profiles": three, "critical": crit}, str(tmp_path), False, written)
+    assert written == ["shock.png"] and (tmp_path / "shock.png").stat().st_size > 0
+    assert len(fig.axes[0].lines) == 3 + 1  # three profiles and the final state
+    check_readable("shock", fig)
