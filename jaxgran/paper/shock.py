@@ -216,7 +216,8 @@ def tail_modes(gamma: float, n: float = N_HERTZ) -> dict:
     """
     if not gamma > 0:
         raise ValueError(f"gamma must be > 0, got {gamma!r}")
-    real = _bisect(lambda z: _g(z, gamma, n) / z**2, 1e-9, n / gamma)
+    with np.errstate(over="ignore"):  # sinh^2 overflows to inf near n / gamma at small gamma: the sign holds
+        real = _bisect(lambda z: _g(z, gamma, n) / z**2, 1e-9, n / gamma)
     g0 = min(gamma, 0.05)
     lw = 6 * g0 / n
     z = complex(lw, math.sqrt(12 * (n - 1) / n - lw**2))
