@@ -43,6 +43,33 @@ def test_the_front_speed_is_the_rankine_hugoniot_one():
     assert np.all(np.abs(sp["force_behind"]) < 1e-2)
 
 
+def test_the_dashpots_take_the_share_of_the_piston_work_the_jump_conditions_leave():
+    """In the steady state the piston does work F_f V per second; the beads set
+    in motion take (m D / a) V^2 / 2 of it as kinetic energy and (D / a) F_f
+    delta_f / (n + 1) as elastic energy, so the dashpots must take the rest,
+    (n - 1) / (2 (n + 1)) = 1/10 for Hertz, whatever c is. Rates fitted over the
+    run's second half; tolerance 2 %: the fit still holds the slow relaxation of
+    the compressed region behind the front from the ramp (it moves the piston's
+    power by 0.1 %)."""
+    from jaxgran.integrate.batch import simulate_batch
+
+    setup = sh.shock_chain(N)
+    rh = sh.rankine_hugoniot(setup)
+    unit = rh["mass"] * rh["speed"] / rh["diameter"]
+    lanes = np.outer([0.2 * unit, 0.6 * unit], np.r_[0.0, np.ones(setup.n_beads - 1)])  # no dashpot at the head
+    sol = simulate_batch(setup, {"damping": lanes}, sh.default_t_end(setup, sh.default_probe(N)), save_every=5e-7,
+                         fields=("dissipated", "drive_work"), throw=True)
+    t = np.asarray(sol.ts)
+    late = t > t[-1] / 2
+    for i in range(2):
+        power = np.polyfit(t[late], np.asarray(sol.drive_work)[i][late], 1)[0]
+        share = np.polyfit(t[late], np.asarray(sol.dissipated)[i][late], 1)[0] / power
+        print(f"lane {i}: piston power {power:.3f} W (F_f V = {rh['force'] * rh['velocity']:.3f} W), "
+              f"dissipated share {share:.4f} (jump conditions 0.1)")
+        assert power == pytest.approx(rh["force"] * rh["velocity"], rel=0.02)
+        assert share == pytest.approx((1.5 - 1) / (2 * (1.5 + 1)), rel=0.02)
+
+
 def test_the_overshoot_falls_monotonically_and_changes_sign_across_the_critical_damping(profiles):
     """Below the linearised chain's gamma* the profile overshoots, above the
     long-wave gamma_lw = 1/2 it does not; in between the measure keeps falling."""
