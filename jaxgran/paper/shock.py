@@ -401,7 +401,8 @@ def shock_speed(dampings, n_beads: int = 60, velocity=VELOCITY, *, beads=None, s
 
     Returns {"measured": [D_sim per damping] (m/s), "rankine_hugoniot": D,
     "relative_difference": [D_sim / D - 1], "beads", "force_behind": the
-    contact force 10 beads behind the front at the end over F_f - 1, per damping}.
+    contact force 10 beads behind the front at the end over F_f - 1, per damping,
+    "head_velocity": the piston head's velocity at the end, m/s, per damping}.
 
     Example:
         ```python
@@ -426,7 +427,8 @@ def shock_speed(dampings, n_beads: int = 60, velocity=VELOCITY, *, beads=None, s
         front = int(t[-1] * rh["speed"] / rh["diameter"])
         behind.append(float(F[i, -1, front - 10] / rh["force"] - 1.0))
     return {"measured": D, "rankine_hugoniot": rh["speed"], "relative_difference": [d / rh["speed"] - 1 for d in D],
-            "beads": [k1, k2], "force_behind": behind, "dampings": dampings.tolist()}
+            "beads": [k1, k2], "force_behind": behind, "dampings": dampings.tolist(),
+            "head_velocity": v[:, -1, 0].tolist()}
 
 
 def shock_profiles(gammas, n_beads: int = 60, velocity=VELOCITY, *, probe: int | None = None,

@@ -17,7 +17,8 @@ from helpers import png_size
 import jaxgran as jg
 from jaxgran.model import materials, presets
 
-FIGURES = ("fig1.png", "fig2.png", "fig3.png", "reverse.png", "threshold.png", "energy.png", "dissipation.png")
+FIGURES = ("fig1.png", "fig2.png", "fig3.png", "reverse.png", "threshold.png", "energy.png", "dissipation.png",
+           "shock.png")
 N_ABOVE_INTERFACE = 1 + 20  # fig1/fig2 column: the magnetic bead and 20 steel beads above the PTFE
 E_IN = 0.5 * presets.STRIKER_MASS * presets.IMPACT_VELOCITY**2  # the report's E_in: striker KE, J
 
@@ -66,7 +67,7 @@ def test_every_promised_file_and_the_report_parses(report):
         assert 300 <= w <= 5000 and 200 <= h <= 4000 and 0.2 <= h / w <= 2, (name, w, h)
     for name in ("report.md", "report.json"):
         assert (out / name).stat().st_size > 1000, name
-    assert {r["id"] for r in rep["rows"]} == {"1", "2", "3", "4", "5", "6", "7", "8"}
+    assert {r["id"] for r in rep["rows"]} == {"1", "2", "3", "4", "5", "6", "7", "8", "9"}
     for r in rep["rows"]:
         assert r["paper"] and r["definition"] and r["ours"]
     md = (out / "report.md").read_text()

@@ -39,6 +39,8 @@ def test_the_front_speed_is_the_rankine_hugoniot_one():
     print("D simulated", sp["measured"], "RH", sp["rankine_hugoniot"], "relative", sp["relative_difference"],
           "force behind / F_f - 1", sp["force_behind"])
     assert sp["beads"] == [20, 50]
+    # the head moves at V: no dashpot acts on it (the splittings' dissipation sub-steps would slow it)
+    assert np.allclose(sp["head_velocity"], 1.0, rtol=1e-6, atol=0)
     assert np.all(np.abs(sp["relative_difference"]) < 5e-3)
     assert np.all(np.abs(sp["force_behind"]) < 1e-2)
 
@@ -203,3 +205,20 @@ def test_the_profiles_figure_is_readable(profiles, tmp_path):
     assert written == ["shock.png"] and (tmp_path / "shock.png").stat().st_size > 0
     assert len(fig.axes[0].lines) == 3 + 1  # three profiles and the final state
     check_readable("shock", fig)
+
+
+@pytest.mark.slow  # the adaptive solve's compile: ~10 s
+@pytest.mark.xfail(strict=True, reason="known bug, not fixed here (dynamics is not this module's): the splittings' "
+                   "dissipation sub-steps act on a prescribed head; shock_chain puts no dashpot on the head's contact")
+def test_a_dashpot_on_the_head_contact_leaves_the_piston_at_its_velocity():
+    """A prescribed head moves at V whatever acts on it. With a dashpot on its
+    contact, the adaptive Tsit5 keeps it at V (1.0000000) while PEFRL and Verlet
+    let the dashpot slow it to 0.877 V by 50 us (10 beads, c = 10 N s/m)."""
+    import jaxgran as jg
+
+    steel = jg.materials.ss316()
+    s = jg.Setup(jg.Striker(0.45e-3, 0.0, steel, shape="sphere", diameter=4.76e-3),
+                 [jg.Segment(steel, 10, 4.76e-3, 0.45e-3)], None, drives=(jg.Piston(1.0, 2e-5),),
+                 dissipation=jg.LinearDashpot(10.0))
+    assert float(jg.simulate(s, 5e-5, fields=("v",), solver="tsit5").v[-1, 0]) == pytest.approx(1.0, rel=1e-6)
+    assert float(jg.simulate(s, 5e-5, fields=("v",)).v[-1, 0]) == pytest.approx(1.0, rel=1e-6)
