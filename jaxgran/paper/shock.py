@@ -31,7 +31,8 @@ The striker is the piston's head, a sphere of the beads' size and material, so
 every contact has the same Hertz law. Its contact with bead 1 carries no
 dashpot: in a damped, driven run the dissipation sub-steps of the splitting
 integrators act on the head too, so a dashpot there slows the prescribed head
-below V (measured: the head ends at 0.907 V with gamma = 0.1 on that contact).
+below V (measured: 0.877 V after 50 us with c = 10 N s/m on every contact of
+10 beads, under PEFRL and Verlet; Tsit5 keeps V; tests/paper/test_shock.py).
 The head contact is elastic, the shock's steady structure lies far from it.
 """
 
