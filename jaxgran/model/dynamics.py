@@ -190,6 +190,16 @@ class ChainDynamics(eqx.Module):
         """Whether drives act (static: the state then carries their work)."""
         return bool(self.drives)
 
+    @property
+    def prescribes_striker(self) -> bool:
+        """Whether a drive prescribes the striker's motion (static): the splittings'
+        dissipation sub-steps then leave its velocity alone, as the kicks do
+        (the drive's acceleration replaces the forces'). The dissipative force on
+        it is the drive's to supply, so the work in its contact is counted on the
+        chain's side only, in `dissipated` and, with the opposite sign, not in
+        `drive_work`: the balance H + W - W_drive holds."""
+        return any(d.moves_striker() for d in self.drives)
+
     def initial_state(self) -> ChainState:
         """The state at t = 0: the loaded static state, the striker's (or the
         drives') velocities, and zero work where the run carries it."""
@@ -264,6 +274,8 @@ class ChainDynamics(eqx.Module):
         if w is not None:
             q_d = self.dissipation.contact_force(d, self.overlap_rates(v), q)
             a_d = self._contacts_to_bodies(q_d) * self.inv_mass
+            if self.prescribes_striker:  # its motion is the drive's: the dissipation sub-steps leave it alone
+                a_d = a_d.at[0].set(0.0)
         a_c, a_e = self.drive(t, a_c) if self.driven else (a_c, None)
         return ChainState(v, a_c, a_d, None if e is None else a_e, _no_rate(y))
 

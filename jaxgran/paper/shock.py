@@ -29,11 +29,11 @@ delta_f. The pieces, each in SI units (docs/physics.md, "Shock from a piston"):
 
 The striker is the piston's head, a sphere of the beads' size and material, so
 every contact has the same Hertz law. Its contact with bead 1 carries no
-dashpot: in a damped, driven run the dissipation sub-steps of the splitting
-integrators act on the head too, so a dashpot there slows the prescribed head
-below V (measured: 0.877 V after 50 us with c = 10 N s/m on every contact of
-10 beads, under PEFRL and Verlet; Tsit5 keeps V; tests/paper/test_shock.py).
-The head contact is elastic, the shock's steady structure lies far from it.
+dashpot, so that the dashpots' power is the chain's alone (the shock's steady
+structure lies far from the head). A dashpot there would not slow the
+prescribed head: the splittings' dissipation sub-steps leave a prescribed body
+alone (before that was mended they slowed it to 0.877 V after 50 us with
+c = 10 N s/m; tests/paper/test_shock.py checks it moves at V).
 """
 
 from __future__ import annotations

@@ -208,17 +208,23 @@ def test_the_profiles_figure_is_readable(profiles, tmp_path):
 
 
 @pytest.mark.slow  # the adaptive solve's compile: ~10 s
-@pytest.mark.xfail(strict=True, reason="known bug, not fixed here (dynamics is not this module's): the splittings' "
-                   "dissipation sub-steps act on a prescribed head; shock_chain puts no dashpot on the head's contact")
 def test_a_dashpot_on_the_head_contact_leaves_the_piston_at_its_velocity():
     """A prescribed head moves at V whatever acts on it. With a dashpot on its
-    contact, the adaptive Tsit5 keeps it at V (1.0000000) while PEFRL and Verlet
-    let the dashpot slow it to 0.877 V by 50 us (10 beads, c = 10 N s/m)."""
+    contact, the adaptive Tsit5 keeps it at V (1.0000000), and so do PEFRL and
+    Verlet: their dissipation sub-steps leave a prescribed body alone (they let
+    the dashpot slow it to 0.877 V by 50 us, 10 beads, c = 10 N s/m, before)."""
     import jaxgran as jg
 
     steel = jg.materials.ss316()
     s = jg.Setup(jg.Striker(0.45e-3, 0.0, steel, shape="sphere", diameter=4.76e-3),
                  [jg.Segment(steel, 10, 4.76e-3, 0.45e-3)], None, drives=(jg.Piston(1.0, 2e-5),),
                  dissipation=jg.LinearDashpot(10.0))
-    assert float(jg.simulate(s, 5e-5, fields=("v",), solver="tsit5").v[-1, 0]) == pytest.approx(1.0, rel=1e-6)
-    assert float(jg.simulate(s, 5e-5, fields=("v",)).v[-1, 0]) == pytest.approx(1.0, rel=1e-6)
+    adaptive = jg.simulate(s, 5e-5, fields=("v", "u"), solver="tsit5")
+    assert float(adaptive.v[-1, 0]) == pytest.approx(1.0, rel=1e-6)
+    for solver in ("pefrl", "verlet"):
+        sol = jg.simulate(s, 5e-5, fields=("v", "u", "energy_error", "dissipated"), solver=solver)
+        assert float(sol.v[-1, 0]) == pytest.approx(1.0, rel=1e-6), solver
+        # the chain behind it as the adaptive solver has it, and the balance H + W - W_drive closed
+        scale = float(np.max(np.abs(np.asarray(adaptive.u[-1]))))
+        assert float(np.max(np.abs(np.asarray(sol.u[-1]) - np.asarray(adaptive.u[-1])))) < 1e-4 * scale, solver
+        assert float(np.max(np.abs(np.asarray(sol.energy_error)))) < 1e-5 and float(sol.dissipated[-1]) > 0
