@@ -36,6 +36,8 @@ from .observe.observables import ArrivalCentroid as ArrivalCentroid, ArrivalTime
 from .observe.observables import EnergyFraction as EnergyFraction, GapOpened as GapOpened
 from .observe.observables import MaxEnergyError as MaxEnergyError, PeakGauge as PeakGauge
 from .observe.observables import ReflectedPulseRatio as ReflectedPulseRatio, SmoothPeakGauge as SmoothPeakGauge
+from .observe.response import BroadbandFraction as BroadbandFraction, WallContactEnergy as WallContactEnergy
+from .observe.response import WallForceAmplitude as WallForceAmplitude
 from .workflows.fit import FitResult as FitResult, ModelComparison as ModelComparison
 from .workflows.fit import compare_models as compare_models, fit as fit
 from .workflows.optimise import Adam as Adam, CMAES as CMAES, Hybrid as Hybrid, LBFGS as LBFGS, OptimiseResult as OptimiseResult, Smoothing as Smoothing
@@ -44,3 +46,4 @@ from .workflows.sensitivity import Sensitivity as Sensitivity, sensitivity as se
 from .workflows.sweep import SweepResult as SweepResult, load_sweep as load_sweep, sweep as sweep
 from .workflows.threshold import SwitchingCurve as SwitchingCurve, Threshold as Threshold
 from .workflows.threshold import find_threshold as find_threshold, switching_curve as switching_curve
+from .workflows.transmission import TransmissionResult as TransmissionResult, transmission as transmission

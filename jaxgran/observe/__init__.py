@@ -1,7 +1,7 @@
 """What is read from a run: pure signal functions (`signals`), observables
 written once as folds (`observables`) and design objectives (`objectives`)."""
 
-from . import impulse, objectives, observables, reductions, signals
+from . import impulse, objectives, observables, reductions, response, signals
 from .impulse import GaugeImpulse as GaugeImpulse
 from .objectives import OBJECTIVES as OBJECTIVES, Objective as Objective
 from .objectives import Delay as Delay, DiodeAsymmetry as DiodeAsymmetry, FromObservable as FromObservable
@@ -12,10 +12,13 @@ from .observables import ArrivalCentroid as ArrivalCentroid, ArrivalTime as Arri
 from .observables import EnergyFraction as EnergyFraction, GapOpened as GapOpened, MaxEnergyError as MaxEnergyError
 from .observables import PeakGauge as PeakGauge, ReflectedPulseRatio as ReflectedPulseRatio
 from .observables import SmoothPeakGauge as SmoothPeakGauge, natural_time as natural_time
+from .response import BroadbandFraction as BroadbandFraction, WallContactEnergy as WallContactEnergy
+from .response import WallForceAmplitude as WallForceAmplitude
 
 __all__ = [
-    "ArrivalCentroid", "ArrivalTime", "Custom", "Delay", "DiodeAsymmetry", "EnergyFraction", "FromObservable",
-    "GapOpened", "GaugeImpulse", "LABELS", "MaxEnergyError", "OBJECTIVES", "Objective", "Observable", "PeakGauge",
-    "PeakWallForce", "REGISTRY", "ReflectedPulseRatio", "SmoothPeakGauge", "Target", "TransmittedEnergy",
-    "TransmittedImpulse", "impulse", "natural_time", "objectives", "observables", "reductions", "signals",
+    "ArrivalCentroid", "ArrivalTime", "BroadbandFraction", "Custom", "Delay", "DiodeAsymmetry", "EnergyFraction",
+    "FromObservable", "GapOpened", "GaugeImpulse", "LABELS", "MaxEnergyError", "OBJECTIVES", "Objective", "Observable",
+    "PeakGauge", "PeakWallForce", "REGISTRY", "ReflectedPulseRatio", "SmoothPeakGauge", "Target", "TransmittedEnergy",
+    "TransmittedImpulse", "WallContactEnergy", "WallForceAmplitude", "impulse", "natural_time", "objectives",
+    "observables", "reductions", "response", "signals",
 ]

@@ -897,6 +897,9 @@ def check_covered(observables, setup, t_end: float, save_every: float | None = N
                 f"observable {label!r} is a share of the striker's impact energy E_in, and the striker is at rest "
                 "(a drive moves it): E_in = 0, so the share is undefined; read an energy in J or the drive's work "
                 "(the drive_work field) instead")
+        check_run = getattr(o, "check_run", None)  # an observable's own refusals (the driven response's)
+        if check_run is not None:
+            check_run(label, setup, t_end, save_every)
         if save_every is None:
             continue
         window = _window_seconds(o, setup)

@@ -29,7 +29,7 @@ from typing import NamedTuple
 
 import jax.numpy as jnp
 
-__all__ = ["Interp", "LogSumExp", "WindowMean"]
+__all__ = ["Interp", "LogSumExp", "WholePeriods", "WindowMean"]
 
 
 class Interp(NamedTuple):
@@ -100,3 +100,57 @@ class LogSumExp(NamedTuple):
 
     def result(self):
         return jnp.log(self.s) + self.m
+
+
+class WholePeriods(NamedTuple):
+    """Running trapezoid of y(t) e^(-i k w t), k = 0..K, and of y(t)^2 over a
+    window [a, b] of whole periods (`jaxgran.observe.response`), as (t_k, y_k)
+    arrive. Each interval [t_prev, t] adds its part inside [a, b], [lo, hi],
+    by the trapezoid rule on the products, y at lo and hi linear between the
+    two saves: (hi - lo) / 2 (g(lo) + g(hi)). Where a and b are saves this is
+    the plain trapezoid over the saves in [a, b]. Phases are taken from a
+    (e^(-i k w (t - a))): the moduli are those of the module doc's
+    coefficients, with less round-off in k w t."""
+
+    a: object
+    b: object
+    w: object  # 2 pi f, rad/s
+    k: object  # harmonic numbers 0..K
+    t: object  # the last sample
+    y: object
+    re: object  # sum of the integrals of y cos(k w (t - a)), k = 0..K
+    im: object  # and of y sin(k w (t - a))
+    sq: object  # integral of y^2
+
+    @classmethod
+    def start(cls, a, b, w, harmonics: int, t, y) -> WholePeriods:
+        k = jnp.arange(harmonics + 1, dtype=jnp.result_type(float))
+        zero = jnp.zeros_like(y * k)
+        return cls(a, b, w, k, t, y, zero, zero, jnp.zeros_like(y))
+
+    def _at(self, s, t, y):
+        dt = t - self.t
+        frac = (s - self.t) / jnp.where(dt > 0, dt, 1.0)
+        return self.y + frac * (y - self.y)
+
+    def add(self, t, y) -> WholePeriods:
+        lo = jnp.clip(self.a, self.t, t)
+        hi = jnp.clip(self.b, self.t, t)
+        y_lo, y_hi = self._at(lo, t, y), self._at(hi, t, y)
+        h = 0.5 * (hi - lo)
+        p_lo, p_hi = self.k * self.w * (lo - self.a), self.k * self.w * (hi - self.a)
+        re = self.re + h * (y_lo * jnp.cos(p_lo) + y_hi * jnp.cos(p_hi))
+        im = self.im + h * (y_lo * jnp.sin(p_lo) + y_hi * jnp.sin(p_hi))
+        sq = self.sq + h * (y_lo**2 + y_hi**2)
+        return WholePeriods(self.a, self.b, self.w, self.k, t, y, re, im, sq)
+
+    def result(self):
+        """(mean, |c_k| for k = 1..K, mean square of y - mean) over [a, b]:
+        mean = (1/T_w) int y dt, c_k = (2/T_w) int y e^(-i k w t) dt,
+        T_w = b - a."""
+        T = self.b - self.a
+        mean = self.re[0] / T
+        p = self.re[1:] ** 2 + self.im[1:] ** 2
+        amp = (2.0 / T) * jnp.where(p > 0, jnp.sqrt(jnp.where(p > 0, p, 1.0)), 0.0)
+        var = self.sq / T - mean**2
+        return mean, amp, var
