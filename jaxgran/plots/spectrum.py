@@ -1,5 +1,6 @@
 """Figures of the linear spectrum (`jaxgran.modes`): the frequencies with the
-segments' bulk bands, and the shapes of the localised modes.
+segments' bulk bands, and the shapes of the localised modes; and the
+transmission spectrum of a driven chain (`jaxgran.transmission`) against them.
 
 Drawn like `jaxgran.plots.figures`: matplotlib's object-oriented API only, the
 file written atomically, the figure returned. Frequencies in kHz, shapes as the
@@ -70,6 +71,60 @@ def modes_figure(result, out=None, *, localised_below: float = 5.0, bands=None, 
     more = f", the {drawn.size} most localised of {chosen.size}" if chosen.size > drawn.size else ""
     ax2.set_title(f"localised modes (P < {localised_below:g}{more})", fontsize=9)
     fig.suptitle(title or "normal modes of the loaded static state", fontsize=9)
+    if out is not None:
+        fmt = format_of(out)
+        with atomic_path(out) as tmp:
+            fig.savefig(tmp, format=fmt, **({"dpi": PNG_DPI} if fmt == "png" else {}))
+    return fig
+
+
+def transmission_figure(result, out=None, *, title: str = ""):
+    """The transmission spectrum of a `jaxgran.transmission` result: the wall
+    force amplitude at the drive frequency over the drive amplitude against
+    the drive frequency (kHz), log scale, one curve per amplitude (failed
+    lanes left out), with the top 2 sqrt(K/m) of each segment's bulk band
+    (`segment_bands`, dashed; a shaded range where it varies along the
+    segment) and the chain's highest linear mode (`modes`, dotted). Writes
+    `out` by its extension (.png, .pdf, .svg; None: nothing). Returns the
+    Figure. Source of the set-up: Boechler, Theocharis and Daraio, Nature
+    Materials 10, 665 (2011).
+
+    Example:
+        ```python
+        steel, d, m = jg.materials.ss316(), 4.76e-3, 0.45e-3  # m, kg
+        setup = jg.Setup(jg.Striker(m, 0.0, steel), [jg.Segment(steel, 8, d, m)], jg.Wall(steel),
+                         magnetic_force=1.0, drives=(jg.Force(1e-4, 6e3, ramp_cycles=20.0, body=1),))
+        res = jg.transmission(setup, np.linspace(4e3, 40e3, 7), t_end=8e-3, transient=4e-3,
+                              progress_meter=jg.NoProgressMeter())
+        fig = jg.plots.transmission_figure(res, "transmission.png")
+        print(fig.axes[0].get_yscale(), fig.axes[0].get_ylabel())
+        ```
+    """
+    if out is not None:
+        format_of(out)  # a bad extension is refused before drawing
+    f_khz = np.asarray(result.frequencies) / 1e3
+    T = np.where(np.asarray(result.failed), np.nan, np.asarray(result.transmission, dtype=float))
+    fig = new_figure(figsize=(6.0, 3.8))
+    ax = fig.subplots()
+    for j, a in enumerate(np.asarray(result.amplitudes)):
+        y = T[:, j]
+        ok = np.isfinite(y) & (y > 0)
+        ax.plot(f_khz[ok], y[ok], ".-", lw=1.0, ms=4, label=f"amplitude {a:.3g} {result.amplitude_unit}")
+    for i, (name, (lo, hi)) in enumerate((result.band_tops_hz or {}).items()):
+        color = f"C{i + 3}"
+        ax.axvline(hi / 1e3, ls="--", lw=0.9, color=color, label=f"{segment_name(name)} band top 2√(K/m)")
+        if not np.isclose(lo, hi, rtol=1e-3):
+            ax.axvspan(lo / 1e3, hi / 1e3, color=color, alpha=0.15, lw=0)
+    if result.highest_mode_hz is not None:
+        ax.axvline(result.highest_mode_hz / 1e3, ls=":", lw=0.9, color="k", label="highest linear mode")
+    ax.set_yscale("log")
+    ax.set_xlabel("drive frequency (kHz)")
+    unit = "" if result.transmission_unit == "1" else f" ({result.transmission_unit})"
+    ax.set_ylabel(f"wall force amplitude / drive amplitude{unit}")
+    ax.legend(fontsize=7)
+    t0, t1 = result.window
+    ax.set_title(title or f"transmission at the drive frequency (whole periods in {t0 * 1e3:.3g}-{t1 * 1e3:.3g} ms)",
+                 fontsize=9)
     if out is not None:
         fmt = format_of(out)
         with atomic_path(out) as tmp:

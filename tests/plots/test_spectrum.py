@@ -45,3 +45,31 @@ def test_a_bad_extension_is_refused_before_drawing(tmp_path):
     with pytest.raises(ValueError, match=r"cannot write a figure with extension '.jpg'"):
         jg.plots.modes_figure(m, tmp_path / "m.jpg")
     assert not list(tmp_path.iterdir())
+
+
+def test_the_transmission_figure_draws_each_amplitude_and_the_band_edges(tmp_path):
+    """`transmission_figure` on a result-like object: each amplitude's curve is its transmission against
+    the frequency in kHz (a failed lane left out), the y axis is logarithmic, and the band top and the
+    highest mode are vertical lines at their frequencies."""
+    import types
+
+    f = np.array([5e3, 1e4, 2e4, 4e4])
+    T = np.array([[1.0, 1.1], [0.9, 0.95], [0.5, 0.6], [1e-4, 2e-4]])
+    failed = np.zeros_like(T, dtype=bool)
+    failed[2, 1] = True
+    res = types.SimpleNamespace(frequencies=f, amplitudes=np.array([1e-4, 2e-4]), amplitude_unit="N",
+                                transmission=T, transmission_unit="1", failed=failed, window=(4e-3, 8e-3),
+                                band_tops_hz={"steel": (31166.5, 31166.5)}, highest_mode_hz=30675.2)
+    fig = jg.plots.transmission_figure(res, tmp_path / "t.png")
+    check_readable("transmission_figure", fig)
+    ax = fig.axes[0]
+    assert ax.get_yscale() == "log"
+    curves = [ln for ln in ax.get_lines() if len(ln.get_xdata()) > 2]
+    np.testing.assert_allclose(curves[0].get_xdata(), f / 1e3)
+    np.testing.assert_allclose(curves[0].get_ydata(), T[:, 0])
+    np.testing.assert_allclose(curves[1].get_ydata(), T[[0, 1, 3], 1])  # the failed lane is not drawn
+    edges = sorted(ln.get_xdata()[0] for ln in ax.get_lines() if len(ln.get_xdata()) == 2)
+    np.testing.assert_allclose(edges, [30.6752, 31.1665])
+    assert (tmp_path / "t.png").stat().st_size > 0
+    with pytest.raises(ValueError):
+        jg.plots.transmission_figure(res, tmp_path / "t.bmp")
