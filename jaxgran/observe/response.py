@@ -63,8 +63,9 @@ frequency, or with several and no `drive=`; a window shorter than one period
 Sources: N. Boechler, G. Theocharis and C. Daraio, Nature Materials 10, 665
 (2011) (the transmitted force of a harmonically driven granular chain against
 frequency and amplitude; quasiperiodic and chaotic states above the
-bifurcation); E. G. Charalampidis et al. / Pozharskiy et al., arXiv:1507.01025
-(2015) (nonlinear transmission, time-periodic states of driven damped chains).
+bifurcation); D. Pozharskiy et al., arXiv:1507.01025 (2015) (the harmonically
+forced granular chain: its transmitted response against frequency, resonances
+and antiresonances, periodic and non-periodic states).
 """
 
 from __future__ import annotations
@@ -135,7 +136,7 @@ def whole_periods(t0, t1, frequency):
         ```python
         from jaxgran.observe.response import whole_periods
         a, P = whole_periods(1e-3, 3.05e-3, 1e4)  # 20.5 periods of 10 kHz: the last 20
-        print(float(a), int(P))  # 0.00105 20
+        print(f"{float(a):.6g} s, {int(P)} periods")  # 0.00105 s, 20 periods
         ```
     """
     P = jnp.floor((t1 - t0) * frequency * (1 + 1e-9))

@@ -107,7 +107,8 @@ def transmission(setup, frequencies, amplitudes=None, *, t_end: float, transient
             ramp keeps them small).
         harmonics: K of `BroadbandFraction`.
         save_every: s; default 1 / (16 max f).
-        options, **sweep_keywords: as `jaxgran.sweep` (dt, solver, devices,
+        options: a `jaxgran.RunOptions`, as `jaxgran.sweep` takes it.
+        **sweep_keywords: as `jaxgran.sweep` (dt, solver, devices,
             progress_meter, chunk_size, ...).
 
     Refused before any work (ValueError naming the argument): frequencies not
