@@ -45,7 +45,7 @@ import jaxgran as jg
 from jaxgran.observe import observables as obs
 from jaxgran.io.files import write_json, write_text
 
-from . import accuracy_bench, baselines, design_bench, fit_bench, spectrum_bench
+from . import accuracy_bench, baselines, design_bench, driven_bench, fit_bench, spectrum_bench
 from .timing import (
     MET,
     at_least,
@@ -651,6 +651,16 @@ def main(argv=None) -> int:
         b.row(r["case"], r["method"], r["timing"], error=r["error"],
               note="" if q is None else f"x{q['median']:.2f} scipy ({q['min']:.2f}-{q['max']:.2f} per round); error: "
                                         "max |d omega^2| / omega_max^2")
+    stamp()
+    print("transmission sweep (a driven chain, frequency x amplitude; numba PEFRL prange with the same drive)")
+    if args.quick:
+        b.skip("the 1024-lane transmission sweep (quick: 64 lanes of the same chain, t_end, step and reduction)")
+    for r in driven_bench.driven_rows(8 if args.quick else 32, b.repeats):
+        q = r["ratio"]
+        b.row(r["case"], r["method"], r["timing"], error=r["error"],
+              note=f"{r['lanes_per_s']:.1f} lanes/s" + ("" if q is None else
+                   f"; time x{q['median']:.2f} jaxgran's ({q['min']:.2f}-{q['max']:.2f} per round); error: max "
+                   "relative difference of the wall force amplitudes"))
     stamp()
     accel = b.accelerator_rows(dt2, fig3, dt3, ref3)
 
