@@ -194,3 +194,42 @@ def test_refusals_name_the_argument_before_any_work():
     jg.WallForceAmplitude((0, 5 * T), drive="b").check_run("w", two)  # named: accepted
     with pytest.raises(ValueError, match="harmonics"):
         jg.BroadbandFraction((0, 1.0), harmonics=0)
+
+
+def test_the_fold_is_smooth_and_its_derivatives_are_the_closed_forms():
+    """Through the fold, on a sum of a harmonic B sin(w t) and a tone b cos(2.5 w t) over whole periods:
+    d|c_1|/dB = 1 and d(broadband)/db = 2 b B^2 / (B^2 + b^2)^2 (from 1 - B^2 / (B^2 + b^2)), by jax.grad."""
+    import jax
+    import jax.numpy as jnp
+
+    from jaxgran.observe.observables import fold_frames
+
+    s = chain()
+    T = 1 / F
+    ts = jnp.arange(0, 16 * 32 + 1) * T / 32
+    window = (2 * T, 16 * T)
+
+    def read(obs, B, b):
+        y = F_M + B * jnp.sin(2 * jnp.pi * F * ts) + b * jnp.cos(2 * jnp.pi * 2.5 * F * ts)
+        cf = jnp.zeros((ts.size, s.n_contacts)).at[:, -1].set(y)
+        return fold_frames(obs, types.SimpleNamespace(ts=ts, fields={"contact_force": cf}, setup=s))
+
+    B, b = 2e-5, 5e-6
+    dB = jax.grad(lambda x: read(jg.WallForceAmplitude(window), x, b))(B)
+    db = jax.grad(lambda x: read(jg.BroadbandFraction(window, harmonics=2), B, x))(b)
+    expected = 2 * b * B**2 / (B**2 + b**2) ** 2
+    print(f"d|c_1|/dB = {float(dB):.15f}; d(broadband)/db = {float(db):.6e}, closed form {expected:.6e}")
+    assert abs(float(dB) - 1) < 1e-12 and abs(float(db) / expected - 1) < 1e-10
+
+
+@pytest.mark.slow  # a forward-mode derivative through a driven run of 30 periods: ~5 s, past the default budget
+def test_the_derivative_of_a_real_run_is_the_linear_response():
+    """In the linear regime |c_1| is proportional to the force amplitude, so d|c_1|/dF_a = |c_1| / F_a
+    (forward mode through the run, jaxgran.sensitivity), to 1e-4."""
+    s = chain(jg.Force(1e-4, F, ramp_cycles=10.0, body=1))
+    window = (10 / F, 30 / F)
+    obs = jg.WallForceAmplitude(window)
+    sens = jg.sensitivity(s, obs, "force.amplitude", 30 / F, save_every=1 / (16 * F))
+    value, grad = float(np.asarray(sens.value)), float(np.asarray(sens.gradient["force.amplitude"]))
+    print(f"|c_1| = {value:.6e} N, d|c_1|/dF_a = {grad:.8f}, |c_1| / F_a = {value / 1e-4:.8f}")
+    assert abs(grad / (value / 1e-4) - 1) < 1e-4
