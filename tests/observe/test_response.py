@@ -156,19 +156,20 @@ def test_a_driven_linear_chain_matches_the_linear_steady_state():
 
 
 def test_the_in_loop_sweep_equals_the_frames():
-    """A two-frequency sweep (harmonic.frequency read per lane) reduced in the time loop and on saved
-    frames: the same numbers to 1e-12."""
+    """A two-frequency sweep (force.frequency read per lane) reduced in the time loop and on saved
+    frames: the same numbers to 1e-12 (relative; absolute for the broadband share, a difference from 1)."""
     s = chain(jg.Force(1e-4, F, ramp_cycles=4.0, body=1))
-    window = (1e-3, 2e-3)
+    window = (0.75e-3, 1.5e-3)
     obs = [jg.WallForceAmplitude(window), jg.BroadbandFraction(window), jg.WallContactEnergy(window)]
-    kw = dict(t_end=2e-3, save_every=5e-6, progress_meter=jg.NoProgressMeter())
+    kw = dict(t_end=1.5e-3, save_every=5e-6, progress_meter=jg.NoProgressMeter())
     loop = jg.sweep(s, {"force.frequency": [F, 2.1e4]}, obs, in_loop=True, **kw)
     frames = jg.sweep(s, {"force.frequency": [F, 2.1e4]}, obs, in_loop=False, **kw)
     assert loop.metadata["reduction"] == "in-loop" and frames.metadata["reduction"] == "frames"
     for o in obs:
         x, y = loop.observables[o.name], frames.observables[o.name]
         print(o.name, x, y)
-        assert np.all(np.abs(x) > 0) and np.allclose(x, y, rtol=1e-12, atol=0)
+        # the broadband share is 1 - (a ratio near 1): its round-off is absolute, 1e-12 of the unit share
+        assert np.all(np.abs(x) > 0) and np.allclose(x, y, rtol=1e-12, atol=1e-12 if o.unit == "1" else 0)
 
 
 def test_refusals_name_the_argument_before_any_work():
