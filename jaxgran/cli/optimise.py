@@ -15,7 +15,7 @@ def cmd_optimise(args) -> int:
     from ..io import scenario
     from ..io.files import all_or_none, write_json, write_text
     from ..observe.objectives import Target, resolve
-    from ..workflows.optimise import LBFGS, Adam, Smoothing, TotalMass, optimise
+    from ..workflows.optimise import CMAES, LBFGS, Adam, Hybrid, Smoothing, TotalMass, optimise
 
     setup, table = load_setup(args)
     if not args.param:
@@ -45,12 +45,13 @@ def cmd_optimise(args) -> int:
         except ValueError:
             raise SystemExit(f"error: --fix-total {text!r}: {value!r} is not a mass in kg") from None
     check_seed(args)
-    if args.learning_rate is not None and args.optimiser != "adam":
-        raise SystemExit("error: --learning-rate sets Adam's step: L-BFGS (--optimiser lbfgs) takes its step lengths "
-                         "from its line search; drop one")
+    if args.learning_rate is not None and args.optimiser not in ("adam", "hybrid"):
+        raise SystemExit(f"error: --learning-rate sets Adam's step (--optimiser adam or hybrid): --optimiser "
+                         f"{args.optimiser} takes no learning rate; drop one")
     try:
-        optimiser = LBFGS() if args.optimiser == "lbfgs" else Adam(*(() if args.learning_rate is None
-                                                                      else (args.learning_rate,)))
+        adam = Adam(*(() if args.learning_rate is None else (args.learning_rate,)))
+        optimiser = {"lbfgs": LBFGS, "cmaes": CMAES, "adam": lambda: adam,
+                     "hybrid": lambda: Hybrid(CMAES(), adam)}[args.optimiser]()
         continuation = None if args.smoothing is None else (
             Smoothing() if args.smoothing == "default" else Smoothing(tuple(float(x) for x in args.smoothing.split(","))))
     except ValueError as e:
@@ -102,9 +103,11 @@ def add_parser(sub) -> None:
     s.add_argument("--starts", type=int, default=4,
                    help="starting points, run as one vmapped batch (default 4: the set-up's values and 3 spread "
                         "within the bounds)")
-    s.add_argument("--optimiser", choices=("adam", "lbfgs"), default="adam",
-                   help="adam (default: cosine-decayed steps) or lbfgs (L-BFGS with a backtracking line search)")
-    s.add_argument("--learning-rate", dest="learning_rate", type=float, help="Adam's initial step (default 0.5)")
+    s.add_argument("--optimiser", choices=("hybrid", "adam", "lbfgs", "cmaes"), default="hybrid",
+                   help="hybrid (default: CMA-ES for half the budget, then Adam from each start's best), adam "
+                        "(cosine-decayed steps), lbfgs (L-BFGS with a backtracking line search) or cmaes")
+    s.add_argument("--learning-rate", dest="learning_rate", type=float,
+                   help="Adam's initial step, alone or in the hybrid (default 0.5)")
     s.add_argument("--smoothing", metavar="F1,F2,...,1", nargs="?", const="default",
                    help="a continuation on a smoothed objective's temperature: stages at these multiples of it, "
                         "decreasing to 1 (the flag alone: 40,10,1); default: one stage")

@@ -59,10 +59,10 @@ FORWARD_MAX_PARAMS = 3
 
 #: Default learning rate on the reparametrised variables z (a sigmoid's
 #: argument: 0.5 moves x by at most 12.5 % of its range per step), decayed by a
-#: cosine schedule to 1 % of it over the steps. With `DEFAULT_STARTS`, the best
-#: of the levers measured on four protector problems (benchmarks/optimiser_bench.py:
-#: 5.8 % above CMA-ES with 10x the solves in the geometric mean, against 23 % for
-#: 0.1 from one start, the earlier default).
+#: cosine schedule to 1 % of it over the steps. From `DEFAULT_STARTS` starts, Adam
+#: alone came 5.8 % above CMA-ES with 10x the solves in the geometric mean over
+#: four protector problems (benchmarks/optimiser_bench.py), against 23 % for 0.1
+#: from one start, the earlier default; after CMA-ES (the default `Hybrid`), 2.1 %.
 LEARNING_RATE = 0.5
 
 #: Starting points when `starts` is not given: the set-up's values and three
@@ -318,7 +318,7 @@ class Smoothing:
 
 #: The optimiser and the continuation `optimise` takes unless told otherwise
 #: (measured against the others in benchmarks/optimiser_bench.py; README, "Design").
-DEFAULT_OPTIMISER = Adam()
+DEFAULT_OPTIMISER = Hybrid(CMAES(), Adam())
 DEFAULT_CONTINUATION = None
 
 
@@ -835,18 +835,20 @@ def optimise(
         bounds: {name: (lo, hi)} in the parameter's SI unit; lo and hi are
             one value or one per element of a per-bead array. The iterate
             never leaves them (a sigmoid reparametrisation; see the module).
-        optimiser: `Adam(learning_rate)` (the default, `Adam()`: learning
-            rate 0.5 with a cosine decay, one evaluation per step), `LBFGS()`
-            (quasi-Newton directions with a backtracking line search), or any
-            optax `GradientTransformation` acting on the reparametrised
-            variables.
+        optimiser: `Hybrid(CMAES(), Adam())` (the default: CMA-ES for half
+            the budget, then Adam at learning rate 0.5 from each start's best),
+            `Adam(learning_rate)` (cosine-decayed steps, one evaluation per
+            step), `LBFGS()` (quasi-Newton directions with a backtracking line
+            search), `CMAES()`, a `Hybrid`, or any optax
+            `GradientTransformation` acting on the reparametrised variables.
         continuation: None (the default: one stage), or `Smoothing(factors)`:
             a smoothed objective optimised in stages of decreasing temperature,
             each from the last's best point. Objectives without a temperature
             always run in one stage.
         steps: optimiser steps per start at most, over all stages (default:
             as many as `max_solves` holds, else `DEFAULT_STEPS`, 100; an
-            L-BFGS step takes one to `max_linesearch_steps` solves).
+            L-BFGS step takes one to `max_linesearch_steps` solves, a CMA-ES
+            generation `popsize`).
         starts: K starting points, run as one vmapped batch (default
             `DEFAULT_STARTS`, 4: the set-up's values and K - 1 spread within
             the bounds).
@@ -936,8 +938,6 @@ def optimise(
                          f"start ({starts} starts x {problem.n_sims} simulation(s) = {per_step} solves){staged}{extra}"
                          f": give at least {least}")
     budgeted = isinstance(optimiser, (LBFGS, CMAES, Hybrid))
-    if isinstance(optimiser, (CMAES, Hybrid)) and max_solves is None and steps is None:
-        raise ValueError("a population search (CMAES, Hybrid) needs a budget: give max_solves (or steps)")
     if steps is None:  # a budget alone is spent: as many steps as it holds
         if max_solves is None:
             steps = DEFAULT_STEPS
@@ -1043,10 +1043,12 @@ def _run_cma(problem: DesignProblem, opt: CMAES, steps, max_solves, meter, final
 
     stopped = None
     with metering(meter, steps, f"optimise {problem.objective.name} (CMA-ES)", "generation") as progress:
-        user, code = problem.values(Z0)
-        f = sign * user  # minimised
-        ok = is_successful(code) & np.isfinite(f)
+        # the starts with their gradients: a parameter the objective cannot move is refused here, before the search
+        f, g, code = (np.array(x) for x in problem.values_and_grads(Z0))
+        user = sign * f
+        ok = is_successful(code) & np.isfinite(f) & np.all(np.isfinite(g), axis=1)
         code = flag_nonfinite(code, ok)
+        _refuse_dead_parameters(reparam, g[ok], problem.objective, problem.cfg.t_end)
         n_solves, n_evals = K * n_sims, K
         initial = np.where(ok, user, np.nan)
         record(Z0, f, ok, code)

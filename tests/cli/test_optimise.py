@@ -28,7 +28,7 @@ def test_cli_optimise_round_trips_through_simulate(tmp_path, capsys):
     src = tmp_path / "p.toml"
     src.write_text(scenario.dumps(small_protector(), {"t_end": 2e-4, "save_every": 1e-6}))
     rc = cli.main(["optimise", str(src), "--objective", "peak_wall_force", "--param", f"protector.mass={0.2 * M}:{3 * M}",
-                   "--fix-total", "protector.mass", "--steps", "4", "--quiet", "--out", str(out),
+                   "--fix-total", "protector.mass", "--steps", "4", "--optimiser", "adam", "--quiet", "--out", str(out),
                    "--scenario-out", str(best)])
     assert rc == 0
     line = capsys.readouterr().out.splitlines()[0]
@@ -66,6 +66,8 @@ def test_cli_optimise_round_trips_through_simulate(tmp_path, capsys):
     (["--param", "nope=1:2"], "unknown parameter"),
     (["--param", "protector.E=1e9:2e11", "--optimiser", "lbfgs", "--learning-rate", "0.3"],
      "--learning-rate sets Adam's step"),
+    (["--param", "protector.E=1e9:2e11", "--optimiser", "cmaes", "--learning-rate", "0.3"],
+     "--optimiser cmaes takes no learning rate"),
     (["--param", "protector.E=1e9:2e11", "--smoothing", "1,10"], "decreasing and end at 1"),
     (["--param", "protector.E=1e9:2e11", "--learning-rate", "-1"], "Adam.learning_rate must be"),
     (["--param", "protector.E=1e9:2e11", "--starts", "1", "--seed", "7"],

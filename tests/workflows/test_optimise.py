@@ -28,7 +28,7 @@ def test_protector_improves_within_bounds_at_a_fixed_total_mass():
     s = small_protector()
     total = 4 * M
     r = optimise(s, "peak_wall_force", list(PROTECTOR_BOUNDS), PROTECTOR_BOUNDS, constraints=[TotalMass("protector")],
-                 t_end=2.5e-4, steps=12, starts=2, progress_meter=jg.NoProgressMeter())
+                 t_end=2.5e-4, steps=12, starts=2, optimiser=jg.Adam(), progress_meter=jg.NoProgressMeter())
     assert r.mode == "reverse"  # 8 scalar parameters
     assert r.objective < r.initial
     assert r.history["objective"].shape == (12, 2)
@@ -87,7 +87,7 @@ def test_every_solve_failing_is_an_error_not_a_nan():
 def test_max_solves_stops_the_run():
     s = small_protector()
     r = optimise(s, "peak_wall_force", ["velocity"], {"velocity": (0.1, 1.0)}, t_end=2e-4, steps=50, starts=2,
-                 max_solves=7, progress_meter=jg.NoProgressMeter())
+                 max_solves=7, optimiser=jg.Adam(), progress_meter=jg.NoProgressMeter())
     assert r.n_solves == 6 and r.stopped.startswith("max_solves")
 
 
@@ -151,7 +151,7 @@ def test_a_budget_without_steps_is_spent():
     M = jg.presets.STEEL_BEAD_MASS
     setup = jg.presets.protector(n_chain=3, n_protector=3)
     res = jg.optimise(setup, "peak_wall_force", ["protector.mass"], {"protector.mass": (0.3 * M, 3 * M)},
-                      starts=2, max_solves=9, t_end=1.5e-4, progress_meter=jg.NoProgressMeter())
+                      starts=2, max_solves=9, optimiser=jg.Adam(), t_end=1.5e-4, progress_meter=jg.NoProgressMeter())
     # 2 starts x 1 simulation a step, and 2 solves of the peak itself at the end: 3 steps, 8 of the 9 solves
     assert res.n_solves == 8 and len(res.history["objective"]) == 3
     assert res.stopped == ("max_solves: spent 8 of max_solves = 9 solves in 3 steps and the final evaluation (2) "
@@ -164,7 +164,7 @@ def test_max_solves_below_one_step_is_refused(no_solve):
     with pytest.raises(ValueError, match=r"max_solves = 1 is fewer than one step of the optimiser.*= 2 solves\) and "
                                          r"the 2 that evaluate 'peak_wall_force' itself"):
         jg.optimise(setup, "peak_wall_force", ["protector.mass"], {"protector.mass": (0.3 * M, 3 * M)},
-                    starts=2, max_solves=1, t_end=1.5e-4)
+                    starts=2, max_solves=1, optimiser=jg.Adam(), t_end=1.5e-4)
 
 
 def test_a_target_cannot_be_maximised(no_solve):
@@ -225,6 +225,7 @@ def test_smoothing_runs_its_stages_within_the_budget():
     setup = jg.presets.protector(n_chain=3, n_protector=3)
     res = jg.optimise(setup, jg.PeakWallForce(0.05), ["protector.mass"], {"protector.mass": (0.3 * M, 3 * M)},
                       constraints=[jg.TotalMass("protector")], continuation=jg.Smoothing((40.0, 10.0, 1.0)),
+                      optimiser=jg.Adam(),
                       starts=2, max_solves=20, t_end=1.5e-4, progress_meter=jg.NoProgressMeter())
     assert [st["temperature"] for st in res.stages] == pytest.approx([2.0, 0.5, 0.05])
     assert sum(st["n_solves"] for st in res.stages) + 2 == res.n_solves <= 20
@@ -284,7 +285,6 @@ def test_cmaes_and_a_hybrid_stay_within_the_budget_and_the_hybrid_polishes_to_th
 
 @pytest.mark.parametrize("kwargs, match", [
     ({"optimiser": jg.Hybrid(), "continuation": jg.Smoothing()}, "a Hybrid runs its own two stages"),
-    ({"optimiser": jg.CMAES()}, "a population search .* needs a budget"),
     # 4 starts, then a generation of 4 + floor(3 ln 1) = 4 for each: 20 solves, and the final 2
     ({"optimiser": jg.CMAES(), "max_solves": 21}, r"max_solves = 21 is fewer than one step.*give at least 22"),
 ])
@@ -304,3 +304,18 @@ def test_population_searches_refuse_what_cannot_act(kwargs, match, no_solve):
 def test_population_options_refuse_bad_values(make, match):
     with pytest.raises(ValueError, match=match):
         make()
+
+
+def test_the_default_is_the_hybrid_the_benchmark_measured_best():
+    """The default optimiser is Hybrid(CMAES(), Adam()) from 4 starts (benchmarks/optimiser_bench.py):
+    its CMA-ES stage takes half the budget, Adam goes on from each start's best, and the two stages'
+    solves and the final evaluation stay within max_solves."""
+    from jaxgran.workflows.optimise import DEFAULT_OPTIMISER, DEFAULT_STARTS
+
+    assert DEFAULT_OPTIMISER == jg.Hybrid(jg.CMAES(), jg.Adam(0.5)) and DEFAULT_STARTS == 4
+    setup, objective = _velocity_target()
+    res = jg.optimise(setup, objective, ["velocity"], {"velocity": (0.2, 1.0)}, max_solves=60, t_end=1.5e-4,
+                      progress_meter=jg.NoProgressMeter())
+    assert [st["optimiser"] for st in res.stages] == ["CMAES", "Adam"] and res.n_solves <= 60
+    assert res.stages[0]["n_solves"] <= (60 - 2) // 2 and res.history["objective"].shape[1] == 4
+    assert res.objective < res.initial
