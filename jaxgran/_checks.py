@@ -36,19 +36,29 @@ def is_concrete(x) -> bool:
     return not isinstance(x, jax.core.Tracer)
 
 
+def host_floats(x):
+    """A concrete `x` as a float64 jax array, converted by numpy and put on the
+    device: no XLA program (`jnp.asarray` compiles one per shape, issue 26)."""
+    return jax.device_put(np.asarray(x, dtype=float))
+
+
 def as_floats(name: str, x):
     """`x` as a float64 jax array, refusing by name what is not a number:
     strings, and None (which numpy would silently turn into NaN). Arrays and
     tracers pass straight through."""
     import jax.numpy as jnp
 
-    if isinstance(x, (jax.Array, np.ndarray, jax.core.Tracer)) and np.dtype(x.dtype).kind in "fiub":
+    if isinstance(x, jax.Array) and not isinstance(x, jax.core.Tracer) and x.dtype == np.float64:
+        return x  # already what is asked: no program
+    if isinstance(x, jax.core.Tracer) and np.dtype(x.dtype).kind in "fiub":
         return jnp.asarray(x, dtype=float)
+    if isinstance(x, (jax.Array, np.ndarray)) and np.dtype(x.dtype).kind in "fiub":
+        return host_floats(x)  # converted on the host, then one transfer: no program
     items = np.asarray(x, dtype=object).ravel() if not isinstance(x, (str, bytes)) else [x]
     if any(v is None or isinstance(v, (str, bytes)) for v in items):
         raise ValueError(f"{name} must be a number or an array of numbers (SI units), got {x!r}")
     try:
-        return jnp.asarray(x, dtype=float)
+        return host_floats(x)  # on the host: no eager program
     except (TypeError, ValueError):
         raise ValueError(f"{name} must be a number or an array of numbers (SI units), got {x!r}") from None
 

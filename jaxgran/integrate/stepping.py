@@ -107,7 +107,7 @@ def check_drive_run(setup: Setup, t_end, dt=None, *, stacked: bool = False) -> N
     lane of a stacked set-up). Nothing for an undriven set-up."""
     if not setup.drives or not all(is_concrete(x) for x in jax.tree_util.tree_leaves(setup)):
         return
-    bound = np.asarray(lane_mode_bounds(setup) if stacked else mode_frequency_bound(setup))
+    bound = np.asarray(lane_mode_bounds(setup) if stacked else _mode_bound(setup))
     for d in setup.drives:
         d.check_run(t_end, dt, bound)
 
@@ -146,10 +146,28 @@ def choose_dt(setup: Setup, factor: float | None = None, *, solver=None) -> floa
                 "choose_dt needs concrete set-up values; inside jit/grad/vmap pass dt= "
                 "explicitly (compute it beforehand with jaxgran.choose_dt(setup))"
             )
-    omega = float(jnp.max(contact_frequencies(setup)))
+    omega = float(_frequency_max(setup))
     if not math.isfinite(omega) or omega <= 0:
         raise ValueError("cannot choose a step: the chain has no loaded or impacted contact; pass dt=")
-    return _damped_cap(factor / omega, setup, lambda s: float(dissipation_step_limit(s)))
+    return _damped_cap(factor / omega, setup, lambda s: float(_step_limit(s)))
+
+
+# One compiled program each rather than ~50 eager operations (each its own XLA
+# program, 10-60 ms apiece on a first call: issue 26). Same arithmetic, so the
+# same step bit for bit; the persistent compilation cache keeps them.
+@eqx.filter_jit
+def _frequency_max(setup):
+    return jnp.max(contact_frequencies(setup))
+
+
+@eqx.filter_jit
+def _step_limit(setup):
+    return dissipation_step_limit(setup)
+
+
+@eqx.filter_jit
+def _mode_bound(setup):
+    return mode_frequency_bound(setup)
 
 
 @eqx.filter_jit
@@ -222,8 +240,7 @@ def check_dissipation_step(setup: Setup, dt: float, stacked: bool = False) -> No
     coefficient stable at `dt` (the limit is inversely proportional to it)."""
     if not has_damping(setup) or not all(is_concrete(x) for x in jax.tree_util.tree_leaves(setup)):
         return  # inside a trace the caller's step stands (the values are not known here)
-    limits = lane_step_limits(setup) if stacked else dissipation_step_limit(setup)[None]
-    limit = float(jnp.min(limits))
+    limit = float(np.min(np.asarray(lane_step_limits(setup) if stacked else _step_limit(setup))))
     if dt <= limit * (1 + 1e-9):
         return
     diss = setup.dissipation

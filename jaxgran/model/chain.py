@@ -306,7 +306,7 @@ class Setup(eqx.Module):
         self.wall = wall
         self.gravity = as_floats("Setup.gravity", gravity)
         self.magnetic_force = as_floats("Setup.magnetic_force", magnetic_force)
-        self.forces = jnp.zeros(n) if forces is None else as_floats("Setup.forces", forces)
+        self.forces = jax.device_put(np.zeros(n)) if forces is None else as_floats("Setup.forces", forces)
         dissipation = LinearDashpot(damping) if dissipation is None else dissipation
         if not isinstance(dissipation, AbstractDissipation):
             raise ValueError(f"Setup.dissipation must be an AbstractDissipation (e.g. LinearDashpot), got "

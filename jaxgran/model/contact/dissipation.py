@@ -40,10 +40,11 @@ import abc
 from typing import ClassVar
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from ..._checks import check_nonnegative
+from ..._checks import check_nonnegative, host_floats
 from .._fields import parameter
 from .base import register
 
@@ -55,7 +56,14 @@ def coefficient(x):
     """A coefficient as a float array; a dict (values by contact group, see
     `jaxgran.model.chain.contact_labels`) is kept for `Setup` to spread over the
     contacts."""
-    return dict(x) if isinstance(x, dict) else jnp.asarray(x, dtype=float)
+    if isinstance(x, dict):
+        return dict(x)
+    if not isinstance(x, jax.core.Tracer):
+        try:
+            return host_floats(x)  # a concrete value: converted on the host, no eager program
+        except (TypeError, ValueError):
+            pass  # jnp says what is wrong with it, as before
+    return jnp.asarray(x, dtype=float)
 
 
 def safe_sqrt(d):
