@@ -11,6 +11,7 @@ workflows).
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import functools
 import math
@@ -270,6 +271,33 @@ def _kick_field(dyn: ChainDynamics, t, u):
     return dyn.splitting_field(t, (u, u))[1]
 
 
+@contextlib.contextmanager
+def host_checked_times(ts, t_end: float):
+    """Trace a diffrax solve whose save times `ts` (from `SolveConfig.save_times`)
+    are checked here, on the host, instead of in the program.
+
+    diffrax checks `saveat.ts` (increasing, within [t0, t1]) with equinox's
+    `error_if`, which compiles a host callback into the program; JAX's
+    persistent compilation cache keeps no program with a host callback, so
+    every process would compile the solve afresh (issue 26). The same checks
+    run here on the concrete times, and while the solve is traced equinox's
+    runtime errors take their `nan` form (`EQX_ON_ERROR=nan`: the failing
+    value becomes NaN, which the run's finiteness check reports), so the
+    program has no callback. The solve's other errors are off anyway
+    (`throw=False`: jaxgran reads diffrax's result code)."""
+    ts = np.asarray(ts, dtype=float)
+    if ts.ndim != 1 or np.any(np.diff(ts) < 0) or np.any((ts < 0) | (ts > t_end)):
+        raise ValueError(f"the save times must increase from 0 to t_end = {t_end!r} s, got {ts!r}")
+    import equinox._errors as eqx_errors  # the module-level default that error_if's on_error="default" reads
+
+    old = eqx_errors.EQX_ON_ERROR
+    eqx_errors.EQX_ON_ERROR = "nan" if old == "raise" else old  # breakpoint/off, set by a user, stand
+    try:
+        yield
+    finally:
+        eqx_errors.EQX_ON_ERROR = old
+
+
 def _run_frames(cfg: SolveConfig, groups, substeps, dyn: ChainDynamics, y0, extra, keep_states: bool):
     """The diffrax run of `solve_setup`: (fields at the saves, diffrax result,
     number of diffrax steps, the state (u, v) at every save when
@@ -294,20 +322,21 @@ def _run_frames(cfg: SolveConfig, groups, substeps, dyn: ChainDynamics, y0, extr
         controller = diffrax.PIDController(rtol=cfg.rtol, atol=cfg.atol)
         dt0 = cfg.dt0
         field = _vector_field
-    sol = diffrax.diffeqsolve(
-        diffrax.ODETerm(field),
-        solver,
-        t0=0.0,
-        t1=cfg.t_end,
-        dt0=dt0,
-        y0=y0,
-        args=dyn,
-        saveat=diffrax.SaveAt(ts=ts, fn=save_fn),
-        stepsize_controller=controller,
-        max_steps=cfg.max_steps,
-        adjoint=_adjoint(cfg),
-        throw=False,
-    )
+    with host_checked_times(cfg.save_times(), cfg.t_end):
+        sol = diffrax.diffeqsolve(
+            diffrax.ODETerm(field),
+            solver,
+            t0=0.0,
+            t1=cfg.t_end,
+            dt0=dt0,
+            y0=y0,
+            args=dyn,
+            saveat=diffrax.SaveAt(ts=ts, fn=save_fn),
+            stepsize_controller=controller,
+            max_steps=cfg.max_steps,
+            adjoint=_adjoint(cfg),
+            throw=False,
+        )
     fields, states = sol.ys if keep_states else (sol.ys, None)
     return fields, sol.result, sol.stats["num_steps"], states
 
