@@ -1,6 +1,8 @@
 from . import integrate, io, model, observe, paper, plots, workflows
 from ._version import __version__ as __version__
 from .integrate.accuracy import Accuracy as Accuracy, PilotReport as PilotReport
+from .integrate.cache import disable_compilation_cache as disable_compilation_cache
+from .integrate.cache import enable_compilation_cache as enable_compilation_cache
 from .integrate.devices import use_cpu_devices as use_cpu_devices
 from .integrate.options import OptionError as OptionError, RunOptions as RunOptions
 from .integrate.progress import AbstractProgressMeter as AbstractProgressMeter, AutoProgressMeter as AutoProgressMeter

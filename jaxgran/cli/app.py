@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 from .._version import __version__
@@ -15,10 +16,46 @@ COMMANDS = (simulate, preset, sweep, plot, optimise, threshold, fit, modes, repr
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="jaxgran", description="Differentiable granular-chain simulator (SI units).")
     p.add_argument("--version", action="version", version=f"jaxgran {__version__}")
+    _cache_flags(p, None)
     sub = p.add_subparsers(dest="command", required=True)
     for command in COMMANDS:
         command.add_parser(sub)
+    for s in sub.choices.values():  # also after the command: jaxgran simulate ... --no-cache
+        _cache_flags(s, argparse.SUPPRESS)
     return p
+
+
+def _cache_flags(p: argparse.ArgumentParser, default) -> None:
+    g = p.add_argument_group("compilation cache (jaxgran.integrate.cache)")
+    g.add_argument("--cache-dir", metavar="DIR", default=default,
+                   help="keep compiled programs in DIR (default: $JAXGRAN_CACHE_DIR, else $JAX_COMPILATION_CACHE_DIR, "
+                        "else the user's cache directory, ~/.cache/jaxgran/xla on Linux)")
+    g.add_argument("--no-cache", action="store_true", default=False if default is None else default,
+                   help="compile everything afresh and keep nothing (as JAXGRAN_CACHE_DIR=off)")
+
+
+def _use_cache(args) -> None:
+    """The persistent compilation cache, on by default for the program (issue 26):
+    a directory given by the flag or JAXGRAN_CACHE_DIR that cannot be used is
+    refused before any work; the default directory, if it cannot be used, is
+    skipped with a warning (the run goes on, compiling afresh)."""
+    from ..integrate import cache
+
+    if args.no_cache:
+        cache.disable_compilation_cache()
+        return
+    try:
+        if args.cache_dir is not None:
+            cache.enable_compilation_cache(args.cache_dir, name="--cache-dir")
+            return
+        explicit = os.environ.get(cache.CACHE_ENV, "").strip() != ""
+        if cache.enable_compilation_cache() is None:
+            cache.disable_compilation_cache()  # JAXGRAN_CACHE_DIR=off: JAX's own default stays off too
+    except ValueError as e:
+        if args.cache_dir is not None or explicit:
+            raise SystemExit(f"error: {e}") from None
+        print(f"warning: no compilation cache ({e}); set {cache.CACHE_ENV} to a writable directory, or "
+              f"{cache.CACHE_ENV}=off", file=sys.stderr)
 
 
 def main(argv=None) -> int:
@@ -35,6 +72,8 @@ def main(argv=None) -> int:
     import jax
 
     jax.config.update("jax_enable_x64", True)  # the CLI owns its process: float64, as jaxgran needs
+    if argv is None or args.cache_dir is not None or args.no_cache:
+        _use_cache(args)  # the program's own; called in-process, only when a flag asks (the caller owns JAX's config)
     try:
         return args.func(args)
     except KeyboardInterrupt:  # called in-process (main([...])): the caller's SIGINT, as Python delivers it

@@ -3,9 +3,11 @@ splittings, the step choice, the accuracy pilot, the solve and its
 `Solution`, progress meters and devices. (`simulate`, the entry point, is
 `jaxgran.simulate`; this package's `simulate` is its module.)"""
 
-from . import accuracy, adjoint, batch, devices, estimate, options, prepare, progress, simulate, solution, solve
+from . import accuracy, adjoint, batch, cache, devices, estimate, options, prepare, progress, simulate, solution, solve
 from . import solvers, stepping
 from .accuracy import Accuracy as Accuracy, PilotReport as PilotReport
+from .cache import disable_compilation_cache as disable_compilation_cache
+from .cache import enable_compilation_cache as enable_compilation_cache
 from .devices import use_cpu_devices as use_cpu_devices
 from .options import OptionError as OptionError, RunOptions as RunOptions
 from .progress import AbstractProgressMeter as AbstractProgressMeter, AutoProgressMeter as AutoProgressMeter
@@ -18,6 +20,7 @@ from .stepping import choose_dt as choose_dt
 __all__ = [
     "FIELDS", "PEFRL", "AbstractProgressMeter", "Accuracy", "AutoProgressMeter", "NoProgressMeter", "OptionError",
     "PilotReport", "Result", "RunOptions", "Solution", "SolverError", "SymplecticSplitting", "TextProgressMeter",
-    "TqdmProgressMeter", "VelocityVerlet", "accuracy", "adjoint", "batch", "choose_dt", "devices", "estimate",
+    "TqdmProgressMeter", "VelocityVerlet", "accuracy", "adjoint", "batch", "cache", "choose_dt", "devices",
+    "disable_compilation_cache", "enable_compilation_cache", "estimate",
     "options", "prepare", "progress", "simulate", "solution", "solve", "solvers", "stepping", "use_cpu_devices",
 ]
