@@ -276,7 +276,8 @@ def host_checked_times(ts, t_end: float):
     """Trace a diffrax solve whose save times `ts` (from `SolveConfig.save_times`)
     are checked here, on the host, instead of in the program.
 
-    diffrax checks `saveat.ts` (increasing, within [t0, t1]) with equinox's
+    diffrax checks `saveat.ts` (increasing, within [t0, t1]) and `StepTo.ts`
+    (strictly increasing, from t0 to t1) with equinox's
     `error_if`, which compiles a host callback into the program; JAX's
     persistent compilation cache keeps no program with a host callback, so
     every process would compile the solve afresh (issue 26). The same checks
@@ -286,8 +287,8 @@ def host_checked_times(ts, t_end: float):
     program has no callback. The solve's other errors are off anyway
     (`throw=False`: jaxgran reads diffrax's result code)."""
     ts = np.asarray(ts, dtype=float)
-    if ts.ndim != 1 or np.any(np.diff(ts) < 0) or np.any((ts < 0) | (ts > t_end)):
-        raise ValueError(f"the save times must increase from 0 to t_end = {t_end!r} s, got {ts!r}")
+    if ts.ndim != 1 or ts.size < 2 or np.any(np.diff(ts) <= 0) or ts[0] != 0.0 or ts[-1] != t_end:
+        raise ValueError(f"the save times must increase strictly from 0 to t_end = {t_end!r} s, got {ts!r}")
     import equinox._errors as eqx_errors  # the module-level default that error_if's on_error="default" reads
 
     old = eqx_errors.EQX_ON_ERROR
@@ -407,20 +408,21 @@ def solve_reduced(setup: Setup, cfg: SolveConfig, observables):
         return carry[0] * finite, tuple(o.reduce_update(setup, c, t, sample) for o, c in zip(reducers, carry[1]))
 
     solver = _splitting(cfg)
-    sol = diffrax.diffeqsolve(
-        diffrax.ODETerm(_folding_field),
-        Folding(solver, fold),
-        t0=0.0,
-        t1=cfg.t_end,
-        dt0=None,
-        y0=(y0, carry0),
-        args=dyn,
-        saveat=diffrax.SaveAt(t1=True),
-        stepsize_controller=diffrax.StepTo(ts=jnp.asarray(ts)),
-        max_steps=cfg.max_steps,
-        adjoint=_adjoint(cfg),
-        throw=False,
-    )
+    with host_checked_times(ts, cfg.t_end):
+        sol = diffrax.diffeqsolve(
+            diffrax.ODETerm(_folding_field),
+            Folding(solver, fold),
+            t0=0.0,
+            t1=cfg.t_end,
+            dt0=None,
+            y0=(y0, carry0),
+            args=dyn,
+            saveat=diffrax.SaveAt(t1=True),
+            stepsize_controller=diffrax.StepTo(ts=jnp.asarray(ts)),
+            max_steps=cfg.max_steps,
+            adjoint=_adjoint(cfg),
+            throw=False,
+        )
     y1, (finite, carries) = jax.tree_util.tree_map(lambda x: x[0], sol.ys)
     values = tuple(o.reduce_finish(setup, c) for o, c in zip(reducers, carries))
     finite = (finite > 0) & _all_finite((y1, carries))

@@ -177,14 +177,15 @@ def lane_frequencies(stacked):
 
 
 def _max_frequency(stacked):
-    return jnp.max(lane_frequencies(stacked))
+    return np.max(np.asarray(lane_frequencies(stacked)))  # on the host: no eager program
 
 
 def choose_dt_batch(stacked: Setup, factor: float | None = None, *, solver=DEFAULT_SOLVER) -> float:
     """One step for all lanes: `factor / omega_max` over the batch, s
     (`factor` defaults to the solver's step factor, as in `choose_dt`)."""
     factor = step_factor(solver) if factor is None else factor
-    return _damped_cap(factor / float(_max_frequency(stacked)), stacked, lambda s: float(jnp.min(lane_step_limits(s))))
+    return _damped_cap(factor / float(_max_frequency(stacked)), stacked,
+                       lambda s: float(np.min(np.asarray(lane_step_limits(s)))))
 
 
 # ---- the dissipation sub-steps ------------------------------------------------------
