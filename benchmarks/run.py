@@ -45,7 +45,7 @@ import jaxgran as jg
 from jaxgran.observe import observables as obs
 from jaxgran.io.files import write_json, write_text
 
-from . import accuracy_bench, baselines, design_bench, fit_bench, spectrum_bench
+from . import accuracy_bench, baselines, design_bench, fit_bench, spectrum_bench, startup_bench
 from .timing import (
     MET,
     at_least,
@@ -597,6 +597,14 @@ def main(argv=None) -> int:
         print(f"[{time.time() - t0:.0f} s]", flush=True)
 
     b = Bench(args.quick)
+    print("time to first result (fresh processes: the shell's jaxgran simulate, cache cold / warm / off; Python's "
+          "first and second jg.simulate; the workflows' first calls)")
+    startup = startup_bench.startup_rows(b.repeats, workflows=not args.quick)
+    for name, t in startup.items():
+        b.row("time to first result", name, t)
+    if args.quick:
+        b.skip("the workflows' first calls (sweep, threshold, optimise, fit)")
+    stamp()
     fig2 = jg.presets.fig2()
     # converged references: PEFRL at Verlet's default step (at 1/8 of it the
     # fraction moves by 8e-10 relative)
@@ -699,6 +707,7 @@ def main(argv=None) -> int:
                f"max-times)", f"{what}^{k['median']:.2f} on the medians ({k['min']:.2f} min-times, {k['max']:.2f} "
                f"max-times; {sizes[0]}-{sizes[-1]} {what})", exponent_verdict(k))
     design_bench.design_targets(des, target)
+    startup_bench.startup_targets(startup, target)
     ours = fits[0]
     target("two-parameter fig2 fit from 30 % away converges in <= 15 solves (forward-mode Jacobians)",
            f"{ours['n_solves']} solves, converged {ours['converged']}", ours["converged"] and ours["n_solves"] <= 15)
@@ -727,7 +736,8 @@ def main(argv=None) -> int:
            "elapsed_s": time.time() - t0, "rows": b.rows, "targets": targets, "left_out_of_quick": b.left_out,
            "scaling": scal, "sensitivity": sens, "threshold": thr, "sharded": shard,
            "sweep_agreement": {str(k): v["agreement"] for k, v in sw.items()}, "design": des,
-           "fit": [{k: v for k, v in r.items()} for r in fits], "accuracy": acc, "accelerators": accel}
+           "fit": [{k: v for k, v in r.items()} for r in fits], "accuracy": acc, "accelerators": accel,
+           "startup": startup}
     os.makedirs(args.out, exist_ok=True)
     path = os.path.join(args.out, f"{res['date']}-{host}{'-quick' if args.quick else ''}.json")
     write_json(path, _plain(res))
