@@ -10,7 +10,8 @@ Where it lives, in this order:
 
 1. the `path` given (`enable_compilation_cache(path)`, `jaxgran --cache-dir DIR`);
 2. the environment variable `JAXGRAN_CACHE_DIR` (`off` turns the cache off);
-3. JAX's own `JAX_COMPILATION_CACHE_DIR`, if set (the command line then keeps it);
+3. JAX's own `JAX_COMPILATION_CACHE_DIR`, if set (then with JAX's own size
+   settings, as the other programs writing it expect);
 4. the user's cache directory: `platformdirs.user_cache_dir("jaxgran")` + `/xla`
    (`~/.cache/jaxgran/xla` on Linux, `~/Library/Caches/jaxgran/xla` on macOS).
 
@@ -91,7 +92,10 @@ def enable_compilation_cache(path=None, *, max_size: int = DEFAULT_MAX_SIZE, nam
             else JAX's `JAX_COMPILATION_CACHE_DIR`, else the user's cache
             directory (`platformdirs.user_cache_dir("jaxgran")`/xla).
         max_size: the most bytes the cache may hold (least recently used
-            entries are evicted); -1: no bound.
+            entries are evicted); -1: no bound. Not applied to JAX's own
+            `JAX_COMPILATION_CACHE_DIR` when that is the directory used: it
+            keeps JAX's settings (`JAX_COMPILATION_CACHE_MAX_SIZE`), as the
+            other JAX programs writing it expect.
         name: what `path` is called in an error (the command line passes its flag).
 
     Returns:
@@ -119,13 +123,17 @@ def enable_compilation_cache(path=None, *, max_size: int = DEFAULT_MAX_SIZE, nam
     where = cache_dir(path)
     if where is None:
         return None
+    jax_own = path is None and not env_given and where == os.environ.get("JAX_COMPILATION_CACHE_DIR")
     where = _check_dir(where, CACHE_ENV if env_given else name)
     from jax.experimental.compilation_cache import compilation_cache as cc
 
     jax.config.update("jax_enable_compilation_cache", True)
     jax.config.update("jax_compilation_cache_dir", where)
-    jax.config.update("jax_compilation_cache_max_size", max_size)
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+    if not jax_own:
+        # JAX's own directory keeps JAX's own size settings (JAX_COMPILATION_CACHE_MAX_SIZE, ...): entries an
+        # unbounded process wrote have no access-time file, and a bounded one could not evict them
+        jax.config.update("jax_compilation_cache_max_size", max_size)
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     cc.reset_cache()  # a cache JAX already opened (programs compiled before this call) reopens here
     return where
 

@@ -139,3 +139,35 @@ def test_cache_dir_precedence(tmp_path, monkeypatch):
     assert cache.cache_dir() == str(tmp_path / "env")
     monkeypatch.setenv(cache.CACHE_ENV, "OFF")
     assert cache.cache_dir() is None and jg.enable_compilation_cache() is None
+
+
+@pytest.fixture
+def restored_jax_cache():
+    """This session's cache settings, given back after the test (it moves them)."""
+    import jax
+    from jax.experimental.compilation_cache import compilation_cache as cc
+
+    names = ("jax_enable_compilation_cache", "jax_compilation_cache_dir", "jax_compilation_cache_max_size",
+             "jax_persistent_cache_min_compile_time_secs")
+    kept = {n: getattr(jax.config, n) for n in names}
+    yield
+    for n, v in kept.items():
+        jax.config.update(n, v)
+    cc.reset_cache()
+
+
+def test_enable_sets_the_bound_on_its_own_directories_and_leaves_jaxs_own_alone(tmp_path, monkeypatch,
+                                                                               restored_jax_cache):
+    import jax
+
+    monkeypatch.delenv(cache.CACHE_ENV, raising=False)
+    monkeypatch.setenv("JAX_COMPILATION_CACHE_DIR", str(tmp_path / "jax"))
+    jax.config.update("jax_compilation_cache_max_size", -1)
+    assert jg.enable_compilation_cache() == str(tmp_path / "jax")
+    assert jax.config.jax_compilation_cache_dir == str(tmp_path / "jax")
+    assert jax.config.jax_compilation_cache_max_size == -1  # JAX's own directory: JAX's own settings
+    assert jg.enable_compilation_cache(tmp_path / "own", max_size=1 << 20) == str(tmp_path / "own")
+    assert jax.config.jax_compilation_cache_max_size == 1 << 20
+    assert jax.config.jax_persistent_cache_min_compile_time_secs == 0.0
+    jg.disable_compilation_cache()
+    assert not jax.config.jax_enable_compilation_cache
