@@ -363,6 +363,9 @@ class Solution:
 
     @property
     def ok(self):
+        code = self.result_code
+        if is_concrete(code):  # compared on the host: equinox's enum comparison is an eager XLA program
+            return np.asarray(code) == SUCCESS
         return self.result == Result.success
 
     def message(self) -> str:
