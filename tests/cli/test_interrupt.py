@@ -67,8 +67,10 @@ class Process:
     """A `jaxgran` command in `cwd` whose stderr is read as it comes."""
 
     def __init__(self, args, cwd):
-        env = dict(os.environ, JAX_LOG_COMPILES="1")
-        env.pop("JAX_COMPILATION_CACHE_DIR", None)  # compile for real: the interrupt must find XLA compiling
+        # compile for real: the interrupt must find XLA compiling (no cache, neither the session's nor the
+        # command line's own in the user's cache directory)
+        env = dict(os.environ, JAX_LOG_COMPILES="1", JAXGRAN_CACHE_DIR="off")
+        env.pop("JAX_COMPILATION_CACHE_DIR", None)
         self.p = subprocess.Popen([sys.executable, "-m", "jaxgran", *args], cwd=cwd, env=env,
                                   stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
         self.lines = []
