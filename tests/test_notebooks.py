@@ -159,7 +159,8 @@ def test_design_optimisation_notebook(tmp_path):
     total = ns["n_prot"] * ns["m_steel"]
     assert abs(r2.params["protector.mass"].sum() - total) <= 1e-12 * total
     assert ns["cma_1"]["n_solves"] == r2.n_solves and ns["cma_10"]["n_solves"] == 10 * r2.n_solves
-    # the smooth maximum lies below the sampled one, by at most T log(n_saves)
+    # the peak over every step of a run three times as long, on the same steps, is at least the objective
+    # (the peak over every step up to t_end)
     assert ns["peak_long"] >= r2.objective - 1e-9
     # 3: the diode asymmetry rose; 4: the simulated delay is the one asked
     assert ns["r3"].objective > ns["r3"].initial
