@@ -54,6 +54,7 @@ def _files(path):
     return sorted(os.listdir(path)) if os.path.isdir(path) else []
 
 
+@pytest.mark.slow  # a few compiled programs (~4-8 s on 2 cores): run by .ci/run after the default suite
 def test_the_cli_keeps_its_programs_where_the_env_var_says_and_a_second_run_reads_them(tmp_path):
     where = tmp_path / "env-cache"
     first = _result(_run(tmp_path, tmp_path / "a.npz", JAXGRAN_CACHE_DIR=str(where)))

@@ -32,6 +32,7 @@ def _driven_toml(tmp_path):
     return setup, path
 
 
+@pytest.mark.slow  # a few compiled programs (~4-8 s on 2 cores): run by .ci/run after the default suite
 def test_simulate_a_driven_scenario_file(tmp_path):
     setup, path = _driven_toml(tmp_path)
     out = tmp_path / "run.npz"

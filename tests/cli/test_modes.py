@@ -26,6 +26,7 @@ def _toml(tmp_path, setup, name="s.toml"):
     return str(path)
 
 
+@pytest.mark.slow  # a few compiled programs (~4-8 s on 2 cores): run by .ci/run after the default suite
 def test_fig2_preset_prints_and_writes_the_library_numbers(tmp_path, capsys):
     out = tmp_path / "spec" / "fig2.json"
     assert cli.main(["modes", "--preset", "fig2", "--out", str(out)]) == 0

@@ -85,7 +85,7 @@ def _peaks(setup, t_end, every, dt, fields=("contact_force", "contact_energy", "
     return jg.simulate(setup, t_end, save_every=every, dt=dt, fields=fields, energy_tol=None)
 
 
-@pytest.mark.parametrize("damped", [False, True], ids=["elastic", "viscoelastic"])
+@pytest.mark.parametrize("damped", [False, pytest.param(True, marks=pytest.mark.slow)], ids=["elastic", "viscoelastic"])
 def test_running_maxima_hold_the_maximum_over_every_step(damped):
     """`peak_force` and `peak_contact_energy` are the running maxima over every
     step, not over the saves: saved at every step they are the cumulative

@@ -204,6 +204,7 @@ def _velocity_target(v_true=0.6, T=0.05):
     return setup, jg.Target(objective, target)
 
 
+@pytest.mark.slow  # a few compiled programs (~4-8 s on 2 cores): run by .ci/run after the default suite
 def test_lbfgs_finds_the_point_that_made_the_target_and_keeps_its_budget():
     """L-BFGS with its backtracking line search from 0.44 m/s reaches the speed whose peak made the
     target (0.6 m/s) to 1e-5; its solves (each trial point one) stay within max_solves, and it
@@ -217,6 +218,7 @@ def test_lbfgs_finds_the_point_that_made_the_target_and_keeps_its_budget():
     assert res.history["accepted"][0].all() and res.stages is None
 
 
+@pytest.mark.slow  # a few compiled programs (~4-8 s on 2 cores): run by .ci/run after the default suite
 def test_smoothing_runs_its_stages_within_the_budget():
     """Smoothing((40, 10, 1)) on PeakWallForce(0.05): three stages at T = 2, 0.5 and 0.05 N, each
     from the last one's best, the solves of the stages and the final evaluation adding up to
@@ -261,6 +263,7 @@ def test_an_optimiser_of_the_wrong_kind_is_refused(no_solve):
                     continuation=(40, 1), t_end=2e-4)
 
 
+@pytest.mark.slow  # a few compiled programs (~4-8 s on 2 cores): run by .ci/run after the default suite
 def test_cmaes_and_a_hybrid_stay_within_the_budget_and_the_hybrid_polishes_to_the_target():
     """CMA-ES from two starts: one vmapped call per generation for both populations, the solves of
     the starts, the generations and the final evaluation within max_solves, and no lower point than
@@ -306,6 +309,7 @@ def test_population_options_refuse_bad_values(make, match):
         make()
 
 
+@pytest.mark.slow  # a few compiled programs (~4-8 s on 2 cores): run by .ci/run after the default suite
 def test_the_default_is_the_hybrid_the_benchmark_measured_best():
     """The default optimiser is Hybrid(CMAES(), Adam()) from 4 starts (benchmarks/optimiser_bench.py):
     its CMA-ES stage takes half the budget, Adam goes on from each start's best, and the two stages'
