@@ -79,3 +79,27 @@ def test_peak_wall_force_is_the_smooth_maximum_of_the_simulated_wall_force():
     expected = T * (np.log(np.sum(np.exp((F - F.max()) / T))) + F.max() / T - np.log(F.size))
     assert abs(f[0] - expected) < 1e-9 * expected
     assert F.max() - T * np.log(F.size) <= f[0] <= F.max()
+
+
+@pytest.mark.slow  # two runs, one saving every step (~3 s)
+@pytest.mark.parametrize("objective", [objectives.PeakWallForce(0.05), objectives.TransmittedEnergy(1e-3),
+                                       objectives.Target(objectives.PeakWallForce(0.05), 1.0)],
+                         ids=lambda o: o.name)
+def test_every_smoothed_objective_reports_the_maximum_over_every_step(objective):
+    """`true_value` of each smoothed objective, from a run saving its `true_fields`, is the plain maximum
+    over every step: the same maximum taken by numpy over a run that saves every step (wall force minus
+    its static value, N; the wall contact's excess energy over E_in), and at least the surrogate's saves."""
+    setup = presets.protector(n_chain=3, n_protector=3)
+    dt = 1.5e-4 / (100 * np.ceil(1.5e-4 / (100 * jg.choose_dt(setup))))  # 100 steps divide a save, the saves 150 us
+    fields = tuple(dict.fromkeys(objective.fields + objective.true_fields))
+    every = jg.simulate(setup, 1.5e-4, save_every=dt, dt=dt, fields=("contact_force", "contact_energy"))
+    coarse = jg.simulate(setup, 1.5e-4, save_every=100 * dt, dt=dt, fields=fields)
+    F = np.asarray(every.contact_force)[:, -1]
+    expected = {"peak_wall_force": (F - F[0]).max(),
+                "transmitted_energy": np.asarray(every.contact_energy)[:, -1].max() / float(every.input_energy)}
+    name = objective.objective.true_name if isinstance(objective, objectives.Target) else objective.true_name
+    value = expected[name]
+    if isinstance(objective, objectives.Target):
+        value = (value - objective.value) ** 2
+    assert objective.smoothed
+    assert float(objective.true_value((coarse,))) == pytest.approx(value, rel=1e-12)
