@@ -300,8 +300,9 @@ class Smoothing:
         M = jg.presets.STEEL_BEAD_MASS  # kg
         setup = jg.presets.protector(n_chain=3, n_protector=3)
         res = jg.optimise(setup, "peak_wall_force", ["protector.mass"], {"protector.mass": (0.3 * M, 3 * M)},
-                          constraints=[jg.TotalMass("protector")], continuation=jg.Smoothing((4.0, 1.0)),
-                          max_solves=20, t_end=1.5e-4, progress_meter=jg.NoProgressMeter())
+                          constraints=[jg.TotalMass("protector")], optimiser=jg.Adam(),
+                          continuation=jg.Smoothing((4.0, 1.0)), max_solves=20, t_end=1.5e-4,
+                          progress_meter=jg.NoProgressMeter())
         print([f"T = {st['temperature']} N: {st['best']:.3f}" for st in res.stages])
         ```
     """
