@@ -31,6 +31,8 @@ import abc
 from typing import ClassVar
 
 import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
 
 from .._fields import check_params
 from ..contact.base import register
@@ -144,3 +146,55 @@ class AbstractDrive(eqx.Module):
         crosses zero, and a relative error against |W_drive| alone would not
         be defined there. None: no scale of its own (|W_drive| grows, as a
         piston's). Traceable."""
+
+
+class AbstractHeadMotion(AbstractDrive):
+    """A prescribed motion of the striker (body 0), the actuator's head:
+    `motion(t)` gives (x, x', x'') in m, m/s, m/s^2; the head's acceleration is
+    replaced by x''(t) and its velocity at t = 0 is x'(0). Piston, Harmonic and
+    Signal are such drives."""
+
+    @abc.abstractmethod
+    def motion(self, t):
+        """(x, x', x'') of the head at time t (s): m, m/s, m/s^2. Traceable."""
+
+    def accelerations(self, t, a, inv_mass):
+        head = jnp.arange(a.shape[0]) == 0  # elementwise, so it fuses with the forces
+        return jnp.where(head, self.motion(t)[2], a)
+
+    def initial_velocities(self, v0):
+        return v0.at[0].set(self.motion(0.0)[1])
+
+    def moves_striker(self) -> bool:
+        return True
+
+
+def check_body(where: str, body) -> int:
+    """A body index >= 0 (0 the striker, i the i-th bead), or ValueError naming `where`."""
+    if isinstance(body, bool) or not isinstance(body, (int, np.integer)) or body < 0:
+        raise ValueError(f"{where} must be a body index >= 0 (0 the striker, i the i-th bead), got {body!r}")
+    return int(body)
+
+
+class AbstractBodyForce(AbstractDrive):
+    """A prescribed force `force(t)` (N, positive toward the wall) on the body
+    `body` (a static field the subclass declares): it adds F(t) / m_body to that
+    body's acceleration. Force and ForceSignal are such drives; `body` is a
+    scenario option."""
+
+    @abc.abstractmethod
+    def force(self, t):
+        """F(t), N. Traceable."""
+
+    def accelerations(self, t, a, inv_mass):
+        here = jnp.arange(a.shape[0]) == self.body
+        return a + jnp.where(here, self.force(t) * inv_mass, 0.0)
+
+    def options_table(self) -> dict:
+        return super().options_table() | {"body": self.body}
+
+    def check(self, setup) -> None:
+        super().check(setup)
+        if self.body > setup.n_beads:
+            raise ValueError(f"{self.name}.body = {self.body}: the chain has bodies 0..{setup.n_beads} (0 the "
+                             "striker)")

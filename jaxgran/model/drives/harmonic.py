@@ -46,7 +46,7 @@ from jaxtyping import Array, Float
 
 from ..._checks import as_floats, check_nonnegative, check_positive, is_concrete
 from .._fields import parameter
-from .base import AbstractDrive
+from .base import AbstractBodyForce, AbstractHeadMotion, check_body
 
 MAX_FREQUENCY_RATIO = 10.0
 """A drive frequency above this many times the highest linear mode of the
@@ -121,7 +121,7 @@ def check_ramp(name: str, cycles, frequency, dt) -> None:
             f"dt = {dt:.4g} s, so the run would not resolve it; raise it (or give 0 for no ramp)")
 
 
-class Harmonic(AbstractDrive):
+class Harmonic(AbstractHeadMotion):
     """The striker's displacement prescribed, x(t) = X r(t) sin(2 pi f t), r
     a smootherstep ramp over `ramp_cycles` periods (module doc; Boechler,
     Theocharis and Daraio, Nature Materials 10, 665 (2011)).
@@ -163,16 +163,6 @@ class Harmonic(AbstractDrive):
         and acceleration (m/s^2)."""
         return harmonic(t, self.amplitude, self.frequency, self.ramp_cycles)
 
-    def accelerations(self, t, a, inv_mass):
-        head = jnp.arange(a.shape[0]) == 0
-        return jnp.where(head, self.motion(t)[2], a)
-
-    def initial_velocities(self, v0):
-        return v0.at[0].set(self.motion(0.0)[1])
-
-    def moves_striker(self) -> bool:
-        return True
-
     def equivalent_impact(self, masses):
         # an infinitely heavy head at the peak velocity X w on bead 1 (as Piston's)
         return masses[1], 2.0 * jnp.pi * self.frequency * self.amplitude
@@ -185,7 +175,7 @@ class Harmonic(AbstractDrive):
         check_ramp(f"{self.name}.ramp_cycles", self.ramp_cycles, self.frequency, dt)
 
 
-class Force(AbstractDrive):
+class Force(AbstractBodyForce):
     """A harmonic force F(t) = F_a r(t) sin(2 pi f t) on one body, positive
     toward the wall, r a smootherstep ramp over `ramp_cycles` periods (module doc).
 
@@ -215,21 +205,16 @@ class Force(AbstractDrive):
     options: ClassVar[dict] = {"body": int}
 
     def __init__(self, amplitude, frequency, ramp_cycles=2.0, *, body: int = 1, label: str | None = None):
-        if isinstance(body, bool) or not isinstance(body, (int, np.integer)) or body < 0:
-            raise ValueError(f"Force.body must be a body index >= 0 (0 the striker, i the i-th bead), got {body!r}")
+        body = check_body("Force.body", body)
         self.amplitude = as_floats("Force.amplitude", amplitude)
         self.frequency = as_floats("Force.frequency", frequency)
         self.ramp_cycles = as_floats("Force.ramp_cycles", ramp_cycles)
-        self.body = int(body)
+        self.body = body
         self.label = label
 
     def force(self, t):
         """F(t), N."""
         return harmonic(t, self.amplitude, self.frequency, self.ramp_cycles)[0]
-
-    def accelerations(self, t, a, inv_mass):
-        here = jnp.arange(a.shape[0]) == self.body
-        return a + jnp.where(here, self.force(t) * inv_mass, 0.0)
 
     def peak_force(self):
         # a force switched on against linear springs overshoots to at most about twice its amplitude
@@ -237,14 +222,6 @@ class Force(AbstractDrive):
 
     def energy_scale(self, dyn):
         return force_work(dyn, self.body, self.amplitude)
-
-    def options_table(self) -> dict:
-        return {"body": self.body}
-
-    def check(self, setup) -> None:
-        if self.body > setup.n_beads:
-            raise ValueError(f"{self.name}.body = {self.body}: the chain has bodies 0..{setup.n_beads} (0 the "
-                             "striker)")
 
     def check_run(self, t_end, dt, mode_frequency) -> None:
         check_frequency(f"{self.name}.frequency", self.frequency, mode_frequency)

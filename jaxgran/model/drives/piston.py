@@ -33,10 +33,10 @@ from jaxtyping import Array, Float
 
 from ..._checks import as_floats, check_positive, is_concrete
 from .._fields import parameter
-from .base import AbstractDrive
+from .base import AbstractHeadMotion
 
 
-class Piston(AbstractDrive):
+class Piston(AbstractHeadMotion):
     """The striker moved at `velocity` after a smooth `ramp` from rest (module doc).
 
     Attributes:
@@ -78,16 +78,6 @@ class Piston(AbstractDrive):
         position = jnp.where(t < tau, during, V * (t - 0.5 * tau))
         speed = V * x**3 * (10.0 - 15.0 * x + 6.0 * x**2)
         return position, speed, (V / tau) * 30.0 * x**2 * (1.0 - x) ** 2
-
-    def accelerations(self, t, a, inv_mass):
-        head = jnp.arange(a.shape[0]) == 0  # elementwise, so it fuses with the forces
-        return jnp.where(head, self.motion(t)[2], a)
-
-    def initial_velocities(self, v0):
-        return v0.at[0].set(0.0)
-
-    def moves_striker(self) -> bool:
-        return True
 
     def equivalent_impact(self, masses):
         # an infinitely heavy head at V on bead 1: the reduced mass is bead 1's

@@ -45,7 +45,7 @@ from jaxtyping import Array, Float
 
 from ..._checks import as_floats, check_nonnegative, is_concrete
 from .._fields import parameter
-from .base import AbstractDrive
+from .base import AbstractBodyForce, AbstractDrive, AbstractHeadMotion, check_body
 from .harmonic import force_work, stroke_work
 
 
@@ -126,7 +126,7 @@ class _Sampled(AbstractDrive):
         return spline(t, self.t, self.values, self.second_derivatives)
 
     def options_table(self) -> dict:
-        return {"t": np.asarray(self.t).tolist(), "values": np.asarray(self.values).tolist()}
+        return {"t": np.asarray(self.t).tolist(), "values": np.asarray(self.values).tolist()} | super().options_table()
 
     def check_run(self, t_end, dt, mode_frequency) -> None:
         if t_end is None or not is_concrete(self.t):
@@ -137,7 +137,7 @@ class _Sampled(AbstractDrive):
                              "samples up to t_end or shorten the run")
 
 
-class Signal(_Sampled):
+class Signal(_Sampled, AbstractHeadMotion):
     """The striker's displacement prescribed by samples, x(t) = g (S(t) - S(0)),
     S their natural cubic spline (module doc).
 
@@ -176,16 +176,6 @@ class Signal(_Sampled):
         S, dS, ddS = self.interpolate(t)
         return self.gain * (S - self.interpolate(0.0)[0]), self.gain * dS, self.gain * ddS
 
-    def accelerations(self, t, a, inv_mass):
-        head = jnp.arange(a.shape[0]) == 0
-        return jnp.where(head, self.motion(t)[2], a)
-
-    def initial_velocities(self, v0):
-        return v0.at[0].set(self.motion(0.0)[1])
-
-    def moves_striker(self) -> bool:
-        return True
-
     def equivalent_impact(self, masses):
         # an infinitely heavy head at the samples' fastest speed (their secants and the spline's at the knots)
         secant = jnp.max(jnp.abs(jnp.diff(self.values) / jnp.diff(self.t)))
@@ -197,7 +187,7 @@ class Signal(_Sampled):
         return stroke_work(dyn, travel, self.equivalent_impact(dyn.mass)[1])
 
 
-class ForceSignal(_Sampled):
+class ForceSignal(_Sampled, AbstractBodyForce):
     """A force on one body given by samples, F(t) = g S(t), S their natural
     cubic spline (module doc), positive toward the wall.
 
@@ -228,20 +218,14 @@ class ForceSignal(_Sampled):
     default_column: ClassVar[str] = "F"
 
     def __init__(self, t, values, gain=1.0, *, body: int = 1, label: str | None = None):
-        if isinstance(body, bool) or not isinstance(body, (int, np.integer)) or body < 0:
-            raise ValueError(f"ForceSignal.body must be a body index >= 0 (0 the striker, i the i-th bead), got "
-                             f"{body!r}")
+        body = check_body("ForceSignal.body", body)
         self._set_samples(t, values, gain)
-        self.body = int(body)
+        self.body = body
         self.label = label
 
     def force(self, t):
         """F(t), N."""
         return self.gain * self.interpolate(t)[0]
-
-    def accelerations(self, t, a, inv_mass):
-        here = jnp.arange(a.shape[0]) == self.body
-        return a + jnp.where(here, self.force(t) * inv_mass, 0.0)
 
     def peak_force(self):
         return 2.0 * self.gain * jnp.max(jnp.abs(self.values))
@@ -249,10 +233,3 @@ class ForceSignal(_Sampled):
     def energy_scale(self, dyn):
         return force_work(dyn, self.body, self.gain * jnp.max(jnp.abs(self.values)))
 
-    def options_table(self) -> dict:
-        return super().options_table() | {"body": self.body}
-
-    def check(self, setup) -> None:
-        if self.body > setup.n_beads:
-            raise ValueError(f"{self.name}.body = {self.body}: the chain has bodies 0..{setup.n_beads} (0 the "
-                             "striker)")
