@@ -81,6 +81,12 @@ def _check_dir(path: str, name: str) -> str:
     return path
 
 
+#: The JAX settings that `enable_compilation_cache` sets for a directory of jaxgran's own, and what they
+#: were before it first did ("settings"), given back when it returns to JAX's own directory.
+_OWN_SETTINGS = ("jax_compilation_cache_max_size", "jax_persistent_cache_min_compile_time_secs")
+_OVERRIDDEN: dict = {}
+
+
 def enable_compilation_cache(path=None, *, max_size: int = DEFAULT_MAX_SIZE, name: str = "path") -> str | None:
     """Keep compiled programs on disk, so that a later process loads them
     instead of compiling them again (the module doc says where and how).
@@ -129,11 +135,16 @@ def enable_compilation_cache(path=None, *, max_size: int = DEFAULT_MAX_SIZE, nam
 
     jax.config.update("jax_enable_compilation_cache", True)
     jax.config.update("jax_compilation_cache_dir", where)
+    # JAX's own directory keeps JAX's own size settings (JAX_COMPILATION_CACHE_MAX_SIZE, ...): entries an
+    # unbounded process wrote have no access-time file, and a bounded one fails on them, so that every later
+    # write to that directory fails too (JAX warns "Error writing persistent compilation cache entry")
     if not jax_own:
-        # JAX's own directory keeps JAX's own size settings (JAX_COMPILATION_CACHE_MAX_SIZE, ...): entries an
-        # unbounded process wrote have no access-time file, and a bounded one could not evict them
+        _OVERRIDDEN.setdefault("settings", {n: getattr(jax.config, n) for n in _OWN_SETTINGS})
         jax.config.update("jax_compilation_cache_max_size", max_size)
         jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+    elif "settings" in _OVERRIDDEN:  # back to JAX's directory after one of ours: JAX's settings, as they were
+        for n, v in _OVERRIDDEN.pop("settings").items():
+            jax.config.update(n, v)
     cc.reset_cache()  # a cache JAX already opened (programs compiled before this call) reopens here
     return where
 

@@ -151,9 +151,12 @@ def restored_jax_cache():
     names = ("jax_enable_compilation_cache", "jax_compilation_cache_dir", "jax_compilation_cache_max_size",
              "jax_persistent_cache_min_compile_time_secs")
     kept = {n: getattr(jax.config, n) for n in names}
+    overridden = dict(cache._OVERRIDDEN)
     yield
     for n, v in kept.items():
         jax.config.update(n, v)
+    cache._OVERRIDDEN.clear()
+    cache._OVERRIDDEN.update(overridden)
     cc.reset_cache()
 
 
@@ -164,11 +167,18 @@ def test_enable_sets_the_bound_on_its_own_directories_and_leaves_jaxs_own_alone(
     monkeypatch.delenv(cache.CACHE_ENV, raising=False)
     monkeypatch.setenv("JAX_COMPILATION_CACHE_DIR", str(tmp_path / "jax"))
     jax.config.update("jax_compilation_cache_max_size", -1)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)  # JAX's default (the tests set 0)
     assert jg.enable_compilation_cache() == str(tmp_path / "jax")
     assert jax.config.jax_compilation_cache_dir == str(tmp_path / "jax")
     assert jax.config.jax_compilation_cache_max_size == -1  # JAX's own directory: JAX's own settings
     assert jg.enable_compilation_cache(tmp_path / "own", max_size=1 << 20) == str(tmp_path / "own")
     assert jax.config.jax_compilation_cache_max_size == 1 << 20
     assert jax.config.jax_persistent_cache_min_compile_time_secs == 0.0
+    # and back to JAX's own directory: JAX's settings as they were, not the bound of ours (a bounded process
+    # fails on the entries an unbounded one wrote, and then on every later write to that directory)
+    assert jg.enable_compilation_cache(tmp_path / "own2", max_size=1 << 20) == str(tmp_path / "own2")
+    assert jg.enable_compilation_cache() == str(tmp_path / "jax")
+    assert jax.config.jax_compilation_cache_max_size == -1
+    assert jax.config.jax_persistent_cache_min_compile_time_secs == 1.0  # as set before the first of ours
     jg.disable_compilation_cache()
     assert not jax.config.jax_enable_compilation_cache
