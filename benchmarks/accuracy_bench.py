@@ -49,6 +49,7 @@ import json
 import os
 import subprocess
 import sys
+import time
 
 import jax
 import numpy as np
@@ -191,6 +192,93 @@ def payback_measure(quick: bool, lanes: int = 1024) -> dict:
     return out
 
 
+def pilot_cost_measure(lanes: int = 1024, repeats: int = 3, widths=(15, 64), counts=(1, 2, 4, 8)) -> dict:
+    """Where a pilot's time goes (issue 26, item 4), per payback case (module
+    doc): the pilot's own calls as it ran them (lanes, sub-steps per save n,
+    seconds) against its `PilotReport.seconds` and the main run's time; then
+    its compiled program alone on `widths` lanes at `counts` sub-steps per
+    save, `repeats` rounds interleaved with the main run (the default sweep),
+    fitted per round by least squares to
+
+        t(M, n) = c + S (n o + M (n a + b))
+
+    (S saves, M lanes: c per call, o per step, a per lane-step, b per
+    lane-save), every cost in units of the main run's time per lane-step in
+    the same round, t_main / (lanes n_default S)."""
+    from jaxgran.integrate import solve as solve_mod
+
+    setup = jg.model.params.set_params(jg.presets.fig2(), {"gravity": 0.0})
+    o = jg.observe.observables.EnergyFraction("near", at=T_END)
+    out = {}
+    for case, axes in payback_cases(lanes).items():
+        def run(axes=axes, **kw):
+            return jg.sweep(setup, axes, [o], T_END, progress_meter=jg.NoProgressMeter(), **kw)
+
+        calls, programs = [], []
+        built = solve_mod._observe_lanes
+
+        def timed_program(*key):  # the pilot's program, each call timed (the benchmark's hook only)
+            fn = built(*key)
+            programs.append(fn)
+
+            def call(stacked, substeps):
+                t = time.perf_counter()
+                res = jax.block_until_ready(fn(stacked, substeps))
+                calls.append((len(substeps), int(np.max(substeps)), time.perf_counter() - t))
+                return res
+            return call
+
+        solve_mod._observe_lanes = timed_program
+        try:
+            run(accuracy=PAYBACK_TOL)  # compiles
+            calls.clear()
+            t0 = time.perf_counter()
+            acc = run(accuracy=PAYBACK_TOL)
+            t_acc = time.perf_counter() - t0
+        finally:
+            solve_mod._observe_lanes = built
+        report = jg.PilotReport.from_dict(acc.metadata["accuracy"])
+        fn = programs[-1]
+        stacked = jg.model.params.stack(setup, axes)
+        idx = np.linspace(0, lanes - 1, max(widths)).round().astype(int)
+        rows = {m: jax.tree_util.tree_map(lambda x, m=m: np.asarray(x)[idx[:m]], stacked) for m in widths}
+        fns = {"main": run}
+        for m in widths:
+            for n in counts:
+                fns[(m, n)] = lambda m=m, n=n: jax.block_until_ready(fn(rows[m], np.full(m, n)))
+        res = interleaved({str(k): f for k, f in fns.items()}, repeats)
+        main = res.pop("main")
+        n_default = jg.integrate.accuracy.substeps(1e-6, main["value"].metadata["dt"])
+        saves = round(T_END / 1e-6)
+        X = np.array([[1.0, saves * n, saves * m * n, saves * m] for m in widths for n in counts])
+        fits = []
+        for r, t_main in enumerate(main["times_s"]):
+            unit = t_main / (lanes * n_default * saves)
+            y = np.array([res[str((m, n))]["times_s"][r] for m in widths for n in counts]) / unit
+            fits.append(np.linalg.lstsq(X, y, rcond=None)[0])
+        fit = np.median(fits, axis=0)
+        out[case] = {
+            "pilot_calls": calls, "pilot_seconds": report.seconds, "accuracy_seconds": t_acc,
+            "main_seconds": main["median_s"], "n_default": n_default, "saves": saves, "report": str(report),
+            "grid_seconds": {k: v["median_s"] for k, v in res.items()},
+            "per_call": float(fit[0]), "per_step": float(fit[1]), "per_lane_step": float(fit[2]),
+            "per_lane_save": float(fit[3]), "fits": [list(map(float, f)) for f in fits], "load": os.getloadavg(),
+        }
+    return out
+
+
+def print_pilot_cost(res: dict) -> None:
+    for case, r in res.items():
+        print(f"  {case}: pilot {r['pilot_seconds']:.3f} s of the accuracy= run's {r['accuracy_seconds']:.3f} s; "
+              f"the default run {r['main_seconds']:.3f} s (n = {r['n_default']} sub-steps per save)")
+        for m, n, s in r["pilot_calls"]:
+            print(f"    pilot call: {m:3d} lanes at n = {n}: {s * 1e3:7.1f} ms")
+        print(f"    fit, in main-run lane-steps: per call {r['per_call']:.4g}, per step {r['per_step']:.3g}, "
+              f"per lane-step {r['per_lane_step']:.3g}, per lane-save {r['per_lane_save']:.3g} "
+              f"(rounds: {[[round(x, 3) for x in f] for f in r['fits']]}); load {r['load']}")
+        print(f"    grid (lanes, n) -> s: {{{', '.join(f'{k}: {v:.4f}' for k, v in r['grid_seconds'].items())}}}")
+
+
 def payback_targets(res: dict, target) -> None:
     """The payback verdicts (printed, never asserted)."""
     for case, r in res.items():
@@ -265,7 +353,13 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m benchmarks.accuracy_bench")
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--payback-only", action="store_true", help="only the payback rows (module doc)")
+    ap.add_argument("--pilot-cost", action="store_true", help="where the payback rows' pilot time goes")
     args = ap.parse_args(argv)
+    if args.pilot_cost:
+        res = pilot_cost_measure(repeats=2 if args.quick else 3)
+        print_pilot_cost(res)
+        print(json.dumps(res))
+        return 0
     if args.payback_only:
         res = {"payback": payback_measure(args.quick)}
         payback_targets(res["payback"], lambda t, m, v: print(f"  [{v}] {t}: {m}"))
