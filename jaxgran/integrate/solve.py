@@ -377,7 +377,7 @@ def _result(diffrax_result, finite, drift):
     return code
 
 
-def solve_reduced(setup: Setup, cfg: SolveConfig, observables):
+def solve_reduced(setup: Setup, cfg: SolveConfig, observables, substeps=None):
     """Core of the in-loop path: integrate one set-up and reduce `observables`
     ((label, Observable) pairs, each `reducible`) as the run goes. Traceable
     (jit, vmap, jvp with `cfg.adjoint="forward"`); a fixed-step `cfg`.
@@ -389,6 +389,7 @@ def solve_reduced(setup: Setup, cfg: SolveConfig, observables):
     kept. The result codes are those of `solve_setup`: non-finite fields at
     any save, or a non-finite final state or carry, flag the lane; with
     `energy_tol`, a running max |energy_error| (`MaxEnergyError`) flags the drift.
+    `substeps`: a traced sub-step count per save interval, as for `solve_setup`.
 
     Returns ({label: value}, `Result` item, number of diffrax steps).
     """
@@ -414,7 +415,7 @@ def solve_reduced(setup: Setup, cfg: SolveConfig, observables):
         sample, finite = sample_at(y, d, t)
         return carry[0] * finite, tuple(o.reduce_update(setup, c, t, sample) for o, c in zip(reducers, carry[1]))
 
-    solver = _splitting(cfg)
+    solver = _splitting(cfg, substeps)
     with host_checked_times(ts, cfg.t_end):
         sol = diffrax.diffeqsolve(
             diffrax.ODETerm(_folding_field),
@@ -461,11 +462,9 @@ def observe(setup: Setup, cfg: SolveConfig, observables: tuple, substeps=None):
     ((label, Observable) pairs) -> ({label: value}, integer result code), a
     non-finite value marking the lane `Result.nonfinite`. The reductions run
     in the time loop (`solve_reduced`) when `cfg.in_loop`, else on the saved
-    frames; `substeps` (frames only) as for `solve_setup`."""
+    frames; `substeps` as for `solve_setup`."""
     if cfg.in_loop:
-        if substeps is not None:
-            raise ValueError("a traced sub-step count needs the frames path (cfg.in_loop=False)")
-        values, result, _ = solve_reduced(setup, cfg, observables)
+        values, result, _ = solve_reduced(setup, cfg, observables, substeps)
     else:
         sol = wrap(setup, cfg, *solve_setup(setup, cfg, substeps))
         values, result = {label: o(sol) for label, o in observables}, sol.result
@@ -518,7 +517,12 @@ def value_pilot(stacked: Setup, observables: tuple, cfg: SolveConfig, accuracy, 
     # numpy on the host: a dispatched JAX gather per leaf costs ~1 ms, ~50 ms for fig2's leaves
     sub = jax.tree_util.tree_map(lambda x: np.asarray(x)[idx], stacked)
     devices = tuple(devices) if devices else (jax.local_devices()[0],)
-    fn = _observe_lanes(cfg, tuple(observables), devices)
+    # reduced in the loop where every observable can be (the same values, bit for bit): the frames path
+    # stores every field at every save, which cost 1.9 main-run lane-steps per lane-save against 1.4 per
+    # lane-step on fig2, heavy at the coarse rungs' 1-2 sub-steps per save (benchmarks/accuracy_bench.py
+    # --pilot-cost)
+    reducible = all(o.reducible for _, o in observables)
+    fn = _observe_lanes(dataclasses.replace(cfg, in_loop=reducible), tuple(observables), devices)
 
     def program(lanes, substeps):
         m = len(substeps)

@@ -135,3 +135,29 @@ def test_a_lane_reduced_in_the_loop_is_counted_smaller():
     budget = 1e8
     assert (sweeps._default_chunk(setup, loop, 10**6, 1, budget, "gpu")
             > sweeps._default_chunk(setup, frames, 10**6, 1, budget, "gpu"))
+
+
+@pytest.mark.slow  # two compiles of a 2-lane program: ~6 s on 2 cores
+def test_a_traced_substep_count_reduces_in_the_loop_as_on_frames():
+    """The accuracy pilot's program (each lane its own traced sub-step count,
+    `observe(..., substeps=)`) reduces in the loop where its observables can:
+    the values and codes of the frames path, and of a run at that static step."""
+    pairs = obs.resolve_many([obs.EnergyFraction("near", at=2e-4), obs.EnergyFraction("transmitted")])
+    setup = jg.presets.fig2()
+    lanes = jg.model.params.stack(setup, {"velocity": np.array([0.3, 0.44])})
+    counts = np.array([3, 5])
+    kw = {"save_every": 1e-6, "fields": ("segment_energy", "energy_error"), "dt": 1e-6, "adjoint": "forward"}
+
+    def run(in_loop):
+        cfg = make_config(setup, 2e-4, in_loop=in_loop, **kw)
+        return jax.jit(jax.vmap(lambda s, n: jg.integrate.solve.observe(s, cfg, pairs, n)))(lanes, counts)
+
+    (v_loop, code_loop), (v_frames, code_frames) = run(True), run(False)
+    assert np.asarray(code_loop).tolist() == np.asarray(code_frames).tolist() == [0, 0]
+    for label, _ in pairs:
+        np.testing.assert_allclose(v_loop[label], v_frames[label], **TOL, err_msg=label)
+    for i, n in enumerate(counts):  # the traced count is the step save_every / n
+        one = jg.sweep(setup, {"velocity": [float(lanes.striker.velocity[i])]}, [o for _, o in pairs], 2e-4,
+                       dt=1e-6 / n, save_every=1e-6, progress_meter=jg.NoProgressMeter())
+        for label, _ in pairs:
+            np.testing.assert_allclose(v_loop[label][i], one.observables[label][0], rtol=1e-10, err_msg=label)
