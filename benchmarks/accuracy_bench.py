@@ -217,8 +217,8 @@ def pilot_cost_measure(lanes: int = 1024, repeats: int = 3, widths=(15, 64), cou
         calls, programs = [], []
         built = solve_mod._observe_lanes
 
-        def timed_program(*key):  # the pilot's program, each call timed (the benchmark's hook only)
-            fn = built(*key)
+        def timed_program(*key, **kw):  # the pilot's program, each call timed (the benchmark's hook only)
+            fn = built(*key, **kw)
             programs.append(fn)
 
             def call(stacked, substeps):

@@ -493,10 +493,16 @@ def over_lanes(run, devices: tuple):
 
 
 @functools.lru_cache(maxsize=8)
-def _observe_lanes(cfg, observables: tuple, devices: tuple):
+def _observe_lanes(cfg, observables: tuple, devices: tuple, shared: bool = False):
     """The pilot's program: lanes with their own traced sub-step counts,
-    vmapped, over `devices` (`over_lanes`)."""
+    vmapped, over `devices` (`over_lanes`). `shared`: every lane is at the
+    count of the first, which the loop then takes unbatched (vmapped, a
+    per-lane count selects every lane's state at every sub-step, to run the
+    largest count: 1.4x the time of a 64-lane run at 1-2 sub-steps per save
+    on fig2, `benchmarks/accuracy_bench.py --pilot-cost`)."""
     def run(stacked, substeps):
+        if shared:
+            return jax.vmap(lambda s: observe(s, cfg, observables, substeps[0]))(stacked)
         return jax.vmap(lambda s, n: observe(s, cfg, observables, n))(stacked, substeps)
 
     return over_lanes(run, devices)
@@ -521,16 +527,18 @@ def value_pilot(stacked: Setup, observables: tuple, cfg: SolveConfig, accuracy, 
     # stores every field at every save, which cost 1.9 main-run lane-steps per lane-save against 1.4 per
     # lane-step on fig2, heavy at the coarse rungs' 1-2 sub-steps per save (benchmarks/accuracy_bench.py
     # --pilot-cost)
-    reducible = all(o.reducible for _, o in observables)
-    fn = _observe_lanes(dataclasses.replace(cfg, in_loop=reducible), tuple(observables), devices)
+    key = (dataclasses.replace(cfg, in_loop=all(o.reducible for _, o in observables)), tuple(observables), devices)
 
     def program(lanes, substeps):
+        substeps = np.asarray(substeps)
         m = len(substeps)
         pad = -m % len(devices)  # repeats of the last lane, dropped from the outputs
         if pad:
             take = np.concatenate([np.arange(m), np.full(pad, m - 1)])
             lanes = jax.tree_util.tree_map(lambda x: np.asarray(x)[take], lanes)
             substeps = np.asarray(substeps)[take]
+        # run_pilot asks one step per call: one count for every lane
+        fn = _observe_lanes(*key, shared=bool(np.all(substeps == substeps[0])))
         values, code = fn(lanes, substeps)
         values = {k: np.asarray(v)[:m] for k, v in values.items()}
         return values, is_successful(np.asarray(code)[:m])

@@ -161,3 +161,25 @@ def test_a_traced_substep_count_reduces_in_the_loop_as_on_frames():
                        dt=1e-6 / n, save_every=1e-6, progress_meter=jg.NoProgressMeter())
         for label, _ in pairs:
             np.testing.assert_allclose(v_loop[label][i], one.observables[label][0], rtol=1e-10, err_msg=label)
+
+
+@pytest.mark.slow  # two compiles of a 3-lane program: ~6 s on 2 cores
+def test_the_pilot_program_at_one_count_for_every_lane_agrees_with_per_lane_counts():
+    """The pilot asks one step per call: its program then takes the count
+    unbatched (`_observe_lanes(shared=True)`), with the values and codes of
+    the per-lane counts to rounding."""
+    from jaxgran.integrate.solve import _observe_lanes
+
+    pairs = tuple(obs.resolve_many([obs.EnergyFraction("near", at=2e-4)]))
+    setup = jg.presets.fig2()
+    lanes = jg.model.params.stack(setup, {"velocity": np.array([0.3, 0.44, 1.0])})
+    cfg = make_config(setup, 2e-4, save_every=1e-6, fields=("segment_energy", "energy_error"), dt=1e-6,
+                      adjoint="forward", in_loop=True)
+    devices = (jax.local_devices()[0],)
+    counts = np.full(3, 4)
+    (v_one, c_one), (v_per, c_per) = (_observe_lanes(cfg, pairs, devices, shared=s)(lanes, counts)
+                                      for s in (True, False))
+    assert np.asarray(c_one).tolist() == np.asarray(c_per).tolist() == [0, 0, 0]
+    label = pairs[0][0]
+    assert len(set(np.asarray(v_one[label]).tolist())) == 3  # three lanes, three values
+    np.testing.assert_allclose(v_one[label], v_per[label], **TOL)
