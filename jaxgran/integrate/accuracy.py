@@ -150,9 +150,9 @@ from collections.abc import Callable
 import jax
 import numpy as np
 
-__all__ = ["Accuracy", "Payback", "PilotReport", "Screen", "as_accuracy", "choose_step", "describe", "error_estimates",
-           "expected_work", "pilot_lanes", "pilot_solver", "run_pilot", "screen_lanes", "steepest_lanes", "step_ladder", "step_overhead", "substeps",
-           "with_payback"]
+__all__ = ["LANE_SAVE_COST", "Accuracy", "Payback", "PilotReport", "Screen", "as_accuracy", "choose_step", "describe",
+           "error_estimates", "expected_work", "pilot_lanes", "pilot_solver", "run_overhead", "run_pilot", "screen_lanes",
+           "steepest_lanes", "step_ladder", "step_overhead", "substeps", "with_payback"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -447,7 +447,9 @@ def substeps(save_every: float, h: float) -> int:
 
 @dataclasses.dataclass(frozen=True)
 class Payback:
-    """What the pilot weighs its cost against (module doc, step 6).
+    """What the pilot weighs its cost against (module doc, step 6), every
+    cost in lane-steps of the main run (the time of one lane's sub-step
+    there) per save interval: every run goes to the same t_end.
 
     Attributes:
         default_dt: the main run's default step, s (the step taken when the
@@ -456,14 +458,21 @@ class Payback:
             solves each runs), as the caller knows it (a lower bound).
         save_every: the save interval, s (steps are counted per interval).
         overhead: the per-step work of a run that does not grow with its
-            lanes, in lanes' worth (a run of k lanes at n sub-steps costs
-            n (k + overhead) lane-steps): `step_overhead(bodies)`.
+            lanes, in lanes' worth: `step_overhead(bodies)`.
+        save_cost: a lane's work at each save (the fields saved and the
+            observables folded in), in lane-steps: `LANE_SAVE_COST`. The
+            main run's does not change with its step, so it saves nothing.
+        run_overhead: a pilot run's work per save interval that grows with
+            neither its lanes nor its steps (the call, the loop's per-save
+            bookkeeping), in lane-steps: `run_overhead(bodies)`.
     """
 
     default_dt: float
     work: float
     save_every: float
     overhead: float = 0.0
+    save_cost: float = 0.0
+    run_overhead: float = 0.0
 
     @property
     def n_default(self) -> int:
@@ -478,27 +487,50 @@ class Payback:
 
     def saving(self, h: float) -> float:
         """Lane-steps per save interval that the main run at `h` saves against
-        the default step (negative where `h` is finer)."""
+        the default step (negative where `h` is finer): (work + overhead)
+        (n_default - n_h)."""
         return (self.work + self.overhead) * (self.n_default - substeps(self.save_every, h))
 
     def cost(self, lanes: int, n: int) -> float:
-        """Lane-steps per save interval of a pilot run of `lanes` lanes at `n`
-        sub-steps per save."""
-        return n * (lanes + self.overhead)
+        """Lane-steps per save interval of one pilot run of `lanes` lanes at
+        `n` sub-steps per save: n (lanes + overhead) + lanes save_cost +
+        run_overhead (measured: `STEP_OVERHEAD_LANE_BODIES`)."""
+        return n * (lanes + self.overhead) + lanes * self.save_cost + self.run_overhead
 
 
-#: The per-step work of a compiled run that does not grow with its lanes, in
-#: lanes x bodies: measured on fig2 (43 bodies, 2 shared cores), a 9-lane
-#: pilot cost 2.9x per lane-step what the 1024-lane sweep did (0.58 s for 234
-#: lane-steps per save against 4.4 s for 5120), and a 16-lane sweep 1.9x one
-#: lane: about 16 lanes' worth at 43 bodies.
-STEP_OVERHEAD_LANE_BODIES = 700.0
+#: The pilot's costs (`Payback.cost`), fitted to its program's time on 15 and
+#: 64 lanes at 1, 2, 4 and 8 sub-steps per save, in lane-steps of the main
+#: run (the slope of the default 1024-lane sweep's time between its step and
+#: half of it), 3 interleaved rounds per payback row of
+#: `python -m benchmarks.accuracy_bench --pilot-cost` (fig2 without gravity,
+#: 43 bodies, PEFRL, the near share at 1 ms saved every 1 us; 2 cores shared
+#: with a test suite, load 2-4): per lane-step 0.84 and 0.99 (the pilot's loop
+#: is the main run's: 1 is counted), per lane-save 0.55 and 0.53, per step 1.5
+#: and 1.4 lanes' worth, per run 34 and 21 lane-steps per save interval (the
+#: rounds spread 0.1..1.3 per lane-save, 0..10 per step, 17..48 per run). Per
+#: step and per run, a fixed time: in lanes' worth they shrink as a lane's
+#: step grows with the bodies. Before the pilot reduced in the loop with one
+#: unbatched sub-step count (it stored every field at every save, and
+#: selected every lane's state at every sub-step), the same fit gave 1.4 per
+#: lane-step, 1.9 per lane-save, 13 per step and 35 per run: the screen's
+#: 64 lanes at 1 and 2 sub-steps per save took 2.6x their lane-steps.
+STEP_OVERHEAD_LANE_BODIES = 65.0
+RUN_OVERHEAD_LANE_BODIES = 1100.0
+#: A lane's work at each save in its lane-steps (PEFRL, fig2's fields
+#: segment_energy and energy_error): measured as above.
+LANE_SAVE_COST = 0.55
 
 
 def step_overhead(bodies: int) -> float:
     """`Payback.overhead` for a chain of `bodies` bodies, in lanes' worth: the
     loop's fixed cost per step against a lane's, which grows with the bodies."""
     return STEP_OVERHEAD_LANE_BODIES / max(int(bodies), 1)
+
+
+def run_overhead(bodies: int) -> float:
+    """`Payback.run_overhead` for a chain of `bodies` bodies, in lane-steps per
+    save interval (`RUN_OVERHEAD_LANE_BODIES`)."""
+    return RUN_OVERHEAD_LANE_BODIES / max(int(bodies), 1)
 
 
 _PAYBACK: contextvars.ContextVar = contextvars.ContextVar("jaxgran_pilot_payback", default=None)
@@ -599,21 +631,31 @@ def run_pilot(
         # derivatives converge more slowly than values, and their default step has no error contract
         # (the values' keeps |energy_error| < 1e-5): a pilot for derivatives always measures its step
         sub = [substeps(pb.save_every, h) for h in ladder[:3]]
-        least, most = pb.cost(k, sum(sub)), pb.saving(ladder[0])
+        least, most = sum(pb.cost(k, n) for n in sub), pb.saving(ladder[0])
         if use:
-            with_screen = pb.cost(s_w, sub[0] + sub[1]) + pb.cost(k_w, sub[2])
+            with_screen = pb.cost(s_w, sub[0]) + pb.cost(s_w, sub[1]) + pb.cost(k_w, sub[2])
             if with_screen < most:
                 least = with_screen
             else:  # a screen that cannot repay is not run: the pilot's own lanes only
                 use = False
         if least >= most:
             return _skipped(accuracy, pb, lanes, derivative, (
-                f"pilot skipped: its least cost, ({k} lane(s) + {pb.overhead:.3g} of per-step overhead) x {sum(sub)} "
-                f"sub-steps per save over its first three steps = {least:.4g} lane-steps, is not below the most it "
-                f"could save, ({pb.work:g} lane-run(s) + {pb.overhead:.3g}) x ({pb.n_default} - {sub[0]}) sub-steps "
-                f"= {most:.4g}; the default step's error is not estimated (Accuracy(payback=False) runs the pilot "
-                f"regardless)"), t0)
-    extra_solves, extra_cost = 0, 0.0  # the screen's lanes dropped after the two coarsest rungs
+                f"pilot skipped: its least cost, {k} lane(s) at {'+'.join(map(str, sub))} sub-steps per save over "
+                f"its first three steps = {least:.4g} lane-steps (with {pb.overhead:.3g} lanes' worth per step, "
+                f"{pb.save_cost:.3g} lane-steps per lane-save and {pb.run_overhead:.3g} per run: Payback.cost), is "
+                f"not below the most it could save, ({pb.work:g} lane-run(s) + {pb.overhead:.3g}) x "
+                f"({pb.n_default} - {sub[0]}) sub-steps = {most:.4g}; the default step's error is not estimated "
+                f"(Accuracy(payback=False) runs the pilot regardless)"), t0)
+    extra_solves = 0  # the screen's lanes dropped after the two coarsest rungs
+    spent = 0.0  # lane-steps per save interval of the runs so far (Payback.cost)
+
+    def solve(h):
+        # one run of the current lanes (`evaluate`, k of them) at h, counted
+        nonlocal spent
+        if pb is not None:
+            spent += pb.cost(k, substeps(pb.save_every, h))
+        return evaluate([h])[0]
+
     if use:
         evaluate, lanes, k = screen.evaluate, np.asarray(screen.lanes), s_w
     errors = orders = per_lane = q_lane = None
@@ -644,7 +686,7 @@ def run_pilot(
                 # the next rung is finer than the default, which could not be cleared by the model: run the
                 # default itself, its error Richardson's from the last rung at their ratio r, |Q_d - Q_last| /
                 # (r^q - 1), q the observed order; where it meets the target, it is the step
-                (got, ok), = evaluate([pb.run_dt])
+                got, ok = solve(pb.run_dt)
                 ok = np.asarray(ok, bool).reshape(-1)
                 r = pb.n_default / n_last
                 probe = (pb.run_dt, {}, (got, ok))
@@ -665,7 +707,7 @@ def run_pilot(
                         orders=tuple(orders.items()), lanes=tuple(int(i) for i in lanes),
                         solves=k * (len(steps) + 1) + extra_solves, seconds=time.perf_counter() - t0, derivative=bool(derivative),
                         note=note, default_dt=float(pb.run_dt))
-        (got, ok), = evaluate([h])
+        got, ok = solve(h)
         steps.append(h)
         vals.append({k_: np.asarray(v, dtype=float) for k_, v in got.items()})
         oks.append(np.asarray(ok, bool).reshape(-1))
@@ -673,9 +715,6 @@ def run_pilot(
             # step 1b: the pilot goes on with its own lanes and the screen's of the largest |Q_0 - Q_1|
             pos = steepest_lanes(vals[0], vals[1], oks[0] & oks[1], screen.fixed, int(screen.keep))
             extra_solves = 2 * (s_w - pos.size)
-            if pb is not None:
-                extra_cost = sum(pb.cost(s_w, substeps(pb.save_every, x)) - pb.cost(pos.size, substeps(
-                    pb.save_every, x)) for x in steps)
             vals = [{q: v[pos] for q, v in d.items()} for d in vals]
             oks = [o[pos] for o in oks]
             evaluate, lanes, k = screen.narrow(pos), np.asarray(screen.lanes)[pos], pos.size
@@ -723,7 +762,7 @@ def run_pilot(
             if probe is not None and h == probe[0]:
                 (got, ok), probe_listed = probe[2], True  # run already: bounded now through the rung
             else:
-                (got, ok), = evaluate([h])
+                got, ok = solve(h)
             ok = np.asarray(ok, bool).reshape(-1)
             mid, lane_bounds = {}, {}
             for name in vals[0]:
@@ -744,7 +783,7 @@ def run_pilot(
         errors = {k_: np.append(v, probe[1][k_]) for k_, v in errors.items()}
     dt = float(chosen)
     if pb is not None:
-        n_run = pb.cost(k, sum(substeps(pb.save_every, h) for h in steps)) + extra_cost
+        n_run = spent
         n_chosen = substeps(pb.save_every, chosen)
         if n_chosen == pb.n_default:
             dt = float(pb.run_dt)  # the same sub-steps: the default run, bit for bit

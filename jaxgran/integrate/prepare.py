@@ -36,7 +36,7 @@ import numpy as np
 from ..model._fields import param_specs
 from ..model.chain import Setup
 from ..model.params import lane
-from .accuracy import Payback, PilotReport, main_work, step_overhead, with_payback
+from .accuracy import LANE_SAVE_COST, Payback, PilotReport, main_work, run_overhead, step_overhead, with_payback
 from .options import RunOptions
 from .solution import FIELDS
 from .solve import SolveConfig, has_damping, make_config
@@ -167,7 +167,7 @@ def _payback(lanes, pcfg: SolveConfig, solver, derivatives: bool, setup: Setup) 
     first = lane(setup, 0) if _is_stacked(setup) else setup
     bodies = 1 + sum(int(seg.count) for seg in first.segments)  # the striker and the beads
     return Payback(default_dt=float(h), work=float(work), save_every=float(pcfg.save_every),
-                   overhead=step_overhead(bodies))
+                   overhead=step_overhead(bodies), save_cost=LANE_SAVE_COST, run_overhead=run_overhead(bodies))
 
 
 def default_step(lanes: Sequence[Setup], solver, derivatives: bool = False) -> float:

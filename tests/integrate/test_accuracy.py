@@ -503,3 +503,33 @@ def test_every_lane_meets_the_accuracy_where_the_reflection_switches_on_between_
     assert len(alone.pilot.lanes) == 9 and alone.pilot.dt > res.pilot.dt
     miss = np.abs(alone.observables[at.name] - ref)
     assert miss.max() > a and 1.25 < axes["magnetic_force"][miss.argmax()] < 1.88
+
+
+def test_the_payback_counts_each_run_per_step_per_save_and_per_run():
+    """`Payback.cost` of a run: n (lanes + overhead) + lanes save_cost +
+    run_overhead. A pilot whose fixed costs per run alone take it past the
+    most it could save is skipped; one that runs reports the cost of the runs
+    it made (the screen's at its own width), summed from the calls."""
+    from jaxgran.integrate.accuracy import Payback, Screen, substeps
+
+    ladder = step_ladder(1e-6, 1e-6, 6)
+    # default 1e-6 / 8 s, two lane-runs: at most (2 + 0) x (8 - 1) = 14 saved; the least pilot, one lane at
+    # 1 + 2 + 4 sub-steps, costs 7 lane-steps, and 7 + 3 x 3 = 16 with 3 per run
+    cheap = Payback(default_dt=1.25e-7, work=2, save_every=1e-6)
+    assert run_pilot(_power_law(2e23), ladder, Accuracy(1e-3), 4, lanes=[0], payback=cheap).solves > 0
+    dear = Payback(default_dt=1.25e-7, work=2, save_every=1e-6, run_overhead=3.0)
+    assert dear.cost(1, 4) == 4 + 3
+    rep = run_pilot(_power_law(2e23), ladder, Accuracy(1e-3), 4, lanes=[0], payback=dear)
+    assert rep.solves == 0 and "= 16 lane-steps" in rep.note and "3 per run" in rep.note
+
+    C = np.full(64, 2e19)
+    C[37] = 2e21
+    pilot = np.array([0, 32, 63])
+    calls = []
+    full, narrow = _lanes_power_law(C, calls)
+    pb = Payback(default_dt=1e-6 / 16, work=1e4, save_every=1e-6, overhead=2.0, save_cost=0.5, run_overhead=20.0)
+    rep = run_pilot(narrow(pilot), ladder, Accuracy(1e-3), 4, lanes=pilot, payback=pb,
+                    screen=Screen(evaluate=full, lanes=np.arange(64), fixed=pilot, keep=2, narrow=narrow))
+    spent = sum(substeps(1e-6, h) * (m + 2.0) + 0.5 * m + 20.0 for h, m in calls)
+    assert calls[0][1] == 64 and calls[-1][1] == 5  # the screen, then the pilot's lanes and the screen's kept
+    assert f"for the pilot's {spent:.4g}" in rep.note, (rep.note, spent)
