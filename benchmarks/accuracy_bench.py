@@ -197,14 +197,20 @@ def pilot_cost_measure(lanes: int = 1024, repeats: int = 3, widths=(15, 64), cou
     doc): the pilot's own calls as it ran them (lanes, sub-steps per save n,
     seconds) against its `PilotReport.seconds` and the main run's time; then
     its compiled program alone on `widths` lanes at `counts` sub-steps per
-    save, `repeats` rounds interleaved with the main run (the default sweep),
-    fitted per round by least squares to
+    save, `repeats` rounds interleaved with the main run at the default step
+    (n_d sub-steps per save) and at half of it (2 n_d). Per round, the main
+    run's cost per lane-step is its time's slope in n,
 
-        t(M, n) = c + S (n o + M (n a + b))
+        u = (t_main(2 n_d) - t_main(n_d)) / (L n_d S)
 
-    (S saves, M lanes: c per call, o per step, a per lane-step, b per
-    lane-save), every cost in units of the main run's time per lane-step in
-    the same round, t_main / (lanes n_default S)."""
+    (L lanes, S saves), its per-save part t_main(n_d) / (L S) - n_d u, and
+    the pilot's calls are fitted by least squares to
+
+        t(M, n) = S (c + n o + M (n a + b))
+
+    (M lanes: c per run and save interval, the call's and the loop's fixed
+    costs; o per step; a per lane-step; b per lane-save), every cost in main
+    run lane-steps u: what `jaxgran.integrate.accuracy.Payback` counts."""
     from jaxgran.integrate import solve as solve_mod
 
     setup = jg.model.params.set_params(jg.presets.fig2(), {"gravity": 0.0})
@@ -239,29 +245,32 @@ def pilot_cost_measure(lanes: int = 1024, repeats: int = 3, widths=(15, 64), cou
             solve_mod._observe_lanes = built
         report = jg.PilotReport.from_dict(acc.metadata["accuracy"])
         fn = programs[-1]
+        dt = run(save_every=1e-6).metadata["dt"]
         stacked = jg.model.params.stack(setup, axes)
         idx = np.linspace(0, lanes - 1, max(widths)).round().astype(int)
         rows = {m: jax.tree_util.tree_map(lambda x, m=m: np.asarray(x)[idx[:m]], stacked) for m in widths}
-        fns = {"main": run}
+        fns = {"main": run, "main at half the step": lambda: run(dt=dt / 2)}
         for m in widths:
             for n in counts:
-                fns[(m, n)] = lambda m=m, n=n: jax.block_until_ready(fn(rows[m], np.full(m, n)))
-        res = interleaved({str(k): f for k, f in fns.items()}, repeats)
-        main = res.pop("main")
-        n_default = jg.integrate.accuracy.substeps(1e-6, main["value"].metadata["dt"])
+                fns[str((m, n))] = lambda m=m, n=n: jax.block_until_ready(fn(rows[m], np.full(m, n)))
+        res = interleaved(fns, repeats)
+        main, half = res.pop("main"), res.pop("main at half the step")
+        n_d = jg.integrate.accuracy.substeps(1e-6, dt)
         saves = round(T_END / 1e-6)
-        X = np.array([[1.0, saves * n, saves * m * n, saves * m] for m in widths for n in counts])
-        fits = []
-        for r, t_main in enumerate(main["times_s"]):
-            unit = t_main / (lanes * n_default * saves)
+        X = np.array([[saves, saves * n, saves * m * n, saves * m] for m in widths for n in counts])
+        fits, main_saves = [], []
+        for r, (t1, t2) in enumerate(zip(main["times_s"], half["times_s"])):
+            unit = (t2 - t1) / (lanes * n_d * saves)
+            main_saves.append(t1 / (lanes * saves) / unit - n_d)
             y = np.array([res[str((m, n))]["times_s"][r] for m in widths for n in counts]) / unit
             fits.append(np.linalg.lstsq(X, y, rcond=None)[0])
         fit = np.median(fits, axis=0)
         out[case] = {
             "pilot_calls": calls, "pilot_seconds": report.seconds, "accuracy_seconds": t_acc,
-            "main_seconds": main["median_s"], "n_default": n_default, "saves": saves, "report": str(report),
-            "grid_seconds": {k: v["median_s"] for k, v in res.items()},
-            "per_call": float(fit[0]), "per_step": float(fit[1]), "per_lane_step": float(fit[2]),
+            "main_seconds": main["median_s"], "main_half_step_seconds": half["median_s"], "n_default": n_d,
+            "saves": saves, "report": str(report), "grid_seconds": {k: v["median_s"] for k, v in res.items()},
+            "main_per_lane_save": float(np.median(main_saves)),
+            "per_run": float(fit[0]), "per_step": float(fit[1]), "per_lane_step": float(fit[2]),
             "per_lane_save": float(fit[3]), "fits": [list(map(float, f)) for f in fits], "load": os.getloadavg(),
         }
     return out
@@ -270,11 +279,13 @@ def pilot_cost_measure(lanes: int = 1024, repeats: int = 3, widths=(15, 64), cou
 def print_pilot_cost(res: dict) -> None:
     for case, r in res.items():
         print(f"  {case}: pilot {r['pilot_seconds']:.3f} s of the accuracy= run's {r['accuracy_seconds']:.3f} s; "
-              f"the default run {r['main_seconds']:.3f} s (n = {r['n_default']} sub-steps per save)")
+              f"the default run {r['main_seconds']:.3f} s (n = {r['n_default']} sub-steps per save), at half the "
+              f"step {r['main_half_step_seconds']:.3f} s: its saves cost {r['main_per_lane_save']:.3g} lane-steps "
+              f"per lane-save")
         for m, n, s in r["pilot_calls"]:
             print(f"    pilot call: {m:3d} lanes at n = {n}: {s * 1e3:7.1f} ms")
-        print(f"    fit, in main-run lane-steps: per call {r['per_call']:.4g}, per step {r['per_step']:.3g}, "
-              f"per lane-step {r['per_lane_step']:.3g}, per lane-save {r['per_lane_save']:.3g} "
+        print(f"    pilot, in main-run lane-steps per save interval: per run {r['per_run']:.3g}, per step "
+              f"{r['per_step']:.3g}, per lane-step {r['per_lane_step']:.3g}, per lane-save {r['per_lane_save']:.3g} "
               f"(rounds: {[[round(x, 3) for x in f] for f in r['fits']]}); load {r['load']}")
         print(f"    grid (lanes, n) -> s: {{{', '.join(f'{k}: {v:.4f}' for k, v in r['grid_seconds'].items())}}}")
 
