@@ -259,6 +259,10 @@ def pilot_cost_measure(lanes: int = 1024, repeats: int = 3, widths=(15, 64), cou
         saves = round(T_END / 1e-6)
         X = np.array([[saves, saves * n, saves * m * n, saves * m] for m in widths for n in counts])
         fits, main_saves = [], []
+        # the least pilot that finds the worst lane: the screen at the two coarsest rungs, the third on the
+        # pilot's own lanes and the screen's kept (the ladder's 1, 2 and 4 sub-steps per save here)
+        least = [(res[str((max(widths), 1))]["times_s"][r] + res[str((max(widths), 2))]["times_s"][r]
+                  + res[str((min(widths), 4))]["times_s"][r]) / t for r, t in enumerate(main["times_s"])]
         for r, (t1, t2) in enumerate(zip(main["times_s"], half["times_s"])):
             unit = (t2 - t1) / (lanes * n_d * saves)
             main_saves.append(t1 / (lanes * saves) / unit - n_d)
@@ -269,7 +273,7 @@ def pilot_cost_measure(lanes: int = 1024, repeats: int = 3, widths=(15, 64), cou
             "pilot_calls": calls, "pilot_seconds": report.seconds, "accuracy_seconds": t_acc,
             "main_seconds": main["median_s"], "main_half_step_seconds": half["median_s"], "n_default": n_d,
             "saves": saves, "report": str(report), "grid_seconds": {k: v["median_s"] for k, v in res.items()},
-            "main_per_lane_save": float(np.median(main_saves)),
+            "main_per_lane_save": float(np.median(main_saves)), "least_pilot": least, "widths": list(widths),
             "per_run": float(fit[0]), "per_step": float(fit[1]), "per_lane_step": float(fit[2]),
             "per_lane_save": float(fit[3]), "fits": [list(map(float, f)) for f in fits], "load": os.getloadavg(),
         }
@@ -284,6 +288,11 @@ def print_pilot_cost(res: dict) -> None:
               f"per lane-save")
         for m, n, s in r["pilot_calls"]:
             print(f"    pilot call: {m:3d} lanes at n = {n}: {s * 1e3:7.1f} ms")
+        lp = r["least_pilot"]
+        print(f"    the least pilot that finds the worst lane ({max(r['widths'])} lanes at n = 1 and 2, "
+              f"{min(r['widths'])} at n = 4): "
+              f"{np.median(lp) * 100:.1f} % of the default run ({min(lp) * 100:.1f}-{max(lp) * 100:.1f} over "
+              f"{len(lp)} rounds)")
         print(f"    pilot, in main-run lane-steps per save interval: per run {r['per_run']:.3g}, per step "
               f"{r['per_step']:.3g}, per lane-step {r['per_lane_step']:.3g}, per lane-save {r['per_lane_save']:.3g} "
               f"(rounds: {[[round(x, 3) for x in f] for f in r['fits']]}); load {r['load']}")
@@ -367,7 +376,7 @@ def main(argv=None) -> int:
     ap.add_argument("--pilot-cost", action="store_true", help="where the payback rows' pilot time goes")
     args = ap.parse_args(argv)
     if args.pilot_cost:
-        res = pilot_cost_measure(repeats=2 if args.quick else 3)
+        res = pilot_cost_measure(repeats=2 if args.quick else 5)
         print_pilot_cost(res)
         print(json.dumps(res))
         return 0

@@ -74,12 +74,19 @@ observables need), the step is taken from a pilot:
    A bisection between rungs is tried only while its cost is below the steps
    it could save, and where a try would be finer than the default step that
    lies in the gap, the default is tried instead (a finer step cannot beat
-   it). Each run is counted with the loop's fixed cost per step
-   (`step_overhead`: about 16 lanes' worth for fig2's 43 bodies), and the
+   it). Every cost is in lane-steps of the main run (one lane's sub-step
+   there) per save interval, and a pilot run of k lanes at n sub-steps per
+   save costs n (k + o) + k s + r (`Payback.cost`): o the loop's fixed cost
+   per step (`step_overhead`), s a lane's work at each save (`LANE_SAVE_COST`),
+   r the run's fixed cost per save interval (`run_overhead`), measured by
+   `python -m benchmarks.accuracy_bench --pilot-cost` (for fig2's 43 bodies
+   o = 2 lanes' worth, s = 0.7, r = 25: the numbers at
+   `STEP_OVERHEAD_LANE_BODIES`); at the coarse rungs' 1-2 sub-steps per save
+   the saves and the run's fixed cost are a third to a half of a run's. The
    least cost counts the screen (step 1b) at the first two rungs; a screen
-   that cannot be repaid is not run (the pilot's own lanes only), which
-   makes a pilot of 9 lanes cost per lane-step about 3x what a 1024-lane run
-   does. A step chosen that is no coarser than the default (the
+   that cannot be repaid is not run (the pilot's own lanes only). The
+   pilot's report counts the runs it made (the screen's at its width) in
+   its note. A step chosen that is no coarser than the default (the
    same sub-steps per save) is replaced by the default, bit for bit the
    default run. `Accuracy(payback=False)` runs the full pilot regardless.
    Compiles are not counted (the pilot's program is its own).
@@ -110,20 +117,31 @@ largest D_i out of 64 (plus the pilot's 9) is 1.1e-4 on the 1024 lanes
 (1.0e-4 on 256), and 5e-7 s is refused (a screen of 48 still missed on 1024,
 16..32 only just cleared it: 64 has a margin). What it costs there: the
 default step is taken (a bisection at 3.3e-7 s fails its bound), worst lane
-2.8e-5, and the pilot's 460 lane-steps (the screen 240 of them, against 177
-for the 9 lanes alone) are not repaid: 11 % of the main run's 4160, measured
-1.21x the default's time (1.17..1.38 over 5 rounds, the 2 cores loaded; the
-9 lanes alone, at 5e-7 s and missing: 0.97x). On the velocity sweep
-(0.1..1 m/s) the screen's lanes put the default step (worst lane 2.2e-5)
-above the target, and 1.67e-7 s is taken (worst lane 1.9e-5; 1.27x), where
-the 9 lanes alone took the default (1.07x). The screen's lanes are a second
-compiled program on a first call (a 1024-lane sweep's first accuracy=1e-4
-call: 10.0 s against 6.1 s). On 256 lanes of the preload sweep the screen
-passes the payback's least cost (364 lane-steps against a best case of 816)
-but 3.3e-7 s saves 272: 2.3x the default's time (7 rounds, 1.6..2.7x; the
-9 lanes alone, at 5e-7 s and missing by 1.0e-4: 1.1x); measured, a pilot's
-lane-step costs about 1.7x the main run's beyond `step_overhead`, which the
-payback does not yet count.
+2.8e-5, and the pilot's 528 lane-steps per save (`Payback.cost`; the
+screen's two rungs 338 of them) are not repaid: 11 % of the main run's
+~4800 (its saves included). Measured by `python -m benchmarks.accuracy_bench
+--payback-only` (5 rounds, the 2 cores shared with a test suite, load 3-4):
+1.10x the default's time (1.08..1.19), where the pilot stored every field at
+every save and selected every lane's state at every sub-step: 1.26x
+(1.23..1.46; 1.21x in an earlier session). That is not within the noise,
+and no rule can make it so while every lane stays within the tolerance: the
+least pilot that finds the worst lane, the screen's 64 lanes at the two
+coarsest rungs and the third rung on 15 lanes, costs 8 % of the default run
+(6.2..11.8 % over 10 rounds, `--pilot-cost`), against a noise of 3..9 %
+(the default's own spread), and which rungs fail is not known before they
+run (the 9 lanes alone, 0.97x, took 5e-7 s and missed). On the velocity
+sweep (0.1..1 m/s) the screen's lanes put the default step's estimate at
+3.2e-5, above the target 2.5e-5 (its worst lane: 2.2e-5), and 1.67e-7 s, 6
+sub-steps per save against the default's 5, is taken (worst lane 1.9e-5):
+the main run alone is 1.2x the default's, 1.30x with the pilot (1.18..1.38;
+1.58x before), where the 9 lanes alone took the default (1.07x); only a
+looser safety for the default step would keep it. The screen's lanes are a
+second compiled program on a first call (a 1024-lane sweep's first
+accuracy=1e-4 call: 10.0 s against 6.1 s). On 256 lanes of the preload
+sweep the screen passes the payback's least cost (441 lane-steps against a
+best case of 774) but 3.3e-7 s saves 258 for the pilot's 528: 2.3x the
+default's time before (7 rounds, 1.6..2.7x; the 9 lanes alone, at 5e-7 s
+and missing by 1.0e-4: 1.1x).
 
 Derivatives: where a step is chosen for derivatives (`sensitivity`,
 `find_threshold`, `optimise`, `fit`), the quantities are the value and each
@@ -501,24 +519,25 @@ class Payback:
 #: The pilot's costs (`Payback.cost`), fitted to its program's time on 15 and
 #: 64 lanes at 1, 2, 4 and 8 sub-steps per save, in lane-steps of the main
 #: run (the slope of the default 1024-lane sweep's time between its step and
-#: half of it), 3 interleaved rounds per payback row of
-#: `python -m benchmarks.accuracy_bench --pilot-cost` (fig2 without gravity,
-#: 43 bodies, PEFRL, the near share at 1 ms saved every 1 us; 2 cores shared
-#: with a test suite, load 2-4): per lane-step 0.84 and 0.99 (the pilot's loop
-#: is the main run's: 1 is counted), per lane-save 0.55 and 0.53, per step 1.5
-#: and 1.4 lanes' worth, per run 34 and 21 lane-steps per save interval (the
-#: rounds spread 0.1..1.3 per lane-save, 0..10 per step, 17..48 per run). Per
-#: step and per run, a fixed time: in lanes' worth they shrink as a lane's
-#: step grows with the bodies. Before the pilot reduced in the loop with one
-#: unbatched sub-step count (it stored every field at every save, and
-#: selected every lane's state at every sub-step), the same fit gave 1.4 per
-#: lane-step, 1.9 per lane-save, 13 per step and 35 per run: the screen's
-#: 64 lanes at 1 and 2 sub-steps per save took 2.6x their lane-steps.
-STEP_OVERHEAD_LANE_BODIES = 65.0
-RUN_OVERHEAD_LANE_BODIES = 1100.0
+#: half of it), by `python -m benchmarks.accuracy_bench --pilot-cost` on both
+#: payback rows (fig2 without gravity, 43 bodies, PEFRL, the near share at
+#: 1 ms saved every 1 us), 3 runs of 3-5 interleaved rounds each on 2 cores
+#: shared with a test suite (load 2-4), the medians of the rows: per lane-step
+#: 0.74..0.99 (the pilot's loop is the main run's: 1 is counted), per
+#: lane-save 0.53..1.18 (0.7 counted), per step 1.4..3.2 lanes' worth (2),
+#: per run 21..34 lane-steps per save interval (25; single rounds spread
+#: 0.3..2.4, 0..18 and 11..50). Per step and per run, a fixed time: in lanes'
+#: worth they shrink as a lane's step grows with the bodies. Before the pilot
+#: reduced in the loop with one unbatched sub-step count (it stored every
+#: field at every save, and selected every lane's state at every sub-step),
+#: the same fit gave 1.4 per lane-step, 1.9 per lane-save, 13 per step and 35
+#: per run: the screen's 64 lanes at 1 and 2 sub-steps per save took 2.6x
+#: their lane-steps.
+STEP_OVERHEAD_LANE_BODIES = 86.0
+RUN_OVERHEAD_LANE_BODIES = 1075.0
 #: A lane's work at each save in its lane-steps (PEFRL, fig2's fields
-#: segment_energy and energy_error): measured as above.
-LANE_SAVE_COST = 0.55
+#: segment_energy and energy_error), measured as above.
+LANE_SAVE_COST = 0.7
 
 
 def step_overhead(bodies: int) -> float:

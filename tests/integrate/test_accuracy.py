@@ -361,14 +361,16 @@ def _leaves(sol):
     return [np.asarray(x) for x in jax.tree_util.tree_leaves(sol.fields)] + [np.asarray(sol.ts)]
 
 
-@pytest.mark.slow  # a 48-lane sweep, its pilot and a reference at 1/8 of the default step: ~15 s on 2 cores
+@pytest.mark.slow  # a 96-lane sweep, its pilot and a reference at 1/8 of the default step: ~15 s on 2 cores
 def test_the_step_a_paying_pilot_takes_meets_the_accuracy_against_a_converged_reference():
     """A sweep large enough that the pilot pays: whatever step it takes (its
     own, or the default where finer rungs could not save), every lane is within
     the tolerance of the same sweep at 1/8 of the default step (independent of
-    the pilot's estimates)."""
+    the pilot's estimates). (48 lanes no longer pay: the least 9-lane pilot,
+    its saves and runs counted, costs 171 lane-steps per save against at most
+    150 saved.)"""
     s = jg.presets.fig2()
-    axes = {"magnetic_force": np.linspace(0, 5, 48)}
+    axes = {"magnetic_force": np.linspace(0, 5, 96)}
     obs = ["reflected_fraction", "transmitted_fraction"]
     a = 1e-3
     res = jg.sweep(s, axes, obs, T, accuracy=a, progress_meter=jg.NoProgressMeter())
