@@ -120,10 +120,11 @@ default step is taken (a bisection at 3.3e-7 s fails its bound), worst lane
 2.8e-5, and the pilot's 528 lane-steps per save (`Payback.cost`; the
 screen's two rungs 338 of them) are not repaid: 11 % of the main run's
 ~4800 (its saves included). Measured by `python -m benchmarks.accuracy_bench
---payback-only` (5 rounds, the 2 cores shared with a test suite, load 3-4):
-1.10x the default's time (1.08..1.19), where the pilot stored every field at
-every save and selected every lane's state at every sub-step: 1.26x
-(1.23..1.46; 1.21x in an earlier session). That is not within the noise,
+--payback-only` (two runs of 5 rounds, the 2 cores shared with a test
+suite, load 4): 1.10x and 1.13x the default's time (1.08..1.26), where the
+pilot stored every field at every save and selected every lane's state at
+every sub-step: 1.26x and 1.27x (1.23..1.46; 1.21x in an earlier session),
+the two versions run one after the other. That is not within the noise,
 and no rule can make it so while every lane stays within the tolerance: the
 least pilot that finds the worst lane, the screen's 64 lanes at the two
 coarsest rungs and the third rung on 15 lanes, costs 8 % of the default run
@@ -133,8 +134,8 @@ run (the 9 lanes alone, 0.97x, took 5e-7 s and missed). On the velocity
 sweep (0.1..1 m/s) the screen's lanes put the default step's estimate at
 3.2e-5, above the target 2.5e-5 (its worst lane: 2.2e-5), and 1.67e-7 s, 6
 sub-steps per save against the default's 5, is taken (worst lane 1.9e-5):
-the main run alone is 1.2x the default's, 1.30x with the pilot (1.18..1.38;
-1.58x before), where the 9 lanes alone took the default (1.07x); only a
+the main run alone is 1.2x the default's, 1.30x and 1.34x with the pilot
+(1.18..1.49; 1.58x and 1.50x before), where the 9 lanes alone took the default (1.07x); only a
 looser safety for the default step would keep it. The screen's lanes are a
 second compiled program on a first call (a 1024-lane sweep's first
 accuracy=1e-4 call: 10.0 s against 6.1 s). On 256 lanes of the preload
@@ -527,7 +528,11 @@ class Payback:
 #: lane-save 0.53..1.18 (0.7 counted), per step 1.4..3.2 lanes' worth (2),
 #: per run 21..34 lane-steps per save interval (25; single rounds spread
 #: 0.3..2.4, 0..18 and 11..50). Per step and per run, a fixed time: in lanes'
-#: worth they shrink as a lane's step grows with the bodies. Before the pilot
+#: worth they shrink as a lane's step grows with the bodies. Timed apart (15
+#: lanes, t_end 0.1 ms against 1 ms), a call costs 1.0 ms (0.6 of it putting
+#: the lanes on the device) and the loop 1.5 us per save, about 10 lane-steps
+#: per save interval: the linear fit's 25 makes a small run's cost up to ~30 %
+#: high, on the side of taking the default. Before the pilot
 #: reduced in the loop with one unbatched sub-step count (it stored every
 #: field at every save, and selected every lane's state at every sub-step),
 #: the same fit gave 1.4 per lane-step, 1.9 per lane-save, 13 per step and 35
