@@ -211,73 +211,76 @@ def pilot_cost_measure(lanes: int = 1024, repeats: int = 3, widths=(15, 64), cou
     (M lanes: c per run and save interval, the call's and the loop's fixed
     costs; o per step; a per lane-step; b per lane-save), every cost in main
     run lane-steps u: what `jaxgran.integrate.accuracy.Payback` counts."""
-    from jaxgran.integrate import solve as solve_mod
-
     setup = jg.model.params.set_params(jg.presets.fig2(), {"gravity": 0.0})
     o = jg.observe.observables.EnergyFraction("near", at=T_END)
-    out = {}
-    for case, axes in payback_cases(lanes).items():
-        def run(axes=axes, **kw):
-            return jg.sweep(setup, axes, [o], T_END, progress_meter=jg.NoProgressMeter(), **kw)
+    return {case: _pilot_cost_case(setup, o, axes, lanes, repeats, widths, counts)
+            for case, axes in payback_cases(lanes).items()}
 
-        calls, programs = [], []
-        built = solve_mod._observe_lanes
 
-        def timed_program(*key, **kw):  # the pilot's program, each call timed (the benchmark's hook only)
-            fn = built(*key, **kw)
-            programs.append(fn)
+def _pilot_cost_case(setup, o, axes, lanes, repeats, widths, counts) -> dict:
+    """`pilot_cost_measure` on one payback case."""
+    from jaxgran.integrate import solve as solve_mod
 
-            def call(stacked, substeps):
-                t = time.perf_counter()
-                res = jax.block_until_ready(fn(stacked, substeps))
-                calls.append((len(substeps), int(np.max(substeps)), time.perf_counter() - t))
-                return res
-            return call
+    def run(**kw):
+        return jg.sweep(setup, axes, [o], T_END, progress_meter=jg.NoProgressMeter(), **kw)
 
-        solve_mod._observe_lanes = timed_program
-        try:
-            run(accuracy=PAYBACK_TOL)  # compiles
-            calls.clear()
-            t0 = time.perf_counter()
-            acc = run(accuracy=PAYBACK_TOL)
-            t_acc = time.perf_counter() - t0
-        finally:
-            solve_mod._observe_lanes = built
-        report = jg.PilotReport.from_dict(acc.metadata["accuracy"])
-        fn = programs[-1]
-        dt = run(save_every=1e-6).metadata["dt"]
-        stacked = jg.model.params.stack(setup, axes)
-        idx = np.linspace(0, lanes - 1, max(widths)).round().astype(int)
-        rows = {m: jax.tree_util.tree_map(lambda x, m=m: np.asarray(x)[idx[:m]], stacked) for m in widths}
-        fns = {"main": run, "main at half the step": lambda: run(dt=dt / 2)}
-        for m in widths:
-            for n in counts:
-                fns[str((m, n))] = lambda m=m, n=n: jax.block_until_ready(fn(rows[m], np.full(m, n)))
-        res = interleaved(fns, repeats)
-        main, half = res.pop("main"), res.pop("main at half the step")
-        n_d = jg.integrate.accuracy.substeps(1e-6, dt)
-        saves = round(T_END / 1e-6)
-        X = np.array([[saves, saves * n, saves * m * n, saves * m] for m in widths for n in counts])
-        fits, main_saves = [], []
-        # the least pilot that finds the worst lane: the screen at the two coarsest rungs, the third on the
-        # pilot's own lanes and the screen's kept (the ladder's 1, 2 and 4 sub-steps per save here)
-        least = [(res[str((max(widths), 1))]["times_s"][r] + res[str((max(widths), 2))]["times_s"][r]
-                  + res[str((min(widths), 4))]["times_s"][r]) / t for r, t in enumerate(main["times_s"])]
-        for r, (t1, t2) in enumerate(zip(main["times_s"], half["times_s"])):
-            unit = (t2 - t1) / (lanes * n_d * saves)
-            main_saves.append(t1 / (lanes * saves) / unit - n_d)
-            y = np.array([res[str((m, n))]["times_s"][r] for m in widths for n in counts]) / unit
-            fits.append(np.linalg.lstsq(X, y, rcond=None)[0])
-        fit = np.median(fits, axis=0)
-        out[case] = {
-            "pilot_calls": calls, "pilot_seconds": report.seconds, "accuracy_seconds": t_acc,
-            "main_seconds": main["median_s"], "main_half_step_seconds": half["median_s"], "n_default": n_d,
-            "saves": saves, "report": str(report), "grid_seconds": {k: v["median_s"] for k, v in res.items()},
-            "main_per_lane_save": float(np.median(main_saves)), "least_pilot": least, "widths": list(widths),
-            "per_run": float(fit[0]), "per_step": float(fit[1]), "per_lane_step": float(fit[2]),
-            "per_lane_save": float(fit[3]), "fits": [list(map(float, f)) for f in fits], "load": os.getloadavg(),
-        }
-    return out
+    calls, programs = [], []
+    built = solve_mod._observe_lanes
+
+    def timed_program(*key, **kw):  # the pilot's program, each call timed (the benchmark's hook only)
+        fn = built(*key, **kw)
+        programs.append(fn)
+
+        def call(stacked, substeps):
+            t = time.perf_counter()
+            res = jax.block_until_ready(fn(stacked, substeps))
+            calls.append((len(substeps), int(np.max(substeps)), time.perf_counter() - t))
+            return res
+        return call
+
+    solve_mod._observe_lanes = timed_program
+    try:
+        run(accuracy=PAYBACK_TOL)  # compiles
+        calls.clear()
+        t0 = time.perf_counter()
+        acc = run(accuracy=PAYBACK_TOL)
+        t_acc = time.perf_counter() - t0
+    finally:
+        solve_mod._observe_lanes = built
+    report = jg.PilotReport.from_dict(acc.metadata["accuracy"])
+    fn = programs[-1]
+    dt = run(save_every=1e-6).metadata["dt"]
+    stacked = jg.model.params.stack(setup, axes)
+    idx = np.linspace(0, lanes - 1, max(widths)).round().astype(int)
+    rows = {m: jax.tree_util.tree_map(lambda x, m=m: np.asarray(x)[idx[:m]], stacked) for m in widths}
+    fns = {"main": run, "main at half the step": lambda: run(dt=dt / 2)}
+    for m in widths:
+        for n in counts:
+            fns[str((m, n))] = lambda m=m, n=n: jax.block_until_ready(fn(rows[m], np.full(m, n)))
+    res = interleaved(fns, repeats)
+    main, half = res.pop("main"), res.pop("main at half the step")
+    n_d = jg.integrate.accuracy.substeps(1e-6, dt)
+    saves = round(T_END / 1e-6)
+    X = np.array([[saves, saves * n, saves * m * n, saves * m] for m in widths for n in counts])
+    fits, main_saves = [], []
+    # the least pilot that finds the worst lane: the screen at the two coarsest rungs, the third on the
+    # pilot's own lanes and the screen's kept (the ladder's 1, 2 and 4 sub-steps per save here)
+    least = [(res[str((max(widths), 1))]["times_s"][r] + res[str((max(widths), 2))]["times_s"][r]
+              + res[str((min(widths), 4))]["times_s"][r]) / t for r, t in enumerate(main["times_s"])]
+    for r, (t1, t2) in enumerate(zip(main["times_s"], half["times_s"])):
+        unit = (t2 - t1) / (lanes * n_d * saves)
+        main_saves.append(t1 / (lanes * saves) / unit - n_d)
+        y = np.array([res[str((m, n))]["times_s"][r] for m in widths for n in counts]) / unit
+        fits.append(np.linalg.lstsq(X, y, rcond=None)[0])
+    fit = np.median(fits, axis=0)
+    return {
+        "pilot_calls": calls, "pilot_seconds": report.seconds, "accuracy_seconds": t_acc,
+        "main_seconds": main["median_s"], "main_half_step_seconds": half["median_s"], "n_default": n_d,
+        "saves": saves, "report": str(report), "grid_seconds": {k: v["median_s"] for k, v in res.items()},
+        "main_per_lane_save": float(np.median(main_saves)), "least_pilot": least, "widths": list(widths),
+        "per_run": float(fit[0]), "per_step": float(fit[1]), "per_lane_step": float(fit[2]),
+        "per_lane_save": float(fit[3]), "fits": [list(map(float, f)) for f in fits], "load": os.getloadavg(),
+    }
 
 
 def print_pilot_cost(res: dict) -> None:
