@@ -49,6 +49,7 @@ import json
 import os
 import subprocess
 import sys
+import time
 
 import jax
 import numpy as np
@@ -191,6 +192,116 @@ def payback_measure(quick: bool, lanes: int = 1024) -> dict:
     return out
 
 
+def pilot_cost_measure(lanes: int = 1024, repeats: int = 3, widths=(15, 64), counts=(1, 2, 4, 8)) -> dict:
+    """Where a pilot's time goes (issue 26, item 4), per payback case (module
+    doc): the pilot's own calls as it ran them (lanes, sub-steps per save n,
+    seconds) against its `PilotReport.seconds` and the main run's time; then
+    its compiled program alone on `widths` lanes at `counts` sub-steps per
+    save, `repeats` rounds interleaved with the main run at the default step
+    (n_d sub-steps per save) and at half of it (2 n_d). Per round, the main
+    run's cost per lane-step is its time's slope in n,
+
+        u = (t_main(2 n_d) - t_main(n_d)) / (L n_d S)
+
+    (L lanes, S saves), its per-save part t_main(n_d) / (L S) - n_d u, and
+    the pilot's calls are fitted by least squares to
+
+        t(M, n) = S (c + n o + M (n a + b))
+
+    (M lanes: c per run and save interval, the call's and the loop's fixed
+    costs; o per step; a per lane-step; b per lane-save), every cost in main
+    run lane-steps u: what `jaxgran.integrate.accuracy.Payback` counts."""
+    setup = jg.model.params.set_params(jg.presets.fig2(), {"gravity": 0.0})
+    o = jg.observe.observables.EnergyFraction("near", at=T_END)
+    return {case: _pilot_cost_case(setup, o, axes, lanes, repeats, widths, counts)
+            for case, axes in payback_cases(lanes).items()}
+
+
+def _pilot_cost_case(setup, o, axes, lanes, repeats, widths, counts) -> dict:
+    """`pilot_cost_measure` on one payback case."""
+    from jaxgran.integrate import solve as solve_mod
+
+    def run(**kw):
+        return jg.sweep(setup, axes, [o], T_END, progress_meter=jg.NoProgressMeter(), **kw)
+
+    calls, programs = [], []
+    built = solve_mod._observe_lanes
+
+    def timed_program(*key, **kw):  # the pilot's program, each call timed (the benchmark's hook only)
+        fn = built(*key, **kw)
+        programs.append(fn)
+
+        def call(stacked, substeps):
+            t = time.perf_counter()
+            res = jax.block_until_ready(fn(stacked, substeps))
+            calls.append((len(substeps), int(np.max(substeps)), time.perf_counter() - t))
+            return res
+        return call
+
+    solve_mod._observe_lanes = timed_program
+    try:
+        run(accuracy=PAYBACK_TOL)  # compiles
+        calls.clear()
+        t0 = time.perf_counter()
+        acc = run(accuracy=PAYBACK_TOL)
+        t_acc = time.perf_counter() - t0
+    finally:
+        solve_mod._observe_lanes = built
+    report = jg.PilotReport.from_dict(acc.metadata["accuracy"])
+    fn = programs[-1]
+    dt = run(save_every=1e-6).metadata["dt"]
+    stacked = jg.model.params.stack(setup, axes)
+    idx = np.linspace(0, lanes - 1, max(widths)).round().astype(int)
+    rows = {m: jax.tree_util.tree_map(lambda x, m=m: np.asarray(x)[idx[:m]], stacked) for m in widths}
+    fns = {"main": run, "main at half the step": lambda: run(dt=dt / 2)}
+    for m in widths:
+        for n in counts:
+            fns[str((m, n))] = lambda m=m, n=n: jax.block_until_ready(fn(rows[m], np.full(m, n)))
+    res = interleaved(fns, repeats)
+    main, half = res.pop("main"), res.pop("main at half the step")
+    n_d = jg.integrate.accuracy.substeps(1e-6, dt)
+    saves = round(T_END / 1e-6)
+    X = np.array([[saves, saves * n, saves * m * n, saves * m] for m in widths for n in counts])
+    fits, main_saves = [], []
+    # the least pilot that finds the worst lane: the screen at the two coarsest rungs, the third on the
+    # pilot's own lanes and the screen's kept (the ladder's 1, 2 and 4 sub-steps per save here)
+    least = [(res[str((max(widths), 1))]["times_s"][r] + res[str((max(widths), 2))]["times_s"][r]
+              + res[str((min(widths), 4))]["times_s"][r]) / t for r, t in enumerate(main["times_s"])]
+    for r, (t1, t2) in enumerate(zip(main["times_s"], half["times_s"])):
+        unit = (t2 - t1) / (lanes * n_d * saves)
+        main_saves.append(t1 / (lanes * saves) / unit - n_d)
+        y = np.array([res[str((m, n))]["times_s"][r] for m in widths for n in counts]) / unit
+        fits.append(np.linalg.lstsq(X, y, rcond=None)[0])
+    fit = np.median(fits, axis=0)
+    return {
+        "pilot_calls": calls, "pilot_seconds": report.seconds, "accuracy_seconds": t_acc,
+        "main_seconds": main["median_s"], "main_half_step_seconds": half["median_s"], "n_default": n_d,
+        "saves": saves, "report": str(report), "grid_seconds": {k: v["median_s"] for k, v in res.items()},
+        "main_per_lane_save": float(np.median(main_saves)), "least_pilot": least, "widths": list(widths),
+        "per_run": float(fit[0]), "per_step": float(fit[1]), "per_lane_step": float(fit[2]),
+        "per_lane_save": float(fit[3]), "fits": [list(map(float, f)) for f in fits], "load": os.getloadavg(),
+    }
+
+
+def print_pilot_cost(res: dict) -> None:
+    for case, r in res.items():
+        print(f"  {case}: pilot {r['pilot_seconds']:.3f} s of the accuracy= run's {r['accuracy_seconds']:.3f} s; "
+              f"the default run {r['main_seconds']:.3f} s (n = {r['n_default']} sub-steps per save), at half the "
+              f"step {r['main_half_step_seconds']:.3f} s: its saves cost {r['main_per_lane_save']:.3g} lane-steps "
+              f"per lane-save")
+        for m, n, s in r["pilot_calls"]:
+            print(f"    pilot call: {m:3d} lanes at n = {n}: {s * 1e3:7.1f} ms")
+        lp = r["least_pilot"]
+        print(f"    the least pilot that finds the worst lane ({max(r['widths'])} lanes at n = 1 and 2, "
+              f"{min(r['widths'])} at n = 4): "
+              f"{np.median(lp) * 100:.1f} % of the default run ({min(lp) * 100:.1f}-{max(lp) * 100:.1f} over "
+              f"{len(lp)} rounds)")
+        print(f"    pilot, in main-run lane-steps per save interval: per run {r['per_run']:.3g}, per step "
+              f"{r['per_step']:.3g}, per lane-step {r['per_lane_step']:.3g}, per lane-save {r['per_lane_save']:.3g} "
+              f"(rounds: {[[round(x, 3) for x in f] for f in r['fits']]}); load {r['load']}")
+        print(f"    grid (lanes, n) -> s: {{{', '.join(f'{k}: {v:.4f}' for k, v in r['grid_seconds'].items())}}}")
+
+
 def payback_targets(res: dict, target) -> None:
     """The payback verdicts (printed, never asserted)."""
     for case, r in res.items():
@@ -265,7 +376,13 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m benchmarks.accuracy_bench")
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--payback-only", action="store_true", help="only the payback rows (module doc)")
+    ap.add_argument("--pilot-cost", action="store_true", help="where the payback rows' pilot time goes")
     args = ap.parse_args(argv)
+    if args.pilot_cost:
+        res = pilot_cost_measure(repeats=2 if args.quick else 5)
+        print_pilot_cost(res)
+        print(json.dumps(res))
+        return 0
     if args.payback_only:
         res = {"payback": payback_measure(args.quick)}
         payback_targets(res["payback"], lambda t, m, v: print(f"  [{v}] {t}: {m}"))

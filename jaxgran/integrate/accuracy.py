@@ -74,12 +74,19 @@ observables need), the step is taken from a pilot:
    A bisection between rungs is tried only while its cost is below the steps
    it could save, and where a try would be finer than the default step that
    lies in the gap, the default is tried instead (a finer step cannot beat
-   it). Each run is counted with the loop's fixed cost per step
-   (`step_overhead`: about 16 lanes' worth for fig2's 43 bodies), and the
+   it). Every cost is in lane-steps of the main run (one lane's sub-step
+   there) per save interval, and a pilot run of k lanes at n sub-steps per
+   save costs n (k + o) + k s + r (`Payback.cost`): o the loop's fixed cost
+   per step (`step_overhead`), s a lane's work at each save (`LANE_SAVE_COST`),
+   r the run's fixed cost per save interval (`run_overhead`), measured by
+   `python -m benchmarks.accuracy_bench --pilot-cost` (for fig2's 43 bodies
+   o = 2 lanes' worth, s = 0.7, r = 25: the numbers at
+   `STEP_OVERHEAD_LANE_BODIES`); at the coarse rungs' 1-2 sub-steps per save
+   the saves and the run's fixed cost are a third to a half of a run's. The
    least cost counts the screen (step 1b) at the first two rungs; a screen
-   that cannot be repaid is not run (the pilot's own lanes only), which
-   makes a pilot of 9 lanes cost per lane-step about 3x what a 1024-lane run
-   does. A step chosen that is no coarser than the default (the
+   that cannot be repaid is not run (the pilot's own lanes only). The
+   pilot's report counts the runs it made (the screen's at its width) in
+   its note. A step chosen that is no coarser than the default (the
    same sub-steps per save) is replaced by the default, bit for bit the
    default run. `Accuracy(payback=False)` runs the full pilot regardless.
    Compiles are not counted (the pilot's program is its own).
@@ -110,20 +117,32 @@ largest D_i out of 64 (plus the pilot's 9) is 1.1e-4 on the 1024 lanes
 (1.0e-4 on 256), and 5e-7 s is refused (a screen of 48 still missed on 1024,
 16..32 only just cleared it: 64 has a margin). What it costs there: the
 default step is taken (a bisection at 3.3e-7 s fails its bound), worst lane
-2.8e-5, and the pilot's 460 lane-steps (the screen 240 of them, against 177
-for the 9 lanes alone) are not repaid: 11 % of the main run's 4160, measured
-1.21x the default's time (1.17..1.38 over 5 rounds, the 2 cores loaded; the
-9 lanes alone, at 5e-7 s and missing: 0.97x). On the velocity sweep
-(0.1..1 m/s) the screen's lanes put the default step (worst lane 2.2e-5)
-above the target, and 1.67e-7 s is taken (worst lane 1.9e-5; 1.27x), where
-the 9 lanes alone took the default (1.07x). The screen's lanes are a second
-compiled program on a first call (a 1024-lane sweep's first accuracy=1e-4
-call: 10.0 s against 6.1 s). On 256 lanes of the preload sweep the screen
-passes the payback's least cost (364 lane-steps against a best case of 816)
-but 3.3e-7 s saves 272: 2.3x the default's time (7 rounds, 1.6..2.7x; the
-9 lanes alone, at 5e-7 s and missing by 1.0e-4: 1.1x); measured, a pilot's
-lane-step costs about 1.7x the main run's beyond `step_overhead`, which the
-payback does not yet count.
+2.8e-5, and the pilot's 528 lane-steps per save (`Payback.cost`; the
+screen's two rungs 338 of them) are not repaid: 11 % of the main run's
+~4800 (its saves included). Measured by `python -m benchmarks.accuracy_bench
+--payback-only` (two runs of 5 rounds, the 2 cores shared with a test
+suite, load 4): 1.10x and 1.13x the default's time (1.08..1.26), where the
+pilot stored every field at every save and selected every lane's state at
+every sub-step: 1.26x and 1.27x (1.23..1.46; 1.21x in an earlier session),
+the two versions run one after the other. That is not within the noise,
+and no rule can make it so while every lane stays within the tolerance: the
+least pilot that finds the worst lane, the screen's 64 lanes at the two
+coarsest rungs and the third rung on 15 lanes, costs 8 % of the default run
+(6.2..11.8 % over 10 rounds, `--pilot-cost`), against a noise of 3..9 %
+(the default's own spread), and which rungs fail is not known before they
+run (the 9 lanes alone, 0.97x, took 5e-7 s and missed). On the velocity
+sweep (0.1..1 m/s) the screen's lanes put the default step's estimate at
+3.2e-5, above the target 2.5e-5 (its worst lane: 2.2e-5), and 1.67e-7 s, 6
+sub-steps per save against the default's 5, is taken (worst lane 1.9e-5):
+the main run alone is 1.2x the default's, 1.30x and 1.34x with the pilot
+(1.18..1.49; 1.58x and 1.50x before), where the 9 lanes alone took the default (1.07x); only a
+looser safety for the default step would keep it. The screen's lanes are a
+second compiled program on a first call (a 1024-lane sweep's first
+accuracy=1e-4 call: 10.0 s against 6.1 s). On 256 lanes of the preload
+sweep the screen passes the payback's least cost (441 lane-steps against a
+best case of 774) but 3.3e-7 s saves 258 for the pilot's 528: 2.3x the
+default's time before (7 rounds, 1.6..2.7x; the 9 lanes alone, at 5e-7 s
+and missing by 1.0e-4: 1.1x).
 
 Derivatives: where a step is chosen for derivatives (`sensitivity`,
 `find_threshold`, `optimise`, `fit`), the quantities are the value and each
@@ -150,9 +169,9 @@ from collections.abc import Callable
 import jax
 import numpy as np
 
-__all__ = ["Accuracy", "Payback", "PilotReport", "Screen", "as_accuracy", "choose_step", "describe", "error_estimates",
-           "expected_work", "pilot_lanes", "pilot_solver", "run_pilot", "screen_lanes", "steepest_lanes", "step_ladder", "step_overhead", "substeps",
-           "with_payback"]
+__all__ = ["LANE_SAVE_COST", "Accuracy", "Payback", "PilotReport", "Screen", "as_accuracy", "choose_step", "describe",
+           "error_estimates", "expected_work", "pilot_lanes", "pilot_solver", "run_overhead", "run_pilot", "screen_lanes",
+           "steepest_lanes", "step_ladder", "step_overhead", "substeps", "with_payback"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -447,7 +466,9 @@ def substeps(save_every: float, h: float) -> int:
 
 @dataclasses.dataclass(frozen=True)
 class Payback:
-    """What the pilot weighs its cost against (module doc, step 6).
+    """What the pilot weighs its cost against (module doc, step 6), every
+    cost in lane-steps of the main run (the time of one lane's sub-step
+    there) per save interval: every run goes to the same t_end.
 
     Attributes:
         default_dt: the main run's default step, s (the step taken when the
@@ -456,14 +477,21 @@ class Payback:
             solves each runs), as the caller knows it (a lower bound).
         save_every: the save interval, s (steps are counted per interval).
         overhead: the per-step work of a run that does not grow with its
-            lanes, in lanes' worth (a run of k lanes at n sub-steps costs
-            n (k + overhead) lane-steps): `step_overhead(bodies)`.
+            lanes, in lanes' worth: `step_overhead(bodies)`.
+        save_cost: a lane's work at each save (the fields saved and the
+            observables folded in), in lane-steps: `LANE_SAVE_COST`. The
+            main run's does not change with its step, so it saves nothing.
+        run_overhead: a pilot run's work per save interval that grows with
+            neither its lanes nor its steps (the call, the loop's per-save
+            bookkeeping), in lane-steps: `run_overhead(bodies)`.
     """
 
     default_dt: float
     work: float
     save_every: float
     overhead: float = 0.0
+    save_cost: float = 0.0
+    run_overhead: float = 0.0
 
     @property
     def n_default(self) -> int:
@@ -478,27 +506,55 @@ class Payback:
 
     def saving(self, h: float) -> float:
         """Lane-steps per save interval that the main run at `h` saves against
-        the default step (negative where `h` is finer)."""
+        the default step (negative where `h` is finer): (work + overhead)
+        (n_default - n_h)."""
         return (self.work + self.overhead) * (self.n_default - substeps(self.save_every, h))
 
     def cost(self, lanes: int, n: int) -> float:
-        """Lane-steps per save interval of a pilot run of `lanes` lanes at `n`
-        sub-steps per save."""
-        return n * (lanes + self.overhead)
+        """Lane-steps per save interval of one pilot run of `lanes` lanes at
+        `n` sub-steps per save: n (lanes + overhead) + lanes save_cost +
+        run_overhead (measured: `STEP_OVERHEAD_LANE_BODIES`)."""
+        return n * (lanes + self.overhead) + lanes * self.save_cost + self.run_overhead
 
 
-#: The per-step work of a compiled run that does not grow with its lanes, in
-#: lanes x bodies: measured on fig2 (43 bodies, 2 shared cores), a 9-lane
-#: pilot cost 2.9x per lane-step what the 1024-lane sweep did (0.58 s for 234
-#: lane-steps per save against 4.4 s for 5120), and a 16-lane sweep 1.9x one
-#: lane: about 16 lanes' worth at 43 bodies.
-STEP_OVERHEAD_LANE_BODIES = 700.0
+#: The pilot's costs (`Payback.cost`), fitted to its program's time on 15 and
+#: 64 lanes at 1, 2, 4 and 8 sub-steps per save, in lane-steps of the main
+#: run (the slope of the default 1024-lane sweep's time between its step and
+#: half of it), by `python -m benchmarks.accuracy_bench --pilot-cost` on both
+#: payback rows (fig2 without gravity, 43 bodies, PEFRL, the near share at
+#: 1 ms saved every 1 us), 3 runs of 3-5 interleaved rounds each on 2 cores
+#: shared with a test suite (load 2-4), the medians of the rows: per lane-step
+#: 0.74..0.99 (the pilot's loop is the main run's: 1 is counted), per
+#: lane-save 0.53..1.18 (0.7 counted), per step 1.4..3.2 lanes' worth (2),
+#: per run 21..34 lane-steps per save interval (25; single rounds spread
+#: 0.3..2.4, 0..18 and 11..50). Per step and per run, a fixed time: in lanes'
+#: worth they shrink as a lane's step grows with the bodies. Timed apart (15
+#: lanes, t_end 0.1 ms against 1 ms), a call costs 1.0 ms (0.6 of it putting
+#: the lanes on the device) and the loop 1.5 us per save, about 10 lane-steps
+#: per save interval: the linear fit's 25 makes a small run's cost up to ~30 %
+#: high, on the side of taking the default. Before the pilot
+#: reduced in the loop with one unbatched sub-step count (it stored every
+#: field at every save, and selected every lane's state at every sub-step),
+#: the same fit gave 1.4 per lane-step, 1.9 per lane-save, 13 per step and 35
+#: per run: the screen's 64 lanes at 1 and 2 sub-steps per save took 2.6x
+#: their lane-steps.
+STEP_OVERHEAD_LANE_BODIES = 86.0
+RUN_OVERHEAD_LANE_BODIES = 1075.0
+#: A lane's work at each save in its lane-steps (PEFRL, fig2's fields
+#: segment_energy and energy_error), measured as above.
+LANE_SAVE_COST = 0.7
 
 
 def step_overhead(bodies: int) -> float:
     """`Payback.overhead` for a chain of `bodies` bodies, in lanes' worth: the
     loop's fixed cost per step against a lane's, which grows with the bodies."""
     return STEP_OVERHEAD_LANE_BODIES / max(int(bodies), 1)
+
+
+def run_overhead(bodies: int) -> float:
+    """`Payback.run_overhead` for a chain of `bodies` bodies, in lane-steps per
+    save interval (`RUN_OVERHEAD_LANE_BODIES`)."""
+    return RUN_OVERHEAD_LANE_BODIES / max(int(bodies), 1)
 
 
 _PAYBACK: contextvars.ContextVar = contextvars.ContextVar("jaxgran_pilot_payback", default=None)
@@ -599,21 +655,31 @@ def run_pilot(
         # derivatives converge more slowly than values, and their default step has no error contract
         # (the values' keeps |energy_error| < 1e-5): a pilot for derivatives always measures its step
         sub = [substeps(pb.save_every, h) for h in ladder[:3]]
-        least, most = pb.cost(k, sum(sub)), pb.saving(ladder[0])
+        least, most = sum(pb.cost(k, n) for n in sub), pb.saving(ladder[0])
         if use:
-            with_screen = pb.cost(s_w, sub[0] + sub[1]) + pb.cost(k_w, sub[2])
+            with_screen = pb.cost(s_w, sub[0]) + pb.cost(s_w, sub[1]) + pb.cost(k_w, sub[2])
             if with_screen < most:
                 least = with_screen
             else:  # a screen that cannot repay is not run: the pilot's own lanes only
                 use = False
         if least >= most:
             return _skipped(accuracy, pb, lanes, derivative, (
-                f"pilot skipped: its least cost, ({k} lane(s) + {pb.overhead:.3g} of per-step overhead) x {sum(sub)} "
-                f"sub-steps per save over its first three steps = {least:.4g} lane-steps, is not below the most it "
-                f"could save, ({pb.work:g} lane-run(s) + {pb.overhead:.3g}) x ({pb.n_default} - {sub[0]}) sub-steps "
-                f"= {most:.4g}; the default step's error is not estimated (Accuracy(payback=False) runs the pilot "
-                f"regardless)"), t0)
-    extra_solves, extra_cost = 0, 0.0  # the screen's lanes dropped after the two coarsest rungs
+                f"pilot skipped: its least cost, {k} lane(s) at {'+'.join(map(str, sub))} sub-steps per save over "
+                f"its first three steps = {least:.4g} lane-steps (with {pb.overhead:.3g} lanes' worth per step, "
+                f"{pb.save_cost:.3g} lane-steps per lane-save and {pb.run_overhead:.3g} per run: Payback.cost), is "
+                f"not below the most it could save, ({pb.work:g} lane-run(s) + {pb.overhead:.3g}) x "
+                f"({pb.n_default} - {sub[0]}) sub-steps = {most:.4g}; the default step's error is not estimated "
+                f"(Accuracy(payback=False) runs the pilot regardless)"), t0)
+    extra_solves = 0  # the screen's lanes dropped after the two coarsest rungs
+    spent = 0.0  # lane-steps per save interval of the runs so far (Payback.cost)
+
+    def solve(h):
+        # one run of the current lanes (`evaluate`, k of them) at h, counted
+        nonlocal spent
+        if pb is not None:
+            spent += pb.cost(k, substeps(pb.save_every, h))
+        return evaluate([h])[0]
+
     if use:
         evaluate, lanes, k = screen.evaluate, np.asarray(screen.lanes), s_w
     errors = orders = per_lane = q_lane = None
@@ -644,7 +710,7 @@ def run_pilot(
                 # the next rung is finer than the default, which could not be cleared by the model: run the
                 # default itself, its error Richardson's from the last rung at their ratio r, |Q_d - Q_last| /
                 # (r^q - 1), q the observed order; where it meets the target, it is the step
-                (got, ok), = evaluate([pb.run_dt])
+                got, ok = solve(pb.run_dt)
                 ok = np.asarray(ok, bool).reshape(-1)
                 r = pb.n_default / n_last
                 probe = (pb.run_dt, {}, (got, ok))
@@ -665,7 +731,7 @@ def run_pilot(
                         orders=tuple(orders.items()), lanes=tuple(int(i) for i in lanes),
                         solves=k * (len(steps) + 1) + extra_solves, seconds=time.perf_counter() - t0, derivative=bool(derivative),
                         note=note, default_dt=float(pb.run_dt))
-        (got, ok), = evaluate([h])
+        got, ok = solve(h)
         steps.append(h)
         vals.append({k_: np.asarray(v, dtype=float) for k_, v in got.items()})
         oks.append(np.asarray(ok, bool).reshape(-1))
@@ -673,9 +739,6 @@ def run_pilot(
             # step 1b: the pilot goes on with its own lanes and the screen's of the largest |Q_0 - Q_1|
             pos = steepest_lanes(vals[0], vals[1], oks[0] & oks[1], screen.fixed, int(screen.keep))
             extra_solves = 2 * (s_w - pos.size)
-            if pb is not None:
-                extra_cost = sum(pb.cost(s_w, substeps(pb.save_every, x)) - pb.cost(pos.size, substeps(
-                    pb.save_every, x)) for x in steps)
             vals = [{q: v[pos] for q, v in d.items()} for d in vals]
             oks = [o[pos] for o in oks]
             evaluate, lanes, k = screen.narrow(pos), np.asarray(screen.lanes)[pos], pos.size
@@ -723,7 +786,7 @@ def run_pilot(
             if probe is not None and h == probe[0]:
                 (got, ok), probe_listed = probe[2], True  # run already: bounded now through the rung
             else:
-                (got, ok), = evaluate([h])
+                got, ok = solve(h)
             ok = np.asarray(ok, bool).reshape(-1)
             mid, lane_bounds = {}, {}
             for name in vals[0]:
@@ -744,7 +807,7 @@ def run_pilot(
         errors = {k_: np.append(v, probe[1][k_]) for k_, v in errors.items()}
     dt = float(chosen)
     if pb is not None:
-        n_run = pb.cost(k, sum(substeps(pb.save_every, h) for h in steps)) + extra_cost
+        n_run = spent
         n_chosen = substeps(pb.save_every, chosen)
         if n_chosen == pb.n_default:
             dt = float(pb.run_dt)  # the same sub-steps: the default run, bit for bit
