@@ -38,19 +38,23 @@ def _use_cache(args) -> None:
     """The persistent compilation cache, on by default for the program (issue 26):
     a directory given by the flag or JAXGRAN_CACHE_DIR that cannot be used is
     refused before any work; the default directory, if it cannot be used, is
-    skipped with a warning (the run goes on, compiling afresh)."""
-    from ..integrate import cache
+    skipped with a warning (the run goes on, compiling afresh). The exported
+    programs (`jaxgran.integrate.exported`) are kept beside it, and only then."""
+    from ..integrate import cache, exported
 
+    exported.use(None)
     if args.no_cache:
         cache.disable_compilation_cache()
         return
     try:
         if args.cache_dir is not None:
-            cache.enable_compilation_cache(args.cache_dir, name="--cache-dir")
+            exported.use(cache.enable_compilation_cache(args.cache_dir, name="--cache-dir"))
             return
         explicit = os.environ.get(cache.CACHE_ENV, "").strip() != ""
-        if cache.enable_compilation_cache() is None:
+        where = cache.enable_compilation_cache()
+        if where is None:
             cache.disable_compilation_cache()  # JAXGRAN_CACHE_DIR=off: JAX's own default stays off too
+        exported.use(where)
     except ValueError as e:
         if args.cache_dir is not None or explicit:
             raise SystemExit(f"error: {e}") from None

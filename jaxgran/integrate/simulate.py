@@ -9,6 +9,7 @@ runs jitted.
 from __future__ import annotations
 
 import dataclasses
+import functools
 from typing import Unpack
 
 import jax
@@ -17,12 +18,13 @@ import numpy as np
 from ..model.chain import Setup
 from ..model.params import validate
 from ..observe import observables as obs_mod
+from . import exported
 from .estimate import LARGE_SECONDS, estimate
 from .kernel import LANE_COMPILER_OPTIONS, wide_vectors
 from .options import OptionError, RunKeywords, RunOptions
 from .prepare import fields_read, prepare
 from .progress import AutoProgressMeter, as_meter, metering, ticking
-from .solution import Solution, check_fields
+from .solution import Result, Solution, check_fields
 from .solve import check_result, solve_setup, value_pilot, wrap
 
 __all__ = ["DEFAULT_ACCURACY_OF", "simulate"]
@@ -36,8 +38,36 @@ _solve_wide = jax.jit(solve_setup, static_argnums=1, compiler_options=dict(LANE_
 
 
 def _solve_jit(setup, cfg):
-    """The compiled solve of `setup` under `cfg` (`_solve_wide` for long chains)."""
-    return (_solve_wide if wide_vectors(setup) else _solve_default)(setup, cfg)
+    """The compiled solve of `setup` under `cfg` (`_solve_wide` for long chains);
+    where the command line turned it on, from the exported program kept on
+    disk (`jaxgran.integrate.exported`: no tracing), except for a metered run
+    (its host callback cannot be exported)."""
+    wide = wide_vectors(setup)
+    traced = functools.partial(_solve_wide if wide else _solve_default, setup, cfg)
+    if cfg.progress or exported.directory() is None:
+        return traced()
+    options = dict(LANE_COMPILER_OPTIONS) if wide else None
+    fields, code, n_steps = exported.call(_solve_plain, setup, cfg, traced=_plain(traced), name="solve_setup",
+                                            compiler_options=options)
+    return fields, jax.tree_util.tree_unflatten(_RESULT_TREE, [code]), n_steps
+
+
+#: A `Result` item's tree: a code array, its enumeration static.
+_RESULT_TREE = jax.tree_util.tree_structure(Result.success)
+
+
+def _plain(solve):
+    """`solve()` with its `Result` item as its bare code array (what `jax.export` serialises)."""
+    def plain():
+        fields, code, n_steps = solve()
+        return fields, code._value, n_steps
+
+    return plain
+
+
+def _solve_plain(setup, cfg):
+    """`solve_setup` with its `Result` item as its bare code array (`_plain`)."""
+    return _plain(functools.partial(solve_setup, setup, cfg))()
 
 
 def simulate(
