@@ -13,8 +13,8 @@ written atomically (a temporary file, then `os.replace`). The key is a hash of
 everything the program depends on: jaxgran's source (every .py file of the
 package, so an edited checkout never reuses a stale program), the versions of
 jax, jaxlib, diffrax and equinox, the program's name and static configuration,
-the tree structure and every leaf's shape and dtype of its arguments, x64, the
-compiler options and the device. Clearing it is deleting that directory (or the
+the tree structure and every leaf's shape, dtype and weak type of its
+arguments, x64, the compiler options and the device. Clearing it is deleting that directory (or the
 whole cache directory).
 
 It is used only where `use(directory)` turned it on: the command line does,
@@ -26,6 +26,7 @@ falls back to tracing, and the file is written afresh.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import hashlib
 import importlib.util
@@ -34,7 +35,6 @@ import pathlib
 import tempfile
 
 import jax
-import numpy as np
 
 __all__ = ["SUBDIR", "call", "directory", "use"]
 
@@ -88,7 +88,7 @@ def _key(name: str, static, treedef, leaves, compiler_options) -> str:
     device = jax.devices()[0]
     parts = (
         _source_hash(), _versions(), name, repr(static), str(treedef),
-        tuple((np.shape(x), str(np.result_type(x))) for x in leaves),
+        tuple(repr(jax.typeof(x)) for x in leaves),  # shape, dtype, weak type
         bool(jax.config.jax_enable_x64), tuple(sorted((compiler_options or {}).items())),
         device.platform, device.device_kind, jax.device_count(),
     )
@@ -118,7 +118,7 @@ def _load(path: str):
 
 def _save(path: str, exported) -> None:
     """Write `exported` to `path` atomically; a failure to write only costs the next process a trace."""
-    try:
+    with contextlib.suppress(Exception):  # unwritable directory, disk full: the run goes on
         os.makedirs(os.path.dirname(path), exist_ok=True)
         fd, tmp = tempfile.mkstemp(dir=os.path.dirname(path), suffix=".tmp")
         try:
@@ -128,8 +128,6 @@ def _save(path: str, exported) -> None:
         except BaseException:
             os.unlink(tmp)
             raise
-    except Exception:  # noqa: BLE001 -- unwritable directory, disk full: the run goes on
-        pass
 
 
 def _call_exported(exported, leaves, compiler_options, name: str):
@@ -164,7 +162,7 @@ def call(fn, args, static, *, traced, name: str, compiler_options=None):
         try:
             return _call_exported(exported, leaves, compiler_options, name)
         except Exception:  # noqa: BLE001 -- a program that loads but does not fit: export it afresh
-            pass
+            exported = None
     try:
         exported = jax.export.export(jax.jit(_flat(fn, treedef, static, name)))(*leaves)
     except Exception:  # noqa: BLE001 -- host callbacks and whatever else jax.export refuses
