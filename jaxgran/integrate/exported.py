@@ -32,7 +32,7 @@ import hashlib
 import importlib.util
 import os
 import pathlib
-import tempfile
+import threading
 
 import jax
 
@@ -120,7 +120,9 @@ def _save(path: str, exported) -> None:
     """Write `exported` to `path` atomically; a failure to write only costs the next process a trace."""
     with contextlib.suppress(Exception):  # unwritable directory, disk full: the run goes on
         os.makedirs(os.path.dirname(path), exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=os.path.dirname(path), suffix=".tmp")
+        # 0666 less the umask, as open() gives (mkstemp would make 0600); one name per process and thread
+        tmp = f"{path}.{os.getpid()}-{threading.get_ident()}.tmp"
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
         try:
             with os.fdopen(fd, "wb") as f:
                 f.write(exported.serialize())
@@ -151,11 +153,17 @@ def call(fn, args, static, *, traced, name: str, compiler_options=None):
     `fn`'s results must be a tree of dicts, tuples and lists of arrays (what
     `jax.export` serialises); `args` may be any pytree of arrays; `static`
     must be hashable with a `repr` that says all it holds (it is in the key).
+    Arguments that are tracers (the call inside jit, vmap, grad or jvp) take
+    `traced()`.
     """
     where = directory()
     if where is None:
         return traced()
     leaves, treedef = jax.tree_util.tree_flatten(args)
+    if any(isinstance(x, jax.core.Tracer) for x in leaves):
+        # under jit, vmap, grad or jvp: the exported program has no derivative rules (vjp_order=0) and a traced
+        # call gains nothing, so the ordinary call, whose tracing the outer transformation does anyway
+        return traced()
     path = os.path.join(where, _key(name, static, treedef, leaves, compiler_options) + _SUFFIX)
     exported = _load(path)
     if exported is not None:

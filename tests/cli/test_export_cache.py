@@ -123,3 +123,32 @@ def test_a_program_export_refuses_is_traced(tmp_path):
     finally:
         exported.use(None)
     assert got == "traced"
+
+
+def test_a_kept_program_has_the_mode_open_gives(tmp_path):
+    """0666 less the umask, as the project's other files (a temporary file from
+    mkstemp would stay 0600), and no temporary file is left beside it."""
+    old = os.umask(0o027)
+    try:
+        exported.use(tmp_path)
+        exported.call(_double, {"a": jnp.ones(2)}, 5.0, traced=lambda: pytest.fail("traced"), name="double")
+    finally:
+        exported.use(None)
+        os.umask(old)
+    (name,) = os.listdir(tmp_path / exported.SUBDIR)
+    assert name.endswith(".jaxexp")
+    assert os.stat(tmp_path / exported.SUBDIR / name).st_mode & 0o777 == 0o640
+
+
+def test_a_transformed_call_is_traced_and_differentiates(tmp_path):
+    """Inside grad (or jit, vmap, jvp) the arguments are tracers: the ordinary
+    call, which has derivative rules (the exported program has none)."""
+    def f(a):
+        return exported.call(_double, {"a": a}, 3.0, traced=lambda: _double({"a": a}, 3.0), name="double")["y"].sum()
+
+    try:
+        exported.use(tmp_path)
+        g = jax.grad(f)(jnp.ones(2))
+    finally:
+        exported.use(None)
+    assert np.array_equal(g, [3.0, 3.0]) and not os.path.exists(tmp_path / exported.SUBDIR)
