@@ -192,6 +192,98 @@ def payback_measure(quick: bool, lanes: int = 1024) -> dict:
     return out
 
 
+SAFETIES = (0.25, 0.5)
+
+
+def safety_cases(lanes: int = 1024) -> dict:
+    """{name: (setup, axes, save_every)} of the safety rows (issue 26: would
+    `Accuracy.safety` 0.5, with the pilot's screen, keep every lane within
+    1e-4?)."""
+    fig2 = jg.presets.fig2()
+    nograv = jg.model.params.set_params(fig2, {"gravity": 0.0})
+    side = int(round(np.sqrt(lanes)))
+    F, V = np.meshgrid(np.linspace(0.0, 5.0, side), np.linspace(0.1, 1.0, side), indexing="ij")
+    return {
+        "fig2 preload 0..5 N, gravity, saves 1e-4": (fig2, {"magnetic_force": np.linspace(0.0, 5.0, lanes)}, 1e-4),
+        "fig2 preload 0..5 N, no gravity, saves 1e-6": (nograv, {"magnetic_force": np.linspace(0.0, 5.0, lanes)},
+                                                        1e-6),
+        "fig2 velocity 0.1..1 m/s, no gravity, saves 1e-6": (nograv, {"velocity": np.linspace(0.1, 1.0, lanes)},
+                                                             1e-6),
+        f"fig2 grid F 0..5 N x v 0.1..1 m/s ({side}x{side}), no gravity, saves 1e-6":
+            (nograv, {"magnetic_force": F.ravel(), "velocity": V.ravel()}, 1e-6),
+        # fig1 over the preload is this first case (fig1 is fig2 at 0 N): the column struck from its PTFE end
+        "fig2_reversed preload 0..5 N, gravity, saves 1e-4":
+            (jg.presets.fig2_reversed(), {"magnetic_force": np.linspace(0.0, 5.0, lanes)}, 1e-4),
+    }
+
+
+def safety_measure(lanes: int = 1024, repeats: int = 1, tol: float = PAYBACK_TOL, cases=None) -> dict:
+    """Per safety case (`safety_cases`) and `Accuracy.safety` in SAFETIES: the
+    chosen step, the pilot's estimate, the true worst lane of each observable
+    (the near and transmitted shares at t_end) against a reference at the
+    default step / 8 (energy_tol=None, the same saves), and the time of the
+    sweep (pilot included; the first calls, which compile, not counted) against
+    the default step's, `repeats` interleaved rounds."""
+    obs = [jg.observe.observables.EnergyFraction("near", at=T_END),
+           jg.observe.observables.EnergyFraction("transmitted", at=T_END)]
+    out = {}
+    for case, (setup, axes, every) in safety_cases(lanes).items():
+        if cases is not None and not any(c in case for c in cases):
+            continue
+
+        def run(setup=setup, axes=axes, every=every, **kw):
+            return jg.sweep(setup, axes, obs, T_END, save_every=every, progress_meter=jg.NoProgressMeter(), **kw)
+
+        fns = {"default": run}
+        for s in SAFETIES:
+            fns[f"safety={s:g}"] = lambda s=s: run(accuracy=jg.Accuracy(tol, safety=s))
+        t0 = time.perf_counter()
+        res = interleaved(fns, repeats)
+        dt_default = res["default"]["value"].metadata["dt"]
+        ref = run(dt=dt_default / 8, energy_tol=None)
+        row = {"lanes": int(len(next(iter(axes.values())))), "save_every": every, "dt_default": dt_default,
+               "default_s": res["default"]["median_s"], "default_times_s": res["default"]["times_s"]}
+        d = res["default"]["value"]
+        row["error_default"] = {o.name: float(np.max(np.abs(d.observables[o.name] - ref.observables[o.name])))
+                                for o in obs}
+        for s in SAFETIES:
+            r = res[f"safety={s:g}"]
+            v, md = r["value"], r["value"].metadata
+            errs = {o.name: np.abs(v.observables[o.name] - ref.observables[o.name]) for o in obs}
+            worst = {k: int(np.argmax(e)) for k, e in errs.items()}
+            rep = md.get("accuracy")
+            row[f"safety={s:g}"] = {
+                "dt": md["dt"], "estimate": (max(rep["estimate"].values()) if rep and rep.get("estimate") else None),
+                "pilot": str(jg.PilotReport.from_dict(rep)) if rep else None,
+                "worst": {k: float(e.max()) for k, e in errs.items()},
+                "worst_lane": {k: {"lane": i, **{a: float(np.asarray(x)[i]) for a, x in axes.items()}}
+                               for k, i in worst.items()},
+                "over_tol": {k: int(np.sum(e > tol)) for k, e in errs.items()},
+                "seconds": r["median_s"], "times_s": r["times_s"], "first_s": r["first_s"],
+                "ratio": round_ratios(r, res["default"]),
+            }
+        row["case_seconds"] = time.perf_counter() - t0
+        row["load"] = os.getloadavg()
+        out[case] = row
+        print_safety({case: row}, tol)
+        print("CASE " + json.dumps({case: row}), flush=True)  # kept line by line, should a later case not finish
+    return out
+
+
+def print_safety(res: dict, tol: float = PAYBACK_TOL) -> None:
+    for case, r in res.items():
+        print(f"{case} ({r['lanes']} lanes): default dt {r['dt_default']:.3g} s, {r['default_s']:.3f} s, "
+              f"worst {max(r['error_default'].values()):.2e}", flush=True)
+        for k, v in r.items():
+            if not k.startswith("safety="):
+                continue
+            est = "-" if v["estimate"] is None else f"{v['estimate']:.2e}"
+            worst = ", ".join(f"{n} {e:.2e}" for n, e in v["worst"].items())
+            ok = "ok" if max(v["worst"].values()) <= tol else "MISS"
+            print(f"  {k:<12} dt {v['dt']:.3g} s  estimate {est}  true worst {worst}  [{ok}]  "
+                  f"{v['seconds']:.3f} s = {v['ratio']['median']:.2f}x default", flush=True)
+
+
 def pilot_cost_measure(lanes: int = 1024, repeats: int = 3, widths=(15, 64), counts=(1, 2, 4, 8)) -> dict:
     """Where a pilot's time goes (issue 26, item 4), per payback case (module
     doc): the pilot's own calls as it ran them (lanes, sub-steps per save n,
@@ -377,7 +469,16 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--payback-only", action="store_true", help="only the payback rows (module doc)")
     ap.add_argument("--pilot-cost", action="store_true", help="where the payback rows' pilot time goes")
+    ap.add_argument("--safety", action="store_true", help="the safety rows: Accuracy.safety 0.25 against 0.5")
+    ap.add_argument("--lanes", type=int, default=1024)
+    ap.add_argument("--repeats", type=int, default=1)
+    ap.add_argument("--cases", nargs="*", default=None, help="substrings of the safety cases to run")
     args = ap.parse_args(argv)
+    if args.safety:
+        res = {"safety": safety_measure(args.lanes, args.repeats, cases=args.cases)}
+        print_safety(res["safety"])
+        print(json.dumps(res))
+        return 0
     if args.pilot_cost:
         res = pilot_cost_measure(repeats=2 if args.quick else 5)
         print_pilot_cost(res)
