@@ -201,8 +201,7 @@ def safety_cases(lanes: int = 1024) -> dict:
     1e-4?)."""
     fig2 = jg.presets.fig2()
     nograv = jg.model.params.set_params(fig2, {"gravity": 0.0})
-    side = int(round(np.sqrt(lanes)))
-    F, V = np.meshgrid(np.linspace(0.0, 5.0, side), np.linspace(0.1, 1.0, side), indexing="ij")
+    side = int(round(np.sqrt(lanes)))  # sweep's axes make a grid (their outer product)
     return {
         "fig2 preload 0..5 N, gravity, saves 1e-4": (fig2, {"magnetic_force": np.linspace(0.0, 5.0, lanes)}, 1e-4),
         "fig2 preload 0..5 N, no gravity, saves 1e-6": (nograv, {"magnetic_force": np.linspace(0.0, 5.0, lanes)},
@@ -210,7 +209,7 @@ def safety_cases(lanes: int = 1024) -> dict:
         "fig2 velocity 0.1..1 m/s, no gravity, saves 1e-6": (nograv, {"velocity": np.linspace(0.1, 1.0, lanes)},
                                                              1e-6),
         f"fig2 grid F 0..5 N x v 0.1..1 m/s ({side}x{side}), no gravity, saves 1e-6":
-            (nograv, {"magnetic_force": F.ravel(), "velocity": V.ravel()}, 1e-6),
+            (nograv, {"magnetic_force": np.linspace(0.0, 5.0, side), "velocity": np.linspace(0.1, 1.0, side)}, 1e-6),
         # fig1 over the preload is this first case (fig1 is fig2 at 0 N): the column struck from its PTFE end
         "fig2_reversed preload 0..5 N, gravity, saves 1e-4":
             (jg.presets.fig2_reversed(), {"magnetic_force": np.linspace(0.0, 5.0, lanes)}, 1e-4),
@@ -241,7 +240,7 @@ def safety_measure(lanes: int = 1024, repeats: int = 1, tol: float = PAYBACK_TOL
         res = interleaved(fns, repeats)
         dt_default = res["default"]["value"].metadata["dt"]
         ref = run(dt=dt_default / 8, energy_tol=None)
-        row = {"lanes": int(len(next(iter(axes.values())))), "save_every": every, "dt_default": dt_default,
+        row = {"lanes": int(np.prod([len(x) for x in axes.values()])), "save_every": every, "dt_default": dt_default,
                "default_s": res["default"]["median_s"], "default_times_s": res["default"]["times_s"]}
         d = res["default"]["value"]
         row["error_default"] = {o.name: float(np.max(np.abs(d.observables[o.name] - ref.observables[o.name])))
@@ -256,7 +255,8 @@ def safety_measure(lanes: int = 1024, repeats: int = 1, tol: float = PAYBACK_TOL
                 "dt": md["dt"], "estimate": (max(rep["estimate"].values()) if rep and rep.get("estimate") else None),
                 "pilot": str(jg.PilotReport.from_dict(rep)) if rep else None,
                 "worst": {k: float(e.max()) for k, e in errs.items()},
-                "worst_lane": {k: {"lane": i, **{a: float(np.asarray(x)[i]) for a, x in axes.items()}}
+                "worst_lane": {k: {"lane": i, **{a: float(np.asarray(x)[j]) for (a, x), j in
+                                                 zip(axes.items(), np.unravel_index(i, errs[k].shape))}}
                                for k, i in worst.items()},
                 "over_tol": {k: int(np.sum(e > tol)) for k, e in errs.items()},
                 "seconds": r["median_s"], "times_s": r["times_s"], "first_s": r["first_s"],
