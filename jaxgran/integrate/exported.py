@@ -21,7 +21,9 @@ It is used only where `use(directory)` turned it on: the command line does,
 with the compilation cache (`--no-cache` and `JAXGRAN_CACHE_DIR=off` turn both
 off). A program `jax.export` refuses (host callbacks: progress meters), a file
 that does not load (truncated, corrupt, another format) or a call that fails
-falls back to tracing, and the file is written afresh.
+falls back to tracing, and the file is written afresh. Within a process, a
+program loaded or exported once is called again through its own jit cache
+while its file is unchanged (no read, deserialising or lowering per call).
 """
 
 from __future__ import annotations
@@ -116,6 +118,21 @@ def _load(path: str):
         return None
 
 
+def _stamp(path: str):
+    """(mtime, size) of the file at `path`, or None where there is none."""
+    try:
+        st = os.stat(path)
+    except OSError:
+        return None
+    return st.st_mtime_ns, st.st_size
+
+
+#: The jitted calls of the programs this process loaded or exported, by path: (the file's `_stamp` then, the
+#: call). A later call reuses one while its file is unchanged (no read, no deserialising, no lowering of the
+#: wrapper: `jax.jit`'s own cache), as the traced path reuses `jax.jit`'s.
+_programs: dict = {}
+
+
 def _save(path: str, exported) -> None:
     """Write `exported` to `path` atomically; a failure to write only costs the next process a trace."""
     with contextlib.suppress(Exception):  # unwritable directory, disk full: the run goes on
@@ -132,15 +149,15 @@ def _save(path: str, exported) -> None:
             raise
 
 
-def _call_exported(exported, leaves, compiler_options, name: str):
-    """Run `exported` on `leaves`, compiled (through the persistent
-    compilation cache) with `compiler_options`."""
+def _jitted(exported, compiler_options, name: str):
+    """`exported`'s call, jitted (compiled through the persistent compilation
+    cache) with `compiler_options`."""
 
     def wrapper(*xs):
         return exported.call(*xs)
 
     wrapper.__name__ = name
-    return jax.jit(wrapper, compiler_options=compiler_options)(*leaves)
+    return jax.jit(wrapper, compiler_options=compiler_options)
 
 
 def call(fn, args, static, *, traced, name: str, compiler_options=None):
@@ -165,15 +182,23 @@ def call(fn, args, static, *, traced, name: str, compiler_options=None):
         # call gains nothing, so the ordinary call, whose tracing the outer transformation does anyway
         return traced()
     path = os.path.join(where, _key(name, static, treedef, leaves, compiler_options) + _SUFFIX)
-    exported = _load(path)
-    if exported is not None:
-        try:
-            return _call_exported(exported, leaves, compiler_options, name)
-        except Exception:  # noqa: BLE001 -- a program that loads but does not fit: export it afresh
-            exported = None
+    stamp = _stamp(path)
+    kept = _programs.get(path)
+    program = kept[1] if kept is not None and kept[0] == stamp else None
+    if program is None and stamp is not None:
+        exported = _load(path)
+        program = None if exported is None else _jitted(exported, compiler_options, name)
+    if program is not None:
+        with contextlib.suppress(Exception):  # a program that loads but does not fit: export it afresh
+            out = program(*leaves)
+            _programs[path] = (stamp, program)
+            return out
     try:
         exported = jax.export.export(jax.jit(_flat(fn, treedef, static, name)))(*leaves)
     except Exception:  # noqa: BLE001 -- host callbacks and whatever else jax.export refuses
         return traced()
     _save(path, exported)
-    return _call_exported(exported, leaves, compiler_options, name)
+    program = _jitted(exported, compiler_options, name)
+    out = program(*leaves)
+    _programs[path] = (_stamp(path), program)
+    return out

@@ -152,3 +152,20 @@ def test_a_transformed_call_is_traced_and_differentiates(tmp_path):
     finally:
         exported.use(None)
     assert np.array_equal(g, [3.0, 3.0]) and not os.path.exists(tmp_path / exported.SUBDIR)
+
+
+def test_a_second_call_in_the_process_reuses_the_loaded_program(tmp_path, monkeypatch):
+    """A process that calls the same program again (`jaxgran reproduce` runs
+    many simulations) neither reads, deserialises nor exports it again: the
+    jitted call of the first is reused while the file is unchanged."""
+    args = {"a": jnp.arange(3.0)}
+    try:
+        exported.use(tmp_path)
+        first = exported.call(_double, args, 7.0, traced=lambda: pytest.fail("traced"), name="double")
+        monkeypatch.setattr(exported, "_load", lambda path: pytest.fail("read again"))
+        monkeypatch.setattr(exported.jax.export, "export", lambda *a, **k: pytest.fail("exported again"))
+        second = exported.call(_double, {"a": jnp.arange(3.0) + 1.0}, 7.0, traced=lambda: pytest.fail("traced"),
+                               name="double")
+    finally:
+        exported.use(None)
+    assert np.array_equal(first["y"], [0.0, 7.0, 14.0]) and np.array_equal(second["y"], [7.0, 14.0, 21.0])
