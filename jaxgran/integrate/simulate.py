@@ -60,7 +60,8 @@ def _plain(solve):
     """`solve()` with its `Result` item as its bare code array (what `jax.export` serialises)."""
     def plain():
         fields, code, n_steps = solve()
-        return fields, code._value, n_steps
+        (value,) = jax.tree_util.tree_leaves(code)  # the inverse of the unflatten with `_RESULT_TREE`
+        return fields, value, n_steps
 
     return plain
 

@@ -536,7 +536,7 @@ def value_pilot(stacked: Setup, observables: tuple, cfg: SolveConfig, accuracy, 
         if pad:
             take = np.concatenate([np.arange(m), np.full(pad, m - 1)])
             lanes = jax.tree_util.tree_map(lambda x: np.asarray(x)[take], lanes)
-            substeps = np.asarray(substeps)[take]
+            substeps = substeps[take]
         # run_pilot asks one step per call: one count for every lane
         fn = _observe_lanes(*key, shared=bool(np.all(substeps == substeps[0])))
         values, code = fn(lanes, substeps)
